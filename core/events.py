@@ -1,0 +1,236 @@
+"""The one event type: everything that enters the server is a stroke sample or a command.
+
+Events are validated once, where they enter (:func:`event_from_dict`); inside, they are
+trusted. The dict form is the wire form (msgpack on ZeroMQ) and the JSON-lines form of
+recordings (``docs/events.md``); :meth:`to_dict` and :func:`event_from_dict` round-trip.
+
+A stroke sample targets one surface:
+
+- ``canvas``: ``canvas`` names a 2D canvas; ``x``, ``y`` are the canvas's own normalised
+  coordinates in [0, 1], x to the right, y up. (``layout: true`` instead means x, y are
+  coordinates in the whole canvas layout and the canvas under the pen-down point takes
+  the stroke.)
+- ``mesh``: a world ray ``origin`` + ``direction`` (metres, world frame).
+- ``billboard``: a world ray and ``billboard: {"point": [..], "normal": [..]}`` (the plane
+  the stroke is drawn on; ``normal`` faces the viewer). Without ``billboard`` the region's
+  current billboard is used.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import EventError
+
+PHASES = ("down", "move", "up", "cancel")
+SURFACES = ("canvas", "mesh", "billboard")
+
+#: Each command with its required argument names (and their kinds).
+COMMANDS = {
+    "set_displacement": {"region": "str", "d": "vec3"},
+    "move_edit_point": {"region": "str", "index": "int", "x": "float", "y": "float"},
+    "move_edit_point_world": {"region": "str", "index": "int", "position": "vec3"},
+    "clear_region": {"region": "str"},
+    "reset": {},
+    "set_billboard": {"region": "str", "point": "vec3", "normal": "vec3"},
+    "save_pose": {"name": "str"},
+    "load_pose": {"name": "str"},
+    "set_key": {"time": "float"},
+    "delete_key": {"time": "float"},
+}
+
+MAX_ID_LEN = 128
+
+
+def _float(d, key, *, required=True, default=None, lo=None, hi=None):
+    if key not in d or d[key] is None:
+        if required:
+            raise EventError(key, "missing")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise EventError(key, f"expected a number, got {type(v).__name__}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise EventError(key, f"not finite ({v})")
+    if lo is not None and v < lo or hi is not None and v > hi:
+        raise EventError(key, f"{v} outside [{lo}, {hi}]")
+    return v
+
+
+def _str(d, key, *, required=True, default=None):
+    if key not in d or d[key] is None:
+        if required:
+            raise EventError(key, "missing")
+        return default
+    v = d[key]
+    if not isinstance(v, str) or not v:
+        raise EventError(key, f"expected a non-empty string, got {v!r:.40}")
+    if len(v) > MAX_ID_LEN:
+        raise EventError(key, f"longer than {MAX_ID_LEN} characters")
+    return v
+
+
+def _int(d, key, *, required=True, default=None):
+    if key not in d or d[key] is None:
+        if required:
+            raise EventError(key, "missing")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int):
+        if isinstance(v, float) and v.is_integer():
+            return int(v)
+        raise EventError(key, f"expected an integer, got {v!r:.40}")
+    return v
+
+
+def _vec3(d, key, *, required=True, nonzero=False):
+    if key not in d or d[key] is None:
+        if required:
+            raise EventError(key, "missing")
+        return None
+    v = d[key]
+    if not isinstance(v, (list, tuple)) or len(v) != 3:
+        raise EventError(key, f"expected [x, y, z], got {v!r:.60}")
+    out = []
+    for i, c in enumerate(v):
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c):
+            raise EventError(f"{key}[{i}]", f"expected a finite number, got {c!r}")
+        out.append(float(c))
+    if nonzero and not any(out):
+        raise EventError(key, "zero-length vector")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Billboard:
+    """A 2.5D canvas: a plane through ``point`` whose ``normal`` faces the viewer."""
+
+    point: tuple
+    normal: tuple
+
+
+@dataclass(frozen=True)
+class StrokeSample:
+    """One sample of a stroke, as drawn (paper §4: s_0..s_{n-1})."""
+
+    t: float
+    stroke: int
+    phase: str
+    surface: str
+    character: str = "default"
+    source: str = "default"
+    canvas: str | None = None
+    x: float | None = None
+    y: float | None = None
+    layout: bool = False
+    origin: tuple | None = None
+    direction: tuple | None = None
+    billboard: Billboard | None = None
+    pressure: float = 1.0
+    tilt_x: float = 0.0
+    tilt_y: float = 0.0
+
+    kind = "sample"
+
+    def to_dict(self) -> dict:
+        d = {"t": self.t, "kind": "sample", "stroke": self.stroke, "phase": self.phase,
+             "surface": self.surface, "character": self.character, "source": self.source}
+        if self.surface == "canvas":
+            if self.canvas is not None:
+                d["canvas"] = self.canvas
+            if self.layout:
+                d["layout"] = True
+            d["x"], d["y"] = self.x, self.y
+        else:
+            d["origin"], d["direction"] = list(self.origin), list(self.direction)
+            if self.billboard is not None:
+                d["billboard"] = {"point": list(self.billboard.point), "normal": list(self.billboard.normal)}
+        d["pressure"] = self.pressure
+        if self.tilt_x or self.tilt_y:
+            d["tilt_x"], d["tilt_y"] = self.tilt_x, self.tilt_y
+        return d
+
+
+@dataclass(frozen=True)
+class Command:
+    """A session command (set displacement, move an edit point, save pose, set key, ...)."""
+
+    t: float
+    command: str
+    args: dict = field(default_factory=dict)
+    character: str = "default"
+    source: str = "default"
+
+    kind = "command"
+
+    def to_dict(self) -> dict:
+        d = {"t": self.t, "kind": "command", "command": self.command,
+             "character": self.character, "source": self.source}
+        for k, v in self.args.items():
+            d[k] = list(v) if isinstance(v, tuple) else v
+        return d
+
+
+Event = StrokeSample | Command
+
+
+def event_from_dict(d) -> Event:
+    """Validate a decoded event (from msgpack or JSON) and build it.
+
+    Raises :class:`~core.errors.EventError` naming the first bad field. Unknown extra
+    fields are ignored (outside tools may add their own).
+    """
+    if not isinstance(d, dict):
+        raise EventError("event", f"expected a map, got {type(d).__name__}")
+    kind = d.get("kind")
+    t = _float(d, "t", lo=0.0)
+    character = _str(d, "character", required=False, default="default")
+    source = _str(d, "source", required=False, default="default")
+    if kind == "sample":
+        stroke = _int(d, "stroke")
+        phase = _str(d, "phase")
+        if phase not in PHASES:
+            raise EventError("phase", f"{phase!r} is not one of {list(PHASES)}")
+        surface = _str(d, "surface")
+        if surface not in SURFACES:
+            raise EventError("surface", f"{surface!r} is not one of {list(SURFACES)}")
+        common = dict(t=t, stroke=stroke, phase=phase, surface=surface, character=character,
+                      source=source,
+                      pressure=_float(d, "pressure", required=False, default=1.0, lo=0.0, hi=1.0),
+                      tilt_x=_float(d, "tilt_x", required=False, default=0.0, lo=-90.0, hi=90.0),
+                      tilt_y=_float(d, "tilt_y", required=False, default=0.0, lo=-90.0, hi=90.0))
+        if surface == "canvas":
+            layout = bool(d.get("layout", False))
+            canvas = _str(d, "canvas", required=not layout)
+            lim = dict(lo=-1.0, hi=2.0)  # a little outside the canvas is allowed (drawing past its edge)
+            return StrokeSample(canvas=canvas, layout=layout, x=_float(d, "x", **lim),
+                                y=_float(d, "y", **lim), **common)
+        origin = _vec3(d, "origin")
+        direction = _vec3(d, "direction", nonzero=True)
+        bb = None
+        if surface == "billboard" and d.get("billboard") is not None:
+            b = d["billboard"]
+            if not isinstance(b, dict):
+                raise EventError("billboard", "expected {point, normal}")
+            try:
+                bb = Billboard(_vec3(b, "point"), _vec3(b, "normal", nonzero=True))
+            except EventError as e:
+                raise EventError(f"billboard.{e.field}", e.problem) from None
+        return StrokeSample(origin=origin, direction=direction, billboard=bb, **common)
+    if kind == "command":
+        name = _str(d, "command")
+        if name not in COMMANDS:
+            raise EventError("command", f"unknown command {name!r} (known: {sorted(COMMANDS)})")
+        args = {}
+        for key, typ in COMMANDS[name].items():
+            if typ == "str":
+                args[key] = _str(d, key)
+            elif typ == "int":
+                args[key] = _int(d, key)
+            elif typ == "float":
+                args[key] = _float(d, key)
+            elif typ == "vec3":
+                args[key] = _vec3(d, key)
+        return Command(t=t, command=name, args=args, character=character, source=source)
+    raise EventError("kind", f"expected 'sample' or 'command', got {kind!r:.40}")

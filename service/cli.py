@@ -1,0 +1,54 @@
+"""``sketchx``: the command line. ``main(argv) -> int``; tests call it directly.
+
+Each subcommand lives in its own module under ``service/commands/`` and provides
+``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from core.errors import CoreError
+
+#: Subcommand modules, in the order ``sketchx --help`` lists them.
+SUBCOMMANDS = [
+    "service.commands.demo",
+]
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sketchx",
+        description="sketch-express: a posing server for facial animation by sketching.")
+    from service import __version__
+    parser.add_argument("--version", action="version", version=f"sketchx {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for modname in SUBCOMMANDS:
+        mod = importlib.import_module(modname)
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except (CliError, CoreError, OSError) as e:
+        msg = str(e) or type(e).__name__
+        print(f"sketchx {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
