@@ -10,7 +10,8 @@ A stroke sample targets one surface:
   coordinates in [0, 1], x to the right, y up. (``layout: true`` instead means x, y are
   coordinates in the whole canvas layout and the canvas under the pen-down point takes
   the stroke.)
-- ``mesh``: a world ray ``origin`` + ``direction`` (metres, world frame).
+- ``mesh``: a world ray ``origin`` + ``direction`` (metres, world frame). The region is the
+  one owning the joint nearest the stroke's first hit, unless ``region`` names it.
 - ``billboard``: a world ray and ``billboard: {"point": [..], "normal": [..]}`` (the plane
   the stroke is drawn on; ``normal`` faces the viewer). Without ``billboard`` the region's
   current billboard is used.
@@ -127,6 +128,7 @@ class StrokeSample:
     origin: tuple | None = None
     direction: tuple | None = None
     billboard: Billboard | None = None
+    region: str | None = None
     pressure: float = 1.0
     tilt_x: float = 0.0
     tilt_y: float = 0.0
@@ -146,6 +148,8 @@ class StrokeSample:
             d["origin"], d["direction"] = list(self.origin), list(self.direction)
             if self.billboard is not None:
                 d["billboard"] = {"point": list(self.billboard.point), "normal": list(self.billboard.normal)}
+            if self.region is not None:
+                d["region"] = self.region
         d["pressure"] = self.pressure
         if self.tilt_x or self.tilt_y:
             d["tilt_x"], d["tilt_y"] = self.tilt_x, self.tilt_y
@@ -217,7 +221,8 @@ def event_from_dict(d) -> Event:
                 bb = Billboard(_vec3(b, "point"), _vec3(b, "normal", nonzero=True))
             except EventError as e:
                 raise EventError(f"billboard.{e.field}", e.problem) from None
-        return StrokeSample(origin=origin, direction=direction, billboard=bb, **common)
+        region = _str(d, "region", required=False)
+        return StrokeSample(origin=origin, direction=direction, billboard=bb, region=region, **common)
     if kind == "command":
         name = _str(d, "command")
         if name not in COMMANDS:
