@@ -14,6 +14,9 @@ from core.errors import CoreError
 #: Subcommand modules, in the order ``sketchx --help`` lists them.
 SUBCOMMANDS = [
     "service.commands.demo",
+    "service.commands.serve",
+    "service.commands.watch",
+    "service.commands.proxy",
 ]
 
 

@@ -1,0 +1,281 @@
+"""A small Python client of the posing server: send events and commands, subscribe to poses.
+
+::
+
+    from service.client import Client
+    with Client("tcp://127.0.0.1:5570") as c:
+        c.status()
+        c.send_event({"kind": "sample", "t": 0.0, ...})
+        sub = c.subscribe("default")          # snapshot first, then only newer frames
+        for frame in sub.poses(timeout=1.0):  # PoseFrame: .seq, .positions (J, 3) float32
+            ...
+
+The subscription follows the Clone pattern (``docs/protocol.md`` §Late joiners): subscribe,
+take a snapshot, drop frames not newer than it, count gaps, and take a new snapshot when the
+rig or the server (``epoch``) changes. ``latest_only=True`` drains the socket on every read
+and hands over only the newest frame per character (conflation in the client library:
+ZMQ_CONFLATE cannot be used with multi-frame messages, nor per topic).
+"""
+from __future__ import annotations
+
+import collections
+import itertools
+import time
+
+import numpy as np
+import zmq
+
+from .protocol import (EventMessage, PoseFrame, ProtocolError, Reply, Request, RigChanged,
+                       Snapshot, TOPIC_PREFIX, decode_update, topic_for)
+from .server import DEFAULT_BASE, Endpoints
+
+
+class ServiceError(Exception):
+    """The server answered ``ok: false``: ``code``, ``field`` and ``message`` from its reply."""
+
+    def __init__(self, code, message, field=None):
+        self.code, self.field, self.message = code, field, message
+        super().__init__(f"{code}: {message}" + (f" (field {field})" if field else ""))
+
+
+def _endpoints(where) -> Endpoints:
+    if isinstance(where, Endpoints):
+        return where
+    if isinstance(where, dict):
+        return Endpoints(**{k: list(v) if isinstance(v, (list, tuple)) else [v] for k, v in where.items()})
+    return Endpoints.from_base(where or DEFAULT_BASE)
+
+
+class Client:
+    """Sockets to one server (or proxy). ``where``: a base endpoint, an :class:`Endpoints`,
+    or the ``endpoints`` map of the server's ready line. ``timeout`` in seconds."""
+
+    def __init__(self, where=None, *, timeout: float = 2.0, context=None):
+        self.endpoints = _endpoints(where)
+        self.timeout = timeout
+        self.ctx = context or zmq.Context.instance()
+        self._dealer = None
+        self._push = None
+        self._ids = itertools.count(1)
+
+    # ------------------------------------------------------------ commands
+    def _dealer_socket(self):
+        if self._dealer is None:
+            s = self.ctx.socket(zmq.DEALER)
+            s.setsockopt(zmq.LINGER, 0)
+            for ep in self.endpoints.commands:
+                s.connect(ep)
+            self._dealer = s
+        return self._dealer
+
+    def request(self, op: str, *, timeout: float | None = None, **fields) -> dict:
+        """Send one request and wait for its reply (matched by ``id``).
+
+        Raises :class:`ServiceError` on an error reply and :class:`TimeoutError` when no reply
+        came in time (the socket is then replaced, so a late reply cannot be mistaken).
+        """
+        s = self._dealer_socket()
+        rid = next(self._ids)
+        s.send_multipart(Request.encode(op, id=rid, **fields))
+        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or not s.poll(int(left * 1000) + 1):
+                if time.monotonic() < deadline:
+                    continue
+                s.close(0)
+                self._dealer = None
+                raise TimeoutError(f"no reply to {op!r} from {self.endpoints.commands} within "
+                                   f"{self.timeout if timeout is None else timeout:g} s")
+            body = Reply.decode(s.recv_multipart())
+            if body.get("id") != rid:
+                continue  # a late reply to an earlier request
+            if not body["ok"]:
+                e = body.get("error") or {}
+                raise ServiceError(e.get("code"), e.get("message"), e.get("field"))
+            return body
+
+    def status(self) -> dict:
+        return self.request("status")
+
+    def snapshot(self, character: str = "default") -> Snapshot:
+        return Snapshot.from_map(self.request("snapshot", character=character)["snapshot"])
+
+    def command(self, command: str, /, character: str = "default", **args) -> dict:
+        """A core command by name (``save_pose``, ``set_key``, ``reset``, ...)."""
+        return self.request(command, character=character, **args)
+
+    def load_character(self, spec: str, name: str | None = None, leader: str | None = None) -> dict:
+        fields = {"spec": spec}
+        if name is not None:
+            fields["name"] = name
+        if leader is not None:
+            fields["leader"] = leader
+        return self.request("load_character", **fields)
+
+    def record(self, on: bool, path: str | None = None) -> dict:
+        return self.request("record", on=on, **({"path": str(path)} if path else {}))
+
+    # ------------------------------------------------------------ events
+    def send_event(self, event) -> None:
+        """Push one event (an ``Event`` or its dict form). Fire and forget: rejections are
+        counted by the server (``status``), not answered; use ``request('event', ...)`` for
+        an answer."""
+        self.send_raw(EventMessage.encode(event))
+
+    def send_raw(self, frames) -> None:
+        """Push frames as they are on the events socket (also: tests of bad input)."""
+        if self._push is None:
+            s = self.ctx.socket(zmq.PUSH)
+            s.setsockopt(zmq.LINGER, 2000)
+            s.setsockopt(zmq.SNDTIMEO, int(1000 * self.timeout))
+            for ep in self.endpoints.events:
+                s.connect(ep)
+            self._push = s
+        try:
+            self._push.send_multipart(frames)
+        except zmq.Again:
+            raise TimeoutError(f"events socket {self.endpoints.events} not accepting") from None
+
+    # ------------------------------------------------------------ poses
+    def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000) -> "Subscription":
+        """A :class:`Subscription` to one character, several, or all (``None``)."""
+        return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm)
+
+    def close(self) -> None:
+        for s in (self._dealer, self._push):
+            if s is not None:
+                s.close()
+        self._dealer = self._push = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _Track:
+    __slots__ = ("snapshot", "seq", "epoch", "rig", "positions")
+
+    def __init__(self, snap: Snapshot):
+        self.snapshot, self.seq, self.epoch, self.rig = snap, snap.seq, snap.epoch, snap.rig.rig
+        self.positions = snap.positions
+
+
+class Subscription:
+    """Poses of some characters, late-joiner safe (see the module docstring).
+
+    Counters: ``gaps`` (frames missed: sequence numbers skipped, e.g. dropped at the
+    server's high-water mark), ``resyncs`` (snapshots taken after the first), ``conflated``
+    (frames skipped on purpose in ``latest_only`` mode), ``stale`` (frames not newer than
+    the snapshot, dropped).
+    """
+
+    def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000):
+        self.client = client
+        if isinstance(characters, str):
+            characters = [characters]
+        self.characters = set(characters) if characters else None
+        self.latest_only = latest_only
+        self.tracks: dict[str, _Track] = {}
+        self.gaps = self.resyncs = self.conflated = self.stale = 0
+        self._pending = collections.OrderedDict()
+        s = client.ctx.socket(zmq.SUB)
+        s.setsockopt(zmq.LINGER, 0)
+        s.setsockopt(zmq.RCVHWM, rcvhwm)
+        for topic in ([topic_for(c) for c in self.characters] if self.characters else [TOPIC_PREFIX]):
+            s.setsockopt(zmq.SUBSCRIBE, topic)
+        for ep in client.endpoints.poses:
+            s.connect(ep)
+        self.socket = s
+        for c in sorted(self.characters or ()):
+            self.resync(c)
+
+    def resync(self, character: str) -> Snapshot:
+        """Take a snapshot of ``character`` and continue from the sequence number it reflects."""
+        if character in self.tracks:
+            self.resyncs += 1
+        snap = self.client.snapshot(character)
+        self.tracks[character] = _Track(snap)
+        return snap
+
+    def snapshot(self, character: str = None) -> Snapshot:
+        character = character or next(iter(self.tracks))
+        return self.tracks[character].snapshot
+
+    def positions(self, character: str) -> np.ndarray:
+        """(J, 3) float32: the latest known positions (snapshot or newest frame)."""
+        return self.tracks[character].positions
+
+    def _accept(self, msg):
+        """Clone-pattern bookkeeping for one decoded message; returns it if it is news."""
+        c = msg.character
+        if self.characters is not None and c not in self.characters:
+            return None  # prefix match of another name (pose/bob vs pose/bobby)
+        tr = self.tracks.get(c)
+        if tr is None or msg.epoch != tr.epoch:
+            self.resync(c)
+            tr = self.tracks[c]
+        if msg.seq <= tr.seq:
+            self.stale += 1
+            return None
+        if msg.seq > tr.seq + 1:
+            self.gaps += msg.seq - tr.seq - 1
+        if isinstance(msg, RigChanged) or msg.rig != tr.rig:
+            self.resync(c)
+            tr = self.tracks[c]
+            if isinstance(msg, RigChanged):
+                return msg  # news for the caller; the snapshot already holds the new rig
+            if msg.seq <= tr.seq or msg.rig != tr.rig:
+                return None
+        tr.seq = msg.seq
+        tr.positions = msg.positions
+        return msg
+
+    def recv(self, timeout: float | None = None):
+        """The next new :class:`PoseFrame` or :class:`RigChanged`, or None after ``timeout`` s."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if self._pending:
+                return self._pending.popitem(last=False)[1]
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if not self.socket.poll(None if left is None else int(left * 1000)):
+                return None
+            self._read(zmq.NOBLOCK)
+            if self.latest_only:
+                while True:
+                    try:
+                        self._read(zmq.NOBLOCK)
+                    except zmq.Again:
+                        break
+            if not self._pending and deadline is not None and time.monotonic() >= deadline:
+                return None
+
+    def _read(self, flags):
+        try:
+            msg = decode_update(self.socket.recv_multipart(flags))
+        except ProtocolError:
+            return
+        msg = self._accept(msg)
+        if msg is None:
+            return
+        if self.latest_only and isinstance(msg, PoseFrame):
+            if self._pending.pop(msg.character, None) is not None:
+                self.conflated += 1
+            self._pending[msg.character] = msg
+        else:
+            key = msg.character if self.latest_only else (msg.character, msg.seq)
+            self._pending[key] = msg
+
+    def poses(self, timeout: float | None = None):
+        """Iterate :class:`PoseFrame` s; stops when none arrives within ``timeout`` s."""
+        while True:
+            msg = self.recv(timeout)
+            if msg is None:
+                return
+            if isinstance(msg, PoseFrame):
+                yield msg
+
+    def close(self) -> None:
+        self.socket.close()

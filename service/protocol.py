@@ -1,0 +1,378 @@
+"""Every frame on the wire, in one place (``docs/protocol.md`` is the language-neutral spec).
+
+Three sockets, three kinds of traffic (the ZeroMQ guide's Clone pattern):
+
+- **events** (server PULL, clients PUSH): one frame, a msgpack map, the event's dict form
+  (``docs/events.md``) -- :class:`EventMessage`.
+- **commands** (server ROUTER, clients DEALER or REQ): envelope frames + one msgpack map
+  request; the reply echoes the envelope -- :class:`Request`, :class:`Reply`.
+- **poses** (server PUB, clients SUB): ``[topic, header, joint data]`` -- :class:`PoseFrame`
+  and :class:`RigChanged`; :func:`decode_update` tells them apart by the header's ``type``.
+
+A snapshot (``op: snapshot`` on the command socket) carries a :class:`RigDescription` and
+the current pose with the sequence number it reflects (:class:`Snapshot`).
+
+Every message class owns its framing: ``encode() -> frames`` / ``decode(frames)`` plus
+``send(socket)`` / ``recv(socket)``. Decoding never trusts the peer: anything malformed is a
+:class:`ProtocolError` naming the frame or field.
+"""
+from __future__ import annotations
+
+import math
+
+import msgpack
+import numpy as np
+
+#: Version of this protocol; every header and request/reply map carries it as ``v``.
+PROTOCOL_VERSION = 1
+
+#: Topic prefix of every message on the pose socket; the topic is ``pose/<character>``.
+TOPIC_PREFIX = b"pose/"
+
+#: Joint data layout of a pose frame: 3 little-endian float32 per joint (x, y, z), rig order.
+LAYOUT_POSITIONS = "p3"
+
+#: Requests and events larger than this (bytes) get a counted ``too_large`` rejection.
+MAX_MESSAGE = 64 * 1024
+#: ZMQ_MAXMSGSIZE on the inbound sockets: a peer sending more than this is disconnected by
+#: libzmq before the server sees the message (the application check above comes first).
+HARD_MAX_MESSAGE = 1024 * 1024
+
+_F32 = np.dtype("<f4")
+_packb = msgpack.Packer(use_bin_type=True).pack
+_HEADER_KEYS = ("v", "type", "character", "seq", "epoch", "t", "ts", "changed", "joints",
+                "rig", "layout")
+
+
+class ProtocolError(Exception):
+    """A message that does not follow the protocol; names the frame/field and the problem."""
+
+    def __init__(self, field: str, problem: str, code: str = "malformed"):
+        self.field, self.problem, self.code = field, problem, code
+        super().__init__(f"{field}: {problem}")
+
+
+def pack(obj) -> bytes:
+    """msgpack-encode ``obj`` (str as str, bytes as bin)."""
+    return _packb(obj)
+
+
+def unpack(data, what: str = "message"):
+    """msgpack-decode one frame; raises :class:`ProtocolError` on anything malformed."""
+    try:
+        return msgpack.unpackb(data, raw=False, strict_map_key=False)
+    except (ValueError, msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, TypeError) as e:
+        raise ProtocolError(what, f"malformed msgpack ({type(e).__name__}: {e})") from None
+
+
+def topic_for(character: str) -> bytes:
+    """The pose topic of a character: ``b"pose/" + name`` (UTF-8)."""
+    return TOPIC_PREFIX + character.encode()
+
+
+def rig_hash16(full_hash: str) -> str:
+    """The wire form of a rig hash: the first 16 hex digits of the rig's sha256."""
+    return full_hash[:16]
+
+
+# ----------------------------------------------------------------------------- events
+class EventMessage:
+    """An event, client -> server on the events socket.
+
+    Frames: ``[msgpack map]`` -- the event's dict form (``core.events``: ``kind``, ``t``,
+    ``character``, ``source``, ...). The server validates it with ``event_from_dict``.
+    """
+
+    @staticmethod
+    def encode(event) -> list:
+        d = event.to_dict() if hasattr(event, "to_dict") else dict(event)
+        return [pack(d)]
+
+    @staticmethod
+    def decode(frames):
+        """The decoded (not yet validated) event map; raises :class:`ProtocolError`."""
+        if len(frames) != 1:
+            raise ProtocolError("event", f"expected 1 frame, got {len(frames)}")
+        return unpack(frames[0], "event")
+
+    @classmethod
+    def send(cls, socket, event, flags: int = 0) -> None:
+        socket.send_multipart(cls.encode(event), flags)
+
+
+# ----------------------------------------------------------------------------- poses
+class PoseFrame:
+    """A character's pose after one event, server -> subscribers on the pose socket.
+
+    Frames:
+
+    0. topic: ``pose/<character>`` (UTF-8)
+    1. header: msgpack map ``{v, type: "pose", character, seq, epoch, t, ts, changed,
+       joints, rig, layout}``
+    2. joint data: ``joints * 3`` little-endian float32, (x, y, z) per joint in rig order,
+       metres, world frame.
+
+    ``positions`` : (J, 3) float32.
+    """
+
+    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions")
+    type = "pose"
+
+    def __init__(self, character: str, seq: int, epoch: int, t: float, ts: float,
+                 changed, rig: str, positions):
+        self.character, self.seq, self.epoch = character, seq, epoch
+        self.t, self.ts, self.changed, self.rig = t, ts, tuple(changed), rig
+        self.positions = positions
+
+    def encode(self) -> list:
+        p = np.ascontiguousarray(self.positions, dtype=_F32)
+        header = _packb({"v": PROTOCOL_VERSION, "type": "pose", "character": self.character,
+                         "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
+                         "changed": list(self.changed), "joints": p.shape[0], "rig": self.rig,
+                         "layout": LAYOUT_POSITIONS})
+        return [TOPIC_PREFIX + self.character.encode(), header, p.tobytes()]
+
+    @classmethod
+    def from_header(cls, h: dict, data) -> "PoseFrame":
+        n = h["joints"]
+        if not isinstance(n, int) or n < 0:
+            raise ProtocolError("header.joints", f"expected a count, got {n!r:.40}")
+        if h.get("layout") != LAYOUT_POSITIONS:
+            raise ProtocolError("header.layout", f"unsupported layout {h.get('layout')!r:.40}")
+        if len(data) != n * 12:
+            raise ProtocolError("joint data", f"expected {n * 12} bytes for {n} joints, got {len(data)}")
+        pos = np.frombuffer(data, dtype=_F32).reshape(n, 3)
+        return cls(h["character"], h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"], pos)
+
+    def send(self, socket, flags: int = 0) -> None:
+        socket.send_multipart(self.encode(), flags)
+
+    def __repr__(self):
+        return (f"PoseFrame({self.character!r}, seq={self.seq}, t={self.t}, "
+                f"changed={self.changed}, joints={len(self.positions)})")
+
+
+class RigChanged:
+    """A character was (re)loaded: its rig may differ; subscribers take a new snapshot.
+
+    Frames: ``[topic, header, b""]`` with header ``{v, type: "rig", character, seq, epoch,
+    ts, joints, rig}``. It takes a sequence number like a pose frame.
+    """
+
+    __slots__ = ("character", "seq", "epoch", "ts", "joints", "rig")
+    type = "rig"
+
+    def __init__(self, character: str, seq: int, epoch: int, ts: float, joints: int, rig: str):
+        self.character, self.seq, self.epoch, self.ts = character, seq, epoch, ts
+        self.joints, self.rig = joints, rig
+
+    def encode(self) -> list:
+        header = _packb({"v": PROTOCOL_VERSION, "type": "rig", "character": self.character,
+                         "seq": self.seq, "epoch": self.epoch, "ts": self.ts,
+                         "joints": self.joints, "rig": self.rig})
+        return [topic_for(self.character), header, b""]
+
+    def send(self, socket, flags: int = 0) -> None:
+        socket.send_multipart(self.encode(), flags)
+
+    def __repr__(self):
+        return f"RigChanged({self.character!r}, seq={self.seq}, rig={self.rig})"
+
+
+def decode_update(frames):
+    """Decode one message from the pose socket into a :class:`PoseFrame` or :class:`RigChanged`.
+
+    Raises :class:`ProtocolError` naming the frame or header field that is wrong.
+    """
+    if len(frames) != 3:
+        raise ProtocolError("update", f"expected 3 frames, got {len(frames)}")
+    topic, hdr, data = frames
+    h = unpack(hdr, "header")
+    if not isinstance(h, dict):
+        raise ProtocolError("header", "expected a map")
+    if h.get("v") != PROTOCOL_VERSION:
+        raise ProtocolError("header.v", f"unsupported protocol version {h.get('v')!r:.20}", "version")
+    try:
+        if topic != TOPIC_PREFIX + h["character"].encode():
+            raise ProtocolError("topic", f"{bytes(topic)!r:.60} does not match character {h['character']!r}")
+        kind = h["type"]
+        if kind == "pose":
+            return PoseFrame.from_header(h, data)
+        if kind == "rig":
+            return RigChanged(h["character"], h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
+    except (KeyError, AttributeError) as e:
+        raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else 'character'}",
+                            "missing or wrong type") from None
+    raise ProtocolError("header.type", f"unknown update type {kind!r:.40}")
+
+
+def recv_update(socket, flags: int = 0):
+    """Receive and decode one message from a SUB socket (see :func:`decode_update`)."""
+    return decode_update(socket.recv_multipart(flags))
+
+
+# ----------------------------------------------------------------------------- snapshots
+def _f32_bytes(a, shape_tail) -> bytes:
+    a = np.ascontiguousarray(a, dtype=_F32)
+    if a.shape[1:] != shape_tail:
+        raise ValueError(f"expected (n, {shape_tail}), got {a.shape}")
+    return a.tobytes()
+
+
+def _f32_array(data, shape, field: str) -> np.ndarray:
+    if not isinstance(data, (bytes, bytearray)):
+        raise ProtocolError(field, f"expected bin, got {type(data).__name__}")
+    n = int(np.prod(shape)) * 4
+    if len(data) != n:
+        raise ProtocolError(field, f"expected {n} bytes, got {len(data)}")
+    return np.frombuffer(data, dtype=_F32).reshape(shape)
+
+
+class RigDescription:
+    """What a subscriber needs to draw a character's skeleton.
+
+    Map fields: ``joint_names`` [str] (rig order), ``parents`` [int] (-1 = root),
+    ``rest`` bin (J*16 little-endian float32: each joint's 4x4 world rest transform,
+    row-major, column-vector convention so translation is elements 3, 7, 11), ``rig``
+    (16 hex digits), ``regions`` {region: [joint names, in the region's order]}.
+
+    ``rest_world`` : (J, 4, 4) float32
+    """
+
+    __slots__ = ("joint_names", "parents", "rest_world", "rig", "regions")
+
+    def __init__(self, joint_names, parents, rest_world, rig: str, regions: dict):
+        self.joint_names = tuple(joint_names)
+        self.parents = tuple(int(p) for p in parents)
+        self.rest_world = np.asarray(rest_world, dtype=_F32).reshape(len(self.joint_names), 4, 4)
+        self.rig, self.regions = rig, {k: tuple(v) for k, v in regions.items()}
+
+    @classmethod
+    def of_character(cls, character) -> "RigDescription":
+        rig = character.rig
+        return cls(rig.joint_names, rig.parents, rig.rest_world, rig_hash16(character.rig_hash()),
+                   {r.name: r.joints for r in character.setup.regions})
+
+    def to_map(self) -> dict:
+        return {"joint_names": list(self.joint_names), "parents": list(self.parents),
+                "rest": _f32_bytes(self.rest_world, (4, 4)), "rig": self.rig,
+                "regions": {k: list(v) for k, v in self.regions.items()}}
+
+    @classmethod
+    def from_map(cls, m) -> "RigDescription":
+        try:
+            names = m["joint_names"]
+            if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+                raise ProtocolError("rig.joint_names", "expected a list of strings")
+            parents = m["parents"]
+            if not isinstance(parents, list) or len(parents) != len(names):
+                raise ProtocolError("rig.parents", f"expected {len(names)} integers")
+            rest = _f32_array(m["rest"], (len(names), 4, 4), "rig.rest")
+            return cls(names, parents, rest, m["rig"], m.get("regions", {}))
+        except (KeyError, TypeError) as e:
+            raise ProtocolError(f"rig.{e.args[0] if isinstance(e, KeyError) else '?'}",
+                                "missing or wrong type") from None
+
+
+class Snapshot:
+    """The reply to ``op: snapshot``: rig + current pose + the sequence number it reflects.
+
+    Map fields (the reply's ``snapshot`` value): ``character``, ``seq`` (the last sequence
+    number published for this character; apply only frames with a larger one), ``epoch``,
+    ``rig`` (:class:`RigDescription` map), ``t`` (source time of the last event),
+    ``positions`` bin (J*3 float32, like a pose frame's joint data).
+    """
+
+    __slots__ = ("character", "seq", "epoch", "rig", "t", "positions")
+
+    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions):
+        self.character, self.seq, self.epoch, self.rig, self.t = character, seq, epoch, rig, t
+        self.positions = np.asarray(positions, dtype=_F32).reshape(-1, 3)
+
+    def to_map(self) -> dict:
+        return {"character": self.character, "seq": self.seq, "epoch": self.epoch,
+                "rig": self.rig.to_map(), "t": self.t,
+                "positions": _f32_bytes(self.positions, (3,))}
+
+    @classmethod
+    def from_map(cls, m) -> "Snapshot":
+        if not isinstance(m, dict):
+            raise ProtocolError("snapshot", "expected a map")
+        try:
+            rig = RigDescription.from_map(m["rig"])
+            pos = _f32_array(m["positions"], (len(rig.joint_names), 3), "snapshot.positions")
+            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos)
+        except KeyError as e:
+            raise ProtocolError(f"snapshot.{e.args[0]}", "missing") from None
+
+
+# ----------------------------------------------------------------------------- commands
+class Request:
+    """A request on the command socket, as the server's ROUTER receives it.
+
+    Frames: ``[envelope..., body]`` -- the **last** frame is the request body (a msgpack
+    map ``{v, op, id?, ...}``); every frame before it (the ROUTER identity, a REQ socket's
+    empty delimiter, proxy hops) is the envelope, echoed back unchanged on the reply.
+    """
+
+    __slots__ = ("envelope", "body")
+
+    def __init__(self, envelope: list, body: dict):
+        self.envelope, self.body = envelope, body
+
+    @staticmethod
+    def split(frames) -> tuple:
+        """``(envelope, raw body)``; the envelope is known even when the body is bad."""
+        return list(frames[:-1]), frames[-1]
+
+    @classmethod
+    def decode_body(cls, envelope: list, raw) -> "Request":
+        body = unpack(raw, "request")
+        if not isinstance(body, dict):
+            raise ProtocolError("request", f"expected a map, got {type(body).__name__}")
+        if body.get("v", PROTOCOL_VERSION) != PROTOCOL_VERSION:
+            raise ProtocolError("v", f"unsupported protocol version {body.get('v')!r:.20}", "version")
+        op = body.get("op")
+        if not isinstance(op, str) or not op:
+            raise ProtocolError("op", f"expected a non-empty string, got {op!r:.40}", "bad_request")
+        return cls(envelope, body)
+
+    @property
+    def op(self) -> str:
+        return self.body["op"]
+
+    @staticmethod
+    def encode(op: str, **fields) -> list:
+        """Client side: the body frame of a request (a DEALER adds no envelope)."""
+        return [pack({"v": PROTOCOL_VERSION, "op": op, **fields})]
+
+
+class Reply:
+    """A reply on the command socket: ``[envelope..., body]``.
+
+    Body: ``{v, id, ok: true, ...}`` or ``{v, id, ok: false, error: {code, field, message}}``.
+    """
+
+    @staticmethod
+    def ok(envelope, request_id=None, **fields) -> list:
+        return list(envelope) + [pack({"v": PROTOCOL_VERSION, "id": request_id, "ok": True, **fields})]
+
+    @staticmethod
+    def error(envelope, code: str, message: str, field=None, request_id=None) -> list:
+        return list(envelope) + [pack({"v": PROTOCOL_VERSION, "id": request_id, "ok": False,
+                                       "error": {"code": code, "field": field, "message": message}})]
+
+    @staticmethod
+    def decode(frames) -> dict:
+        """Client side: the reply body of a DEALER's received frames (the last one)."""
+        if not frames:
+            raise ProtocolError("reply", "no frames")
+        body = unpack(frames[-1], "reply")
+        if not isinstance(body, dict) or "ok" not in body:
+            raise ProtocolError("reply", "expected a map with 'ok'")
+        return body
+
+
+def finite_or_none(x):
+    """Wire-safe float: msgpack can carry NaN, but the protocol never emits one."""
+    return x if isinstance(x, (int, float)) and math.isfinite(x) else None

@@ -1,0 +1,476 @@
+"""The posing server: sockets and one ``zmq.Poller`` loop; the only place that owns time.
+
+Single-threaded: one loop polls the events socket (PULL) and the command socket (ROUTER)
+with a timeout, handles at most ``batch`` messages per socket per turn (so neither can
+starve the other), and publishes on the pose socket (PUB). Per accepted event::
+
+    frame -> size check -> msgpack -> event_from_dict -> character -> time order
+          -> stamp (server receive time) -> record -> session.apply -> PoseFrame -> PUB
+
+Every failure along that path is an error reply (command socket) or a counted, logged
+rejection (events socket) and the loop goes on. ``docs/protocol.md`` is the wire spec.
+
+``python -m service.server ARGS`` is ``sketchx serve ARGS``.
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import os
+import random
+import re
+import time
+from dataclasses import dataclass, field
+
+import zmq
+
+from core.errors import CoreError, EventError
+from core.events import COMMANDS, Command, event_from_dict
+
+from . import protocol as P
+from .protocol import PoseFrame, ProtocolError, Reply, Request, RigChanged, RigDescription, Snapshot
+
+log = logging.getLogger("sketchx.server")
+
+DEFAULT_BASE = "tcp://127.0.0.1:5570"
+NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+_LOG_FIRST = 10       # log the first N rejections of each kind, then every _LOG_EVERY-th
+_LOG_EVERY = 1000
+
+
+@dataclass
+class Endpoints:
+    """Where each of the three sockets binds (or, for a client, connects)."""
+
+    events: list = field(default_factory=list)
+    commands: list = field(default_factory=list)
+    poses: list = field(default_factory=list)
+
+    @classmethod
+    def from_base(cls, base: str) -> "Endpoints":
+        """``tcp://HOST:PORT`` -> PORT, PORT+1, PORT+2 (events, commands, poses);
+        ``tcp://HOST:*`` -> three ephemeral ports; ``ipc://PATH`` -> ``PATH-events`` ...;
+        ``inproc://NAME`` likewise."""
+        m = re.fullmatch(r"tcp://(.+):(\d+|\*)", base)
+        if m:
+            host, port = m.groups()
+            if port == "*":
+                return cls([base], [base], [base])
+            p = int(port)
+            return cls([f"tcp://{host}:{p}"], [f"tcp://{host}:{p + 1}"], [f"tcp://{host}:{p + 2}"])
+        m = re.fullmatch(r"(ipc|inproc)://(.+)", base)
+        if m:
+            return cls([f"{base}-events"], [f"{base}-commands"], [f"{base}-poses"])
+        raise ValueError(f"endpoint {base!r}: expected tcp://HOST:PORT, tcp://HOST:*, ipc://PATH or inproc://NAME")
+
+    def merge(self, other: "Endpoints") -> "Endpoints":
+        return Endpoints(self.events + other.events, self.commands + other.commands, self.poses + other.poses)
+
+    def to_map(self) -> dict:
+        return {"events": list(self.events), "commands": list(self.commands), "poses": list(self.poses)}
+
+
+@dataclass
+class ServerOptions:
+    """Tunables (the defaults are documented in ``docs/protocol.md``)."""
+
+    max_message: int = P.MAX_MESSAGE        # bytes; larger events/requests are rejected
+    pub_hwm: int = 1000                     # per-subscriber queue (messages) before PUB drops
+    in_hwm: int = 10000                     # inbound queue (messages) on the events socket
+    batch: int = 256                        # messages per socket per loop turn
+    poll_ms: int = 100                      # poll timeout: how soon a stop request is seen
+    command_rate: float = 500.0             # requests per second per client (token refill)
+    command_burst: float = 1000.0           # token bucket size
+
+
+class _Slot:
+    """One character being posed: its session, its sequence counter, who it follows."""
+
+    def __init__(self, name, character, session):
+        self.name, self.character, self.session = name, character, session
+        self.description = RigDescription.of_character(character)
+        self.rig = self.description.rig
+        self.seq = 0
+        self.t = 0.0
+        self.last_t = {}          # source -> last accepted source time
+        self.leader = None        # name of the character this one follows, or None
+
+
+class _Rejected(Exception):
+    def __init__(self, code, message, field=None):
+        self.code, self.message, self.field = code, message, field
+        super().__init__(message)
+
+
+def default_session_factory(character):
+    from core.posing import PosingSession
+    return PosingSession(character)
+
+
+class PosingServer:
+    """Sockets + loop. Build it, :meth:`add_character`, then :meth:`run` until :meth:`stop`.
+
+    Parameters
+    ----------
+    endpoints : Endpoints to bind.
+    session_factory : ``character -> session`` with ``apply(event) -> Pose | None``,
+        ``pose()``, ``state()``, ``load_state(state)``; default ``core.posing.PosingSession``.
+    recorder_factory : ``path -> writer`` with ``write(event_dict, received)`` and ``close()``;
+        default the ``recordings.format`` writer.
+    """
+
+    def __init__(self, endpoints: Endpoints, *, options: ServerOptions | None = None,
+                 session_factory=None, recorder_factory=None, context=None):
+        self.options = options or ServerOptions()
+        self.session_factory = session_factory or default_session_factory
+        self.recorder_factory = recorder_factory or _default_recorder
+        self.ctx = context or zmq.Context.instance()
+        self.epoch = random.getrandbits(31) or 1
+        self.slots: dict[str, _Slot] = {}
+        self.counters = collections.Counter()
+        self.rejections = collections.Counter()
+        self.recent = collections.deque(maxlen=20)
+        self.recorder = None
+        self.recording_path = None
+        self._buckets = {}
+        self._running = False
+        self.started = time.time()
+        o = self.options
+        self.events = self._socket(zmq.PULL, endpoints.events, RCVHWM=o.in_hwm)
+        self.commands = self._socket(zmq.ROUTER, endpoints.commands, RCVHWM=o.in_hwm,
+                                     ROUTER_MANDATORY=0)
+        self.poses = self._socket(zmq.PUB, endpoints.poses, SNDHWM=o.pub_hwm)
+        self.bound = Endpoints(*[[s.getsockopt_string(zmq.LAST_ENDPOINT)] if len(eps) == 1 else list(eps)
+                                 for s, eps in ((self.events, endpoints.events),
+                                                (self.commands, endpoints.commands),
+                                                (self.poses, endpoints.poses))])
+
+    def _socket(self, kind, endpoints, **opts):
+        s = self.ctx.socket(kind)
+        s.setsockopt(zmq.LINGER, 200)
+        if kind != zmq.PUB:
+            s.setsockopt(zmq.MAXMSGSIZE, P.HARD_MAX_MESSAGE)
+        for k, v in opts.items():
+            s.setsockopt(getattr(zmq, k), v)
+        try:
+            for ep in endpoints:
+                s.bind(ep)
+        except zmq.ZMQError as e:
+            s.close(0)
+            raise OSError(f"cannot bind {ep}: {e}") from None
+        return s
+
+    # ------------------------------------------------------------------ characters
+    def add_character(self, name: str, character, leader: str | None = None) -> _Slot:
+        """Load (or reload) a character under ``name``; publishes a :class:`RigChanged`."""
+        if not NAME_RE.match(name):
+            raise _Rejected("bad_request", f"character name {name!r}: use 1-64 of A-Z a-z 0-9 _ . -", "name")
+        old = self.slots.get(name)
+        slot = _Slot(name, character, self.session_factory(character))
+        if old is not None:
+            slot.seq, slot.leader = old.seq, old.leader
+        if leader is not None:
+            self.set_leader(slot, leader)
+        self.slots[name] = slot
+        slot.seq += 1
+        RigChanged(name, slot.seq, self.epoch, time.time(), len(character.rig), slot.rig).send(self.poses)
+        self.counters["published"] += 1
+        log.info("character %s loaded: %d joints, rig %s", name, len(character.rig), slot.rig)
+        return slot
+
+    def set_leader(self, slot: _Slot, leader: str | None) -> None:
+        if leader is not None:
+            lead = self.slots.get(leader)
+            if lead is None:
+                raise _Rejected("unknown_character", f"leader {leader!r} is not loaded", "leader")
+            if lead is slot or lead.leader is not None:
+                raise _Rejected("bad_request", f"{slot.name!r} cannot follow {leader!r} (no chains)", "leader")
+        slot.leader = leader
+
+    def followers(self, name: str):
+        return [s for s in self.slots.values() if s.leader == name]
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> None:
+        """Serve until :meth:`stop` (safe to call from a signal handler)."""
+        poller = zmq.Poller()
+        poller.register(self.events, zmq.POLLIN)
+        poller.register(self.commands, zmq.POLLIN)
+        self._running = True
+        batch = self.options.batch
+        while self._running:
+            ready = dict(poller.poll(self.options.poll_ms))
+            if self.events in ready:
+                for _ in range(batch):
+                    try:
+                        frames = self.events.recv_multipart(zmq.NOBLOCK, copy=True)
+                    except zmq.Again:
+                        break
+                    self.on_event_frames(frames)
+            if self.commands in ready:
+                for _ in range(batch):
+                    try:
+                        frames = self.commands.recv_multipart(zmq.NOBLOCK, copy=True)
+                    except zmq.Again:
+                        break
+                    self.on_request_frames(frames)
+
+    def stop(self) -> None:
+        self._running = False
+
+    def close(self) -> None:
+        """Close the recording (flushed, complete) and the sockets."""
+        self._stop_recording()
+        for s in (self.events, self.commands, self.poses):
+            s.close()
+
+    # ------------------------------------------------------------------ events
+    def on_event_frames(self, frames) -> None:
+        ts = time.time()
+        self.counters["events"] += 1
+        try:
+            if len(frames) != 1:
+                raise _Rejected("malformed", f"expected 1 frame, got {len(frames)}", "event")
+            self.handle_event(frames[0], ts)
+        except _Rejected as r:
+            self._reject(r)
+
+    def handle_event(self, raw, ts: float, decoded=None):
+        """Validate, stamp, record, apply, publish. Returns the seq published (or None)."""
+        if decoded is None:
+            if len(raw) > self.options.max_message:
+                raise _Rejected("too_large", f"{len(raw)} bytes > {self.options.max_message}", "event")
+            try:
+                decoded = P.unpack(raw, "event")
+            except ProtocolError as e:
+                raise _Rejected("malformed", str(e), e.field) from None
+        try:
+            event = event_from_dict(decoded)
+        except EventError as e:
+            raise _Rejected("invalid", f"event.{e.field}: {e.problem}", e.field) from None
+        slot = self.slots.get(event.character)
+        if slot is None:
+            raise _Rejected("unknown_character", f"character {event.character!r} is not loaded "
+                            f"(have {sorted(self.slots)})", "character")
+        last = slot.last_t.get(event.source)
+        if last is not None and event.t < last:
+            raise _Rejected("out_of_order", f"t {event.t} earlier than {last} (source {event.source!r}, "
+                            f"character {slot.name!r})", "t")
+        if self.recorder is not None:
+            self.recorder.write(event.to_dict(), ts)
+        try:
+            pose = slot.session.apply(event)
+        except CoreError as e:
+            raise _Rejected("rejected", f"{type(e).__name__}: {e}", getattr(e, "field", None)) from None
+        slot.last_t[event.source] = event.t
+        slot.t = event.t
+        self.counters["accepted"] += 1
+        if pose is None:
+            return None
+        seq = self._publish(slot, event.t, ts, pose.changed, pose.positions)
+        followers = self.followers(slot.name)
+        if followers:
+            state = slot.session.state()
+            for f in followers:
+                fpose = f.session.load_state(state)
+                f.t = event.t
+                self._publish(f, event.t, ts, pose.changed, fpose.positions)
+        return seq
+
+    def _publish(self, slot, t, ts, changed, positions) -> int:
+        slot.seq += 1
+        PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, positions).send(self.poses)
+        self.counters["published"] += 1
+        return slot.seq
+
+    def _reject(self, r: _Rejected) -> None:
+        n = self.rejections[r.code] = self.rejections[r.code] + 1
+        self.recent.append({"code": r.code, "field": r.field, "message": r.message})
+        if n <= _LOG_FIRST or n % _LOG_EVERY == 0:
+            log.warning("rejected (%s #%d): %s", r.code, n, r.message)
+
+    # ------------------------------------------------------------------ commands
+    def on_request_frames(self, frames) -> None:
+        ts = time.time()
+        self.counters["requests"] += 1
+        envelope, raw = Request.split(frames)
+        rid = None
+        try:
+            if not envelope:
+                raise _Rejected("malformed", "no envelope", "request")
+            if not self._take_token(envelope, ts):
+                raise _Rejected("rate_limited", f"more than {self.options.command_rate:g} requests/s", "request")
+            if len(raw) > self.options.max_message:
+                raise _Rejected("too_large", f"{len(raw)} bytes > {self.options.max_message}", "request")
+            try:
+                req = Request.decode_body(envelope, raw)
+            except ProtocolError as e:
+                raise _Rejected(e.code, str(e), e.field) from None
+            rid = req.body.get("id")
+            fields = self.handle_request(req, ts)
+            reply = Reply.ok(envelope, rid, **fields)
+        except _Rejected as r:
+            self._reject(r)
+            reply = Reply.error(envelope, r.code, r.message, r.field, rid)
+        if envelope:
+            self.commands.send_multipart(reply)
+
+    def _take_token(self, envelope, now) -> bool:
+        key = b"\0".join(envelope)
+        o = self.options
+        tokens, last = self._buckets.get(key, (o.command_burst, now))
+        tokens = min(o.command_burst, tokens + (now - last) * o.command_rate)
+        ok = tokens >= 1.0
+        self._buckets[key] = (tokens - 1.0 if ok else tokens, now)
+        if len(self._buckets) > 4096:
+            for k in [k for k, (tk, t0) in self._buckets.items() if now - t0 > 10.0]:
+                del self._buckets[k]
+        return ok
+
+    def _slot(self, body, key="character") -> _Slot:
+        name = body.get(key, "default")
+        slot = self.slots.get(name) if isinstance(name, str) else None
+        if slot is None:
+            raise _Rejected("unknown_character", f"character {name!r:.70} is not loaded (have {sorted(self.slots)})", key)
+        return slot
+
+    def handle_request(self, req: Request, ts: float) -> dict:
+        op, body = req.op, req.body
+        handler = _OPS.get(op)
+        if handler is not None:
+            return handler(self, body, ts)
+        if op in COMMANDS:  # a core command by name: its fields are the command's arguments
+            d = {k: v for k, v in body.items() if k not in ("v", "op", "id")}
+            d.update(kind="command", command=op)
+            d.setdefault("source", "command")
+            d.setdefault("t", self._slot(body).t)
+            return {"seq": self.handle_event(None, ts, decoded=d)}
+        raise _Rejected("unknown_op", f"unknown op {op!r:.40} (known: {sorted(_OPS) + sorted(COMMANDS)})", "op")
+
+    def op_status(self, body, ts) -> dict:
+        return {"protocol": P.PROTOCOL_VERSION, "epoch": self.epoch, "pid": os.getpid(),
+                "uptime": ts - self.started, "endpoints": self.bound.to_map(),
+                "recording": self.recording_path,
+                "counters": dict(self.counters), "rejected": dict(self.rejections),
+                "recent_rejections": list(self.recent),
+                "characters": {n: {"seq": s.seq, "joints": len(s.character.rig), "rig": s.rig,
+                                   "leader": s.leader, "regions": list(s.description.regions)}
+                               for n, s in self.slots.items()}}
+
+    def op_snapshot(self, body, ts) -> dict:
+        s = self._slot(body)
+        return {"snapshot": Snapshot(s.name, s.seq, self.epoch, s.description, s.t,
+                                     s.session.pose().positions).to_map()}
+
+    def op_event(self, body, ts) -> dict:
+        ev = body.get("event")
+        if not isinstance(ev, dict):
+            raise _Rejected("bad_request", "expected 'event': a map", "event")
+        return {"seq": self.handle_event(None, ts, decoded=ev)}
+
+    def op_load_character(self, body, ts) -> dict:
+        from .characters import CharacterFileError, load_character
+        spec, name = body.get("spec", "default"), body.get("name")
+        if not isinstance(spec, str):
+            raise _Rejected("bad_request", "expected 'spec': a string", "spec")
+        try:
+            character = load_character(spec)
+        except (CharacterFileError, CoreError, OSError) as e:
+            raise _Rejected("rejected", f"cannot load {spec!r}: {e}", "spec") from None
+        name = name if isinstance(name, str) else character.name
+        slot = self.add_character(name, character, leader=body.get("leader"))
+        return {"character": name, "seq": slot.seq, "rig": slot.rig, "joints": len(character.rig)}
+
+    def op_follow(self, body, ts) -> dict:
+        slot = self._slot(body)
+        leader = body.get("leader")
+        if leader is not None and not isinstance(leader, str):
+            raise _Rejected("bad_request", "expected 'leader': a character name or nil", "leader")
+        self.set_leader(slot, leader)
+        return {"character": slot.name, "leader": slot.leader}
+
+    def op_state(self, body, ts) -> dict:
+        s = self._slot(body)
+        return {"character": s.name, "state": s.session.state()}
+
+    def op_load_state(self, body, ts) -> dict:
+        s = self._slot(body)
+        try:
+            pose = s.session.load_state(body.get("state"))
+        except (CoreError, TypeError, KeyError) as e:
+            raise _Rejected("rejected", f"load_state: {type(e).__name__}: {e}", "state") from None
+        return {"seq": self._publish(s, s.t, ts, pose.changed, pose.positions)}
+
+    def op_list_poses(self, body, ts) -> dict:
+        s = self._slot(body)
+        return {"character": s.name, "poses": sorted(s.session.saved_poses),
+                "keys": sorted(float(k) for k in s.session.keys)}
+
+    def op_record(self, body, ts) -> dict:
+        on = body.get("on")
+        if not isinstance(on, bool):
+            raise _Rejected("bad_request", "expected 'on': true or false", "on")
+        if on:
+            path = body.get("path")
+            if not isinstance(path, str) or not path:
+                raise _Rejected("bad_request", "expected 'path': a file name", "path")
+            self.start_recording(path)
+        else:
+            self._stop_recording()
+        return {"recording": self.recording_path}
+
+    # ------------------------------------------------------------------ recording
+    def start_recording(self, path: str) -> None:
+        self._stop_recording()
+        try:
+            self.recorder = self.recorder_factory(path, self)
+        except (OSError, ValueError) as e:
+            raise _Rejected("rejected", f"cannot record to {path!r}: {e}", "path") from None
+        self.recording_path = path
+        log.info("recording to %s", path)
+
+    def _stop_recording(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
+            log.info("recording closed: %s", self.recording_path)
+        self.recorder, self.recording_path = None, None
+
+
+_OPS = {"status": PosingServer.op_status, "snapshot": PosingServer.op_snapshot,
+        "event": PosingServer.op_event, "load_character": PosingServer.op_load_character,
+        "follow": PosingServer.op_follow, "state": PosingServer.op_state,
+        "load_state": PosingServer.op_load_state, "list_poses": PosingServer.op_list_poses,
+        "record": PosingServer.op_record}
+
+
+def _default_recorder(path, server):
+    """The ``recordings.format`` writer, with a header naming the characters being posed."""
+    try:
+        from recordings import format as rformat
+    except ImportError as e:
+        raise ValueError(f"recording is unavailable ({e})") from None
+    return rformat.open_writer(path, characters={n: s.rig for n, s in server.slots.items()})
+
+
+def main(argv=None) -> int:
+    """``python -m service.server ARGS``: the same as ``sketchx serve ARGS``."""
+    import argparse
+    import sys
+
+    from .cli import CliError
+    from .commands import serve
+    parser = argparse.ArgumentParser(prog="python -m service.server", description=serve.DESCRIPTION)
+    serve.add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return serve.run(args)
+    except KeyboardInterrupt:
+        return 130
+    except (CliError, CoreError, OSError) as e:
+        print(f"sketchx serve: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+    sys.exit(main())
