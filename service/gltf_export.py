@@ -1,0 +1,369 @@
+"""Skinned glTF 2.0 export of poses and animations (``.glb``), and a reader for checking them.
+
+What a file holds (everything in one binary buffer):
+
+- the character's rest mesh: one primitive with ``POSITION`` (min/max), ``NORMAL`` (unit),
+  ``JOINTS_0`` (``UNSIGNED_BYTE``, or ``UNSIGNED_SHORT`` past 256 joints) and ``WEIGHTS_0``
+  (``FLOAT``): each vertex's 4 largest skin weights, renormalised to sum to 1;
+- one node per joint, in rig order, with the rig's hierarchy and the rest pose as local
+  translation / rotation / scale (``local = parent_rest_world^-1 @ rest_world``), and a skin
+  whose ``inverseBindMatrices`` are the inverse rest world transforms (bind pose = rest pose);
+- one animation with a ``translation`` channel per joint, ``LINEAR``, sampled at the frame
+  times (input accessor with min/max). The method moves joints by translation only, so each
+  joint keeps its rest rotation and the local translation of joint j with parent p is
+  ``A_p^-1 (x_j - x_p)``, A_p the linear part of p's rest world transform.
+
+The mesh node is a root with no transform of its own (glTF ignores it for skinned meshes).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pygltflib
+import scipy.sparse
+from scipy.spatial.transform import Rotation
+
+from core.character import Character
+
+MAX_INFLUENCES = 4
+GENERATOR = "sketch-express"
+
+_FLOAT, _UBYTE, _USHORT, _UINT = (pygltflib.FLOAT, pygltflib.UNSIGNED_BYTE,
+                                  pygltflib.UNSIGNED_SHORT, pygltflib.UNSIGNED_INT)
+_NUMPY = {_FLOAT: np.float32, _UBYTE: np.uint8, _USHORT: np.uint16, _UINT: np.uint32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+class ExportError(ValueError):
+    """The character or the frames cannot be written as glTF (names what and why)."""
+
+
+# --------------------------------------------------------------------------- rig maths
+def rest_local_trs(rig):
+    """Each joint's rest transform relative to its parent, as glTF TRS.
+
+    Returns
+    -------
+    translation : (J, 3) float64
+    rotation : (J, 4) float64 unit quaternions, x y z w (glTF order)
+    scale : (J, 3) float64
+    """
+    world = rig.rest_world
+    parents = rig.parents
+    local = world.copy()
+    has_parent = parents >= 0
+    local[has_parent] = np.linalg.inv(world[parents[has_parent]]) @ world[has_parent]
+    linear = local[:, :3, :3]
+    scale = np.linalg.norm(linear, axis=1)                         # column norms
+    if np.any(scale < 1e-12):
+        bad = int(np.flatnonzero((scale < 1e-12).any(axis=1))[0])
+        raise ExportError(f"joint {rig.joint_names[bad]!r}: rest transform has a zero scale")
+    rot = linear / scale[:, None, :]
+    flip = np.linalg.det(rot) < 0
+    scale[flip, 0] *= -1
+    rot[flip, :, 0] *= -1
+    err = np.abs(np.einsum("jik,jil->jkl", rot, rot) - np.eye(3)).max(axis=(1, 2))
+    if np.any(err > 1e-5):
+        bad = int(np.flatnonzero(err > 1e-5)[0])
+        raise ExportError(f"joint {rig.joint_names[bad]!r}: rest transform relative to its parent "
+                          "has shear, which glTF's translation/rotation/scale cannot hold")
+    quat = Rotation.from_matrix(rot).as_quat()
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return local[:, :3, 3].copy(), quat, scale
+
+
+def local_translations(rig, positions) -> np.ndarray:
+    """Joint world positions -> glTF local translations (rest rotations kept).
+
+    Parameters
+    ----------
+    positions : (F, J, 3) or (J, 3) float, joint world positions per frame, rig order
+
+    Returns
+    -------
+    (F, J, 3) or (J, 3) float64
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    single = positions.ndim == 2
+    pos = positions[None] if single else positions
+    if pos.ndim != 3 or pos.shape[1:] != (len(rig), 3):
+        raise ExportError(f"positions: expected (F, {len(rig)}, 3), got {positions.shape}")
+    parents = rig.parents
+    out = pos.copy()
+    child = np.flatnonzero(parents >= 0)
+    if len(child):
+        inv = np.linalg.inv(rig.rest_world[parents[child], :3, :3])          # (C, 3, 3)
+        delta = pos[:, child] - pos[:, parents[child]]                       # (F, C, 3)
+        out[:, child] = np.einsum("cij,fcj->fci", inv, delta)
+    return out[0] if single else out
+
+
+def skin_influences(weights, max_influences: int = MAX_INFLUENCES):
+    """The largest ``max_influences`` weights per vertex, renormalised.
+
+    Parameters
+    ----------
+    weights : (V, J) sparse or dense float, rows sum to 1
+
+    Returns
+    -------
+    joints : (V, k) int64, padded with joint 0 at weight 0
+    values : (V, k) float32, rows sum to 1 (in float32), sorted descending
+    """
+    w = scipy.sparse.csr_matrix(weights)
+    count, n_joints = w.shape
+    k = max_influences
+    joints = np.zeros((count, k), dtype=np.int64)
+    values = np.zeros((count, k), dtype=np.float64)
+    chunk = max(1, 4_000_000 // max(n_joints, 1))
+    for start in range(0, count, chunk):
+        dense = w[start:start + chunk].toarray()
+        if n_joints < k:
+            dense = np.pad(dense, ((0, 0), (0, k - n_joints)))
+        top = np.argsort(-dense, axis=1, kind="stable")[:, :k]
+        val = np.take_along_axis(dense, top, axis=1)
+        top[val <= 0] = 0
+        joints[start:start + chunk] = top
+        values[start:start + chunk] = np.where(val > 0, val, 0.0)
+    sums = values.sum(axis=1, keepdims=True)
+    if np.any(sums <= 0):
+        raise ExportError(f"weights: vertex {int(np.flatnonzero(sums <= 0)[0])} has no skin weight")
+    out = (values / sums).astype(np.float32)
+    out[:, 0] = np.float32(1.0) - out[:, 1:].sum(axis=1, dtype=np.float32)
+    return joints, out
+
+
+def vertex_normals(vertices, faces) -> np.ndarray:
+    """(V, 3) float32 unit area-weighted vertex normals; (0, 0, 1) where none can be found."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n = np.zeros_like(v)
+    for c in range(3):
+        np.add.at(n, f[:, c], fn)
+    length = np.linalg.norm(n, axis=1)
+    n[length < 1e-20] = (0.0, 0.0, 1.0)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n32 = n.astype(np.float32)
+    return n32 / np.linalg.norm(n32, axis=1, keepdims=True)
+
+
+# --------------------------------------------------------------------------- writer
+class _Blob:
+    """Appends arrays to one binary buffer, making a bufferView and an accessor for each."""
+
+    def __init__(self, gltf: pygltflib.GLTF2):
+        self.gltf = gltf
+        self.parts = []
+        self.size = 0
+
+    def add(self, array, component: int, kind: str, target=None, minmax: bool = False) -> int:
+        data = np.ascontiguousarray(array, dtype=_NUMPY[component])
+        count = data.shape[0]
+        raw = data.tobytes()
+        pad = (-self.size) % 4
+        if pad:
+            self.parts.append(b"\0" * pad)
+            self.size += pad
+        view = pygltflib.BufferView(buffer=0, byteOffset=self.size, byteLength=len(raw), target=target)
+        self.parts.append(raw)
+        self.size += len(raw)
+        self.gltf.bufferViews.append(view)
+        acc = pygltflib.Accessor(bufferView=len(self.gltf.bufferViews) - 1, componentType=component,
+                                 count=count, type=kind)
+        if minmax:
+            flat = data.reshape(count, -1)
+            acc.min = [float(x) for x in flat.min(axis=0)]
+            acc.max = [float(x) for x in flat.max(axis=0)]
+        self.gltf.accessors.append(acc)
+        return len(self.gltf.accessors) - 1
+
+    def finish(self) -> bytes:
+        pad = (-self.size) % 4
+        blob = b"".join(self.parts) + b"\0" * pad
+        self.gltf.buffers.append(pygltflib.Buffer(byteLength=len(blob)))
+        return blob
+
+
+def build_gltf(character: Character, times, positions, *, node_positions=None,
+               animation_name: str = "sketchx") -> pygltflib.GLTF2:
+    """A skinned glTF of ``character`` animated through ``positions``.
+
+    Parameters
+    ----------
+    times : (F,) float, strictly increasing, >= 0 (seconds)
+    positions : (F, J, 3) float, joint world positions per frame, rig order
+    node_positions : (J, 3) float, optional; the joint nodes' own (unanimated) pose.
+        Default: the rest pose.
+    """
+    rig = character.rig
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.shape != (len(times), len(rig), 3):
+        raise ExportError(f"positions: expected ({len(times)}, {len(rig)}, 3), got {positions.shape}")
+    if not np.all(np.isfinite(positions)):
+        raise ExportError("positions: not all finite")
+    if len(times) == 0 or not np.all(np.isfinite(times)) or times[0] < 0 or np.any(np.diff(times) <= 0):
+        raise ExportError("times: expected a non-empty, strictly increasing list of times >= 0")
+    if len(np.unique(times.astype(np.float32))) != len(times):
+        raise ExportError("times: frames too close together to tell apart in 32-bit floats")
+
+    gltf = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator=GENERATOR))
+    blob = _Blob(gltf)
+    count = len(character.vertices)
+    index_type = _USHORT if count < 65535 else _UINT
+    primitive = pygltflib.Primitive(
+        attributes=pygltflib.Attributes(
+            POSITION=blob.add(character.vertices, _FLOAT, "VEC3", pygltflib.ARRAY_BUFFER, minmax=True),
+            NORMAL=blob.add(vertex_normals(character.vertices, character.faces), _FLOAT, "VEC3",
+                            pygltflib.ARRAY_BUFFER)),
+        indices=blob.add(character.faces.reshape(-1), index_type, "SCALAR", pygltflib.ELEMENT_ARRAY_BUFFER),
+        mode=pygltflib.TRIANGLES)
+    joints, weights = skin_influences(character.weights)
+    primitive.attributes.JOINTS_0 = blob.add(joints, _UBYTE if len(rig) <= 256 else _USHORT, "VEC4",
+                                             pygltflib.ARRAY_BUFFER)
+    primitive.attributes.WEIGHTS_0 = blob.add(weights, _FLOAT, "VEC4", pygltflib.ARRAY_BUFFER)
+    gltf.meshes.append(pygltflib.Mesh(name=character.name, primitives=[primitive]))
+
+    translation, rotation, scale = rest_local_trs(rig)
+    if node_positions is not None:
+        translation = local_translations(rig, node_positions)
+    children = [[] for _ in range(len(rig))]
+    for j, p in enumerate(rig.parents):
+        if p >= 0:
+            children[p].append(j)
+    for j, name in enumerate(rig.joint_names):
+        node = pygltflib.Node(name=name, translation=[float(x) for x in translation[j]])
+        if not np.allclose(rotation[j], (0, 0, 0, 1), atol=1e-12):
+            node.rotation = [float(x) for x in rotation[j]]
+        if not np.allclose(scale[j], 1.0, atol=1e-12):
+            node.scale = [float(x) for x in scale[j]]
+        if children[j]:
+            node.children = children[j]
+        gltf.nodes.append(node)
+    roots = [j for j, p in enumerate(rig.parents) if p < 0]
+    ibm = np.linalg.inv(rig.rest_world).transpose(0, 2, 1).reshape(len(rig), 16)   # column-major
+    skin = pygltflib.Skin(name=f"{character.name}-rig", joints=list(range(len(rig))),
+                          inverseBindMatrices=blob.add(ibm, _FLOAT, "MAT4"))
+    if len(roots) == 1:
+        skin.skeleton = roots[0]
+    gltf.skins.append(skin)
+    gltf.nodes.append(pygltflib.Node(name=character.name, mesh=0, skin=0))
+    gltf.scenes.append(pygltflib.Scene(name=character.name, nodes=roots + [len(rig)]))
+    gltf.scene = 0
+
+    frames = local_translations(rig, positions)                       # (F, J, 3)
+    time_acc = blob.add(times, _FLOAT, "SCALAR", minmax=True)
+    animation = pygltflib.Animation(name=animation_name)
+    for j in range(len(rig)):
+        out = blob.add(frames[:, j], _FLOAT, "VEC3")
+        animation.samplers.append(pygltflib.AnimationSampler(input=time_acc, output=out, interpolation="LINEAR"))
+        animation.channels.append(pygltflib.AnimationChannel(
+            sampler=j, target=pygltflib.AnimationChannelTarget(node=j, path="translation")))
+    gltf.animations.append(animation)
+    gltf.set_binary_blob(blob.finish())
+    return gltf
+
+
+def glb_bytes(gltf: pygltflib.GLTF2) -> bytes:
+    """The .glb container bytes of a built glTF."""
+    data = gltf.save_to_bytes()
+    return b"".join(data) if isinstance(data, (list, tuple)) else bytes(data)
+
+
+def export_positions(path, character: Character, times, positions, **kwargs) -> Path:
+    """Build (see :func:`build_gltf`) and write a .glb atomically (temp file + rename)."""
+    from .posefile import write_bytes_atomic
+    return write_bytes_atomic(path, glb_bytes(build_gltf(character, times, positions, **kwargs)))
+
+
+# --------------------------------------------------------------------------- from poses
+def pose_positions(character: Character, states) -> np.ndarray:
+    """(F, J, 3) joint world positions of pose states applied to ``character`` (retargeting)."""
+    from core.posing import PosingSession
+    session = PosingSession(character)
+    out = []
+    for state in states:
+        session.reset()
+        out.append(np.array(session.load_state(state).positions, dtype=np.float64))
+    return np.stack(out) if out else np.zeros((0, len(character.rig), 3))
+
+
+def export_animation(path, character: Character, animation, fps: float | None = None) -> Path:
+    """Sample ``animation`` (a :class:`core.animation.Animation`) at ``fps`` and write it."""
+    times = animation.frame_times(fps)
+    positions = pose_positions(character, [animation.state_at(t) for t in times])
+    return export_positions(path, character, times, positions, animation_name="sketchx-animation")
+
+
+def export_pose(path, character: Character, state: dict) -> Path:
+    """One pose: the joint nodes hold it (viewers without animation show it) and a one-frame
+    animation holds it too."""
+    positions = pose_positions(character, [state])
+    return export_positions(path, character, [0.0], positions, node_positions=positions[0],
+                            animation_name="sketchx-pose")
+
+
+# --------------------------------------------------------------------------- reader
+@dataclass(frozen=True)
+class JointTracks:
+    """What :func:`read_joint_tracks` finds in a skinned, translation-animated glTF."""
+
+    joint_names: tuple
+    times: np.ndarray          # (F,)
+    positions: np.ndarray      # (F, J, 3) joint world positions at each input time
+    node_positions: np.ndarray  # (J, 3) world positions from the nodes alone (no animation)
+    channels: int
+
+
+def read_accessor(gltf: pygltflib.GLTF2, blob: bytes, index: int) -> np.ndarray:
+    """(count, width) array of accessor ``index`` (not normalised; no sparse accessors)."""
+    acc = gltf.accessors[index]
+    view = gltf.bufferViews[acc.bufferView]
+    width = _WIDTH[acc.type]
+    dtype = np.dtype(_NUMPY[acc.componentType])
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    stride = view.byteStride or width * dtype.itemsize
+    raw = np.frombuffer(blob, dtype=np.uint8, count=stride * (acc.count - 1) + width * dtype.itemsize,
+                        offset=start)
+    rows = np.lib.stride_tricks.as_strided(raw, shape=(acc.count, width * dtype.itemsize), strides=(stride, 1))
+    return np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
+
+
+def node_matrix(node, translation=None) -> np.ndarray:
+    """(4, 4) local transform of a glTF node; ``translation`` replaces the node's own."""
+    if node.matrix:
+        return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T
+    m = np.eye(4)
+    if node.rotation:
+        m[:3, :3] = Rotation.from_quat(node.rotation).as_matrix()
+    if node.scale:
+        m[:3, :3] = m[:3, :3] * np.asarray(node.scale)[None, :]
+    m[:3, 3] = translation if translation is not None else (node.translation or (0.0, 0.0, 0.0))
+    return m
+
+
+def read_joint_tracks(path, skin: int = 0, animation: int = 0) -> JointTracks:
+    """Joint world positions per animation input time (translation channels; others ignored)."""
+    gltf = pygltflib.GLTF2().load(str(path))
+    blob = gltf.binary_blob() or b""
+    joints = gltf.skins[skin].joints
+    parent = {c: i for i, n in enumerate(gltf.nodes) for c in (n.children or [])}
+    anim = gltf.animations[animation] if gltf.animations else None
+    tracks, times = {}, np.zeros(1)
+    if anim is not None:
+        for ch in anim.channels:
+            if ch.target.path == "translation":
+                sampler = anim.samplers[ch.sampler]
+                times = read_accessor(gltf, blob, sampler.input)[:, 0].astype(np.float64)
+                tracks[ch.target.node] = read_accessor(gltf, blob, sampler.output).astype(np.float64)
+
+    def world(i, frame):
+        m = node_matrix(gltf.nodes[i], None if frame is None or i not in tracks else tracks[i][frame])
+        return m if i not in parent else world(parent[i], frame) @ m
+
+    frames = [np.array([world(j, f)[:3, 3] for j in joints]) for f in range(len(times))]
+    return JointTracks(tuple(gltf.nodes[j].name for j in joints), times, np.stack(frames),
+                       np.array([world(j, None)[:3, 3] for j in joints]), len(tracks))

@@ -1,0 +1,216 @@
+"""Pose files and animation files: one reader and one writer each, side by side.
+
+Pose file (``*.pose.json``)::
+
+    {"format": "sketchx-pose", "version": 1,
+     "setup": "default-face",                 # the setup's name (informative)
+     "setup_hash": "3f2a...",                 # Character.setup_hash() of the character it was made on
+     "character": "default",                  # optional, informative
+     "regions": {"brow_l": {"surface": "canvas", "canvas": "brow_l", "d": [..],
+                            "edit_points": [[u, v, w], ...], "offset": [..]}, ...}}
+
+Animation file (``*.anim.json``)::
+
+    {"format": "sketchx-animation", "version": 1, "setup": ..., "setup_hash": ...,
+     "fps": 30, "interpolation": "linear" | "smooth",
+     "keys": [{"time": 0.0, "pose": {"regions": {...}}}, ...]}
+
+The region entries are the posing session's pose state (:mod:`core.poses`). A pose applies to
+any character that has the regions it names (retargeting); a different ``setup_hash`` is not an
+error. Errors are :class:`PoseFileError` naming the file, the field and the problem. Writes go
+to a temporary file in the same folder, renamed over the target: nothing is half-written.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from core.animation import Animation
+from core.poses import PoseError, STATE_VERSION, check_regions, validate_state
+
+POSE_FORMAT = "sketchx-pose"
+ANIMATION_FORMAT = "sketchx-animation"
+FILE_VERSION = 1
+
+
+class PoseFileError(Exception):
+    """A pose or animation file could not be read or does not fit: names file, field, problem."""
+
+    def __init__(self, path, problem: str, field: str | None = None):
+        self.path, self.field, self.problem = str(path), field, problem
+        where = f"{path}: {field}: " if field else f"{path}: "
+        super().__init__(where + problem)
+
+
+@dataclass(frozen=True)
+class PoseFile:
+    """A pose file's content: the validated pose ``state`` plus where it came from."""
+
+    state: dict
+    setup: str | None = None
+    setup_hash: str | None = None
+    character: str | None = None
+
+
+@dataclass(frozen=True)
+class AnimationFile:
+    """An animation file's content."""
+
+    animation: Animation
+    setup: str | None = None
+    setup_hash: str | None = None
+    character: str | None = None
+
+
+# --------------------------------------------------------------------------- common
+def _load_json(path: Path) -> dict:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PoseFileError(path, "no such file") from None
+    except UnicodeDecodeError as e:
+        raise PoseFileError(path, f"not UTF-8 text ({e.reason} at byte {e.start})") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise PoseFileError(path, f"malformed JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
+    if not isinstance(doc, dict):
+        raise PoseFileError(path, f"expected a JSON object, got {type(doc).__name__}")
+    return doc
+
+
+def _check_header(path, doc: dict, fmt: str) -> None:
+    if doc.get("format") != fmt:
+        raise PoseFileError(path, f"expected {fmt!r}, got {doc.get('format')!r}", "format")
+    if doc.get("version") != FILE_VERSION:
+        raise PoseFileError(path, f"unsupported version {doc.get('version')!r} (this build reads {FILE_VERSION})",
+                            "version")
+    for key in ("setup", "setup_hash", "character"):
+        if doc.get(key) is not None and not isinstance(doc[key], str):
+            raise PoseFileError(path, f"expected a string, got {doc[key]!r}", key)
+
+
+def _write_json_atomic(path, doc: dict) -> Path:
+    """Write ``doc`` to ``path`` via a temporary file in the same folder and a rename."""
+    path = Path(path)
+    try:
+        text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
+    except ValueError as e:
+        raise PoseFileError(path, f"cannot write: {e}") from None
+    write_bytes_atomic(path, text.encode("utf-8"))
+    return path
+
+
+def write_bytes_atomic(path, data: bytes) -> Path:
+    """Write ``data`` to ``path``: temporary file beside it, fsync, rename (never half-written)."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def _header(fmt: str, setup, setup_hash, character) -> dict:
+    doc = {"format": fmt, "version": FILE_VERSION}
+    for key, value in (("setup", setup), ("setup_hash", setup_hash), ("character", character)):
+        if value is not None:
+            doc[key] = str(value)
+    return doc
+
+
+def _file_state(state: dict, path, field: str) -> dict:
+    try:
+        return validate_state(state, field)
+    except PoseError as e:
+        raise PoseFileError(path, e.problem, e.field) from None
+
+
+# --------------------------------------------------------------------------- poses
+def read_pose(path) -> PoseFile:
+    """Read and validate a pose file (not yet against a character: see :func:`check_pose_fits`)."""
+    doc = _load_json(path)
+    _check_header(path, doc, POSE_FORMAT)
+    if "regions" not in doc:
+        raise PoseFileError(path, "missing", "regions")
+    state = _file_state({"version": STATE_VERSION, "regions": doc["regions"]}, path, "pose")
+    return PoseFile(state, doc.get("setup"), doc.get("setup_hash"), doc.get("character"))
+
+
+def write_pose(path, state: dict, *, character=None) -> Path:
+    """Write a pose state; ``character`` (a :class:`~core.character.Character`) fills the header."""
+    state = _file_state(state, path, "pose")
+    doc = _header(POSE_FORMAT, *_origin(character))
+    doc["regions"] = state["regions"]
+    return _write_json_atomic(path, doc)
+
+
+def _origin(character):
+    if character is None:
+        return None, None, None
+    return character.setup.name, character.setup_hash(), character.name
+
+
+def check_pose_fits(path, state: dict, character, field: str = "regions") -> None:
+    """Raise :class:`PoseFileError` if ``state`` names a region ``character`` lacks."""
+    try:
+        check_regions(state, [r.name for r in character.setup.regions], "pose")
+    except PoseError as e:
+        name = e.field.split(".", 2)[-1]
+        raise PoseFileError(path, e.problem, f"{field}.{name}") from None
+
+
+# --------------------------------------------------------------------------- animations
+def read_animation(path) -> AnimationFile:
+    """Read and validate an animation file."""
+    doc = _load_json(path)
+    _check_header(path, doc, ANIMATION_FORMAT)
+    keys = doc.get("keys")
+    if not isinstance(keys, list):
+        raise PoseFileError(path, f"expected a list of {{time, pose}}, got {keys!r}", "keys")
+    pairs = []
+    for i, k in enumerate(keys):
+        if not isinstance(k, dict) or "time" not in k or "pose" not in k:
+            raise PoseFileError(path, "expected an object with 'time' and 'pose'", f"keys[{i}]")
+        pose = k["pose"]
+        if isinstance(pose, dict) and "version" not in pose:
+            pose = {"version": STATE_VERSION, **pose}
+        pairs.append((k["time"], pose))
+    try:
+        anim = Animation(tuple(pairs), fps=doc.get("fps", 30.0),
+                         interpolation=doc.get("interpolation", "linear"))
+    except PoseError as e:
+        raise PoseFileError(path, e.problem, e.field) from None
+    return AnimationFile(anim, doc.get("setup"), doc.get("setup_hash"), doc.get("character"))
+
+
+def write_animation(path, animation: Animation, *, character=None) -> Path:
+    """Write an animation (keys in time order)."""
+    doc = _header(ANIMATION_FORMAT, *_origin(character))
+    doc["fps"] = animation.fps
+    doc["interpolation"] = animation.interpolation
+    doc["keys"] = [{"time": k.time, "pose": {"regions": k.pose["regions"]}} for k in animation.keys]
+    return _write_json_atomic(path, doc)
+
+
+def check_animation_fits(path, animation: Animation, character) -> None:
+    """Raise :class:`PoseFileError` if a key names a region ``character`` lacks."""
+    for i, k in enumerate(animation.keys):
+        check_pose_fits(path, k.pose, character, f"keys[{i}].pose.regions")
+
+
+__all__ = ["PoseFileError", "PoseFile", "AnimationFile", "read_pose", "write_pose", "read_animation",
+           "write_animation", "check_pose_fits", "check_animation_fits", "write_bytes_atomic"]
