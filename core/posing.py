@@ -7,13 +7,26 @@ This is what the service, the replay CLI and the UI all call::
     pose.positions                     # (J, 3) float64, world, rig order
     pose.changed                       # names of the regions this event changed
 
-A rejected stroke raises :class:`~core.errors.StrokeError` and leaves the pose as it was.
+Live feedback: every stroke sample from the second one on yields an updated pose; only the
+new sample (and, on the mesh, the edit points' rays) is ray-cast. A rejected stroke raises
+:class:`~core.errors.StrokeError` and the pose goes back to what it was before the stroke.
+The rules are in ``docs/method.md``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+from . import mapping, stroke as st
+from .character import Character
+from .errors import CoreError, RegionError, StrokeError
+from .events import Command, StrokeSample
+from .nurbs import EPCurve
+from .raycast import RayCaster
+from .surfaces import ActiveStroke, RegionModel, RegionState
+
+STATE_VERSION = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,3 +42,347 @@ class Pose:
     t: float
     positions: np.ndarray
     changed: tuple
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """Switches for the stages beyond the paper (all off by default but re-orientation).
+
+    reorient : a stroke drawn against the region's joint order is reversed (§6 limits).
+    arc_length : edit points evenly spaced along the stroke instead of eq. 1's index spacing.
+    one_euro : (min_cutoff Hz, beta, d_cutoff Hz) of a 1€ jitter filter on samples, or None.
+    partial_redraw : a stroke that starts and ends near the region's curve replaces only
+        that part of it.
+    redraw_tolerance : "near", as a fraction of the canvas (2D) or of B's diagonal (3D).
+    tangent_offset : p_aux = j + n · tangent_offset · model size (§4.2).
+    """
+
+    reorient: bool = True
+    arc_length: bool = False
+    one_euro: tuple | None = None
+    partial_redraw: bool = True
+    redraw_tolerance: float = 0.05
+    tangent_offset: float = mapping.TANGENT_OFFSET
+
+
+class PosingSession:
+    """A character's posing state.
+
+    Parameters
+    ----------
+    character : Character
+    options : SessionOptions, optional
+    caster : RayCaster, optional; built from the character's rest mesh when omitted
+        (pass one to share the embree scene between sessions of the same character).
+    """
+
+    def __init__(self, character: Character, options: SessionOptions | None = None,
+                 caster: RayCaster | None = None):
+        self.character = character
+        self.options = options or SessionOptions()
+        self.caster = caster or RayCaster(character.vertices, character.faces)
+        self.scale = self.caster.scale
+        rest = character.rig.rest_positions
+        self._rest = rest.copy()
+        self._near = -self.scale * 2.0
+        self.regions = {}
+        for i, r in enumerate(character.setup.regions):
+            idx = character.region_joint_indices(r.name)
+            self.regions[r.name] = RegionModel(
+                name=r.name, order=i, joints=idx, rest=rest[idx],
+                box=mapping.rest_box(rest[idx]), default_d=np.array(r.displacement, dtype=np.float64))
+        self._region_of_joint = np.full(len(rest), -1, dtype=np.int64)
+        self._region_names = list(self.regions)
+        for i, m in enumerate(self.regions.values()):
+            self._region_of_joint[m.joints] = i
+        self._frames = {}
+        for c in character.setup.canvases:
+            self._frames[c.name] = mapping.CanvasFrame(c.view, c.up)
+        self.saved_poses: dict = {}
+        self.keys: dict = {}
+        self._active: dict = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> Pose:
+        """Every region back to rest, displacements back to the setup's defaults."""
+        self._positions = self._rest.copy()
+        self._state = {name: RegionState() for name in self.regions}
+        self._d = {name: m.default_d.copy() for name, m in self.regions.items()}
+        self._maps = {}
+        self._active.clear()
+        return self._pose(0.0, tuple(self.regions))
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(J, 3) float64 copy of the current joint world positions."""
+        return self._positions.copy()
+
+    def pose(self, t: float = 0.0) -> Pose:
+        return self._pose(t, ())
+
+    def _pose(self, t, changed) -> Pose:
+        p = self._positions.copy()
+        p.setflags(write=False)
+        return Pose(self.character.name, float(t), p, tuple(changed))
+
+    def displacement(self, region: str) -> np.ndarray:
+        return self._d[self._model(region).name].copy()
+
+    def deformation_space(self, region: str) -> np.ndarray:
+        """(2, 3) the region's current deformation space B."""
+        m = self._model(region)
+        return mapping.deformation_space(m.box, self._d[m.name])
+
+    def curve(self, region: str) -> EPCurve | None:
+        """The region's current curve (edit points in the space of its surface), or None."""
+        s = self._state[self._model(region).name]
+        return None if s.edit_points is None else EPCurve(s.edit_points)
+
+    def region_surface(self, region: str):
+        return self._state[self._model(region).name].surface
+
+    def _model(self, region: str) -> RegionModel:
+        try:
+            return self.regions[region]
+        except KeyError:
+            raise RegionError(f"unknown region {region!r} (have {sorted(self.regions)})") from None
+
+    # ------------------------------------------------------------------ events
+    def apply(self, event) -> Pose | None:
+        """Apply a stroke sample or a command. Returns the new pose, or None when the event
+        changed no joint (e.g. the first sample of a stroke, ``save_pose``)."""
+        if isinstance(event, StrokeSample):
+            return self._sample(event)
+        if isinstance(event, Command):
+            return self._command(event)
+        raise CoreError(f"not an event: {type(event).__name__}")
+
+    def _sample(self, ev: StrokeSample) -> Pose | None:
+        key = (ev.source, ev.stroke)
+        active = self._active.get(key)
+        if ev.phase == "down" or active is None:
+            if active is not None:              # a new "down" on a live stroke restarts it
+                self._abort(active)
+            if ev.phase == "cancel":
+                return None
+            active = ActiveStroke.begin(self, ev)
+            self._active[key] = active
+        if ev.phase == "cancel":
+            return self._abort(active, ev.t)
+        try:
+            changed = active.add(self, ev)
+            if ev.phase == "up":
+                active.finish(self)
+        except StrokeError:
+            self._abort(active)
+            raise
+        except CoreError as e:
+            self._abort(active)
+            raise StrokeError(ev.stroke, str(e)) from e
+        if ev.phase == "up":
+            del self._active[key]
+            self._state[active.region] = active.state
+        if not changed:
+            return None
+        return self._pose(ev.t, (active.region,))
+
+    def _abort(self, active, t=None):
+        """Drop a live stroke and put its region back as it was before the stroke."""
+        self._active.pop(active.key, None)
+        if active.region is None:
+            return None
+        m = self.regions[active.region]
+        self._positions[m.joints] = active.before
+        return self._pose(t or 0.0, (active.region,))
+
+    def _set_region_joints(self, region: str, state: RegionState):
+        m = self.regions[region]
+        self._positions[m.joints] = self.joints_for(m, state)
+
+    def joints_for(self, m: RegionModel, state: RegionState) -> np.ndarray:
+        """(t, 3) the region's joint positions for a state (rest when it has no curve)."""
+        if state.surface is None:
+            return m.rest
+        ep = state.edit_points[m.drive]
+        if state.surface == "canvas":
+            frame = self._frames[state.canvas]
+            a, f, rest_depth = self._canvas_map(m, state.canvas)
+            return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near)
+        if state.surface == "mesh":
+            return ep
+        box = mapping.deformation_space(m.box, self._d[m.name])
+        on_plane = state.billboard.map_to_box(ep, box, m.rest)
+        placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
+        return placed + state.offset
+
+    def _canvas_map(self, m: RegionModel, canvas: str):
+        """(a, f, rest depth) of M for a region on a canvas; cached until d changes."""
+        key = (m.name, canvas)
+        hit = self._maps.get(key)
+        if hit is None:
+            frame = self._frames[canvas]
+            a, f = frame.map_coefficients(mapping.deformation_space(m.box, self._d[m.name]))
+            hit = self._maps[key] = (a, f, m.rest @ frame.view)
+        return hit
+
+    def _set_d(self, region: str, d):
+        self._d[region] = d
+        for key in [k for k in self._maps if k[0] == region]:
+            del self._maps[key]
+
+    # ------------------------------------------------------------------ commands
+    def _command(self, ev: Command) -> Pose | None:
+        a = ev.args
+        name = ev.command
+        if name == "reset":
+            return replace(self.reset(), t=ev.t)
+        if name == "save_pose":
+            self.saved_poses[a["name"]] = self.state()
+            return None
+        if name == "load_pose":
+            if a["name"] not in self.saved_poses:
+                raise RegionError(f"unknown pose {a['name']!r} (saved: {sorted(self.saved_poses)})")
+            return replace(self.load_state(self.saved_poses[a["name"]]), t=ev.t)
+        if name == "set_key":
+            self.keys[float(a["time"])] = self.state()
+            return None
+        if name == "delete_key":
+            if self.keys.pop(float(a["time"]), None) is None:
+                raise RegionError(f"no key at time {a['time']}")
+            return None
+        m = self._model(a["region"])
+        if name == "set_displacement":
+            self.set_displacement(m.name, a["d"])
+        elif name == "clear_region":
+            self._state[m.name] = RegionState()
+            self._positions[m.joints] = m.rest
+        elif name == "set_billboard":
+            s = self._state[m.name]
+            self._state[m.name] = replace(s, billboard=mapping.BillboardFrame(a["point"], a["normal"]))
+            return None
+        elif name in ("move_edit_point", "move_edit_point_world"):
+            target = (a["x"], a["y"]) if name == "move_edit_point" else a["position"]
+            self.move_edit_point(m.name, a["index"], target, world=name.endswith("world"))
+        return self._pose(ev.t, (m.name,))
+
+    def set_displacement(self, region: str, d) -> Pose:
+        """Change d (per axis) for a region; its joints follow at once."""
+        m = self._model(region)
+        d = np.asarray(d, dtype=np.float64).reshape(-1)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise RegionError(f"region {region!r}: displacement must be 3 finite numbers >= 0, got {d.tolist()}")
+        self._set_d(m.name, d)
+        self._set_region_joints(m.name, self._state[m.name])
+        return self._pose(0.0, (m.name,))
+
+    def move_edit_point(self, region: str, index: int, point, world: bool = False) -> Pose:
+        """Move one edit point of a region's curve; its joint moves and the curve re-shapes.
+
+        ``point`` is in the curve's own space (canvas x, y for a canvas curve; a world
+        position for mesh and billboard curves) unless ``world`` says it is a world position.
+        """
+        m = self._model(region)
+        s = self._state[m.name]
+        if s.edit_points is None:
+            raise RegionError(f"region {region!r} has no curve to edit")
+        k = len(s.edit_points)
+        if not 0 <= int(index) < k:
+            raise RegionError(f"region {region!r}: edit point {index} out of range 0..{k - 1}")
+        p = np.asarray(point, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(p)):
+            raise RegionError(f"region {region!r}: edit point position is not finite")
+        if s.surface == "canvas" and world:
+            frame = self._frames[s.canvas]
+            a, f = frame.map_coefficients(self.deformation_space(m.name))
+            safe = np.where(a != 0, a, 1.0)
+            p = np.where(a != 0, (frame.to_frame(p)[:2] - f) / safe, s.edit_points[index])
+        elif s.surface == "canvas" and len(p) != 2:
+            raise RegionError(f"region {region!r}: a canvas edit point takes x, y")
+        elif s.surface == "mesh":
+            if len(p) != 3:
+                raise RegionError(f"region {region!r}: a mesh edit point takes a world position")
+            p = self.caster.nearest(p)[0][0]
+        elif s.surface == "billboard":
+            if len(p) != 3:
+                raise RegionError(f"region {region!r}: a billboard edit point takes a world position")
+            n = s.billboard.normal
+            p = p - n * float((p - s.billboard.point) @ n)
+        ep = s.edit_points.copy()
+        ep[int(index)] = p
+        self._state[m.name] = replace(s, edit_points=ep)
+        self._set_region_joints(m.name, self._state[m.name])
+        return self._pose(0.0, (m.name,))
+
+    # ------------------------------------------------------------------ pose state
+    def state(self, regions=None) -> dict:
+        """The pose as a JSON-able dict (see ``docs/poses-and-animation.md``): per region,
+        the curve's edit points in canvas space (2D canvases: the canvas's own [0, 1]^2;
+        mesh and billboard curves: normalised in the deformation space B), d, the surface."""
+        out = {}
+        for name in (regions or self.regions):
+            m = self._model(name)
+            s = self._state[m.name]
+            d = self._d[m.name]
+            entry = {"surface": s.surface, "d": d.tolist(), "scale": self.scale}
+            if s.surface is not None:
+                box = mapping.deformation_space(m.box, d)
+                if s.surface == "canvas":
+                    entry["canvas"] = s.canvas
+                    entry["edit_points"] = s.edit_points.tolist()
+                elif s.surface == "mesh":
+                    entry["edit_points"] = mapping.normalise_in_box(s.edit_points, box).tolist()
+                else:
+                    bb = s.billboard
+                    centre = (box[0] + box[1]) / 2
+                    uv = bb.in_plane(s.edit_points)
+                    mapped = centre + uv[:, 0:1] * bb.right + uv[:, 1:2] * bb.up
+                    entry["edit_points"] = mapping.normalise_in_box(mapped, box).tolist()
+                    entry["normal"] = bb.normal.tolist()
+                    entry["offset"] = (s.offset / self.scale).tolist()
+            out[m.name] = entry
+        return {"version": STATE_VERSION, "regions": out}
+
+    def load_state(self, state: dict) -> Pose:
+        """Apply a pose state (from :meth:`state`, a pose file, or another character with the
+        same region names: retargeting). Regions the state names are set (``surface: None``
+        puts one back to rest); the others are left as they are."""
+        from .surfaces import state_from_dict
+        regions = state.get("regions") if isinstance(state, dict) else None
+        if not isinstance(regions, dict):
+            raise CoreError("pose state: 'regions' must be a map of region name -> entry")
+        new = {}
+        for name, entry in regions.items():
+            m = self._model(name)
+            new[m.name] = state_from_dict(self, m, entry)
+        for name, (d, s) in new.items():
+            self._set_d(name, d)
+            self._state[name] = s
+            self._set_region_joints(name, s)
+        changed = tuple(n for n in self.regions if n in new)
+        return self._pose(0.0, changed)
+
+
+@dataclass
+class RetargetGroup:
+    """One stroke stream driving several characters live ("sketch once, use many", §5.1).
+
+    Events go to the ``driver`` session; after each, the regions it changed are copied, as
+    pose state, onto every follower (same region names; each maps them into its own
+    deformation spaces). ``apply`` returns one pose per session (driver first), or None.
+    """
+
+    driver: PosingSession
+    followers: list = field(default_factory=list)
+
+    def apply(self, event):
+        pose = self.driver.apply(event)
+        if pose is None:
+            return None
+        out = [pose]
+        regions = [r for r in pose.changed if r in self.driver.regions]
+        for f in self.followers:
+            shared = [r for r in regions if r in f.regions]
+            p = f.load_state(self.driver.state(shared)) if shared else f.pose()
+            out.append(replace(p, t=pose.t))
+        return out

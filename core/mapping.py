@@ -1,0 +1,181 @@
+"""From drawing surface to joint positions (paper §4.2).
+
+- :func:`rest_box` / :func:`deformation_space`: B = [r_0 − d, r_1 + d].
+- :func:`affine_map`: the per-axis map M, j = a·ep + f, a = (b_1 − b_0)/(c_1 − c_0),
+  f = b_1 − c_1·a.
+- :class:`CanvasFrame`: a 2D canvas's view plane, canvas [0, 1]^2 -> B's extent in that plane.
+- :class:`BillboardFrame`: a 2.5D canvas: a plane facing the viewer.
+- :func:`tangent_step`: put a mapped joint back on R_m along the surface normal.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .raycast import RayCaster
+
+#: p_aux = j + n · TANGENT_OFFSET · (model size): "n scaled to the model" (§4.2).
+TANGENT_OFFSET = 0.05
+
+
+def rest_box(points) -> np.ndarray:
+    """(2, 3): the axis-aligned bounding box [r_0, r_1] of a region's rest joints."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return np.stack([p.min(axis=0), p.max(axis=0)])
+
+
+def deformation_space(box, d) -> np.ndarray:
+    """(2, 3): B = [r_0 − d, r_1 + d]."""
+    box = np.asarray(box, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    return np.stack([box[0] - d, box[1] + d])
+
+
+def affine_map(c0, c1, b0, b1):
+    """The coefficients (a, f) of M: x -> a·x + f mapping [c0, c1] onto [b0, b1], per axis."""
+    c0, c1 = np.asarray(c0, dtype=np.float64), np.asarray(c1, dtype=np.float64)
+    b0, b1 = np.asarray(b0, dtype=np.float64), np.asarray(b1, dtype=np.float64)
+    if np.any(c1 == c0):
+        raise ValueError("affine_map: empty source interval")
+    a = (b1 - b0) / (c1 - c0)
+    return a, b1 - c1 * a
+
+
+def box_extent(box, axis) -> np.ndarray:
+    """(2,) [min, max] of ``box``'s corners projected on the unit vector ``axis``."""
+    box = np.asarray(box, dtype=np.float64)
+    c = (box[0] + box[1]) / 2
+    h = (box[1] - box[0]) / 2
+    mid = float(c @ axis)
+    half = float(h @ np.abs(axis))
+    return np.array([mid - half, mid + half])
+
+
+def normalise_in_box(points, box) -> np.ndarray:
+    """Points -> coordinates in [0, 1]^3 of ``box`` (0.5 on an axis where the box is flat)."""
+    box = np.asarray(box, dtype=np.float64)
+    size = box[1] - box[0]
+    safe = np.where(size > 0, size, 1.0)
+    u = (np.asarray(points, dtype=np.float64) - box[0]) / safe
+    return np.where(size > 0, u, 0.5)
+
+
+def denormalise_in_box(u, box) -> np.ndarray:
+    box = np.asarray(box, dtype=np.float64)
+    return box[0] + np.asarray(u, dtype=np.float64) * (box[1] - box[0])
+
+
+class CanvasFrame:
+    """The view plane of a 2D canvas (§4.2.1).
+
+    The canvas's x runs along ``right = view × up``, y along ``up``; depth along ``view``.
+    M maps the canvas's [0, 1] onto B's extent along right and up; the joint's x, y are
+    exactly the mapped ones and a ray cast along ``view`` finds the depth.
+    """
+
+    def __init__(self, view, up):
+        self.view = np.asarray(view, dtype=np.float64)
+        self.up = np.asarray(up, dtype=np.float64)
+        self.right = np.cross(self.view, self.up)
+        self.basis = np.stack([self.right, self.up, self.view])   # rows: world -> frame
+
+    def to_frame(self, points) -> np.ndarray:
+        return np.asarray(points, dtype=np.float64) @ self.basis.T
+
+    def to_world(self, coords) -> np.ndarray:
+        return np.asarray(coords, dtype=np.float64) @ self.basis
+
+    def map_coefficients(self, box):
+        """(a, f), each (2,): canvas (x, y) -> frame (right, up) coordinates on B."""
+        ex = box_extent(box, self.right)
+        ey = box_extent(box, self.up)
+        return affine_map([0.0, 0.0], [1.0, 1.0], [ex[0], ey[0]], [ex[1], ey[1]])
+
+
+def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, rest_depth, near):
+    """Joint positions for canvas edit points (§4.2.1).
+
+    Parameters
+    ----------
+    canvas_xy : (t, 2) canvas coordinates of the driving edit points
+    rest_depth : (t,) the joints' rest depth along ``view`` (used where the ray misses)
+    near : float, a depth in front of the whole mesh along ``view``
+
+    Returns
+    -------
+    (t, 3) world positions; x, y (along right/up) exactly as mapped.
+    """
+    coords = np.empty((len(canvas_xy), 3))
+    coords[:, :2] = canvas_xy * a + f                              # x, y exactly as mapped
+    coords[:, 2] = near
+    dist = caster.distances_along(coords @ frame.basis, frame.view)
+    coords[:, 2] = np.where(np.isnan(dist), rest_depth, near + dist)
+    return coords @ frame.basis
+
+
+class BillboardFrame:
+    """A billboard (2.5D canvas, §4.2.2): a plane through ``point`` whose ``normal`` faces
+    the viewer. In-plane axes: ``up`` is world +Y projected on the plane (world −Z when the
+    plane faces up or down), ``right = −normal × up`` (as seen by the viewer)."""
+
+    def __init__(self, point, normal):
+        self.point = np.asarray(point, dtype=np.float64)
+        n = np.asarray(normal, dtype=np.float64)
+        self.normal = n / np.linalg.norm(n)
+        up = np.array([0.0, 1.0, 0.0])
+        if abs(float(up @ self.normal)) > 0.99:
+            up = np.array([0.0, 0.0, -1.0])
+        up = up - self.normal * float(up @ self.normal)
+        self.up = up / np.linalg.norm(up)
+        self.right = np.cross(-self.normal, self.up)
+
+    def intersect(self, origins, directions) -> np.ndarray:
+        """(n, 3) ray/plane intersections; NaN for rays parallel to or pointing away from it."""
+        o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        denom = d @ self.normal
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = ((self.point - o) @ self.normal) / denom
+        tt = np.where((np.abs(denom) > 1e-12) & (tt >= 0), tt, np.nan)
+        return o + tt[:, None] * d
+
+    def in_plane(self, points) -> np.ndarray:
+        """(n, 2) coordinates along (right, up) relative to ``point``."""
+        rel = np.asarray(points, dtype=np.float64) - self.point
+        return np.stack([rel @ self.right, rel @ self.up], axis=-1)
+
+    def map_to_box(self, points, box, rest) -> np.ndarray:
+        """The billboard's 3D box -> B (§4.2.2), moving joints parallel to the plane.
+
+        The billboard's box is B's own size, centred on ``point``: a point drawn at the
+        billboard's centre maps to B's centre. Each joint keeps its rest depth along the
+        normal, so the move from rest is parallel to the billboard.
+
+        Parameters
+        ----------
+        points : (t, 3) edit points on the plane
+        box : (2, 3) B
+        rest : (t, 3) the joints' rest positions
+        """
+        centre = (np.asarray(box[0]) + np.asarray(box[1])) / 2
+        uv = self.in_plane(points)                                   # (t, 2)
+        mapped = centre + uv[:, 0:1] * self.right + uv[:, 1:2] * self.up
+        delta = mapped - rest
+        delta -= np.outer(delta @ self.normal, self.normal)          # parallel to the plane
+        return rest + delta
+
+
+def tangent_step(caster: RayCaster, points, offset: float) -> np.ndarray:
+    """Put points back on R_m (§4.2): n = normal at the nearest point of R_m,
+    p_aux = j + n·offset, cast from p_aux along −n; the hit is the result (the nearest point
+    where that ray misses).
+
+    Parameters
+    ----------
+    points : (t, 3)
+    offset : float, world units ("n scaled to the model")
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    closest, _, normals = caster.nearest(p)
+    aux = p + normals * offset
+    hits, faces = caster.cast(aux, -normals)
+    return np.where((faces >= 0)[:, None], hits, closest)

@@ -1,0 +1,152 @@
+"""Ray casting and nearest-point queries on the reference mesh R_m.
+
+One embreex scene per mesh, built once at load (paper §4.1 casts every sample onto R_m).
+Embree works in float32; every hit is refined in float64 by intersecting the ray with the
+hit triangle's plane, so hit points lie on R_m to float64 precision.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+class RayCaster:
+    """Ray and nearest-point queries on a fixed triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+    """
+
+    def __init__(self, vertices, faces):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        tri = self.vertices[self.faces]                    # (F, 3, 3)
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        area2 = np.linalg.norm(n, axis=1)
+        self.face_normals = n / np.where(area2 > 0, area2, 1.0)[:, None]
+        self._scene = rtcore_scene.EmbreeScene()
+        # Keep a reference: embree reads the vertex buffer for the scene's lifetime.
+        self._tri32 = np.ascontiguousarray(tri, dtype=np.float32)
+        TriangleMesh(self._scene, self._tri32)
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        self.bounds = np.stack([lo, hi])
+        self.scale = float(np.linalg.norm(hi - lo))
+        # Nearest-point support: vertex KD-tree + vertex -> incident faces.
+        self._tree = cKDTree(self.vertices)
+        order = np.argsort(self.faces.reshape(-1), kind="stable")
+        self._vf_faces = (order // 3).astype(np.int64)
+        self._vf_start = np.searchsorted(self.faces.reshape(-1)[order], np.arange(len(self.vertices) + 1))
+        edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)
+        self._max_edge = float(edges.max())
+        self._tri = tri
+        self._plane = np.einsum("ij,ij->i", self.face_normals, tri[:, 0])   # n_f . v0_f
+        self._along = {}
+
+    def distances_along(self, origins, direction) -> np.ndarray:
+        """Distances from each origin along one shared unit ``direction`` to the first hit
+        (NaN where the ray misses). The fast path of 2D canvases: one embree call, the
+        distance refined in float64 on the hit triangle's plane.
+
+        Parameters
+        ----------
+        origins : (n, 3) float
+        direction : (3,) float, unit
+        """
+        o = np.asarray(origins, dtype=np.float64)
+        n = len(o)
+        key = direction.tobytes()
+        cached = self._along.get(key)
+        if cached is None or len(cached[0]) < n:
+            d32 = np.ascontiguousarray(np.tile(direction.astype(np.float32), (max(n, 64), 1)))
+            cached = self._along[key] = (d32, self.face_normals @ direction)
+        prim = self._scene.run(o.astype(np.float32), cached[0][:n])
+        if prim.min() < 0:
+            out = np.full(n, np.nan)
+            hit = prim >= 0
+            f = prim[hit]
+            out[hit] = (self._plane[f] - (self.face_normals[f] * o[hit]).sum(axis=1)) / cached[1][f]
+            return out
+        return (self._plane[prim] - (self.face_normals[prim] * o).sum(axis=1)) / cached[1][prim]
+
+    def cast(self, origins, directions):
+        """First hits of rays on the mesh.
+
+        Parameters
+        ----------
+        origins, directions : (n, 3) float
+
+        Returns
+        -------
+        points : (n, 3) float64, NaN where the ray misses
+        faces : (n,) int64, -1 where the ray misses
+        """
+        o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        prim = self._scene.run(o.astype(np.float32), d.astype(np.float32)).astype(np.int64)
+        if prim.min() >= 0:
+            nrm = self.face_normals[prim]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (self._plane[prim] - (nrm * o).sum(axis=1)) / (nrm * d).sum(axis=1)
+            points = o + t[:, None] * d
+            if np.isfinite(t).all():
+                return points, prim
+        else:
+            points = np.full(o.shape, np.nan)
+            hit = prim >= 0
+            f = prim[hit]
+            nrm = self.face_normals[f]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (self._plane[f] - (nrm * o[hit]).sum(axis=1)) / (nrm * d[hit]).sum(axis=1)
+            points[hit] = o[hit] + t[:, None] * d[hit]
+        bad = ~np.isfinite(points).all(axis=1)      # a miss, or a ray grazing its triangle
+        points[bad] = np.nan
+        return points, np.where(bad, -1, prim)
+
+    def cast_one(self, origin, direction):
+        """One ray: (point (3,) float64 or None, face or -1)."""
+        o = np.asarray(origin, dtype=np.float64)
+        d = np.asarray(direction, dtype=np.float64)
+        f = int(self._scene.run(o.astype(np.float32).reshape(1, 3), d.astype(np.float32).reshape(1, 3))[0])
+        if f < 0:
+            return None, -1
+        nrm = self.face_normals[f]
+        den = float(nrm @ d)
+        if den == 0.0:
+            return None, -1
+        return o + ((self._plane[f] - float(nrm @ o)) / den) * d, f
+
+    def nearest(self, points):
+        """Closest points on the mesh (exact).
+
+        The closest point of a query q lies on a triangle with a vertex within
+        ``|q - nearest vertex| + longest edge`` of q, so only those triangles are tested.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+
+        Returns
+        -------
+        closest : (n, 3) float64
+        faces : (n,) int64
+        normals : (n, 3) float64, unit face normals at the closest points
+        """
+        from trimesh.triangles import closest_point
+
+        q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        dist, _ = self._tree.query(q)
+        out = np.empty_like(q)
+        out_f = np.empty(len(q), dtype=np.int64)
+        for i, (qi, r) in enumerate(zip(q, dist)):
+            verts = self._tree.query_ball_point(qi, r + self._max_edge + 1e-12)
+            cand = np.unique(np.concatenate(
+                [self._vf_faces[self._vf_start[v]:self._vf_start[v + 1]] for v in verts]))
+            cp = closest_point(self._tri[cand], np.broadcast_to(qi, (len(cand), 3)))
+            k = int(np.argmin(np.einsum("ij,ij->i", cp - qi, cp - qi)))
+            out[i], out_f[i] = cp[k], cand[k]
+        return out, out_f, self.face_normals[out_f]

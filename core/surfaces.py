@@ -1,0 +1,428 @@
+"""What a stroke sample means on each drawing surface (paper §4.1, §4.2.1, §4.2.2).
+
+- :class:`RegionModel`: a region's load-time data (joints, rest box, edit point count).
+- :class:`RegionState`: a region's committed curve (edit points in its surface's space).
+- :class:`ActiveStroke`: a stroke being drawn; turns each new sample into a tentative
+  region state and joint positions (live feedback), and commits on pen-up.
+
+Edit points live in the space of the surface they were drawn on: canvas (x, y) for a 2D
+canvas, world points on R_m for the mesh, world points on the billboard plane for a 2.5D
+canvas. Joint positions are derived from them (``PosingSession.joints_for``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import math
+
+import numpy as np
+
+from . import mapping, stroke as st
+from .errors import CoreError, StrokeError
+from .nurbs import EPCurve
+
+DENSE_PER_SPAN = 16
+ZERO3 = np.zeros(3)
+ZERO3.setflags(write=False)
+
+
+@dataclass(eq=False)
+class RegionModel:
+    name: str
+    order: int
+    joints: np.ndarray          # (t,) rig indices, region order
+    rest: np.ndarray            # (t, 3) rest positions
+    box: np.ndarray             # (2, 3) rest box [r_0, r_1]
+    default_d: np.ndarray       # (3,)
+
+    def __post_init__(self):
+        t = len(self.joints)
+        self.count = st.edit_point_count(t)
+        self.drive = st.joint_edit_points(t)
+        self.direction = self.rest[-1] - self.rest[0] if t >= 2 else None
+        self.steps = np.arange(self.count, dtype=np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class RegionState:
+    surface: str | None = None
+    canvas: str | None = None
+    edit_points: np.ndarray | None = None          # (k, 2) canvas or (k, 3) world
+    billboard: mapping.BillboardFrame | None = None
+    offset: np.ndarray = field(default_factory=lambda: ZERO3)
+    mid: np.ndarray | None = None                  # ep_mid of the latest billboard curve
+
+
+class _Buffer:
+    """A growing (n, d) float64 array."""
+
+    def __init__(self, dim: int):
+        self.a = np.empty((64, dim))
+        self.n = 0
+
+    def append(self, row):
+        if self.n == len(self.a):
+            self.a = np.concatenate([self.a, np.empty_like(self.a)])
+        self.a[self.n] = row
+        self.n += 1
+
+    @property
+    def view(self) -> np.ndarray:
+        return self.a[:self.n]
+
+
+def _lerp(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Rows of ``a`` at fractional indices >= 0 (eq. 1's linear interpolation)."""
+    n = len(a)
+    if n == 1:
+        return np.repeat(a, len(idx), axis=0)
+    lo = np.minimum(idx.astype(np.intp), n - 2)      # floor, for idx >= 0
+    f = (idx - lo)[:, None]
+    lo_rows = a[lo]
+    return lo_rows + (a[lo + 1] - lo_rows) * f
+
+
+def _arc_indices(points: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Fractional sample indices at the given fractions of the polyline's length."""
+    n = len(points)
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= 0:
+        return fractions * (n - 1)
+    return np.interp(fractions * cum[-1], cum, np.arange(n, dtype=np.float64))
+
+
+class _OldCurve:
+    """The region's committed curve, densely sampled, for partial redraws."""
+
+    def __init__(self, edit_points: np.ndarray):
+        k = len(edit_points)
+        self.dense = EPCurve(edit_points).sample(DENSE_PER_SPAN * (k - 1) + 1)
+        seg = np.linalg.norm(np.diff(self.dense, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        self.length = float(cum[-1])
+        self.frac = cum / self.length if self.length > 0 else np.linspace(0, 1, len(cum))
+        self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
+
+    def locate(self, p):
+        """(distance to the curve, arc fraction of the closest dense point)."""
+        d2 = np.einsum("ij,ij->i", self.dense - p, self.dense - p)
+        i = int(np.argmin(d2))
+        return float(np.sqrt(d2[i])), float(self.frac[i])
+
+
+class ActiveStroke:
+    """A stroke being drawn on one surface."""
+
+    def __init__(self, key, surface):
+        self.key = key
+        self.stroke = key[1]
+        self.surface = surface
+        self.region = None
+        self.model = None
+        self.canvas = None
+        self.frame = None            # CanvasFrame or BillboardFrame
+        self.billboard = None
+        self.filter = None
+        self.samples = None          # _Buffer of points in the surface's space
+        self.rays = None
+        self.inside = 0              # samples that were on the surface
+        self.state = None
+        self.before = None
+        self.prior = None
+        self.old = None              # _OldCurve for partial redraws
+        self.starts_near = False
+        self.expected = None         # the region's joint direction in the surface's space
+
+    # ------------------------------------------------------------ set-up
+    @classmethod
+    def begin(cls, session, ev) -> "ActiveStroke":
+        a = cls((ev.source, ev.stroke), ev.surface)
+        if session.options.one_euro is not None:
+            a.filter = st.OneEuroFilter(*session.options.one_euro)
+        if ev.surface == "canvas":
+            setup = session.character.setup
+            if ev.layout:
+                if not (np.isfinite(ev.x) and np.isfinite(ev.y)):
+                    raise StrokeError(ev.stroke, "non-finite sample")
+                c = setup.canvas_at((ev.x, ev.y))
+                if c is None:
+                    raise StrokeError(ev.stroke, f"pen-down at layout ({ev.x:.3f}, {ev.y:.3f}) is on no canvas")
+            else:
+                c = setup.canvas(ev.canvas)
+            a.canvas = c
+            a.frame = session._frames[c.name]
+            a.samples = _Buffer(2)
+            a._set_region(session, c.region)
+        else:
+            a.samples = _Buffer(3)
+            a.rays = _Buffer(6)         # origin, direction of each sample on the mesh
+            if ev.surface == "billboard" and ev.region is not None:
+                a._set_region(session, ev.region)
+        return a
+
+    def _set_region(self, session, name):
+        m = session._model(name)
+        self.region, self.model = m.name, m
+        self.before = session._positions[m.joints].copy()
+        self.prior = session._state[m.name]
+        self.state = self.prior
+        opts = session.options
+        if self.surface == "canvas":
+            a, f, _ = session._canvas_map(m, self.canvas.name)
+            if m.direction is not None:
+                self.expected = (self.frame.to_frame(m.direction)[:2]) / np.where(a != 0, a, 1.0)
+            if (opts.partial_redraw and self.prior.surface == "canvas"
+                    and self.prior.canvas == self.canvas.name):
+                self.old = _OldCurve(self.prior.edit_points)
+        else:
+            self.expected = m.direction
+            if opts.partial_redraw and self.surface == "mesh" and self.prior.surface == "mesh":
+                self.old = _OldCurve(self.prior.edit_points)
+
+    def _tolerance(self, session) -> float:
+        tol = session.options.redraw_tolerance
+        if self.surface == "canvas":
+            return tol
+        box = session.deformation_space(self.region)
+        return tol * float(np.linalg.norm(box[1] - box[0]))
+
+    # ------------------------------------------------------------ samples
+    def add(self, session, ev) -> bool:
+        """Take one sample; returns True when the region's joints moved."""
+        if self.surface == "canvas":
+            return self._add_canvas(session, ev)
+        o = np.asarray(ev.origin, dtype=np.float64)
+        d = np.asarray(ev.direction, dtype=np.float64)
+        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))) or not d.any():
+            raise StrokeError(self.stroke, "non-finite or zero ray")
+        if self.surface == "mesh":
+            return self._add_mesh(session, ev, o, d)
+        return self._add_billboard(session, ev, o, d)
+
+    def _add_canvas(self, session, ev) -> bool:
+        x, y = ev.x, ev.y
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise StrokeError(self.stroke, "non-finite sample")
+        if ev.layout:
+            x, y = self.canvas.to_canvas((x, y))
+        if 0.0 <= x <= 1.0 and 0.0 <= y <= 1.0:
+            self.inside += 1
+        # Drawing past the canvas's edge stays on the edge of B.
+        xy = (min(max(x, 0.0), 1.0), min(max(y, 0.0), 1.0))
+        if self.filter is not None:
+            xy = self.filter(ev.t, xy)
+        self.samples.append(xy)
+        if self.samples.n < 2:
+            return False
+        ep = self._edit_points(session, self.samples.view, self._lerp_points)
+        self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
+        return self._place(session)
+
+    def _add_mesh(self, session, ev, o, d) -> bool:
+        p, _ = session.caster.cast_one(o, d)
+        if p is None:
+            if self.samples.n == 0:
+                return False                 # not on the mesh yet: the stroke starts at its first hit
+            self._to_billboard(session)      # left the mesh: an automatic billboard (§4.2.2)
+            return self._add_billboard(session, ev, o, d)
+        if self.filter is not None:
+            p = self.filter(ev.t, p)
+        if self.region is None:
+            self._set_region(session, ev.region or self._nearest_region(session, p))
+        self.inside += 1
+        self.samples.append(p)
+        self.rays.append(np.concatenate([o, d]))
+        if self.samples.n < 2:
+            return False
+        ep = self._edit_points(session, self.samples.view, lambda idx: self._cast_at(session, idx))
+        self.state = RegionState("mesh", None, ep)
+        return self._place(session)
+
+    def _to_billboard(self, session):
+        """Turn a mesh stroke that left the mesh into a billboard stroke: the plane through
+        s_0's hit, facing the viewer, centred in-plane on the region's B."""
+        s0 = self.samples.view[0]
+        rays = self.rays.view
+        normal = -rays[0, 3:] / np.linalg.norm(rays[0, 3:])
+        box = session.deformation_space(self.region)
+        centre = (box[0] + box[1]) / 2
+        point = centre - normal * float((centre - s0) @ normal)
+        self.billboard = mapping.BillboardFrame(point, normal)
+        pts = self.billboard.intersect(rays[:, :3], rays[:, 3:])
+        self.surface = "billboard"
+        self.samples = _Buffer(3)
+        for q in pts[np.all(np.isfinite(pts), axis=1)]:
+            self.samples.append(q)
+        self.old = None
+
+    def _add_billboard(self, session, ev, o, d) -> bool:
+        if self.billboard is None:
+            if ev.billboard is not None:
+                self.billboard = mapping.BillboardFrame(ev.billboard.point, ev.billboard.normal)
+            elif self.region is not None and session._state[self.region].billboard is not None:
+                self.billboard = session._state[self.region].billboard
+            else:
+                raise StrokeError(self.stroke, "billboard sample without a billboard "
+                                               "(give 'billboard', or 'region' with a set_billboard first)")
+        p = self.billboard.intersect(o, d)[0]
+        if not np.all(np.isfinite(p)):
+            return False                     # ray parallel to / away from the plane
+        if self.filter is not None:
+            p = self.filter(ev.t, p)
+        if self.region is None:
+            self._set_region(session, ev.region or self._nearest_region(session, p, self.billboard.normal))
+        self.inside += 1
+        self.samples.append(p)
+        if self.samples.n < 2:
+            return False
+        pts = self.samples.view
+        ep = self._edit_points(session, pts, self._lerp_points)
+        mid = _lerp(pts, np.array([(len(pts) - 1) / 2]))[0]
+        prior = self.prior
+        if prior.surface == "billboard" and prior.mid is not None:
+            # A further curve on the region moves it whole: d = ep_mid(N_j+1) - ep_mid(N_j).
+            self.state = replace(prior, offset=prior.offset + (mid - prior.mid), mid=mid,
+                                 edit_points=prior.edit_points)
+            session._positions[self.model.joints] = self.before + (mid - prior.mid)
+            return True
+        self.state = RegionState("billboard", None, ep, self.billboard, np.zeros(3), mid)
+        return self._place(session)
+
+    def _nearest_region(self, session, p, normal=None) -> str:
+        """The region owning the joint nearest to p (in-plane distance on a billboard)."""
+        owned = session._region_of_joint >= 0
+        if not owned.any():
+            raise CoreError("the setup has no regions")
+        rel = session._positions - p
+        if normal is not None:
+            rel = rel - np.outer(rel @ normal, normal)
+        d2 = np.where(owned, np.einsum("ij,ij->i", rel, rel), np.inf)
+        return session._region_names[int(session._region_of_joint[int(np.argmin(d2))])]
+
+    # ------------------------------------------------------------ edit points
+    def _lerp_points(self, idx):
+        return _lerp(self.samples.view, idx)
+
+    def _cast_at(self, session, idx):
+        """Edit points on the mesh at fractional sample indices: the rays of the two
+        neighbouring samples are interpolated and cast, so every edit point lies on R_m
+        (where an interpolated ray misses, the nearer sample's hit is used)."""
+        rays = _lerp(self.rays.view, idx)
+        p, faces = session.caster.cast(rays[:, :3], rays[:, 3:])
+        if faces.min() < 0:
+            hits = self.samples.view
+            near = hits[np.minimum(np.rint(idx).astype(np.intp), len(hits) - 1)]
+            p = np.where((faces >= 0)[:, None], p, near)
+        return p
+
+    def _edit_points(self, session, pts, points_at):
+        """Eq. 1 (or arc-length) edit points, re-oriented, or a partial redraw."""
+        k = self.model.count
+        n = len(pts)
+        if self.old is not None:
+            partial = self._partial(session, pts, points_at)
+            if partial is not None:
+                return partial
+        if session.options.arc_length:
+            idx = _arc_indices(pts, np.arange(k) / (k - 1))
+        else:
+            idx = self.model.steps * (n - 1) / (k - 1)      # eq. 1: i·(n−1)/(t−1), exact
+        if (session.options.reorient and self.expected is not None
+                and float((pts[n - 1] - pts[0]) @ self.expected) < 0.0):
+            idx = (n - 1) - idx[::-1]        # the same points, read from the stroke's end
+        return points_at(idx)
+
+    def _partial(self, session, pts, points_at):
+        """A stroke starting and ending near the region's curve replaces only that part:
+        edit points whose place on the old curve lies between the stroke's ends move onto the
+        stroke (at the same fraction of its length); the others stay."""
+        tol = self._tolerance(session)
+        if self.samples.n == 2:
+            self.starts_near = self.old.locate(pts[0])[0] <= tol
+        if not self.starts_near:
+            return None
+        d_end, p_b = self.old.locate(pts[-1])
+        if d_end > tol:
+            return None
+        p_a = self.old.locate(pts[0])[1]
+        forward = p_b >= p_a
+        lo_f, hi_f = (p_a, p_b) if forward else (p_b, p_a)
+        if hi_f - lo_f <= 1e-9:
+            return None
+        span = 1.0 / (len(self.old.ep_frac) - 1) / 2
+        if lo_f <= span and hi_f >= 1 - span:
+            return None                      # covers the whole curve: a full redraw
+        ep = self.prior.edit_points.copy()
+        inside = (self.old.ep_frac >= lo_f) & (self.old.ep_frac <= hi_f)
+        if not inside.any():
+            return ep
+        fr = (self.old.ep_frac[inside] - lo_f) / (hi_f - lo_f)
+        if not forward:
+            fr = 1.0 - fr
+        ep[inside] = points_at(_arc_indices(pts, fr))
+        return ep
+
+    def _place(self, session) -> bool:
+        m = self.model
+        session._positions[m.joints] = session.joints_for(m, self.state)
+        return True
+
+    # ------------------------------------------------------------ pen-up
+    def finish(self, session):
+        n = self.samples.n if self.samples is not None else 0
+        if self.region is None or self.inside == 0:
+            where = {"canvas": "canvas", "mesh": "surface", "billboard": "billboard"}[self.surface]
+            raise StrokeError(self.stroke, f"wholly off the {where}")
+        if n < 2:
+            raise StrokeError(self.stroke, f"under 2 samples ({n})")
+        if st.polyline_length(self.samples.view) <= 0.0:
+            raise StrokeError(self.stroke, "zero length")
+
+
+def state_from_dict(session, m: RegionModel, entry) -> tuple:
+    """(d, RegionState) for one region of a pose state dict (see ``PosingSession.state``),
+    mapped into this character's deformation space. Raises CoreError naming the field."""
+    where = f"pose state: region {m.name!r}"
+    if not isinstance(entry, dict):
+        raise CoreError(f"{where}: expected a map")
+    d = np.asarray(entry.get("d", m.default_d), dtype=np.float64).reshape(-1)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise CoreError(f"{where}: 'd' must be 3 finite numbers >= 0")
+    src_scale = float(entry.get("scale", session.scale) or session.scale)
+    if not np.isfinite(src_scale) or src_scale <= 0:
+        raise CoreError(f"{where}: 'scale' must be a positive number")
+    ratio = session.scale / src_scale
+    d = d * ratio if ratio != 1.0 else d
+    surface = entry.get("surface")
+    if surface is None:
+        return d, RegionState()
+    if surface not in ("canvas", "mesh", "billboard"):
+        raise CoreError(f"{where}: unknown surface {surface!r}")
+    ep = np.asarray(entry.get("edit_points"), dtype=np.float64)
+    dim = 2 if surface == "canvas" else 3
+    if ep.ndim != 2 or ep.shape[1] != dim or len(ep) < 2 or not np.all(np.isfinite(ep)):
+        raise CoreError(f"{where}: 'edit_points' must be a list of >= 2 finite {dim}D points")
+    if len(ep) != m.count:                   # another rig: resample the curve (eq. 1 on it)
+        ep = st.edit_points(EPCurve(ep).sample(DENSE_PER_SPAN * (len(ep) - 1) + 1), m.count)
+    box = mapping.deformation_space(m.box, d)
+    if surface == "canvas":
+        canvas = entry.get("canvas")
+        names = [c.name for c in session.character.setup.canvases if c.region == m.name]
+        if canvas not in names:
+            if not names:
+                raise CoreError(f"{where}: the character has no canvas for this region")
+            canvas = names[0]
+        return d, RegionState("canvas", canvas, ep)
+    world = mapping.denormalise_in_box(ep, box)
+    if surface == "mesh":
+        return d, RegionState("mesh", None, session.caster.nearest(world)[0])
+    normal = np.asarray(entry.get("normal", [0, 0, 1]), dtype=np.float64)
+    if normal.shape != (3,) or not np.all(np.isfinite(normal)) or not normal.any():
+        raise CoreError(f"{where}: 'normal' must be a non-zero 3D vector")
+    centre = (box[0] + box[1]) / 2
+    bb = mapping.BillboardFrame(centre, normal)
+    on_plane = world - np.outer((world - centre) @ bb.normal, bb.normal)
+    offset = np.asarray(entry.get("offset", [0, 0, 0]), dtype=np.float64) * session.scale
+    mid = _lerp(on_plane, np.array([(len(on_plane) - 1) / 2]))[0]
+    return d, RegionState("billboard", None, on_plane, bb, offset, mid)
