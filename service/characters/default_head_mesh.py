@@ -1,0 +1,256 @@
+"""The default character's mesh: a stylised head made by code, no third-party asset.
+
+How it is made (deterministic: plain IEEE arithmetic, quantised at the end):
+
+1. :func:`icosphere` -- a unit icosahedron, subdivided ``SUBDIVISIONS`` times (20,480 triangles),
+   with our own midpoint subdivision so the vertex order never depends on a library version.
+2. :func:`front_warp` -- the unit directions are slid towards +Z along great circles
+   (``theta -> theta - k sin(theta)``, a diffeomorphism of the sphere), so the face gets about
+   2.5x the vertex density of the back of the head.
+3. :func:`head_radius` -- every direction ``u`` gets a radius: a superellipsoid skull (narrower at
+   the jaw, deeper at the back) plus smooth analytic relief fields evaluated on the front of that
+   skull: brow ridges, eye sockets with eyeballs and lids, nose ridge, tip and wings, cheekbones,
+   muzzle, lips with a mouth line, chin, ears. ``vertex = radius(u) * u``.
+
+Because each vertex only moves along its own direction and radii stay positive, the surface is a
+star-shaped image of the sphere: closed, manifold, watertight, consistently wound outwards, with
+Euler number 2 -- whatever the relief.
+
+Units are metres; Y up; the face looks along +Z; ``_l`` features are at +X (the character's
+left). The head is about 0.16 m wide and 0.24 m tall, centred on the origin.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: Icosahedron subdivisions: 20 * 4**5 = 20,480 triangles, 10,242 vertices.
+SUBDIVISIONS = 5
+#: Strength of the slide of directions towards +Z (0 = uniform sphere; must be < 1).
+FRONT_WARP = 0.72
+#: The direction the warp makes densest: the middle of the face (between nose and mouth).
+WARP_AXIS = (0.0, -0.3, 1.0)
+#: Vertex coordinates are rounded to multiples of 2**-24 m (~0.06 micrometre) so the bytes
+#: do not depend on the last bits of a platform's exp/sin implementation.
+QUANTUM = 2.0 ** -24
+
+# Skull (metres).
+HALF_WIDTH = 0.079      # x semi-axis at the temples
+HALF_HEIGHT = 0.12      # y semi-axis
+DEPTH_FRONT = 0.092     # z semi-axis towards the face
+DEPTH_BACK = 0.100      # z semi-axis towards the back of the head
+SUPER_EXPONENT = 2.5    # > 2 flattens the face a little (superellipsoid)
+JAW_TAPER = 0.22        # fraction of the width lost from cheekbones to chin
+
+#: Feature centres on the front (x, y) in metres; mirrored features are given at +X.
+FEATURES = {
+    "eye": (0.032, 0.004),
+    "brow_y": 0.030,
+    "nose_tip": (0.0, -0.034),
+    "nose_wing": (0.0145, -0.038),
+    "cheekbone": (0.047, -0.020),
+    "mouth_y": -0.062,
+    "mouth_half_width": 0.025,
+    "chin": (0.0, -0.100),
+}
+
+
+def icosphere(subdivisions: int = SUBDIVISIONS):
+    """A unit icosphere.
+
+    Returns
+    -------
+    vertices : (V, 3) float64, unit vectors
+    faces : (F, 3) int64, counter-clockwise seen from outside
+    """
+    t = (1.0 + 5.0 ** 0.5) / 2.0
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0],
+                  [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
+                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=np.float64)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
+                  [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
+                  [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
+                  [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for _ in range(int(subdivisions)):
+        edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        key = np.sort(edges, axis=1)
+        unique, inverse = np.unique(key, axis=0, return_inverse=True)
+        mid = v[unique[:, 0]] + v[unique[:, 1]]
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        m = inverse.reshape(3, -1) + len(v)          # (3, F): midpoints of edges 01, 12, 20
+        a, b, c = f[:, 0], f[:, 1], f[:, 2]
+        m01, m12, m20 = m
+        f = np.concatenate([np.stack([a, m01, m20], 1), np.stack([b, m12, m01], 1),
+                            np.stack([c, m20, m12], 1), np.stack([m01, m12, m20], 1)])
+        v = np.concatenate([v, mid])
+    return v, f
+
+
+def front_warp(directions: np.ndarray, k: float = FRONT_WARP, axis=WARP_AXIS) -> np.ndarray:
+    """Slide unit directions towards ``axis`` along great circles:
+    angle to the axis ``theta -> theta - k sin(theta)``.
+
+    Parameters
+    ----------
+    directions : (n, 3) float, unit vectors
+    k : float in [0, 1)
+    axis : (3,) float, the direction that gets denser (normalised here)
+
+    Returns
+    -------
+    (n, 3) float, unit vectors, same order
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise ValueError(f"directions: expected (n, 3), got {d.shape}")
+    if not 0.0 <= k < 1.0:
+        raise ValueError(f"k: expected 0 <= k < 1, got {k}")
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    along = d @ a
+    perp = d - along[:, None] * a
+    rho = np.linalg.norm(perp, axis=1)
+    theta = np.arctan2(rho, along)
+    new = theta - k * np.sin(theta)
+    scale = np.where(rho > 1e-12, np.sin(new) / np.maximum(rho, 1e-12), 0.0)
+    out = np.cos(new)[:, None] * a + perp * scale[:, None]
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _smoothstep(e0, e1, x):
+    """C2 (quintic) step from 0 at ``e0`` to 1 at ``e1``: no shading creases at its ends."""
+    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
+
+
+def _gauss(x, y, cx, cy, sx, sy):
+    return np.exp(-0.5 * (((x - cx) / sx) ** 2 + ((y - cy) / sy) ** 2))
+
+
+def _bar(x, cx, half):
+    """A flat-topped smooth window along one axis (super-Gaussian of order 4)."""
+    return np.exp(-(((x - cx) / half) ** 4))
+
+
+def _mirrored(fn, x, y):
+    """``fn`` evaluated for the +X feature plus its mirror image (smooth across x = 0)."""
+    return fn(x, y) + fn(-x, y)
+
+
+def skull_radius(u: np.ndarray) -> np.ndarray:
+    """Radius of the bare skull along unit directions ``u`` (n, 3) -> (n,)."""
+    ux, uy, uz = np.abs(u[:, 0]), u[:, 1], u[:, 2]
+    below = _smoothstep(-0.25, -0.9, uy)             # 0 above the cheekbones, 1 at the chin
+    a = HALF_WIDTH * (1.0 - JAW_TAPER * below)
+    front = 0.5 + 0.5 * np.tanh(4.0 * uz)
+    c = DEPTH_BACK + (DEPTH_FRONT - DEPTH_BACK) * front
+    c = c * (1.0 - 0.15 * below * (1.0 - front))     # under the jaw the back recedes (no neck)
+    p = SUPER_EXPONENT
+    s = (ux / a) ** p + (np.abs(uy) / HALF_HEIGHT) ** p + (np.abs(uz) / c) ** p
+    return s ** (-1.0 / p)
+
+
+def _brow(x, y):
+    yb = FEATURES["brow_y"] + 0.004 * np.exp(-0.5 * ((x - 0.028) / 0.016) ** 2)
+    return _bar(x, 0.032, 0.024) * np.exp(-0.5 * ((y - yb) / 0.0055) ** 2)
+
+
+def _socket(x, y):
+    ex, ey = FEATURES["eye"]
+    return _gauss(x, y, ex, ey + 0.0015, 0.0165, 0.013)
+
+
+def _eyeball(x, y):
+    ex, ey = FEATURES["eye"]
+    return _gauss(x, y, ex, ey, 0.0110, 0.0092)
+
+
+def _upper_lid(x, y):
+    ex, ey = FEATURES["eye"]
+    lid_line = ey + 0.0025 + 0.0035 * np.exp(-0.5 * ((x - ex) / 0.008) ** 2)
+    return _smoothstep(lid_line - 0.002, lid_line + 0.002, y) * _gauss(x, y, ex, ey + 0.003, 0.0125, 0.011)
+
+
+def _lower_lid(x, y):
+    ex, ey = FEATURES["eye"]
+    line = ey - 0.0075 + 0.0030 * ((x - ex) / 0.012) ** 2
+    return np.exp(-0.5 * ((y - line) / 0.0020) ** 2) * _bar(x, ex, 0.011)
+
+
+def face_relief(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Outward relief (metres) of the face features at front points (x, y) of the skull.
+
+    Parameters
+    ----------
+    x, y : (n,) float, metres
+
+    Returns
+    -------
+    (n,) float, metres (positive: out of the face)
+    """
+    h = 0.0055 * _mirrored(_brow, x, y)
+
+    # Eye sockets with eyeballs in them, upper lids over the eyeballs, lower lids.
+    h = h - 0.0175 * _mirrored(_socket, x, y)
+    h = h + 0.0120 * _mirrored(_eyeball, x, y)
+    h = h + 0.0032 * _mirrored(_upper_lid, x, y)
+    h = h + 0.0014 * _mirrored(_lower_lid, x, y)
+
+    # Nose: a ridge growing from the bridge to the tip, a bulb, two wings and nostrils.
+    tx, ty = FEATURES["nose_tip"]
+    t = _smoothstep(0.010, ty, y)
+    width = 0.0055 + 0.0035 * t
+    below_tip = np.exp(-0.5 * (np.minimum(y - ty, 0.0) / 0.0045) ** 2)
+    h = h + 0.020 * t ** 1.6 * np.exp(-0.5 * (x / width) ** 2) * below_tip
+    h = h + 0.0045 * _gauss(x, y, tx, ty + 0.001, 0.0075, 0.0065)
+    wx, wy = FEATURES["nose_wing"]
+    h = h + 0.0065 * _mirrored(lambda x, y: _gauss(x, y, wx, wy, 0.0055, 0.0050), x, y)
+    h = h - 0.0030 * _mirrored(lambda x, y: _gauss(x, y, 0.0065, wy - 0.0035, 0.0032, 0.0022), x, y)
+
+    # Cheekbones and the fuller cheeks below them.
+    cx, cy = FEATURES["cheekbone"]
+    h = h + 0.0070 * _mirrored(lambda x, y: _gauss(x, y, cx, cy, 0.016, 0.012), x, y)
+    h = h + 0.0040 * _mirrored(lambda x, y: _gauss(x, y, 0.037, -0.047, 0.015, 0.014), x, y)
+
+    # Muzzle, upper lip (with a cupid's bow), lower lip, the mouth line, the groove under the
+    # lower lip, chin.
+    my, mw = FEATURES["mouth_y"], FEATURES["mouth_half_width"]
+    h = h + 0.0090 * _gauss(x, y, 0.0, my + 0.004, 0.030, 0.026)
+    bow = 0.0012 * np.exp(-0.5 * ((np.abs(x) - 0.0045) / 0.003) ** 2)
+    h = h + 0.0045 * _bar(x, 0.0, mw) * np.exp(-0.5 * ((y - (my + 0.0055 + bow)) / 0.0040) ** 2)
+    h = h + 0.0052 * _bar(x, 0.0, 0.88 * mw) * np.exp(-0.5 * ((y - (my - 0.0065)) / 0.0045) ** 2)
+    mouth_line = my + 0.0012 * (x / mw) ** 2
+    h = h - 0.0032 * _bar(x, 0.0, 1.02 * mw) * np.exp(-0.5 * ((y - mouth_line) / 0.0014) ** 2)
+    h = h - 0.0020 * _gauss(x, y, 0.0, my - 0.0155, 0.013, 0.0035)
+    chx, chy = FEATURES["chin"]
+    h = h + 0.0070 * _gauss(x, y, chx, chy, 0.016, 0.011)
+    return h
+
+
+def head_radius(u: np.ndarray) -> np.ndarray:
+    """Radius of the finished head along unit directions ``u`` (n, 3) -> (n,), all > 0."""
+    r0 = skull_radius(u)
+    p = r0[:, None] * u
+    front = _smoothstep(0.15, 0.45, u[:, 2])
+    r = r0 + front * face_relief(p[:, 0], p[:, 1])
+    # Ears: a bump on each side, a little behind the middle.
+    side = _smoothstep(0.55, 0.85, np.abs(u[:, 0]))
+    r += 0.014 * side * _gauss(p[:, 1], p[:, 2], -0.004, -0.010, 0.019, 0.009)
+    return r
+
+
+def build_head_mesh():
+    """The default head mesh.
+
+    Returns
+    -------
+    vertices : (V, 3) float64, metres, quantised to ``QUANTUM``
+    faces : (F, 3) int64, outward (counter-clockwise) winding
+    """
+    directions, faces = icosphere(SUBDIVISIONS)
+    u = front_warp(directions, FRONT_WARP)
+    r = head_radius(u)
+    if not np.all(r > 0):  # cannot happen with the constants above; guards edits to them
+        raise ValueError("default head: a radius is not positive; the surface would fold")
+    vertices = np.rint(u * r[:, None] / QUANTUM) * QUANTUM
+    return vertices, faces

@@ -1,0 +1,60 @@
+"""The default character's setup: 11 regions (ordered joints, displacement d) and the canvas layout.
+
+Regions follow the paper's face rig (§3, §5): left/right brow, left/right upper lid, nose,
+left/right cheek, upper lip, lower lip, mouth corners, jaw. Joints in a region are ordered by
+increasing X, i.e. from the viewer's left to right on a front view, so a stroke drawn left to
+right on a front canvas runs along the region.
+
+The canvas layout is a face drawn with boxes in [0, 1]^2 (y up): brows on top, lids below them,
+the nose in the middle, cheeks at the sides, lips and mouth corners below, the jaw at the bottom.
+Every front canvas looks along -Z (``view = (0, 0, -1)``, canvas x = world +X). One extra side
+canvas, ``nose_side``, looks along -X (from the character's left; canvas x = world -Z, so the nose
+points left) to sketch the nose's depth.
+"""
+from __future__ import annotations
+
+from core.character import Canvas, Region, Setup
+
+SETUP_NAME = "default-face-29"
+
+FRONT = (0.0, 0.0, -1.0)
+SIDE = (-1.0, 0.0, 0.0)
+
+#: name -> (ordered joints, displacement d in metres per axis)
+REGIONS = {
+    "brow_r": (("brow_r_outer", "brow_r_mid", "brow_r_inner"), (0.006, 0.008, 0.004)),
+    "brow_l": (("brow_l_inner", "brow_l_mid", "brow_l_outer"), (0.006, 0.008, 0.004)),
+    "lid_r": (("lid_r_outer", "lid_r_mid", "lid_r_inner"), (0.004, 0.006, 0.003)),
+    "lid_l": (("lid_l_inner", "lid_l_mid", "lid_l_outer"), (0.004, 0.006, 0.003)),
+    "nose": (("nose_r", "nose_tip", "nose_l"), (0.005, 0.005, 0.008)),
+    "cheek_r": (("cheek_r_outer", "cheek_r_inner"), (0.006, 0.006, 0.006)),
+    "cheek_l": (("cheek_l_inner", "cheek_l_outer"), (0.006, 0.006, 0.006)),
+    "lip_upper": (("lip_upper_r", "lip_upper_mid", "lip_upper_l"), (0.005, 0.006, 0.004)),
+    "lip_lower": (("lip_lower_r", "lip_lower_mid", "lip_lower_l"), (0.005, 0.007, 0.004)),
+    "mouth_corners": (("mouth_corner_r", "mouth_corner_l"), (0.010, 0.010, 0.006)),
+    "jaw": (("jaw",), (0.010, 0.020, 0.010)),
+}
+
+#: canvas name -> (region, rect (x0, y0, x1, y1) in the layout, view direction)
+CANVASES = {
+    "brow_r": ("brow_r", (0.08, 0.80, 0.42, 0.94), FRONT),
+    "brow_l": ("brow_l", (0.58, 0.80, 0.92, 0.94), FRONT),
+    "lid_r": ("lid_r", (0.12, 0.66, 0.42, 0.78), FRONT),
+    "lid_l": ("lid_l", (0.58, 0.66, 0.88, 0.78), FRONT),
+    "nose": ("nose", (0.38, 0.46, 0.62, 0.64), FRONT),
+    "cheek_r": ("cheek_r", (0.04, 0.40, 0.34, 0.62), FRONT),
+    "cheek_l": ("cheek_l", (0.66, 0.40, 0.96, 0.62), FRONT),
+    "lip_upper": ("lip_upper", (0.34, 0.32, 0.66, 0.42), FRONT),
+    "lip_lower": ("lip_lower", (0.34, 0.21, 0.66, 0.31), FRONT),
+    "mouth_corners": ("mouth_corners", (0.20, 0.13, 0.80, 0.20), FRONT),
+    "jaw": ("jaw", (0.38, 0.01, 0.62, 0.11), FRONT),
+    "nose_side": ("nose", (0.76, 0.01, 0.98, 0.12), SIDE),
+}
+
+
+def default_setup() -> Setup:
+    """The setup shared by every character built on the default 29-joint face rig."""
+    regions = tuple(Region(name, joints, d) for name, (joints, d) in REGIONS.items())
+    canvases = tuple(Canvas(name, region, rect, view, (0.0, 1.0, 0.0))
+                     for name, (region, rect, view) in CANVASES.items())
+    return Setup(SETUP_NAME, regions, canvases)
