@@ -18,7 +18,8 @@ Pure: no I/O, no clock.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import copy
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -37,42 +38,92 @@ class Key:
     pose: dict
 
 
-class _RegionTrack:
-    """One region's keys as arrays: times (K,), values (K, n*3 + 6) = edit points, d, offset."""
+def _shape(entry):
+    """What must match for two keys' entries to interpolate: surface, canvas, point count."""
+    if entry is None or entry.get("surface") is None:
+        return None
+    return (entry["surface"], entry.get("canvas"), len(entry["edit_points"]), len(entry["edit_points"][0]))
 
-    def __init__(self, name: str, times, poses, interpolation: str):
+
+def _vector(entry) -> np.ndarray:
+    return np.concatenate([np.asarray(entry["edit_points"], dtype=np.float64).reshape(-1), entry["d"],
+                           entry.get("offset", [0.0, 0.0, 0.0]), entry.get("normal", [0.0, 0.0, 0.0])])
+
+
+def _entry(like: dict, value: np.ndarray) -> dict:
+    n, dim = len(like["edit_points"]), len(like["edit_points"][0])
+    k = n * dim
+    out = {"surface": like["surface"]}
+    if "canvas" in like:
+        out["canvas"] = like["canvas"]
+    out["d"] = np.maximum(value[k:k + 3], 0.0).tolist()
+    if "scale" in like:
+        out["scale"] = like["scale"]
+    out["edit_points"] = value[:k].reshape(n, dim).tolist()
+    if "offset" in like:
+        out["offset"] = value[k + 3:k + 6].tolist()
+    if "normal" in like:
+        normal = value[k + 6:k + 9]
+        norm = float(np.linalg.norm(normal))
+        out["normal"] = (normal / norm).tolist() if norm > 1e-12 else like["normal"]
+    return out
+
+
+class _RegionTrack:
+    """One region's keys. Consecutive keys whose entries have the same surface, canvas and edit
+    point count form a *run* and are interpolated; across runs the earlier key holds."""
+
+    def __init__(self, name: str, times, entries, interpolation: str, rest=None):
         self.name = name
         self.times = np.asarray(times, dtype=np.float64)
-        self.poses = poses
-        self.n = len(poses[0]["edit_points"])
-        rows = []
-        for p in poses:
-            rows.append(np.concatenate([np.asarray(p["edit_points"], dtype=np.float64).reshape(-1),
-                                        p["d"], p.get("offset", [0.0, 0.0, 0.0])]))
-        self.values = np.stack(rows)
-        self.has_offset = any("offset" in p for p in poses)
-        self._pchip = (PchipInterpolator(self.times, self.values, axis=0, extrapolate=False)
-                       if interpolation == "smooth" and len(self.times) > 2 else None)
+        self.entries = entries
+        # rest keys (surface null) take part as the rest pose in the shape of a posed neighbour
+        numeric = list(entries)
+        if rest is not None:
+            for i, e in enumerate(entries):
+                if e.get("surface") is None:
+                    like = _nearest_posed(entries, i)
+                    if like is not None:
+                        sub = rest(name, {**like, "d": e["d"], **({"scale": e["scale"]} if "scale" in e else {})})
+                        numeric[i] = sub
+        self.numeric = numeric
+        self.shapes = [_shape(e) for e in numeric]
+        self.run = np.zeros(len(entries), dtype=np.int64)
+        for i in range(1, len(entries)):
+            same = self.shapes[i] is not None and self.shapes[i] == self.shapes[i - 1]
+            self.run[i] = self.run[i - 1] + (0 if same else 1)
+        self._runs = {}
+        for r in np.unique(self.run):
+            idx = np.flatnonzero(self.run == r)
+            if len(idx) < 2 or self.shapes[idx[0]] is None:
+                continue
+            values = np.stack([_vector(numeric[i]) for i in idx])
+            pchip = (PchipInterpolator(self.times[idx], values, axis=0, extrapolate=False)
+                     if interpolation == "smooth" and len(idx) > 2 else None)
+            self._runs[int(r)] = (idx, values, pchip)
 
     def at(self, t: float) -> dict:
         times = self.times
         i = int(np.searchsorted(times, t, side="right")) - 1       # latest key at or before t
-        if t <= times[0]:
-            value, src = self.values[0], self.poses[0]
-        elif t >= times[-1]:
-            value, src = self.values[-1], self.poses[-1]
-        elif self._pchip is not None:
-            value, src = self._pchip(t), self.poses[i]
+        if i < 0:
+            return copy.deepcopy(self.entries[0])
+        if i == len(times) - 1 or t == times[i] or self.run[i] != self.run[i + 1]:
+            return copy.deepcopy(self.entries[i])                  # on a key, after the last, across runs
+        idx, values, pchip = self._runs[int(self.run[i])]
+        if pchip is not None:
+            value = pchip(t)
         else:
             s = (t - times[i]) / (times[i + 1] - times[i])
-            value, src = (1.0 - s) * self.values[i] + s * self.values[i + 1], self.poses[i]
-        k = 3 * self.n
-        out = {"surface": src["surface"], "canvas": src["canvas"],
-               "d": np.maximum(value[k:k + 3], 0.0).tolist(),
-               "edit_points": value[:k].reshape(self.n, 3).tolist()}
-        if self.has_offset:
-            out["offset"] = value[k + 3:k + 6].tolist()
-        return out
+            k = int(np.flatnonzero(idx == i)[0])
+            value = (1.0 - s) * values[k] + s * values[k + 1]
+        return _entry(self.numeric[i], value)
+
+
+def _nearest_posed(entries, i):
+    for k in sorted(range(len(entries)), key=lambda k: (abs(k - i), -k)):
+        if entries[k].get("surface") is not None:
+            return entries[k]
+    return None
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,11 +136,17 @@ class Animation:
         construction, times unique and >= 0, poses validated.
     fps : float > 0, the default playback/export frame rate
     interpolation : ``"linear"`` or ``"smooth"``
+    rest : callable ``rest(region, like) -> entry``, optional
+        The character's rest pose of ``region`` as an entry shaped like ``like`` (same surface,
+        canvas, point count, d). With it a key where a region is at rest (``surface`` null)
+        interpolates to and from the neighbouring keys; without it the region jumps at the
+        key. See :func:`session_rest`.
     """
 
     keys: tuple
     fps: float = DEFAULT_FPS
     interpolation: str = "linear"
+    rest: object = field(default=None, repr=False, compare=False)
     _tracks: dict = field(init=False, repr=False, default=None)
 
     def __post_init__(self):
@@ -113,26 +170,26 @@ class Animation:
                 raise PoseError(f"keys[{b}].time", f"two keys at the same time {keys[b].time} (keys {a} and {b})")
         keys = [keys[i] for i in order]
         object.__setattr__(self, "keys", tuple(keys))
-        object.__setattr__(self, "_tracks", self._build_tracks(order))
+        object.__setattr__(self, "_tracks", self._build_tracks())
 
-    def _build_tracks(self, order) -> dict:
+    def with_rest(self, rest) -> "Animation":
+        """The same animation interpolating from and to rest through ``rest(region, like)``
+        (see the class docstring), e.g. :func:`session_rest` of the target character."""
+        return replace(self, rest=rest)
+
+    def _build_tracks(self) -> dict:
         names = []
         for k in self.keys:
             names += [n for n in k.pose["regions"] if n not in names]
         tracks = {}
         for name in names:
             times, poses = [], []
-            for pos, k in enumerate(self.keys):
+            for k in self.keys:
                 pose = k.pose["regions"].get(name)
-                if pose is None:
-                    continue
-                if poses and len(pose["edit_points"]) != len(poses[0]["edit_points"]):
-                    raise PoseError(f"keys[{order[pos]}].pose.regions.{name}.edit_points",
-                                    f"{len(pose['edit_points'])} edit points where earlier keys have "
-                                    f"{len(poses[0]['edit_points'])}")
-                times.append(k.time)
-                poses.append(pose)
-            tracks[name] = _RegionTrack(name, times, poses, self.interpolation)
+                if pose is not None:
+                    times.append(k.time)
+                    poses.append(pose)
+            tracks[name] = _RegionTrack(name, times, poses, self.interpolation, self.rest)
         return tracks
 
     @classmethod

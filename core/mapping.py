@@ -41,13 +41,12 @@ def affine_map(c0, c1, b0, b1):
 
 
 def box_extent(box, axis) -> np.ndarray:
-    """(2,) [min, max] of ``box``'s corners projected on the unit vector ``axis``."""
+    """(2,) [min, max] of ``box``'s corners projected on the unit vector ``axis`` (exactly
+    the box's own bounds when ``axis`` is a coordinate axis)."""
     box = np.asarray(box, dtype=np.float64)
-    c = (box[0] + box[1]) / 2
-    h = (box[1] - box[0]) / 2
-    mid = float(c @ axis)
-    half = float(h @ np.abs(axis))
-    return np.array([mid - half, mid + half])
+    corners = np.stack(np.meshgrid(box[:, 0], box[:, 1], box[:, 2], indexing="ij"), axis=-1).reshape(-1, 3)
+    proj = corners @ np.asarray(axis, dtype=np.float64)
+    return np.array([proj.min(), proj.max()])
 
 
 def normalise_in_box(points, box) -> np.ndarray:

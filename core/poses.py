@@ -4,22 +4,27 @@ A *pose state* is what :meth:`core.posing.PosingSession.state` returns and
 :meth:`~core.posing.PosingSession.load_state` applies -- a JSON-able dict::
 
     {"version": 1,
-     "regions": {"brow_l": {"surface": "canvas",          # "canvas" | "mesh" | "billboard"
-                            "canvas": "brow_l",           # or None
-                            "d": [dx, dy, dz],            # the region's displacement (>= 0)
-                            "edit_points": [[u, v, w], ...],  # normalised in the region's
-                                                              # deformation space B (0..1 per axis)
-                            "offset": [ox, oy, oz]},      # billboard displacement, normalised
+     "regions": {"brow_l": {"surface": "canvas",          # "canvas" | "mesh" | "billboard" | null (rest)
+                            "canvas": "brow_l",           # canvas surface only
+                            "d": [dx, dy, dz],            # the region's displacement (>= 0, metres)
+                            "scale": 0.23,                # model size the pose was made at
+                            "edit_points": [[x, y], ...]},  # canvas: the canvas's own [0, 1]^2
+                 "nose": {"surface": "billboard", "d": [..], "scale": ..,
+                          "edit_points": [[u, v, w], ...],  # mesh/billboard: normalised in B
+                          "normal": [nx, ny, nz],          # billboard plane normal
+                          "offset": [ox, oy, oz]},         # billboard displacement / scale
                  ...}}
 
-Because edit points are normalised in B, the same state applied to another character with the
-same region names lands in *that* character's deformation spaces (retargeting). This module is
+Because edit points are normalised (in the canvas, or in B), the same state applied to another
+character with the same region names lands in *that* character's deformation spaces
+(retargeting). This module is
 pure: no file I/O (files are ``service/posefile.py``).
 
 Mirroring (a pose library's most asked-for tool): a region's twin is the region whose name
 swaps the side token (``brow_l`` <-> ``brow_r``, ``eye.L`` <-> ``eye.R``). Regions list their
 joints by increasing X, so the mirror of a region's edit points is ``u -> 1 - u`` on X with the
 order reversed: the twin's first joint (smallest X) gets the mirror of the source's last point.
+Canvas points flip x the same way for front views (other views: see :func:`mirror_region`).
 A region with no twin (``nose``, ``jaw``) mirrors onto itself.
 """
 from __future__ import annotations
@@ -28,10 +33,13 @@ import copy
 import math
 import re
 
+import numpy as np
+
 from .errors import CoreError
 
 STATE_VERSION = 1
 SURFACES = ("canvas", "mesh", "billboard")
+REGION_KEYS = ("surface", "canvas", "d", "scale", "edit_points", "normal", "offset")
 
 _SIDE_SWAP = {"l": "r", "r": "l", "L": "R", "R": "L", "left": "right", "right": "left",
               "Left": "Right", "Right": "Left", "LEFT": "RIGHT", "RIGHT": "LEFT"}
@@ -64,8 +72,38 @@ def _vector(value, field: str, *, nonnegative: bool = False) -> list:
     return out
 
 
+def _number(value, field: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+        raise PoseError(field, f"expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise PoseError(field, f"must be > 0, got {value!r}")
+    return float(value)
+
+
+def _points(eps, field: str, dim: int) -> list:
+    if not isinstance(eps, (list, tuple)) or len(eps) < 2:
+        raise PoseError(field, f"expected a list of at least 2 points, got {eps!r}")
+    out = []
+    for i, p in enumerate(eps):
+        f = f"{field}[{i}]"
+        if not isinstance(p, (list, tuple)) or len(p) != dim:
+            raise PoseError(f, f"expected {dim} numbers, got {p!r}")
+        row = []
+        for k, x in enumerate(p):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise PoseError(f"{f}[{k}]", f"expected a number, got {x!r}")
+            if not math.isfinite(float(x)):
+                raise PoseError(f"{f}[{k}]", f"not a finite number ({x})")
+            row.append(float(x))
+        out.append(row)
+    return out
+
+
 def validate_region_pose(pose, field: str = "region") -> dict:
     """Check one region's entry of a pose state; return a clean copy (floats, lists).
+
+    ``surface`` null means the region is at rest (only ``d`` and ``scale`` matter). Canvas
+    edit points are 2D (the canvas's own [0, 1]^2); mesh and billboard ones 3D (normalised in B).
 
     Raises
     ------
@@ -74,25 +112,35 @@ def validate_region_pose(pose, field: str = "region") -> dict:
     """
     if not isinstance(pose, dict):
         raise PoseError(field, f"expected an object, got {type(pose).__name__}")
-    unknown = sorted(set(pose) - {"surface", "canvas", "d", "edit_points", "offset"})
+    unknown = sorted(set(pose) - set(REGION_KEYS))
     if unknown:
-        raise PoseError(field, f"unknown keys {unknown}")
-    surface = pose.get("surface", "canvas")
-    if surface not in SURFACES:
-        raise PoseError(f"{field}.surface", f"expected one of {list(SURFACES)}, got {surface!r}")
+        raise PoseError(field, f"unknown keys {unknown} (known: {list(REGION_KEYS)})")
+    surface = pose.get("surface")
+    if surface is not None and surface not in SURFACES:
+        raise PoseError(f"{field}.surface", f"expected one of {list(SURFACES)} or null, got {surface!r}")
+    if "d" not in pose:
+        raise PoseError(f"{field}.d", "missing")
+    out = {"surface": surface, "d": _vector(pose["d"], f"{field}.d", nonnegative=True)}
+    if pose.get("scale") is not None:
+        out["scale"] = _number(pose["scale"], f"{field}.scale", positive=True)
+    if surface is None:
+        return out
     canvas = pose.get("canvas")
     if canvas is not None and not isinstance(canvas, str):
         raise PoseError(f"{field}.canvas", f"expected a canvas name or null, got {canvas!r}")
-    if "d" not in pose:
-        raise PoseError(f"{field}.d", "missing")
-    d = _vector(pose["d"], f"{field}.d", nonnegative=True)
-    eps = pose.get("edit_points")
-    if not isinstance(eps, (list, tuple)) or len(eps) == 0:
-        raise PoseError(f"{field}.edit_points", f"expected a non-empty list of [u, v, w], got {eps!r}")
-    points = [_vector(p, f"{field}.edit_points[{i}]") for i, p in enumerate(eps)]
-    out = {"surface": surface, "canvas": canvas, "d": d, "edit_points": points}
-    if pose.get("offset") is not None:
-        out["offset"] = _vector(pose["offset"], f"{field}.offset")
+    if surface == "canvas":
+        out["canvas"] = canvas
+    if "edit_points" not in pose:
+        raise PoseError(f"{field}.edit_points", "missing")
+    out["edit_points"] = _points(pose["edit_points"], f"{field}.edit_points", 2 if surface == "canvas" else 3)
+    if surface == "billboard":
+        if pose.get("normal") is not None:
+            normal = _vector(pose["normal"], f"{field}.normal")
+            if not any(normal):
+                raise PoseError(f"{field}.normal", "zero vector")
+            out["normal"] = normal
+        if pose.get("offset") is not None:
+            out["offset"] = _vector(pose["offset"], f"{field}.offset")
     return out
 
 
@@ -159,52 +207,78 @@ def twin_name(name: str):
     return None if out == name else out
 
 
-def mirror_region_pose(pose: dict, joint_count: int | None = None) -> dict:
-    """The X-mirror of one region's pose (``u -> 1 - u``, order reversed; offset x negated).
+def _canvas_flips(source, twin) -> tuple:
+    """(flip x, flip y) taking a point on ``source``'s canvas to the X-mirrored point on ``twin``'s.
+
+    Canvas x runs along ``right = view x up``, y along ``up``; mirroring negates world X. An axis
+    flips (c -> 1 - c) when the twin's axis points against the mirrored source axis.
+    """
+    if source is None or twin is None:
+        return True, False                                   # front views: x flips, y stays
+    mirror = np.array([-1.0, 1.0, 1.0])
+    flips = []
+    for a, b in ((source.right, twin.right), (source.up, twin.up)):
+        c = float(np.dot(np.asarray(b), mirror * np.asarray(a)))
+        if abs(abs(c) - 1.0) > 1e-6:
+            raise PoseError(f"canvas {twin.name!r}",
+                            f"is not the mirror image of canvas {source.name!r} (axes not aligned)")
+        flips.append(c < 0)
+    return tuple(flips)
+
+
+def mirror_region_pose(pose: dict, joint_count: int | None = None, flips=(True, False)) -> dict:
+    """The X-mirror of one region's pose, for its twin region.
+
+    Mesh and billboard points (normalised in B): ``u -> 1 - u``; canvas points: ``x -> 1 - x``
+    (or as ``flips`` says for canvases that are not front views); the order is reversed so
+    the twin's joints, also listed by increasing X, get the mirrored points. Billboard
+    ``normal`` and ``offset`` have their x negated; d and scale stay.
 
     Parameters
     ----------
     pose : dict, a validated region pose
     joint_count : int, optional
-        The region's joint count t. When a region has fewer joints than edit points (a
-        region with 1 or 2 joints still keeps 3 edit points, §4 eq. 1: one joint uses the
-        middle point, two joints the first and the middle), the points that drive joints are
-        mirrored and reversed, and the curve is completed so the same points drive the
-        twin's joints. Without it every point is taken to drive a joint.
+        The twin's joint count t. A region with 1 or 2 joints keeps 3 edit points (§4 eq. 1:
+        one joint uses the middle point, two joints the first and the middle); for t = 2 the
+        two driving points are mirrored and swapped and the curve completed through them.
+        Without it every point is taken to drive a joint.
+    flips : (bool, bool), canvas x / y flips (see ``_canvas_flips``)
     """
-    pts = [[1.0 - p[0], p[1], p[2]] for p in pose["edit_points"]]
-    n = len(pts)
-    if joint_count is None or joint_count >= n or joint_count >= 3:
-        mirrored = pts[::-1]
-    elif joint_count == 1:
-        mirrored = pts[::-1]           # the middle point stays the middle point
-    else:                              # t == 2 of n >= 3 points: joints use points 0 and n//2
-        a, b = pts[(n - 1) // 2], pts[0]        # new joint 0 <- old joint 1, new joint 1 <- old joint 0
-        mirrored = _two_joint_curve(a, b, n)
     out = copy.deepcopy(pose)
-    out["edit_points"] = mirrored
-    if "offset" in out:
-        out["offset"] = [-out["offset"][0], out["offset"][1], out["offset"][2]]
+    if pose.get("surface") is None:
+        return out
+    if pose["surface"] == "canvas":
+        fx, fy = flips
+        pts = [[1.0 - p[0] if fx else p[0], 1.0 - p[1] if fy else p[1]] for p in pose["edit_points"]]
+    else:
+        pts = [[1.0 - p[0], p[1], p[2]] for p in pose["edit_points"]]
+    n = len(pts)
+    if joint_count == 2 and n >= 3:           # joints use points 0 and (n-1)//2
+        out["edit_points"] = _two_joint_curve(pts[(n - 1) // 2], pts[0], n)
+    else:
+        out["edit_points"] = pts[::-1]        # (t = 1 keeps the middle point in the middle)
+    for key in ("offset", "normal"):
+        if key in out:
+            out[key] = [-out[key][0], out[key][1], out[key][2]]
     return out
 
 
 def _two_joint_curve(first, middle, n: int) -> list:
-    """n points on the straight line through ``first`` (index 0) and ``middle`` (index mid)."""
+    """n points on the straight line through ``first`` (index 0) and ``middle`` (index (n-1)//2)."""
     mid = (n - 1) // 2
-    return [[first[k] + (middle[k] - first[k]) * i / mid for k in range(3)] for i in range(n)]
+    return [[first[k] + (middle[k] - first[k]) * i / mid for k in range(len(first))] for i in range(n)]
 
 
-def mirror_region(state: dict, region: str, *, joint_counts=None, canvases=None,
-                  field: str = "pose") -> dict:
+def mirror_region(state: dict, region: str, setup=None, field: str = "pose") -> dict:
     """Copy ``region``'s pose, mirrored, onto its twin (or onto itself if it has no twin).
 
     Parameters
     ----------
     state : dict, a validated pose state
     region : str, the source region (must be set in ``state``)
-    joint_counts : mapping region -> joint count, optional (see :func:`mirror_region_pose`)
-    canvases : mapping region -> canvas name, optional; the twin's canvas. Without it the
-        canvas name's side token is swapped.
+    setup : core.character.Setup, optional
+        Gives the twin's joint count and canvas (and the canvases' axes). Without it, canvases
+        are taken as front views and canvas names have their side token swapped.
 
     Returns
     -------
@@ -214,28 +288,38 @@ def mirror_region(state: dict, region: str, *, joint_counts=None, canvases=None,
         raise PoseError(f"{field}.regions.{region}",
                         f"not set in this pose (it sets {sorted(state['regions'])})")
     target = twin_name(region) or region
-    if joint_counts is not None and target not in joint_counts:
-        raise PoseError(f"{field}.regions.{region}", f"its twin {target!r} is not a region of the character")
-    count = None if joint_counts is None else int(joint_counts[target])
-    pose = mirror_region_pose(state["regions"][region], count)
-    if canvases is not None and target in canvases:
-        pose["canvas"] = canvases[target]
-    elif pose.get("canvas"):
-        pose["canvas"] = twin_name(pose["canvas"]) or pose["canvas"]
+    pose = state["regions"][region]
+    count, flips, canvas = None, (True, False), None
+    if pose.get("surface") == "canvas" and pose.get("canvas"):
+        canvas = twin_name(pose["canvas"]) or pose["canvas"]
+    if setup is not None:
+        names = [r.name for r in setup.regions]
+        if target not in names:
+            raise PoseError(f"{field}.regions.{region}", f"its twin {target!r} is not a region of setup {setup.name!r}")
+        count = len(setup.region(target).joints)
+        if pose.get("surface") == "canvas":
+            source = next((c for c in setup.canvases if c.name == pose.get("canvas")), None)
+            twins = [c for c in setup.canvases if c.region == target]
+            twin = next((c for c in twins if c.name == canvas), twins[0] if twins else None)
+            if twin is None:
+                raise PoseError(f"{field}.regions.{region}.canvas", f"region {target!r} has no canvas")
+            flips, canvas = _canvas_flips(source, twin), twin.name
+    mirrored = mirror_region_pose(pose, count, flips)
+    if mirrored.get("surface") == "canvas":
+        mirrored["canvas"] = canvas
     out = copy_state(state)
-    out["regions"][target] = pose
+    out["regions"][target] = mirrored
     return out
 
 
-def mirror_state(state: dict, *, joint_counts=None, canvases=None) -> dict:
+def mirror_state(state: dict, setup=None) -> dict:
     """The whole pose mirrored: twins swap their mirrored poses, unpaired regions mirror in place.
 
-    A region whose twin is not set in ``state`` leaves its mirror on the twin and the region
-    itself is dropped (it is at rest in the mirror image, as the twin was).
+    A region whose twin is not set in ``state`` is dropped from the result (it is at rest in
+    the mirror image, as its twin was).
     """
     out = {"version": STATE_VERSION, "regions": {}}
     for name in state["regions"]:
-        mirrored = mirror_region(state, name, joint_counts=joint_counts, canvases=canvases)
         target = twin_name(name) or name
-        out["regions"][target] = mirrored["regions"][target]
+        out["regions"][target] = mirror_region(state, name, setup)["regions"][target]
     return out

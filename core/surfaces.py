@@ -330,7 +330,7 @@ class ActiveStroke:
             idx = self.model.steps * (n - 1) / (k - 1)      # eq. 1: i·(n−1)/(t−1), exact
         if (session.options.reorient and self.expected is not None
                 and float((pts[n - 1] - pts[0]) @ self.expected) < 0.0):
-            idx = (n - 1) - idx[::-1]        # the same points, read from the stroke's end
+            idx = (n - 1) - idx                  # the same points, read from the stroke's end
         return points_at(idx)
 
     def _partial(self, session, pts, points_at):
