@@ -37,7 +37,7 @@ QUANTUM = 2.0 ** -24
 HALF_WIDTH = 0.079      # x semi-axis at the temples
 HALF_HEIGHT = 0.12      # y semi-axis
 DEPTH_FRONT = 0.092     # z semi-axis towards the face
-DEPTH_BACK = 0.100      # z semi-axis towards the back of the head
+DEPTH_BACK = 0.096      # z semi-axis towards the back of the head
 SUPER_EXPONENT = 2.5    # > 2 flattens the face a little (superellipsoid)
 JAW_TAPER = 0.22        # fraction of the width lost from cheekbones to chin
 
@@ -223,7 +223,8 @@ def face_relief(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     h = h - 0.0032 * _bar(x, 0.0, 1.02 * mw) * np.exp(-0.5 * ((y - mouth_line) / 0.0014) ** 2)
     h = h - 0.0020 * _gauss(x, y, 0.0, my - 0.0155, 0.013, 0.0035)
     chx, chy = FEATURES["chin"]
-    h = h + 0.0070 * _gauss(x, y, chx, chy, 0.016, 0.011)
+    h = h + 0.0095 * _gauss(x, y, chx, chy, 0.017, 0.013)
+    h = h + 0.0060 * _gauss(x, y, 0.0, -0.085, 0.035, 0.022)     # the front of the jaw
     return h
 
 

@@ -68,7 +68,7 @@ def paint(vertices: np.ndarray) -> np.ndarray:
     my, mw = FEATURES["mouth_y"], FEATURES["mouth_half_width"]
     span = np.exp(-((x / (1.02 * mw)) ** 4))
     mouth_line = my + 0.0012 * (x / mw) ** 2
-    lips = span * _step(0.0095, 0.0070, np.abs(y - (mouth_line - 0.0005)))
+    lips = span * _step(0.0090, 0.0065, np.abs(y - (mouth_line - 0.0005)))
     out = _mix(LIPS, out, lips * front)
-    out = _mix(MOUTH, out, span * _step(0.0018, 0.0008, np.abs(y - mouth_line)) * front)
+    out = _mix(MOUTH, out, span * _step(0.0024, 0.0012, np.abs(y - mouth_line)) * front)
     return np.clip(out, 0.0, 1.0)

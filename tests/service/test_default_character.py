@@ -11,7 +11,7 @@ from service.characters.default_head_rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "6b070d28f0302f187320dec06311f6ac7c3145068dfbbba3561c341d231ccf3d"
+PINNED_FINGERPRINT = "35f4472a967d6f9b2ab892fd549cce045478b2df4631abe8baab3c2b3343e42e"
 
 REGIONS = {
     "brow_r": ["brow_r_outer", "brow_r_mid", "brow_r_inner"],
@@ -221,3 +221,48 @@ def test_icosphere_and_warp_are_well_formed():
 def test_raycast_reports_a_miss_clearly(ch):
     with pytest.raises(ValueError, match="misses the mesh"):
         raycast_first_hit(ch.vertices, ch.faces, [[1.0, 1.0, 1.0]], (0.0, 0.0, -1.0))
+
+
+def test_example_expression_through_the_posing_session(ch):
+    from service.characters.default_head_demo_pose import EXPRESSION, posed_example
+    vertices, positions = posed_example(ch)
+    moved = positions - ch.rig.rest_positions
+    names = list(ch.rig.joint_names)
+    for region, targets in EXPRESSION.items():
+        for joint, offset in targets.items():
+            # x, y exactly as drawn on the front canvas; depth from the ray cast onto R_m
+            assert np.allclose(moved[names.index(joint), :2], offset[:2], atol=1e-9), joint
+    assert np.all(moved[names.index("nose_tip")] == 0)
+    assert vertices.shape == ch.vertices.shape
+    shift = np.linalg.norm(vertices - ch.vertices, axis=1)
+    assert shift[ch.vertices[:, 2] < 0].max() == 0.0          # the back of the head stays
+    assert 0.005 < shift.max() < 0.03
+
+
+def test_render_png_writes_a_picture_of_the_face(ch, tmp_path):
+    import struct
+    import zlib
+    from service.characters.default_head_paint import paint
+    from service.render import BACKGROUND, render_png
+    path = render_png(ch.vertices, ch.faces, tmp_path / "head.png", joints=ch.rig.rest_positions,
+                      size=(64, 48), colours=paint(ch.vertices))
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = struct.unpack(">II", data[16:24])
+    assert (width, height) == (64, 48)
+    idat = data[data.index(b"IDAT") + 4:data.index(b"IEND") - 8]
+    raw = np.frombuffer(zlib.decompress(idat), np.uint8).reshape(48, 1 + 64 * 3)
+    rgb = raw[:, 1:].reshape(48, 64, 3)
+    background = np.rint(np.array(BACKGROUND) * 255)
+    covered = np.any(np.abs(rgb.astype(float) - background) > 3, axis=2)
+    assert covered[24, 32]                      # the face is in the middle
+    assert not covered[0, 0] and not covered[47, 63]
+    assert 0.2 < covered.mean() < 0.8
+
+
+def test_render_rejects_bad_shapes(ch):
+    from service.render import render_rgb
+    with pytest.raises(ValueError, match="vertices: expected"):
+        render_rgb(ch.vertices[:, :2], ch.faces)
+    with pytest.raises(ValueError, match="colours: expected"):
+        render_rgb(ch.vertices, ch.faces, colours=np.zeros((3, 3)))
