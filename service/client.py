@@ -138,9 +138,11 @@ class Client:
             raise TimeoutError(f"events socket {self.endpoints.events} not accepting") from None
 
     # ------------------------------------------------------------ poses
-    def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000) -> "Subscription":
+    def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000,
+                  wait_connected: float = 2.0) -> "Subscription":
         """A :class:`Subscription` to one character, several, or all (``None``)."""
-        return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm)
+        return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm,
+                            wait_connected=wait_connected)
 
     def close(self) -> None:
         for s in (self._dealer, self._push):
@@ -172,7 +174,8 @@ class Subscription:
     the snapshot, dropped).
     """
 
-    def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000):
+    def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000,
+                 wait_connected: float = 2.0):
         self.client = client
         if isinstance(characters, str):
             characters = [characters]
@@ -186,9 +189,16 @@ class Subscription:
         s.setsockopt(zmq.RCVHWM, rcvhwm)
         for topic in ([topic_for(c) for c in self.characters] if self.characters else [TOPIC_PREFIX]):
             s.setsockopt(zmq.SUBSCRIBE, topic)
+        monitor = s.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED) if wait_connected else None
         for ep in client.endpoints.poses:
             s.connect(ep)
         self.socket = s
+        if monitor is not None:
+            # Frames published before our subscription reaches the server are not ours to
+            # see; waiting for the handshake makes the snapshot below cover them.
+            self.connected = bool(monitor.poll(int(wait_connected * 1000)))
+            s.disable_monitor()
+            monitor.close(0)
         for c in sorted(self.characters or ()):
             self.resync(c)
 
@@ -279,3 +289,75 @@ class Subscription:
 
     def close(self) -> None:
         self.socket.close()
+
+
+class LocalServer:
+    """A ``python -m service.server`` child process on free loopback ports (tests, benchmarks,
+    the demo). ``args`` are ``sketchx serve`` arguments; the endpoints come from its ready
+    line. Use as a context manager; :meth:`stop` sends SIGTERM and returns the exit status.
+    """
+
+    def __init__(self, *args, bind: str = "tcp://127.0.0.1:*", ready_timeout: float = 120.0,
+                 env=None, cwd=None, log_path=None):
+        import json
+        import os
+        import selectors
+        import subprocess
+        import sys
+        import tempfile
+        cmd = [sys.executable, "-m", "service.server", "--bind", bind, *map(str, args)]
+        self._log = open(log_path, "w+") if log_path else tempfile.TemporaryFile("w+")
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
+                                     env=env, cwd=cwd, start_new_session=True)
+        sel = selectors.DefaultSelector()
+        sel.register(self.proc.stdout, selectors.EVENT_READ)
+        deadline = time.monotonic() + ready_timeout
+        line = ""
+        while not line.endswith("\n"):
+            left = deadline - time.monotonic()
+            if left <= 0 or self.proc.poll() is not None and not sel.select(0):
+                self.stop(timeout=5)
+                raise RuntimeError(f"server did not become ready ({' '.join(cmd)}): {self.log()[-2000:]}")
+            if sel.select(min(left, 0.5)):
+                chunk = os.read(self.proc.stdout.fileno(), 4096).decode()
+                if not chunk and self.proc.poll() is not None:
+                    continue
+                line += chunk
+        sel.close()
+        self.ready = json.loads(line.splitlines()[0])
+        self.endpoints = _endpoints(self.ready["endpoints"])
+        self.epoch = self.ready["epoch"]
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def client(self, **kw) -> Client:
+        return Client(self.endpoints, **kw)
+
+    def log(self) -> str:
+        """What the server wrote on stderr so far."""
+        self._log.flush()
+        self._log.seek(0)
+        return self._log.read()
+
+    def stop(self, sig=None, timeout: float = 10.0):
+        """Signal the server (SIGTERM by default) and wait; kills it after ``timeout`` s."""
+        import signal
+        import subprocess
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig or signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout:
+            self.proc.stdout.close()
+        return self.proc.returncode
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()

@@ -18,8 +18,6 @@ Every message class owns its framing: ``encode() -> frames`` / ``decode(frames)`
 """
 from __future__ import annotations
 
-import math
-
 import msgpack
 import numpy as np
 
@@ -40,8 +38,6 @@ HARD_MAX_MESSAGE = 1024 * 1024
 
 _F32 = np.dtype("<f4")
 _packb = msgpack.Packer(use_bin_type=True).pack
-_HEADER_KEYS = ("v", "type", "character", "seq", "epoch", "t", "ts", "changed", "joints",
-                "rig", "layout")
 
 
 class ProtocolError(Exception):
@@ -372,7 +368,3 @@ class Reply:
             raise ProtocolError("reply", "expected a map with 'ok'")
         return body
 
-
-def finite_or_none(x):
-    """Wire-safe float: msgpack can carry NaN, but the protocol never emits one."""
-    return x if isinstance(x, (int, float)) and math.isfinite(x) else None

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import zmq
 
 from core.errors import CoreError, EventError
-from core.events import COMMANDS, Command, event_from_dict
+from core.events import COMMANDS, event_from_dict
 
 from . import protocol as P
 from .protocol import PoseFrame, ProtocolError, Reply, Request, RigChanged, RigDescription, Snapshot

@@ -61,7 +61,6 @@ def run(args) -> int:
     except ValueError as e:
         raise CliError(str(e)) from None
     ctx = zmq.Context()
-    pairs = []
 
     def sock(kind, binds=(), connects=()):
         s = ctx.socket(kind)

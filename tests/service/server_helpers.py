@@ -1,0 +1,163 @@
+"""Helpers of the server tests: recorded sessions, offline replay, pusher/subscriber processes.
+
+Every wait here has a timeout; processes are started with ``sys.executable`` so they use the
+same environment as the tests.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import CoreError
+from core.events import event_from_dict
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: A pusher process: reads a .jsonl session and pushes every event to the server.
+PUSHER = r"""
+import json, sys, time
+from service.client import Client
+endpoints, path, rate = json.loads(sys.argv[1]), sys.argv[2], float(sys.argv[3])
+c = Client(endpoints, timeout=10.0)
+n = 0
+t0 = time.perf_counter()
+with open(path) as f:
+    for line in f:
+        if line.strip():
+            c.send_event(json.loads(line))
+            n += 1
+            if rate > 0:
+                while time.perf_counter() < t0 + n / rate:
+                    pass
+c.close()
+print(n)
+"""
+
+#: A Python subscriber process: snapshot, then one JSON line per new pose frame.
+SUBSCRIBER = r"""
+import json, sys
+from pathlib import Path
+from service.client import Client
+endpoints, character, count, ready = json.loads(sys.argv[1]), sys.argv[2], int(sys.argv[3]), sys.argv[4]
+c = Client(endpoints, timeout=10.0)
+sub = c.subscribe(character)
+snap = sub.snapshot(character)
+print(json.dumps({"snapshot": {"seq": snap.seq, "positions": snap.positions.tolist()}}), flush=True)
+Path(ready).write_text("ready\n")
+got = 0
+while got < count:
+    f = sub.recv(timeout=20.0)
+    if f is None:
+        sys.exit(3)
+    if f.type != "pose":
+        continue
+    got += 1
+    print(json.dumps({"seq": f.seq, "t": f.t, "changed": list(f.changed), "gaps": sub.gaps,
+                      "positions": f.positions.tolist()}), flush=True)
+"""
+
+
+def stroke_events(character, *, strokes_per_canvas: int = 2, samples: int = 24,
+                  source: str = "tablet-1", name: str = "default", rate: float = 240.0) -> list:
+    """A recorded session: canvas strokes on every canvas of the character's setup.
+
+    Each stroke is a gentle arc across the canvas (down, moves, up); strokes alternate
+    direction of curvature so poses differ. Times at ``rate`` Hz from 0.
+    """
+    out, t, stroke = [], 0.0, 0
+    for k in range(strokes_per_canvas):
+        for canvas in character.setup.canvases:
+            stroke += 1
+            for i in range(samples):
+                u = i / (samples - 1)
+                phase = "down" if i == 0 else "up" if i == samples - 1 else "move"
+                y = 0.5 + (0.3 if k % 2 == 0 else -0.25) * math.sin(math.pi * u)
+                out.append({"kind": "sample", "t": round(t, 6), "stroke": stroke, "phase": phase,
+                            "surface": "canvas", "canvas": canvas.name, "x": 0.1 + 0.8 * u,
+                            "y": y, "character": name, "source": source})
+                t += 1.0 / rate
+    return out
+
+
+def write_jsonl(path, events) -> Path:
+    path = Path(path)
+    path.write_text("".join(json.dumps(e) + "\n" for e in events))
+    return path
+
+
+def offline_replay(character, events) -> list:
+    """[(changed, positions (J, 3) float32)] for every event that produced a pose, the way
+    the server applies them (core rejections leave the state unchanged)."""
+    from core.posing import PosingSession
+    session = PosingSession(character)
+    out = []
+    for d in events:
+        try:
+            pose = session.apply(event_from_dict(d))
+        except CoreError:
+            continue
+        if pose is not None:
+            out.append((tuple(pose.changed), np.asarray(pose.positions, dtype="<f4")))
+    return out
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in e.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return e
+
+
+def start_python(code: str, *args, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code, *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env(), cwd=str(ROOT), **kw)
+
+
+def wait_file(path, proc=None, timeout: float = 60.0) -> None:
+    """Wait until ``path`` exists (a child's ready file); fail early if ``proc`` died."""
+    deadline = time.monotonic() + timeout
+    while not Path(path).exists():
+        if proc is not None and proc.poll() is not None:
+            out, err = proc.communicate(timeout=5)
+            raise AssertionError(f"process exited {proc.returncode} before ready: {err[-2000:]}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{path} not written within {timeout} s")
+        time.sleep(0.02)
+
+
+def finish(proc, timeout: float = 60.0) -> tuple:
+    """(returncode, stdout lines as JSON) of a child, killed after ``timeout`` s."""
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"process did not finish within {timeout} s: {err[-2000:]}") from None
+    lines = [json.loads(x) for x in out.splitlines() if x.strip()]
+    return proc.returncode, lines, err
+
+
+def push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> int:
+    """Push a .jsonl session from a separate process; returns the number of events sent."""
+    proc = start_python(PUSHER, json.dumps(endpoints.to_map()), path, rate)
+    rc, lines, err = finish(proc, timeout)
+    assert rc == 0, err
+    return lines[0]
+
+
+def wait_until(predicate, timeout: float = 30.0, interval: float = 0.05):
+    """Poll ``predicate()`` until it returns a truthy value; fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        v = predicate()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"condition not met within {timeout} s")
+        time.sleep(interval)
