@@ -66,6 +66,15 @@ class _Buffer:
         self.a[self.n] = row
         self.n += 1
 
+    def append_pair(self, a, b):
+        """Append one row made of two halves (a ray's origin and direction)."""
+        if self.n == len(self.a):
+            self.a = np.concatenate([self.a, np.empty_like(self.a)])
+        h = len(a)
+        self.a[self.n, :h] = a
+        self.a[self.n, h:] = b
+        self.n += 1
+
     @property
     def view(self) -> np.ndarray:
         return self.a[:self.n]
@@ -232,7 +241,7 @@ class ActiveStroke:
             self._set_region(session, ev.region or self._nearest_region(session, p))
         self.inside += 1
         self.samples.append(p)
-        self.rays.append(np.concatenate([o, d]))
+        self.rays.append_pair(o, d)
         if self.samples.n < 2:
             return False
         ep = self._edit_points(session, self.samples.view, lambda idx: self._cast_at(session, idx))
@@ -337,15 +346,16 @@ class ActiveStroke:
         """A stroke starting and ending near the region's curve replaces only that part:
         edit points whose place on the old curve lies between the stroke's ends move onto the
         stroke (at the same fraction of its length); the others stay."""
-        tol = self._tolerance(session)
-        if self.samples.n == 2:
-            self.starts_near = self.old.locate(pts[0])[0] <= tol
+        if self.samples.n == 2:                      # decided once, at the stroke's start
+            self.tol = self._tolerance(session)
+            d_start, self.p_start = self.old.locate(pts[0])
+            self.starts_near = d_start <= self.tol
         if not self.starts_near:
             return None
         d_end, p_b = self.old.locate(pts[-1])
-        if d_end > tol:
+        if d_end > self.tol:
             return None
-        p_a = self.old.locate(pts[0])[1]
+        p_a = self.p_start
         forward = p_b >= p_a
         lo_f, hi_f = (p_a, p_b) if forward else (p_b, p_a)
         if hi_f - lo_f <= 1e-9:

@@ -1,0 +1,117 @@
+"""Cost of one stroke sample -> updated pose in the mapping core (issue "Mapping core").
+
+On the Lee Perry-Smith head (17,684 triangles) with the project's 29-joint rig: the median
+time of ``PosingSession.apply`` for mesh and canvas stroke samples, beside a floor measured
+in the same run (one direct embreex ray query and one numpy no-op). Targets: mesh <= 50 us,
+canvas <= 30 us. Run: ``python benchmarks/bench_core.py [--shared ../shared]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.events import StrokeSample  # noqa: E402
+from core.posing import PosingSession  # noqa: E402
+
+
+def load_head(shared: Path):
+    path = shared / "assets" / "lee-perry-smith" / "LeePerrySmith.glb"
+    if path.exists():
+        from service.characters.autorig import lee_perry_smith_character
+        return lee_perry_smith_character(path), "Lee Perry-Smith (17,684 triangles)"
+    from service.characters import load_character
+    print(f"note: {path} not found; measuring on the default character instead")
+    c = load_character("default")
+    return c, f"default character ({len(c.faces)} triangles)"
+
+
+def timed(fn, items, repeat=1):
+    """Median ns of fn(item) over items."""
+    out = []
+    pc = time.perf_counter_ns
+    for _ in range(repeat):
+        for it in items:
+            t0 = pc()
+            fn(it)
+            out.append(pc() - t0)
+    return statistics.median(out) / 1000.0
+
+
+def canvas_events(character, strokes=40, samples=120):
+    evs = []
+    canvases = [c for c in character.setup.canvases]
+    for s in range(strokes):
+        c = canvases[s % len(canvases)]
+        x = np.linspace(0.05, 0.95, samples)
+        y = 0.5 + 0.3 * np.sin(x * np.pi + s)
+        for i in range(samples):
+            evs.append(StrokeSample(t=s + i / 240, stroke=s, surface="canvas", canvas=c.name,
+                                    phase="down" if i == 0 else "up" if i == samples - 1 else "move",
+                                    x=float(x[i]), y=float(y[i])))
+    return evs
+
+
+def mesh_events(character, strokes=40, samples=120):
+    evs = []
+    names = [r.name for r in character.setup.regions]
+    rest = character.rig.rest_positions
+    for s in range(strokes):
+        idx = character.region_joint_indices(names[s % len(names)])
+        a, b = rest[idx[0]], rest[idx[-1]]
+        if len(idx) == 1:
+            a, b = a - [0.02 * character.scale, 0, 0], a + [0.02 * character.scale, 0, 0]
+        for i in range(samples):
+            p = a + (b - a) * i / (samples - 1) + np.array([0, 0.01 * character.scale * np.sin(i / 9), 0])
+            evs.append(StrokeSample(t=s + i / 240, stroke=1000 + s, surface="mesh",
+                                    phase="down" if i == 0 else "up" if i == samples - 1 else "move",
+                                    origin=(float(p[0]), float(p[1]), float(p[2]) + 10 * character.scale),
+                                    direction=(0.0, 0.0, -1.0)))
+    return evs
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    character, label = load_head(args.shared)
+    session = PosingSession(character)
+    scene = session.caster._scene
+    o = np.array([[0.0, 0.0, 10.0]], dtype=np.float32)
+    d = np.array([[0.0, 0.0, -1.0]], dtype=np.float32)
+    x = np.zeros(3)
+    floor_items = range(20000)
+    ray = timed(lambda _: scene.run(o, d), floor_items, args.repeat)
+    noop = timed(lambda _: x + 0.0, floor_items, args.repeat)
+    floor = ray + noop
+    canvas = timed(session.apply, canvas_events(character), args.repeat)
+    session.reset()
+    mesh = timed(session.apply, mesh_events(character), args.repeat)
+
+    print(f"# one stroke sample -> updated pose, {label}, {len(character.rig)} joints, one thread")
+    print(f"| {'measure':<38} | {'median us':>9} | {'x floor':>7} | {'target':>8} |")
+    print(f"|{'-' * 40}|{'-' * 11}|{'-' * 9}|{'-' * 10}|")
+    rows = [("floor: embreex 1-ray query", ray, None), ("floor: numpy no-op", noop, None),
+            ("floor: ray + no-op", floor, None),
+            ("canvas stroke sample -> pose", canvas, 30.0), ("mesh stroke sample -> pose", mesh, 50.0)]
+    for name, us, target in rows:
+        ratio = f"{us / floor:.1f}" if target else ""
+        tgt = f"<= {target:.0f}" if target else ""
+        print(f"| {name:<38} | {us:>9.2f} | {ratio:>7} | {tgt:>8} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
