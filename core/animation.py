@@ -241,3 +241,59 @@ class Animation:
     def sample(self, fps: float | None = None) -> list:
         """``[(t, state), ...]`` at :meth:`frame_times` -- playback at any frame rate."""
         return [(float(t), self.state_at(t)) for t in self.frame_times(fps)]
+
+
+def session_rest(session):
+    """``rest(region, like)`` for :class:`core.posing.PosingSession` ``session``'s character.
+
+    Returns a function giving the region's rest joints as a pose entry shaped like ``like``:
+    the rest joints normalised on ``like``'s canvas (or in B, for mesh and billboard), in
+    ``like``'s d and scale, completed to ``like``'s edit point count (a 1-joint region gets
+    points either side of its joint, a 2-joint region the line through its two). Applying it
+    gives the rest pose up to the surface projection of the method (canvas depth, tangent step).
+    """
+    from . import mapping
+
+    character = session.character
+
+    def rest(region: str, like: dict) -> dict:
+        m = session.regions[region]
+        scale = float(like.get("scale") or session.scale)
+        d = np.asarray(like["d"], dtype=np.float64) * (session.scale / scale)
+        box = mapping.deformation_space(m.box, d)
+        out = {k: copy.deepcopy(v) for k, v in like.items() if k not in ("offset",)}
+        if like["surface"] == "canvas":
+            canvases = [c for c in character.setup.canvases if c.region == region]
+            canvas = next((c for c in canvases if c.name == like.get("canvas")), canvases[0] if canvases else None)
+            if canvas is None:
+                raise PoseError(f"regions.{region}.canvas", "the character has no canvas for this region")
+            frame = mapping.CanvasFrame(canvas.view, canvas.up)
+            a, f = frame.map_coefficients(box)
+            safe = np.where(a != 0, a, 1.0)
+            q = np.where(a != 0, (frame.to_frame(m.rest)[:, :2] - f) / safe, 0.5)
+        else:
+            q = mapping.normalise_in_box(m.rest, box)
+            if like["surface"] == "billboard":
+                out["offset"] = [0.0, 0.0, 0.0]
+        out["edit_points"] = _complete(q, len(like["edit_points"])).tolist()
+        return out
+
+    return rest
+
+
+def _complete(q: np.ndarray, n: int) -> np.ndarray:
+    """(n, dim) edit points whose driving points (eq. 1's choice) are the t points ``q``."""
+    t = len(q)
+    if t == n:
+        return q.copy()
+    if t == 1:
+        step = np.zeros(q.shape[1])
+        step[0] = 0.25
+        return q[0] + np.outer(np.arange(n) - (n - 1) // 2, step)
+    if t == 2:
+        mid = (n - 1) // 2
+        return q[0] + np.outer(np.arange(n) / mid, q[1] - q[0])
+    s = np.linspace(0.0, t - 1.0, n)                       # another count: resample the polyline
+    lo = np.minimum(np.floor(s).astype(int), t - 2)
+    frac = (s - lo)[:, None]
+    return (1 - frac) * q[lo] + frac * q[lo + 1]

@@ -10,10 +10,14 @@ def close(a, b):
     return np.asarray(a).shape == np.asarray(b).shape and np.allclose(a, b, rtol=0, atol=1e-12)
 
 
-def pose(points, d=(0.01, 0.01, 0.0), surface="canvas", canvas="c", offset=None):
-    r = {"surface": surface, "canvas": canvas, "d": list(d), "edit_points": [list(p) for p in points]}
+def pose(points, d=(0.01, 0.01, 0.0), surface="canvas", canvas="c", offset=None, normal=None):
+    r = {"surface": surface, "d": list(d), "edit_points": [list(p) for p in points]}
+    if surface == "canvas":
+        r["canvas"] = canvas
     if offset is not None:
         r["offset"] = list(offset)
+    if normal is not None:
+        r["normal"] = list(normal)
     return r
 
 
@@ -22,7 +26,7 @@ def state(**regions):
 
 
 def brow(y, d=0.01):
-    return pose([(0.1, y, 0.5), (0.5, y + 0.1, 0.5), (0.9, y, 0.5)], d=(d, d, 0.0))
+    return pose([(0.1, y), (0.5, y + 0.1), (0.9, y)], d=(d, d, 0.0))
 
 
 KEYS = [(0.0, state(brow_l=brow(0.2))), (1.0, state(brow_l=brow(0.8, 0.05))), (3.0, state(brow_l=brow(0.4)))]
@@ -44,7 +48,7 @@ def test_linear_interpolation_matches_keys_and_midpoints():
     for t, s in KEYS:
         got, want = anim.state_at(t)["regions"]["brow_l"], s["regions"]["brow_l"]
         assert close(got["edit_points"], want["edit_points"]) and close(got["d"], want["d"])
-        assert (got["surface"], got["canvas"]) == (want["surface"], want["canvas"])
+        assert got == want
     assert y_at(anim, 0.5) == pytest.approx(0.5)
     assert y_at(anim, 2.0) == pytest.approx(0.6)
     assert anim.state_at(0.25)["regions"]["brow_l"]["d"][0] == pytest.approx(0.02)
@@ -75,7 +79,7 @@ def test_smooth_passes_through_keys_is_c1_and_never_overshoots():
 
 
 def test_regions_missing_from_some_keys_interpolate_between_their_own_keys():
-    jaw = lambda y: pose([(0.5, y, 0.5)] * 3)
+    jaw = lambda y: pose([(0.5, y)] * 3)
     keys = [(0.0, state(brow_l=brow(0.2), jaw=jaw(0.0))), (1.0, state(brow_l=brow(0.4))),
             (2.0, state(brow_l=brow(0.6), jaw=jaw(1.0)))]
     anim = Animation(keys)
@@ -84,14 +88,48 @@ def test_regions_missing_from_some_keys_interpolate_between_their_own_keys():
     assert s["regions"]["jaw"]["edit_points"][0][1] == pytest.approx(0.5)
 
 
-def test_discrete_fields_from_latest_key_and_offset():
-    a = pose([(0.5, 0.5, 0.5)] * 3, surface="canvas", canvas="nose")
-    b = pose([(0.5, 0.5, 0.5)] * 3, surface="billboard", canvas=None, offset=(0.2, 0.0, 0.4))
-    anim = Animation([(0.0, state(nose=a)), (1.0, state(nose=b))])
-    mid = anim.state_at(0.5)["regions"]["nose"]
-    assert mid["surface"] == "canvas" and mid["canvas"] == "nose"
-    assert mid["offset"] == pytest.approx([0.1, 0.0, 0.2])
-    assert anim.state_at(1.0)["regions"]["nose"]["surface"] == "billboard"
+def test_billboard_offset_and_normal_interpolate():
+    a = pose([(0.5, 0.5, 0.5)] * 3, surface="billboard", offset=(0.0, 0.0, 0.0), normal=(0, 0, 1))
+    b = pose([(0.5, 0.5, 0.5)] * 3, surface="billboard", offset=(0.2, 0.0, 0.4), normal=(1, 0, 0))
+    mid = Animation([(0.0, state(nose=a)), (1.0, state(nose=b))]).state_at(0.5)["regions"]["nose"]
+    assert close(mid["offset"], [0.1, 0.0, 0.2])
+    assert close(mid["normal"], [2 ** -0.5, 0.0, 2 ** -0.5])          # renormalised
+
+
+def test_a_change_of_surface_or_canvas_holds_the_earlier_key():
+    a = pose([(0.2, 0.5)] * 3, canvas="nose")
+    b = pose([(0.5, 0.5, 0.5)] * 3, surface="billboard", offset=(0.2, 0.0, 0.4))
+    c = pose([(0.8, 0.5)] * 3, canvas="nose_side")
+    anim = Animation([(0.0, state(nose=a)), (1.0, state(nose=b)), (2.0, state(nose=c))])
+    assert anim.state_at(0.5)["regions"]["nose"] == a
+    assert anim.state_at(1.0)["regions"]["nose"] == b
+    assert anim.state_at(1.5)["regions"]["nose"] == b
+    assert anim.state_at(2.5)["regions"]["nose"] == c
+
+
+def test_rest_keys_jump_without_a_rest_provider():
+    rest = {"surface": None, "d": [0.01, 0.01, 0.0]}
+    anim = Animation([(0.0, state(brow_l=rest)), (1.0, state(brow_l=brow(0.8)))])
+    assert anim.state_at(0.5)["regions"]["brow_l"] == rest
+    assert anim.state_at(1.0)["regions"]["brow_l"] == brow(0.8)
+
+
+def test_rest_keys_interpolate_through_the_rest_provider():
+    calls = []
+
+    def rest(region, like):
+        calls.append((region, like["surface"], like.get("canvas")))
+        return {**like, "edit_points": [[0.5, 0.0]] * len(like["edit_points"])}
+
+    at_rest = {"surface": None, "d": [0.01, 0.01, 0.0]}
+    keys = [(0.0, state(brow_l=at_rest)), (1.0, state(brow_l=brow(0.8))), (2.0, state(brow_l=at_rest))]
+    anim = Animation(keys).with_rest(rest)
+    assert anim.state_at(0.0)["regions"]["brow_l"] == at_rest          # on a rest key: exactly rest
+    mid = anim.state_at(0.5)["regions"]["brow_l"]
+    assert mid["surface"] == "canvas" and close(mid["edit_points"], [[0.3, 0.4], [0.5, 0.45], [0.7, 0.4]])
+    assert close(anim.state_at(1.5)["regions"]["brow_l"]["edit_points"], mid["edit_points"])
+    assert calls == [("brow_l", "canvas", "c")] * 2
+    assert Animation(keys).state_at(0.5)["regions"]["brow_l"] == at_rest
 
 
 def test_frame_times_any_rate():
@@ -123,9 +161,7 @@ def test_from_session_keys():
     (dict(keys=[(-1.0, KEYS[0][1])]), "keys[0].time"),
     (dict(keys=[(float("nan"), KEYS[0][1])]), "keys[0].time"),
     (dict(keys=[(0.0, KEYS[0][1]), (0.0, KEYS[1][1])]), "keys[1].time"),
-    (dict(keys=[(0.0, state(brow_l=pose([(0, float("nan"), 0)])))]), "keys[0].pose.regions.brow_l.edit_points[0][1]"),
-    (dict(keys=[(1.0, state(brow_l=brow(0.1))), (0.0, state(brow_l=pose([(0, 0, 0)])))]),
-     "keys[0].pose.regions.brow_l.edit_points"),
+    (dict(keys=[(0.0, state(brow_l=pose([(0, float("nan"))] * 3)))]), "keys[0].pose.regions.brow_l.edit_points[0][1]"),
     (dict(keys=KEYS, fps=0), "fps"),
     (dict(keys=KEYS, interpolation="cubic"), "interpolation"),
 ])

@@ -12,14 +12,15 @@ from tests.service.test_gltf_export import small_character
 
 
 def brow(y):
-    return {"surface": "canvas", "canvas": "brow_l", "d": [0.01, 0.01, 0.0],
-            "edit_points": [[0.2, y, 0.5], [0.8, y + 0.1, 0.5]]}
+    return {"surface": "canvas", "canvas": "brow_l", "d": [0.01, 0.01, 0.0], "scale": 0.3,
+            "edit_points": [[0.2, y], [0.5, y + 0.2], [0.8, y + 0.1]]}
 
 
 STATE = {"version": 1, "regions": {"brow_l": brow(0.3),
-                                   "jaw": {"surface": "billboard", "canvas": None, "d": [0.0, 0.02, 0.0],
-                                           "edit_points": [[0.5, 0.1, 0.5], [0.5, 0.2, 0.6]],
-                                           "offset": [0.0, -0.1, 0.2]}}}
+                                   "jaw": {"surface": "billboard", "d": [0.0, 0.02, 0.0],
+                                           "edit_points": [[0.5, 0.1, 0.5], [0.5, 0.2, 0.6], [0.5, 0.3, 0.6]],
+                                           "normal": [0.0, 0.0, 1.0], "offset": [0.0, -0.1, 0.2]},
+                                   "brow_r": {"surface": None, "d": [0.01, 0.01, 0.0]}}}
 
 
 def test_pose_round_trip_with_header(tmp_path):
@@ -64,7 +65,7 @@ def pose_doc(**over):
     (pose_doc(version=7), "version", "unsupported version 7"),
     (pose_doc(setup=3), "setup", "expected a string"),
     ({"format": "sketchx-pose", "version": 1}, "regions", "missing"),
-    (pose_doc(regions={"brow_l": {**brow(0.3), "edit_points": [[0.1, math.nan, 0.1]]}}),
+    (pose_doc(regions={"brow_l": {**brow(0.3), "edit_points": [[0.1, math.nan], [0, 0]]}}),
      "pose.regions.brow_l.edit_points[0][1]", "not a finite number"),
     (pose_doc(regions={"brow_l": {**brow(0.3), "d": [0, "x", 0]}}), "pose.regions.brow_l.d[1]", "expected a number"),
 ])
@@ -103,8 +104,8 @@ def test_pose_naming_a_region_the_character_lacks(tmp_path):
     ("nope", "keys"),
     ([{"time": 0}], "keys[0]"),
     ([{"time": -1, "pose": {"regions": {}}}], "keys[0].time"),
-    ([{"time": 0, "pose": {"regions": {"brow_l": {**brow(0.3), "edit_points": [[0, 0, None]]}}}}],
-     "keys[0].pose.regions.brow_l.edit_points[0][2]"),
+    ([{"time": 0, "pose": {"regions": {"brow_l": {**brow(0.3), "edit_points": [[0, None], [0, 0]]}}}}],
+     "keys[0].pose.regions.brow_l.edit_points[0][1]"),
 ])
 def test_bad_animation_files(tmp_path, keys, field):
     p = write(tmp_path, {"format": "sketchx-animation", "version": 1, "fps": 30, "keys": keys})
