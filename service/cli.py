@@ -17,6 +17,7 @@ SUBCOMMANDS = [
     "service.commands.serve",
     "service.commands.watch",
     "service.commands.proxy",
+    "service.commands.character",
 ]
 
 

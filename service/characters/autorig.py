@@ -232,3 +232,102 @@ def lee_perry_smith_character(path) -> Character:
     """The Lee Perry-Smith head (``shared/assets/lee-perry-smith/LeePerrySmith.glb``, CC-BY 3.0)
     rigged by :func:`auto_face_rig`; cached per path (characters are immutable)."""
     return _lee_perry_smith(str(Path(path).resolve()))
+
+
+# --------------------------------------------------------------------------------------------
+# proposing a setup for any joints (``sketchx character init --joints``)
+# --------------------------------------------------------------------------------------------
+
+_SIDE_TOKENS = {"l": "l", "r": "r", "left": "l", "right": "r"}
+#: Name tokens that say where a joint sits inside its region, not which region it is in.
+_POSITION_TOKENS = {"outer", "inner", "mid", "middle", "center", "centre", "tip", "end", "root"}
+#: Joints in one row are at most this many typical joint spacings apart in height.
+ROW_GAP = 1.5
+
+
+def _tokens(name: str) -> tuple:
+    """Side ('l', 'r' or '') and base-name tokens of a joint name such as ``brow_l_outer``,
+    ``levator03.L``, ``joint-r-eye`` or ``LeftCheek2``."""
+    import re
+    s = re.sub(r"([a-z])([A-Z])", r"\1_\2", name)
+    parts = [p for p in re.split(r"[^A-Za-z0-9]+", s) if p]
+    side, base = "", []
+    for p in parts:
+        low = p.lower()
+        if low in _SIDE_TOKENS and not side:
+            side = _SIDE_TOKENS[low]
+        elif low in _POSITION_TOKENS:
+            continue
+        else:
+            low = low.rstrip("0123456789")
+            if low:
+                base.append(low)
+    return side, "_".join(base) or "joint"
+
+
+def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
+    """Regions and canvases for a rig, from joint names and positions.
+
+    Joints with a parent of -1 (roots) get no region. The others are grouped by base name
+    (side and position words and digits dropped: ``brow_l_outer`` -> ``brow``); a group splits
+    into rows by height (a gap over ``ROW_GAP`` typical spacings) and each row by side -- from
+    the name (``_l``, ``.R``, ``left``) or else from X relative to the roots' mean X (+X is the
+    character's left). A base with a centre joint keeps its sides together (``nose_r``,
+    ``nose_tip``, ``nose_l`` -> ``nose``); a base with one joint per side becomes one pair region
+    (``mouth_corner_r/l`` -> ``mouth_corners``). Joints in a region are ordered by increasing X.
+    d starts at 0.4 typical spacings plus a tenth of the region's extent per axis; each region
+    gets a front canvas at its place in the face (X/Y of the joints mapped into [0, 1]^2).
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    parents = np.asarray(parents)
+    body = [i for i in range(len(names)) if parents[i] >= 0] or list(range(len(names)))
+    roots = [i for i in range(len(names)) if parents[i] < 0]
+    mid_x = positions[roots, 0].mean() if roots else np.median(positions[body, 0])
+    pts = positions[body]
+    if len(body) > 1:
+        from scipy.spatial import cKDTree
+        spacing = float(np.median(cKDTree(pts).query(pts, k=2)[0][:, 1]))
+    else:
+        spacing = 1.0
+    spacing = max(spacing, 1e-9)
+    side_of = {}
+    groups: dict = {}
+    for i in body:
+        side, base = _tokens(names[i])
+        if not side and abs(positions[i, 0] - mid_x) > 0.5 * spacing:
+            side = "l" if positions[i, 0] > mid_x else "r"
+        side_of[i] = side
+        groups.setdefault(base, []).append(i)
+    proposals = []
+    for base, members in groups.items():
+        members.sort(key=lambda i: positions[i, 1])
+        rows, row = [], [members[0]]
+        for i in members[1:]:
+            if positions[i, 1] - positions[row[-1], 1] > ROW_GAP * spacing:
+                rows.append(row)
+                row = []
+            row.append(i)
+        rows.append(row)
+        for k, row in enumerate(rows):
+            rname = base if len(rows) == 1 else f"{base}_{k + 1}"
+            by_side = {s: [i for i in row if side_of[i] == s] for s in ("r", "", "l")}
+            if by_side[""] or (len(by_side["r"]) <= 1 and len(by_side["l"]) <= 1):
+                plural = not by_side[""] and by_side["r"] and by_side["l"]
+                proposals.append((rname + ("s" if plural else ""), row))
+            else:
+                proposals += [(f"{rname}_{s}", by_side[s]) for s in ("r", "l") if by_side[s]]
+    lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
+    span = np.where(hi - lo > 0, hi - lo, 1.0)
+    regions, canvases = [], []
+    for rname, idx in proposals:
+        idx = sorted(idx, key=lambda i: positions[i, 0])
+        p = positions[idx]
+        extent = np.ptp(p, axis=0)
+        d = 0.4 * spacing + 0.1 * extent
+        regions.append(Region(rname, tuple(names[i] for i in idx), d))
+        a = 0.06 + 0.88 * (p[:, :2].min(axis=0) - lo) / span
+        b = 0.06 + 0.88 * (p[:, :2].max(axis=0) - lo) / span
+        pad = 0.04
+        rect = (max(a[0] - pad, 0.0), max(a[1] - pad, 0.0), min(b[0] + pad, 1.0), min(b[1] + pad, 1.0))
+        canvases.append(Canvas(rname, rname, rect, (0.0, 0.0, -1.0), (0.0, 1.0, 0.0)))
+    return Setup(name, tuple(regions), tuple(canvases))

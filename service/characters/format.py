@@ -166,12 +166,13 @@ def load_setup_file(path, joint_names=None) -> tuple:
 
 
 def _read_rig(path, spec, field="rig") -> Rig:
-    joints = _list(path, spec.get("joints"), field + ".joints")
+    pre = f"{field}." if field else ""
+    joints = _list(path, spec.get("joints"), pre + "joints")
     if not joints:
-        raise CharacterFileError(path, "the rig has no joints", field + ".joints")
+        raise CharacterFileError(path, "the rig has no joints", pre + "joints")
     names, parent_names, rest = [], [], []
     for k, j in enumerate(joints):
-        f = f"{field}.joints[{k}]"
+        f = f"{pre}joints[{k}]"
         if not isinstance(j, dict):
             raise CharacterFileError(path, "expected an object", f)
         names.append(_str(path, j.get("name"), f + ".name"))
@@ -191,17 +192,17 @@ def _read_rig(path, spec, field="rig") -> Rig:
     index = {}
     for k, n in enumerate(names):
         if n in index:
-            raise CharacterFileError(path, f"duplicate joint name {n!r}", f"{field}.joints[{k}].name")
+            raise CharacterFileError(path, f"duplicate joint name {n!r}", f"{pre}joints[{k}].name")
         index[n] = k
     parents = []
     for k, p in enumerate(parent_names):
         if p is not None and p not in index:
-            raise CharacterFileError(path, f"unknown parent joint {p!r}", f"{field}.joints[{k}].parent")
+            raise CharacterFileError(path, f"unknown parent joint {p!r}", f"{pre}joints[{k}].parent")
         parents.append(-1 if p is None else index[p])
     try:
         return Rig(tuple(names), np.asarray(parents), np.stack(rest))
     except CharacterError as e:
-        raise CharacterFileError(path, str(e), field) from None
+        raise CharacterFileError(path, str(e), field or "joints") from None
 
 
 def _check_rows(path, w, field) -> scipy.sparse.csr_matrix:
@@ -339,7 +340,8 @@ def load_character_file(path) -> Character:
     if not isinstance(meta, dict):
         raise CharacterFileError(path, "expected an object", "metadata")
     meta = dict(meta)
-    meta["files"] = {"manifest": str(path), "mesh": str(mesh_path), "setup": str(setup_path)}
+    meta["files"] = {"manifest": str(path.resolve()), "mesh": str(mesh_path.resolve()),
+                     "setup": str(setup_path.resolve())}
     if layout:
         meta["layout"] = layout
     return _character(path, name, vertices, faces, rig, weights, setup, meta)
