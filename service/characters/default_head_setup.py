@@ -7,6 +7,7 @@ right on a front canvas runs along the region.
 
 The canvas layout is a face drawn with boxes in [0, 1]^2 (y up): brows on top, lids below them,
 the nose in the middle, cheeks at the sides, lips and mouth corners below, the jaw at the bottom.
+No two boxes touch, so a layout point is on at most one canvas.
 Every front canvas looks along -Z (``view = (0, 0, -1)``, canvas x = world +X). One extra side
 canvas, ``nose_side``, looks along -X (from the character's left; canvas x = world -Z, so the nose
 points left) to sketch the nose's depth.
@@ -37,18 +38,18 @@ REGIONS = {
 
 #: canvas name -> (region, rect (x0, y0, x1, y1) in the layout, view direction)
 CANVASES = {
-    "brow_r": ("brow_r", (0.08, 0.80, 0.42, 0.94), FRONT),
-    "brow_l": ("brow_l", (0.58, 0.80, 0.92, 0.94), FRONT),
-    "lid_r": ("lid_r", (0.12, 0.66, 0.42, 0.78), FRONT),
-    "lid_l": ("lid_l", (0.58, 0.66, 0.88, 0.78), FRONT),
-    "nose": ("nose", (0.38, 0.46, 0.62, 0.64), FRONT),
-    "cheek_r": ("cheek_r", (0.04, 0.40, 0.34, 0.62), FRONT),
-    "cheek_l": ("cheek_l", (0.66, 0.40, 0.96, 0.62), FRONT),
-    "lip_upper": ("lip_upper", (0.34, 0.32, 0.66, 0.42), FRONT),
-    "lip_lower": ("lip_lower", (0.34, 0.21, 0.66, 0.31), FRONT),
-    "mouth_corners": ("mouth_corners", (0.20, 0.13, 0.80, 0.20), FRONT),
+    "brow_r": ("brow_r", (0.08, 0.82, 0.42, 0.95), FRONT),
+    "brow_l": ("brow_l", (0.58, 0.82, 0.92, 0.95), FRONT),
+    "lid_r": ("lid_r", (0.12, 0.68, 0.42, 0.79), FRONT),
+    "lid_l": ("lid_l", (0.58, 0.68, 0.88, 0.79), FRONT),
+    "nose": ("nose", (0.38, 0.45, 0.62, 0.65), FRONT),
+    "cheek_r": ("cheek_r", (0.04, 0.40, 0.35, 0.64), FRONT),
+    "cheek_l": ("cheek_l", (0.65, 0.40, 0.96, 0.64), FRONT),
+    "lip_upper": ("lip_upper", (0.37, 0.31, 0.63, 0.42), FRONT),
+    "lip_lower": ("lip_lower", (0.37, 0.21, 0.63, 0.30), FRONT),
+    "mouth_corners": ("mouth_corners", (0.18, 0.13, 0.82, 0.20), FRONT),
     "jaw": ("jaw", (0.38, 0.01, 0.62, 0.11), FRONT),
-    "nose_side": ("nose", (0.76, 0.01, 0.98, 0.12), SIDE),
+    "nose_side": ("nose", (0.76, 0.01, 0.98, 0.11), SIDE),
 }
 
 

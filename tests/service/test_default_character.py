@@ -187,12 +187,12 @@ def test_canvases_cover_every_region_in_a_face_layout(ch):
     for c in canvases:
         x0, y0, x1, y1 = c.rect
         assert 0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0
-    for a in canvases:                      # no two boxes overlap
+    for a in canvases:                      # no two boxes overlap or touch
         for b in canvases:
             if a.name < b.name:
                 ax0, ay0, ax1, ay1 = a.rect
                 bx0, by0, bx1, by1 = b.rect
-                assert ax1 <= bx0 or bx1 <= ax0 or ay1 <= by0 or by1 <= ay0, (a.name, b.name)
+                assert ax1 < bx0 or bx1 < ax0 or ay1 < by0 or by1 < ay0, (a.name, b.name)
     cy = {n: 0.5 * (r[1] + r[3]) for n, r in rects.items()}
     cx = {n: 0.5 * (r[0] + r[2]) for n, r in rects.items()}
     assert cy["brow_l"] > cy["lid_l"] > cy["nose"] > cy["lip_upper"] > cy["lip_lower"] > cy["jaw"]
@@ -266,3 +266,18 @@ def test_render_rejects_bad_shapes(ch):
         render_rgb(ch.vertices[:, :2], ch.faces)
     with pytest.raises(ValueError, match="colours: expected"):
         render_rgb(ch.vertices, ch.faces, colours=np.zeros((3, 3)))
+
+
+def test_default_character_round_trips_through_the_character_format(ch, tmp_path):
+    from service.characters import load_character
+    from service.characters.format import save_character
+    manifest = save_character(ch, tmp_path)
+    back = load_character(manifest)
+    assert back.name == "default"
+    assert np.array_equal(back.vertices, ch.vertices)
+    assert np.array_equal(back.faces, ch.faces)
+    assert back.rig.joint_names == ch.rig.joint_names
+    assert np.array_equal(back.rig.rest_world, ch.rig.rest_world)
+    assert abs(back.weights - ch.weights).max() == 0.0
+    assert back.setup_hash() == ch.setup_hash()
+    assert fingerprint(back) == fingerprint(ch)
