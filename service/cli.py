@@ -18,6 +18,8 @@ SUBCOMMANDS = [
     "service.commands.watch",
     "service.commands.proxy",
     "service.commands.character",
+    "service.commands.pose",
+    "service.commands.export",
 ]
 
 

@@ -280,10 +280,13 @@ def export_positions(path, character: Character, times, positions, **kwargs) -> 
 
 
 # --------------------------------------------------------------------------- from poses
-def pose_positions(character: Character, states) -> np.ndarray:
-    """(F, J, 3) joint world positions of pose states applied to ``character`` (retargeting)."""
+def pose_positions(character: Character, states, session=None) -> np.ndarray:
+    """(F, J, 3) joint world positions of pose states applied to ``character`` (retargeting).
+
+    Each state is applied from rest, so a region a state leaves out is at rest in that frame.
+    """
     from core.posing import PosingSession
-    session = PosingSession(character)
+    session = session or PosingSession(character)
     out = []
     for state in states:
         session.reset()
@@ -291,10 +294,23 @@ def pose_positions(character: Character, states) -> np.ndarray:
     return np.stack(out) if out else np.zeros((0, len(character.rig), 3))
 
 
+def animation_positions(character: Character, animation, fps: float | None = None):
+    """``(times (F,), positions (F, J, 3))``: ``animation`` played on ``character`` at ``fps``.
+
+    Regions at rest in a key interpolate to and from rest on this character
+    (:func:`core.animation.session_rest`).
+    """
+    from core.animation import session_rest
+    from core.posing import PosingSession
+    session = PosingSession(character)
+    playing = animation.with_rest(session_rest(session))
+    times = playing.frame_times(fps)
+    return times, pose_positions(character, [playing.state_at(t) for t in times], session)
+
+
 def export_animation(path, character: Character, animation, fps: float | None = None) -> Path:
     """Sample ``animation`` (a :class:`core.animation.Animation`) at ``fps`` and write it."""
-    times = animation.frame_times(fps)
-    positions = pose_positions(character, [animation.state_at(t) for t in times])
+    times, positions = animation_positions(character, animation, fps)
     return export_positions(path, character, times, positions, animation_name="sketchx-animation")
 
 

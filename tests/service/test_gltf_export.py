@@ -267,3 +267,94 @@ def test_bad_frames_refused(tmp_path, times, fix, match):
     with pytest.raises(ExportError, match=match):
         build_gltf(c, times, pos)
     assert not list(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------ end to end on the default character
+@pytest.fixture(scope="module")
+def default_head():
+    from service.characters import load_character
+    return load_character("default")
+
+
+def three_key_animation(character, interpolation="linear"):
+    """Keys set in a session: rest at 0 s, brows raised at 0.5 s, brows lowered and jaw open at 1.2 s.
+    Returns the animation and the joint positions the session had at each key."""
+    from core.animation import Animation
+    from core.events import Command
+    from core.posing import PosingSession
+    from tests.service.test_posefile import canvas_stroke, run
+    s = PosingSession(character)
+    canvas = {c.region: c.name for c in reversed(character.setup.canvases)}
+    x = np.linspace(0.05, 0.95, 11)
+    at_key = {}
+    s.apply(Command(t=0, command="set_key", args={"time": 0.0}))
+    at_key[0.0] = s.positions
+    for k, region in enumerate(("brow_l", "brow_r")):
+        run(s, canvas_stroke(canvas[region], x, 0.6 + 0.3 * np.sin(x * np.pi), stroke=k + 1))
+    s.apply(Command(t=1, command="set_key", args={"time": 0.5}))
+    at_key[0.5] = s.positions
+    for k, region in enumerate(("brow_l", "brow_r", "jaw")):
+        run(s, canvas_stroke(canvas[region], x, 0.4 - 0.3 * np.sin(x * np.pi), stroke=k + 10))
+    s.apply(Command(t=2, command="set_key", args={"time": 1.2}))
+    at_key[1.2] = s.positions
+    return Animation.from_session_keys(s.keys, fps=30, interpolation=interpolation), at_key
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth"])
+def test_three_key_animation_exports_validates_and_reads_back(tmp_path, default_head, gltf_validator, interpolation):
+    from service.gltf_export import export_animation
+    from service.posefile import read_animation, write_animation
+    anim, at_key = three_key_animation(default_head, interpolation)
+    anim_path = write_animation(tmp_path / "three.anim.json", anim, character=default_head)
+    anim = read_animation(anim_path).animation
+    path = export_animation(tmp_path / "three.glb", default_head, anim, fps=24)
+    assert_valid(gltf_validator(path))
+
+    tracks = read_joint_tracks(path)
+    assert tracks.channels == len(default_head.rig) == 29
+    assert len(tracks.times) == len(anim.frame_times(24)) == 30       # 0 .. 1.2 s at 24 fps, last key included
+    for t, positions in at_key.items():
+        f = int(np.argmin(np.abs(tracks.times - t)))
+        assert abs(tracks.times[f] - t) < 1e-6
+        assert np.abs(tracks.positions[f] - positions).max() < 1e-6   # the keys' poses, to float32
+    # between keys the brows move continuously from rest (no jump at the rest key)
+    brow = default_head.region_joint_indices("brow_l")
+    steps = np.linalg.norm(np.diff(tracks.positions[:, brow], axis=0), axis=2).max(axis=1)
+    keys = [at_key[t] for t in sorted(at_key)]
+    span = max(np.linalg.norm(b[brow] - a[brow], axis=1).max() for a, b in zip(keys, keys[1:]))
+    assert span > 1e-3 and steps.max() < span / 4
+    loaded = trimesh.load(path, force="mesh", process=False)
+    assert len(loaded.vertices) == len(default_head.vertices)
+
+
+def test_cli_export_animation_and_pose(tmp_path, default_head, gltf_validator, capsys):
+    from service.posefile import write_animation, write_pose
+    from tests.service.test_posefile import main
+    anim, at_key = three_key_animation(default_head)
+    anim_path = write_animation(tmp_path / "three.anim.json", anim)
+    out = tmp_path / "anim.glb"
+    assert main(["export", str(anim_path), "--character", "default", "--out", str(out), "--fps", "10"]) == 0
+    assert "13 frames at 10 fps" in capsys.readouterr().err
+    pose_path = write_pose(tmp_path / "p.pose.json", anim.keys[-1].pose)
+    one = tmp_path / "pose.glb"
+    assert main(["export", "--pose", str(pose_path), "--out", str(one)]) == 0
+    reports = gltf_validator(out, one)
+    for report in reports.values():
+        assert_valid(report)
+    tracks = read_joint_tracks(one)
+    assert np.abs(tracks.node_positions - at_key[1.2]).max() < 1e-6    # the nodes hold the pose
+    assert len(read_joint_tracks(out).times) == 13
+
+    capsys.readouterr()
+    assert main(["export", "--out", str(tmp_path / "x.glb")]) == 2
+    assert "exactly one" in capsys.readouterr().err
+    assert main(["export", str(anim_path), "--out", str(tmp_path / "x.gltf")]) == 2
+    assert main(["export", str(anim_path), "--out", str(tmp_path / "x.glb"), "--fps", "0"]) == 2
+    bad = tmp_path / "bad.anim.json"
+    bad.write_text(json.dumps({"format": "sketchx-animation", "version": 1, "fps": 30,
+                               "keys": [{"time": 0, "pose": {"regions": {"tail": {"surface": None, "d": [0, 0, 0]}}}}]}))
+    capsys.readouterr()
+    assert main(["export", str(bad), "--out", str(tmp_path / "x.glb")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "keys[0].pose.regions.tail" in err
+    assert not (tmp_path / "x.glb").exists()

@@ -2,10 +2,22 @@
 import json
 import math
 import os
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from core.animation import Animation
+from core.events import StrokeSample
+from core.posing import PosingSession
+from core.poses import validate_state
+from service import cli as _cli
+
+
+def main(argv):
+    return _cli.main(argv)
 from service.posefile import (PoseFileError, check_animation_fits, check_pose_fits, read_animation, read_pose,
                               write_animation, write_bytes_atomic, write_pose)
 from tests.service.test_gltf_export import small_character
@@ -145,3 +157,115 @@ def test_failed_write_leaves_old_file_and_no_temp(tmp_path, monkeypatch):
         write_bytes_atomic(p, b"half")
     assert p.read_bytes() == before
     assert sorted(x.name for x in tmp_path.iterdir()) == ["p.json"]
+
+
+# ------------------------------------------------------------------ end to end on the default character
+def canvas_stroke(canvas, xs, ys, stroke=1):
+    n = len(xs)
+    return [StrokeSample(t=i / 240, stroke=stroke, surface="canvas", canvas=canvas,
+                         phase="down" if i == 0 else "up" if i == n - 1 else "move", x=float(x), y=float(y))
+            for i, (x, y) in enumerate(zip(xs, ys))]
+
+
+def mesh_stroke(points, stroke=50, view=(0.0, 0.0, -1.0)):
+    v = np.asarray(view, dtype=float)
+    n = len(points)
+    return [StrokeSample(t=i / 240, stroke=stroke, surface="mesh",
+                         phase="down" if i == 0 else "up" if i == n - 1 else "move",
+                         origin=tuple(np.asarray(p) - v * 10.0), direction=tuple(v)) for i, p in enumerate(points)]
+
+
+def run(session, events):
+    for e in events:
+        session.apply(e)
+    return session
+
+
+def sketch_expression(session):
+    """Strokes on the brow, lid and lip canvases and one on the mesh (the jaw)."""
+    c = session.character
+    x = np.linspace(0.05, 0.95, 11)
+    for k, region in enumerate(("brow_l", "brow_r", "lid_l", "lip_upper", "mouth_corners")):
+        canvas = next(cv.name for cv in c.setup.canvases if cv.region == region)
+        run(session, canvas_stroke(canvas, x, 0.5 + (0.3 - 0.1 * k) * np.sin(x * np.pi), stroke=k + 1))
+    rest = c.rig.rest_positions[c.region_joint_indices("jaw")][0]
+    pts = rest + np.linspace(-1, 1, 9)[:, None] * np.array([0.02, 0.0, 0.0]) * c.scale + [0, -0.01 * c.scale, 0]
+    run(session, mesh_stroke(pts))
+    return session
+
+
+@pytest.fixture(scope="module")
+def default_head():
+    from service.characters import load_character
+    return load_character("default")
+
+
+def test_pose_sketched_saved_and_applied_again_gives_the_same_joints(tmp_path, default_head):
+    session = sketch_expression(PosingSession(default_head))
+    assert session.region_surface("jaw") == "mesh" and session.region_surface("brow_l") == "canvas"
+    path = write_pose(tmp_path / "expr.pose.json", session.state(), character=default_head)
+    pose = read_pose(path)
+    check_pose_fits(path, pose.state, default_head)
+    again = PosingSession(default_head).load_state(pose.state).positions
+    np.testing.assert_allclose(again, session.positions, rtol=0, atol=1e-9)
+    assert np.abs(session.positions - default_head.rig.rest_positions).max() > 1e-3   # it is posed
+
+
+def test_mirrored_brow_pose_is_symmetric(default_head):
+    from core.poses import mirror_region
+    session = sketch_expression(PosingSession(default_head))
+    mirrored = mirror_region(validate_state(session.state()), "brow_l", default_head.setup)
+    after = PosingSession(default_head).load_state(mirrored).positions
+    left = session.positions[default_head.region_joint_indices("brow_l")]
+    right = after[default_head.region_joint_indices("brow_r")]
+    np.testing.assert_allclose(right, (left * [-1.0, 1.0, 1.0])[::-1], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(after[default_head.region_joint_indices("brow_l")], left)
+
+
+def test_cli_pose_apply_and_mirror(tmp_path, default_head, capsys):
+    session = sketch_expression(PosingSession(default_head))
+    pose = write_pose(tmp_path / "expr.pose.json", session.state(), character=default_head)
+    out = tmp_path / "positions.json"
+    assert main(["pose", "apply", str(pose), "--character", "default", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "sketchx-positions" and doc["character"] == default_head.name
+    got = np.array([j["position"] for j in doc["joints"]])
+    assert [j["name"] for j in doc["joints"]] == list(default_head.rig.joint_names)
+    np.testing.assert_allclose(got, session.positions, rtol=0, atol=1e-12)
+    capsys.readouterr()
+    assert main(["pose", "apply", str(pose)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert len(table) == len(default_head.rig) and table[0].split()[0] == "head"
+
+    mirrored = tmp_path / "mirror.pose.json"
+    assert main(["pose", "mirror", str(pose), "--region", "brow_l", "--character", "default",
+                 "--out", str(mirrored)]) == 0
+    m = read_pose(mirrored).state
+    assert m["regions"]["brow_r"]["canvas"] == "brow_r"
+    assert main(["pose", "mirror", str(pose), "--out", str(tmp_path / "all.pose.json")]) == 0
+    whole = read_pose(tmp_path / "all.pose.json").state
+    assert whole["regions"]["lid_r"]["surface"] == "canvas" and whole["regions"]["lid_l"]["surface"] is None
+
+
+def test_cli_pose_errors_name_file_and_field(tmp_path, capsys):
+    bad = write(tmp_path, pose_doc(regions={"ears": brow(0.2)}), "ears.pose.json")
+    assert main(["pose", "apply", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "regions.ears" in err and "no region 'ears'" in err
+    broken = write(tmp_path, "{", "broken.pose.json")
+    assert main(["pose", "mirror", str(broken), "--out", str(tmp_path / "x.json")]) == 2
+    assert "malformed JSON" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
+    assert main(["pose", "mirror", str(write(tmp_path, pose_doc())), "--region", "nose",
+                 "--out", str(tmp_path / "x.json")]) == 2
+    assert "not set in this pose" in capsys.readouterr().err
+
+
+def test_cli_pose_apply_as_a_real_process(tmp_path, default_head):
+    session = sketch_expression(PosingSession(default_head))
+    pose = write_pose(tmp_path / "expr.pose.json", session.state())
+    out = subprocess.run([sys.executable, "-m", "service.cli", "pose", "apply", str(pose), "--json"],
+                         capture_output=True, text=True, timeout=120, cwd=Path(__file__).resolve().parents[2])
+    assert out.returncode == 0, out.stderr
+    got = np.array([j["position"] for j in json.loads(out.stdout)["joints"]])
+    np.testing.assert_allclose(got, session.positions, rtol=0, atol=1e-12)
