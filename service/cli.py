@@ -20,6 +20,10 @@ SUBCOMMANDS = [
     "service.commands.character",
     "service.commands.pose",
     "service.commands.export",
+    "service.commands.devices",
+    "service.commands.record",
+    "service.commands.recording",
+    "service.commands.replay",
 ]
 
 

@@ -1,0 +1,119 @@
+"""Pen devices through the Linux kernel driver (``/dev/input/event*``, python-evdev).
+
+The kernel keeps its driver (nothing is detached, unlike hidapi's libusb backend); the
+device is only grabbed (exclusive) when ``grab=True``. Events go through the same decoder
+as evemu recordings (:mod:`devices.evdev_decode`) and become strokes the same way.
+"""
+from __future__ import annotations
+
+import select
+
+from .area import AreaMapping, parse_area, parse_flag
+from .errors import DeviceError
+from .evdev_decode import ABS_X, BTN_TOOL_PEN, EV_ABS, EV_KEY, AbsInfo, EvdevPenDecoder
+from .pen import PenStroker
+from .source import Source
+
+
+def _evdev():
+    try:
+        import evdev
+    except ImportError as e:  # not Linux, or python-evdev not installed
+        raise DeviceError(f"evdev: python-evdev is not available ({e})") from e
+    return evdev
+
+
+def list_pens() -> list:
+    """[(path, name, vid:pid, readable)] of input devices that report a pen tool and ABS_X."""
+    try:
+        evdev = _evdev()
+        paths = evdev.list_devices()
+    except (DeviceError, OSError):
+        return []
+    out = []
+    for p in paths:
+        try:
+            d = evdev.InputDevice(p)
+        except OSError:
+            out.append((p, "?", "?", False))
+            continue
+        try:
+            caps = d.capabilities()
+            if BTN_TOOL_PEN in caps.get(EV_KEY, []) and ABS_X in caps.get(EV_ABS, []):
+                out.append((p, d.name, f"{d.info.vendor:04x}:{d.info.product:04x}", True))
+        finally:
+            d.close()
+    return out
+
+
+class EvdevSource(Source):
+    """A pen from ``/dev/input/eventN``.
+
+    Parameters
+    ----------
+    path : the event device (default: the first pen found)
+    grab : take the device exclusively (the desktop stops seeing the pen)
+    area, keep_aspect, character : as for :class:`devices.hid.source.HidTabletSource`
+    """
+
+    kind = "evdev"
+
+    def __init__(self, path=None, *, grab=False, area=None, keep_aspect=None, character="default"):
+        evdev = _evdev()
+        if path is None:
+            pens = [p for p in list_pens() if p[3]]
+            if not pens:
+                raise DeviceError("evdev: no pen devices found in /dev/input (permissions: "
+                                  "add yourself to the 'input' group, see docs/tablets.md)")
+            path = pens[0][0]
+        try:
+            self.device = evdev.InputDevice(path)
+        except OSError as e:
+            raise DeviceError(f"evdev {path}: cannot open ({e})") from e
+        self.path = path
+        absinfo = {code: AbsInfo(i.min, i.max, i.resolution)
+                   for code, i in self.device.capabilities(absinfo=True).get(EV_ABS, [])}
+        self.decoder = EvdevPenDecoder(absinfo)
+        if parse_flag(grab):
+            self.device.grab()
+        self.mapping = AreaMapping(self.decoder.x_range, self.decoder.y_range, area=parse_area(area),
+                                   keep_aspect=parse_flag(keep_aspect))
+        self.stroker = PenStroker(self.mapping, source=f"evdev:{self.device.name}"[:128],
+                                  character=character)
+        self._t0 = None
+
+    def poll(self, timeout: float = 0.0) -> list:
+        if self.device is None:
+            return []
+        r, _, _ = select.select([self.device.fd], [], [], max(0.0, timeout))
+        if not r:
+            return []
+        out = []
+        try:
+            for e in self.device.read():
+                t = e.timestamp()
+                if self._t0 is None:
+                    self._t0 = t
+                rep = self.decoder.feed(e.type, e.code, e.value)
+                if rep is not None:
+                    s = self.stroker.feed(rep, max(0.0, t - self._t0))
+                    if s is not None:
+                        out.append(s)
+        except BlockingIOError:
+            pass
+        except OSError as e:
+            raise DeviceError(f"evdev {self.path}: read failed ({e}); device unplugged?") from e
+        return out
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "id": f"evdev:{self.path}", "name": self.device.name if self.device else None,
+                "x_range": list(self.decoder.x_range), "y_range": list(self.decoder.y_range),
+                "area": self.mapping.describe()["rect"]}
+
+    def close(self) -> None:
+        if self.device is not None:
+            try:
+                self.device.close()
+            finally:
+                self.device = None
+                self.ended = True

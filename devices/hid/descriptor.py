@@ -1,0 +1,239 @@
+"""HID report descriptors, layered as in hid-tools: item -> field -> report -> descriptor.
+
+- :func:`parse_items` splits the descriptor bytes into :class:`Item` (short items; long
+  items are skipped).
+- :class:`Field` is one Input/Output/Feature main item: its bit offset in the report, size,
+  count, usages and logical range; :meth:`Field.get` reads value ``i`` out of a report.
+- :class:`Report` is all fields of one report id and kind; :class:`ReportDescriptor` walks
+  the items with the global-state stack and builds the reports.
+
+Usages are 32-bit: ``page << 16 | id``. Bit offsets count from the start of the report as
+delivered by hidapi, i.e. including the report-id byte when the descriptor uses report ids.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import ReportError
+
+MAIN, GLOBAL, LOCAL = 0, 1, 2
+INPUT, OUTPUT, FEATURE, COLLECTION, END_COLLECTION = 0x8, 0x9, 0xB, 0xA, 0xC
+KINDS = {INPUT: "input", OUTPUT: "output", FEATURE: "feature"}
+
+
+@dataclass(frozen=True)
+class Item:
+    """One short item: ``offset`` in the descriptor, type (main/global/local), tag, data."""
+
+    offset: int
+    type: int
+    tag: int
+    size: int
+    data: bytes
+
+    @property
+    def unsigned(self) -> int:
+        return int.from_bytes(self.data, "little")
+
+    @property
+    def signed(self) -> int:
+        return int.from_bytes(self.data, "little", signed=True) if self.data else 0
+
+
+def parse_items(data: bytes) -> list:
+    """The descriptor's short items in order. Raises ReportError on a cut item."""
+    items, i, n = [], 0, len(data)
+    while i < n:
+        prefix = data[i]
+        if prefix == 0xFE:  # long item: FE size tag data...
+            if i + 2 >= n:
+                raise ReportError(f"report descriptor: long item cut at offset {i}")
+            i += 3 + data[i + 1]
+            continue
+        size = (0, 1, 2, 4)[prefix & 3]
+        if i + 1 + size > n:
+            raise ReportError(f"report descriptor: item at offset {i} needs {size} data bytes, "
+                              f"{n - i - 1} left")
+        items.append(Item(i, (prefix >> 2) & 3, prefix >> 4, size, bytes(data[i + 1:i + 1 + size])))
+        i += 1 + size
+    return items
+
+
+@dataclass(frozen=True)
+class Field:
+    """One main item's data in a report.
+
+    ``bit_offset`` : first bit in the report bytes (little-endian bit order, as HID)
+    ``size`` : bits per value; ``count`` : number of values
+    ``usages`` : (count,) usages of a variable field (empty for padding)
+    ``logical_min`` / ``logical_max`` : the value range (signed when ``logical_min < 0``)
+    ``physical_min`` / ``physical_max``, ``unit``, ``unit_exponent`` : physical scaling
+    ``constant`` / ``variable`` : main item flags; ``application`` : enclosing application usage
+    """
+
+    kind: str
+    report_id: int
+    bit_offset: int
+    size: int
+    count: int
+    usages: tuple
+    logical_min: int
+    logical_max: int
+    physical_min: int
+    physical_max: int
+    unit: int
+    unit_exponent: int
+    constant: bool
+    variable: bool
+    application: int
+
+    @property
+    def signed(self) -> bool:
+        return self.logical_min < 0
+
+    def get(self, report: bytes, i: int = 0) -> int:
+        """Value ``i`` of this field in ``report`` (sign-extended when signed)."""
+        start = self.bit_offset + i * self.size
+        if (start + self.size + 7) // 8 > len(report):
+            raise ReportError(f"report {self.report_id}: {len(report)} bytes, field needs bits "
+                              f"{start}..{start + self.size - 1}")
+        v = (int.from_bytes(report, "little") >> start) & ((1 << self.size) - 1)
+        if self.signed and v >> (self.size - 1):
+            v -= 1 << self.size
+        return v
+
+    def usage_index(self, usage: int):
+        try:
+            return self.usages.index(usage)
+        except ValueError:
+            return None
+
+
+@dataclass(frozen=True)
+class Report:
+    """All fields of one report id and kind; ``size`` in bytes including the id byte."""
+
+    kind: str
+    report_id: int
+    fields: tuple
+    size: int
+
+    def find(self, usage: int):
+        """(field, index) of the first variable value with this usage, or None."""
+        for f in self.fields:
+            if f.variable and not f.constant:
+                i = f.usage_index(usage)
+                if i is not None:
+                    return f, i
+        return None
+
+
+class ReportDescriptor:
+    """A parsed report descriptor: ``reports[(kind, report_id)] -> Report``."""
+
+    def __init__(self, data: bytes):
+        self.data = bytes(data)
+        self.items = parse_items(self.data)
+        self.uses_report_ids = any(it.type == GLOBAL and it.tag == 8 for it in self.items)
+        self.reports = self._build()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> "ReportDescriptor":
+        return cls(data)
+
+    @classmethod
+    def from_hex(cls, text: str) -> "ReportDescriptor":
+        """From hex text as in hid-recorder's ``R: <len> <bytes>`` (the length is optional)."""
+        parts = text.split()
+        if parts and parts[0].isdigit() and len(parts) - 1 == int(parts[0]):
+            parts = parts[1:]
+        try:
+            return cls(bytes(int(p, 16) for p in parts))
+        except ValueError as e:
+            raise ReportError(f"report descriptor: not hex bytes: {e}") from None
+
+    def input_reports(self) -> list:
+        return [r for (k, _), r in sorted(self.reports.items()) if k == "input"]
+
+    def _build(self) -> dict:
+        g = dict(page=0, lmin=0, lmax=0, pmin=0, pmax=0, unit=0, uexp=0, size=0, count=0, rid=0)
+        lmax_raw = None
+        stack, usages, umin, collections = [], [], None, []
+        offsets, fields = {}, {}
+        for it in self.items:
+            if it.type == GLOBAL:
+                t = it.tag
+                if t == 0:
+                    g["page"] = it.unsigned
+                elif t == 1:
+                    g["lmin"] = it.signed
+                elif t == 2:
+                    g["lmax"], lmax_raw = it.signed, it.unsigned
+                elif t == 3:
+                    g["pmin"] = it.signed
+                elif t == 4:
+                    g["pmax"] = it.signed
+                elif t == 5:
+                    g["uexp"] = it.signed
+                elif t == 6:
+                    g["unit"] = it.unsigned
+                elif t == 7:
+                    g["size"] = it.unsigned
+                elif t == 8:
+                    g["rid"] = it.unsigned
+                elif t == 9:
+                    g["count"] = it.unsigned
+                elif t == 10:
+                    stack.append((dict(g), lmax_raw))
+                elif t == 11:
+                    if not stack:
+                        raise ReportError(f"report descriptor: Pop without Push at offset {it.offset}")
+                    g, lmax_raw = stack.pop()
+                continue
+            if it.type == LOCAL:
+                if it.tag == 0:
+                    usages.append(self._usage(it, g["page"]))
+                elif it.tag == 1:
+                    umin = self._usage(it, g["page"])
+                elif it.tag == 2:
+                    if umin is None:
+                        raise ReportError(f"report descriptor: Usage Maximum without Minimum at offset {it.offset}")
+                    usages.extend(range(umin, self._usage(it, g["page"]) + 1))
+                    umin = None
+                continue
+            if it.type != MAIN:
+                continue
+            if it.tag == COLLECTION:
+                collections.append((it.unsigned, usages[0] if usages else 0))
+            elif it.tag == END_COLLECTION:
+                if not collections:
+                    raise ReportError(f"report descriptor: End Collection without Collection at offset {it.offset}")
+                collections.pop()
+            elif it.tag in KINDS:
+                kind = KINDS[it.tag]
+                key = (kind, g["rid"])
+                base = 8 if self.uses_report_ids else 0
+                off = offsets.get(key, base)
+                flags = it.unsigned
+                constant, variable = bool(flags & 1), bool(flags & 2)
+                lmax = g["lmax"]
+                if g["lmin"] >= 0 and lmax < 0:
+                    lmax = lmax_raw  # e.g. Logical Maximum (255) written in one byte
+                n = g["count"]
+                if constant or not usages:
+                    us = ()
+                elif variable:
+                    us = tuple(usages[i] if i < len(usages) else usages[-1] for i in range(n))
+                else:
+                    us = tuple(usages)
+                app = next((u for ctype, u in collections if ctype == 1), 0)
+                f = Field(kind, g["rid"], off, g["size"], n, us, g["lmin"], lmax, g["pmin"],
+                          g["pmax"], g["unit"], g["uexp"], constant, variable, app)
+                fields.setdefault(key, []).append(f)
+                offsets[key] = off + g["size"] * n
+            usages, umin = [], None
+        return {k: Report(k[0], k[1], tuple(fs), (offsets[k] + 7) // 8) for k, fs in fields.items()}
+
+    @staticmethod
+    def _usage(it: Item, page: int) -> int:
+        return it.unsigned if it.size == 4 else (page << 16) | it.unsigned

@@ -1,0 +1,147 @@
+"""Deterministic replay: a recording through the posing session on a virtual clock.
+
+``replay(events, character, out)`` applies every event to a
+:class:`core.posing.PosingSession` in recorded order and writes one pose record per pose
+update. Time is virtual: by default nothing waits (as fast as possible); ``realtime=True``
+paces events by their receive times (``speed`` times faster). The output never depends on
+the pacing or the machine: it is a function of the events and the character only.
+
+Pose stream formats (``docs/recording-format.md``):
+
+- ``jsonl``: one line per pose, exactly
+  ``{"seq": 1, "t": 0.016, "character": "default", "joints": {"<joint>": [x, y, z], ...}}``
+  -- keys in that order, joints sorted by name, floats as Python's ``repr`` (shortest
+  round-trip form), ``", "`` and ``": "`` separators (what ``json.dumps`` writes).
+- ``msgpack``: the same maps, one after another (read with ``msgpack.Unpacker``).
+
+An event the core rejects (``StrokeError``, ``RegionError``, ...) is counted in the result
+and replay goes on; the state is as the core left it.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+
+import msgpack
+
+from core.errors import CoreError
+
+FORMATS = ("jsonl", "msgpack")
+MAX_LISTED = 20
+
+
+class PoseStreamWriter:
+    """Write pose records for one character in one of :data:`FORMATS`.
+
+    Parameters
+    ----------
+    f : binary file
+    fmt : "jsonl" | "msgpack"
+    joint_names : (J,) rig order of the positions passed to :meth:`write`
+    character : the name written in every record
+    """
+
+    def __init__(self, f, fmt: str, joint_names, character: str):
+        if fmt not in FORMATS:
+            raise ValueError(f"pose format {fmt!r} is not one of {list(FORMATS)}")
+        self.f, self.fmt, self.character = f, fmt, character
+        names = list(joint_names)
+        self._order = sorted(range(len(names)), key=lambda i: names[i])
+        self._names = [names[i] for i in self._order]
+        self._prefix = [json.dumps(n) + ": [" for n in self._names]
+        self._cname = json.dumps(character)
+        self._packer = msgpack.Packer(use_bin_type=True)
+
+    def record(self, seq: int, t: float, positions) -> dict:
+        """The pose record as a dict (what the jsonl line / msgpack map encode)."""
+        rows = positions.tolist()
+        return {"seq": seq, "t": float(t), "character": self.character,
+                "joints": {n: rows[i] for n, i in zip(self._names, self._order)}}
+
+    def write(self, seq: int, t: float, positions) -> None:
+        """positions : (J, 3) float, rig order."""
+        if self.fmt == "msgpack":
+            self.f.write(self._packer.pack(self.record(seq, t, positions)))
+            return
+        rows = positions.tolist()
+        joints = ", ".join([f"{p}{r[0]!r}, {r[1]!r}, {r[2]!r}]"
+                            for p, r in zip(self._prefix, [rows[i] for i in self._order])])
+        self.f.write(f'{{"seq": {seq}, "t": {float(t)!r}, "character": {self._cname}, '
+                     f'"joints": {{{joints}}}}}\n'.encode())
+
+
+@dataclass
+class ReplayResult:
+    events: int = 0
+    poses: int = 0
+    rejected: int = 0
+    rejections: list = field(default_factory=list)   # first MAX_LISTED: (index, rt, message)
+    seconds: float = 0.0                              # recorded span (last rt - first rt)
+
+    def summary(self) -> str:
+        s = f"{self.events} events, {self.poses} poses, {self.rejected} rejected"
+        return s + f", {self.seconds:.3f} s recorded"
+
+
+class Pacer:
+    """Virtual clock: ``wait(rt)`` returns at once, or (realtime) sleeps until ``rt / speed``
+    seconds after the first event."""
+
+    def __init__(self, realtime: bool = False, speed: float = 1.0, clock=time.monotonic, sleep=time.sleep):
+        if not speed > 0:
+            raise ValueError(f"speed: {speed} must be > 0")
+        self.realtime, self.speed, self.clock, self.sleep = realtime, speed, clock, sleep
+        self._start = None
+
+    def wait(self, rt: float) -> None:
+        if not self.realtime:
+            return
+        if self._start is None:
+            self._start = (self.clock(), rt)
+        w0, r0 = self._start
+        delay = w0 + (rt - r0) / self.speed - self.clock()
+        if delay > 0:
+            self.sleep(delay)
+
+
+def replay(events, character, out=None, *, fmt: str = "jsonl", realtime: bool = False,
+           speed: float = 1.0, session=None, pacer: Pacer | None = None, on_pose=None) -> ReplayResult:
+    """Replay ``(rt, event)`` pairs onto ``character``.
+
+    Parameters
+    ----------
+    events : iterable of (rt, event), recorded order
+    character : core Character (the session is built on it unless ``session`` is given)
+    out : binary file for the pose stream, or None
+    on_pose : optional callable(seq, pose)
+    """
+    if session is None:
+        from core.posing import PosingSession
+        session = PosingSession(character)
+    writer = PoseStreamWriter(out, fmt, character.rig.joint_names, character.name) if out is not None else None
+    pacer = pacer or Pacer(realtime, speed)
+    res = ReplayResult()
+    seq, first = 0, None
+    for i, (rt, ev) in enumerate(events):
+        if first is None:
+            first = rt
+        res.seconds = rt - first
+        pacer.wait(rt)
+        res.events += 1
+        try:
+            pose = session.apply(ev)
+        except CoreError as e:
+            res.rejected += 1
+            if len(res.rejections) < MAX_LISTED:
+                res.rejections.append((i, rt, f"{type(e).__name__}: {e}"))
+            continue
+        if pose is None:
+            continue
+        seq += 1
+        if writer is not None:
+            writer.write(seq, pose.t, pose.positions)
+        if on_pose is not None:
+            on_pose(seq, pose)
+    res.poses = seq
+    return res
