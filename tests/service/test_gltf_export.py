@@ -329,7 +329,7 @@ def test_three_key_animation_exports_validates_and_reads_back(tmp_path, default_
 
 def test_cli_export_animation_and_pose(tmp_path, default_head, gltf_validator, capsys):
     from service.posefile import write_animation, write_pose
-    from tests.service.test_posefile import main
+    from service.cli import main
     anim, at_key = three_key_animation(default_head)
     anim_path = write_animation(tmp_path / "three.anim.json", anim)
     out = tmp_path / "anim.glb"

@@ -13,11 +13,7 @@ from core.animation import Animation
 from core.events import StrokeSample
 from core.posing import PosingSession
 from core.poses import validate_state
-from service import cli as _cli
-
-
-def main(argv):
-    return _cli.main(argv)
+from service.cli import main
 from service.posefile import (PoseFileError, check_animation_fits, check_pose_fits, read_animation, read_pose,
                               write_animation, write_bytes_atomic, write_pose)
 from tests.service.test_gltf_export import small_character

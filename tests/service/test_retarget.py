@@ -1,0 +1,106 @@
+"""Retargeting (paper §5.1, "sketch once, use many"): a pose sketched on the default head, saved
+to a pose file and applied to other characters with the same region names.
+
+Assets: the Lee Perry-Smith head scan (CC-BY 3.0, shared/assets/lee-perry-smith/LICENSE.txt),
+rigged by ``service.characters.autorig``.
+
+"Landing inside the deformation space" is read the way the method maps each surface: a canvas
+curve fixes a joint's coordinates in the canvas plane (along its right and up axes, exactly
+inside B) and the ray cast finds its depth on the face (§4.2.1), so depth is checked as "on the
+surface"; mesh and billboard curves are normalised in B on every axis and land inside B.
+"""
+import numpy as np
+import pytest
+import trimesh
+
+from core import mapping
+from core.events import Billboard
+from core.posing import PosingSession
+from service.posefile import check_pose_fits, read_pose, write_pose
+from tests.service.test_posefile import canvas_stroke, mesh_stroke, run
+
+
+def full_expression(character):
+    """Every region posed: canvas strokes on nine regions, the jaw on the mesh, the nose on a billboard."""
+    from core.events import StrokeSample
+    s = PosingSession(character)
+    x = np.linspace(0.05, 0.95, 13)
+    for k, r in enumerate(character.setup.regions):
+        if r.name in ("jaw", "nose"):
+            continue
+        canvas = next(c.name for c in character.setup.canvases if c.region == r.name)
+        run(s, canvas_stroke(canvas, x, 0.5 + (0.35 if k % 2 else -0.3) * np.sin(x * np.pi), stroke=k + 1))
+    jaw = character.rig.rest_positions[character.region_joint_indices("jaw")][0]
+    pts = jaw + np.linspace(-1, 1, 9)[:, None] * np.array([0.02, 0.0, 0.0]) * character.scale
+    run(s, mesh_stroke(pts + [0, -0.01 * character.scale, 0]))
+    m = s.regions["nose"]
+    centre = (m.box[0] + m.box[1]) / 2
+    side = np.array([-1.0, 0.0, 0.0])
+    bb = Billboard(point=tuple(centre), normal=tuple(-side))
+    pts = centre + np.linspace(-1, 1, 8)[:, None] * np.array([0.0, 0.015, 0.01]) * character.scale
+    n = len(pts)
+    run(s, [StrokeSample(t=i / 240, stroke=99, surface="billboard", phase="down" if i == 0 else "up" if i == n - 1
+                         else "move", origin=tuple(p - side * 10.0), direction=tuple(side), billboard=bb, region="nose")
+            for i, p in enumerate(pts)])
+    return s
+
+
+@pytest.fixture(scope="module")
+def default_pose_file(tmp_path_factory):
+    from service.characters import load_character
+    default = load_character("default")
+    s = full_expression(default)
+    surfaces = {r: s.region_surface(r) for r in s.regions}
+    assert surfaces["jaw"] == "mesh" and surfaces["nose"] == "billboard"
+    assert all(v == "canvas" for k, v in surfaces.items() if k not in ("jaw", "nose"))
+    return write_pose(tmp_path_factory.mktemp("poses") / "expression.pose.json", s.state(), character=default)
+
+
+@pytest.fixture(scope="module", params=["default", "lee-perry-smith"])
+def target(request):
+    if request.param == "default":
+        from service.characters import load_character
+        return load_character("default")
+    if request.param == "lee-perry-smith":
+        from service.characters.autorig import lee_perry_smith_character
+        return lee_perry_smith_character(request.getfixturevalue("lee_perry_smith_path"))
+    raise AssertionError(request.param)
+
+
+def test_default_pose_lands_in_every_region_of_the_target(default_pose_file, target):
+    pose = read_pose(default_pose_file)
+    check_pose_fits(default_pose_file, pose.state, target)
+    session = PosingSession(target)
+    positions = session.load_state(pose.state).positions
+    mesh = trimesh.Trimesh(target.vertices, target.faces, process=False)
+    tol = 1e-6 * target.scale
+    moved = 0
+    for region in target.setup.regions:
+        name = region.name
+        entry = pose.state["regions"][name]
+        joints = positions[target.region_joint_indices(name)]
+        box = session.deformation_space(name)
+        moved += np.abs(joints - target.rig.rest_positions[target.region_joint_indices(name)]).max() > tol
+        if entry["surface"] == "canvas":
+            canvas = target.setup.canvas(session._state[name].canvas)
+            for axis in (canvas.right, canvas.up):
+                lo, hi = mapping.box_extent(box, axis)
+                along = joints @ axis
+                assert np.all(along >= lo - tol) and np.all(along <= hi + tol), (name, along, lo, hi)
+            depth = trimesh.proximity.closest_point(mesh, joints)[1]
+            hit = ~np.isnan(session.caster.distances_along(joints - canvas.view * target.scale, canvas.view))
+            assert np.all(depth[hit] < tol), (name, depth)
+        else:
+            assert np.all(joints >= box[0] - tol) and np.all(joints <= box[1] + tol), (name, joints, box)
+    assert moved == len(target.setup.regions)                         # every region really posed
+
+
+def test_retargeted_pose_is_the_same_curve_in_normalised_terms(default_pose_file, target):
+    """The target's own state reads back the pose's canvas edit points unchanged."""
+    pose = read_pose(default_pose_file)
+    session = PosingSession(target)
+    session.load_state(pose.state)
+    again = session.state()
+    for name, entry in pose.state["regions"].items():
+        if entry["surface"] == "canvas" and len(entry["edit_points"]) == session.regions[name].count:
+            np.testing.assert_allclose(again["regions"][name]["edit_points"], entry["edit_points"], atol=1e-12)
