@@ -10,7 +10,9 @@ A stroke sample targets one surface:
   coordinates in [0, 1], x to the right, y up. (``layout: true`` instead means x, y are
   coordinates in the whole canvas layout and the canvas under the pen-down point takes
   the stroke.)
-- ``mesh``: a world ray ``origin`` + ``direction`` (metres, world frame). The region is the
+- ``mesh``: a world ray ``origin`` + ``direction`` (metres, world frame), or the camera form
+  ``px``, ``py`` + ``camera: {view, projection, viewport}`` (``core/camera.py``), turned into
+  the ray at validation. The region is the
   one owning the joint nearest the stroke's first hit, unless ``region`` names it.
 - ``billboard``: a world ray and ``billboard: {"point": [..], "normal": [..]}`` (the plane
   the stroke is drawn on; ``normal`` faces the viewer). Without ``billboard`` the region's
@@ -101,6 +103,34 @@ def _vec3(d, key, *, required=True, nonzero=False):
     if nonzero and not any(out):
         raise EventError(key, "zero-length vector")
     return tuple(out)
+
+
+def _camera_ray(d):
+    """The camera form of a mesh/billboard sample: pixel ``px``, ``py`` + ``camera``
+    {``view``, ``projection``: 16 numbers column-major, ``viewport``: [x, y, w, h]}."""
+    from .camera import matrix_from_column_major, pixel_ray
+    cam = d["camera"]
+    if not isinstance(cam, dict):
+        raise EventError("camera", "expected {view, projection, viewport}")
+    mats = {}
+    for key in ("view", "projection"):
+        v = cam.get(key)
+        if not isinstance(v, (list, tuple)):
+            raise EventError(f"camera.{key}", "expected 16 numbers (column-major)")
+        try:
+            mats[key] = matrix_from_column_major(v)
+        except (ValueError, TypeError) as e:
+            raise EventError(f"camera.{key}", str(e)) from None
+    vp = cam.get("viewport")
+    if not isinstance(vp, (list, tuple)) or len(vp) != 4 or not all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in vp):
+        raise EventError("camera.viewport", "expected [x, y, width, height] in pixels")
+    px, py = _float(d, "px"), _float(d, "py")
+    try:
+        o, v = pixel_ray(px, py, mats["view"], mats["projection"], vp)
+    except ValueError as e:
+        raise EventError("camera", str(e)) from None
+    return tuple(float(c) for c in o), tuple(float(c) for c in v)
 
 
 @dataclass(frozen=True)
@@ -210,8 +240,11 @@ def event_from_dict(d) -> Event:
             lim = dict(lo=-1.0, hi=2.0)  # a little outside the canvas is allowed (drawing past its edge)
             return StrokeSample(canvas=canvas, layout=layout, x=_float(d, "x", **lim),
                                 y=_float(d, "y", **lim), **common)
-        origin = _vec3(d, "origin")
-        direction = _vec3(d, "direction", nonzero=True)
+        if d.get("origin") is None and d.get("camera") is not None:
+            origin, direction = _camera_ray(d)
+        else:
+            origin = _vec3(d, "origin")
+            direction = _vec3(d, "direction", nonzero=True)
         bb = None
         if surface == "billboard" and d.get("billboard") is not None:
             b = d["billboard"]

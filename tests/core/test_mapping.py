@@ -48,3 +48,33 @@ def test_billboard_map_moves_parallel_to_the_plane():
     pts = bb.intersect([[0, 0, 10], [0.3, 0.2, 10]], [[0, 0, -1], [0, 0, -1]])
     moved = bb.map_to_box(pts, box, rest)
     np.testing.assert_allclose((moved - rest) @ bb.normal, 0, atol=1e-12)
+
+
+def test_pixel_ray_through_the_centre_and_a_corner():
+    from core import camera
+    view = camera.look_at([0, 0, 2], [0, 0, 0])
+    proj = camera.perspective(90.0, 1.0, 0.1, 100.0)
+    o, d = camera.pixel_ray(50, 50, view, proj, (0, 0, 100, 100))
+    np.testing.assert_allclose(d, [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(o, [0, 0, 1.9], atol=1e-9)
+    # top-left pixel, 90° fov: the ray goes up-left at 45° in each axis
+    o, d = camera.pixel_ray(0, 0, view, proj, (0, 0, 100, 100))
+    np.testing.assert_allclose(d, np.array([-1, 1, -1]) / np.sqrt(3), atol=1e-12)
+
+
+def test_camera_form_of_a_mesh_sample():
+    from core import camera
+    from core.events import event_from_dict
+    view = camera.look_at([0, 0, 2], [0, 0, 0])
+    proj = camera.perspective(60.0, 2.0, 0.1, 10.0)
+    e = event_from_dict({"t": 0, "kind": "sample", "stroke": 1, "phase": "down", "surface": "mesh",
+                         "px": 100, "py": 50, "camera": {"view": view.T.ravel().tolist(),
+                                                         "projection": proj.T.ravel().tolist(),
+                                                         "viewport": [0, 0, 200, 100]}})
+    np.testing.assert_allclose(e.direction, [0, 0, -1], atol=1e-12)
+    import pytest
+    from core.errors import EventError
+    with pytest.raises(EventError, match="camera.viewport"):
+        event_from_dict({"t": 0, "kind": "sample", "stroke": 1, "phase": "down", "surface": "mesh",
+                         "px": 1, "py": 1, "camera": {"view": view.T.ravel().tolist(),
+                                                      "projection": proj.T.ravel().tolist(), "viewport": [0, 0]}})
