@@ -1,10 +1,11 @@
 """A small headless software renderer: triangles -> PNG, numpy only (no display, no GPU).
 
 Used to draw the pictures in ``docs/images/`` (the default character at rest and posed by
-strokes). A pinhole camera looks at the mesh from +Z (the face), triangles are rasterised into
-a z-buffer with smooth (per-vertex, interpolated) Lambert shading from two lights, joints can be drawn as dots on top, and
-the image is supersampled then averaged down for smooth edges. The PNG is written with
-``zlib`` and ``struct`` (8-bit RGB, one IDAT chunk).
+strokes). A pinhole (or orthographic) camera frames the mesh, by default from +Z (the face);
+triangles are rasterised into a z-buffer with smooth Lambert shading (per vertex, interpolated)
+from two lights that follow the camera; per-vertex colours are optional; joints can be drawn as
+dots on top; the image is supersampled, then averaged down for smooth edges. The PNG is written
+with ``zlib`` and ``struct`` (8-bit RGB, one IDAT chunk).
 
 Regenerate the documentation pictures with ``python -m service.render`` (see
 :func:`render_docs_images`).
@@ -96,7 +97,8 @@ def _vertex_shade(vertices, faces, basis):
 
 
 def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: int = 2,
-               view=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), colours=None, joint_radius_px: float = 4.0):
+               view=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), colours=None, joint_radius_px: float = 4.0,
+               orthographic: bool = False):
     """Rasterise a mesh to an RGB image.
 
     Parameters
@@ -106,6 +108,9 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
     joints : (J, 3) float or None, drawn as dots on top (the first one in blue: the root)
     size : (width, height) in pixels
     colours : (V, 3) float in [0, 1] or None (skin colour)
+    view, up : (3,) the camera's viewing direction and up vector; it frames the whole mesh
+    supersample : rendered at this many times the size, then averaged down (anti-aliasing)
+    orthographic : parallel projection instead of the pinhole camera
 
     Returns
     -------
@@ -120,11 +125,15 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
     width, height = (int(size[0]) * supersample, int(size[1]) * supersample)
     eye, basis, focal = look_at_camera(v, view, up)
 
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    distance = float(np.linalg.norm(centre - eye))
+
     def project(p):
         c = (p - eye) @ basis.T                     # camera coordinates: x right, y up, z depth
         half = height / 2.0
-        px = width / 2.0 + focal * half * c[:, 0] / c[:, 2]
-        py = height / 2.0 - focal * half * c[:, 1] / c[:, 2]
+        scale = focal * half / (np.full(len(c), distance) if orthographic else c[:, 2])
+        px = width / 2.0 + scale * c[:, 0]
+        py = height / 2.0 - scale * c[:, 1]
         return np.stack([px, py], axis=1), c[:, 2]
 
     xy, depth = project(v)

@@ -4,9 +4,9 @@ How it is made (deterministic: plain IEEE arithmetic, quantised at the end):
 
 1. :func:`icosphere` -- a unit icosahedron, subdivided ``SUBDIVISIONS`` times (20,480 triangles),
    with our own midpoint subdivision so the vertex order never depends on a library version.
-2. :func:`front_warp` -- the unit directions are slid towards +Z along great circles
-   (``theta -> theta - k sin(theta)``, a diffeomorphism of the sphere), so the face gets about
-   2.5x the vertex density of the back of the head.
+2. :func:`front_warp` -- the unit directions are slid towards the middle of the face along great
+   circles (``theta -> theta - k sin(theta)``, a diffeomorphism of the sphere), so the face gets
+   about 9x the vertex density of the back of the head (edges ~2 mm on the face, ~6 mm behind).
 3. :func:`head_radius` -- every direction ``u`` gets a radius: a superellipsoid skull (narrower at
    the jaw, deeper at the back) plus smooth analytic relief fields evaluated on the front of that
    skull: brow ridges, eye sockets with eyeballs and lids, nose ridge, tip and wings, cheekbones,

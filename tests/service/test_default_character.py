@@ -239,13 +239,14 @@ def test_example_expression_through_the_posing_session(ch):
     assert 0.005 < shift.max() < 0.03
 
 
-def test_render_png_writes_a_picture_of_the_face(ch, tmp_path):
+@pytest.mark.parametrize("orthographic", [False, True])
+def test_render_png_writes_a_picture_of_the_face(ch, tmp_path, orthographic):
     import struct
     import zlib
     from service.characters.default_head_paint import paint
     from service.render import BACKGROUND, render_png
     path = render_png(ch.vertices, ch.faces, tmp_path / "head.png", joints=ch.rig.rest_positions,
-                      size=(64, 48), colours=paint(ch.vertices))
+                      size=(64, 48), colours=paint(ch.vertices), orthographic=orthographic)
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = struct.unpack(">II", data[16:24])
