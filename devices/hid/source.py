@@ -98,9 +98,10 @@ class HidTabletSource(Source):
             if not data:
                 return out
             self.reports += 1
+            t = self._clock() - self._t0
             r = self.parser.parse(bytes(data))
             if r is not None:
-                s = self.stroker.feed(r, self._clock() - self._t0)
+                s = self.stroker.feed(r, t)
                 if s is not None:
                     out.append(s)
 
