@@ -12,7 +12,8 @@
 
 The subscription follows the Clone pattern (``docs/protocol.md`` §Late joiners): subscribe,
 take a snapshot, drop frames not newer than it, count gaps, and take a new snapshot when the
-rig or the server (``epoch``) changes. ``latest_only=True`` drains the socket on every read
+rig or the server (``epoch``) changes; after such a resync the snapshot's pose is handed
+over as a frame (``changed``: every region) unless a newer frame follows at once. ``latest_only=True`` drains the socket on every read
 and hands over only the newest frame per character (conflation in the client library:
 ZMQ_CONFLATE cannot be used with multi-frame messages, nor per topic).
 """
@@ -25,8 +26,8 @@ import time
 import numpy as np
 import zmq
 
-from .protocol import (EventMessage, PoseFrame, ProtocolError, Reply, Request, RigChanged,
-                       Snapshot, TOPIC_PREFIX, decode_update, topic_for)
+from .protocol import (EventMessage, Heartbeat, PoseFrame, ProtocolError, Reply, Request,
+                       RigChanged, Snapshot, TOPIC_PREFIX, decode_update, topic_for)
 from .server import DEFAULT_BASE, Endpoints
 
 
@@ -219,26 +220,38 @@ class Subscription:
         return self.tracks[character].positions
 
     def _accept(self, msg):
-        """Clone-pattern bookkeeping for one decoded message; returns it if it is news."""
+        """Clone-pattern bookkeeping for one decoded message; returns what is news for the
+        caller: the message, the snapshot's pose after a resync the message did not cover,
+        or None."""
         c = msg.character
         if self.characters is not None and c not in self.characters:
             return None  # prefix match of another name (pose/bob vs pose/bobby)
         tr = self.tracks.get(c)
+        resynced = None
         if tr is None or msg.epoch != tr.epoch:
-            self.resync(c)
+            resynced = self.resync(c)
             tr = self.tracks[c]
-        if msg.seq <= tr.seq:
-            self.stale += 1
-            return None
-        if msg.seq > tr.seq + 1:
-            self.gaps += msg.seq - tr.seq - 1
-        if isinstance(msg, RigChanged) or msg.rig != tr.rig:
-            self.resync(c)
-            tr = self.tracks[c]
-            if isinstance(msg, RigChanged):
-                return msg  # news for the caller; the snapshot already holds the new rig
-            if msg.seq <= tr.seq or msg.rig != tr.rig:
+        elif isinstance(msg, Heartbeat):
+            if msg.seq <= tr.seq:
                 return None
+            self.gaps += msg.seq - tr.seq  # the newest frames never reached us
+            resynced = self.resync(c)
+            tr = self.tracks[c]
+        elif isinstance(msg, RigChanged) or msg.rig != tr.rig:
+            if msg.seq <= tr.seq:
+                self.stale += 1
+                return None
+            resynced = self.resync(c)
+            tr = self.tracks[c]
+        if msg.seq <= tr.seq or not isinstance(msg, PoseFrame) or msg.rig != tr.rig:
+            if resynced is None:
+                self.stale += 1
+                return None
+            if isinstance(msg, RigChanged):
+                return msg  # the snapshot already holds the new rig and pose
+            return resynced.as_frame()
+        if msg.seq > tr.seq + 1 and resynced is None:
+            self.gaps += msg.seq - tr.seq - 1
         tr.seq = msg.seq
         tr.positions = msg.positions
         return msg

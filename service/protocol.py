@@ -6,8 +6,9 @@ Three sockets, three kinds of traffic (the ZeroMQ guide's Clone pattern):
   (``docs/events.md``) -- :class:`EventMessage`.
 - **commands** (server ROUTER, clients DEALER or REQ): envelope frames + one msgpack map
   request; the reply echoes the envelope -- :class:`Request`, :class:`Reply`.
-- **poses** (server PUB, clients SUB): ``[topic, header, joint data]`` -- :class:`PoseFrame`
-  and :class:`RigChanged`; :func:`decode_update` tells them apart by the header's ``type``.
+- **poses** (server PUB, clients SUB): ``[topic, header, joint data]`` -- :class:`PoseFrame`,
+  :class:`RigChanged` and :class:`Heartbeat`; :func:`decode_update` tells them apart by the
+  header's ``type``.
 
 A snapshot (``op: snapshot`` on the command socket) carries a :class:`RigDescription` and
 the current pose with the sequence number it reflects (:class:`Snapshot`).
@@ -175,8 +176,37 @@ class RigChanged:
         return f"RigChanged({self.character!r}, seq={self.seq}, rig={self.rig})"
 
 
+class Heartbeat:
+    """Sent per character every ``--heartbeat`` seconds (default 1): the server is alive and
+    ``seq`` is the last sequence number it published for the character (the heartbeat does
+    not take one). A subscriber behind it missed frames; one with another ``epoch`` is
+    talking to a restarted server. Either way: take a snapshot.
+
+    Frames: ``[topic, header, b""]`` with header ``{v, type: "hb", character, seq, epoch,
+    ts, rig}``.
+    """
+
+    __slots__ = ("character", "seq", "epoch", "ts", "rig")
+    type = "hb"
+
+    def __init__(self, character: str, seq: int, epoch: int, ts: float, rig: str):
+        self.character, self.seq, self.epoch, self.ts, self.rig = character, seq, epoch, ts, rig
+
+    def encode(self) -> list:
+        header = _packb({"v": PROTOCOL_VERSION, "type": "hb", "character": self.character,
+                         "seq": self.seq, "epoch": self.epoch, "ts": self.ts, "rig": self.rig})
+        return [topic_for(self.character), header, b""]
+
+    def send(self, socket, flags: int = 0) -> None:
+        socket.send_multipart(self.encode(), flags)
+
+    def __repr__(self):
+        return f"Heartbeat({self.character!r}, seq={self.seq})"
+
+
 def decode_update(frames):
-    """Decode one message from the pose socket into a :class:`PoseFrame` or :class:`RigChanged`.
+    """Decode one message from the pose socket: :class:`PoseFrame`, :class:`RigChanged` or
+    :class:`Heartbeat`.
 
     Raises :class:`ProtocolError` naming the frame or header field that is wrong.
     """
@@ -196,6 +226,8 @@ def decode_update(frames):
             return PoseFrame.from_header(h, data)
         if kind == "rig":
             return RigChanged(h["character"], h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
+        if kind == "hb":
+            return Heartbeat(h["character"], h["seq"], h["epoch"], h["ts"], h["rig"])
     except (KeyError, AttributeError) as e:
         raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else 'character'}",
                             "missing or wrong type") from None
@@ -275,20 +307,27 @@ class Snapshot:
 
     Map fields (the reply's ``snapshot`` value): ``character``, ``seq`` (the last sequence
     number published for this character; apply only frames with a larger one), ``epoch``,
-    ``rig`` (:class:`RigDescription` map), ``t`` (source time of the last event),
-    ``positions`` bin (J*3 float32, like a pose frame's joint data).
+    ``rig`` (:class:`RigDescription` map), ``t`` (source time of the last event), ``ts``
+    (server receive time of the last event, 0 before any), ``positions`` bin (J*3 float32,
+    like a pose frame's joint data).
     """
 
-    __slots__ = ("character", "seq", "epoch", "rig", "t", "positions")
+    __slots__ = ("character", "seq", "epoch", "rig", "t", "ts", "positions")
 
-    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions):
+    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions, ts=0.0):
         self.character, self.seq, self.epoch, self.rig, self.t = character, seq, epoch, rig, t
+        self.ts = ts
         self.positions = np.asarray(positions, dtype=_F32).reshape(-1, 3)
 
     def to_map(self) -> dict:
         return {"character": self.character, "seq": self.seq, "epoch": self.epoch,
-                "rig": self.rig.to_map(), "t": self.t,
+                "rig": self.rig.to_map(), "t": self.t, "ts": self.ts,
                 "positions": _f32_bytes(self.positions, (3,))}
+
+    def as_frame(self) -> PoseFrame:
+        """The snapshot's pose as a frame (``changed``: every region)."""
+        return PoseFrame(self.character, self.seq, self.epoch, self.t, self.ts,
+                         tuple(self.rig.regions), self.rig.rig, self.positions)
 
     @classmethod
     def from_map(cls, m) -> "Snapshot":
@@ -297,7 +336,7 @@ class Snapshot:
         try:
             rig = RigDescription.from_map(m["rig"])
             pos = _f32_array(m["positions"], (len(rig.joint_names), 3), "snapshot.positions")
-            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos)
+            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos, m.get("ts", 0.0))
         except KeyError as e:
             raise ProtocolError(f"snapshot.{e.args[0]}", "missing") from None
 

@@ -28,7 +28,8 @@ from core.errors import CoreError, EventError
 from core.events import COMMANDS, event_from_dict
 
 from . import protocol as P
-from .protocol import PoseFrame, ProtocolError, Reply, Request, RigChanged, RigDescription, Snapshot
+from .protocol import (Heartbeat, PoseFrame, ProtocolError, Reply, Request, RigChanged,
+                       RigDescription, Snapshot)
 
 log = logging.getLogger("sketchx.server")
 
@@ -79,6 +80,7 @@ class ServerOptions:
     in_hwm: int = 10000                     # inbound queue (messages) on the events socket
     batch: int = 256                        # messages per socket per loop turn
     poll_ms: int = 100                      # poll timeout: how soon a stop request is seen
+    heartbeat: float = 1.0                  # seconds between heartbeats per character (0: none)
     command_rate: float = 500.0             # requests per second per client (token refill)
     command_burst: float = 1000.0           # token bucket size
 
@@ -91,7 +93,8 @@ class _Slot:
         self.description = RigDescription.of_character(character)
         self.rig = self.description.rig
         self.seq = 0
-        self.t = 0.0
+        self.t = 0.0              # source time of the last applied event
+        self.ts = 0.0             # server receive time of the last applied event
         self.last_t = {}          # source -> last accepted source time
         self.leader = None        # name of the character this one follows, or None
 
@@ -197,9 +200,13 @@ class PosingServer:
         poller.register(self.events, zmq.POLLIN)
         poller.register(self.commands, zmq.POLLIN)
         self._running = True
-        batch = self.options.batch
+        batch, hb = self.options.batch, self.options.heartbeat
+        next_hb = time.monotonic() + hb
         while self._running:
             ready = dict(poller.poll(self.options.poll_ms))
+            if hb > 0 and time.monotonic() >= next_hb:
+                self.heartbeat()
+                next_hb = time.monotonic() + hb
             if self.events in ready:
                 for _ in range(batch):
                     try:
@@ -214,6 +221,12 @@ class PosingServer:
                     except zmq.Again:
                         break
                     self.on_request_frames(frames)
+
+    def heartbeat(self) -> None:
+        """Tell subscribers, per character, the last seq published (see :class:`Heartbeat`)."""
+        ts = time.time()
+        for s in self.slots.values():
+            Heartbeat(s.name, s.seq, self.epoch, ts, s.rig).send(self.poses)
 
     def stop(self) -> None:
         self._running = False
@@ -263,7 +276,7 @@ class PosingServer:
         except CoreError as e:
             raise _Rejected("rejected", f"{type(e).__name__}: {e}", getattr(e, "field", None)) from None
         slot.last_t[event.source] = event.t
-        slot.t = event.t
+        slot.t, slot.ts = event.t, ts
         self.counters["accepted"] += 1
         if pose is None:
             return None
@@ -273,7 +286,7 @@ class PosingServer:
             state = slot.session.state()
             for f in followers:
                 fpose = f.session.load_state(state)
-                f.t = event.t
+                f.t, f.ts = event.t, ts
                 self._publish(f, event.t, ts, pose.changed, fpose.positions)
         return seq
 
@@ -360,7 +373,7 @@ class PosingServer:
     def op_snapshot(self, body, ts) -> dict:
         s = self._slot(body)
         return {"snapshot": Snapshot(s.name, s.seq, self.epoch, s.description, s.t,
-                                     s.session.pose().positions).to_map()}
+                                     s.session.pose().positions, s.ts).to_map()}
 
     def op_event(self, body, ts) -> dict:
         ev = body.get("event")

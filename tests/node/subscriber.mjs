@@ -116,7 +116,8 @@ async function main() {
     if (topicFrame.toString("utf8") !== topic) continue; // prefix match of another name
     const h = decode(headerFrame);
     if (h.v !== 1) continue;
-    if (h.epoch !== snap.epoch || h.type === "rig" || (h.type === "pose" && h.rig !== snap.rig.rig)) {
+    if (h.epoch !== snap.epoch || h.type === "rig" || (h.type === "hb" && h.seq > seq) ||
+        (h.type === "pose" && h.rig !== snap.rig.rig)) {
       snap = await snapshot(dealer, args.character);
       seq = snap.seq;
       if (h.type !== "pose" || h.seq <= seq || h.rig !== snap.rig.rig) continue;

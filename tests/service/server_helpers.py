@@ -161,3 +161,15 @@ def wait_until(predicate, timeout: float = 30.0, interval: float = 0.05):
         if time.monotonic() > deadline:
             raise AssertionError(f"condition not met within {timeout} s")
         time.sleep(interval)
+
+
+def take(sub, n: int, timeout: float = 20.0, character=None) -> list:
+    """Exactly ``n`` pose frames from a subscription (each within ``timeout`` s), then a
+    short check that no more are queued."""
+    frames = []
+    while len(frames) < n:
+        f = sub.recv(timeout=timeout)
+        assert f is not None, f"only {len(frames)} of {n} frames"
+        if f.type == "pose" and (character is None or f.character == character):
+            frames.append(f)
+    return frames

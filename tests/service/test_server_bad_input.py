@@ -1,0 +1,165 @@
+"""Bad input against a real server process: each is an error reply or a counted, logged
+rejection naming the field; the server keeps serving everyone else and loses no state."""
+from __future__ import annotations
+
+import math
+
+import msgpack
+import numpy as np
+import pytest
+import zmq
+
+from service.client import LocalServer, ServiceError
+
+from .server_helpers import offline_replay, stroke_events, wait_until
+
+
+@pytest.fixture(scope="module")
+def server():
+    with LocalServer("--character", "default", "--command-rate", "200") as s:
+        yield s
+
+
+@pytest.fixture
+def client(server):
+    c = server.client(timeout=10.0)
+    yield c
+    c.close()
+
+
+def _rejected(client, code, before):
+    """Wait until the server counted one more rejection of ``code``; returns the newest
+    rejection record of that code."""
+    def seen():
+        st = client.status()
+        return st if st["rejected"].get(code, 0) > before.get(code, 0) else None
+    st = wait_until(seen, timeout=20)
+    return [r for r in st["recent_rejections"] if r["code"] == code][-1]
+
+
+def _good_stroke(character, source):
+    return stroke_events(character, strokes_per_canvas=1, samples=12, source=source)[:12]
+
+
+def test_bad_events_are_counted_with_their_field_and_never_applied(server, client, default_character):
+    snap0 = client.snapshot("default")
+    base = {"kind": "sample", "t": 1.0, "stroke": 1, "phase": "move", "surface": "canvas",
+            "canvas": default_character.setup.canvases[0].name, "x": 0.5, "y": 0.5, "source": "bad"}
+    cases = [
+        ([b"\x92\xc1\xff"], "malformed", "event"),                        # not msgpack
+        ([msgpack.packb([1, 2, 3])], "invalid", "event"),                 # not a map
+        ([b"a", b"b"], "malformed", "event"),                             # two frames
+        ([msgpack.packb({**base, "x": "left"})], "invalid", "x"),         # wrong type
+        ([msgpack.packb({**base, "x": math.nan})], "invalid", "x"),       # NaN
+        ([msgpack.packb({**base, "t": math.inf})], "invalid", "t"),       # infinity
+        ([msgpack.packb({**base, "phase": "sideways"})], "invalid", "phase"),
+        ([msgpack.packb({**base, "character": "nobody"})], "unknown_character", "character"),
+        ([msgpack.packb({**base, "phase": "down", "canvas": "no_such_canvas"})], "rejected", None),
+        ([msgpack.packb({**base, "pad": "x" * 100_000})], "too_large", "event"),  # > 64 KiB
+    ]
+    for frames, code, field in cases:
+        before = client.status()["rejected"]
+        client.send_raw(frames)
+        r = _rejected(client, code, before)
+        if field is not None:
+            assert r["field"] == field, (frames[0][:40], r)
+        if code == "rejected":
+            assert "no_such_canvas" in r["message"]
+    np.testing.assert_array_equal(client.snapshot("default").positions, snap0.positions)
+    assert "rejected (invalid" in server.log() and "x: not finite" in server.log()
+
+
+def test_out_of_order_timestamps_are_rejected_per_source(server, client, default_character):
+    events = _good_stroke(default_character, "ordered")
+    for e in events:
+        e["t"] += 100.0
+    for e in events[:6]:
+        client.send_event(e)
+    before = client.status()["rejected"]
+    late = dict(events[6], t=events[5]["t"] - 0.5)
+    client.send_event(late)
+    r = _rejected(client, "out_of_order", before)
+    assert r["field"] == "t" and "ordered" in r["message"]
+    # another source is ordered on its own; the first source goes on where it was
+    other = dict(events[6], source="other", t=0.5, stroke=99, phase="down")
+    assert client.request("event", event=other)["ok"] is True
+    for e in events[6:]:
+        client.send_event(e)
+    expected = offline_replay(default_character, events)[-1][1]
+    wait_until(lambda: np.array_equal(client.snapshot("default").positions, expected), timeout=20)
+
+
+def test_bad_requests_get_error_replies(server, client):
+    cases = [
+        ({"op": "snapshot", "character": "nobody"}, "unknown_character", "character"),
+        ({"op": "no_such_op"}, "unknown_op", "op"),
+        ({"op": "event", "event": {"kind": "sample", "t": -1}}, "invalid", "t"),
+        ({"op": "event", "event": 5}, "bad_request", "event"),
+        ({"op": "record", "on": "yes"}, "bad_request", "on"),
+        ({"op": "set_displacement", "character": "default", "region": "jaw", "d": [0, 0, math.nan]},
+         "invalid", "d[2]"),
+        ({"op": "clear_region", "character": "default", "region": "no_region"}, "rejected", None),
+        ({"op": "load_character", "spec": "/no/such/file.character.json"}, "rejected", "spec"),
+    ]
+    for fields, code, field in cases:
+        with pytest.raises(ServiceError) as e:
+            client.request(**fields)
+        assert e.value.code == code, (fields, e.value)
+        if field is not None:
+            assert e.value.field == field
+    ctx = zmq.Context.instance()
+    d = ctx.socket(zmq.DEALER)
+    d.setsockopt(zmq.LINGER, 0)
+    d.connect(server.endpoints.commands[0])
+    try:
+        for raw, code in ((b"\xc1", "malformed"), (msgpack.packb("status"), "malformed"),
+                          (msgpack.packb({"v": 9, "op": "status"}), "version"),
+                          (msgpack.packb({"op": "status", "pad": "x" * 70_000}), "too_large")):
+            d.send(raw)
+            assert d.poll(10_000), "no reply"
+            body = msgpack.unpackb(d.recv())
+            assert body["ok"] is False and body["error"]["code"] == code
+    finally:
+        d.close()
+    assert client.status()["protocol"] == 1
+
+
+def test_command_flood_is_rate_limited_and_others_are_served(server, client):
+    ctx = zmq.Context.instance()
+    flood = ctx.socket(zmq.DEALER)
+    flood.setsockopt(zmq.LINGER, 0)
+    flood.setsockopt(zmq.RCVHWM, 0)
+    flood.connect(server.endpoints.commands[0])
+    try:
+        n = 3000
+        for i in range(n):
+            flood.send(msgpack.packb({"v": 1, "op": "status", "id": i}))
+        # another client is answered while the flood is queued
+        assert client.status()["protocol"] == 1
+        codes = []
+        while len(codes) < n and flood.poll(10_000):
+            codes.append(msgpack.unpackb(flood.recv()).get("error", {}).get("code"))
+        assert len(codes) == n  # every request got an answer
+        assert codes.count("rate_limited") > 0
+        assert codes.count(None) >= 200  # the burst went through
+    finally:
+        flood.close()
+    assert client.status()["rejected"]["rate_limited"] >= 1
+
+
+def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, default_character):
+    ctx = zmq.Context.instance()
+    big = ctx.socket(zmq.PUSH)
+    big.setsockopt(zmq.LINGER, 0)
+    big.connect(server.endpoints.events[0])
+    try:
+        big.send(b"\x00" * (2 * 1024 * 1024))  # > ZMQ_MAXMSGSIZE: libzmq drops the peer
+    finally:
+        big.close()
+    events = _good_stroke(default_character, "after-big")
+    for e in events:
+        e["t"] += 1000.0
+    before = client.status()["counters"]["accepted"]
+    for e in events:
+        client.send_event(e)
+    wait_until(lambda: client.status()["counters"]["accepted"] >= before + len(events), timeout=20)
