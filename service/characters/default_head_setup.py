@@ -21,19 +21,21 @@ SETUP_NAME = "default-face-29"
 FRONT = (0.0, 0.0, -1.0)
 SIDE = (-1.0, 0.0, 0.0)
 
-#: name -> (ordered joints, displacement d in metres per axis)
+#: name -> (ordered joints, displacement d in metres per axis). The lids reach down far enough to
+#: close the eye (about 9 mm); the jaw's B stays inside the head's height (the chin is 18 mm
+#: above the bottom of the mesh), so a front ray at B's bottom still meets the surface.
 REGIONS = {
     "brow_r": (("brow_r_outer", "brow_r_mid", "brow_r_inner"), (0.006, 0.008, 0.004)),
     "brow_l": (("brow_l_inner", "brow_l_mid", "brow_l_outer"), (0.006, 0.008, 0.004)),
-    "lid_r": (("lid_r_outer", "lid_r_mid", "lid_r_inner"), (0.004, 0.006, 0.003)),
-    "lid_l": (("lid_l_inner", "lid_l_mid", "lid_l_outer"), (0.004, 0.006, 0.003)),
+    "lid_r": (("lid_r_outer", "lid_r_mid", "lid_r_inner"), (0.004, 0.010, 0.003)),
+    "lid_l": (("lid_l_inner", "lid_l_mid", "lid_l_outer"), (0.004, 0.010, 0.003)),
     "nose": (("nose_r", "nose_tip", "nose_l"), (0.005, 0.005, 0.008)),
     "cheek_r": (("cheek_r_outer", "cheek_r_inner"), (0.006, 0.006, 0.006)),
     "cheek_l": (("cheek_l_inner", "cheek_l_outer"), (0.006, 0.006, 0.006)),
     "lip_upper": (("lip_upper_r", "lip_upper_mid", "lip_upper_l"), (0.005, 0.006, 0.004)),
     "lip_lower": (("lip_lower_r", "lip_lower_mid", "lip_lower_l"), (0.005, 0.007, 0.004)),
     "mouth_corners": (("mouth_corner_r", "mouth_corner_l"), (0.010, 0.010, 0.006)),
-    "jaw": (("jaw",), (0.010, 0.020, 0.010)),
+    "jaw": (("jaw",), (0.010, 0.018, 0.010)),
 }
 
 #: canvas name -> (region, rect (x0, y0, x1, y1) in the layout, view direction)

@@ -282,3 +282,17 @@ def test_default_character_round_trips_through_the_character_format(ch, tmp_path
     assert abs(back.weights - ch.weights).max() == 0.0
     assert back.setup_hash() == ch.setup_hash()
     assert fingerprint(back) == fingerprint(ch)
+
+
+def test_every_front_canvas_lands_on_the_face_everywhere(ch):
+    """The corners of each region's deformation space B, seen from the front, are on the mesh:
+    a stroke anywhere on a front canvas puts the joints on the surface (§4.2.1)."""
+    for c in ch.setup.canvases:
+        if not np.allclose(c.view, [0, 0, -1]):
+            continue
+        region = ch.setup.region(c.region)
+        rest = ch.rig.rest_positions[ch.region_joint_indices(region.name)]
+        lo, hi = rest.min(axis=0) - region.displacement, rest.max(axis=0) + region.displacement
+        corners = np.array([[x, y, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
+        hits = raycast_first_hit(ch.vertices, ch.faces, corners, (0.0, 0.0, -1.0))
+        assert np.all(hits[:, 2] > 0.0), c.name        # on the front of the head
