@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,11 +98,19 @@ def _write_json_atomic(path, doc: dict) -> Path:
     """Write ``doc`` to ``path`` via a temporary file in the same folder and a rename."""
     path = Path(path)
     try:
-        text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
+        text = _NUMBER_LIST.sub(_one_line, json.dumps(doc, indent=1, allow_nan=False)) + "\n"
     except ValueError as e:
         raise PoseFileError(path, f"cannot write: {e}") from None
     write_bytes_atomic(path, text.encode("utf-8"))
     return path
+
+
+_NUMBER_LIST = re.compile(r"\[\s*(-?[\d.eE+-]+(?:,\s*-?[\d.eE+-]+)*)\s*\]")
+
+
+def _one_line(match) -> str:
+    """A list of numbers on one line: ``[0.1, 0.2]`` (files stay short and diffable)."""
+    return "[" + ", ".join(x.strip() for x in match.group(1).split(",")) + "]"
 
 
 def write_bytes_atomic(path, data: bytes) -> Path:

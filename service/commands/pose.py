@@ -71,6 +71,9 @@ def apply_pose_file(path, character):
     from service.cli import CliError
     from service.posefile import PoseFileError, check_pose_fits
     pose = _read(path)
+    if pose.setup_hash and pose.setup_hash != character.setup_hash():
+        print(f"note: {path} was made on setup {pose.setup!r}; retargeting onto {character.name!r} "
+              "by region names", file=sys.stderr)
     try:
         check_pose_fits(path, pose.state, character)
     except PoseFileError as e:

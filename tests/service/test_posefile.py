@@ -265,3 +265,19 @@ def test_cli_pose_apply_as_a_real_process(tmp_path, default_head):
     assert out.returncode == 0, out.stderr
     got = np.array([j["position"] for j in json.loads(out.stdout)["joints"]])
     np.testing.assert_allclose(got, session.positions, rtol=0, atol=1e-12)
+
+
+def test_the_documented_examples_read(tmp_path):
+    """The pose and animation files shown in docs/poses-and-animation.md are valid."""
+    import re
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "poses-and-animation.md").read_text()
+    kinds = {}
+    for block in re.findall(r"```json\n(.*?)```", doc, re.S):
+        if '"sketchx-positions"' not in block:              # that one is shown shortened
+            parsed = json.loads(block)
+            kinds[parsed["format"]] = parsed
+    assert set(kinds) == {"sketchx-pose", "sketchx-animation"}
+    pose = read_pose(write(tmp_path, kinds["sketchx-pose"], "doc.pose.json")).state
+    assert set(pose["regions"]) == {"brow_l", "nose", "jaw"}
+    anim = read_animation(write(tmp_path, kinds["sketchx-animation"], "doc.anim.json")).animation
+    assert len(anim.keys) == 3 and anim.interpolation == "smooth"
