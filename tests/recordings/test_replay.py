@@ -1,0 +1,163 @@
+"""Deterministic replay onto the default character; real evemu captures (MIT, Red Hat
+evemu-devices) give byte-identical pose streams run after run."""
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+
+import msgpack
+import numpy as np
+import pytest
+
+from core.events import event_from_dict
+from recordings.format import read_events
+from recordings.importers.jsonl import read_jsonl
+from recordings.replay import Pacer, PoseStreamWriter, replay
+from service.cli import main
+
+EVEMU = ("tablets/evemu/Wacom-Cintiq-13HD-touch-Pen.events", "tablets/evemu/Wacom-Intuos4-6x9.stylus-drag.events")
+
+
+@pytest.mark.parametrize("name", EVEMU)
+def test_evemu_captures_replay_byte_identically(shared_assets, tmp_path, default_character, name):
+    rec = tmp_path / "r.sxrec"
+    assert main(["recording", "import", str(shared_assets / name), "--out", str(rec),
+                 "--character", "default"]) == 0
+    header, events, torn = read_events(rec)
+    assert torn is None and header.characters["default"]["rig_hash"] == default_character.rig_hash()
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"poses{i}.jsonl"
+        assert main(["replay", str(rec), "--character", "default", "--out", str(out)]) == 0
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+    lines = [json.loads(l) for l in outs[0].decode().splitlines()]
+    assert len(lines) > 10
+    assert [l["seq"] for l in lines] == list(range(1, len(lines) + 1))
+    names = set(default_character.rig.joint_names)
+    rest = dict(zip(default_character.rig.joint_names, default_character.rig.rest_positions.tolist()))
+    moved = set()
+    for l in lines:
+        assert list(l) == ["seq", "t", "character", "joints"] and l["character"] == "default"
+        assert set(l["joints"]) == names and list(l["joints"]) == sorted(names)
+        moved |= {j for j, p in l["joints"].items() if not np.allclose(p, rest[j])}
+    assert moved                                  # the strokes did pose the face
+    ts = [l["t"] for l in lines]
+    assert ts == sorted(ts)
+
+
+def test_jsonl_writer_matches_json_dumps_and_msgpack_carries_the_same(default_character):
+    rng = np.random.default_rng(5)
+    names = default_character.rig.joint_names
+    buf_j, buf_m = io.BytesIO(), io.BytesIO()
+    wj = PoseStreamWriter(buf_j, "jsonl", names, "default")
+    wm = PoseStreamWriter(buf_m, "msgpack", names, "default")
+    recs = []
+    for seq in range(1, 20):
+        pos = rng.normal(size=(len(names), 3)) * 10.0 ** rng.integers(-8, 3)
+        pos[0, 0] = -0.0
+        wj.write(seq, seq * 0.004, pos)
+        wm.write(seq, seq * 0.004, pos)
+        recs.append(wj.record(seq, seq * 0.004, pos))
+    assert buf_j.getvalue().decode() == "".join(json.dumps(r) + "\n" for r in recs)
+    assert list(msgpack.Unpacker(io.BytesIO(buf_m.getvalue()), raw=False)) == recs
+    with pytest.raises(ValueError, match="pose format"):
+        PoseStreamWriter(buf_j, "xml", names, "default")
+
+
+def _session_lines():
+    ev = [{"t": 0.0, "kind": "sample", "stroke": 1, "phase": "down", "surface": "canvas",
+           "canvas": "no_such_canvas", "x": 0.1, "y": 0.5}]
+    for i in range(12):
+        ev.append({"t": 0.01 * (i + 1), "kind": "sample", "stroke": 2, "phase": "down" if i == 0 else "move",
+                   "surface": "canvas", "canvas": "brow_l", "x": 0.1 + 0.07 * i, "y": 0.5 + 0.02 * i})
+    ev.append({"t": 0.2, "kind": "sample", "stroke": 2, "phase": "up", "surface": "canvas",
+               "canvas": "brow_l", "x": 0.95, "y": 0.75})
+    ev.append({"t": 0.3, "kind": "command", "command": "set_displacement", "region": "jaw", "d": [0.01, 0.02, 0.0]})
+    return ev
+
+
+def test_rejected_events_are_counted_not_fatal(default_character, tmp_path, capsys):
+    events = [(d["t"], event_from_dict(d)) for d in _session_lines()]
+    res = replay(events, default_character, io.BytesIO())
+    assert res.rejected >= 1 and res.poses >= 10 and res.events == len(events)
+    assert "no_such_canvas" in res.rejections[0][2] or "RegionError" in res.rejections[0][2]
+    p = tmp_path / "s.jsonl"
+    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    assert main(["replay", str(p), "--out", str(tmp_path / "o.jsonl")]) == 0
+    assert "rejected event 0" in capsys.readouterr().err
+    assert main(["replay", str(p), "--out", str(tmp_path / "o.jsonl"), "--strict"]) == 1
+
+
+def test_jsonl_and_msgpack_outputs_agree(default_character, tmp_path):
+    p = tmp_path / "s.jsonl"
+    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    assert main(["replay", str(p), "--out", str(tmp_path / "o.jsonl")]) == 0
+    assert main(["replay", str(p), "--out", str(tmp_path / "o.msgpack")]) == 0
+    js = [json.loads(l) for l in (tmp_path / "o.jsonl").read_text().splitlines()]
+    mp = list(msgpack.Unpacker(open(tmp_path / "o.msgpack", "rb"), raw=False))
+    assert js == mp and len(js) >= 10
+
+
+def test_pacer_is_virtual_unless_realtime():
+    slept = []
+    now = [0.0]
+    fast = Pacer(False, clock=lambda: now[0], sleep=slept.append)
+    for rt in (0.0, 5.0, 10.0):
+        fast.wait(rt)
+    assert slept == []
+    rt_pacer = Pacer(True, speed=2.0, clock=lambda: now[0], sleep=slept.append)
+    rt_pacer.wait(1.0)
+    rt_pacer.wait(3.0)
+    assert slept == [1.0]                         # 2 s of recording at 2x
+    with pytest.raises(ValueError, match="speed"):
+        Pacer(True, speed=0)
+
+
+def test_realtime_replay_gives_the_same_bytes(default_character):
+    events = [(d["t"], event_from_dict(d)) for d in _session_lines()]
+    a, b = io.BytesIO(), io.BytesIO()
+    replay(events, default_character, a)
+    replay(events, default_character, b, realtime=True, speed=50.0)
+    assert a.getvalue() == b.getvalue()
+
+
+def test_record_from_a_recorded_source_keeps_receive_times(tmp_path):
+    p = tmp_path / "s.jsonl"
+    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    rec = tmp_path / "r.sxrec"
+    assert main(["record", "--source", f"recorded:{p}", "--out", str(rec), "--character", "default"]) == 0
+    header, events, _ = read_events(rec)
+    assert header.sources[0]["kind"] == "recorded"
+    assert events == read_jsonl(p)
+    assert main(["record", "--source", "nope", "--out", str(rec)]) == 2
+
+
+def test_publish_pushes_event_maps_to_a_pull_socket(tmp_path):
+    import zmq
+    ctx = zmq.Context.instance()
+    pull = ctx.socket(zmq.PULL)
+    port = pull.bind_to_random_port("tcp://127.0.0.1")
+    p = tmp_path / "s.jsonl"
+    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    try:
+        assert main(["replay", str(p), "--publish", f"tcp://127.0.0.1:{port}"]) == 0
+        got = []
+        while pull.poll(2000):
+            got.append(msgpack.unpackb(pull.recv(), raw=False))
+            if len(got) == len(_session_lines()):
+                break
+    finally:
+        pull.close()
+    assert [event_from_dict(d) for d in got] == [e for _, e in read_jsonl(p)]
+
+
+def test_replay_as_a_subprocess(tmp_path):
+    p = tmp_path / "s.jsonl"
+    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    r = subprocess.run([sys.executable, "-m", "service.cli", "replay", str(p), "--out", "-"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith('{"seq": 1, "t": ') and "replay:" in r.stderr
