@@ -358,3 +358,32 @@ def test_cli_export_animation_and_pose(tmp_path, default_head, gltf_validator, c
     err = capsys.readouterr().err
     assert str(bad) in err and "keys[0].pose.regions.tail" in err
     assert not (tmp_path / "x.glb").exists()
+
+
+def test_real_rigs_export_and_validate(tmp_path, shared_assets, lee_perry_smith_path, gltf_validator):
+    """The Khronos sample skins (CesiumMan, Fox, RiggedSimple: CC-BY 4.0; SimpleSkin: CC0; Fox mesh
+    CC0) and the Lee Perry-Smith head (CC-BY 3.0), imported, moved and exported again: rest
+    rotations and scales of real rigs survive, the validator finds no error, the file's own
+    skinning matches the project's."""
+    from service.characters import load_character
+    from service.characters.autorig import lee_perry_smith_character
+    skins = sorted((shared_assets / "gltf-skins").glob("*.gl*"))
+    assert len(skins) == 4
+    characters = [load_character(p) for p in skins] + [lee_perry_smith_character(lee_perry_smith_path)]
+    paths = {}
+    for c in characters:
+        times = np.array([0.0, 0.25, 1.0])
+        pos = c.rig.rest_positions[None] + 0.01 * c.scale * np.sin(
+            3 * times[:, None, None] + np.arange(len(c.rig))[None, :, None] + [0.0, 1.0, 2.0])
+        paths[c.name] = path = export_positions(tmp_path / f"{c.name}.glb", c, times, pos)
+        tracks = read_joint_tracks(path)
+        assert tracks.channels == len(c.rig), c.name
+        assert np.abs(tracks.positions - pos).max() < 1e-6 * c.scale, c.name
+        assert np.abs(tracks.node_positions - c.rig.rest_positions).max() < 1e-6 * c.scale, c.name
+        joints, weights = skin_influences(c.weights)
+        expected = c.vertices + np.einsum("vk,vkc->vc", weights.astype(np.float64),
+                                          (pos[2] - c.rig.rest_positions)[joints])
+        assert np.abs(skinned_vertices(path, 2) - expected).max() < 1e-5 * c.scale, c.name
+    reports = gltf_validator(*paths.values())
+    for name, path in paths.items():
+        assert_valid(reports[str(path)])
