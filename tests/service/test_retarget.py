@@ -2,7 +2,9 @@
 to a pose file and applied to other characters with the same region names.
 
 Assets: the Lee Perry-Smith head scan (CC-BY 3.0, shared/assets/lee-perry-smith/LICENSE.txt),
-rigged by ``service.characters.autorig``.
+rigged by ``service.characters.autorig``; the MakeHuman base mesh and default rig (CC0,
+shared/assets/makehuman/LICENSE.ASSETS.md), its face bones made a face character by
+``service.characters.makehuman``.
 
 "Landing inside the deformation space" is read the way the method maps each surface: a canvas
 curve fixes a joint's coordinates in the canvas plane (along its right and up axes, exactly
@@ -17,6 +19,7 @@ from core import mapping
 from core.events import Billboard
 from core.posing import PosingSession
 from service.posefile import check_pose_fits, read_pose, write_pose
+from tests.service.test_gltf_export import gltf_validator  # noqa: F401  (fixture)
 from tests.service.test_posefile import canvas_stroke, mesh_stroke, run
 
 
@@ -56,7 +59,7 @@ def default_pose_file(tmp_path_factory):
     return write_pose(tmp_path_factory.mktemp("poses") / "expression.pose.json", s.state(), character=default)
 
 
-@pytest.fixture(scope="module", params=["default", "lee-perry-smith"])
+@pytest.fixture(scope="module", params=["default", "lee-perry-smith", "makehuman"])
 def target(request):
     if request.param == "default":
         from service.characters import load_character
@@ -64,6 +67,9 @@ def target(request):
     if request.param == "lee-perry-smith":
         from service.characters.autorig import lee_perry_smith_character
         return lee_perry_smith_character(request.getfixturevalue("lee_perry_smith_path"))
+    if request.param == "makehuman":
+        from service.characters.makehuman import makehuman_face
+        return makehuman_face(request.getfixturevalue("shared_assets") / "makehuman")
     raise AssertionError(request.param)
 
 
@@ -104,3 +110,22 @@ def test_retargeted_pose_is_the_same_curve_in_normalised_terms(default_pose_file
     for name, entry in pose.state["regions"].items():
         if entry["surface"] == "canvas" and len(entry["edit_points"]) == session.regions[name].count:
             np.testing.assert_allclose(again["regions"][name]["edit_points"], entry["edit_points"], atol=1e-12)
+
+
+def test_default_animation_exports_on_the_target(tmp_path, target, gltf_validator):
+    """An animation keyed on the default head, exported onto each character: the validator finds
+    no error and at each key the file holds the target's own retargeted key pose."""
+    from service.characters import load_character
+    from service.gltf_export import export_animation, pose_positions, read_joint_tracks
+    from tests.service.test_gltf_export import assert_valid, three_key_animation
+    anim, _ = three_key_animation(load_character("default"), "smooth")
+    path = export_animation(tmp_path / f"{target.name}.glb", target, anim, fps=20)
+    assert_valid(gltf_validator(path))
+    tracks = read_joint_tracks(path)
+    assert tracks.joint_names == target.rig.joint_names
+    expected = pose_positions(target, [k.pose for k in anim.keys])
+    for k, key in enumerate(anim.keys):
+        f = int(np.argmin(np.abs(tracks.times - key.time)))
+        assert abs(tracks.times[f] - key.time) < 1e-6
+        assert np.abs(tracks.positions[f] - expected[k]).max() < 1e-6 * target.scale
+    assert np.abs(expected[1] - target.rig.rest_positions).max() > 1e-3 * target.scale
