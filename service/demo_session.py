@@ -89,8 +89,8 @@ def build_demo_events(character) -> list:
     cheek = np.array([joint["cheek_l_inner"], joint["cheek_l_outer"]])
     pts = cheek[0] + np.linspace(0, 1, 30)[:, None] * (cheek[1] - cheek[0]) + [0, 0.006, 0]
     ev += _ray_stroke(clock, 8, pts)
-    # The nose's side canvas: its profile drawn from the character's left.
-    ev += _canvas_stroke(clock, 9, "nose_side", np.linspace(0.1, 0.9, n), np.full(n, 0.5))
+    # The jaw's side canvas, seen from the character's left: the chin pushed a little forward.
+    ev += _canvas_stroke(clock, 9, "jaw_side", np.full(n, 0.35), np.linspace(0.6, 0.3, n))
     # A billboard facing the left side; a first curve shapes the nose, a further one pulls it out.
     nose = np.array([joint["nose_r"], joint["nose_tip"], joint["nose_l"]])
     centre = nose.mean(axis=0)

@@ -9,8 +9,8 @@ The canvas layout is a face drawn with boxes in [0, 1]^2 (y up): brows on top, l
 the nose in the middle, cheeks at the sides, lips and mouth corners below, the jaw at the bottom.
 No two boxes touch, so a layout point is on at most one canvas.
 Every front canvas looks along -Z (``view = (0, 0, -1)``, canvas x = world +X). One extra side
-canvas, ``nose_side``, looks along -X (from the character's left; canvas x = world -Z, so the nose
-points left) to sketch the nose's depth.
+canvas, ``jaw_side``, looks along -X (from the character's left; canvas x = world -Z, so the chin
+points left) to sketch the jaw in profile (open, forward, back).
 """
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ CANVASES = {
     "lip_lower": ("lip_lower", (0.37, 0.21, 0.63, 0.30), FRONT),
     "mouth_corners": ("mouth_corners", (0.18, 0.13, 0.82, 0.20), FRONT),
     "jaw": ("jaw", (0.38, 0.01, 0.62, 0.11), FRONT),
-    "nose_side": ("nose", (0.76, 0.01, 0.98, 0.11), SIDE),
+    "jaw_side": ("jaw", (0.76, 0.01, 0.98, 0.11), SIDE),
 }
 
 

@@ -99,7 +99,7 @@ def test_billboard_offset_and_normal_interpolate():
 def test_a_change_of_surface_or_canvas_holds_the_earlier_key():
     a = pose([(0.2, 0.5)] * 3, canvas="nose")
     b = pose([(0.5, 0.5, 0.5)] * 3, surface="billboard", offset=(0.2, 0.0, 0.4))
-    c = pose([(0.8, 0.5)] * 3, canvas="nose_side")
+    c = pose([(0.8, 0.5)] * 3, canvas="nose_front")
     anim = Animation([(0.0, state(nose=a)), (1.0, state(nose=b)), (2.0, state(nose=c))])
     assert anim.state_at(0.5)["regions"]["nose"] == a
     assert anim.state_at(1.0)["regions"]["nose"] == b

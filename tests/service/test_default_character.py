@@ -198,8 +198,8 @@ def test_canvases_cover_every_region_in_a_face_layout(ch):
     assert cy["brow_l"] > cy["lid_l"] > cy["nose"] > cy["lip_upper"] > cy["lip_lower"] > cy["jaw"]
     assert cx["brow_r"] < 0.5 < cx["brow_l"] and cx["cheek_r"] < cx["nose"] < cx["cheek_l"]
     for c in canvases:
-        if c.name == "nose_side":
-            assert np.allclose(c.view, [-1, 0, 0]) and c.region == "nose"
+        if c.name == "jaw_side":
+            assert np.allclose(c.view, [-1, 0, 0]) and c.region == "jaw"
         else:
             assert np.allclose(c.view, [0, 0, -1]), c.name
             assert np.allclose(c.right, [1, 0, 0]), c.name
