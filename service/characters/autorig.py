@@ -72,7 +72,7 @@ for _name, (_fx, _fy) in list(FACE_JOINT_LAYOUT.items()):
         FACE_JOINT_LAYOUT[_name.replace("_r", "_l", 1)] = (-_fx, _fy)
 ROOT = "head"
 #: The jaw is a lone joint: its falloff covers the chin (fraction of the box height).
-JAW_RADIUS = 0.15
+JAW_RADIUS = 0.09
 
 
 class FaceBox:

@@ -3,9 +3,10 @@
 For a mesh and a set of joint positions (e.g. joints given in a manifest for an OBJ, or the
 face rig that :mod:`~service.characters.autorig` places on a scan), each vertex v gets
 
-    raw_j(v) = exp(-(g_j(v) / sigma_j)^2 / 2)     for g_j(v) <= cutoff * sigma_j, else 0
-    raw_root(v) = raw_j(v) as above + c           for every root joint (parent -1)
-    w_j(v) = raw_j(v) / sum_k raw_k(v)
+    raw_j(v) = exp(-(g_j(v) / sigma_j)^2 / 2)        for g_j(v) <= cutoff * sigma_j, else 0
+    rest(v)  = prod_{j not a root} (1 - raw_j(v))    the share no joint claims
+    raw_r(v) = raw_r(v) as above + rest(v) / R       for each of the R root joints (parent -1)
+    w_j(v)   = raw_j(v) / sum_k raw_k(v)
 
 - ``g_j(v)`` is a geodesic-like distance: the length of the shortest path along mesh edges
   from the vertex nearest the joint, plus that vertex's straight-line distance to the joint.
@@ -15,8 +16,8 @@ face rig that :mod:`~service.characters.autorig` places on a scan), each vertex 
 - ``sigma_j`` is the joint's radius: ``radius_scale`` times the distance to the nearest other
   non-root joint (so dense joint clusters get tight falloffs and lone joints wide ones),
   unless a radius is given explicitly for that joint.
-- ``c`` (``root_share``) is the constant share of the root joints: far from every joint the
-  root takes everything (the head stays rigid), near a joint that joint dominates.
+- ``rest`` goes to the roots: far from every joint the root takes everything (the head stays
+  rigid), on a joint that joint takes everything, in between the weights blend smoothly.
 
 Every weight is a smooth (C-infinity inside the cutoff, continuous at it because the Gaussian
 is ~1e-3 there) function of distance, the rows sum to 1 exactly, and weights below
@@ -31,8 +32,6 @@ from scipy.spatial import cKDTree
 
 #: Multiple of the nearest-joint spacing used as a joint's Gaussian radius.
 RADIUS_SCALE = 0.55
-#: Constant share of the root joints in the normalisation.
-ROOT_SHARE = 0.05
 #: Gaussians are cut at this many radii (exp(-cutoff^2 / 2) ~ 1e-3 at 3.7).
 CUTOFF = 3.7
 MIN_WEIGHT = 1e-4
@@ -67,17 +66,19 @@ def joint_radii(positions: np.ndarray, parents: np.ndarray, radius_scale: float 
         r = radius_scale * np.maximum(nearest, 1e-3 * span)
     else:
         r[:] = 1.0
-    roots = np.asarray(parents) < 0
-    if np.any(~roots):
-        r[roots] = np.median(r[~roots])
+    given = np.zeros(J, dtype=bool)
     for name, value in (radii or {}).items():
-        r[list(names).index(name)] = float(value)
+        k = list(names).index(name)
+        r[k], given[k] = float(value), True
+    roots = (np.asarray(parents) < 0) & ~given
+    others = np.asarray(parents) >= 0
+    if np.any(others):
+        r[roots] = np.median(r[others])
     return r
 
 
 def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict | None = None,
-                 radius_scale: float = RADIUS_SCALE, root_share: float = ROOT_SHARE,
-                 cutoff: float = CUTOFF, min_weight: float = MIN_WEIGHT) -> scipy.sparse.csr_matrix:
+                 radius_scale: float = RADIUS_SCALE, cutoff: float = CUTOFF, min_weight: float = MIN_WEIGHT) -> scipy.sparse.csr_matrix:
     """Skin weights for a mesh and joint positions (method in the module docstring).
 
     Parameters
@@ -109,6 +110,9 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     if len(roots) == 0:
         roots = np.array([0])
     rows, cols, vals = [], [], []
+    log_rest = np.zeros(V)
+    is_root = np.zeros(J, dtype=bool)
+    is_root[roots] = True
     for j in range(J):
         limit = cutoff * sigma[j]
         if near_d[j] > limit:
@@ -116,13 +120,20 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
         g = scipy.sparse.csgraph.dijkstra(graph, indices=int(near_i[j]), limit=limit - near_d[j])
         g = g + near_d[j]
         hit = np.flatnonzero(g <= limit)
-        rows.append(hit), cols.append(np.full(len(hit), j)), vals.append(np.exp(-0.5 * (g[hit] / sigma[j]) ** 2))
-    share = root_share / len(roots)
+        raw = np.exp(-0.5 * (g[hit] / sigma[j]) ** 2)
+        rows.append(hit), cols.append(np.full(len(hit), j)), vals.append(raw)
+        if not is_root[j]:
+            log_rest[hit] += np.log1p(-np.minimum(raw, 1.0 - 1e-15))
+    rest = np.exp(log_rest) / len(roots)
     for r in roots:
-        rows.append(np.arange(V)), cols.append(np.full(V, r)), vals.append(np.full(V, share))
+        rows.append(np.arange(V)), cols.append(np.full(V, r)), vals.append(rest)
     raw = scipy.sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                                   shape=(V, J))
     raw.sum_duplicates()
+    raw.data = np.maximum(raw.data, 0.0)
+    sums = np.asarray(raw.sum(axis=1)).reshape(-1)
+    if np.any(sums <= 0):  # only if the roots are joints whose raw is 0 and rest is 0: impossible
+        raise ValueError("auto_weights: a vertex got no weight")
     w = _normalise(raw)
     w.data[w.data < min_weight] = 0.0
     w.eliminate_zeros()
