@@ -11,10 +11,12 @@ region names. Two interpolations:
   point that stays inside the deformation space at every key stays inside it between keys and
   d never turns negative.
 
-Per region, only the keys that set the region take part: before its first key and after its
-last it holds; the discrete fields (``surface``, ``canvas``) come from the latest key at or
-before the time. Every key that sets a region must give it the same number of edit points.
-Pure: no I/O, no clock.
+Per region, only the keys that name the region take part: before its first key and after its
+last it holds. Successive keys interpolate when they agree on surface, canvas and edit point
+count; otherwise the earlier key holds until the next (the region switches at the key). A key
+where the region is at rest (``surface`` null) has no edit points: with a ``rest`` provider
+(:func:`session_rest`, from the target character) it interpolates to and from the rest joints,
+without one the region jumps at the key. Pure: no I/O, no clock.
 """
 from __future__ import annotations
 
