@@ -169,3 +169,24 @@ def test_bad_animations_name_the_field(kwargs, field):
     with pytest.raises(PoseError) as e:
         Animation(**kwargs)
     assert e.value.field == field
+
+
+def test_session_rest_reproduces_rest_on_the_default_head():
+    """The rest provider's entries, applied, put each region back at rest (its joints lie on the
+    surface, so the canvas ray cast finds them again), for 1-, 2- and 3-joint regions."""
+    from core.animation import session_rest
+    from core.posing import PosingSession
+    from service.characters import load_character
+    c = load_character("default")
+    s = PosingSession(c)
+    rest = session_rest(s)
+    for region in c.setup.regions:
+        canvas = next(cv.name for cv in c.setup.canvases if cv.region == region.name)
+        like = {"surface": "canvas", "canvas": canvas, "d": list(region.displacement), "scale": s.scale,
+                "edit_points": [[0.1, 0.9], [0.5, 0.1], [0.9, 0.9]] + [[0.95, 0.5]] * (len(region.joints) - 3)}
+        entry = rest(region.name, like)
+        assert entry["surface"] == "canvas" and len(entry["edit_points"]) == len(like["edit_points"])
+        s.reset()
+        got = s.load_state({"version": 1, "regions": {region.name: entry}}).positions
+        idx = c.region_joint_indices(region.name)
+        np.testing.assert_allclose(got[idx], c.rig.rest_positions[idx], rtol=0, atol=1e-6 * c.scale)
