@@ -387,3 +387,17 @@ def test_real_rigs_export_and_validate(tmp_path, shared_assets, lee_perry_smith_
     reports = gltf_validator(*paths.values())
     for name, path in paths.items():
         assert_valid(reports[str(path)])
+
+
+def test_cli_export_as_a_real_process(tmp_path, default_head, gltf_validator):
+    import subprocess
+    import sys
+    from service.posefile import write_animation
+    anim, _ = three_key_animation(default_head)
+    anim_path = write_animation(tmp_path / "three.anim.json", anim)
+    out = tmp_path / "anim.glb"
+    run = subprocess.run([sys.executable, "-m", "service.cli", "export", str(anim_path), "--out", str(out)],
+                         capture_output=True, text=True, timeout=120, cwd=Path(__file__).resolve().parents[2])
+    assert run.returncode == 0, run.stderr
+    assert f"wrote {out}" in run.stderr and "37 frames at 30 fps" in run.stderr
+    assert_valid(gltf_validator(out))
