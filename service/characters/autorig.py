@@ -31,17 +31,18 @@ on the Lee Perry-Smith scan.
 from __future__ import annotations
 
 import functools
+import re
 from pathlib import Path
 
 import numpy as np
 import scipy.ndimage
+from scipy.spatial import cKDTree
 
-from core.character import Character, Region, Rig, Setup
+from core.character import Canvas, Character, Region, Rig, Setup
 from core.raycast import RayCaster
 
 from .autoweights import auto_weights
 from .default_head_setup import CANVASES, REGIONS, SETUP_NAME
-from core.character import Canvas
 
 DEPTH_MAP_RES = 200
 MIN_FACING = 0.5
@@ -248,7 +249,6 @@ ROW_GAP = 1.5
 def _tokens(name: str) -> tuple:
     """Side ('l', 'r' or '') and base-name tokens of a joint name such as ``brow_l_outer``,
     ``levator03.L``, ``joint-r-eye`` or ``LeftCheek2``."""
-    import re
     s = re.sub(r"([a-z])([A-Z])", r"\1_\2", name)
     parts = [p for p in re.split(r"[^A-Za-z0-9]+", s) if p]
     side, base = "", []
@@ -285,7 +285,6 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
     mid_x = positions[roots, 0].mean() if roots else np.median(positions[body, 0])
     pts = positions[body]
     if len(body) > 1:
-        from scipy.spatial import cKDTree
         spacing = float(np.median(cKDTree(pts).query(pts, k=2)[0][:, 1]))
     else:
         spacing = 1.0
