@@ -20,6 +20,7 @@ and replay goes on; the state is as the core left it.
 from __future__ import annotations
 
 import json
+import struct
 import time
 from dataclasses import dataclass, field
 
@@ -31,8 +32,15 @@ FORMATS = ("jsonl", "msgpack")
 MAX_LISTED = 20
 
 
+_ROW = struct.Struct(">BBdBdBd")   # msgpack: fixarray(3) of three float64
+
+
 class PoseStreamWriter:
     """Write pose records for one character in one of :data:`FORMATS`.
+
+    A pose update usually moves one region, so each joint's encoded text is kept and only
+    the joints whose position changed are encoded again. Output is buffered (``live=True``:
+    written through after every pose); call :meth:`flush` at the end.
 
     Parameters
     ----------
@@ -42,16 +50,32 @@ class PoseStreamWriter:
     character : the name written in every record
     """
 
-    def __init__(self, f, fmt: str, joint_names, character: str):
+    BUFFER = 1 << 20
+
+    def __init__(self, f, fmt: str, joint_names, character: str, *, live: bool = False):
         if fmt not in FORMATS:
             raise ValueError(f"pose format {fmt!r} is not one of {list(FORMATS)}")
-        self.f, self.fmt, self.character = f, fmt, character
+        self.f, self.fmt, self.character, self.live = f, fmt, character, live
         names = list(joint_names)
         self._order = sorted(range(len(names)), key=lambda i: names[i])
         self._names = [names[i] for i in self._order]
-        self._prefix = [json.dumps(n) + ": [" for n in self._names]
-        self._cname = json.dumps(character)
+        self._slot = [0] * len(names)          # rig index -> position in the sorted output
+        for k, i in enumerate(self._order):
+            self._slot[i] = k
         self._packer = msgpack.Packer(use_bin_type=True)
+        if fmt == "jsonl":
+            self._prefix = [json.dumps(n) + ": [" for n in names]
+            self._cname = json.dumps(character)
+        else:
+            pk = self._packer.pack
+            self._prefix = [pk(n) for n in names]
+            n = len(names)
+            maphead = bytes([0x80 | n]) if n < 16 else b"\xde" + n.to_bytes(2, "big") if n < 65536 \
+                else b"\xdf" + n.to_bytes(4, "big")
+            self._mhead = b"\x84" + pk("seq")
+            self._mmid = pk("character") + pk(character) + pk("joints") + maphead
+        self._last, self._cache = None, None
+        self._buf, self._size = [], 0
 
     def record(self, seq: int, t: float, positions) -> dict:
         """The pose record as a dict (what the jsonl line / msgpack map encode)."""
@@ -59,16 +83,41 @@ class PoseStreamWriter:
         return {"seq": seq, "t": float(t), "character": self.character,
                 "joints": {n: rows[i] for n, i in zip(self._names, self._order)}}
 
+    def _encode(self, i, r):
+        if self.fmt == "jsonl":
+            return f"{self._prefix[i]}{r[0]!r}, {r[1]!r}, {r[2]!r}]"
+        return self._prefix[i] + _ROW.pack(0x93, 0xCB, r[0], 0xCB, r[1], 0xCB, r[2])
+
     def write(self, seq: int, t: float, positions) -> None:
         """positions : (J, 3) float, rig order."""
-        if self.fmt == "msgpack":
-            self.f.write(self._packer.pack(self.record(seq, t, positions)))
-            return
         rows = positions.tolist()
-        joints = ", ".join([f"{p}{r[0]!r}, {r[1]!r}, {r[2]!r}]"
-                            for p, r in zip(self._prefix, [rows[i] for i in self._order])])
-        self.f.write(f'{{"seq": {seq}, "t": {float(t)!r}, "character": {self._cname}, '
-                     f'"joints": {{{joints}}}}}\n'.encode())
+        last, cache, enc, slot = self._last, self._cache, self._encode, self._slot
+        if last is None or len(rows) != len(last):
+            cache = self._cache = [None] * len(rows)
+            for i, r in enumerate(rows):
+                cache[slot[i]] = enc(i, r)
+        elif rows != last:
+            for i, r in enumerate(rows):
+                if r != last[i]:
+                    cache[slot[i]] = enc(i, r)
+        self._last = rows
+        if self.fmt == "jsonl":
+            data = (f'{{"seq": {seq}, "t": {float(t)!r}, "character": {self._cname}, '
+                    f'"joints": {{{", ".join(cache)}}}}}\n').encode()
+        else:
+            pk = self._packer.pack
+            data = b"".join([self._mhead, pk(seq), b"\xa1t", pk(float(t)), self._mmid, *cache])
+        self._buf.append(data)
+        self._size += len(data)
+        if self.live or self._size >= self.BUFFER:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._buf:
+            self.f.write(b"".join(self._buf))
+            self._buf, self._size = [], 0
+        if self.live:
+            self.f.flush()
 
 
 @dataclass
@@ -119,15 +168,18 @@ def replay(events, character, out=None, *, fmt: str = "jsonl", realtime: bool = 
     if session is None:
         from core.posing import PosingSession
         session = PosingSession(character)
-    writer = PoseStreamWriter(out, fmt, character.rig.joint_names, character.name) if out is not None else None
     pacer = pacer or Pacer(realtime, speed)
+    writer = None
+    if out is not None:
+        writer = PoseStreamWriter(out, fmt, character.rig.joint_names, character.name, live=pacer.realtime)
     res = ReplayResult()
     seq, first = 0, None
     for i, (rt, ev) in enumerate(events):
         if first is None:
             first = rt
         res.seconds = rt - first
-        pacer.wait(rt)
+        if pacer.realtime:
+            pacer.wait(rt)
         res.events += 1
         try:
             pose = session.apply(ev)
@@ -144,4 +196,6 @@ def replay(events, character, out=None, *, fmt: str = "jsonl", realtime: bool = 
         if on_pose is not None:
             on_pose(seq, pose)
     res.poses = seq
+    if writer is not None:
+        writer.flush()
     return res

@@ -55,12 +55,19 @@ def test_jsonl_writer_matches_json_dumps_and_msgpack_carries_the_same(default_ch
     wj = PoseStreamWriter(buf_j, "jsonl", names, "default")
     wm = PoseStreamWriter(buf_m, "msgpack", names, "default")
     recs = []
-    for seq in range(1, 20):
-        pos = rng.normal(size=(len(names), 3)) * 10.0 ** rng.integers(-8, 3)
-        pos[0, 0] = -0.0
+    pos = rng.normal(size=(len(names), 3))
+    for seq in range(1, 30):
+        if seq % 3:                               # one joint moved (the writer's cache path)
+            pos = pos.copy()
+            pos[seq % len(names)] += rng.normal(size=3) * 10.0 ** rng.integers(-8, 3)
+        else:                                     # everything moved
+            pos = rng.normal(size=(len(names), 3)) * 10.0 ** rng.integers(-8, 3)
+            pos[0, 0] = -0.0
         wj.write(seq, seq * 0.004, pos)
         wm.write(seq, seq * 0.004, pos)
         recs.append(wj.record(seq, seq * 0.004, pos))
+    wj.flush()
+    wm.flush()
     assert buf_j.getvalue().decode() == "".join(json.dumps(r) + "\n" for r in recs)
     assert list(msgpack.Unpacker(io.BytesIO(buf_m.getvalue()), raw=False)) == recs
     with pytest.raises(ValueError, match="pose format"):
