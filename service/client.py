@@ -140,10 +140,11 @@ class Client:
 
     # ------------------------------------------------------------ poses
     def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000,
-                  wait_connected: float = 2.0) -> "Subscription":
-        """A :class:`Subscription` to one character, several, or all (``None``)."""
+                  wait_connected: float = 2.0, sockopts=None) -> "Subscription":
+        """A :class:`Subscription` to one character, several, or all (``None``).
+        ``sockopts``: extra ZeroMQ options of the SUB socket, e.g. ``{zmq.RCVBUF: 4096}``."""
         return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm,
-                            wait_connected=wait_connected)
+                            wait_connected=wait_connected, sockopts=sockopts)
 
     def close(self) -> None:
         for s in (self._dealer, self._push):
@@ -176,7 +177,7 @@ class Subscription:
     """
 
     def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000,
-                 wait_connected: float = 2.0):
+                 wait_connected: float = 2.0, sockopts=None):
         self.client = client
         if isinstance(characters, str):
             characters = [characters]
@@ -188,6 +189,8 @@ class Subscription:
         s = client.ctx.socket(zmq.SUB)
         s.setsockopt(zmq.LINGER, 0)
         s.setsockopt(zmq.RCVHWM, rcvhwm)
+        for k, v in (sockopts or {}).items():
+            s.setsockopt(k, v)
         for topic in ([topic_for(c) for c in self.characters] if self.characters else [TOPIC_PREFIX]):
             s.setsockopt(zmq.SUBSCRIBE, topic)
         monitor = s.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED) if wait_connected else None

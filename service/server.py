@@ -77,6 +77,7 @@ class ServerOptions:
 
     max_message: int = P.MAX_MESSAGE        # bytes; larger events/requests are rejected
     pub_hwm: int = 1000                     # per-subscriber queue (messages) before PUB drops
+    pub_sndbuf: int = 0                     # kernel send buffer per subscriber, bytes (0: OS default)
     in_hwm: int = 10000                     # inbound queue (messages) on the events socket
     batch: int = 256                        # messages per socket per loop turn
     poll_ms: int = 100                      # poll timeout: how soon a stop request is seen
@@ -142,7 +143,8 @@ class PosingServer:
         self.events = self._socket(zmq.PULL, endpoints.events, RCVHWM=o.in_hwm)
         self.commands = self._socket(zmq.ROUTER, endpoints.commands, RCVHWM=o.in_hwm,
                                      ROUTER_MANDATORY=0)
-        self.poses = self._socket(zmq.PUB, endpoints.poses, SNDHWM=o.pub_hwm)
+        self.poses = self._socket(zmq.PUB, endpoints.poses, SNDHWM=o.pub_hwm,
+                                  **({"SNDBUF": o.pub_sndbuf} if o.pub_sndbuf > 0 else {}))
         self.bound = Endpoints(*[[s.getsockopt_string(zmq.LAST_ENDPOINT)] if len(eps) == 1 else list(eps)
                                  for s, eps in ((self.events, endpoints.events),
                                                 (self.commands, endpoints.commands),
@@ -458,11 +460,14 @@ _OPS = {"status": PosingServer.op_status, "snapshot": PosingServer.op_snapshot,
 
 def _default_recorder(path, server):
     """The ``recordings.format`` writer, with a header naming the characters being posed."""
+    from recordings import format as rformat
+    from recordings.errors import RecordingError
     try:
-        from recordings import format as rformat
-    except ImportError as e:
-        raise ValueError(f"recording is unavailable ({e})") from None
-    return rformat.open_writer(path, characters={n: s.rig for n, s in server.slots.items()})
+        return rformat.open_writer(path, characters={n: rformat.character_identity(s.character)
+                                                     for n, s in server.slots.items()},
+                                   meta={"writer": "sketchx serve", "epoch": server.epoch})
+    except RecordingError as e:
+        raise ValueError(str(e)) from None
 
 
 def main(argv=None) -> int:

@@ -35,6 +35,11 @@ def add_arguments(p) -> None:
                    help="largest accepted event/request (default 65536)")
     p.add_argument("--pub-hwm", type=int, default=None, metavar="N",
                    help="messages queued per subscriber before the server drops for it (default 1000)")
+    p.add_argument("--pub-sndbuf", type=int, default=None, metavar="BYTES",
+                   help="kernel send buffer per subscriber (default: the OS's); smaller keeps a "
+                        "slow subscriber's backlog short")
+    p.add_argument("--heartbeat", type=float, default=None, metavar="SECONDS",
+                   help="seconds between heartbeats per character (default 1; 0: none)")
     p.add_argument("--command-rate", type=float, default=None, metavar="N",
                    help="requests per second per client before 'rate_limited' (default 500)")
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
@@ -80,7 +85,7 @@ def run(args) -> int:
                        "use NAME=SPEC")
 
     opts = ServerOptions()
-    for attr in ("max_message", "pub_hwm", "command_rate"):
+    for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "command_rate"):
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
     server = PosingServer(eps, options=opts)

@@ -10,6 +10,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,8 +35,9 @@ with open(path) as f:
             c.send_event(json.loads(line))
             n += 1
             if rate > 0:
-                while time.perf_counter() < t0 + n / rate:
-                    pass
+                ahead = t0 + n / rate - time.perf_counter()
+                if ahead > 0.002:
+                    time.sleep(ahead)
 c.close()
 print(n)
 """
@@ -114,9 +116,24 @@ def env() -> dict:
     return e
 
 
+def start(cmd, **kw) -> subprocess.Popen:
+    """Start a child whose stdout and stderr go to files (a pipe nobody reads yet would
+    block a subscriber mid-stream); :func:`finish` reads them."""
+    out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    proc = subprocess.Popen([str(c) for c in cmd], stdout=out, stderr=err, text=True, env=env(),
+                            cwd=str(ROOT), **kw)
+    proc.out_file, proc.err_file = out, err
+    return proc
+
+
 def start_python(code: str, *args, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", code, *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env(), cwd=str(ROOT), **kw)
+    return start([sys.executable, "-c", code, *args], **kw)
+
+
+def _read(f) -> str:
+    f.flush()
+    f.seek(0)
+    return f.read()
 
 
 def wait_file(path, proc=None, timeout: float = 60.0) -> None:
@@ -124,8 +141,7 @@ def wait_file(path, proc=None, timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
     while not Path(path).exists():
         if proc is not None and proc.poll() is not None:
-            out, err = proc.communicate(timeout=5)
-            raise AssertionError(f"process exited {proc.returncode} before ready: {err[-2000:]}")
+            raise AssertionError(f"process exited {proc.returncode} before ready: {_read(proc.err_file)[-2000:]}")
         if time.monotonic() > deadline:
             raise AssertionError(f"{path} not written within {timeout} s")
         time.sleep(0.02)
@@ -134,11 +150,14 @@ def wait_file(path, proc=None, timeout: float = 60.0) -> None:
 def finish(proc, timeout: float = 60.0) -> tuple:
     """(returncode, stdout lines as JSON) of a child, killed after ``timeout`` s."""
     try:
-        out, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, err = proc.communicate()
-        raise AssertionError(f"process did not finish within {timeout} s: {err[-2000:]}") from None
+        proc.wait()
+        raise AssertionError(f"process did not finish within {timeout} s: {_read(proc.err_file)[-2000:]}") from None
+    out, err = _read(proc.out_file), _read(proc.err_file)
+    proc.out_file.close()
+    proc.err_file.close()
     lines = [json.loads(x) for x in out.splitlines() if x.strip()]
     return proc.returncode, lines, err
 

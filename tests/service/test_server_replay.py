@@ -11,7 +11,7 @@ import pytest
 
 from service.client import LocalServer
 
-from .server_helpers import (ROOT, SUBSCRIBER, env, finish, offline_replay, push, start_python,
+from .server_helpers import (ROOT, SUBSCRIBER, finish, offline_replay, push, start, start_python,
                              stroke_events, wait_file, write_jsonl)
 
 NODE_DIR = ROOT / "tests" / "node"
@@ -56,12 +56,10 @@ def test_python_and_node_subscribers_receive_the_offline_replay(session, default
     with LocalServer("--character", "default") as server:
         eps = json.dumps(server.endpoints.to_map())
         py = start_python(SUBSCRIBER, eps, "default", len(expected), tmp_path / "py.ready")
-        node = subprocess.Popen(
-            ["node", str(NODE_DIR / "subscriber.mjs"), "--poses", server.endpoints.poses[0],
-             "--commands", server.endpoints.commands[0], "--character", "default",
-             "--count", str(len(expected)), "--timeout-ms", "20000",
-             "--ready-file", str(tmp_path / "node.ready")],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
+        node = start(["node", NODE_DIR / "subscriber.mjs", "--poses", server.endpoints.poses[0],
+                      "--commands", server.endpoints.commands[0], "--character", "default",
+                      "--count", len(expected), "--timeout-ms", 20000,
+                      "--ready-file", tmp_path / "node.ready"])
         wait_file(tmp_path / "py.ready", py)
         wait_file(tmp_path / "node.ready", node)
         assert push(server.endpoints, path) == len(events)
