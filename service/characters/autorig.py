@@ -171,9 +171,14 @@ def place_face_joints(caster: RayCaster, box: FaceBox, layout: dict) -> dict:
     return {n: points[i] for i, n in enumerate(names)}
 
 
+def round_d(d) -> np.ndarray:
+    """d rounded to 3 significant digits (a value for people to read and edit)."""
+    return np.array([float(f"{x:.3g}") for x in np.asarray(d, dtype=np.float64)])
+
+
 def face_setup(scale: float, name: str = SETUP_NAME) -> Setup:
     """The default's setup (11 regions, its canvas layout) with d scaled by ``scale``."""
-    regions = tuple(Region(r, joints, np.asarray(d) * scale) for r, (joints, d) in REGIONS.items())
+    regions = tuple(Region(r, joints, round_d(np.asarray(d) * scale)) for r, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0))
                      for c, (region, rect, view) in CANVASES.items())
     return Setup(name, regions, canvases)
@@ -322,7 +327,7 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
         idx = sorted(idx, key=lambda i: positions[i, 0])
         p = positions[idx]
         extent = np.ptp(p, axis=0)
-        d = 0.4 * spacing + 0.1 * extent
+        d = round_d(0.4 * spacing + 0.1 * extent)
         regions.append(Region(rname, tuple(names[i] for i in idx), d))
         a = 0.06 + 0.88 * (p[:, :2].min(axis=0) - lo) / span
         b = 0.06 + 0.88 * (p[:, :2].max(axis=0) - lo) / span

@@ -37,7 +37,7 @@ from core.character import Canvas, Character, Region, Rig, Setup
 from core.raycast import RayCaster
 
 from . import CharacterFileError
-from .autorig import HUMAN_NOSE_TO_CHIN, find_face_box
+from .autorig import HUMAN_NOSE_TO_CHIN, find_face_box, round_d
 from .autoweights import auto_weights
 from .default_head_setup import CANVASES
 
@@ -158,7 +158,7 @@ def place_bones(base: BaseMesh, rig: dict, path="rig") -> dict:
 
 def _face_setup(scale: float) -> Setup:
     from .default_head_setup import REGIONS as DEFAULT_REGIONS
-    regions = tuple(Region(r, tuple(b for b, _ in bones), np.asarray(DEFAULT_REGIONS[r][1]) * scale)
+    regions = tuple(Region(r, tuple(b for b, _ in bones), round_d(np.asarray(DEFAULT_REGIONS[r][1]) * scale))
                     for r, bones in FACE_REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0)) for c, (region, rect, view) in CANVASES.items())
     return Setup(SETUP_NAME, regions, canvases)

@@ -176,7 +176,8 @@ def _show(args) -> int:
         print(f"  {j['name']:<24} parent {str(j['parent']):<16} rest {x:10.4g} {y:10.4g} {z:10.4g}")
     print("regions:")
     for r in d["regions"]:
-        print(f"  {r['name']:<16} d {r['displacement']}  joints {' '.join(r['joints'])}")
+        disp = ", ".join(f"{x:.4g}" for x in r["displacement"])
+        print(f"  {r['name']:<16} d [{disp}]  joints {' '.join(r['joints'])}")
     print("canvases:")
     for cv in d["canvases"]:
         print(f"  {cv['name']:<16} region {cv['region']:<16} rect {cv['rect']} view {cv['view']}")
