@@ -56,6 +56,22 @@ def _publish(events, endpoint, pacer) -> int:
     return n
 
 
+def identity_note(recorded: dict, character) -> str | None:
+    """A warning when the recording was made on a character with another setup or rig."""
+    if not recorded:
+        return None
+    setup, rig = character.setup_hash(), character.rig_hash()
+    for name, ident in recorded.items():
+        if not isinstance(ident, dict):
+            continue
+        if ident.get("setup_hash") not in (None, setup):
+            return (f"recorded on {name!r} with another setup; canvases and regions are matched "
+                    "by name (events naming unknown ones are rejected)")
+        if ident.get("setup_hash") is None and not rig.startswith(str(ident.get("rig_hash", rig))):
+            return f"recorded on {name!r} with another rig"
+    return None
+
+
 def run(args) -> int:
     from recordings.replay import Pacer, replay
 
@@ -67,6 +83,9 @@ def run(args) -> int:
     pacer = Pacer(realtime, args.speed or 1.0)
     character = load_character(args.character)
     imp = load(args.rec, args.input_format, character, args)
+    note = identity_note(imp.characters, character)
+    if note:
+        print(f"replay: note: {note}", file=sys.stderr)
     if args.publish:
         n = _publish(imp.events, args.publish, pacer)
         print(f"published {n} events to {args.publish}", file=sys.stderr)

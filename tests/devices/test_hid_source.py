@@ -115,3 +115,54 @@ def test_sketchx_devices_as_a_subprocess():
                        timeout=60)
     assert r.returncode == 0, r.stderr
     assert "sources: " in r.stdout
+
+
+class FakeHidModule:
+    """Stands in for ``hid`` / ``hidraw``: enumerate() and device()."""
+
+    def __init__(self, infos, reports):
+        self.infos, self.reports, self.opened = infos, reports, []
+
+    def enumerate(self):
+        return list(self.infos)
+
+    def device(self):
+        mod = self
+
+        class Dev(FakeHidDevice):
+            def open_path(self, path):
+                if path == b"/dev/hidraw-denied":
+                    raise OSError("open failed")
+                mod.opened.append(path)
+
+        return Dev(self.reports)
+
+
+def test_open_by_path_and_by_default(monkeypatch):
+    import devices.hid.enumerate as en
+    import devices.hid.source as hs
+    infos = [{"path": b"/dev/hidraw-denied", "vendor_id": 0x046D, "product_id": 1, "usage_page": 1},
+             {"path": b"/dev/hidraw-pen", "vendor_id": 0x056A, "product_id": 0x0374, "interface_number": 0,
+              "usage_page": 0xFF0D, "usage": 1, "product_string": "Intuos S"}]
+    fake = FakeHidModule(infos, [Intuos3Parser.build(x=7600, y=4750, pressure=100, tip=True)])
+    monkeypatch.setattr(hs, "hid_module", lambda backend: fake)
+    monkeypatch.setattr(en, "hid_module", lambda backend: fake)
+    src = HidTabletSource()                                     # the first supported tablet
+    assert fake.opened == [b"/dev/hidraw-pen"] and src.vidpid == "056a:0374"
+    assert [e.phase for e in src.poll()] == ["down"]
+    src = HidTabletSource("/dev/hidraw-pen")
+    assert src.parser.name == "intuos3"
+    with pytest.raises(DeviceError, match="no device at path"):
+        HidTabletSource("/dev/hidraw-gone")
+    with pytest.raises(DeviceError, match="cannot open .*udev"):
+        HidTabletSource("/dev/hidraw-denied")
+    fake.infos = infos[:1]
+    with pytest.raises(DeviceError, match="no tablets found"):
+        HidTabletSource()
+
+
+def test_evdev_source_without_pens_says_so(monkeypatch):
+    import devices.evdev_source as es
+    monkeypatch.setattr(es, "list_pens", lambda: [])
+    with pytest.raises(DeviceError, match="no pen devices found"):
+        es.EvdevSource()

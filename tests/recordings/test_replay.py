@@ -168,3 +168,13 @@ def test_replay_as_a_subprocess(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith('{"seq": 1, "t": ') and "replay:" in r.stderr
+
+
+def test_replaying_onto_another_setup_is_noted(default_character):
+    from service.commands.replay import identity_note
+    mine = {"rig_hash": default_character.rig_hash(), "setup_hash": default_character.setup_hash()}
+    assert identity_note({}, default_character) is None
+    assert identity_note({"default": mine}, default_character) is None
+    assert identity_note({"default": {"rig_hash": default_character.rig_hash()[:16]}}, default_character) is None
+    assert "another setup" in identity_note({"bob": {**mine, "setup_hash": "0" * 64}}, default_character)
+    assert "another rig" in identity_note({"bob": {"rig_hash": "ffff"}}, default_character)
