@@ -283,13 +283,19 @@ class PosingServer:
         if pose is None:
             return None
         seq = self._publish(slot, event.t, ts, pose.changed, pose.positions)
-        followers = self.followers(slot.name)
-        if followers:
-            state = slot.session.state()
-            for f in followers:
-                fpose = f.session.load_state(state)
-                f.t, f.ts = event.t, ts
-                self._publish(f, event.t, ts, pose.changed, fpose.positions)
+        for f in self.followers(slot.name):
+            # retarget: the changed regions' pose state, mapped into the follower's own
+            # deformation spaces (as core.posing.RetargetGroup does)
+            shared = [r for r in pose.changed if r in f.session.regions]
+            if not shared:
+                continue
+            try:
+                fpose = f.session.load_state(slot.session.state(shared))
+            except CoreError as e:
+                self._reject(_Rejected("rejected", f"retarget onto {f.name!r}: {e}", None))
+                continue
+            f.t, f.ts = event.t, ts
+            self._publish(f, event.t, ts, fpose.changed, fpose.positions)
         return seq
 
     def _publish(self, slot, t, ts, changed, positions) -> int:

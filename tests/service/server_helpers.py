@@ -162,12 +162,21 @@ def finish(proc, timeout: float = 60.0) -> tuple:
     return proc.returncode, lines, err
 
 
-def push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> int:
-    """Push a .jsonl session from a separate process; returns the number of events sent."""
-    proc = start_python(PUSHER, json.dumps(endpoints.to_map()), path, rate)
+def start_push(endpoints, path, rate: float = 0.0) -> subprocess.Popen:
+    """Start pushing a .jsonl session from a separate process (read poses meanwhile)."""
+    return start_python(PUSHER, json.dumps(endpoints.to_map()), path, rate)
+
+
+def finish_push(proc, timeout: float = 60.0) -> int:
+    """Wait for a pusher; returns the number of events it sent."""
     rc, lines, err = finish(proc, timeout)
     assert rc == 0, err
     return lines[0]
+
+
+def push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> int:
+    """Push a .jsonl session from a separate process and wait for it to finish."""
+    return finish_push(start_push(endpoints, path, rate), timeout)
 
 
 def wait_until(predicate, timeout: float = 30.0, interval: float = 0.05):
@@ -188,7 +197,8 @@ def take(sub, n: int, timeout: float = 20.0, character=None) -> list:
     frames = []
     while len(frames) < n:
         f = sub.recv(timeout=timeout)
-        assert f is not None, f"only {len(frames)} of {n} frames"
+        assert f is not None, (f"only {len(frames)} of {n} frames (gaps {sub.gaps}, stale {sub.stale}, "
+                               f"resyncs {sub.resyncs}, seq {[(c, t.seq) for c, t in sub.tracks.items()]})")
         if f.type == "pose" and (character is None or f.character == character):
             frames.append(f)
     return frames

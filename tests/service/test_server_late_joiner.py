@@ -7,7 +7,8 @@ import numpy as np
 
 from service.client import Client, LocalServer
 
-from .server_helpers import offline_replay, push, stroke_events, take, wait_until, write_jsonl
+from .server_helpers import (finish_push, offline_replay, push, start_push, stroke_events, take, wait_until,
+                             write_jsonl)
 
 
 def test_late_joiner_gets_snapshot_then_only_newer_frames(default_character, tmp_path):
@@ -26,8 +27,9 @@ def test_late_joiner_gets_snapshot_then_only_newer_frames(default_character, tmp
         snap = sub.snapshot("default")
         assert snap.seq == 1 + n_first  # the rig-changed notice + one frame per pose
         np.testing.assert_array_equal(snap.positions, expected[n_first - 1][1])
-        push(server.endpoints, second)
+        pusher = start_push(server.endpoints, second)
         frames = take(sub, len(expected) - n_first)
+        finish_push(pusher)
         assert sub.recv(timeout=0.2) is None
         assert [f.seq for f in frames] == list(range(snap.seq + 1, snap.seq + 1 + len(expected) - n_first))
         for f, (changed, pos) in zip(frames, expected[n_first:]):
@@ -44,8 +46,9 @@ def test_subscriber_that_disconnects_mid_stream_recovers_through_the_snapshot(de
     with LocalServer("--character", "default") as server:
         c = server.client(timeout=10.0)
         sub = c.subscribe("default")
-        push(server.endpoints, write_jsonl(tmp_path / "a.jsonl", events[:cut]))
+        pusher = start_push(server.endpoints, write_jsonl(tmp_path / "a.jsonl", events[:cut]))
         got = take(sub, len(offline_replay(default_character, events[:cut])))
+        finish_push(pusher)
         sub.close()  # gone mid-stream; the session goes on without it
         push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", events[cut:2 * cut]))
         wait_until(lambda: c.status()["counters"]["accepted"] == 2 * cut)
@@ -53,9 +56,10 @@ def test_subscriber_that_disconnects_mid_stream_recovers_through_the_snapshot(de
         assert sub.snapshot("default").seq > got[-1].seq
         np.testing.assert_array_equal(sub.positions("default"),
                                       offline_replay(default_character, events[:2 * cut])[-1][1])
-        push(server.endpoints, write_jsonl(tmp_path / "c.jsonl", events[2 * cut:]))
+        pusher = start_push(server.endpoints, write_jsonl(tmp_path / "c.jsonl", events[2 * cut:]))
         n = len(offline_replay(default_character, events)) - len(offline_replay(default_character, events[:2 * cut]))
         frames = take(sub, n)
+        finish_push(pusher)
         np.testing.assert_array_equal(frames[-1].positions, offline_replay(default_character, events)[-1][1])
         assert sub.gaps == 0
         sub.close()
@@ -93,14 +97,15 @@ def test_server_restart_is_detected_by_epoch_and_resynced(default_character, tmp
     try:
         c = Client(base, timeout=10.0)
         sub = c.subscribe("default")
-        push(server.endpoints, write_jsonl(tmp_path / "a.jsonl", events[:cut]))
+        pusher = start_push(server.endpoints, write_jsonl(tmp_path / "a.jsonl", events[:cut]))
         before = take(sub, len(offline_replay(default_character, events[:cut])))
+        finish_push(pusher)
         assert before[-1].epoch == server.epoch
         server.stop()
         server = LocalServer("--character", "default", bind=base)  # same ports, new epoch
         assert server.epoch != before[-1].epoch
         later = events[cut:]
-        push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", later))
+        pusher = start_push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", later))
         final = offline_replay(default_character, later)[-1][1]
         # the first new-epoch frame triggers a snapshot; frames (or the snapshot's pose)
         # follow until the subscriber holds the server's final pose
@@ -109,6 +114,7 @@ def test_server_restart_is_detected_by_epoch_and_resynced(default_character, tmp
             f = sub.recv(timeout=20.0)
             assert f is not None, f"stalled after {len(frames)} frames"
             frames.append(f)
+        finish_push(pusher)
         assert all(f.epoch == server.epoch for f in frames)
         assert sub.resyncs >= 1 and sub.tracks["default"].epoch == server.epoch
         sub.close()
