@@ -130,3 +130,27 @@ def test_unknown_content_and_cli_errors(tmp_path, capsys):
         guess_format(p)
     assert main(["recording", "import", str(p), "--out", str(tmp_path / "o.sxrec")]) == 2
     assert "unknown format" in capsys.readouterr().err
+
+
+def _ctl4100_capture(path, descriptor, vid, pid):
+    """A hid-recorder file of CTL-4100 0x10 reports built from the documented layout."""
+    from devices.hid.parsers import Intuos3Parser
+    lines = [f"R: {len(descriptor)} " + " ".join(f"{b:02x}" for b in descriptor),
+             "N: simulated CTL-4100", f"I: 3 {vid:04x} {pid:04x}"]
+    reports = [Intuos3Parser.build(x=3000, y=2000, in_range=True)]
+    reports += [Intuos3Parser.build(x=3000 + 100 * i, y=2000 + 50 * i, pressure=500 + 40 * i, tip=True)
+                for i in range(20)]
+    reports += [Intuos3Parser.build(x=5000, y=3000), Intuos3Parser.build(in_range=False)]
+    lines += [f"E: {i * 0.005:.6f} {len(r)} " + " ".join(f"{b:02x}" for b in r) for i, r in enumerate(reports)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_hid_recorder_of_an_unknown_device_decodes_through_its_descriptor(shared_assets, tmp_path):
+    desc = (shared_assets / "tablets/hid/Wacom-Intuos-S-3rd-gen-CTL-4100.056A-0374.hid.bin").read_bytes()
+    known = import_file(_ctl4100_capture(tmp_path / "a.txt", desc, 0x056A, 0x0374))
+    unknown = import_file(_ctl4100_capture(tmp_path / "b.txt", desc, 0x1234, 0x0001))
+    assert known.sources[0]["parser"] == "intuos3" and unknown.sources[0]["parser"] == "generic"
+    strip = lambda imp: [(rt, {k: v for k, v in e.to_dict().items() if k != "source"}) for rt, e in imp.events]  # noqa: E731
+    assert strip(known) == strip(unknown)
+    assert [e.phase for _, e in known.events] == ["down"] + ["move"] * 19 + ["up"]

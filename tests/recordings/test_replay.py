@@ -123,12 +123,17 @@ def test_pacer_is_virtual_unless_realtime():
         Pacer(True, speed=0)
 
 
-def test_realtime_replay_gives_the_same_bytes(default_character):
+def test_realtime_replay_gives_the_same_bytes(default_character, tmp_path):
     events = [(d["t"], event_from_dict(d)) for d in _session_lines()]
     a, b = io.BytesIO(), io.BytesIO()
     replay(events, default_character, a)
     replay(events, default_character, b, realtime=True, speed=50.0)
     assert a.getvalue() == b.getvalue()
+    p = tmp_path / "s.jsonl"
+    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    assert main(["replay", str(p), "--speed", "20", "--out", str(tmp_path / "o.jsonl")]) == 0
+    assert (tmp_path / "o.jsonl").read_bytes() == a.getvalue()
+    assert main(["replay", str(p), "--speed", "0", "--out", str(tmp_path / "o.jsonl")]) == 2
 
 
 def test_record_from_a_recorded_source_keeps_receive_times(tmp_path):
