@@ -5,9 +5,9 @@ Three ``zmq.proxy_steerable`` devices, one thread each (they share nothing of ou
 - poses: XSUB (connects to every ``--upstream`` server's pose socket) -> XPUB (binds);
   subscriptions travel upstream, so each server still filters by topic.
 - commands and snapshots: ROUTER (binds) -> DEALER (connects upstream); replies find their
-  way back through the envelope. A DEALER spreads requests over its peers, so when several
-  servers are upstream, ``--commands-upstream`` names the one that answers (see
-  ``docs/deployment.md``).
+  way back through the envelope. A DEALER spreads requests over its peers, so the proxy
+  connects it to one server only: the first ``--upstream`` or ``--commands-upstream``
+  (see ``docs/deployment.md``).
 - events: PULL (binds) -> PUSH (connects upstream), to the same server as commands.
 
 The front sockets use the same base scheme as ``sketchx serve`` (events PORT, commands
@@ -24,13 +24,17 @@ HELP = "forward poses (XSUB/XPUB), commands/snapshots (ROUTER/DEALER) and events
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--upstream", action="append", required=True, metavar="BASE",
-                   help="a posing server's base endpoint; repeat to fan in several servers' poses")
-    p.add_argument("--commands-upstream", metavar="BASE",
-                   help="the server that answers commands/snapshots and takes events "
-                        "(default: the first --upstream)")
+    p.add_argument("--upstream", action="append", default=[], metavar="BASE",
+                   help="a posing server's base endpoint (PORT, PORT+1, PORT+2); repeat to fan in "
+                        "several servers' poses")
+    p.add_argument("--poses-upstream", action="append", default=[], metavar="ENDPOINT",
+                   help="another upstream pose socket (repeatable)")
+    p.add_argument("--commands-upstream", metavar="ENDPOINT",
+                   help="the command socket that answers commands/snapshots (default: the first --upstream's)")
+    p.add_argument("--events-upstream", metavar="ENDPOINT",
+                   help="the events socket events go to (default: the first --upstream's)")
     p.add_argument("--bind", default="tcp://127.0.0.1:5580", metavar="BASE",
-                   help="front base endpoint (default tcp://127.0.0.1:5580)")
+                   help="front base endpoint (default tcp://127.0.0.1:5580; tcp://HOST:* for free ports)")
     p.add_argument("--ready-file", metavar="FILE", help="write the ready JSON here too")
 
 
@@ -56,10 +60,14 @@ def run(args) -> int:
 
     try:
         ups = [Endpoints.from_base(u) for u in args.upstream]
-        cmd_up = Endpoints.from_base(args.commands_upstream) if args.commands_upstream else ups[0]
         front = Endpoints.from_base(args.bind)
     except ValueError as e:
         raise CliError(str(e)) from None
+    pose_ups = [ep for u in ups for ep in u.poses] + list(args.poses_upstream)
+    cmd_up = args.commands_upstream or (ups[0].commands[0] if ups else None)
+    ev_up = args.events_upstream or (ups[0].events[0] if ups else None)
+    if not pose_ups or cmd_up is None or ev_up is None:
+        raise CliError("give --upstream BASE, or --poses-upstream, --commands-upstream and --events-upstream")
     ctx = zmq.Context()
 
     def sock(kind, binds=(), connects=()):
@@ -75,11 +83,11 @@ def run(args) -> int:
         return s
 
     xpub = sock(zmq.XPUB, front.poses)
-    xsub = sock(zmq.XSUB, connects=[ep for u in ups for ep in u.poses])
+    xsub = sock(zmq.XSUB, connects=pose_ups)
     router = sock(zmq.ROUTER, front.commands)
-    dealer = sock(zmq.DEALER, connects=cmd_up.commands)
+    dealer = sock(zmq.DEALER, connects=[cmd_up])
     pull = sock(zmq.PULL, front.events)
-    push = sock(zmq.PUSH, connects=cmd_up.events)
+    push = sock(zmq.PUSH, connects=[ev_up])
     bound = Endpoints(*[[s.getsockopt_string(zmq.LAST_ENDPOINT)] for s in (pull, router, xpub)])
     threads, controls = [], []
     ready = threading.Semaphore(0)
@@ -94,7 +102,7 @@ def run(args) -> int:
     for _ in threads:
         ready.acquire()
     line = json.dumps({"ready": True, "endpoints": bound.to_map(),
-                       "upstream": [u.to_map() for u in ups], "commands_upstream": cmd_up.to_map()})
+                       "upstream": {"poses": pose_ups, "commands": [cmd_up], "events": [ev_up]}})
     if args.ready_file:
         with open(args.ready_file, "w") as f:
             f.write(line + "\n")

@@ -68,6 +68,9 @@ def run(args) -> int:
     try:
         try:
             sub = client.subscribe(args.character, latest_only=args.latest_only)
+            if not args.character:  # all: start from every character loaded now
+                for name in client.status()["characters"]:
+                    sub.resync(name)
         except (TimeoutError, ServiceError) as e:
             raise CliError(f"snapshot from {eps.commands}: {e}") from None
         for name in sorted(sub.tracks):

@@ -202,3 +202,15 @@ def take(sub, n: int, timeout: float = 20.0, character=None) -> list:
         if f.type == "pose" and (character is None or f.character == character):
             frames.append(f)
     return frames
+
+
+def wait_output(proc, text: str, timeout: float = 30.0) -> str:
+    """Wait until a child started with :func:`start` has printed ``text``; returns its output."""
+    deadline = time.monotonic() + timeout
+    while True:
+        out = _read(proc.out_file)
+        if text in out:
+            return out
+        if proc.poll() is not None or time.monotonic() > deadline:
+            raise AssertionError(f"{text!r} not printed (exit {proc.returncode}): {_read(proc.err_file)[-2000:]}")
+        time.sleep(0.05)
