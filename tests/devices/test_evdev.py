@@ -67,3 +67,58 @@ def test_cintiq_capture_decodes_inside_its_axis_ranges(shared_assets):
     assert all(r.pressure == 0.0 for r in frames if not r.tip)
     assert any(r.tip and r.pressure > 0 for r in frames)
     assert all(-90 <= r.tilt_x <= 90 for r in frames)
+
+
+class _FakeInputDevice:
+    """python-evdev's InputDevice, replaying an evemu capture (readable pipe as its fd)."""
+
+    def __init__(self, rec):
+        import os
+        from types import SimpleNamespace
+        self.rec, self.name = rec, rec.name
+        self._r, self._w = os.pipe()
+        os.write(self._w, b"x")
+        self.fd = self._r
+        self.grabbed = False
+        self._events = [SimpleNamespace(type=t, code=c, value=v, timestamp=lambda ts=ts: ts)
+                        for ts, t, c, v in rec.events]
+        self._info = SimpleNamespace
+
+    def capabilities(self, absinfo=False):
+        from types import SimpleNamespace
+        return {EV_ABS: [(code, SimpleNamespace(min=a.minimum, max=a.maximum, resolution=a.resolution))
+                         for code, a in self.rec.absinfo.items()]}
+
+    def read(self):
+        evs, self._events = self._events, []
+        if not evs:
+            raise BlockingIOError
+        return iter(evs)
+
+    def grab(self):
+        self.grabbed = True
+
+    def close(self):
+        import os
+        os.close(self._r)
+        os.close(self._w)
+
+
+def test_live_evdev_source_gives_the_importers_strokes(shared_assets, monkeypatch):
+    from types import SimpleNamespace
+
+    import devices.evdev_source as es
+    from recordings.importers.evemu import import_evemu
+    path = shared_assets / "tablets/evemu/Wacom-Cintiq-13HD-touch-Pen.events"
+    rec = read_evemu(path)
+    dev = _FakeInputDevice(rec)
+    monkeypatch.setattr(es, "_evdev", lambda: SimpleNamespace(InputDevice=lambda p: dev))
+    src = es.EvdevSource("/dev/input/event-fake", grab="1")
+    assert dev.grabbed and src.describe()["x_range"] == [400, 59152]
+    got = src.poll(0.1)
+    expected, _, _ = import_evemu(path)
+    strip = lambda e: {k: v for k, v in e.to_dict().items() if k != "source"}  # noqa: E731
+    assert [strip(e) for e in got] == [strip(e) for _, e in expected]
+    assert src.poll(0.0) == []                      # nothing more to read
+    src.close()
+    assert src.ended and src.poll() == []
