@@ -36,6 +36,3 @@ class MalformedInput(RecordingError):
         self.path, self.line, self.field, self.problem = str(path), line, field, problem
         where = f"{path}:{line}" if line is not None else str(path)
         super().__init__(f"{where}: {field}: {problem}" if field else f"{where}: {problem}")
-
-
-
