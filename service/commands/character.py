@@ -186,26 +186,42 @@ def _show(args) -> int:
 
 # -- init -------------------------------------------------------------------------------------
 
+def _is_makehuman_rig(doc: dict) -> bool:
+    """A MakeHuman rig JSON: {bone: {"head": {...}, "tail": {...}}, ...} (no "joints"/"rig")."""
+    return bool(doc) and "joints" not in doc and "rig" not in doc and all(
+        isinstance(b, dict) and "head" in b and "tail" in b for b in doc.values())
+
+
 def _init(args) -> int:
     from service.characters import CharacterFileError
-    from service.characters.autorig import auto_face_rig, propose_setup, JAW_RADIUS
-    from service.characters.format import (CHARACTER_FORMAT, VERSION, _read_rig, dumps, read_json,
-                                           rig_to_dict, save_setup)
+    from service.characters.autorig import JAW_RADIUS, auto_face_rig, propose_setup
+    from service.characters.format import (CHARACTER_FORMAT, VERSION, _read_rig, _write_all, dumps,
+                                           read_json, rig_to_dict, save_character, setup_to_dict)
+    from service.characters.makehuman import makehuman_face_character
     from service.characters.mesh_import import read_mesh
     from service.cli import CliError
 
     mesh = Path(args.mesh)
     out = Path(args.out)
     name = args.name or mesh.stem
+    built = None
     try:
         vertices, faces = read_mesh(mesh)
         if args.joints:
             doc = read_json(args.joints)
-            spec, field = (doc["rig"], "rig") if isinstance(doc.get("rig"), dict) else (doc, "")
-            rig = _read_rig(args.joints, spec, field=field)
-            setup = propose_setup(rig.joint_names, rig.parents, rig.rest_positions, name=f"{name}-setup")
-            weights = "auto"
-            how = f"regions proposed from the {len(rig)} joints in {args.joints}"
+            if _is_makehuman_rig(doc):
+                name = args.name or "makehuman-face"
+                built = makehuman_face_character(mesh, args.joints, name)
+                rig, setup = built.rig, built.setup
+                vertices, faces = built.vertices, built.faces
+                how = (f"the MakeHuman face bones of {args.joints} (head above the neck, "
+                       f"{len(rig)} joints)")
+            else:
+                spec, field = (doc["rig"], "rig") if isinstance(doc.get("rig"), dict) else (doc, "")
+                rig = _read_rig(args.joints, spec, field=field)
+                setup = propose_setup(rig.joint_names, rig.parents, rig.rest_positions, name=f"{name}-setup")
+                weights = "auto"
+                how = f"regions proposed from the {len(rig)} joints in {args.joints}"
         else:
             c = auto_face_rig(vertices, faces, name)
             rig, setup = c.rig, c.setup
@@ -221,14 +237,15 @@ def _init(args) -> int:
     for p in (manifest, setup_path):
         if p.exists() and not args.force:
             raise CliError(f"{p} exists (use --force to overwrite)")
-    doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": name,
-           "mesh": {"path": os.path.relpath(mesh.resolve(), out.resolve())},
-           "rig": rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
-    save_setup(setup, setup_path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{manifest.name}.", suffix=".tmp", dir=out)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(dumps(doc) + "\n")
-    os.replace(tmp, manifest)
+    if built is not None:
+        # the cut head mesh and its weights are new data: written beside the manifest
+        save_character(built, manifest)
+    else:
+        doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": name,
+               "mesh": {"path": os.path.relpath(mesh.resolve(), out.resolve())},
+               "rig": rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
+        _write_all([(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
+                    (manifest, lambda p: p.write_text(dumps(doc) + "\n", encoding="utf-8"))], out)
     print(f"{name}: {len(vertices)} vertices, {len(faces)} triangles; {how}")
     print(f"  wrote {manifest}")
     print(f"  wrote {setup_path}")

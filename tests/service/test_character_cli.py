@@ -139,3 +139,19 @@ def test_show_json_as_a_real_subprocess(tmp_path, cache):
     d = json.loads(p.stdout)
     assert CONTRACT <= set(d) and len(d["joints"]) == 29 and len(d["regions"]) == 11
     assert os.path.isfile(d["mesh"]["path"])
+
+
+def test_init_makehuman_face(capsys, tmp_path, shared_assets):
+    """MakeHuman base mesh + default rig (CC0): init builds the face character and saves it."""
+    mh = shared_assets / "makehuman"
+    rc, out, _ = run(capsys, "character", "init", str(mh / "base.obj"), "--joints", str(mh / "rig.default.json"),
+                     "--out", str(tmp_path / "mh"))
+    assert rc == 0 and "MakeHuman face bones" in out and "region lip_upper        oris03.R oris05 oris03.L" in out
+    names = sorted(p.name for p in (tmp_path / "mh").iterdir())
+    assert names == ["makehuman-face.character.json", "makehuman-face.ply", "makehuman-face.setup.json",
+                     "makehuman-face.weights.npz"]
+    from service.characters.makehuman import makehuman_face
+    c, ref = load_character(tmp_path / "mh" / "makehuman-face.character.json"), makehuman_face(mh)
+    assert c.rig_hash() == ref.rig_hash() and c.setup_hash() == ref.setup_hash()
+    rc, out, _ = run(capsys, "character", "check", str(tmp_path / "mh" / "makehuman-face.character.json"))
+    assert rc == 0 and "regions    11: brow_r(2)" in out
