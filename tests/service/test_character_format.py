@@ -254,3 +254,16 @@ def test_a_glb_without_a_skin_needs_the_manifest(shared_assets):
 def test_character_types_come_from_core(tmp_path, sphere):
     c = load_character(write_tiny(tmp_path, sphere))
     assert isinstance(c, Character) and isinstance(c.rig, Rig) and isinstance(c.setup, Setup)
+
+
+def test_a_skinned_glb_round_trips_with_rotated_joints(tmp_path, shared_assets):
+    """CesiumMan (CC-BY 4.0, Cesium): joints with rotations are written as matrices."""
+    c = load_character(shared_assets / "gltf-skins" / "CesiumMan.glb")
+    manifest = fmt.save_character(c, tmp_path)
+    doc = json.loads(manifest.read_text())
+    assert any("matrix" in j for j in doc["rig"]["joints"])
+    d = load_character(manifest)
+    np.testing.assert_array_equal(d.rig.rest_world, c.rig.rest_world)
+    np.testing.assert_array_equal(d.vertices, c.vertices)
+    assert d.rig.joint_names == c.rig.joint_names and (d.rig.parents == c.rig.parents).all()
+    assert abs(d.weights - c.weights).max() == 0
