@@ -332,6 +332,7 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
         a = 0.06 + 0.88 * (p[:, :2].min(axis=0) - lo) / span
         b = 0.06 + 0.88 * (p[:, :2].max(axis=0) - lo) / span
         pad = 0.04
-        rect = (max(a[0] - pad, 0.0), max(a[1] - pad, 0.0), min(b[0] + pad, 1.0), min(b[1] + pad, 1.0))
+        rect = tuple(round(float(x), 3) for x in
+                     (max(a[0] - pad, 0.0), max(a[1] - pad, 0.0), min(b[0] + pad, 1.0), min(b[1] + pad, 1.0)))
         canvases.append(Canvas(rname, rname, rect, (0.0, 0.0, -1.0), (0.0, 1.0, 0.0)))
     return Setup(name, tuple(regions), tuple(canvases))
