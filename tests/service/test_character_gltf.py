@@ -97,8 +97,10 @@ def _two_quads():
     return p0, p1, idx, j, w0, w1
 
 
-def _build(tmp_path, *, external=False, data_uri=False, skin=True):
+def _build(tmp_path, *, external=False, data_uri=False, skin=True, ushort=False):
     p0, p1, idx, j, w0, w1 = _two_quads()
+    if ushort:  # normalised UNSIGNED_SHORT weights instead of UNSIGNED_BYTE
+        w0 = (w0.astype(np.uint32) * 257).astype(np.uint16)
     # primitive 0: POSITION and JOINTS_0 interleaved in one view with a 16-byte stride
     inter = np.zeros(4, dtype=[("p", "<f4", 3), ("j", "u1", 4)])
     inter["p"], inter["j"] = p0, j
@@ -115,7 +117,7 @@ def _build(tmp_path, *, external=False, data_uri=False, skin=True):
     accessors = [
         A(bufferView=0, byteOffset=0, componentType=5126, count=4, type="VEC3", min=[0, 0, 0], max=[1, 1, 0]),
         A(bufferView=0, byteOffset=12, componentType=5121, count=4, type="VEC4"),
-        A(bufferView=1, componentType=5121, normalized=True, count=4, type="VEC4"),
+        A(bufferView=1, componentType=5123 if ushort else 5121, normalized=True, count=4, type="VEC4"),
         A(bufferView=2, componentType=5126, count=4, type="VEC3", min=[0, 2, 0], max=[1, 3, 0]),
         A(bufferView=3, componentType=5121, count=4, type="VEC4"),
         A(bufferView=4, componentType=5126, count=4, type="VEC4"),
@@ -166,6 +168,12 @@ def test_hand_built_skin_every_buffer_kind(tmp_path, kind):
     np.testing.assert_allclose(w[4:], [[1, 0]] * 4)
     # default pose == bind pose here (IBM of 'tip' undoes its translation): rest == bind
     np.testing.assert_allclose(s.vertices, s.bind_vertices, atol=1e-6)
+
+
+def test_normalised_ushort_weights(tmp_path):
+    s = read_gltf_skin(_build(tmp_path, ushort=True))
+    np.testing.assert_allclose(s.weights.toarray()[:4], [[1, 0], [128 / 255, 127 / 255], [0.5, 0.5], [0, 1]],
+                               atol=1e-12)
 
 
 def test_unskinned_gltf_reads_as_a_mesh_but_not_as_a_skin(tmp_path):
