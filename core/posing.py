@@ -55,6 +55,8 @@ class SessionOptions:
         that part of it.
     redraw_tolerance : "near", as a fraction of the canvas (2D) or of B's diagonal (3D).
     tangent_offset : p_aux = j + n · tangent_offset · model size (§4.2).
+    two_joint_ends : 2-joint regions follow the stroke's two ends instead of the paper's
+        first and middle edit points (e.g. mouth corners drawn corner to corner).
     """
 
     reorient: bool = True
@@ -63,6 +65,7 @@ class SessionOptions:
     partial_redraw: bool = True
     redraw_tolerance: float = 0.05
     tangent_offset: float = mapping.TANGENT_OFFSET
+    two_joint_ends: bool = False
 
 
 class PosingSession:
@@ -90,7 +93,8 @@ class PosingSession:
             idx = character.region_joint_indices(r.name)
             self.regions[r.name] = RegionModel(
                 name=r.name, order=i, joints=idx, rest=rest[idx],
-                box=mapping.rest_box(rest[idx]), default_d=np.array(r.displacement, dtype=np.float64))
+                box=mapping.rest_box(rest[idx]), default_d=np.array(r.displacement, dtype=np.float64),
+                two_joint_ends=self.options.two_joint_ends)
         self._region_of_joint = np.full(len(rest), -1, dtype=np.int64)
         self._region_names = list(self.regions)
         for i, m in enumerate(self.regions.values()):

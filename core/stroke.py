@@ -27,16 +27,17 @@ def edit_point_count(joints: int) -> int:
     return max(MIN_EDIT_POINTS, int(joints))
 
 
-def joint_edit_points(joints: int) -> np.ndarray:
+def joint_edit_points(joints: int, two_joint_ends: bool = False) -> np.ndarray:
     """Indices of the edit points that drive the joints, in joint order.
 
-    1 joint -> [1] (the middle of three); 2 joints -> [0, 1] (first and middle of three);
+    1 joint -> [1] (the middle of three); 2 joints -> [0, 1] (first and middle of three, the
+    paper's rule) or, with ``two_joint_ends``, [0, 2] (the stroke's two ends);
     t >= 3 joints -> [0 .. t-1].
     """
     if joints == 1:
         return np.array([1])
     if joints == 2:
-        return np.array([0, 1])
+        return np.array([0, 2]) if two_joint_ends else np.array([0, 1])
     return np.arange(joints)
 
 

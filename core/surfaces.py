@@ -34,11 +34,12 @@ class RegionModel:
     rest: np.ndarray            # (t, 3) rest positions
     box: np.ndarray             # (2, 3) rest box [r_0, r_1]
     default_d: np.ndarray       # (3,)
+    two_joint_ends: bool = False
 
     def __post_init__(self):
         t = len(self.joints)
         self.count = st.edit_point_count(t)
-        self.drive = st.joint_edit_points(t)
+        self.drive = st.joint_edit_points(t, self.two_joint_ends)
         self.direction = self.rest[-1] - self.rest[0] if t >= 2 else None
         self.steps = np.arange(self.count, dtype=np.float64)
 

@@ -42,6 +42,12 @@ def test_two_joint_region_uses_first_and_middle():
     assert ep[st.joint_edit_points(2)].ravel().tolist() == [0.0, 4.0]
 
 
+def test_two_joint_ends_option():
+    assert st.joint_edit_points(2, two_joint_ends=True).tolist() == [0, 2]
+    ep = st.edit_points(S, 3)
+    assert ep[st.joint_edit_points(2, True)].ravel().tolist() == [0.0, 16.0]
+
+
 def test_edit_points_with_fewer_samples_than_edit_points():
     s = np.array([[0.0, 0.0], [1.0, 0.0]])
     np.testing.assert_allclose(st.edit_points(s, 3), [[0, 0], [0.5, 0], [1, 0]])
