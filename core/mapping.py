@@ -103,12 +103,10 @@ def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, res
     -------
     (t, 3) world positions; x, y (along right/up) exactly as mapped.
     """
-    coords = np.empty((len(canvas_xy), 3))
-    coords[:, :2] = canvas_xy * a + f                              # x, y exactly as mapped
-    coords[:, 2] = near
-    dist = caster.distances_along(coords @ frame.basis, frame.view)
-    coords[:, 2] = np.where(np.isnan(dist), rest_depth, near + dist)
-    return coords @ frame.basis
+    inplane = (canvas_xy * a + f) @ frame.basis[:2]               # x, y exactly as mapped
+    dist = caster.distances_along(inplane + frame.view * near, frame.view)
+    depth = np.where(np.isnan(dist), rest_depth, near + dist)
+    return inplane + depth[:, None] * frame.view
 
 
 class BillboardFrame:

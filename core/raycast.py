@@ -63,15 +63,16 @@ class RayCaster:
         cached = self._along.get(key)
         if cached is None or len(cached[0]) < n:
             d32 = np.ascontiguousarray(np.tile(direction.astype(np.float32), (max(n, 64), 1)))
-            cached = self._along[key] = (d32, self.face_normals @ direction)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                nd = self.face_normals @ direction
+                # t = (n_f . v0 - n_f . o) / (n_f . d) = B_f - A_f . o   (faces seen edge-on: NaN)
+                coeff_a = np.where(nd[:, None] != 0, self.face_normals / nd[:, None], np.nan)
+                coeff_b = np.where(nd != 0, self._plane / nd, np.nan)
+            cached = self._along[key] = (d32, coeff_a, coeff_b)
         prim = self._scene.run(o.astype(np.float32), cached[0][:n])
-        if prim.min() < 0:
-            out = np.full(n, np.nan)
-            hit = prim >= 0
-            f = prim[hit]
-            out[hit] = (self._plane[f] - (self.face_normals[f] * o[hit]).sum(axis=1)) / cached[1][f]
-            return out
-        return (self._plane[prim] - (self.face_normals[prim] * o).sum(axis=1)) / cached[1][prim]
+        t = cached[2][prim] - (cached[1][prim] * o).sum(axis=1)
+        t[prim < 0] = np.nan
+        return t
 
     def cast(self, origins, directions):
         """First hits of rays on the mesh.

@@ -163,6 +163,7 @@ class ActiveStroke:
             a.canvas = c
             a.frame = session._frames[c.name]
             a.samples = _Buffer(2)
+            a._xs, a._ys = [], []
             a._set_region(session, c.region)
         else:
             a.samples = _Buffer(3)
@@ -223,9 +224,14 @@ class ActiveStroke:
         if self.filter is not None:
             xy = self.filter(ev.t, xy)
         self.samples.append(xy)
+        self._xs.append(xy[0])
+        self._ys.append(xy[1])
         if self.samples.n < 2:
             return False
-        ep = self._edit_points(session, self.samples.view, self._lerp_points)
+        if self.old is None and not session.options.arc_length:
+            ep = self._canvas_eq1(session)
+        else:
+            ep = self._edit_points(session, self.samples.view, self._lerp_points)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
 
@@ -311,6 +317,26 @@ class ActiveStroke:
         return session._region_names[int(session._region_of_joint[int(np.argmin(d2))])]
 
     # ------------------------------------------------------------ edit points
+    def _canvas_eq1(self, session) -> np.ndarray:
+        """Eq. 1 on a canvas stroke with Python floats: the same operations as
+        :func:`_lerp` in the same order (so the same bits), without numpy's per-call cost on
+        a handful of points."""
+        xs, ys = self._xs, self._ys
+        n = len(xs)
+        k = self.model.count
+        if (session.options.reorient and self.expected is not None
+                and (xs[-1] - xs[0]) * self.expected[0] + (ys[-1] - ys[0]) * self.expected[1] < 0.0):
+            idx = [(n - 1) - i * (n - 1) / (k - 1) for i in range(k)]
+        else:
+            idx = [i * (n - 1) / (k - 1) for i in range(k)]
+        out = []
+        for v in idx:
+            lo = min(int(v), n - 2)
+            f = v - lo
+            x0, y0 = xs[lo], ys[lo]
+            out.append((x0 + (xs[lo + 1] - x0) * f, y0 + (ys[lo + 1] - y0) * f))
+        return np.array(out)
+
     def _lerp_points(self, idx):
         return _lerp(self.samples.view, idx)
 
