@@ -6,8 +6,14 @@ What a file holds (everything in one binary buffer):
   ``JOINTS_0`` (``UNSIGNED_BYTE``, or ``UNSIGNED_SHORT`` past 256 joints) and ``WEIGHTS_0``
   (``FLOAT``): each vertex's 4 largest skin weights, renormalised to sum to 1;
 - one node per joint, in rig order, with the rig's hierarchy and the rest pose as local
-  translation / rotation / scale (``local = parent_rest_world^-1 @ rest_world``), and a skin
-  whose ``inverseBindMatrices`` are the inverse rest world transforms (bind pose = rest pose);
+  translation / rotation (``local = parent_rest_world^-1 @ rest_world``), and a skin whose
+  ``inverseBindMatrices`` are the inverse rest world transforms (bind pose = rest pose). The
+  file's rest transforms are the rig's with their linear parts replaced by the nearest rotation
+  (:func:`file_rig`): rest scales (and shears) are left out. The method moves joints by
+  translation only, so the skinned mesh does not depend on them (``joint_world @ inverse_bind``
+  is a pure translation either way), and Blender's glTF importer cannot hold a bind pose with
+  scaled joints: it re-skins the mesh into a scale-free rest and blends vertices shared by a
+  scaled joint and another one wrongly (tests/service/test_gltf_blender.py);
 - one animation with a ``translation`` channel per joint, ``LINEAR``, sampled at the frame
   times (input accessor with min/max). The method moves joints by translation only, so each
   joint keeps its rest rotation and the local translation of joint j with parent p is
@@ -25,7 +31,7 @@ import pygltflib
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
-from core.character import Character
+from core.character import Character, Rig
 
 MAX_INFLUENCES = 4
 GENERATOR = "sketch-express"
@@ -72,6 +78,24 @@ def rest_local_trs(rig):
     quat = Rotation.from_matrix(rot).as_quat()
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return local[:, :3, 3].copy(), quat, scale
+
+
+def file_rig(rig: Rig) -> Rig:
+    """The rig as an exported file holds it: each rest transform's position and the rotation
+    nearest to its linear part (polar decomposition); scale, shear and reflection left out.
+
+    Joint world positions, and the skinning of translation-only poses, are the same on both rigs.
+    """
+    linear = rig.rest_world[:, :3, :3]
+    u, sv, vt = np.linalg.svd(linear)
+    if np.any(sv[:, -1] < 1e-12 * np.maximum(sv[:, 0], 1e-300)):
+        bad = int(np.flatnonzero(sv[:, -1] < 1e-12 * np.maximum(sv[:, 0], 1e-300))[0])
+        raise ExportError(f"joint {rig.joint_names[bad]!r}: rest transform has a zero scale")
+    u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]               # a proper rotation
+    rest = np.tile(np.eye(4), (len(rig), 1, 1))
+    rest[:, :3, :3] = u @ vt
+    rest[:, :3, 3] = rig.rest_world[:, :3, 3]
+    return Rig(rig.joint_names, rig.parents, rest)
 
 
 def local_translations(rig, positions) -> np.ndarray:
@@ -198,7 +222,7 @@ def build_gltf(character: Character, times, positions, *, node_positions=None,
     node_positions : (J, 3) float, optional; the joint nodes' own (unanimated) pose.
         Default: the rest pose.
     """
-    rig = character.rig
+    rig = file_rig(character.rig)
     times = np.asarray(times, dtype=np.float64).reshape(-1)
     positions = np.asarray(positions, dtype=np.float64)
     if positions.shape != (len(times), len(rig), 3):
