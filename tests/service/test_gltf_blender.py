@@ -12,6 +12,7 @@ tests below are the regression tests for that.
 """
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -46,9 +47,11 @@ def blender_load(path, vertices_out):
     Returns (report dict, {"rest": (V, 3), "posed": (V, 3)} Blender-space vertices)."""
     if importlib.util.find_spec("bpy") is None:
         pytest.fail("bpy is not installed: pip install -e '.[test]' (it is in the test extra for Python 3.11)")
+    folder = Path(vertices_out).parent
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(folder / "blender-user"))   # not ~/.config/blender
     out = subprocess.run([sys.executable, str(GLTF_DIR / "blender_load.py"), str(path),
                           "--vertices-out", str(vertices_out)],
-                         capture_output=True, text=True, timeout=300, cwd=Path(vertices_out).parent)
+                         capture_output=True, text=True, timeout=300, cwd=folder, env=env)
     assert out.returncode == 0, out.stderr[-4000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])    # Blender logs to stdout before it
     with np.load(vertices_out) as data:
