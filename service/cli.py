@@ -31,8 +31,15 @@ class CliError(Exception):
     """A user-facing error: printed as one line, exit status 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors on one line (and a pointer to --help)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sketchx",
         description="sketch-express: a posing server for facial animation by sketching.")
     from service import __version__
@@ -61,4 +68,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # Run the imported module's main, so that ``CliError`` is the class the commands raise
+    # (this file, run as ``__main__``, is a second copy of the module).
+    from service.cli import main as _main
+    sys.exit(_main())
