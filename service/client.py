@@ -311,17 +311,19 @@ class LocalServer:
     """A ``python -m service.server`` child process on free loopback ports (tests, benchmarks,
     the demo). ``args`` are ``sketchx serve`` arguments; the endpoints come from its ready
     line. Use as a context manager; :meth:`stop` sends SIGTERM and returns the exit status.
+    ``command`` replaces ``python -m service.server`` (any program that takes ``--bind`` and
+    prints the same ready line).
     """
 
     def __init__(self, *args, bind: str = "tcp://127.0.0.1:*", ready_timeout: float = 120.0,
-                 env=None, cwd=None, log_path=None):
+                 env=None, cwd=None, log_path=None, command=None):
         import json
         import os
         import selectors
         import subprocess
         import sys
         import tempfile
-        cmd = [sys.executable, "-m", "service.server", "--bind", bind, *map(str, args)]
+        cmd = list(command or [sys.executable, "-m", "service.server"]) + ["--bind", bind, *map(str, args)]
         self._log = open(log_path, "w+") if log_path else tempfile.TemporaryFile("w+")
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
                                      env=env, cwd=cwd, start_new_session=True)

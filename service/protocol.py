@@ -39,6 +39,7 @@ HARD_MAX_MESSAGE = 1024 * 1024
 
 _F32 = np.dtype("<f4")
 _packb = msgpack.Packer(use_bin_type=True).pack
+_unpackb = msgpack.unpackb  # raw=False (str as str) is msgpack >= 1.0's default
 
 
 class ProtocolError(Exception):
@@ -129,18 +130,6 @@ class PoseFrame:
                          "layout": LAYOUT_POSITIONS})
         return [TOPIC_PREFIX + self.character.encode(), header, p.tobytes()]
 
-    @classmethod
-    def from_header(cls, h: dict, data) -> "PoseFrame":
-        n = h["joints"]
-        if not isinstance(n, int) or n < 0:
-            raise ProtocolError("header.joints", f"expected a count, got {n!r:.40}")
-        if h.get("layout") != LAYOUT_POSITIONS:
-            raise ProtocolError("header.layout", f"unsupported layout {h.get('layout')!r:.40}")
-        if len(data) != n * 12:
-            raise ProtocolError("joint data", f"expected {n * 12} bytes for {n} joints, got {len(data)}")
-        pos = np.frombuffer(data, dtype=_F32).reshape(n, 3)
-        return cls(h["character"], h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"], pos)
-
     def send(self, socket, flags: int = 0) -> None:
         socket.send_multipart(self.encode(), flags)
 
@@ -213,22 +202,33 @@ def decode_update(frames):
     if len(frames) != 3:
         raise ProtocolError("update", f"expected 3 frames, got {len(frames)}")
     topic, hdr, data = frames
-    h = unpack(hdr, "header")
-    if not isinstance(h, dict):
+    try:
+        h = _unpackb(hdr)
+    except Exception as e:  # msgpack raises several unrelated types on bad input
+        raise ProtocolError("header", f"malformed msgpack ({type(e).__name__}: {e})") from None
+    if type(h) is not dict:
         raise ProtocolError("header", "expected a map")
     if h.get("v") != PROTOCOL_VERSION:
         raise ProtocolError("header.v", f"unsupported protocol version {h.get('v')!r:.20}", "version")
     try:
-        if topic != TOPIC_PREFIX + h["character"].encode():
-            raise ProtocolError("topic", f"{bytes(topic)!r:.60} does not match character {h['character']!r}")
+        character = h["character"]
+        if topic[5:] != character.encode() or topic[:5] != TOPIC_PREFIX:
+            raise ProtocolError("topic", f"{bytes(topic)!r:.60} does not match character {character!r}")
         kind = h["type"]
         if kind == "pose":
-            return PoseFrame.from_header(h, data)
+            n = h["joints"]
+            if h.get("layout") != LAYOUT_POSITIONS:
+                raise ProtocolError("header.layout", f"unsupported layout {h.get('layout')!r:.40}")
+            if type(n) is not int or len(data) != n * 12:
+                raise ProtocolError("joint data", f"expected 12 bytes per joint for {n!r:.20} joints, "
+                                    f"got {len(data)}")
+            return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
+                             np.frombuffer(data, dtype=_F32).reshape(n, 3))
         if kind == "rig":
-            return RigChanged(h["character"], h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
+            return RigChanged(character, h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
         if kind == "hb":
-            return Heartbeat(h["character"], h["seq"], h["epoch"], h["ts"], h["rig"])
-    except (KeyError, AttributeError) as e:
+            return Heartbeat(character, h["seq"], h["epoch"], h["ts"], h["rig"])
+    except (KeyError, AttributeError, TypeError) as e:
         raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else 'character'}",
                             "missing or wrong type") from None
     raise ProtocolError("header.type", f"unknown update type {kind!r:.40}")

@@ -78,7 +78,7 @@ class ServerOptions:
     max_message: int = P.MAX_MESSAGE        # bytes; larger events/requests are rejected
     pub_hwm: int = 1000                     # per-subscriber queue (messages) before PUB drops
     pub_sndbuf: int = 0                     # kernel send buffer per subscriber, bytes (0: OS default)
-    in_hwm: int = 10000                     # inbound queue (messages) on the events socket
+    in_hwm: int = 100                       # inbound queue per connection (messages): then backpressure
     batch: int = 256                        # messages per socket per loop turn
     poll_ms: int = 100                      # poll timeout: how soon a stop request is seen
     heartbeat: float = 1.0                  # seconds between heartbeats per character (0: none)

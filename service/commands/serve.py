@@ -6,6 +6,7 @@ read the endpoints back; ``--ready-file`` writes the same JSON to a file.
 """
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import signal
@@ -97,6 +98,7 @@ def run(args) -> int:
                 server.start_recording(args.record)
         except _Rejected as r:
             raise CliError(r.message) from None
+        gc.freeze()  # the loaded characters are permanent: keep them out of GC passes (tail latency)
         ready = {"ready": True, "epoch": server.epoch, "endpoints": server.bound.to_map(),
                  "characters": names, "recording": server.recording_path}
         line = json.dumps(ready)

@@ -1,0 +1,239 @@
+"""Event -> published pose latency across processes on TCP loopback (issue "Posing service").
+
+This process pushes canvas stroke samples at 240 Hz and 1 kHz to a real ``sketchx serve``
+process (``python -m service.server``) and times each pose frame that comes back on its SUB
+socket: send (PUSH) -> server (PULL, validate, stamp, PosingSession.apply, encode, PUB) ->
+receive (SUB, decode). The floor, measured in the same run, is the same two hops through the
+same server code with the mapping replaced by a fixed pose (``--serve-floor``: a session that
+returns the rest pose). Character: the Lee Perry-Smith head auto-rigged with the project's
+29-joint face rig (falls back to the default character, with a note, when the asset is
+missing). Targets: p50 <= 1.3x floor, p99 <= 2 ms.
+
+Run: ``python benchmarks/bench_latency.py [--seconds 10] [--rates 240,1000]``
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import zmq  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.posing import Pose  # noqa: E402
+from service.client import LocalServer  # noqa: E402
+from service.protocol import EventMessage, PoseFrame, decode_update  # noqa: E402
+
+
+def find_shared(arg) -> Path | None:
+    for c in ([Path(arg)] if arg else []) + ([Path(os.environ["SKETCHX_SHARED"])] if os.environ.get("SKETCHX_SHARED") else []) \
+            + [ROOT.parent / "shared"]:
+        if (c / "assets").is_dir():
+            return c
+    return None
+
+
+def character_spec(shared, workdir: Path):
+    """``(spec for --character, Character, description)``: the Lee Perry-Smith head saved as a
+    character file, or the default character."""
+    from service.characters import load_character
+    path = shared / "assets" / "lee-perry-smith" / "LeePerrySmith.glb" if shared else None
+    if path is not None and path.exists():
+        from service.characters.autorig import lee_perry_smith_character
+        from service.characters.format import save_character
+        ch = lee_perry_smith_character(path)
+        manifest = save_character(ch, workdir)
+        return f"lps={manifest}", ch, f"Lee Perry-Smith head ({len(ch.faces):,} triangles, {len(ch.rig)}-joint auto face rig)"
+    print(f"note: {path or 'shared/assets'} not found; measuring on the default character instead\n")
+    ch = load_character("default")
+    return "default", ch, f"default character ({len(ch.faces):,} triangles, {len(ch.rig)} joints)"
+
+
+def stroke_templates(character):
+    """One 24-sample arc per canvas: [(canvas, phase, x, y)]."""
+    out = []
+    for k, canvas in enumerate(character.setup.canvases):
+        for i in range(24):
+            u = i / 23
+            phase = "down" if i == 0 else "up" if i == 23 else "move"
+            out.append((canvas.name, phase, 0.1 + 0.8 * u, 0.5 + (0.3 if k % 2 else -0.25) * np.sin(np.pi * u)))
+    return out
+
+
+def run_load(endpoints, name: str, templates, rate: float, seconds: float, warmup: float = 0.5):
+    """Push samples at ``rate`` Hz; returns (latencies, sender -> server-stamp parts), in s,
+    of the frames after ``warmup``."""
+    ctx = zmq.Context.instance()
+    push = ctx.socket(zmq.PUSH)
+    sub = ctx.socket(zmq.SUB)
+    for s in (push, sub):
+        s.setsockopt(zmq.LINGER, 0)
+    sub.setsockopt(zmq.SUBSCRIBE, f"pose/{name}".encode())
+    sub.setsockopt(zmq.RCVHWM, 100000)
+    sub.connect(endpoints.poses[0])
+    push.connect(endpoints.events[0])
+    time.sleep(0.3)  # let the subscription reach the server
+    period = 1.0 / rate
+    n = int((seconds + warmup) * rate)
+    lat, hop1, pc = [], [], time.perf_counter
+    t0 = pc()
+    wall0 = time.time() - (pc() - t0)  # wall clock at t0: splits latency at the server's stamp
+    source = f"bench-{rate:g}"
+    next_t = t0 + 0.01
+    i = 0
+    stroke = 0
+    while i < n:
+        now = pc()
+        if now >= next_t:
+            canvas, phase, x, y = templates[i % len(templates)]
+            if phase == "down":
+                stroke += 1
+            EventMessage.send(push, {"kind": "sample", "t": now - t0, "stroke": stroke, "phase": phase,
+                                     "surface": "canvas", "canvas": canvas, "x": x, "y": y,
+                                     "character": name, "source": source})
+            i += 1
+            next_t += period
+            continue
+        left = next_t - now  # wait without spinning (leave the CPU to the server); a send up to
+        # 1 ms late does not matter: latency is measured from the actual send time
+        if sub.poll(max(1, int(left * 1000))):
+            while True:
+                try:
+                    frames = sub.recv_multipart(zmq.NOBLOCK)
+                except zmq.Again:
+                    break
+                got = pc()
+                f = decode_update(frames)
+                if isinstance(f, PoseFrame) and f.t >= warmup:
+                    lat.append(got - (t0 + f.t))
+                    hop1.append(f.ts - (wall0 + f.t))
+    end = pc() + 1.0
+    while pc() < end and sub.poll(100):
+        frames = sub.recv_multipart()
+        got = pc()
+        f = decode_update(frames)
+        if isinstance(f, PoseFrame) and f.t >= warmup:
+            lat.append(got - (t0 + f.t))
+            hop1.append(f.ts - (wall0 + f.t))
+    push.close()
+    sub.close()
+    return np.array(lat), np.array(hop1)
+
+
+class FixedPoseSession:
+    """The floor: no mapping; a pose (the rest pose) for every sample but the first of a stroke."""
+
+    def __init__(self, character):
+        self.character = character
+        self.regions = {r.name: r for r in character.setup.regions}
+        self.saved_poses, self.keys = {}, {}
+        self._rest = np.array(character.rig.rest_positions)
+        self._changed = (character.setup.regions[0].name,)
+
+    def apply(self, event):
+        if getattr(event, "phase", None) == "down":
+            return None
+        return Pose(self.character.name, event.t, self._rest, self._changed)
+
+    def pose(self, t=0.0):
+        return Pose(self.character.name, t, self._rest, ())
+
+    def state(self, regions=None):
+        return {"version": 1, "regions": {}}
+
+    def load_state(self, state):
+        return self.pose()
+
+
+def serve_floor(argv) -> int:
+    """``--serve-floor --bind BASE --character NAME=SPEC``: the floor server process."""
+    from service.characters import load_character
+    from service.server import Endpoints, PosingServer
+    p = argparse.ArgumentParser()
+    p.add_argument("--serve-floor", action="store_true")
+    p.add_argument("--bind", required=True)
+    p.add_argument("--character", required=True)
+    a = p.parse_args(argv)
+    name, _, spec = a.character.rpartition("=")
+    ch = load_character(spec)
+    server = PosingServer(Endpoints.from_base(a.bind), session_factory=FixedPoseSession)
+    server.add_character(name or ch.name, ch)
+    print(json.dumps({"ready": True, "epoch": server.epoch, "endpoints": server.bound.to_map()}), flush=True)
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: server.stop())
+    try:
+        server.run()
+    finally:
+        server.close()
+    return 0
+
+
+def us(x) -> str:
+    return f"{x * 1e6:,.0f}"
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if "--serve-floor" in argv:
+        return serve_floor(argv)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seconds", type=float, default=10.0, help="measured seconds per rate and path (default 10)")
+    p.add_argument("--rates", default="240,1000", help="input rates in Hz (default 240,1000)")
+    p.add_argument("--shared", default=None, help="the shared/ folder (default ../shared)")
+    args = p.parse_args(argv)
+    rates = [float(r) for r in args.rates.split(",")]
+    with tempfile.TemporaryDirectory() as tmp:
+        spec, ch, desc = character_spec(find_shared(args.shared), Path(tmp))
+        name = spec.split("=")[0] if "=" in spec else spec
+        templates = stroke_templates(ch)
+        floor = LocalServer("--character", spec, command=[sys.executable, str(Path(__file__).resolve()), "--serve-floor"])
+        server = LocalServer("--character", spec)
+        rows = []
+        try:
+            for rate in rates:
+                res = {}
+                for label, srv in (("floor (same hops, fixed pose)", floor), ("posing server", server)):
+                    lat = run_load(srv.endpoints, name, templates, rate, args.seconds)
+                    res[label] = lat
+                rows.append((rate, res))
+        finally:
+            floor.stop()
+            server.stop()
+    print("### Event -> published pose latency (TCP loopback, 3 processes' worth of hops)\n")
+    print(f"{desc}; canvas strokes (24 samples each, all 11 canvases in turn); {args.seconds:g} s "
+          f"measured per row after 0.5 s warm-up; sender and receiver in one process, server in "
+          f"another; {os.cpu_count()} CPUs.\n")
+    print("| input | path | frames | p50 (us) | p99 (us) | max (us) | p50 / floor | p50 to server stamp (us) "
+          "| p50 stamp to subscriber (us) | targets |")
+    print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|:---|")
+    for rate, res in rows:
+        fl = res["floor (same hops, fixed pose)"][0]
+        for label, (lat, hop1) in res.items():
+            p50, p99, mx = np.percentile(lat, 50), np.percentile(lat, 99), lat.max()
+            ratio = p50 / np.percentile(fl, 50)
+            if label == "posing server":
+                ok = [f"p50 <= 1.3x floor: {'met' if ratio <= 1.3 else 'NOT met'}",
+                      f"p99 <= 2 ms: {'met' if p99 <= 2e-3 else 'NOT met'}"]
+                target = "; ".join(ok)
+            else:
+                target = "-"
+            h1 = np.percentile(hop1, 50)
+            h2 = np.percentile(lat - hop1, 50)
+            print(f"| {rate:g} Hz | {label} | {len(lat):,} | {us(p50)} | {us(p99)} | {us(mx)} | {ratio:.2f} "
+                  f"| {us(h1)} | {us(h2)} | {target} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

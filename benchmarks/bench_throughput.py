@@ -1,0 +1,248 @@
+"""Sustained input with many subscribers, and the server's memory over the run (issue
+"Posing service": >= 5,000 events/s, e.g. 20 tablets at 240 Hz, with 10 subscribers, flat
+memory over 10 minutes).
+
+Processes: one ``python -m service.server`` (the Lee Perry-Smith head with the 29-joint
+auto face rig; the default character, with a note, when the asset is missing); one sender
+process with 20 PUSH sockets, one per simulated tablet (its own ``source``, drawing canvas
+strokes at 250 Hz: 5,000 events/s in all); 10 subscriber processes (the client library's
+``Subscription``), each counting frames, sequence gaps and the latency from the server's
+receive stamp. This process samples the server's RSS and CPU time from ``/proc`` once a
+second. The baseline, in the same run, is the same load on the same server code with the
+mapping replaced by a fixed pose (``bench_latency.py --serve-floor``).
+
+Run: ``python benchmarks/bench_throughput.py [--seconds 30 | --minutes 10]``
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+from bench_latency import character_spec, find_shared, stroke_templates  # noqa: E402
+from service.client import LocalServer  # noqa: E402
+
+CLK = os.sysconf("SC_CLK_TCK")
+
+
+def sender(args) -> int:
+    """``--role sender``: ``--sources`` PUSH sockets, each a tablet at ``--rate`` Hz."""
+    import zmq
+
+    from service.characters import load_character
+    from service.protocol import EventMessage
+    ch = load_character(args.spec.rpartition("=")[2])
+    templates = stroke_templates(ch)
+    per_canvas = 24
+    ctx = zmq.Context.instance()
+    socks = []
+    for _ in range(args.sources):
+        s = ctx.socket(zmq.PUSH)
+        s.setsockopt(zmq.LINGER, 5000)
+        s.connect(args.events)
+        socks.append(s)
+    time.sleep(0.2)
+    total_rate = args.sources * args.rate
+    n = int(args.seconds * total_rate)
+    pos = [(i * per_canvas) % len(templates) for i in range(args.sources)]  # each on its own canvas
+    stroke = [0] * args.sources
+    t0 = time.perf_counter()
+    for k in range(n):
+        target = t0 + k / total_rate
+        now = time.perf_counter()
+        if target - now > 0.001:
+            time.sleep(target - now)
+        i = k % args.sources
+        canvas, phase, x, y = templates[pos[i]]
+        pos[i] = (pos[i] + 1) % len(templates)
+        if phase == "down":
+            stroke[i] += 1
+        EventMessage.send(socks[i], {"kind": "sample", "t": time.perf_counter() - t0, "stroke": stroke[i],
+                                     "phase": phase, "surface": "canvas", "canvas": canvas, "x": x, "y": y,
+                                     "character": args.name, "source": f"tablet-{i}"})
+    elapsed = time.perf_counter() - t0
+    for s in socks:
+        s.close()
+    print(json.dumps({"sent": n, "seconds": elapsed}), flush=True)
+    return 0
+
+
+def subscriber(args) -> int:
+    """``--role subscriber``: a client-library subscription; counts frames, gaps, latency."""
+    from service.client import Client
+    c = Client({"poses": args.poses, "commands": args.commands}, timeout=10.0)
+    sub = c.subscribe(args.name)
+    Path(args.ready).write_text("ready\n")
+    lat, frames = [], 0
+    deadline = time.monotonic() + args.seconds + 30
+    idle = None
+    while time.monotonic() < deadline:
+        f = sub.recv(timeout=0.5)
+        if f is None:
+            if frames and idle is None:
+                idle = time.monotonic()
+            if Path(args.stop).exists() or (idle and time.monotonic() - idle > 3):
+                break
+            continue
+        idle = None
+        if f.type == "pose":
+            frames += 1
+            lat.append(time.time() - f.ts)
+    lat = np.array(lat) if lat else np.zeros(1)
+    print(json.dumps({"frames": frames, "gaps": sub.gaps, "resyncs": sub.resyncs,
+                      "p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
+                      "max": float(lat.max())}), flush=True)
+    return 0
+
+
+def proc_sample(pid: int):
+    """(RSS bytes, CPU seconds) of a process."""
+    with open(f"/proc/{pid}/status") as f:
+        rss = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmRSS:"))
+    with open(f"/proc/{pid}/stat") as f:
+        parts = f.read().rsplit(")", 1)[1].split()
+    return rss, (int(parts[11]) + int(parts[12])) / CLK
+
+
+def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -> dict:
+    me = [sys.executable, str(Path(__file__).resolve())]
+    stop = tmp / f"{label}.stop"
+    subs = []
+    for i in range(args.subscribers):
+        ready = tmp / f"{label}.{i}.ready"
+        out = open(tmp / f"{label}.{i}.out", "w+")
+        p = subprocess.Popen(me + ["--role", "subscriber", "--poses", server.endpoints.poses[0],
+                                   "--commands", server.endpoints.commands[0], "--name", name,
+                                   "--seconds", str(seconds), "--ready", str(ready), "--stop", str(stop)],
+                             stdout=out, stderr=subprocess.DEVNULL)
+        subs.append((p, out, ready))
+    deadline = time.monotonic() + 60
+    while not all(r.exists() for _, _, r in subs):
+        if time.monotonic() > deadline:
+            raise RuntimeError("subscribers did not start")
+        time.sleep(0.05)
+    send_out = open(tmp / f"{label}.send.out", "w+")
+    snd = subprocess.Popen(me + ["--role", "sender", "--events", server.endpoints.events[0], "--spec", spec,
+                                 "--name", name, "--sources", str(args.sources), "--rate", str(args.rate),
+                                 "--seconds", str(seconds)], stdout=send_out)
+    samples = []
+    t_start = time.monotonic()
+    rss0, cpu0 = proc_sample(server.pid)
+    while snd.poll() is None:
+        time.sleep(args.sample_every)
+        rss, cpu = proc_sample(server.pid)
+        samples.append((time.monotonic() - t_start, rss, cpu))
+    snd.wait()
+    c = server.client(timeout=10.0)
+    target = json.loads(open(send_out.name).read())["sent"]
+
+    def handled():
+        st = c.status()
+        return st["counters"].get("accepted", 0) + sum(st["rejected"].values())
+    t_end = time.monotonic() + 30
+    while handled() < target and time.monotonic() < t_end:  # the server drains its queue
+        time.sleep(0.05)
+    busy_end = time.monotonic()
+    rss_end, cpu_end = proc_sample(server.pid)
+    status = c.status()
+    c.close()
+    stop.write_text("stop\n")
+    results = []
+    for p, out, _ in subs:
+        p.wait(timeout=60)
+        out.seek(0)
+        results.append(json.loads(out.read()))
+    sent = json.loads(open(send_out.name).read())
+    rss = np.array([s[1] for s in samples]) / 2**20
+    ts = np.array([s[0] for s in samples])
+    warm = ts > min(10.0, ts[-1] / 5)
+    slope = np.polyfit(ts[warm], rss[warm], 1)[0] * 60 if warm.sum() >= 3 else float("nan")
+    return {"label": label, "sent": sent["sent"], "send_s": sent["seconds"], "status": status,
+            "wall": busy_end - t_start, "cpu": (cpu_end - cpu0) / (busy_end - t_start),
+            "rss0": rss0 / 2**20, "rss_max": rss.max(), "rss_end": rss_end / 2**20, "slope": slope,
+            "subs": results, "samples": samples}
+
+
+def report(rows, desc, args, seconds) -> None:
+    print("### Sustained input, 10 subscribers, server memory\n")
+    print(f"{desc}; {args.sources} simulated tablets x {args.rate:g} Hz = {args.sources * args.rate:,.0f} "
+          f"events/s offered for {seconds:g} s (baseline: {rows[0]['send_s']:.0f} s); {args.subscribers} "
+          f"subscriber processes; latency = subscriber receive - server receive stamp; "
+          f"{os.cpu_count()} CPUs shared by all processes.\n")
+    print("| path | events sent | accepted | rejected | accepted/s | frames published | frames per subscriber "
+          "(min-max) | gaps (all subs) | latency p50 / p99 (ms) | server CPU | RSS start / max / end (MB) | RSS slope (MB/min) |")
+    print("|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        st = r["status"]
+        acc = r["accepted"]
+        rej = sum(st["rejected"].values())
+        fr = [s["frames"] for s in r["subs"]]
+        gaps = sum(s["gaps"] for s in r["subs"])
+        p50 = np.median([s["p50"] for s in r["subs"]]) * 1e3
+        p99 = max(s["p99"] for s in r["subs"]) * 1e3
+        print(f"| {r['label']} | {r['sent']:,} | {acc:,} | {rej:,} | {acc / r['send_s']:,.0f} | {r['published']:,} "
+              f"| {min(fr):,}-{max(fr):,} | {gaps:,} | {p50:.2f} / {p99:.2f} | {r['cpu'] * 100:.0f}% "
+              f"| {r['rss0']:.1f} / {r['rss_max']:.1f} / {r['rss_end']:.1f} | {r['slope']:+.2f} |")
+    main_row = rows[-1]
+    print("\nServer RSS over the posing run:\n")
+    print("| t (s) | RSS (MB) | CPU s |")
+    print("|---:|---:|---:|")
+    samples = main_row["samples"]
+    step = max(1, len(samples) // 12)
+    for t, rss, cpu in samples[::step] + ([samples[-1]] if (len(samples) - 1) % step else []):
+        print(f"| {t:.0f} | {rss / 2**20:.1f} | {cpu:.1f} |")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--role", choices=["sender", "subscriber"])
+    p.add_argument("--seconds", type=float, default=30.0, help="posing run length (default 30)")
+    p.add_argument("--minutes", type=float, default=None, help="posing run length in minutes (overrides --seconds)")
+    p.add_argument("--baseline-seconds", type=float, default=10.0, help="floor run length (default 10)")
+    p.add_argument("--sources", type=int, default=20)
+    p.add_argument("--rate", type=float, default=250.0, help="Hz per source (default 250)")
+    p.add_argument("--subscribers", type=int, default=10)
+    p.add_argument("--sample-every", type=float, default=1.0)
+    p.add_argument("--shared", default=None)
+    for k in ("events", "poses", "commands", "name", "spec", "ready", "stop"):
+        p.add_argument(f"--{k}")
+    args = p.parse_args(argv)
+    if args.role == "sender":
+        return sender(args)
+    if args.role == "subscriber":
+        return subscriber(args)
+    seconds = args.minutes * 60 if args.minutes else args.seconds
+    with tempfile.TemporaryDirectory() as tmpd:
+        tmp = Path(tmpd)
+        spec, ch, desc = character_spec(find_shared(args.shared), tmp)
+        name = spec.split("=")[0] if "=" in spec else spec
+        rows = []
+        floor_cmd = [sys.executable, str(HERE / "bench_latency.py"), "--serve-floor"]
+        for label, cmd, secs in (("floor (fixed pose)", floor_cmd, min(args.baseline_seconds, seconds)),
+                                 ("posing server", None, seconds)):
+            with LocalServer("--character", spec, command=cmd) as server:
+                r = run(server, spec, name, args, secs, tmp, label)
+                st = r["status"]
+                r["accepted"] = st["counters"].get("accepted", 0)
+                r["published"] = st["counters"].get("published", 0)
+                rows.append(r)
+    report(rows, desc, args, seconds)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
