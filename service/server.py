@@ -15,6 +15,7 @@ rejection (events socket) and the loop goes on. ``docs/protocol.md`` is the wire
 from __future__ import annotations
 
 import collections
+import dataclasses
 import logging
 import os
 import random
@@ -84,6 +85,8 @@ class ServerOptions:
     heartbeat: float = 1.0                  # seconds between heartbeats per character (0: none)
     command_rate: float = 500.0             # requests per second per client (token refill)
     command_burst: float = 1000.0           # token bucket size
+    stroke_timeout: float = 5.0             # a stroke with no sample for this long is cancelled
+    max_open_strokes: int = 64              # per character; beyond it the stalest is cancelled
 
 
 class _Slot:
@@ -97,6 +100,7 @@ class _Slot:
         self.t = 0.0              # source time of the last applied event
         self.ts = 0.0             # server receive time of the last applied event
         self.last_t = {}          # source -> last accepted source time
+        self.open = collections.OrderedDict()  # (source, stroke) -> (receive time, last sample)
         self.leader = None        # name of the character this one follows, or None
 
 
@@ -203,12 +207,14 @@ class PosingServer:
         poller.register(self.commands, zmq.POLLIN)
         self._running = True
         batch, hb = self.options.batch, self.options.heartbeat
-        next_hb = time.monotonic() + hb
+        next_hb = time.monotonic() + (hb if hb > 0 else 1.0)
         while self._running:
             ready = dict(poller.poll(self.options.poll_ms))
-            if hb > 0 and time.monotonic() >= next_hb:
-                self.heartbeat()
-                next_hb = time.monotonic() + hb
+            if time.monotonic() >= next_hb:
+                if hb > 0:
+                    self.heartbeat()
+                self.expire_strokes(time.time())
+                next_hb = time.monotonic() + (hb if hb > 0 else 1.0)
             if self.events in ready:
                 for _ in range(batch):
                     try:
@@ -280,6 +286,8 @@ class PosingServer:
         slot.last_t[event.source] = event.t
         slot.t, slot.ts = event.t, ts
         self.counters["accepted"] += 1
+        if event.kind == "sample":
+            self._track_stroke(slot, event, ts)
         if pose is None:
             return None
         seq = self._publish(slot, event.t, ts, pose.changed, pose.positions)
@@ -297,6 +305,43 @@ class PosingServer:
             f.t, f.ts = event.t, ts
             self._publish(f, event.t, ts, fpose.changed, fpose.positions)
         return seq
+
+    def _track_stroke(self, slot, event, ts) -> None:
+        """Remember live strokes so that ones whose source went quiet (a device unplugged
+        mid-stroke, a client that never sends ``up``) are cancelled instead of kept forever."""
+        key = (event.source, event.stroke)
+        if event.phase in ("up", "cancel"):
+            slot.open.pop(key, None)
+            return
+        slot.open[key] = (ts, event)
+        slot.open.move_to_end(key)
+        while len(slot.open) > self.options.max_open_strokes:
+            self._expire(slot, next(iter(slot.open)), ts, "too many open strokes")
+
+    def expire_strokes(self, now: float) -> None:
+        """Cancel every stroke with no sample for ``stroke_timeout`` seconds."""
+        limit = now - self.options.stroke_timeout
+        for slot in self.slots.values():
+            while slot.open:
+                key, (last, _) = next(iter(slot.open.items()))
+                if last > limit:
+                    break
+                self._expire(slot, key, now, f"no sample for {self.options.stroke_timeout:g} s")
+
+    def _expire(self, slot, key, ts, why: str) -> None:
+        _, last = slot.open.pop(key)
+        cancel = dataclasses.replace(last, phase="cancel", t=slot.last_t.get(last.source, last.t))
+        self.counters["strokes_expired"] += 1
+        log.info("stroke %r of source %r on %s cancelled: %s", last.stroke, last.source, slot.name, why)
+        if self.recorder is not None:
+            self.recorder.write(cancel.to_dict(), ts)
+        try:
+            pose = slot.session.apply(cancel)
+        except CoreError as e:
+            self._reject(_Rejected("rejected", f"cancelling stroke {last.stroke!r}: {e}", None))
+            return
+        if pose is not None:
+            self._publish(slot, cancel.t, ts, pose.changed, pose.positions)
 
     def _publish(self, slot, t, ts, changed, positions) -> int:
         slot.seq += 1

@@ -41,6 +41,8 @@ def add_arguments(p) -> None:
                         "slow subscriber's backlog short")
     p.add_argument("--heartbeat", type=float, default=None, metavar="SECONDS",
                    help="seconds between heartbeats per character (default 1; 0: none)")
+    p.add_argument("--stroke-timeout", type=float, default=None, metavar="SECONDS",
+                   help="cancel a stroke whose source sent nothing for this long (default 5)")
     p.add_argument("--command-rate", type=float, default=None, metavar="N",
                    help="requests per second per client before 'rate_limited' (default 500)")
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
@@ -86,7 +88,7 @@ def run(args) -> int:
                        "use NAME=SPEC")
 
     opts = ServerOptions()
-    for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "command_rate"):
+    for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate"):
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
     server = PosingServer(eps, options=opts)

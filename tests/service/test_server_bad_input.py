@@ -16,7 +16,7 @@ from .server_helpers import offline_replay, stroke_events, wait_until
 
 @pytest.fixture(scope="module")
 def server():
-    with LocalServer("--character", "default", "--command-rate", "200") as s:
+    with LocalServer("--character", "default", "--command-rate", "200", "--stroke-timeout", "2") as s:
         yield s
 
 
@@ -81,7 +81,7 @@ def test_out_of_order_timestamps_are_rejected_per_source(server, client, default
     r = _rejected(client, "out_of_order", before)
     assert r["field"] == "t" and "ordered" in r["message"]
     # another source is ordered on its own; the first source goes on where it was
-    other = dict(events[6], source="other", t=0.5, stroke=99, phase="down")
+    other = dict(events[6], source="other", t=0.5, stroke=99, phase="cancel")
     assert client.request("event", event=other)["ok"] is True
     for e in events[6:]:
         client.send_event(e)
@@ -163,3 +163,19 @@ def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, 
     for e in events:
         client.send_event(e)
     wait_until(lambda: client.status()["counters"]["accepted"] >= before + len(events), timeout=20)
+
+
+def test_strokes_that_never_end_are_cancelled(server, client, default_character):
+    canvases = [c.name for c in default_character.setup.canvases]
+    before = client.status()["counters"].get("strokes_expired", 0)
+    n = 80
+    for k in range(n):  # a client that starts strokes and never lifts the pen
+        for i, phase in enumerate(("down", "move")):
+            client.send_event({"kind": "sample", "t": 5000.0 + k + i * 0.01, "stroke": k, "phase": phase,
+                               "surface": "canvas", "canvas": canvases[k % len(canvases)], "x": 0.3 + 0.2 * i,
+                               "y": 0.5, "source": "dangling"})
+    # at most 64 stay open per character; the rest go when their source has been quiet 2 s
+    wait_until(lambda: client.status()["counters"].get("strokes_expired", 0) - before >= n - 64, timeout=20)
+    wait_until(lambda: client.status()["counters"].get("strokes_expired", 0) - before == n, timeout=30)
+    assert "cancelled: no sample for 2 s" in server.log()
+    assert "too many open strokes" in server.log()
