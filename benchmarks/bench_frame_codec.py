@@ -9,6 +9,7 @@ Median of many timed batches; run: ``python benchmarks/bench_frame_codec.py``.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     print("### Pose frame encode + decode\n")
     print(f"median of {args.batches} batches of {args.batch} calls; Python {sys.version.split()[0]}, "
-          f"numpy {np.__version__}\n")
+          f"numpy {np.__version__}; load average {' / '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
     print("| joints | frame bytes (topic+header+data) | floor: array round trip (us) | encode (us) "
           "| decode (us) | encode + decode (us) | target | ")
     print("|---:|---:|---:|---:|---:|---:|:---|")

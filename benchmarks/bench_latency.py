@@ -193,6 +193,7 @@ def main(argv=None) -> int:
     p.add_argument("--shared", default=None, help="the shared/ folder (default ../shared)")
     args = p.parse_args(argv)
     rates = [float(r) for r in args.rates.split(",")]
+    load_before = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     with tempfile.TemporaryDirectory() as tmp:
         spec, ch, desc = character_spec(find_shared(args.shared), Path(tmp))
         name = spec.split("=")[0] if "=" in spec else spec
@@ -213,7 +214,8 @@ def main(argv=None) -> int:
     print("### Event -> published pose latency (TCP loopback, 3 processes' worth of hops)\n")
     print(f"{desc}; canvas strokes (24 samples each, all 11 canvases in turn); {args.seconds:g} s "
           f"measured per row after 0.5 s warm-up; sender and receiver in one process, server in "
-          f"another; {os.cpu_count()} CPUs.\n")
+          f"another; {os.cpu_count()} CPUs; load average {load_before} before, "
+          f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after (other processes share the machine).\n")
     print("| input | path | frames | p50 (us) | p99 (us) | max (us) | p50 / floor | p50 to server stamp (us) "
           "| p50 stamp to subscriber (us) | targets |")
     print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|:---|")

@@ -182,7 +182,8 @@ def report(rows, desc, args, seconds) -> None:
     print(f"{desc}; {args.sources} simulated tablets x {args.rate:g} Hz = {args.sources * args.rate:,.0f} "
           f"events/s offered for {seconds:g} s (baseline: {rows[0]['send_s']:.0f} s); {args.subscribers} "
           f"subscriber processes; latency = subscriber receive - server receive stamp; "
-          f"{os.cpu_count()} CPUs shared by all processes.\n")
+          f"{os.cpu_count()} CPUs shared by all processes; load average {args.load_before} before, "
+          f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after.\n")
     print("| path | events sent | accepted | rejected | accepted/s | frames published | frames per subscriber "
           "(min-max) | gaps (all subs) | latency p50 / p99 (ms) | server CPU | RSS start / max / end (MB) | RSS slope (MB/min) |")
     print("|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
@@ -226,6 +227,7 @@ def main(argv=None) -> int:
     if args.role == "subscriber":
         return subscriber(args)
     seconds = args.minutes * 60 if args.minutes else args.seconds
+    args.load_before = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
         spec, ch, desc = character_spec(find_shared(args.shared), tmp)
