@@ -123,7 +123,8 @@ class PoseFrame:
         self.positions = positions
 
     def encode(self) -> list:
-        p = np.ascontiguousarray(self.positions, dtype=_F32)
+        p = self.positions
+        p = p.astype(_F32) if isinstance(p, np.ndarray) else np.asarray(p, dtype=_F32)
         header = _packb({"v": PROTOCOL_VERSION, "type": "pose", "character": self.character,
                          "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
                          "changed": list(self.changed), "joints": p.shape[0], "rig": self.rig,
@@ -223,7 +224,7 @@ def decode_update(frames):
                 raise ProtocolError("joint data", f"expected 12 bytes per joint for {n!r:.20} joints, "
                                     f"got {len(data)}")
             return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
-                             np.frombuffer(data, dtype=_F32).reshape(n, 3))
+                             np.ndarray((n, 3), _F32, data))  # a read-only view of the frame
         if kind == "rig":
             return RigChanged(character, h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
         if kind == "hb":
