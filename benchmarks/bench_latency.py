@@ -206,7 +206,10 @@ def main(argv=None) -> int:
                 res = {}
                 for label, srv in (("floor (same hops, fixed pose)", floor), ("posing server", server)):
                     lat = run_load(srv.endpoints, name, templates, rate, args.seconds)
-                    res[label] = lat
+                    c = srv.client(timeout=10.0)
+                    proc = c.status()["processing_us"]
+                    c.close()
+                    res[label] = (*lat, proc)
                 rows.append((rate, res))
         finally:
             floor.stop()
@@ -217,11 +220,11 @@ def main(argv=None) -> int:
           f"another; {os.cpu_count()} CPUs; load average {load_before} before, "
           f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after (other processes share the machine).\n")
     print("| input | path | frames | p50 (us) | p99 (us) | max (us) | p50 / floor | p50 to server stamp (us) "
-          "| p50 stamp to subscriber (us) | targets |")
-    print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|:---|")
+          "| p50 stamp to subscriber (us) | server work p50 / p99 (us) | targets |")
+    print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|:---|")
     for rate, res in rows:
         fl = res["floor (same hops, fixed pose)"][0]
-        for label, (lat, hop1) in res.items():
+        for label, (lat, hop1, proc) in res.items():
             p50, p99, mx = np.percentile(lat, 50), np.percentile(lat, 99), lat.max()
             ratio = p50 / np.percentile(fl, 50)
             if label == "posing server":
@@ -233,7 +236,7 @@ def main(argv=None) -> int:
             h1 = np.percentile(hop1, 50)
             h2 = np.percentile(lat - hop1, 50)
             print(f"| {rate:g} Hz | {label} | {len(lat):,} | {us(p50)} | {us(p99)} | {us(mx)} | {ratio:.2f} "
-                  f"| {us(h1)} | {us(h2)} | {target} |")
+                  f"| {us(h1)} | {us(h2)} | {proc.get('p50', 0):,.0f} / {proc.get('p99', 0):,.0f} | {target} |")
     return 0
 
 

@@ -138,6 +138,7 @@ class PosingServer:
         self.counters = collections.Counter()
         self.rejections = collections.Counter()
         self.recent = collections.deque(maxlen=20)
+        self.processing = collections.deque(maxlen=4096)  # seconds per event, receive -> published
         self.recorder = None
         self.recording_path = None
         self._buckets = {}
@@ -248,6 +249,7 @@ class PosingServer:
     # ------------------------------------------------------------------ events
     def on_event_frames(self, frames) -> None:
         ts = time.time()
+        t0 = time.perf_counter()
         self.counters["events"] += 1
         try:
             if len(frames) != 1:
@@ -255,6 +257,7 @@ class PosingServer:
             self.handle_event(frames[0], ts)
         except _Rejected as r:
             self._reject(r)
+        self.processing.append(time.perf_counter() - t0)
 
     def handle_event(self, raw, ts: float, decoded=None):
         """Validate, stamp, record, apply, publish. Returns the seq published (or None)."""
@@ -419,9 +422,18 @@ class PosingServer:
                 "recording": self.recording_path,
                 "counters": dict(self.counters), "rejected": dict(self.rejections),
                 "recent_rejections": list(self.recent),
+                "processing_us": self._processing_stats(),
                 "characters": {n: {"seq": s.seq, "joints": len(s.character.rig), "rig": s.rig,
                                    "leader": s.leader, "regions": list(s.description.regions)}
                                for n, s in self.slots.items()}}
+
+    def _processing_stats(self) -> dict:
+        """Server time per event (receive -> published), over the last 4096 events."""
+        if not self.processing:
+            return {"events": 0}
+        xs = sorted(self.processing)
+        pick = lambda q: round(xs[min(len(xs) - 1, int(q * len(xs)))] * 1e6, 1)  # noqa: E731
+        return {"events": len(xs), "p50": pick(0.5), "p99": pick(0.99), "max": round(xs[-1] * 1e6, 1)}
 
     def op_snapshot(self, body, ts) -> dict:
         s = self._slot(body)
