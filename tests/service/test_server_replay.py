@@ -74,3 +74,4 @@ def test_python_and_node_subscribers_receive_the_offline_replay(session, default
     assert node_lines[0]["snapshot"]["parents"] == default_character.rig.parents.tolist()
     assert status["counters"]["accepted"] == len(events)
     assert status["rejected"] == {}
+    assert status["processing_us"]["events"] == len(events) and status["processing_us"]["p50"] > 0
