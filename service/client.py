@@ -26,9 +26,8 @@ import time
 import numpy as np
 import zmq
 
-from .protocol import (EventMessage, Heartbeat, PoseFrame, ProtocolError, Reply, Request,
-                       RigChanged, Snapshot, TOPIC_PREFIX, decode_update, topic_for)
-from .server import DEFAULT_BASE, Endpoints
+from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, Heartbeat, PoseFrame, ProtocolError,
+                       Reply, Request, RigChanged, Snapshot, TOPIC_PREFIX, decode_update, topic_for)
 
 
 class ServiceError(Exception):

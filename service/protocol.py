@@ -19,8 +19,14 @@ Every message class owns its framing: ``encode() -> frames`` / ``decode(frames)`
 """
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass, field
+
 import msgpack
 import numpy as np
+
+#: Where a server binds by default: events PORT, commands PORT+1, poses PORT+2.
+DEFAULT_BASE = "tcp://127.0.0.1:5570"
 
 #: Version of this protocol; every header and request/reply map carries it as ``v``.
 PROTOCOL_VERSION = 1
@@ -71,6 +77,39 @@ def topic_for(character: str) -> bytes:
 def rig_hash16(full_hash: str) -> str:
     """The wire form of a rig hash: the first 16 hex digits of the rig's sha256."""
     return full_hash[:16]
+
+
+@dataclass
+class Endpoints:
+    """Where each of the three sockets binds (or, for a client, connects)."""
+
+    events: list = field(default_factory=list)
+    commands: list = field(default_factory=list)
+    poses: list = field(default_factory=list)
+
+    @classmethod
+    def from_base(cls, base: str) -> "Endpoints":
+        """``tcp://HOST:PORT`` -> PORT, PORT+1, PORT+2 (events, commands, poses);
+        ``tcp://HOST:*`` -> three ephemeral ports; ``ipc://PATH`` -> ``PATH-events`` ...;
+        ``inproc://NAME`` likewise."""
+        m = re.fullmatch(r"tcp://(.+):(\d+|\*)", base)
+        if m:
+            host, port = m.groups()
+            if port == "*":
+                return cls([base], [base], [base])
+            p = int(port)
+            return cls([f"tcp://{host}:{p}"], [f"tcp://{host}:{p + 1}"], [f"tcp://{host}:{p + 2}"])
+        m = re.fullmatch(r"(ipc|inproc)://(.+)", base)
+        if m:
+            return cls([f"{base}-events"], [f"{base}-commands"], [f"{base}-poses"])
+        raise ValueError(f"endpoint {base!r}: expected tcp://HOST:PORT, tcp://HOST:*, ipc://PATH or inproc://NAME")
+
+    def merge(self, other: "Endpoints") -> "Endpoints":
+        return Endpoints(self.events + other.events, self.commands + other.commands, self.poses + other.poses)
+
+    def to_map(self) -> dict:
+        return {"events": list(self.events), "commands": list(self.commands), "poses": list(self.poses)}
+
 
 
 # ----------------------------------------------------------------------------- events

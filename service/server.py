@@ -21,7 +21,7 @@ import os
 import random
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import zmq
 
@@ -29,47 +29,14 @@ from core.errors import CoreError, EventError
 from core.events import COMMANDS, event_from_dict
 
 from . import protocol as P
-from .protocol import (Heartbeat, PoseFrame, ProtocolError, Reply, Request, RigChanged,
-                       RigDescription, Snapshot)
+from .protocol import (DEFAULT_BASE, Endpoints, Heartbeat, PoseFrame, ProtocolError, Reply,  # noqa: F401
+                       Request, RigChanged, RigDescription, Snapshot)
 
 log = logging.getLogger("sketchx.server")
 
-DEFAULT_BASE = "tcp://127.0.0.1:5570"
 NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _LOG_FIRST = 10       # log the first N rejections of each kind, then every _LOG_EVERY-th
 _LOG_EVERY = 1000
-
-
-@dataclass
-class Endpoints:
-    """Where each of the three sockets binds (or, for a client, connects)."""
-
-    events: list = field(default_factory=list)
-    commands: list = field(default_factory=list)
-    poses: list = field(default_factory=list)
-
-    @classmethod
-    def from_base(cls, base: str) -> "Endpoints":
-        """``tcp://HOST:PORT`` -> PORT, PORT+1, PORT+2 (events, commands, poses);
-        ``tcp://HOST:*`` -> three ephemeral ports; ``ipc://PATH`` -> ``PATH-events`` ...;
-        ``inproc://NAME`` likewise."""
-        m = re.fullmatch(r"tcp://(.+):(\d+|\*)", base)
-        if m:
-            host, port = m.groups()
-            if port == "*":
-                return cls([base], [base], [base])
-            p = int(port)
-            return cls([f"tcp://{host}:{p}"], [f"tcp://{host}:{p + 1}"], [f"tcp://{host}:{p + 2}"])
-        m = re.fullmatch(r"(ipc|inproc)://(.+)", base)
-        if m:
-            return cls([f"{base}-events"], [f"{base}-commands"], [f"{base}-poses"])
-        raise ValueError(f"endpoint {base!r}: expected tcp://HOST:PORT, tcp://HOST:*, ipc://PATH or inproc://NAME")
-
-    def merge(self, other: "Endpoints") -> "Endpoints":
-        return Endpoints(self.events + other.events, self.commands + other.commands, self.poses + other.poses)
-
-    def to_map(self) -> dict:
-        return {"events": list(self.events), "commands": list(self.commands), "poses": list(self.poses)}
 
 
 @dataclass
@@ -135,7 +102,8 @@ class PosingServer:
         self.ctx = context or zmq.Context.instance()
         self.epoch = random.getrandbits(31) or 1
         self.slots: dict[str, _Slot] = {}
-        self.counters = collections.Counter()
+        self.counters = collections.Counter(dict.fromkeys(
+            ("events", "accepted", "published", "requests", "strokes_expired"), 0))
         self.rejections = collections.Counter()
         self.recent = collections.deque(maxlen=20)
         self.processing = collections.deque(maxlen=4096)  # seconds per event, receive -> published

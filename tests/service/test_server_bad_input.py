@@ -159,10 +159,10 @@ def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, 
     events = _good_stroke(default_character, "after-big")
     for e in events:
         e["t"] += 1000.0
-    before = client.status()["counters"]["accepted"]
+    before = client.status()["counters"].get("accepted", 0)
     for e in events:
         client.send_event(e)
-    wait_until(lambda: client.status()["counters"]["accepted"] >= before + len(events), timeout=20)
+    wait_until(lambda: client.status()["counters"].get("accepted", 0) >= before + len(events), timeout=20)
 
 
 def test_strokes_that_never_end_are_cancelled(server, client, default_character):

@@ -38,7 +38,7 @@ def test_poses_keys_and_reload(default_character, tmp_path):
     with LocalServer("--character", "default") as server:
         c = server.client(timeout=10.0)
         push(server.endpoints, write_jsonl(tmp_path / "s.jsonl", events))
-        wait_until(lambda: c.status()["counters"]["accepted"] == len(events))
+        wait_until(lambda: c.status()["counters"].get("accepted", 0) == len(events))
         posed = c.snapshot("default").positions
         assert c.command("save_pose", name="smile")["seq"] is None   # saves, moves nothing
         assert c.command("set_key", time=1.5)["seq"] is None
@@ -83,11 +83,11 @@ def test_recording_on_off_and_clean_shutdown(default_character, tmp_path, sig):
         c = server.client(timeout=10.0)
         assert c.status()["recording"] == str(at_start)
         push(server.endpoints, write_jsonl(tmp_path / "a.jsonl", events[:half]))
-        wait_until(lambda: c.status()["counters"]["accepted"] == half)
+        wait_until(lambda: c.status()["counters"].get("accepted", 0) == half)
         assert c.record(False)["recording"] is None
         assert c.record(True, later)["recording"] == str(later)
         push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", events[half:]))
-        wait_until(lambda: c.status()["counters"]["accepted"] == len(events))
+        wait_until(lambda: c.status()["counters"].get("accepted", 0) == len(events))
         last = c.snapshot("default").positions
         c.close()
     finally:

@@ -22,7 +22,7 @@ def test_late_joiner_gets_snapshot_then_only_newer_frames(default_character, tmp
     with LocalServer("--character", "default") as server:
         c = server.client(timeout=10.0)
         push(server.endpoints, first)
-        wait_until(lambda: c.status()["counters"]["accepted"] == half)
+        wait_until(lambda: c.status()["counters"].get("accepted", 0) == half)
         sub = c.subscribe("default")  # joins late
         snap = sub.snapshot("default")
         assert snap.seq == 1 + n_first  # the rig-changed notice + one frame per pose
@@ -51,7 +51,7 @@ def test_subscriber_that_disconnects_mid_stream_recovers_through_the_snapshot(de
         finish_push(pusher)
         sub.close()  # gone mid-stream; the session goes on without it
         push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", events[cut:2 * cut]))
-        wait_until(lambda: c.status()["counters"]["accepted"] == 2 * cut)
+        wait_until(lambda: c.status()["counters"].get("accepted", 0) == 2 * cut)
         sub = c.subscribe("default")  # back: snapshot first
         assert sub.snapshot("default").seq > got[-1].seq
         np.testing.assert_array_equal(sub.positions("default"),

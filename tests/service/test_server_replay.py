@@ -72,6 +72,6 @@ def test_python_and_node_subscribers_receive_the_offline_replay(session, default
     _check(node_lines, expected, rest)
     assert node_lines[0]["snapshot"]["joint_names"] == list(default_character.rig.joint_names)
     assert node_lines[0]["snapshot"]["parents"] == default_character.rig.parents.tolist()
-    assert status["counters"]["accepted"] == len(events)
+    assert status["counters"].get("accepted", 0) == len(events)
     assert status["rejected"] == {}
     assert status["processing_us"]["events"] == len(events) and status["processing_us"]["p50"] > 0

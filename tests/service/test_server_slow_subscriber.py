@@ -27,7 +27,7 @@ def test_slow_subscriber_drops_alone_and_recovers_latest_only(default_character,
         wait_file(tmp_path / "fast.ready", fast)
         # paced like a few fast tablets: the healthy subscriber keeps up, the slow one not
         assert push(server.endpoints, path, rate=1500.0) == len(events)
-        wait_until(lambda: c.status()["counters"]["accepted"] == len(events), timeout=60)
+        wait_until(lambda: c.status()["counters"].get("accepted", 0) == len(events), timeout=60)
         rc, lines, err = finish(fast)
         assert rc == 0, (len(lines), len(expected), lines[-1]["gaps"], err)
         frames = lines[1:]
