@@ -103,7 +103,7 @@ class PosingServer:
         self.epoch = random.getrandbits(31) or 1
         self.slots: dict[str, _Slot] = {}
         self.counters = collections.Counter(dict.fromkeys(
-            ("events", "accepted", "published", "requests", "strokes_expired"), 0))
+            ("events", "accepted", "published", "requests", "strokes_expired", "recording_errors"), 0))
         self.rejections = collections.Counter()
         self.recent = collections.deque(maxlen=20)
         self.processing = collections.deque(maxlen=4096)  # seconds per event, receive -> published
@@ -225,6 +225,9 @@ class PosingServer:
             self.handle_event(frames[0], ts)
         except _Rejected as r:
             self._reject(r)
+        except Exception as e:  # a bug below must not stop the server for everyone
+            log.exception("internal error on an event")
+            self._reject(_Rejected("internal", f"{type(e).__name__}: {e}"))
         self.processing.append(time.perf_counter() - t0)
 
     def handle_event(self, raw, ts: float, decoded=None):
@@ -248,8 +251,7 @@ class PosingServer:
         if last is not None and event.t < last:
             raise _Rejected("out_of_order", f"t {event.t} earlier than {last} (source {event.source!r}, "
                             f"character {slot.name!r})", "t")
-        if self.recorder is not None:
-            self.recorder.write(event.to_dict(), ts)
+        self._record(event, ts)
         try:
             pose = slot.session.apply(event)
         except CoreError as e:
@@ -261,7 +263,11 @@ class PosingServer:
             self._track_stroke(slot, event, ts)
         if pose is None:
             return None
-        seq = self._publish(slot, event.t, ts, pose.changed, pose.positions)
+        return self._publish_all(slot, event.t, ts, pose)
+
+    def _publish_all(self, slot, t, ts, pose) -> int:
+        """Publish a character's new pose, then retarget it onto its followers."""
+        seq = self._publish(slot, t, ts, pose.changed, pose.positions)
         for f in self.followers(slot.name):
             # retarget: the changed regions' pose state, mapped into the follower's own
             # deformation spaces (as core.posing.RetargetGroup does)
@@ -273,9 +279,22 @@ class PosingServer:
             except CoreError as e:
                 self._reject(_Rejected("rejected", f"retarget onto {f.name!r}: {e}", None))
                 continue
-            f.t, f.ts = event.t, ts
-            self._publish(f, event.t, ts, fpose.changed, fpose.positions)
+            f.t, f.ts = t, ts
+            self._publish(f, t, ts, fpose.changed, fpose.positions)
         return seq
+
+    def _record(self, event, ts) -> None:
+        if self.recorder is None:
+            return
+        try:
+            self.recorder.write(event.to_dict(), ts)
+        except Exception as e:  # disk full, file removed: stop recording, keep serving
+            log.error("recording to %s failed, recording stopped: %s", self.recording_path, e)
+            self.counters["recording_errors"] += 1
+            try:
+                self._stop_recording()
+            except Exception:
+                self.recorder, self.recording_path = None, None
 
     def _track_stroke(self, slot, event, ts) -> None:
         """Remember live strokes so that ones whose source went quiet (a device unplugged
@@ -302,17 +321,18 @@ class PosingServer:
     def _expire(self, slot, key, ts, why: str) -> None:
         _, last = slot.open.pop(key)
         cancel = dataclasses.replace(last, phase="cancel", t=slot.last_t.get(last.source, last.t))
-        self.counters["strokes_expired"] += 1
-        log.info("stroke %r of source %r on %s cancelled: %s", last.stroke, last.source, slot.name, why)
-        if self.recorder is not None:
-            self.recorder.write(cancel.to_dict(), ts)
+        n = self.counters["strokes_expired"] = self.counters["strokes_expired"] + 1
+        if n <= _LOG_FIRST or n % _LOG_EVERY == 0:
+            log.info("stroke %r of source %r on %s cancelled (#%d): %s", last.stroke, last.source,
+                     slot.name, n, why)
+        self._record(cancel, ts)
         try:
             pose = slot.session.apply(cancel)
         except CoreError as e:
             self._reject(_Rejected("rejected", f"cancelling stroke {last.stroke!r}: {e}", None))
             return
         if pose is not None:
-            self._publish(slot, cancel.t, ts, pose.changed, pose.positions)
+            self._publish_all(slot, cancel.t, ts, pose)
 
     def _publish(self, slot, t, ts, changed, positions) -> int:
         slot.seq += 1
@@ -349,6 +369,10 @@ class PosingServer:
         except _Rejected as r:
             self._reject(r)
             reply = Reply.error(envelope, r.code, r.message, r.field, rid)
+        except Exception as e:  # a bug below must not stop the server for everyone
+            log.exception("internal error on a request")
+            self._reject(_Rejected("internal", f"{type(e).__name__}: {e}"))
+            reply = Reply.error(envelope, "internal", f"{type(e).__name__}: {e}", None, rid)
         if envelope:
             self.commands.send_multipart(reply)
 

@@ -167,15 +167,82 @@ def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, 
 
 def test_strokes_that_never_end_are_cancelled(server, client, default_character):
     canvases = [c.name for c in default_character.setup.canvases]
-    before = client.status()["counters"].get("strokes_expired", 0)
-    n = 80
-    for k in range(n):  # a client that starts strokes and never lifts the pen
-        for i, phase in enumerate(("down", "move")):
-            client.send_event({"kind": "sample", "t": 5000.0 + k + i * 0.01, "stroke": k, "phase": phase,
-                               "surface": "canvas", "canvas": canvases[k % len(canvases)], "x": 0.3 + 0.2 * i,
-                               "y": 0.5, "source": "dangling"})
+
+    def expired():
+        return client.status()["counters"]["strokes_expired"]
+
+    def dangle(strokes, t0):  # a client that starts strokes and never lifts the pen
+        for k in strokes:
+            for i, phase in enumerate(("down", "move")):
+                client.send_event({"kind": "sample", "t": t0 + k + i * 0.01, "stroke": k, "phase": phase,
+                                   "surface": "canvas", "canvas": canvases[k % len(canvases)],
+                                   "x": 0.3 + 0.2 * i, "y": 0.5, "source": "dangling"})
+
+    before = expired()
+    dangle(range(3), 5000.0)
+    wait_until(lambda: expired() - before == 3, timeout=30)  # quiet for 2 s: cancelled
+    assert "no sample for 2 s" in server.log()
+    dangle(range(100, 180), 6000.0)
     # at most 64 stay open per character; the rest go when their source has been quiet 2 s
-    wait_until(lambda: client.status()["counters"].get("strokes_expired", 0) - before >= n - 64, timeout=20)
-    wait_until(lambda: client.status()["counters"].get("strokes_expired", 0) - before == n, timeout=30)
-    assert "cancelled: no sample for 2 s" in server.log()
+    wait_until(lambda: expired() - before >= 3 + 80 - 64, timeout=20)
     assert "too many open strokes" in server.log()
+    wait_until(lambda: expired() - before == 3 + 80, timeout=30)
+
+
+class _Broken:
+    """A session whose mapping has a bug (raises a non-core error) on every 'move'."""
+
+    def __init__(self, character):
+        from core.posing import PosingSession
+        self.inner = PosingSession(character)
+        self.regions, self.saved_poses, self.keys = self.inner.regions, {}, {}
+
+    def apply(self, event):
+        if getattr(event, "phase", None) == "move":
+            raise IndexError("bug in the mapping")
+        return self.inner.apply(event)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+class _FailingRecorder:
+    def __init__(self, path, server):
+        self.closed = False
+
+    def write(self, event_dict, received):
+        raise OSError(28, "No space left on device")
+
+    def close(self):
+        self.closed = True
+
+
+def test_internal_errors_and_a_failing_recording_do_not_stop_the_server(default_character, tmp_path):
+    """In-process server on inproc sockets with a buggy session and a full disk."""
+    import threading
+
+    from service.client import Client
+    from service.server import Endpoints, PosingServer
+    ctx = zmq.Context.instance()
+    server = PosingServer(Endpoints.from_base("inproc://sx-broken"), session_factory=_Broken,
+                          recorder_factory=_FailingRecorder, context=ctx)
+    server.add_character("default", default_character)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        c = Client(server.bound, timeout=10.0, context=ctx)
+        ev = _good_stroke(default_character, "x")
+        with pytest.raises(ServiceError) as e:
+            c.request("event", event=ev[0])
+            c.request("event", event=ev[1])
+        assert e.value.code == "internal" and "bug in the mapping" in e.value.message
+        assert c.record(True, tmp_path / "r.sxrec")["recording"] is not None
+        c.request("event", event=dict(ev[-1], t=ev[-1]["t"] + 1.0))  # recording fails here
+        st = c.status()
+        assert st["recording"] is None and st["counters"]["recording_errors"] == 1
+        assert st["rejected"]["internal"] == 1
+        c.close()
+    finally:
+        server.stop()
+        thread.join(timeout=10)
+        server.close()
