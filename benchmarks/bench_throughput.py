@@ -8,7 +8,8 @@ process with 20 PUSH sockets, one per simulated tablet (its own ``source``, draw
 strokes at 250 Hz: 5,000 events/s in all); 10 subscriber processes (the client library's
 ``Subscription``), each counting frames, sequence gaps and the latency from the server's
 receive stamp. This process samples the server's RSS and CPU time from ``/proc`` once a
-second. The baseline, in the same run, is the same load on the same server code with the
+second. "accepted/s" counts until the server has handled every event sent (what was still
+queued in socket buffers when the senders stopped is shown as the drain time). The baseline, in the same run, is the same load on the same server code with the
 mapping replaced by a fixed pose (``bench_latency.py --serve-floor``).
 
 Run: ``python benchmarks/bench_throughput.py [--seconds 30 | --minutes 10]``
@@ -147,14 +148,15 @@ def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -
         rss, cpu = proc_sample(server.pid)
         samples.append((time.monotonic() - t_start, rss, cpu))
     snd.wait()
+    sender_done = time.monotonic()
     c = server.client(timeout=10.0)
     target = json.loads(open(send_out.name).read())["sent"]
 
     def handled():
         st = c.status()
         return st["counters"].get("accepted", 0) + sum(st["rejected"].values())
-    t_end = time.monotonic() + 30
-    while handled() < target and time.monotonic() < t_end:  # the server drains its queue
+    t_end = time.monotonic() + max(60.0, seconds)
+    while handled() < target and time.monotonic() < t_end:  # the server drains what is queued
         time.sleep(0.05)
     busy_end = time.monotonic()
     rss_end, cpu_end = proc_sample(server.pid)
@@ -172,6 +174,7 @@ def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -
     warm = ts > min(10.0, ts[-1] / 5)
     slope = np.polyfit(ts[warm], rss[warm], 1)[0] * 60 if warm.sum() >= 3 else float("nan")
     return {"label": label, "sent": sent["sent"], "send_s": sent["seconds"], "status": status,
+            "drain": busy_end - sender_done,
             "wall": busy_end - t_start, "cpu": (cpu_end - cpu0) / (busy_end - t_start),
             "rss0": rss0 / 2**20, "rss_max": rss.max(), "rss_end": rss_end / 2**20, "slope": slope,
             "subs": results, "samples": samples}
@@ -184,9 +187,10 @@ def report(rows, desc, args, seconds) -> None:
           f"subscriber processes; latency = subscriber receive - server receive stamp; "
           f"{os.cpu_count()} CPUs shared by all processes; load average {args.load_before} before, "
           f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after.\n")
-    print("| path | events sent | accepted | rejected | accepted/s | frames published | frames per subscriber "
-          "(min-max) | gaps (all subs) | latency p50 / p99 (ms) | server CPU | RSS start / max / end (MB) | RSS slope (MB/min) |")
-    print("|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| path | events sent | accepted | rejected | accepted/s | queue drained after the senders stopped (s) "
+          "| frames published | frames per subscriber (min-max) | gaps (all subs) | latency p50 / p99 (ms) "
+          "| server CPU | RSS start / max / end (MB) | RSS slope (MB/min) |")
+    print("|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         st = r["status"]
         acc = r["accepted"]
@@ -195,7 +199,8 @@ def report(rows, desc, args, seconds) -> None:
         gaps = sum(s["gaps"] for s in r["subs"])
         p50 = np.median([s["p50"] for s in r["subs"]]) * 1e3
         p99 = max(s["p99"] for s in r["subs"]) * 1e3
-        print(f"| {r['label']} | {r['sent']:,} | {acc:,} | {rej:,} | {acc / r['send_s']:,.0f} | {r['published']:,} "
+        print(f"| {r['label']} | {r['sent']:,} | {acc:,} | {rej:,} | {acc / (r['send_s'] + r['drain']):,.0f} | {r['drain']:.1f} "
+              f"| {r['published']:,} "
               f"| {min(fr):,}-{max(fr):,} | {gaps:,} | {p50:.2f} / {p99:.2f} | {r['cpu'] * 100:.0f}% "
               f"| {r['rss0']:.1f} / {r['rss_max']:.1f} / {r['rss_end']:.1f} | {r['slope']:+.2f} |")
     main_row = rows[-1]
