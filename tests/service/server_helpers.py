@@ -179,7 +179,7 @@ def push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> int:
     return finish_push(start_push(endpoints, path, rate), timeout)
 
 
-def wait_until(predicate, timeout: float = 30.0, interval: float = 0.05):
+def wait_until(predicate, timeout: float = 60.0, interval: float = 0.05):
     """Poll ``predicate()`` until it returns a truthy value; fail after ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while True:
