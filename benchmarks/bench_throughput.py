@@ -53,7 +53,7 @@ def sender(args) -> int:
     socks = []
     for _ in range(args.sources):
         s = ctx.socket(zmq.PUSH)
-        s.setsockopt(zmq.LINGER, 5000)
+        s.setsockopt(zmq.LINGER, -1)  # deliver every event before exiting (backpressure can queue some)
         s.connect(args.events)
         socks.append(s)
     time.sleep(0.2)

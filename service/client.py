@@ -127,7 +127,7 @@ class Client:
         """Push frames as they are on the events socket (also: tests of bad input)."""
         if self._push is None:
             s = self.ctx.socket(zmq.PUSH)
-            s.setsockopt(zmq.LINGER, 2000)
+            s.setsockopt(zmq.LINGER, 10_000)  # on close, up to 10 s to deliver what is queued
             s.setsockopt(zmq.SNDTIMEO, int(1000 * self.timeout))
             for ep in self.endpoints.events:
                 s.connect(ep)
