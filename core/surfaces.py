@@ -131,11 +131,12 @@ class ActiveStroke:
         self.region = None
         self.model = None
         self.canvas = None
-        self.frame = None            # CanvasFrame or BillboardFrame
-        self.billboard = None
+        self.frame = None            # the canvas's CanvasFrame
+        self.billboard = None        # the BillboardFrame of a billboard stroke
         self.filter = None
         self.samples = None          # _Buffer of points in the surface's space
-        self.rays = None
+        self._xs = self._ys = None   # canvas samples as Python floats (the eq. 1 fast path)
+        self.rays = None             # _Buffer of (origin, direction) of mesh samples
         self.inside = 0              # samples that were on the surface
         self.state = None
         self.before = None
@@ -167,7 +168,7 @@ class ActiveStroke:
             a._set_region(session, c.region)
         else:
             a.samples = _Buffer(3)
-            a.rays = _Buffer(6)         # origin, direction of each sample on the mesh
+            a.rays = _Buffer(6)
             if ev.surface == "billboard" and ev.region is not None:
                 a._set_region(session, ev.region)
         return a
