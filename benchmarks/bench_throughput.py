@@ -78,6 +78,7 @@ def sender(args) -> int:
     elapsed = time.perf_counter() - t0
     for s in socks:
         s.close()
+    ctx.term()  # blocks until every queued event is delivered (LINGER -1): none is lost at exit
     print(json.dumps({"sent": n, "seconds": elapsed}), flush=True)
     return 0
 

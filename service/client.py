@@ -120,7 +120,8 @@ class Client:
     def send_event(self, event) -> None:
         """Push one event (an ``Event`` or its dict form). Fire and forget: rejections are
         counted by the server (``status``), not answered; use ``request('event', ...)`` for
-        an answer."""
+        an answer. Events still queued when a process exits are delivered only if its ZeroMQ
+        context is terminated: ``close()``, then ``zmq.Context.instance().term()``."""
         self.send_raw(EventMessage.encode(event))
 
     def send_raw(self, frames) -> None:

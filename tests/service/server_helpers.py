@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 #: A pusher process: reads a .jsonl session and pushes every event to the server.
 PUSHER = r"""
 import json, sys, time
+import zmq
 from service.client import Client
 endpoints, path, rate = json.loads(sys.argv[1]), sys.argv[2], float(sys.argv[3])
 c = Client(endpoints, timeout=10.0)
@@ -39,6 +40,7 @@ with open(path) as f:
                 if ahead > 0.002:
                     time.sleep(ahead)
 c.close()
+zmq.Context.instance().term()  # queued events are delivered (linger) before the process exits
 print(n)
 """
 
