@@ -1,8 +1,9 @@
 """An exported animation loads in Blender: the glTF importer of ``bpy`` (Blender as a Python module).
 
-``bpy`` is in the ``test`` extra (and the ``blender`` extra) for Python 3.11, the only Python its
-wheels exist for; on another Python the test is skipped. It runs in a process of its own
-(``tests/gltf/blender_load.py``), so Blender's process-global state stays out of pytest.
+``bpy`` exists for Python 3.11 only and pins numpy < 2, so it lives in an environment of its own
+(the ``blender_python`` fixture: ``.cache/blender-venv``, made on first use) and Blender runs in
+a process of its own (``tests/gltf/blender_load.py``): neither its numpy nor its process-global
+state touch the project's environment. Without any Python 3.11 the tests are skipped.
 Blender's importer turns glTF's Y-up into Z-up: glTF (x, y, z) is Blender (x, -z, y).
 
 Blender's bones have no scale at rest: its importer re-skins a mesh whose joints are scaled into
@@ -10,9 +11,9 @@ a scale-free rest and then blends vertices shared by a scaled joint and another 
 the exporter leaves rest scales out of the file (``service.gltf_export.file_rig``); the scaled-rig
 tests below are the regression tests for that.
 """
-import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -28,11 +29,41 @@ from tests.service.test_gltf_export import (GLTF_DIR, assert_valid, gltf_data, g
 
 FPS = 24
 BPY_PYTHON = (3, 11)
+ROOT = Path(__file__).resolve().parents[2]
+BLENDER_VENV = ROOT / ".cache" / "blender-venv"
 
-needs_bpy = pytest.mark.skipif(
-    sys.version_info[:2] != BPY_PYTHON,
-    reason=f"bpy (Blender as a Python module) is in the test extra for Python "
-           f"{'.'.join(map(str, BPY_PYTHON))} only (its wheels are cp311); this is {sys.version.split()[0]}")
+
+def _python_311():
+    """A Python 3.11 interpreter (bpy's wheels are cp311), or None."""
+    if sys.version_info[:2] == BPY_PYTHON:
+        return sys.executable
+    return shutil.which("python3.11")
+
+
+@pytest.fixture(scope="session")
+def blender_python():
+    """An interpreter that can ``import bpy``.
+
+    bpy pins numpy < 2, so it does not go into the project's own environment: it gets a venv
+    of its own, ``.cache/blender-venv`` (made once, ~20 s, reused), unless
+    ``SKETCHX_BLENDER_PYTHON`` names one. Skipped only when no Python 3.11 exists here.
+    """
+    given = os.environ.get("SKETCHX_BLENDER_PYTHON")
+    if given:
+        return given
+    py = BLENDER_VENV / "bin" / "python"
+    check = [str(py), "-c", "import bpy"]
+    if py.exists() and subprocess.run(check, capture_output=True, timeout=300).returncode == 0:
+        return str(py)
+    base = _python_311()
+    if base is None:
+        pytest.skip("bpy (Blender as a Python module) needs Python 3.11 (its wheels are cp311); none found")
+    subprocess.run([base, "-m", "venv", "--clear", str(BLENDER_VENV)], check=True, timeout=300)
+    r = subprocess.run([str(py), "-m", "pip", "install", "-q", "bpy"], capture_output=True, text=True,
+                       timeout=1800)
+    if r.returncode != 0:
+        pytest.fail(f"pip install bpy into {BLENDER_VENV} failed: {r.stderr[-2000:]}")
+    return str(py)
 
 
 def to_blender(points):
@@ -41,15 +72,14 @@ def to_blender(points):
     return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1)
 
 
-def blender_load(path, vertices_out):
-    """Run ``tests/gltf/blender_load.py`` on ``path`` in a process of its own.
+def blender_load(python, path, vertices_out):
+    """Run ``tests/gltf/blender_load.py`` on ``path`` in a process of its own (``python``:
+    the :func:`blender_python` interpreter).
 
     Returns (report dict, {"rest": (V, 3), "posed": (V, 3)} Blender-space vertices)."""
-    if importlib.util.find_spec("bpy") is None:
-        pytest.fail("bpy is not installed: pip install -e '.[test]' (it is in the test extra for Python 3.11)")
     folder = Path(vertices_out).parent
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(folder / "blender-user"))   # not ~/.config/blender
-    out = subprocess.run([sys.executable, str(GLTF_DIR / "blender_load.py"), str(path),
+    out = subprocess.run([python, str(GLTF_DIR / "blender_load.py"), str(path),
                           "--vertices-out", str(vertices_out)],
                          capture_output=True, text=True, timeout=300, cwd=folder, env=env)
     assert out.returncode == 0, out.stderr[-4000:]
@@ -66,7 +96,7 @@ def linear_blend(character, positions):
 
 
 @pytest.fixture(scope="module")
-def blender_import(tmp_path_factory):
+def blender_import(tmp_path_factory, blender_python):
     """The default character's three-key animation exported at 24 fps, imported by Blender.
 
     Returns (character, times, positions, report, vertices): what went in, the JSON report of
@@ -78,11 +108,10 @@ def blender_import(tmp_path_factory):
     folder = tmp_path_factory.mktemp("blender")
     path = export_animation(folder / "anim.glb", character, anim, fps=FPS)
     times, positions = animation_positions(character, anim, FPS)
-    report, vertices = blender_load(path, folder / "vertices.npz")
+    report, vertices = blender_load(blender_python, path, folder / "vertices.npz")
     return character, times, positions, report, vertices
 
 
-@needs_bpy
 def test_blender_imports_a_skinned_armature(blender_import):
     character, _, _, report, vertices = blender_import
     names = list(character.rig.joint_names)
@@ -94,7 +123,6 @@ def test_blender_imports_a_skinned_armature(blender_import):
     assert np.abs(vertices["rest"] - to_blender(character.vertices)).max() < 1e-6
 
 
-@needs_bpy
 def test_blender_imports_the_action(blender_import):
     character, times, _, report, _ = blender_import
     assert report["actions"] == 1
@@ -107,7 +135,6 @@ def test_blender_imports_the_action(blender_import):
     assert report["frame_range"][1] == pytest.approx(times[-1] * report["fps"], abs=1e-4)
 
 
-@needs_bpy
 def test_blender_evaluates_the_last_frame(blender_import):
     """Bone heads and the skinned mesh at the last frame are the exporter's, in Blender's axes."""
     character, _, positions, report, vertices = blender_import
@@ -154,9 +181,8 @@ def test_scaled_rest_is_left_out_of_the_file(tmp_path, gltf_validator):
             assert np.abs(skinned_vertices(path, f) - linear_blend(c, pos[f])).max() < 1e-6, kind
 
 
-@needs_bpy
 @pytest.mark.parametrize("kind", ["leaf", "root"])
-def test_blender_skins_a_scaled_rig_like_the_file(tmp_path, kind):
+def test_blender_skins_a_scaled_rig_like_the_file(tmp_path, kind, blender_python):
     """Regression: with the rest scales in the file, Blender's rest mesh came out scaled about the
     chin (leaf: 14 mm off; root: 100 times the size) and the animated mesh wrong by as much as
     the animation moved it (leaf: 3 mm of 3.4 mm)."""
@@ -164,7 +190,7 @@ def test_blender_skins_a_scaled_rig_like_the_file(tmp_path, kind):
     times = np.array([0.0, 0.5, 1.0])
     pos = wobble(c, times)
     path = export_positions(tmp_path / "scaled.glb", c, times, pos)
-    report, vertices = blender_load(path, tmp_path / "vertices.npz")
+    report, vertices = blender_load(blender_python, path, tmp_path / "vertices.npz")
     assert report["bones"] == len(c.rig) and report["skinned_meshes"] == 1
     heads = np.array([report["bone_heads"][name] for name in c.rig.joint_names])
     assert np.abs(heads - to_blender(pos[-1])).max() < 1e-6
