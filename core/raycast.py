@@ -46,6 +46,8 @@ class RayCaster:
         self._tri = tri
         self._plane = np.einsum("ij,ij->i", self.face_normals, tri[:, 0])   # n_f . v0_f
         self._along = {}
+        self._normals_py = [tuple(n) for n in self.face_normals.tolist()]
+        self._plane_py = self._plane.tolist()
 
     def distances_along(self, origins, direction) -> np.ndarray:
         """Distances from each origin along one shared unit ``direction`` to the first hit
@@ -109,17 +111,21 @@ class RayCaster:
         return points, np.where(bad, -1, prim)
 
     def cast_one(self, origin, direction):
-        """One ray: (point (3,) float64 or None, face or -1)."""
-        o = np.asarray(origin, dtype=np.float64)
-        d = np.asarray(direction, dtype=np.float64)
-        f = int(self._scene.run(o.astype(np.float32).reshape(1, 3), d.astype(np.float32).reshape(1, 3))[0])
+        """One ray: (point (3,) float64 or None, face or -1). The per-sample path of mesh
+        strokes: the float64 refinement is done in Python floats (a numpy call costs more
+        than the arithmetic on three numbers)."""
+        ox, oy, oz = (float(c) for c in origin)
+        dx, dy, dz = (float(c) for c in direction)
+        f = int(self._scene.run(np.array([[ox, oy, oz]], dtype=np.float32),
+                                np.array([[dx, dy, dz]], dtype=np.float32))[0])
         if f < 0:
             return None, -1
-        nrm = self.face_normals[f]
-        den = float(nrm @ d)
+        nx, ny, nz = self._normals_py[f]
+        den = nx * dx + ny * dy + nz * dz
         if den == 0.0:
             return None, -1
-        return o + ((self._plane[f] - float(nrm @ o)) / den) * d, f
+        t = (self._plane_py[f] - (nx * ox + ny * oy + nz * oz)) / den
+        return np.array([ox + t * dx, oy + t * dy, oz + t * dz]), f
 
     def nearest(self, points):
         """Closest points on the mesh (exact).

@@ -204,10 +204,11 @@ class ActiveStroke:
         """Take one sample; returns True when the region's joints moved."""
         if self.surface == "canvas":
             return self._add_canvas(session, ev)
-        o = np.asarray(ev.origin, dtype=np.float64)
-        d = np.asarray(ev.direction, dtype=np.float64)
-        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))) or not d.any():
+        if not (all(map(math.isfinite, ev.origin)) and all(map(math.isfinite, ev.direction))
+                and any(ev.direction)):
             raise StrokeError(self.stroke, "non-finite or zero ray")
+        o = np.array(ev.origin, dtype=np.float64)
+        d = np.array(ev.direction, dtype=np.float64)
         if self.surface == "mesh":
             return self._add_mesh(session, ev, o, d)
         return self._add_billboard(session, ev, o, d)
