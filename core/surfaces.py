@@ -230,10 +230,14 @@ class ActiveStroke:
         self._ys.append(xy[1])
         if self.samples.n < 2:
             return False
-        if self.old is None and not session.options.arc_length:
-            ep = self._canvas_eq1(session)
-        else:
-            ep = self._edit_points(session, self.samples.view, self._lerp_points)
+        ep = None
+        if self.old is not None:
+            ep = self._partial(session, self.samples.view, self._lerp_points)
+        if ep is None:
+            if session.options.arc_length:
+                ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
+            else:
+                ep = self._canvas_eq1(session)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
 
@@ -356,12 +360,16 @@ class ActiveStroke:
 
     def _edit_points(self, session, pts, points_at):
         """Eq. 1 (or arc-length) edit points, re-oriented, or a partial redraw."""
-        k = self.model.count
-        n = len(pts)
         if self.old is not None:
             partial = self._partial(session, pts, points_at)
             if partial is not None:
                 return partial
+        return self._full_edit_points(session, pts, points_at)
+
+    def _full_edit_points(self, session, pts, points_at):
+        """Eq. 1 (or arc-length) edit points over the whole stroke, re-oriented."""
+        k = self.model.count
+        n = len(pts)
         if session.options.arc_length:
             idx = _arc_indices(pts, np.arange(k) / (k - 1))
         else:
