@@ -101,8 +101,7 @@ def test_canvas_stroke_xy_exact_and_on_the_surface(session, character, surface_d
 
 def test_side_canvas_sets_depth_plane_coordinates(session, character, surface_distance):
     side = [c for c in character.setup.canvases if abs(c.view[0]) == 1.0]
-    if not side:
-        pytest.skip("this character has no side-view canvas")
+    assert side, "both characters' setups have the jaw's side canvas"
     c = side[0]
     pose = run(session, canvas_stroke(c.name, np.linspace(0.2, 0.8, 8), np.full(8, 0.6)))
     m = session.regions[c.region]
