@@ -27,6 +27,9 @@ from .raycast import RayCaster
 from .surfaces import ActiveStroke, RegionModel, RegionState
 
 STATE_VERSION = 1
+#: Live strokes a session keeps at most; past it the oldest is dropped (as if cancelled), so
+#: sources that never send ``up`` cannot grow the session without bound.
+MAX_LIVE_STROKES = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,6 +175,8 @@ class PosingSession:
                 return None
             active = ActiveStroke.begin(self, ev)
             self._active[key] = active
+            while len(self._active) > MAX_LIVE_STROKES:
+                self._abort(next(iter(self._active.values())))
         if ev.phase == "cancel":
             return self._abort(active, ev.t)
         try:

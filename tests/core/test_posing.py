@@ -353,3 +353,14 @@ def test_retarget_group_drives_followers(character, caster):
     assert [p.changed for p in out] == [("brow_l",), ("brow_l",)]
     f = group.followers[0]
     np.testing.assert_allclose(f.curve("brow_l").edit_points, group.driver.curve("brow_l").edit_points)
+
+
+def test_live_strokes_are_bounded(session, character):
+    from core.posing import MAX_LIVE_STROKES
+    c = character.setup.canvases[0]
+    for i in range(MAX_LIVE_STROKES + 10):        # strokes that never end
+        session.apply(StrokeSample(t=i, stroke=1000 + i, phase="down", surface="canvas",
+                                   canvas=c.name, x=0.5, y=0.5))
+    assert len(session._active) == MAX_LIVE_STROKES
+    assert ("default", 1000) not in session._active                      # the oldest went first
+    assert ("default", 1000 + MAX_LIVE_STROKES + 9) in session._active
