@@ -63,13 +63,6 @@ def edit_points(samples, count: int) -> np.ndarray:
     return s[lo] * (1.0 - frac) + s[lo + 1] * frac
 
 
-def edit_point_indices(n: int, count: int):
-    """The (lo, frac) pairs of eq. 1: ep_i = (1 - frac_i)·s[lo_i] + frac_i·s[lo_i + 1]."""
-    idx = np.arange(count) * (n - 1) / (count - 1)
-    lo = np.minimum(np.floor(idx).astype(np.intp), max(n - 2, 0))
-    return lo, idx - lo
-
-
 def arc_length_edit_points(samples, count: int) -> np.ndarray:
     """Edit points evenly spaced along the stroke's length (optional stage, not the paper's).
 
@@ -96,14 +89,14 @@ def against_order(samples, expected_direction) -> bool:
     """True when the stroke runs against the region's joint order.
 
     The stroke's direction is its last sample minus its first; the region's is the vector
-    from its first joint to its last (given in the same space). A stroke at right angles
-    (|cos| < 1e-9) keeps its order.
+    from its first joint to its last (given in the same space). The stroke is against the
+    order when the two point apart (negative dot product); at right angles it keeps its order.
+    (``core.surfaces`` applies this same test inline on its per-sample paths.)
     """
     s = np.asarray(samples, dtype=np.float64)
-    e = np.asarray(expected_direction, dtype=np.float64)
     if len(s) < 2:
         return False
-    return float((s[-1] - s[0]) @ e) < -1e-12 * (np.linalg.norm(e) + 1e-300)
+    return float((s[-1] - s[0]) @ np.asarray(expected_direction, dtype=np.float64)) < 0.0
 
 
 class OneEuroFilter:
