@@ -31,6 +31,7 @@ from pathlib import Path
 
 from core.animation import Animation
 from core.poses import PoseError, STATE_VERSION, check_regions, validate_state
+from .jsonfile import read_json_object
 
 POSE_FORMAT = "sketchx-pose"
 ANIMATION_FORMAT = "sketchx-animation"
@@ -68,19 +69,7 @@ class AnimationFile:
 
 # --------------------------------------------------------------------------- common
 def _load_json(path: Path) -> dict:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise PoseFileError(path, "no such file") from None
-    except UnicodeDecodeError as e:
-        raise PoseFileError(path, f"not UTF-8 text ({e.reason} at byte {e.start})") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise PoseFileError(path, f"malformed JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
-    if not isinstance(doc, dict):
-        raise PoseFileError(path, f"expected a JSON object, got {type(doc).__name__}")
-    return doc
+    return read_json_object(path, PoseFileError)
 
 
 def _check_header(path, doc: dict, fmt: str) -> None:

@@ -28,6 +28,7 @@ from core.character import Canvas, Character, Region, Rig, Setup, WEIGHT_TOLERAN
 from core.errors import CharacterError
 
 from . import CharacterFileError
+from ..jsonfile import read_json_object
 
 CHARACTER_FORMAT = "sketchx-character"
 SETUP_FORMAT = "sketchx-setup"
@@ -40,20 +41,7 @@ VERSION = 1
 
 def read_json(path) -> dict:
     """Parse a JSON object from ``path``; syntax errors name line and column."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise CharacterFileError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CharacterFileError(path, f"cannot read ({e})") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise CharacterFileError(path, f"malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
-    if not isinstance(doc, dict):
-        raise CharacterFileError(path, f"expected a JSON object, got {type(doc).__name__}")
-    return doc
+    return read_json_object(path, CharacterFileError)
 
 
 def _check_header(path, doc: dict, fmt: str) -> None:
