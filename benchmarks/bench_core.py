@@ -29,9 +29,9 @@ from core.posing import PosingSession  # noqa: E402
 def load_head(shared: Path):
     path = shared / "assets" / "lee-perry-smith" / "LeePerrySmith.glb"
     if path.exists():
-        from service.characters.autorig import lee_perry_smith_character
+        from characters.autorig import lee_perry_smith_character
         return lee_perry_smith_character(path), "Lee Perry-Smith (17,684 triangles)"
-    from service.characters import load_character
+    from characters import load_character
     print(f"note: {path} not found; measuring on the default character instead")
     c = load_character("default")
     return c, f"default character ({len(c.faces)} triangles)"

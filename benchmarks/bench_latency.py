@@ -1,7 +1,7 @@
 """Event -> published pose latency across processes on TCP loopback (issue "Posing service").
 
 This process pushes canvas stroke samples at 240 Hz and 1 kHz to a real ``sketchx serve``
-process (``python -m service.server``) and times each pose frame that comes back on its SUB
+process (``python -m sketchx serve``) and times each pose frame that comes back on its SUB
 socket: send (PUSH) -> server (PULL, validate, stamp, PosingSession.apply, encode, PUB) ->
 receive (SUB, decode). The floor, measured in the same run, is the same two hops through the
 same server code with the mapping replaced by a fixed pose (``--serve-floor``: a session that
@@ -47,11 +47,11 @@ def find_shared(arg) -> Path | None:
 def character_spec(shared, workdir: Path):
     """``(spec for --character, Character, description)``: the Lee Perry-Smith head saved as a
     character file, or the default character."""
-    from service.characters import load_character
+    from characters import load_character
     path = shared / "assets" / "lee-perry-smith" / "LeePerrySmith.glb" if shared else None
     if path is not None and path.exists():
-        from service.characters.autorig import lee_perry_smith_character
-        from service.characters.format import save_character
+        from characters.autorig import lee_perry_smith_character
+        from characters.format import save_character
         ch = lee_perry_smith_character(path)
         manifest = save_character(ch, workdir)
         return f"lps={manifest}", ch, f"Lee Perry-Smith head ({len(ch.faces):,} triangles, {len(ch.rig)}-joint auto face rig)"
@@ -158,7 +158,7 @@ class FixedPoseSession:
 
 def serve_floor(argv) -> int:
     """``--serve-floor --bind BASE --character NAME=SPEC``: the floor server process."""
-    from service.characters import load_character
+    from characters import load_character
     from service.server import Endpoints, PosingServer
     p = argparse.ArgumentParser()
     p.add_argument("--serve-floor", action="store_true")

@@ -25,7 +25,7 @@ from core.errors import CoreError  # noqa: E402
 from core.events import Command, StrokeSample  # noqa: E402
 from core.posing import PosingSession  # noqa: E402
 from recordings.replay import replay  # noqa: E402
-from service.characters import load_character  # noqa: E402
+from characters import load_character  # noqa: E402
 
 TARGET = 100.0
 STROKE_SECONDS = 0.5

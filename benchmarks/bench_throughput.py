@@ -2,7 +2,7 @@
 "Posing service": >= 5,000 events/s, e.g. 20 tablets at 240 Hz, with 10 subscribers, flat
 memory over 10 minutes).
 
-Processes: one ``python -m service.server`` (the Lee Perry-Smith head with the 29-joint
+Processes: one ``python -m sketchx serve`` (the Lee Perry-Smith head with the 29-joint
 auto face rig; the default character, with a note, when the asset is missing); one sender
 process with 20 PUSH sockets, one per simulated tablet (its own ``source``, drawing canvas
 strokes at 250 Hz: 5,000 events/s in all); 10 subscriber processes (the client library's
@@ -44,7 +44,7 @@ def sender(args) -> int:
     """``--role sender``: ``--sources`` PUSH sockets, each a tablet at ``--rate`` Hz."""
     import zmq
 
-    from service.characters import load_character
+    from characters import load_character
     from service.protocol import EventMessage
     ch = load_character(args.spec.rpartition("=")[2])
     templates = stroke_templates(ch)

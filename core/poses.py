@@ -18,7 +18,7 @@ A *pose state* is what :meth:`core.posing.PosingSession.state` returns and
 Because edit points are normalised (in the canvas, or in B), the same state applied to another
 character with the same region names lands in *that* character's deformation spaces
 (retargeting). This module is
-pure: no file I/O (files are ``service/posefile.py``).
+pure: no file I/O (files are ``characters/posefile.py``).
 
 Mirroring (a pose library's most asked-for tool): a region's twin is the region whose name
 swaps the side token (``brow_l`` <-> ``brow_r``, ``eye.L`` <-> ``eye.R``). Regions list their

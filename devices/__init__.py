@@ -6,8 +6,8 @@
   matching table, enumeration, the source).
 - :mod:`devices.evdev_decode` / :mod:`devices.evdev_source` -- Linux input devices.
 - :mod:`devices.browser` -- browser pointer events from the UI connection.
-- :mod:`devices.recorded` -- a recording or capture file played back.
+- :mod:`recordings.source` -- a recording or capture file played back.
 - :mod:`devices.pen`, :mod:`devices.area` -- pen reports -> strokes, tablet area -> canvases.
 
-Imports only ``core`` (``devices.recorded`` also reads through ``recordings``).
+Imports only ``core`` (``recordings.source`` also reads through ``recordings``).
 """

@@ -32,7 +32,7 @@ BUILTIN = {
     "hid": "devices.hid.source:HidTabletSource",
     "evdev": "devices.evdev_source:EvdevSource",
     "browser": "devices.browser:BrowserSource",
-    "recorded": "devices.recorded:RecordedSource",
+    "recorded": "recordings.source:RecordedSource",
 }
 
 

@@ -1,3 +1,1 @@
-"""sketch-express service floor: ZeroMQ server, protocol, client, CLI, web UI."""
-
-__version__ = "0.1.0"
+"""sketch-express service floor: the ZeroMQ posing server, its protocol and its clients."""

@@ -308,10 +308,10 @@ class Subscription:
 
 
 class LocalServer:
-    """A ``python -m service.server`` child process on free loopback ports (tests, benchmarks,
+    """A ``python -m sketchx serve`` child process on free loopback ports (tests, benchmarks,
     the demo). ``args`` are ``sketchx serve`` arguments; the endpoints come from its ready
     line. Use as a context manager; :meth:`stop` sends SIGTERM and returns the exit status.
-    ``command`` replaces ``python -m service.server`` (any program that takes ``--bind`` and
+    ``command`` replaces ``python -m sketchx serve`` (any program that takes ``--bind`` and
     prints the same ready line).
     """
 
@@ -323,7 +323,7 @@ class LocalServer:
         import subprocess
         import sys
         import tempfile
-        cmd = list(command or [sys.executable, "-m", "service.server"]) + ["--bind", bind, *map(str, args)]
+        cmd = list(command or [sys.executable, "-m", "sketchx", "serve"]) + ["--bind", bind, *map(str, args)]
         self._log = open(log_path, "w+") if log_path else tempfile.TemporaryFile("w+")
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
                                      env=env, cwd=cwd, start_new_session=True)

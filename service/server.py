@@ -10,7 +10,7 @@ starve the other), and publishes on the pose socket (PUB). Per accepted event::
 Every failure along that path is an error reply (command socket) or a counted, logged
 rejection (events socket) and the loop goes on. ``docs/protocol.md`` is the wire spec.
 
-``python -m service.server ARGS`` is ``sketchx serve ARGS``.
+``sketchx serve`` (``sketchx/commands/serve.py``) runs it from the command line.
 """
 from __future__ import annotations
 
@@ -439,7 +439,7 @@ class PosingServer:
         return {"seq": self.handle_event(None, ts, decoded=ev)}
 
     def op_load_character(self, body, ts) -> dict:
-        from .characters import CharacterFileError, load_character
+        from characters import CharacterFileError, load_character
         spec, name = body.get("spec", "default"), body.get("name")
         if not isinstance(spec, str):
             raise _Rejected("bad_request", "expected 'spec': a string", "spec")
@@ -523,27 +523,3 @@ def _default_recorder(path, server):
                                    meta={"writer": "sketchx serve", "epoch": server.epoch})
     except RecordingError as e:
         raise ValueError(str(e)) from None
-
-
-def main(argv=None) -> int:
-    """``python -m service.server ARGS``: the same as ``sketchx serve ARGS``."""
-    import argparse
-    import sys
-
-    from .cli import CliError
-    from .commands import serve
-    parser = argparse.ArgumentParser(prog="python -m service.server", description=serve.DESCRIPTION)
-    serve.add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return serve.run(args)
-    except KeyboardInterrupt:
-        return 130
-    except (CliError, CoreError, OSError) as e:
-        print(f"sketchx serve: error: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import sys
-    sys.exit(main())

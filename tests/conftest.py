@@ -41,5 +41,5 @@ def lee_perry_smith_path(shared_assets) -> Path:
 
 @pytest.fixture(scope="session")
 def default_character():
-    from service.characters import load_character
+    from characters import load_character
     return load_character("default")

@@ -176,7 +176,7 @@ def test_session_rest_reproduces_rest_on_the_default_head():
     surface, so the canvas ray cast finds them again), for 1-, 2- and 3-joint regions."""
     from core.animation import session_rest
     from core.posing import PosingSession
-    from service.characters import load_character
+    from characters import load_character
     c = load_character("default")
     s = PosingSession(c)
     rest = session_rest(s)

@@ -1,7 +1,7 @@
 """The posing session on real geometry: the default character and the Lee Perry-Smith head.
 
 The Lee Perry-Smith head scan is CC-BY 3.0 (shared/assets/lee-perry-smith/LICENSE.txt); its
-29-joint test rig is the project's own (``service.characters.autorig``).
+29-joint test rig is the project's own (``characters.autorig``).
 """
 import math
 
@@ -19,10 +19,10 @@ from core.skinning import skin
 @pytest.fixture(scope="module", params=["default", "lee-perry-smith"])
 def character(request):
     if request.param == "default":
-        from service.characters import load_character
+        from characters import load_character
         return load_character("default")
     path = request.getfixturevalue("lee_perry_smith_path")
-    from service.characters.autorig import lee_perry_smith_character
+    from characters.autorig import lee_perry_smith_character
     return lee_perry_smith_character(path)
 
 
@@ -343,7 +343,7 @@ def test_saved_poses_and_keys(session, character):
 
 
 def test_retarget_group_drives_followers(character, caster):
-    from service.characters import load_character
+    from characters import load_character
     other = load_character("default")
     group = RetargetGroup(PosingSession(character, caster=caster), [PosingSession(other)])
     c = next(c for c in character.setup.canvases if c.region == "brow_l")

@@ -12,7 +12,7 @@ from devices.hid.enumerate import UDEV_HINT, device_node, list_tablets
 from devices.hid.parsers import Intuos3Parser, Intuos10Parser
 from devices.hid.source import HidTabletSource
 from recordings.importers.hid_recorder import import_hid_recorder, read_hid_recording
-from service.cli import main
+from sketchx.cli import main
 
 PENPARTNER = "tablets/hid/Wacom-PenPartner.hidrecord.txt"
 CTL4100 = "tablets/hid/Wacom-Intuos-S-3rd-gen-CTL-4100.056A-0374.hid.bin"
@@ -111,7 +111,7 @@ def test_sketchx_devices_without_tablets_exits_cleanly(capsys):
 
 
 def test_sketchx_devices_as_a_subprocess():
-    r = subprocess.run([sys.executable, "-m", "service.cli", "devices"], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "sketchx.cli", "devices"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr
     assert "sources: " in r.stdout

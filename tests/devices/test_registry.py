@@ -39,7 +39,7 @@ def test_a_recorded_jsonl_file_as_a_source(tmp_path):
 
 
 def test_realtime_recorded_source_paces_by_receive_time(tmp_path):
-    from devices.recorded import RecordedSource
+    from recordings.source import RecordedSource
     p = tmp_path / "s.jsonl"
     p.write_text("".join(f'{{"t": {i * 0.5}, "kind": "command", "command": "reset"}}\n' for i in range(4)))
     now = [100.0]

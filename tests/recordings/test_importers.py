@@ -11,7 +11,7 @@ from recordings.errors import MalformedInput
 from recordings.importers import guess_format, import_file
 from recordings.importers.evemu import read_evemu
 from recordings.importers.jsonl import read_jsonl, write_jsonl
-from service.cli import main
+from sketchx.cli import main
 
 EVEMU = ("tablets/evemu/Wacom-Cintiq-13HD-touch-Pen.events", "tablets/evemu/Wacom-Intuos4-6x9.stylus-drag.events")
 PENPARTNER = "tablets/hid/Wacom-PenPartner.hidrecord.txt"

@@ -15,7 +15,7 @@ from core.events import event_from_dict
 from recordings.format import read_events
 from recordings.importers.jsonl import read_jsonl
 from recordings.replay import Pacer, PoseStreamWriter, replay
-from service.cli import main
+from sketchx.cli import main
 
 EVEMU = ("tablets/evemu/Wacom-Cintiq-13HD-touch-Pen.events", "tablets/evemu/Wacom-Intuos4-6x9.stylus-drag.events")
 
@@ -169,14 +169,14 @@ def test_publish_pushes_event_maps_to_a_pull_socket(tmp_path):
 def test_replay_as_a_subprocess(tmp_path):
     p = tmp_path / "s.jsonl"
     p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
-    r = subprocess.run([sys.executable, "-m", "service.cli", "replay", str(p), "--out", "-"],
+    r = subprocess.run([sys.executable, "-m", "sketchx.cli", "replay", str(p), "--out", "-"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith('{"seq": 1, "t": ') and "replay:" in r.stderr
 
 
 def test_replaying_onto_another_setup_is_noted(default_character):
-    from service.commands.replay import identity_note
+    from sketchx.commands.replay import identity_note
     mine = {"rig_hash": default_character.rig_hash(), "setup_hash": default_character.setup_hash()}
     assert identity_note({}, default_character) is None
     assert identity_note({"default": mine}, default_character) is None

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 from recordings.format import RecordingReader
-from service.cli import main
+from sketchx.cli import main
 from service.client import LocalServer
 
 CINTIQ = "tablets/evemu/Wacom-Cintiq-13HD-touch-Pen.events"

@@ -2,9 +2,9 @@
 to a pose file and applied to other characters with the same region names.
 
 Assets: the Lee Perry-Smith head scan (CC-BY 3.0, shared/assets/lee-perry-smith/LICENSE.txt),
-rigged by ``service.characters.autorig``; the MakeHuman base mesh and default rig (CC0,
+rigged by ``characters.autorig``; the MakeHuman base mesh and default rig (CC0,
 shared/assets/makehuman/LICENSE.ASSETS.md), its face bones made a face character by
-``service.characters.makehuman``.
+``characters.makehuman``.
 
 "Landing inside the deformation space" is read the way the method maps each surface: a canvas
 curve fixes a joint's coordinates in the canvas plane (along its right and up axes, exactly
@@ -18,9 +18,9 @@ import trimesh
 from core import mapping
 from core.events import Billboard
 from core.posing import PosingSession
-from service.posefile import check_pose_fits, read_pose, write_pose
-from tests.service.test_gltf_export import gltf_validator  # noqa: F401  (fixture)
-from tests.service.test_posefile import canvas_stroke, mesh_stroke, run
+from characters.posefile import check_pose_fits, read_pose, write_pose
+from tests.characters.test_gltf_export import gltf_validator  # noqa: F401  (fixture)
+from tests.characters.test_posefile import canvas_stroke, mesh_stroke, run
 
 
 def full_expression(character):
@@ -50,7 +50,7 @@ def full_expression(character):
 
 @pytest.fixture(scope="module")
 def default_pose_file(tmp_path_factory):
-    from service.characters import load_character
+    from characters import load_character
     default = load_character("default")
     s = full_expression(default)
     surfaces = {r: s.region_surface(r) for r in s.regions}
@@ -62,13 +62,13 @@ def default_pose_file(tmp_path_factory):
 @pytest.fixture(scope="module", params=["default", "lee-perry-smith", "makehuman"])
 def target(request):
     if request.param == "default":
-        from service.characters import load_character
+        from characters import load_character
         return load_character("default")
     if request.param == "lee-perry-smith":
-        from service.characters.autorig import lee_perry_smith_character
+        from characters.autorig import lee_perry_smith_character
         return lee_perry_smith_character(request.getfixturevalue("lee_perry_smith_path"))
     if request.param == "makehuman":
-        from service.characters.makehuman import makehuman_face
+        from characters.makehuman import makehuman_face
         return makehuman_face(request.getfixturevalue("shared_assets") / "makehuman")
     raise AssertionError(request.param)
 
@@ -115,9 +115,9 @@ def test_retargeted_pose_is_the_same_curve_in_normalised_terms(default_pose_file
 def test_default_animation_exports_on_the_target(tmp_path, target, gltf_validator):
     """An animation keyed on the default head, exported onto each character: the validator finds
     no error and at each key the file holds the target's own retargeted key pose."""
-    from service.characters import load_character
-    from service.gltf_export import export_animation, pose_positions, read_joint_tracks
-    from tests.service.test_gltf_export import assert_valid, three_key_animation
+    from characters import load_character
+    from characters.gltf_export import export_animation, pose_positions, read_joint_tracks
+    from tests.characters.test_gltf_export import assert_valid, three_key_animation
     anim, _ = three_key_animation(load_character("default"), "smooth")
     path = export_animation(tmp_path / f"{target.name}.glb", target, anim, fps=20)
     assert_valid(gltf_validator(path))

@@ -14,8 +14,8 @@ from .server_helpers import finish_push, start_push, stroke_events, take, write_
 @pytest.fixture(scope="module")
 def lps_file(lee_perry_smith_path, tmp_path_factory):
     """The Lee Perry-Smith head (CC-BY 3.0), auto-rigged, saved as a character file."""
-    from service.characters.autorig import lee_perry_smith_character
-    from service.characters.format import save_character
+    from characters.autorig import lee_perry_smith_character
+    from characters.format import save_character
     ch = lee_perry_smith_character(lee_perry_smith_path)
     return ch, save_character(ch, tmp_path_factory.mktemp("lps"))
 

@@ -1,0 +1,110 @@
+"""The default character's skin weights: smooth, compact falloffs around each region joint.
+
+Each region joint j has a radius R_j (scaled to its feature) and a falloff
+``f_j(v) = (1 - (d/R_j)^2)^3`` for ``d < R_j`` (C2, zero with zero slope at ``R_j``), d being the
+rest distance from the vertex to the joint; lip, lid and jaw falloffs are cut at the mouth line or
+the eye line with a smooth step so the upper lip does not follow the lower one. Per vertex only
+the ``MAX_REGION_INFLUENCES`` strongest falloffs are kept; the vertex follows the region joints by
+``T = 1 - prod(1 - f_j)`` (1 at a joint, 0 outside every radius), shared in proportion to
+``f_j``, and the root ``head`` takes the remainder ``1 - sum``. Weights are rounded down to
+multiples of 2**-20 so every row sums to exactly 1.0 in floating point.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+
+from .mesh import FEATURES
+from .rig import JOINT_NAMES
+
+#: Region influences kept per vertex (the root makes one more).
+MAX_REGION_INFLUENCES = 4
+#: Weights are multiples of this (exact binary fractions).
+WEIGHT_QUANTUM = 2.0 ** -20
+
+_MOUTH_Y = FEATURES["mouth_y"]
+_EYE_Y = FEATURES["eye"][1]
+_BROW_Y = FEATURES["brow_y"]
+
+#: Falloff radius (metres) per joint-name prefix; first match wins.
+#: Joints of one region overlap (radius ~1.5x their spacing) so that moving all of them together
+#: moves the feature as a whole, not as separate lumps.
+RADII = (
+    ("brow_", 0.028),
+    ("lid_", 0.015),
+    ("nose_tip", 0.016),
+    ("nose_", 0.012),
+    ("cheek_", 0.026),
+    ("lip_", 0.018),
+    ("mouth_corner_", 0.016),
+    ("jaw", 0.062),
+)
+
+
+def _radius(name: str) -> float:
+    for prefix, r in RADII:
+        if name.startswith(prefix):
+            return r
+    raise ValueError(f"no falloff radius for joint {name!r}")
+
+
+def _step(e0, e1, x):
+    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
+
+
+def _gate(name: str, vertices: np.ndarray) -> np.ndarray:
+    """(V,) in [0, 1]: where joint ``name`` may pull at all."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    mouth_line = _MOUTH_Y + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
+    above_mouth = _step(mouth_line - 0.0012, mouth_line + 0.0012, y)
+    if name.startswith("lip_upper"):
+        return above_mouth
+    if name.startswith("lip_lower") or name == "jaw":
+        return 1.0 - above_mouth
+    if name.startswith("lid_"):       # the upper half of the eye, below the brow
+        return _step(_EYE_Y - 0.004, _EYE_Y + 0.003, y) * _step(_BROW_Y - 0.004, _BROW_Y - 0.012, y)
+    if name.startswith("brow_"):      # above the upper lid
+        return _step(_EYE_Y + 0.008, _EYE_Y + 0.018, y)
+    return np.ones(len(vertices))
+
+
+def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray) -> scipy.sparse.csr_matrix:
+    """Skin weights of the default head.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, rest mesh
+    joint_positions : (J, 3) float, rest joints in ``JOINT_NAMES`` order (root first)
+
+    Returns
+    -------
+    (V, J) csr_matrix, non-negative, every row sums to exactly 1, at most
+    ``MAX_REGION_INFLUENCES + 1`` non-zeros per row
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    jp = np.asarray(joint_positions, dtype=np.float64)
+    if jp.shape != (len(JOINT_NAMES), 3):
+        raise ValueError(f"joint_positions: expected ({len(JOINT_NAMES)}, 3), got {jp.shape}")
+    region_joints = JOINT_NAMES[1:]          # the root is JOINT_NAMES[0]: column 0 below
+    f = np.zeros((len(v), len(region_joints)))
+    for k, name in enumerate(region_joints):
+        delta = v - jp[k + 1]
+        d2 = delta[:, 0] ** 2 + delta[:, 1] ** 2 + delta[:, 2] ** 2
+        s = np.clip(1.0 - d2 / _radius(name) ** 2, 0.0, None)
+        f[:, k] = s * s * s * _gate(name, v)
+
+    # Keep the strongest few per vertex (stable sort: ties break by joint order).
+    order = np.argsort(-f, axis=1, kind="stable")
+    drop = order[:, MAX_REGION_INFLUENCES:]
+    np.put_along_axis(f, drop, 0.0, axis=1)
+
+    total = f.sum(axis=1)
+    follow = 1.0 - np.prod(1.0 - np.clip(f, 0.0, 1.0), axis=1)
+    share = np.where(total[:, None] > 0, f / np.where(total > 0, total, 1.0)[:, None], 0.0)
+    w_region = np.floor(share * follow[:, None] / WEIGHT_QUANTUM) * WEIGHT_QUANTUM
+    w_root = 1.0 - w_region.sum(axis=1)
+
+    dense = np.column_stack([w_root, w_region])
+    rows, cols = np.nonzero(dense)
+    return scipy.sparse.csr_matrix((dense[rows, cols], (rows, cols)), shape=dense.shape)

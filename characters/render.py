@@ -1,0 +1,251 @@
+"""A small headless software renderer: triangles -> PNG, numpy only (no display, no GPU).
+
+Used to draw the pictures in ``docs/images/`` (the default character at rest and posed by
+strokes). A pinhole (or orthographic) camera frames the mesh, by default from +Z (the face);
+triangles are rasterised into a z-buffer with smooth Lambert shading (per vertex, interpolated)
+from two lights that follow the camera; per-vertex colours are optional; joints can be drawn as
+dots on top; the image is supersampled, then averaged down for smooth edges. The PNG is written
+with ``zlib`` and ``struct`` (8-bit RGB, one IDAT chunk).
+
+Regenerate the documentation pictures with ``python -m characters.render`` (see
+:func:`render_docs_images`).
+"""
+from __future__ import annotations
+
+import argparse
+import struct
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+BACKGROUND = (0.93, 0.94, 0.96)
+SKIN = (0.86, 0.68, 0.58)
+JOINT_COLOUR = (0.85, 0.12, 0.10)
+ROOT_COLOUR = (0.15, 0.35, 0.85)
+LIGHTS = (  # (direction towards the light in camera axes: right, up, towards the camera; intensity)
+    (np.array([-0.45, 0.55, 0.70]), 0.75),
+    (np.array([0.60, 0.10, 0.50]), 0.30),
+)
+AMBIENT = 0.18
+
+
+def write_png(path, rgb: np.ndarray) -> None:
+    """Write an 8-bit RGB image.
+
+    Parameters
+    ----------
+    path : str or Path
+    rgb : (H, W, 3) uint8
+    """
+    rgb = np.ascontiguousarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    h, w, _ = rgb.shape
+    raw = np.concatenate([np.zeros((h, 1), np.uint8), rgb.reshape(h, w * 3)], axis=1).tobytes()
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
+
+    png = (b"\x89PNG\r\n\x1a\n"
+           + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(raw, 9))
+           + chunk(b"IEND", b""))
+    Path(path).write_bytes(png)
+
+
+def look_at_camera(vertices: np.ndarray, view=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0),
+                   fov_deg: float = 28.0, margin: float = 1.12):
+    """A pinhole camera looking along ``view`` at the mesh's bounding box, framing it fully.
+
+    Returns
+    -------
+    eye : (3,) float, camera position
+    basis : (3, 3) float, rows right, up, forward
+    focal : float, focal length in units of half the image height
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    fwd = np.asarray(view, dtype=np.float64)
+    fwd = fwd / np.linalg.norm(fwd)
+    upv = np.asarray(up, dtype=np.float64)
+    upv = upv - fwd * (upv @ fwd)
+    upv /= np.linalg.norm(upv)
+    right = np.cross(fwd, upv)
+    centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    radius = float(np.max(np.linalg.norm(vertices - centre, axis=1)))
+    focal = 1.0 / np.tan(np.radians(fov_deg) / 2.0)
+    distance = radius * margin * focal + radius
+    return centre - fwd * distance, np.stack([right, upv, fwd]), focal
+
+
+def _vertex_shade(vertices, faces, basis):
+    """(V,) Lambert intensity at each vertex from its area-weighted normal; lights follow the
+    camera (``basis`` rows: right, up, forward)."""
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    s = np.full(len(vertices), AMBIENT)
+    for direction, intensity in LIGHTS:
+        d = direction[0] * basis[0] + direction[1] * basis[1] - direction[2] * basis[2]
+        d = d / np.linalg.norm(d)
+        s += intensity * np.clip(n @ d, 0.0, None)
+    return np.clip(s, 0.0, 1.2)
+
+
+def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: int = 2,
+               view=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), colours=None, joint_radius_px: float = 4.0,
+               orthographic: bool = False):
+    """Rasterise a mesh to an RGB image.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int, counter-clockwise seen from outside (back faces are culled)
+    joints : (J, 3) float or None, drawn as dots on top (the first one in blue: the root)
+    size : (width, height) in pixels
+    colours : (V, 3) float in [0, 1] or None (skin colour)
+    view, up : (3,) the camera's viewing direction and up vector; it frames the whole mesh
+    supersample : rendered at this many times the size, then averaged down (anti-aliasing)
+    orthographic : parallel projection instead of the pinhole camera
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices: expected (V, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"faces: expected (F, 3), got {f.shape}")
+    width, height = (int(size[0]) * supersample, int(size[1]) * supersample)
+    eye, basis, focal = look_at_camera(v, view, up)
+
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    distance = float(np.linalg.norm(centre - eye))
+
+    def project(p):
+        c = (p - eye) @ basis.T                     # camera coordinates: x right, y up, z depth
+        half = height / 2.0
+        scale = focal * half / (np.full(len(c), distance) if orthographic else c[:, 2])
+        px = width / 2.0 + scale * c[:, 0]
+        py = height / 2.0 - scale * c[:, 1]
+        return np.stack([px, py], axis=1), c[:, 2]
+
+    xy, depth = project(v)
+    shade = _vertex_shade(v, f, basis)
+    if colours is None:
+        base = np.broadcast_to(np.asarray(SKIN), (len(v), 3))
+    else:
+        base = np.asarray(colours, dtype=np.float64)
+        if base.shape != (len(v), 3):
+            raise ValueError(f"colours: expected ({len(v)}, 3), got {base.shape}")
+    vertex_rgb = np.clip(base * shade[:, None], 0.0, 1.0)
+
+    image = np.empty((height, width, 3))
+    image[:] = BACKGROUND
+    zbuf = np.full((height, width), np.inf)
+    tri = xy[f]                                      # (F, 3, 2)
+    area = ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
+            - (tri[:, 1, 1] - tri[:, 0, 1]) * (tri[:, 2, 0] - tri[:, 0, 0]))
+    visible = np.flatnonzero(area < 0)               # screen y points down: front faces are < 0
+    lo = np.floor(tri.min(axis=1)).astype(np.int64)
+    hi = np.ceil(tri.max(axis=1)).astype(np.int64)
+    for i in visible:
+        x0, y0 = max(lo[i, 0], 0), max(lo[i, 1], 0)
+        x1, y1 = min(hi[i, 0], width - 1), min(hi[i, 1], height - 1)
+        if x1 < x0 or y1 < y0:
+            continue
+        gx, gy = np.meshgrid(np.arange(x0, x1 + 1) + 0.5, np.arange(y0, y1 + 1) + 0.5)
+        (ax, ay), (bx, by), (cx, cy) = tri[i]
+        w0 = ((bx - gx) * (cy - gy) - (by - gy) * (cx - gx)) / area[i]
+        w1 = ((cx - gx) * (ay - gy) - (cy - gy) * (ax - gx)) / area[i]
+        w2 = 1.0 - w0 - w1
+        inside = (w0 >= -1e-9) & (w1 >= -1e-9) & (w2 >= -1e-9)
+        if not inside.any():
+            continue
+        a, b, c = f[i]
+        z = w0 * depth[a] + w1 * depth[b] + w2 * depth[c]
+        window = zbuf[y0:y1 + 1, x0:x1 + 1]
+        closer = inside & (z < window)
+        window[closer] = z[closer]
+        rgb = (w0[closer, None] * vertex_rgb[a] + w1[closer, None] * vertex_rgb[b]
+               + w2[closer, None] * vertex_rgb[c])
+        image[y0:y1 + 1, x0:x1 + 1][closer] = rgb
+
+    if joints is not None:
+        j = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
+        jxy, _ = project(j)
+        r = joint_radius_px * supersample
+        yy, xx = np.mgrid[0:height, 0:width]
+        for k, (px, py) in enumerate(jxy):
+            colour = ROOT_COLOUR if k == 0 else JOINT_COLOUR
+            x0, x1 = int(max(px - r - 2, 0)), int(min(px + r + 2, width - 1))
+            y0, y1 = int(max(py - r - 2, 0)), int(min(py + r + 2, height - 1))
+            if x1 < x0 or y1 < y0:
+                continue
+            d2 = (xx[y0:y1 + 1, x0:x1 + 1] + 0.5 - px) ** 2 + (yy[y0:y1 + 1, x0:x1 + 1] + 0.5 - py) ** 2
+            patch = image[y0:y1 + 1, x0:x1 + 1]
+            patch[d2 <= (r + 1.5 * supersample) ** 2] = (1.0, 1.0, 1.0)
+            patch[d2 <= r * r] = colour
+
+    image = image.reshape(height // supersample, supersample, width // supersample, supersample, 3)
+    image = image.mean(axis=(1, 3))
+    return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def render_png(vertices, faces, path, *, joints=None, size=(512, 512), **options) -> Path:
+    """Render a mesh (and optionally joint dots) to a PNG file; see :func:`render_rgb`.
+
+    Returns
+    -------
+    Path of the written file
+    """
+    write_png(path, render_rgb(vertices, faces, joints=joints, size=size, **options))
+    return Path(path)
+
+
+def render_docs_images(out_dir="docs/images", size=(512, 512)) -> list:
+    """Draw the documentation pictures of the default character into ``out_dir``:
+    ``default-character.png`` (rest, joints as dots, the root ``head`` in blue),
+    ``default-posed.png`` and ``default-posed-joints.png`` (posed by strokes through the real
+    posing session, see :mod:`characters.default_head.demo_pose`) and
+    ``default-side.png`` (rest, from the character's left). Returns the written paths."""
+    from characters import load_character
+    from characters.default_head.demo_pose import posed_example
+    from characters.default_head.paint import paint
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ch = load_character("default")
+    colours = paint(ch.vertices)
+    rest = ch.rig.rest_positions
+    vertices, positions = posed_example(ch)
+    return [
+        render_png(ch.vertices, ch.faces, out / "default-character.png", joints=rest, size=size,
+                   colours=colours),
+        render_png(vertices, ch.faces, out / "default-posed.png", size=size, colours=colours),
+        render_png(vertices, ch.faces, out / "default-posed-joints.png", joints=positions, size=size,
+                   colours=colours),
+        render_png(ch.vertices, ch.faces, out / "default-side.png", size=size, colours=colours,
+                   view=(-1.0, 0.0, 0.0)),
+    ]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m characters.render",
+                                     description="Regenerate the pictures in docs/images/.")
+    parser.add_argument("--out", default="docs/images", help="output folder (default: docs/images)")
+    parser.add_argument("--size", type=int, default=512, help="image width and height in pixels")
+    args = parser.parse_args(argv)
+    for p in render_docs_images(args.out, (args.size, args.size)):
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

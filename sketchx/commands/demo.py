@@ -1,0 +1,125 @@
+"""``sketchx demo``: the main job on the built-in default character.
+
+Starts the posing server on 127.0.0.1, replays the bundled demo session through it (strokes on
+2D canvases, on the mesh and on a billboard, a displacement change, a saved pose), subscribes to
+the poses it publishes, and checks them against an offline replay of the same events. Then it
+keeps serving (Ctrl-C stops it) unless ``--headless``, which prints a summary and exits.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+NAME = "demo"
+HELP = "run the posing server on the default character and replay the bundled demo session"
+DESCRIPTION = __doc__
+
+
+def add_arguments(p):
+    p.add_argument("--headless", action="store_true",
+                   help="replay the session to the end, print a summary and exit")
+    p.add_argument("--bind", default=None, metavar="ENDPOINT",
+                   help="server base endpoint (default tcp://127.0.0.1:5570; --headless: free ports)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="replay speed: 1 = as recorded (default without --headless), 0 = as fast as possible")
+    p.add_argument("--png", default=None, metavar="PATH", help="also render the final pose to a PNG")
+
+
+def offline_poses(character, events):
+    """The poses an in-process PosingSession gives for the events (the reference)."""
+    from core.events import event_from_dict
+    from core.posing import PosingSession
+    session = PosingSession(character)
+    out = []
+    for e in events:
+        p = session.apply(event_from_dict(e))
+        if p is not None:
+            out.append(p.positions)
+    return out, session
+
+
+def run(args) -> int:
+    from characters import load_character
+    from service.client import Client
+    from sketchx.demo_session import load_demo_events
+    from service.server import Endpoints, PosingServer
+
+    headless = args.headless
+    speed = args.speed if args.speed is not None else (0.0 if headless else 1.0)
+    bind = args.bind or ("tcp://127.0.0.1:*" if headless else "tcp://127.0.0.1:5570")
+    t_start = time.perf_counter()
+    character = load_character("default")
+    events = load_demo_events()
+    reference, session = offline_poses(character, events)
+
+    server = PosingServer(Endpoints.from_base(bind))
+    server.add_character("default", character)
+    thread = threading.Thread(target=server.run, name="sketchx-server", daemon=True)
+    thread.start()
+    ep = server.bound
+    print(f"sketchx demo: posing server on events {ep.events[0]}  commands {ep.commands[0]}  "
+          f"poses {ep.poses[0]}", flush=True)
+    received = []
+    try:
+        with Client(ep, timeout=5.0) as client:
+            sub = client.subscribe("default")
+            t0_src = events[0]["t"]
+            t0 = time.perf_counter()
+            for e in events:
+                if speed > 0:
+                    wait = (e["t"] - t0_src) / speed - (time.perf_counter() - t0)
+                    if wait > 0:
+                        time.sleep(wait)
+                client.send_event(e)
+            deadline = time.monotonic() + 10.0
+            while len(received) < len(reference) and time.monotonic() < deadline:
+                frame = sub.recv(timeout=0.5)
+                if frame is not None and hasattr(frame, "positions"):
+                    received.append(np.asarray(frame.positions, dtype=np.float64))
+            status = client.status()
+            sub.close()
+        elapsed = time.perf_counter() - t_start
+        rest = character.rig.rest_positions
+        final = received[-1] if received else rest
+        moved = np.linalg.norm(final - rest, axis=1)
+        same = len(received) == len(reference) and all(
+            np.allclose(a, b, rtol=0, atol=1e-6) for a, b in zip(received, reference))
+        counters = status.get("counters", {}) if isinstance(status, dict) else {}
+        print("sketchx demo: summary")
+        print(f"  character            default ({len(character.rig)} joints, "
+              f"{len(character.setup.regions)} regions, {len(character.faces)} triangles)")
+        print(f"  events in            {len(events)} (server accepted {counters.get('accepted', '?')}, "
+              f"rejected {counters.get('rejected', 0)})")
+        print(f"  poses out            {len(received)} received by a subscriber (offline replay: {len(reference)})")
+        print(f"  matches offline      {'yes' if same else 'NO'}")
+        print(f"  joints moved         {int((moved > 1e-9).sum())} of {len(rest)}")
+        print(f"  largest displacement {moved.max() * 1000:.2f} mm ({character.rig.joint_names[int(moved.argmax())]})")
+        print(f"  saved poses          {', '.join(sorted(session.saved_poses)) or '-'}")
+        print(f"  elapsed              {elapsed:.2f} s")
+        if args.png:
+            from core.skinning import skin
+            from characters.render import render_png
+            render_png(skin(character, final), character.faces, args.png, joints=final)
+            print(f"  picture              {args.png}")
+        if not same:
+            print("sketchx demo: error: the subscriber's poses differ from the offline replay", file=sys.stderr)
+            return 1
+        if headless:
+            return 0
+        print("sketchx demo: serving; connect with `sketchx watch --connect "
+              f"{ep.commands[0].rsplit(':', 1)[0]}:{ep.events[0].rsplit(':', 1)[1]}` ; Ctrl-C to stop",
+              flush=True)
+        stop = threading.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+        while not stop.is_set() and thread.is_alive():
+            stop.wait(0.5)
+        return 0
+    finally:
+        server.stop()
+        thread.join(timeout=5)
+        server.close()

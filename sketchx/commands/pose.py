@@ -1,0 +1,135 @@
+"""``sketchx pose``: apply a pose file to a character, or mirror it left/right.
+
+::
+
+    sketchx pose apply POSE [--character C] [--out POSITIONS.json] [--json]
+    sketchx pose mirror POSE --out MIRRORED.pose.json [--region brow_l ...] [--character C]
+
+``apply`` maps the pose's edit points into the character's deformation spaces (the character
+need not be the one the pose was made on: retargeting) and prints the joint world positions,
+one ``name x y z`` line per joint, or writes them as JSON (``sketchx-positions``) with ``--out``.
+``mirror`` copies each ``--region``'s pose, mirrored, onto its twin (``brow_l`` -> ``brow_r``);
+without ``--region`` the whole pose is mirrored. ``--character`` supplies the twin regions'
+joint counts and canvases (otherwise the names' side tokens are swapped).
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from core.errors import CoreError
+from core.poses import PoseError, mirror_region, mirror_state
+
+NAME = "pose"
+HELP = "apply a pose file to a character, or mirror a region's pose onto its twin"
+DESCRIPTION = __doc__.split("\n\n")[0]
+POSITIONS_FORMAT = "sketchx-positions"
+
+
+def add_arguments(parser) -> None:
+    sub = parser.add_subparsers(dest="pose_command", metavar="ACTION")
+    sub.required = True
+    a = sub.add_parser("apply", help="apply POSE to a character and print the joint positions")
+    a.add_argument("pose", metavar="POSE", help="a pose file (sketchx-pose JSON)")
+    a.add_argument("--character", "-c", default="default", help="character manifest, glTF or 'default'")
+    a.add_argument("--out", "-o", metavar="POSITIONS.json", help="write the joint positions here as JSON")
+    a.add_argument("--json", action="store_true", help="print the positions as JSON instead of a table")
+    m = sub.add_parser("mirror", help="mirror a region's pose onto its left/right twin")
+    m.add_argument("pose", metavar="POSE", help="a pose file (sketchx-pose JSON)")
+    m.add_argument("--region", "-r", action="append", metavar="REGION",
+                   help="region to mirror onto its twin (repeatable); default: mirror the whole pose")
+    m.add_argument("--character", "-c", help="character whose setup names the twins' canvases")
+    m.add_argument("--out", "-o", required=True, metavar="OUT.pose.json", help="where to write the result")
+
+
+def run(args) -> int:
+    return {"apply": _apply, "mirror": _mirror}[args.pose_command](args)
+
+
+def _load(spec):
+    from characters import CharacterFileError, load_character
+    from sketchx.cli import CliError
+    try:
+        return load_character(spec)
+    except CharacterFileError as e:
+        raise CliError(str(e)) from None
+
+
+def _read(path):
+    from sketchx.cli import CliError
+    from characters.posefile import PoseFileError, read_pose
+    try:
+        return read_pose(path)
+    except PoseFileError as e:
+        raise CliError(str(e)) from None
+
+
+def apply_pose_file(path, character):
+    """(J, 3) joint world positions of the pose file ``path`` applied to ``character``."""
+    from core.posing import PosingSession
+    from sketchx.cli import CliError
+    from characters.posefile import PoseFileError, check_pose_fits
+    pose = _read(path)
+    if pose.setup_hash and pose.setup_hash != character.setup_hash():
+        print(f"note: {path} was made on setup {pose.setup!r}; retargeting onto {character.name!r} "
+              "by region names", file=sys.stderr)
+    try:
+        check_pose_fits(path, pose.state, character)
+    except PoseFileError as e:
+        raise CliError(str(e)) from None
+    try:
+        return PosingSession(character).load_state(pose.state).positions
+    except CoreError as e:
+        raise CliError(f"{path}: {e}") from None
+
+
+def positions_document(character, positions, source=None) -> dict:
+    """The ``sketchx-positions`` JSON object: every joint's world position after a pose."""
+    rig = character.rig
+    doc = {"format": POSITIONS_FORMAT, "version": 1, "character": character.name}
+    if source is not None:
+        doc["pose"] = str(source)
+    doc["joints"] = [{"name": n, "parent": (rig.joint_names[p] if p >= 0 else None),
+                      "position": [float(x) for x in positions[j]]}
+                     for j, (n, p) in enumerate(zip(rig.joint_names, rig.parents))]
+    return doc
+
+
+def _apply(args) -> int:
+    character = _load(args.character)
+    positions = apply_pose_file(args.pose, character)
+    doc = positions_document(character, positions, args.pose)
+    if args.out:
+        from characters.posefile import write_bytes_atomic
+        write_bytes_atomic(Path(args.out), (json.dumps(doc, indent=1) + "\n").encode())
+        print(f"wrote {args.out}: {len(doc['joints'])} joints of {character.name!r}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(doc))
+    elif not args.out:
+        width = max(len(n) for n in character.rig.joint_names)
+        for j in doc["joints"]:
+            x, y, z = j["position"]
+            print(f"{j['name']:<{width}}  {x: .9f} {y: .9f} {z: .9f}")
+    return 0
+
+
+def _mirror(args) -> int:
+    from sketchx.cli import CliError
+    from characters.posefile import PoseFileError, write_pose
+    pose = _read(args.pose)
+    character = _load(args.character) if args.character else None
+    setup = character.setup if character is not None else None
+    try:
+        if args.region:
+            state = pose.state
+            for region in args.region:
+                state = mirror_region(state, region, setup, field=str(args.pose))
+        else:
+            state = mirror_state(pose.state, setup)
+        write_pose(args.out, state, character=character)
+    except (PoseError, PoseFileError) as e:
+        raise CliError(str(e)) from None
+    done = ", ".join(args.region) if args.region else "every region"
+    print(f"wrote {args.out}: mirrored {done} ({len(state['regions'])} regions set)", file=sys.stderr)
+    return 0

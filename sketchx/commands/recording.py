@@ -1,0 +1,124 @@
+"""``sketchx recording import|export|info``: convert captures to and from recordings.
+
+- ``import SRC --out REC``: an evemu, hid-recorder, JSON-lines file (or a recording) into a
+  recording; the format is guessed from the content unless ``--format`` says it. With
+  ``--character`` tablet strokes are resolved onto its canvases and its identity goes into
+  the header.
+- ``export REC --out FILE.jsonl``: a recording (or any importable file) as JSON lines.
+- ``info REC``: the header, the counts and a torn tail, if any.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+NAME = "recording"
+HELP = "import captures (evemu, hid-recorder, jsonl) into recordings; export them as JSON lines"
+
+AXES = {"x": 0x00, "y": 0x01, "pressure": 0x18, "tilt_x": 0x1A, "tilt_y": 0x1B}
+
+
+def add_import_options(p) -> None:
+    """Options shared with ``sketchx replay`` for reading captures."""
+    p.add_argument("--area", default=None, metavar="X0,Y0,X1,Y1",
+                   help="tablet sub-area (fractions of the tablet, y down) mapped onto the canvas layout")
+    p.add_argument("--keep-aspect", dest="keep_aspect", action="store_true", default=None,
+                   help="shrink the area to the layout's aspect (default: only with --area)")
+    p.add_argument("--no-keep-aspect", dest="keep_aspect", action="store_false")
+    p.add_argument("--axes", default=None, metavar="NAME=MIN:MAX,...",
+                   help="evemu axis ranges for files without A: lines, e.g. x=0:44704,y=0:27940,pressure=0:2047")
+
+
+def add_arguments(p) -> None:
+    sub = p.add_subparsers(dest="action", metavar="ACTION")
+    sub.required = True
+    imp = sub.add_parser("import", help="a capture -> a recording")
+    imp.add_argument("src")
+    imp.add_argument("--out", required=True, help="recording to write (.sxrec)")
+    imp.add_argument("--format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
+                     help="input format (default: guessed from the content)")
+    imp.add_argument("--character", default=None, help="\"default\" or a character path")
+    add_import_options(imp)
+    exp = sub.add_parser("export", help="a recording -> JSON lines")
+    exp.add_argument("rec")
+    exp.add_argument("--out", required=True, help="JSON-lines file to write ('-': stdout)")
+    info = sub.add_parser("info", help="print a recording's header and counts")
+    info.add_argument("rec")
+
+
+def parse_axes(text):
+    from devices.evdev_decode import AbsInfo
+
+    from ..cli import CliError
+    if not text:
+        return None
+    out = {}
+    for part in text.split(","):
+        k, sep, rng = part.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        if k.strip() not in AXES or not sep or not sep2:
+            raise CliError(f"--axes {part!r}: expected NAME=MIN:MAX with NAME one of {sorted(AXES)}")
+        try:
+            out[AXES[k.strip()]] = AbsInfo(int(lo), int(hi))
+        except ValueError:
+            raise CliError(f"--axes {part!r}: MIN and MAX must be integers") from None
+    return out
+
+
+def load(path, fmt=None, character=None, args=None):
+    """Import ``path`` with the capture options of ``args`` (CliError on bad input)."""
+    from devices.area import parse_area
+    from devices.errors import DeviceError
+    from recordings.errors import RecordingError
+    from recordings.importers import import_file
+
+    from ..cli import CliError
+    kw = {}
+    if args is not None:
+        try:
+            kw = dict(area=parse_area(args.area), keep_aspect=args.keep_aspect, absinfo=parse_axes(args.axes))
+        except DeviceError as e:
+            raise CliError(str(e)) from None
+    try:
+        return import_file(path, fmt, character=character, **kw)
+    except (RecordingError, DeviceError) as e:
+        raise CliError(str(e)) from None
+
+
+def run(args) -> int:
+    from recordings.errors import RecordingError
+    from recordings.format import Header, RecordingReader, RecordingWriter, character_identity
+    from recordings.importers.jsonl import write_jsonl
+
+    from characters import load_character
+    from ..cli import CliError
+    try:
+        if args.action == "import":
+            character = load_character(args.character) if args.character else None
+            imp = load(args.src, args.format, character, args)
+            chars = dict(imp.characters)
+            if character is not None:
+                chars[character.name] = character_identity(character)
+            header = Header.create(sources=imp.sources, characters=chars,
+                                   meta={"imported_from": str(args.src), "stats": imp.stats})
+            with RecordingWriter(args.out, header) as w:
+                for rt, ev in imp.events:
+                    w.write_event(ev, rt)
+            extra = f", {imp.stats['dropped_strokes']} strokes outside every canvas dropped" \
+                if imp.stats.get("dropped_strokes") else ""
+            print(f"imported {len(imp.events)} events ({imp.stats['format']}) to {args.out}{extra}",
+                  file=sys.stderr)
+        elif args.action == "export":
+            imp = load(args.rec)
+            n = write_jsonl(imp.events, "/dev/stdout" if args.out == "-" else args.out)
+            print(f"exported {n} events to {args.out}", file=sys.stderr)
+        else:
+            r = RecordingReader(args.rec)
+            kinds = {}
+            for rec in r:
+                kinds[rec.type] = kinds.get(rec.type, 0) + 1
+            print(json.dumps({"header": r.header.to_dict(), "records": kinds,
+                              "torn_tail": str(r.torn_tail) if r.torn_tail else None}, indent=2))
+    except RecordingError as e:
+        raise CliError(str(e)) from None
+    return 0

@@ -1,0 +1,123 @@
+"""``sketchx serve``: the posing server (events in, commands with replies, poses out).
+
+Binds to loopback by default. Prints one JSON line on stdout when ready
+(``{"ready": true, "endpoints": {...}, ...}``), so scripts and tests that bind port ``*`` can
+read the endpoints back; ``--ready-file`` writes the same JSON to a file.
+"""
+from __future__ import annotations
+
+import gc
+import json
+import logging
+import signal
+import sys
+
+NAME = "serve"
+HELP = "run the posing server (ZeroMQ: events in, commands, poses out)"
+DESCRIPTION = (HELP + ". Sockets: events PULL on PORT, commands ROUTER on PORT+1, poses PUB on "
+               "PORT+2 of each --bind base (tcp://HOST:* picks free ports). See docs/protocol.md.")
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--character", "-c", action="append", metavar="[NAME=]SPEC",
+                   help="a character to pose: 'default' or a character file; repeat for several "
+                        "(NAME= sets the name on the wire; default: the character's own name)")
+    p.add_argument("--follow", action="store_true",
+                   help="every character after the first follows the first: events for the "
+                        "first are retargeted onto the others, each published on its own topic")
+    p.add_argument("--bind", action="append", metavar="BASE",
+                   help="base endpoint, repeatable (default tcp://127.0.0.1:5570)")
+    for sock in ("events", "commands", "poses"):
+        p.add_argument(f"--{sock}-bind", action="append", default=[], metavar="ENDPOINT",
+                       help=f"an extra endpoint for the {sock} socket")
+    p.add_argument("--record", metavar="FILE", help="record every accepted event to FILE")
+    p.add_argument("--ready-file", metavar="FILE", help="write the ready JSON (endpoints) here")
+    p.add_argument("--max-message", type=int, default=None, metavar="BYTES",
+                   help="largest accepted event/request (default 65536)")
+    p.add_argument("--pub-hwm", type=int, default=None, metavar="N",
+                   help="messages queued per subscriber before the server drops for it (default 1000)")
+    p.add_argument("--pub-sndbuf", type=int, default=None, metavar="BYTES",
+                   help="kernel send buffer per subscriber (default: the OS's); smaller keeps a "
+                        "slow subscriber's backlog short")
+    p.add_argument("--heartbeat", type=float, default=None, metavar="SECONDS",
+                   help="seconds between heartbeats per character (default 1; 0: none)")
+    p.add_argument("--stroke-timeout", type=float, default=None, metavar="SECONDS",
+                   help="cancel a stroke whose source sent nothing for this long (default 5)")
+    p.add_argument("--command-rate", type=float, default=None, metavar="N",
+                   help="requests per second per client before 'rate_limited' (default 500)")
+    p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
+
+
+def _parse_character(spec: str):
+    name, sep, path = spec.partition("=")
+    if sep and name and "/" not in name and "\\" not in name:
+        return name, path
+    return None, spec
+
+
+def run(args) -> int:
+    from characters import CharacterFileError, load_character
+    from sketchx.cli import CliError
+    from service.server import DEFAULT_BASE, Endpoints, PosingServer, ServerOptions, _Rejected
+
+    logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
+                        stream=sys.stderr, format="sketchx serve: %(levelname)s %(message)s")
+    eps = Endpoints()
+    try:
+        for base in args.bind or ([] if (args.events_bind and args.commands_bind and args.poses_bind)
+                                  else [DEFAULT_BASE]):
+            eps = eps.merge(Endpoints.from_base(base))
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    eps = eps.merge(Endpoints(args.events_bind, args.commands_bind, args.poses_bind))
+    for ep in eps.events + eps.commands + eps.poses:
+        if ep.startswith("tcp://") and not ep.split("//", 1)[1].startswith(("127.", "localhost", "[::1]")):
+            logging.warning("%s is not a loopback address: anyone who can reach it can pose and read", ep)
+
+    characters = []
+    for spec in args.character or ["default"]:
+        name, path = _parse_character(spec)
+        try:
+            ch = load_character(path)
+        except CharacterFileError as e:
+            raise CliError(str(e)) from None
+        characters.append((name or ch.name, ch))
+    names = [n for n, _ in characters]
+    if len(set(names)) != len(names):
+        raise CliError(f"--character: two characters named {sorted({n for n in names if names.count(n) > 1})}; "
+                       "use NAME=SPEC")
+
+    opts = ServerOptions()
+    for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate"):
+        if getattr(args, attr) is not None:
+            setattr(opts, attr, getattr(args, attr))
+    server = PosingServer(eps, options=opts)
+    try:
+        try:
+            for i, (name, ch) in enumerate(characters):
+                server.add_character(name, ch, leader=names[0] if (args.follow and i) else None)
+            if args.record:
+                server.start_recording(args.record)
+        except _Rejected as r:
+            raise CliError(r.message) from None
+        gc.freeze()  # the loaded characters are permanent: keep them out of GC passes (tail latency)
+        ready = {"ready": True, "epoch": server.epoch, "endpoints": server.bound.to_map(),
+                 "characters": names, "recording": server.recording_path}
+        line = json.dumps(ready)
+        if args.ready_file:
+            with open(args.ready_file, "w") as f:
+                f.write(line + "\n")
+        print(line, flush=True)
+
+        def _stop(signum, frame):
+            server.stop()
+        old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            server.run()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+        logging.info("stopped: %s", json.dumps({**server.counters, "rejected": dict(server.rejections)}))
+    finally:
+        server.close()
+    return 0
