@@ -39,12 +39,17 @@ class Pose:
     ``positions`` : (J, 3) float64 world positions in rig order (read-only).
     ``changed`` : regions whose joints this event moved (sorted by setup order).
     ``t`` : the source timestamp of the event that produced it.
+    ``rotations`` : (J, 4) float64 world-from-rest rotations of the joints as unit
+        quaternions x y z w (read-only), or None when no joint rotates (every joint then
+        only translates: the paper's method). A joint's skinning transform is
+        ``x -> R_j (x - rest_j) + positions_j`` (``core.skinning.skin``).
     """
 
     character: str
     t: float
     positions: np.ndarray
     changed: tuple
+    rotations: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
