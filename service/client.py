@@ -27,7 +27,8 @@ import numpy as np
 import zmq
 
 from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, Heartbeat, PoseFrame, ProtocolError,
-                       Reply, Request, RigChanged, Snapshot, TOPIC_PREFIX, decode_update, topic_for)
+                       Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX, decode_update,
+                       topic_for)
 
 
 class ServiceError(Exception):
@@ -140,11 +141,13 @@ class Client:
 
     # ------------------------------------------------------------ poses
     def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000,
-                  wait_connected: float = 2.0, sockopts=None) -> "Subscription":
+                  wait_connected: float = 2.0, sockopts=None, local: bool = False) -> "Subscription":
         """A :class:`Subscription` to one character, several, or all (``None``).
-        ``sockopts``: extra ZeroMQ options of the SUB socket, e.g. ``{zmq.RCVBUF: 4096}``."""
+        ``sockopts``: extra ZeroMQ options of the SUB socket, e.g. ``{zmq.RCVBUF: 4096}``.
+        ``local``: frames with local transforms (``trs/`` topics: ``frame.local_translations``,
+        ``frame.local_rotations``, ``frame.rotations``)."""
         return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm,
-                            wait_connected=wait_connected, sockopts=sockopts)
+                            wait_connected=wait_connected, sockopts=sockopts, local=local)
 
     def close(self) -> None:
         for s in (self._dealer, self._push):
@@ -177,8 +180,9 @@ class Subscription:
     """
 
     def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000,
-                 wait_connected: float = 2.0, sockopts=None):
+                 wait_connected: float = 2.0, sockopts=None, local: bool = False):
         self.client = client
+        self.local = local
         if isinstance(characters, str):
             characters = [characters]
         self.characters = set(characters) if characters else None
@@ -191,7 +195,8 @@ class Subscription:
         s.setsockopt(zmq.RCVHWM, rcvhwm)
         for k, v in (sockopts or {}).items():
             s.setsockopt(k, v)
-        for topic in ([topic_for(c) for c in self.characters] if self.characters else [TOPIC_PREFIX]):
+        everything = TOPIC_LOCAL_PREFIX if local else TOPIC_PREFIX
+        for topic in ([topic_for(c, local) for c in self.characters] if self.characters else [everything]):
             s.setsockopt(zmq.SUBSCRIBE, topic)
         monitor = s.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED) if wait_connected else None
         for ep in client.endpoints.poses:
@@ -252,7 +257,7 @@ class Subscription:
                 return None
             if isinstance(msg, RigChanged):
                 return msg  # the snapshot already holds the new rig and pose
-            return resynced.as_frame()
+            return resynced.as_frame(self.local)
         if msg.seq > tr.seq + 1 and resynced is None:
             self.gaps += msg.seq - tr.seq - 1
         tr.seq = msg.seq

@@ -6,9 +6,11 @@ Three sockets, three kinds of traffic (the ZeroMQ guide's Clone pattern):
   (``docs/events.md``) -- :class:`EventMessage`.
 - **commands** (server ROUTER, clients DEALER or REQ): envelope frames + one msgpack map
   request; the reply echoes the envelope -- :class:`Request`, :class:`Reply`.
-- **poses** (server PUB, clients SUB): ``[topic, header, joint data]`` -- :class:`PoseFrame`,
+- **poses** (server XPUB, clients SUB): ``[topic, header, joint data]`` -- :class:`PoseFrame`,
   :class:`RigChanged` and :class:`Heartbeat`; :func:`decode_update` tells them apart by the
-  header's ``type``.
+  header's ``type``. Two topic families carry the same messages: ``pose/<character>`` (joint
+  world positions) and, for subscribers that ask for them, ``trs/<character>`` (world
+  positions and rotations plus each joint's transform relative to its parent).
 
 A snapshot (``op: snapshot`` on the command socket) carries a :class:`RigDescription` and
 the current pose with the sequence number it reflects (:class:`Snapshot`).
@@ -34,8 +36,16 @@ PROTOCOL_VERSION = 1
 #: Topic prefix of every message on the pose socket; the topic is ``pose/<character>``.
 TOPIC_PREFIX = b"pose/"
 
+#: Topic prefix of the same messages with local transforms: ``trs/<character>`` (opt-in).
+TOPIC_LOCAL_PREFIX = b"trs/"
+
 #: Joint data layout of a pose frame: 3 little-endian float32 per joint (x, y, z), rig order.
 LAYOUT_POSITIONS = "p3"
+#: Joint data layout on ``trs/`` topics: 14 float32 per joint -- world position (3), world
+#: rotation (4, quaternion x y z w), translation relative to the parent (3), rotation
+#: relative to the parent (4, x y z w); ``core.transforms`` defines them.
+LAYOUT_LOCAL = "p3q4t3q4"
+TRS_WIDTH = 14
 
 #: Requests and events larger than this (bytes) get a counted ``too_large`` rejection.
 MAX_MESSAGE = 64 * 1024
@@ -69,9 +79,25 @@ def unpack(data, what: str = "message"):
         raise ProtocolError(what, f"malformed msgpack ({type(e).__name__}: {e})") from None
 
 
-def topic_for(character: str) -> bytes:
-    """The pose topic of a character: ``b"pose/" + name`` (UTF-8)."""
-    return TOPIC_PREFIX + character.encode()
+def topic_for(character: str, local: bool = False) -> bytes:
+    """The pose topic of a character: ``b"pose/" + name`` (UTF-8), or ``b"trs/" + name``
+    for the frames with local transforms."""
+    return (TOPIC_LOCAL_PREFIX if local else TOPIC_PREFIX) + character.encode()
+
+
+def joint_trs(frames, positions, rotations=None) -> np.ndarray:
+    """(J, 14) float32 joint data of layout ``p3q4t3q4`` for a pose.
+
+    ``frames``: a :class:`core.transforms.JointFrames` of the rig; ``positions`` (J, 3) world;
+    ``rotations`` (J, 4) world-from-rest quaternions or None (identity).
+    """
+    out = np.empty((len(frames), TRS_WIDTH), dtype=_F32)
+    out[:, 0:3] = positions
+    out[:, 3:7] = frames.world_rotations(rotations)
+    t, q = frames.local(positions, rotations)
+    out[:, 7:10] = t
+    out[:, 10:14] = q
+    return out
 
 
 def rig_hash16(full_hash: str) -> str:
@@ -147,28 +173,49 @@ class PoseFrame:
     1. header: msgpack map ``{v, type: "pose", character, seq, epoch, t, ts, changed,
        joints, rig, layout}``
     2. joint data: ``joints * 3`` little-endian float32, (x, y, z) per joint in rig order,
-       metres, world frame.
+       metres, world frame (layout ``p3``, topic ``pose/``); or, with ``trs`` (topic
+       ``trs/``, layout ``p3q4t3q4``), ``joints * 14`` float32 per joint: world position,
+       world rotation (x y z w), local translation, local rotation (x y z w).
 
-    ``positions`` : (J, 3) float32.
+    ``positions`` : (J, 3) float32; ``trs`` : (J, 14) float32 or None.
     """
 
-    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions")
+    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions", "trs")
     type = "pose"
 
     def __init__(self, character: str, seq: int, epoch: int, t: float, ts: float,
-                 changed, rig: str, positions):
+                 changed, rig: str, positions, trs=None):
         self.character, self.seq, self.epoch = character, seq, epoch
         self.t, self.ts, self.changed, self.rig = t, ts, tuple(changed), rig
-        self.positions = positions
+        self.positions = positions if trs is None else trs[:, 0:3]
+        self.trs = trs
+
+    @property
+    def rotations(self):
+        """(J, 4) world rotations (x y z w), or None on a ``pose/`` frame."""
+        return None if self.trs is None else self.trs[:, 3:7]
+
+    @property
+    def local_translations(self):
+        """(J, 3) translations relative to each joint's parent, or None on a ``pose/`` frame."""
+        return None if self.trs is None else self.trs[:, 7:10]
+
+    @property
+    def local_rotations(self):
+        """(J, 4) rotations relative to each joint's parent (x y z w), or None."""
+        return None if self.trs is None else self.trs[:, 10:14]
 
     def encode(self) -> list:
-        p = self.positions
-        p = p.astype(_F32) if isinstance(p, np.ndarray) else np.asarray(p, dtype=_F32)
+        if self.trs is not None:
+            p, layout, prefix = np.asarray(self.trs, dtype=_F32), LAYOUT_LOCAL, TOPIC_LOCAL_PREFIX
+        else:
+            p, layout, prefix = self.positions, LAYOUT_POSITIONS, TOPIC_PREFIX
+            p = p.astype(_F32) if isinstance(p, np.ndarray) else np.asarray(p, dtype=_F32)
         header = _packb({"v": PROTOCOL_VERSION, "type": "pose", "character": self.character,
                          "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
                          "changed": list(self.changed), "joints": p.shape[0], "rig": self.rig,
-                         "layout": LAYOUT_POSITIONS})
-        return [TOPIC_PREFIX + self.character.encode(), header, p.tobytes()]
+                         "layout": layout})
+        return [prefix + self.character.encode(), header, p.tobytes()]
 
     def send(self, socket, flags: int = 0) -> None:
         socket.send_multipart(self.encode(), flags)
@@ -192,14 +239,14 @@ class RigChanged:
         self.character, self.seq, self.epoch, self.ts = character, seq, epoch, ts
         self.joints, self.rig = joints, rig
 
-    def encode(self) -> list:
+    def encode(self, local: bool = False) -> list:
         header = _packb({"v": PROTOCOL_VERSION, "type": "rig", "character": self.character,
                          "seq": self.seq, "epoch": self.epoch, "ts": self.ts,
                          "joints": self.joints, "rig": self.rig})
-        return [topic_for(self.character), header, b""]
+        return [topic_for(self.character, local), header, b""]
 
-    def send(self, socket, flags: int = 0) -> None:
-        socket.send_multipart(self.encode(), flags)
+    def send(self, socket, flags: int = 0, local: bool = False) -> None:
+        socket.send_multipart(self.encode(local), flags)
 
     def __repr__(self):
         return f"RigChanged({self.character!r}, seq={self.seq}, rig={self.rig})"
@@ -221,13 +268,13 @@ class Heartbeat:
     def __init__(self, character: str, seq: int, epoch: int, ts: float, rig: str):
         self.character, self.seq, self.epoch, self.ts, self.rig = character, seq, epoch, ts, rig
 
-    def encode(self) -> list:
+    def encode(self, local: bool = False) -> list:
         header = _packb({"v": PROTOCOL_VERSION, "type": "hb", "character": self.character,
                          "seq": self.seq, "epoch": self.epoch, "ts": self.ts, "rig": self.rig})
-        return [topic_for(self.character), header, b""]
+        return [topic_for(self.character, local), header, b""]
 
-    def send(self, socket, flags: int = 0) -> None:
-        socket.send_multipart(self.encode(), flags)
+    def send(self, socket, flags: int = 0, local: bool = False) -> None:
+        socket.send_multipart(self.encode(local), flags)
 
     def __repr__(self):
         return f"Heartbeat({self.character!r}, seq={self.seq})"
@@ -252,16 +299,23 @@ def decode_update(frames):
         raise ProtocolError("header.v", f"unsupported protocol version {h.get('v')!r:.20}", "version")
     try:
         character = h["character"]
-        if topic[5:] != character.encode() or topic[:5] != TOPIC_PREFIX:
+        local = topic[:4] == TOPIC_LOCAL_PREFIX
+        cut = 4 if local else 5
+        if topic[cut:] != character.encode() or not (local or topic[:5] == TOPIC_PREFIX):
             raise ProtocolError("topic", f"{bytes(topic)!r:.60} does not match character {character!r}")
         kind = h["type"]
         if kind == "pose":
             n = h["joints"]
-            if h.get("layout") != LAYOUT_POSITIONS:
-                raise ProtocolError("header.layout", f"unsupported layout {h.get('layout')!r:.40}")
-            if type(n) is not int or len(data) != n * 12:
-                raise ProtocolError("joint data", f"expected 12 bytes per joint for {n!r:.20} joints, "
-                                    f"got {len(data)}")
+            layout, width = (LAYOUT_LOCAL, TRS_WIDTH) if local else (LAYOUT_POSITIONS, 3)
+            if h.get("layout") != layout:
+                raise ProtocolError("header.layout", f"unsupported layout {h.get('layout')!r:.40} "
+                                    f"on a {bytes(topic[:cut])!r} topic (expected {layout!r})")
+            if type(n) is not int or len(data) != n * 4 * width:
+                raise ProtocolError("joint data", f"expected {4 * width} bytes per joint for {n!r:.20} "
+                                    f"joints, got {len(data)}")
+            if local:
+                return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
+                                 None, np.ndarray((n, TRS_WIDTH), _F32, data))
             return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
                              np.ndarray((n, 3), _F32, data))  # a read-only view of the frame
         if kind == "rig":
@@ -304,27 +358,38 @@ class RigDescription:
     row-major, column-vector convention so translation is elements 3, 7, 11), ``rig``
     (16 hex digits), ``regions`` {region: [joint names, in the region's order]}.
 
-    ``rest_world`` : (J, 4, 4) float32
+    ``rest_local`` (optional): bin (J*7 float32: each joint's rest translation (3) and
+    rotation (4, x y z w) relative to its parent, as a ``trs/`` frame's local part).
+
+    ``rest_world`` : (J, 4, 4) float32; ``rest_local`` : (J, 7) float32 or None
     """
 
-    __slots__ = ("joint_names", "parents", "rest_world", "rig", "regions")
+    __slots__ = ("joint_names", "parents", "rest_world", "rig", "regions", "rest_local")
 
-    def __init__(self, joint_names, parents, rest_world, rig: str, regions: dict):
+    def __init__(self, joint_names, parents, rest_world, rig: str, regions: dict, rest_local=None):
         self.joint_names = tuple(joint_names)
         self.parents = tuple(int(p) for p in parents)
         self.rest_world = np.asarray(rest_world, dtype=_F32).reshape(len(self.joint_names), 4, 4)
         self.rig, self.regions = rig, {k: tuple(v) for k, v in regions.items()}
+        self.rest_local = None if rest_local is None else np.asarray(rest_local, dtype=_F32).reshape(-1, 7)
 
     @classmethod
-    def of_character(cls, character) -> "RigDescription":
+    def of_character(cls, character, frames=None) -> "RigDescription":
+        """``frames``: the rig's :class:`core.transforms.JointFrames` (made when omitted)."""
+        from core.transforms import JointFrames
         rig = character.rig
+        frames = frames or JointFrames.of_rig(rig)
         return cls(rig.joint_names, rig.parents, rig.rest_world, rig_hash16(character.rig_hash()),
-                   {r.name: r.joints for r in character.setup.regions})
+                   {r.name: r.joints for r in character.setup.regions},
+                   np.concatenate(frames.rest_local, axis=1))
 
     def to_map(self) -> dict:
-        return {"joint_names": list(self.joint_names), "parents": list(self.parents),
-                "rest": _f32_bytes(self.rest_world, (4, 4)), "rig": self.rig,
-                "regions": {k: list(v) for k, v in self.regions.items()}}
+        m = {"joint_names": list(self.joint_names), "parents": list(self.parents),
+             "rest": _f32_bytes(self.rest_world, (4, 4)), "rig": self.rig,
+             "regions": {k: list(v) for k, v in self.regions.items()}}
+        if self.rest_local is not None:
+            m["rest_local"] = _f32_bytes(self.rest_local, (7,))
+        return m
 
     @classmethod
     def from_map(cls, m) -> "RigDescription":
@@ -336,7 +401,10 @@ class RigDescription:
             if not isinstance(parents, list) or len(parents) != len(names):
                 raise ProtocolError("rig.parents", f"expected {len(names)} integers")
             rest = _f32_array(m["rest"], (len(names), 4, 4), "rig.rest")
-            return cls(names, parents, rest, m["rig"], m.get("regions", {}))
+            rest_local = m.get("rest_local")
+            if rest_local is not None:
+                rest_local = _f32_array(rest_local, (len(names), 7), "rig.rest_local")
+            return cls(names, parents, rest, m["rig"], m.get("regions", {}), rest_local)
         except (KeyError, TypeError) as e:
             raise ProtocolError(f"rig.{e.args[0] if isinstance(e, KeyError) else '?'}",
                                 "missing or wrong type") from None
@@ -349,25 +417,32 @@ class Snapshot:
     number published for this character; apply only frames with a larger one), ``epoch``,
     ``rig`` (:class:`RigDescription` map), ``t`` (source time of the last event), ``ts``
     (server receive time of the last event, 0 before any), ``positions`` bin (J*3 float32,
-    like a pose frame's joint data).
+    like a pose frame's joint data), ``trs`` bin (optional: J*14 float32, the same pose in
+    the ``p3q4t3q4`` layout of ``trs/`` frames).
     """
 
-    __slots__ = ("character", "seq", "epoch", "rig", "t", "ts", "positions")
+    __slots__ = ("character", "seq", "epoch", "rig", "t", "ts", "positions", "trs")
 
-    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions, ts=0.0):
+    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions, ts=0.0, trs=None):
         self.character, self.seq, self.epoch, self.rig, self.t = character, seq, epoch, rig, t
         self.ts = ts
         self.positions = np.asarray(positions, dtype=_F32).reshape(-1, 3)
+        self.trs = None if trs is None else np.asarray(trs, dtype=_F32).reshape(-1, TRS_WIDTH)
 
     def to_map(self) -> dict:
-        return {"character": self.character, "seq": self.seq, "epoch": self.epoch,
-                "rig": self.rig.to_map(), "t": self.t, "ts": self.ts,
-                "positions": _f32_bytes(self.positions, (3,))}
+        m = {"character": self.character, "seq": self.seq, "epoch": self.epoch,
+             "rig": self.rig.to_map(), "t": self.t, "ts": self.ts,
+             "positions": _f32_bytes(self.positions, (3,))}
+        if self.trs is not None:
+            m["trs"] = _f32_bytes(self.trs, (TRS_WIDTH,))
+        return m
 
-    def as_frame(self) -> PoseFrame:
-        """The snapshot's pose as a frame (``changed``: every region)."""
+    def as_frame(self, local: bool = False) -> PoseFrame:
+        """The snapshot's pose as a frame (``changed``: every region); ``local``: as a ``trs/``
+        frame (needs the snapshot's ``trs``)."""
         return PoseFrame(self.character, self.seq, self.epoch, self.t, self.ts,
-                         tuple(self.rig.regions), self.rig.rig, self.positions)
+                         tuple(self.rig.regions), self.rig.rig, self.positions,
+                         self.trs if local else None)
 
     @classmethod
     def from_map(cls, m) -> "Snapshot":
@@ -376,7 +451,10 @@ class Snapshot:
         try:
             rig = RigDescription.from_map(m["rig"])
             pos = _f32_array(m["positions"], (len(rig.joint_names), 3), "snapshot.positions")
-            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos, m.get("ts", 0.0))
+            trs = m.get("trs")
+            if trs is not None:
+                trs = _f32_array(trs, (len(rig.joint_names), TRS_WIDTH), "snapshot.trs")
+            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos, m.get("ts", 0.0), trs)
         except KeyError as e:
             raise ProtocolError(f"snapshot.{e.args[0]}", "missing") from None
 

@@ -27,6 +27,7 @@ import zmq
 
 from core.errors import CoreError, EventError
 from core.events import COMMANDS, event_from_dict
+from core.transforms import JointFrames
 
 from . import protocol as P
 from .protocol import (DEFAULT_BASE, Endpoints, Heartbeat, PoseFrame, ProtocolError, Reply,  # noqa: F401
@@ -61,7 +62,8 @@ class _Slot:
 
     def __init__(self, name, character, session):
         self.name, self.character, self.session = name, character, session
-        self.description = RigDescription.of_character(character)
+        self.frames = JointFrames.of_rig(character.rig)   # rest rotations: local transforms
+        self.description = RigDescription.of_character(character, self.frames)
         self.rig = self.description.rig
         self.seq = 0
         self.t = 0.0              # source time of the last applied event
@@ -116,8 +118,12 @@ class PosingServer:
         self.events = self._socket(zmq.PULL, endpoints.events, RCVHWM=o.in_hwm)
         self.commands = self._socket(zmq.ROUTER, endpoints.commands, RCVHWM=o.in_hwm,
                                      ROUTER_MANDATORY=0)
-        self.poses = self._socket(zmq.PUB, endpoints.poses, SNDHWM=o.pub_hwm,
+        # XPUB: a PUB that also tells which topics are subscribed, so that frames with local
+        # transforms (``trs/<character>``) are computed only while someone wants them.
+        self.poses = self._socket(zmq.XPUB, endpoints.poses, SNDHWM=o.pub_hwm,
                                   **({"SNDBUF": o.pub_sndbuf} if o.pub_sndbuf > 0 else {}))
+        self._subscriptions = set()   # topic prefixes subscribers asked for
+        self._local_wanted = {}       # character -> bool (cache, cleared when subscriptions change)
         self.bound = Endpoints(*[[s.getsockopt_string(zmq.LAST_ENDPOINT)] if len(eps) == 1 else list(eps)
                                  for s, eps in ((self.events, endpoints.events),
                                                 (self.commands, endpoints.commands),
@@ -126,7 +132,7 @@ class PosingServer:
     def _socket(self, kind, endpoints, **opts):
         s = self.ctx.socket(kind)
         s.setsockopt(zmq.LINGER, 200)
-        if kind != zmq.PUB:
+        if kind not in (zmq.PUB, zmq.XPUB):
             s.setsockopt(zmq.MAXMSGSIZE, P.HARD_MAX_MESSAGE)
         for k, v in opts.items():
             s.setsockopt(getattr(zmq, k), v)
@@ -151,7 +157,9 @@ class PosingServer:
             self.set_leader(slot, leader)
         self.slots[name] = slot
         slot.seq += 1
-        RigChanged(name, slot.seq, self.epoch, time.time(), len(character.rig), slot.rig).send(self.poses)
+        rig_changed = RigChanged(name, slot.seq, self.epoch, time.time(), len(character.rig), slot.rig)
+        rig_changed.send(self.poses)
+        rig_changed.send(self.poses, local=True)
         self.counters["published"] += 1
         log.info("character %s loaded: %d joints, rig %s", name, len(character.rig), slot.rig)
         return slot
@@ -174,11 +182,14 @@ class PosingServer:
         poller = zmq.Poller()
         poller.register(self.events, zmq.POLLIN)
         poller.register(self.commands, zmq.POLLIN)
+        poller.register(self.poses, zmq.POLLIN)       # XPUB: (un)subscriptions
         self._running = True
         batch, hb = self.options.batch, self.options.heartbeat
         next_hb = time.monotonic() + (hb if hb > 0 else 1.0)
         while self._running:
             ready = dict(poller.poll(self.options.poll_ms))
+            if self.poses in ready:
+                self.read_subscriptions()
             if time.monotonic() >= next_hb:
                 if hb > 0:
                     self.heartbeat()
@@ -203,7 +214,36 @@ class PosingServer:
         """Tell subscribers, per character, the last seq published (see :class:`Heartbeat`)."""
         ts = time.time()
         for s in self.slots.values():
-            Heartbeat(s.name, s.seq, self.epoch, ts, s.rig).send(self.poses)
+            hb = Heartbeat(s.name, s.seq, self.epoch, ts, s.rig)
+            hb.send(self.poses)
+            hb.send(self.poses, local=True)
+
+    def read_subscriptions(self) -> None:
+        """Read the XPUB's subscribe (``\\x01`` + prefix) and unsubscribe (``\\x00`` +
+        prefix) messages: libzmq passes the first subscription to a prefix and the removal
+        of its last one, so a set of prefixes is the whole state."""
+        while True:
+            try:
+                msg = self.poses.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            if not msg:
+                continue
+            if msg[0] == 1:
+                self._subscriptions.add(msg[1:])
+            elif msg[0] == 0:
+                self._subscriptions.discard(msg[1:])
+            self._local_wanted.clear()
+
+    def local_wanted(self, name: str) -> bool:
+        """Whether a subscriber's prefix covers ``trs/<name>``."""
+        if self.poses.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+            self.read_subscriptions()      # a subscription that arrived within this loop turn
+        wanted = self._local_wanted.get(name)
+        if wanted is None:
+            topic = P.topic_for(name, local=True)
+            wanted = self._local_wanted[name] = any(topic.startswith(p) for p in self._subscriptions)
+        return wanted
 
     def stop(self) -> None:
         self._running = False
@@ -267,7 +307,7 @@ class PosingServer:
 
     def _publish_all(self, slot, t, ts, pose) -> int:
         """Publish a character's new pose, then retarget it onto its followers."""
-        seq = self._publish(slot, t, ts, pose.changed, pose.positions)
+        seq = self._publish(slot, t, ts, pose.changed, pose.positions, _rotations(pose))
         for f in self.followers(slot.name):
             # retarget: the changed regions' pose state, mapped into the follower's own
             # deformation spaces (as core.posing.RetargetGroup does)
@@ -280,7 +320,7 @@ class PosingServer:
                 self._reject(_Rejected("rejected", f"retarget onto {f.name!r}: {e}", None))
                 continue
             f.t, f.ts = t, ts
-            self._publish(f, t, ts, fpose.changed, fpose.positions)
+            self._publish(f, t, ts, fpose.changed, fpose.positions, _rotations(fpose))
         return seq
 
     def _record(self, event, ts) -> None:
@@ -334,9 +374,12 @@ class PosingServer:
         if pose is not None:
             self._publish_all(slot, cancel.t, ts, pose)
 
-    def _publish(self, slot, t, ts, changed, positions) -> int:
+    def _publish(self, slot, t, ts, changed, positions, rotations=None) -> int:
         slot.seq += 1
         PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, positions).send(self.poses)
+        if self.local_wanted(slot.name):
+            PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, None,
+                      P.joint_trs(slot.frames, positions, rotations)).send(self.poses)
         self.counters["published"] += 1
         return slot.seq
 
@@ -429,8 +472,9 @@ class PosingServer:
 
     def op_snapshot(self, body, ts) -> dict:
         s = self._slot(body)
-        return {"snapshot": Snapshot(s.name, s.seq, self.epoch, s.description, s.t,
-                                     s.session.pose().positions, s.ts).to_map()}
+        pose = s.session.pose()
+        return {"snapshot": Snapshot(s.name, s.seq, self.epoch, s.description, s.t, pose.positions, s.ts,
+                                     P.joint_trs(s.frames, pose.positions, _rotations(pose))).to_map()}
 
     def op_event(self, body, ts) -> dict:
         ev = body.get("event")
@@ -469,7 +513,7 @@ class PosingServer:
             pose = s.session.load_state(body.get("state"))
         except (CoreError, TypeError, KeyError) as e:
             raise _Rejected("rejected", f"load_state: {type(e).__name__}: {e}", "state") from None
-        return {"seq": self._publish(s, s.t, ts, pose.changed, pose.positions)}
+        return {"seq": self._publish(s, s.t, ts, pose.changed, pose.positions, _rotations(pose))}
 
     def op_list_poses(self, body, ts) -> dict:
         s = self._slot(body)
@@ -511,6 +555,11 @@ _OPS = {"status": PosingServer.op_status, "snapshot": PosingServer.op_snapshot,
         "follow": PosingServer.op_follow, "state": PosingServer.op_state,
         "load_state": PosingServer.op_load_state, "list_poses": PosingServer.op_list_poses,
         "record": PosingServer.op_record}
+
+
+def _rotations(pose):
+    """A pose's (J, 4) world-from-rest rotations, or None (all identity; poses without them)."""
+    return getattr(pose, "rotations", None)
 
 
 def _default_recorder(path, server):
