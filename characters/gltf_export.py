@@ -32,6 +32,7 @@ import scipy.sparse
 from scipy.spatial.transform import Rotation
 
 from core.character import Character, Rig
+from core.transforms import TransformError, rest_rotations
 
 MAX_INFLUENCES = 4
 GENERATOR = "sketch-express"
@@ -86,14 +87,12 @@ def file_rig(rig: Rig) -> Rig:
 
     Joint world positions, and the skinning of translation-only poses, are the same on both rigs.
     """
-    linear = rig.rest_world[:, :3, :3]
-    u, sv, vt = np.linalg.svd(linear)
-    if np.any(sv[:, -1] < 1e-12 * np.maximum(sv[:, 0], 1e-300)):
-        bad = int(np.flatnonzero(sv[:, -1] < 1e-12 * np.maximum(sv[:, 0], 1e-300))[0])
-        raise ExportError(f"joint {rig.joint_names[bad]!r}: rest transform has a zero scale")
-    u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]               # a proper rotation
+    try:
+        rotation = rest_rotations(rig.rest_world)     # the rest rotations of trs/ frames too
+    except TransformError as e:
+        raise ExportError(f"joint {rig.joint_names[e.joint]!r}: rest transform has a zero scale") from None
     rest = np.tile(np.eye(4), (len(rig), 1, 1))
-    rest[:, :3, :3] = u @ vt
+    rest[:, :3, :3] = rotation
     rest[:, :3, 3] = rig.rest_world[:, :3, 3]
     return Rig(rig.joint_names, rig.parents, rest)
 

@@ -20,82 +20,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from .quaternion import canonical, conjugate, from_matrix, multiply, rotate, to_matrix
+
 
 class TransformError(ValueError):
-    """Arrays of the wrong shape or values (names which and why)."""
+    """Arrays of the wrong shape or values (names which and why); ``joint``: the index of the
+    joint at fault, when there is one."""
 
-
-# --------------------------------------------------------------------------- quaternions
-def quat_from_matrix(m) -> np.ndarray:
-    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions x y z w, ``w >= 0``."""
-    m = np.asarray(m, dtype=np.float64)
-    t = np.trace(m, axis1=-2, axis2=-1)
-    d = np.diagonal(m, axis1=-2, axis2=-1)
-    # Shepperd's method: build from the largest of (w, x, y, z) for stability.
-    cand = np.stack([1 + t, 1 + 2 * d[..., 0] - t, 1 + 2 * d[..., 1] - t, 1 + 2 * d[..., 2] - t], -1)
-    k = np.argmax(cand, axis=-1)
-    s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], -1)[..., 0], 1e-300)) * 2  # 4 * |largest|
-    q = np.empty(m.shape[:-2] + (4,))
-    a = m
-    w_ = k == 0
-    x_ = k == 1
-    y_ = k == 2
-    z_ = k == 3
-    q[..., 3] = np.select([w_, x_, y_, z_], [s / 4, (a[..., 2, 1] - a[..., 1, 2]) / s,
-                                              (a[..., 0, 2] - a[..., 2, 0]) / s, (a[..., 1, 0] - a[..., 0, 1]) / s])
-    q[..., 0] = np.select([w_, x_, y_, z_], [(a[..., 2, 1] - a[..., 1, 2]) / s, s / 4,
-                                              (a[..., 0, 1] + a[..., 1, 0]) / s, (a[..., 0, 2] + a[..., 2, 0]) / s])
-    q[..., 1] = np.select([w_, x_, y_, z_], [(a[..., 0, 2] - a[..., 2, 0]) / s, (a[..., 0, 1] + a[..., 1, 0]) / s,
-                                              s / 4, (a[..., 1, 2] + a[..., 2, 1]) / s])
-    q[..., 2] = np.select([w_, x_, y_, z_], [(a[..., 1, 0] - a[..., 0, 1]) / s, (a[..., 0, 2] + a[..., 2, 0]) / s,
-                                              (a[..., 1, 2] + a[..., 2, 1]) / s, s / 4])
-    return canonical(q)
-
-
-def quat_to_matrix(q) -> np.ndarray:
-    """(..., 4) quaternions x y z w (normalised here) -> (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
-
-
-def quat_multiply(a, b) -> np.ndarray:
-    """(..., 4) Hamilton products ``a * b`` (x y z w): rotate by b, then by a."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], -1)
-
-
-def quat_conjugate(q) -> np.ndarray:
-    """(..., 4) the inverse of unit quaternions."""
-    q = np.array(q, dtype=np.float64)
-    q[..., :3] *= -1
-    return q
-
-
-def quat_rotate(q, v) -> np.ndarray:
-    """(..., 3) vectors ``v`` rotated by unit quaternions ``q`` (..., 4)."""
-    q = np.asarray(q, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    u, w = q[..., :3], q[..., 3:4]
-    t = 2 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def canonical(q) -> np.ndarray:
-    """(..., 4) unit quaternions with ``w >= 0`` (q and -q are the same rotation)."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., 3:4] < 0, -q, q)
+    def __init__(self, message: str, joint: int | None = None):
+        super().__init__(message)
+        self.joint = joint
 
 
 # --------------------------------------------------------------------------- rig
@@ -114,7 +48,8 @@ def rest_rotations(rest_world) -> np.ndarray:
     u, sv, vt = np.linalg.svd(rest[:, :3, :3])
     bad = sv[:, -1] < 1e-12 * np.maximum(sv[:, 0], 1e-300)
     if np.any(bad):
-        raise TransformError(f"rest_world[{int(np.flatnonzero(bad)[0])}]: rest transform has a zero scale")
+        j = int(np.flatnonzero(bad)[0])
+        raise TransformError(f"rest_world[{j}]: rest transform has a zero scale", j)
     u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]
     return u @ vt
 
@@ -137,14 +72,14 @@ class JointFrames:
         if np.any(self.parents < -1) or np.any(self.parents >= J):
             raise TransformError("parents: index out of range")
         self.rest_rotation = rest_rotations(rest)                   # (J, 3, 3)
-        self.rest_quat = quat_from_matrix(self.rest_rotation)       # (J, 4)
+        self.rest_quat = from_matrix(self.rest_rotation)       # (J, 4)
         self.child = np.flatnonzero(self.parents >= 0)
         self.parent_of_child = self.parents[self.child]
         self._parent_rest_t = np.ascontiguousarray(
             self.rest_rotation[self.parent_of_child].transpose(0, 2, 1))   # (C, 3, 3): R_p^-1
         q = self.rest_quat.copy()
         if len(self.child):
-            q[self.child] = canonical(quat_multiply(quat_conjugate(self.rest_quat[self.parent_of_child]),
+            q[self.child] = canonical(multiply(conjugate(self.rest_quat[self.parent_of_child]),
                                                     self.rest_quat[self.child]))
         self._rest_local_q = q
         self.rest_positions = rest[:, :3, 3].copy()
@@ -171,7 +106,7 @@ class JointFrames:
         n = np.linalg.norm(q, axis=1)
         if np.any(n < 1e-9):
             raise TransformError(f"rotations[{int(np.flatnonzero(n < 1e-9)[0])}]: zero quaternion")
-        return canonical(quat_multiply(q, self.rest_quat))
+        return canonical(multiply(q, self.rest_quat))
 
     def local(self, positions, rotations=None):
         """Parent-relative transforms of a pose.
@@ -198,15 +133,15 @@ class JointFrames:
         world = self.world_rotations(rotations)
         q = world.copy()
         if len(c):
-            inv = quat_conjugate(world[p])
-            t[c] = quat_rotate(inv, x[c] - x[p])
-            q[c] = canonical(quat_multiply(inv, world[c]))
+            inv = conjugate(world[p])
+            t[c] = rotate(inv, x[c] - x[p])
+            q[c] = canonical(multiply(inv, world[c]))
         return t, q
 
     def world(self, positions, rotations=None) -> np.ndarray:
         """(J, 4, 4) world transforms of a pose (rotation ``W_j``, translation the position)."""
         x = np.asarray(positions, dtype=np.float64)
         m = np.tile(np.eye(4), (len(self), 1, 1))
-        m[:, :3, :3] = quat_to_matrix(self.world_rotations(rotations))
+        m[:, :3, :3] = to_matrix(self.world_rotations(rotations))
         m[:, :3, 3] = x
         return m

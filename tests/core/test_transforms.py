@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from core.transforms import (JointFrames, TransformError, canonical, quat_from_matrix, quat_multiply,
-                             quat_rotate, quat_to_matrix, rest_rotations)
+from core.quaternion import canonical, from_matrix as quat_from_matrix, multiply as quat_multiply
+from core.quaternion import rotate as quat_rotate, to_matrix as quat_to_matrix
+from core.transforms import JointFrames, TransformError, rest_rotations
 
 
 def random_rig(n=9, seed=0, scaled=True):
@@ -86,3 +87,28 @@ def test_bad_input_names_the_array():
     bad[3, :3, :3] = 0
     with pytest.raises(TransformError, match=r"rest_world\[3\]: rest transform has a zero scale"):
         JointFrames(parents, bad)
+
+
+def test_the_worked_example_of_docs_protocol():
+    """The numbers of docs/protocol.md §Local transforms, worked example."""
+    from core.quaternion import from_axis_angle
+    rest = np.tile(np.eye(4), (3, 1, 1))
+    rest[1, :3, 3], rest[2, :3, 3] = (0, -0.03, 0.02), (0, -0.08, 0.06)
+    rest[1, :3, :3] = Rotation.from_euler("x", 30, degrees=True).as_matrix()
+    frames = JointFrames([-1, 0, 1], rest)
+    t, q = frames.rest_local
+    assert np.allclose(t[2], (0, -0.023301, 0.059641), atol=1e-6)
+    assert np.allclose(q[1], (0.258819, 0, 0, 0.965926), atol=1e-6)
+    assert np.allclose(q[2], (-0.258819, 0, 0, 0.965926), atol=1e-6)
+    x = np.array([[0, 0, 0], [0, -0.032, 0.021], [0.001, -0.085, 0.062]])
+    t, q = frames.local(x)
+    assert np.allclose(t[2], (0.001, -0.025399, 0.062007), atol=1e-6)
+    assert np.allclose(q[2], (-0.258819, 0, 0, 0.965926), atol=1e-6)
+    turn = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    turn[1] = turn[2] = from_axis_angle([1, 0, 0], np.radians(10))
+    assert np.allclose(turn[1], (0.087156, 0, 0, 0.996195), atol=1e-6)
+    t, q = frames.local(x, turn)
+    assert np.allclose(q[1], (0.342020, 0, 0, 0.939693), atol=1e-6)
+    assert np.allclose(frames.world_rotations(turn)[2], (0.087156, 0, 0, 0.996195), atol=1e-6)
+    assert np.allclose(q[2], (-0.258819, 0, 0, 0.965926), atol=1e-6)
+    assert np.allclose(t[2], (0.001, -0.014246, 0.065476), atol=1e-6)

@@ -1,11 +1,13 @@
 // A posing-server subscriber in Node.js, written from docs/protocol.md alone.
 //
 // usage: node subscriber.mjs --poses EP --commands EP [--character NAME] [--count N]
-//                            [--timeout-ms MS] [--ready-file FILE]
+//                            [--timeout-ms MS] [--ready-file FILE] [--local]
 //
 // Subscribes first, then takes a snapshot (Clone pattern), then prints one JSON line per
 // new pose frame: {"seq", "t", "ts", "changed", "positions": [[x, y, z], ...]}. The first
-// line is {"snapshot": {...}}. Exits 0 after --count frames, 3 when no frame came within
+// line is {"snapshot": {...}}. With --local it subscribes to the frames with local
+// transforms (topic trs/<character>, layout p3q4t3q4) and each line also has
+// "rotations" (world), "local_translations" and "local_rotations" (x y z w). Exits 0 after --count frames, 3 when no frame came within
 // --timeout-ms. With --ready-file it writes the file once it is subscribed and has the
 // snapshot (so a test can start sending).
 import { writeFileSync } from "node:fs";
@@ -13,9 +15,10 @@ import { Dealer, Subscriber } from "zeromq";
 import { decode, encode } from "@msgpack/msgpack";
 
 function parseArgs(argv) {
-  const a = { character: "default", count: 1, timeoutMs: 5000, readyFile: null };
+  const a = { character: "default", count: 1, timeoutMs: 5000, readyFile: null, local: false };
   for (let i = 0; i < argv.length; i += 2) {
     const [k, v] = [argv[i], argv[i + 1]];
+    if (k === "--local") { a.local = true; i -= 1; continue; }
     if (k === "--poses") a.poses = v;
     else if (k === "--commands") a.commands = v;
     else if (k === "--character") a.character = v;
@@ -37,6 +40,29 @@ function positionsOf(bytes, joints) {
     out.push([0, 1, 2].map((k) => view.getFloat32((j * 3 + k) * 4, true)));
   }
   return out;
+}
+
+// Layout p3q4t3q4: per joint 14 little-endian float32 -- world position (3), world rotation
+// (4), translation relative to the parent (3), rotation relative to the parent (4).
+function transformsOf(bytes, joints) {
+  if (bytes.length !== joints * 56) throw new Error(`expected ${joints * 56} bytes, got ${bytes.length}`);
+  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  const take = (j, from, n) => Array.from({ length: n }, (_, k) => view.getFloat32((j * 14 + from + k) * 4, true));
+  const out = { positions: [], rotations: [], local_translations: [], local_rotations: [] };
+  for (let j = 0; j < joints; j++) {
+    out.positions.push(take(j, 0, 3));
+    out.rotations.push(take(j, 3, 4));
+    out.local_translations.push(take(j, 7, 3));
+    out.local_rotations.push(take(j, 10, 4));
+  }
+  return out;
+}
+
+// One pose frame's joint data, by the header's layout (unknown layouts are skipped).
+function jointsOf(h, payload) {
+  if (h.layout === "p3") return { positions: positionsOf(payload, h.joints) };
+  if (h.layout === "p3q4t3q4") return transformsOf(payload, h.joints);
+  return null;
 }
 
 let requestId = 0;
@@ -82,7 +108,7 @@ async function handshake(socket, ms) {
 
 async function main() {
   const args = parseArgs(process.argv.slice(2));
-  const topic = `pose/${args.character}`;
+  const topic = `${args.local ? "trs" : "pose"}/${args.character}`;
   const sub = new Subscriber({ receiveTimeout: args.timeoutMs, linger: 0 });
   sub.subscribe(topic); // subscribe first, then snapshot
   const connected = handshake(sub, 2000);
@@ -123,11 +149,12 @@ async function main() {
       if (h.type !== "pose" || h.seq <= seq || h.rig !== snap.rig.rig) continue;
     }
     if (h.type !== "pose" || h.seq <= seq) continue;
+    const joints = jointsOf(h, payload);
+    if (joints === null) continue;
     if (h.seq > seq + 1) gaps += h.seq - seq - 1;
     seq = h.seq;
     received += 1;
-    console.log(JSON.stringify({ seq: h.seq, t: h.t, ts: h.ts, changed: h.changed, gaps,
-      positions: positionsOf(payload, h.joints) }));
+    console.log(JSON.stringify({ seq: h.seq, t: h.t, ts: h.ts, changed: h.changed, gaps, ...joints }));
   }
   sub.close();
   dealer.close();
