@@ -11,14 +11,7 @@ from pathlib import Path
 
 from core.character import Character
 
-
-class CharacterFileError(Exception):
-    """A character file could not be read: names the file, the field and the problem."""
-
-    def __init__(self, path, problem: str, field: str | None = None):
-        self.path, self.field, self.problem = str(path), field, problem
-        where = f"{path}: {field}: " if field else f"{path}: "
-        super().__init__(where + problem)
+from .errors import CharacterFileError, CharactersError, ExportError, PoseFileError  # noqa: F401
 
 
 @functools.lru_cache(maxsize=4)

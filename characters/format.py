@@ -27,7 +27,7 @@ import scipy.sparse
 from core.character import Canvas, Character, Region, Rig, Setup, WEIGHT_TOLERANCE
 from core.errors import CharacterError
 
-from . import CharacterFileError
+from .errors import CharacterFileError
 from .jsonfile import read_json_object
 
 CHARACTER_FORMAT = "sketchx-character"

@@ -34,6 +34,8 @@ from scipy.spatial.transform import Rotation
 from core.character import Character, Rig
 from core.transforms import TransformError, rest_rotations
 
+from .errors import ExportError
+
 MAX_INFLUENCES = 4
 GENERATOR = "sketch-express"
 
@@ -41,10 +43,6 @@ _FLOAT, _UBYTE, _USHORT, _UINT = (pygltflib.FLOAT, pygltflib.UNSIGNED_BYTE,
                                   pygltflib.UNSIGNED_SHORT, pygltflib.UNSIGNED_INT)
 _NUMPY = {_FLOAT: np.float32, _UBYTE: np.uint8, _USHORT: np.uint16, _UINT: np.uint32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
-
-
-class ExportError(ValueError):
-    """The character or the frames cannot be written as glTF (names what and why)."""
 
 
 # --------------------------------------------------------------------------- rig maths

@@ -28,7 +28,7 @@ from urllib.parse import unquote
 import numpy as np
 import scipy.sparse
 
-from . import CharacterFileError
+from .errors import CharacterFileError
 
 _COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
               5125: np.uint32, 5126: np.float32}

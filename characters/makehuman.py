@@ -36,7 +36,7 @@ import numpy as np
 from core.character import Canvas, Character, Region, Rig, Setup
 from core.raycast import RayCaster
 
-from . import CharacterFileError
+from .errors import CharacterFileError
 from .autorig import HUMAN_NOSE_TO_CHIN, find_face_box, round_d
 from .autoweights import auto_weights
 from .default_head.setup import CANVASES

@@ -16,7 +16,7 @@ import numpy as np
 
 from core.character import Rig
 
-from . import CharacterFileError
+from .errors import CharacterFileError
 from .autoweights import auto_weights
 
 GLTF_SUFFIXES = (".glb", ".gltf")

@@ -31,20 +31,12 @@ from pathlib import Path
 
 from core.animation import Animation
 from core.poses import PoseError, STATE_VERSION, check_regions, validate_state
+from .errors import PoseFileError
 from .jsonfile import read_json_object
 
 POSE_FORMAT = "sketchx-pose"
 ANIMATION_FORMAT = "sketchx-animation"
 FILE_VERSION = 1
-
-
-class PoseFileError(Exception):
-    """A pose or animation file could not be read or does not fit: names file, field, problem."""
-
-    def __init__(self, path, problem: str, field: str | None = None):
-        self.path, self.field, self.problem = str(path), field, problem
-        where = f"{path}: {field}: " if field else f"{path}: "
-        super().__init__(where + problem)
 
 
 @dataclass(frozen=True)

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import CoreError
+
 
 def matrix_from_column_major(values) -> np.ndarray:
     """(4, 4) from 16 numbers in column-major order."""
     m = np.asarray(values, dtype=np.float64).reshape(-1)
     if m.shape != (16,) or not np.all(np.isfinite(m)):
-        raise ValueError(f"expected 16 finite numbers, got {m.size}")
+        raise CoreError(f"expected 16 finite numbers, got {m.size}")
     return m.reshape(4, 4).T
 
 
@@ -39,23 +41,23 @@ def pixel_ray(px: float, py: float, view, projection, viewport):
     """
     vx, vy, w, h = (float(v) for v in viewport)
     if w <= 0 or h <= 0:
-        raise ValueError(f"viewport: width and height must be > 0, got {w} x {h}")
+        raise CoreError(f"viewport: width and height must be > 0, got {w} x {h}")
     ndc_x = 2.0 * (px - vx) / w - 1.0
     ndc_y = 1.0 - 2.0 * (py - vy) / h
     pv = np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)
     try:
         inv = np.linalg.inv(pv)
     except np.linalg.LinAlgError:
-        raise ValueError("camera: projection · view is singular") from None
+        raise CoreError("camera: projection · view is singular") from None
     near = inv @ np.array([ndc_x, ndc_y, -1.0, 1.0])
     far = inv @ np.array([ndc_x, ndc_y, 1.0, 1.0])
     if near[3] == 0 or far[3] == 0:
-        raise ValueError("camera: pixel does not unproject to a finite point")
+        raise CoreError("camera: pixel does not unproject to a finite point")
     near, far = near[:3] / near[3], far[:3] / far[3]
     d = far - near
     n = np.linalg.norm(d)
     if not np.isfinite(n) or n == 0:
-        raise ValueError("camera: degenerate ray")
+        raise CoreError("camera: degenerate ray")
     return near, d / n
 
 

@@ -1,8 +1,19 @@
-"""One error family for the core. Every message names what was wrong."""
+"""The project's one error base, and the core's error family. Every message names what was wrong.
+
+:class:`SketchxError` is the base of every error the project raises on purpose; each part has
+one family under it (``core``: :class:`CoreError`; ``devices.errors.DeviceError``;
+``recordings.errors.RecordingError``; ``characters.errors.CharactersError``;
+``service.errors.ServiceError``; ``sketchx.errors.CliError``). It sits here, on the bottom
+floor, so that every part can import it. The command line catches it once.
+"""
 
 
-class CoreError(ValueError):
-    """Base of every error the core raises."""
+class SketchxError(Exception):
+    """Base of every error the project raises on purpose (one family per part below it)."""
+
+
+class CoreError(SketchxError, ValueError):
+    """Base of every error the core raises (a ``ValueError``: bad values, shapes or names)."""
 
 
 class CharacterError(CoreError):

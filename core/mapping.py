@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import CoreError
 from .raycast import RayCaster
 
 #: p_aux = j + n · TANGENT_OFFSET · (model size): "n scaled to the model" (§4.2).
@@ -35,7 +36,7 @@ def affine_map(c0, c1, b0, b1):
     c0, c1 = np.asarray(c0, dtype=np.float64), np.asarray(c1, dtype=np.float64)
     b0, b1 = np.asarray(b0, dtype=np.float64), np.asarray(b1, dtype=np.float64)
     if np.any(c1 == c0):
-        raise ValueError("affine_map: empty source interval")
+        raise CoreError("affine_map: empty source interval")
     a = (b1 - b0) / (c1 - c0)
     return a, b1 - c1 * a
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
+from .errors import CoreError
+
 DEGREE = 3
 
 
@@ -27,7 +29,7 @@ class EPCurve:
     def __init__(self, edit_points):
         ep = np.array(edit_points, dtype=np.float64)
         if ep.ndim != 2 or len(ep) < 2:
-            raise ValueError(f"EPCurve: expected (k >= 2, d) edit points, got shape {ep.shape}")
+            raise CoreError(f"EPCurve: expected (k >= 2, d) edit points, got shape {ep.shape}")
         self._ep = ep
         self._ep.setflags(write=False)
         self._build()

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import quaternion
+from .errors import CoreError
 
 
 def skin(character, positions, rotations=None) -> np.ndarray:
@@ -30,7 +31,7 @@ def skin(character, positions, rotations=None) -> np.ndarray:
         return out
     q = np.asarray(rotations, dtype=np.float64)
     if q.shape != (len(rest), 4):
-        raise ValueError(f"rotations: expected ({len(rest)}, 4), got {q.shape}")
+        raise CoreError(f"rotations: expected ({len(rest)}, 4), got {q.shape}")
     turning = np.flatnonzero(np.abs(q[:, 3]) < 1.0 - 1e-15)
     if len(turning) == 0:
         return out

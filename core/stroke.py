@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from .errors import CoreError
+
 MIN_EDIT_POINTS = 3
 
 
@@ -115,7 +117,7 @@ class OneEuroFilter:
 
     def __init__(self, min_cutoff: float = 1.0, beta: float = 0.007, d_cutoff: float = 1.0):
         if min_cutoff <= 0 or d_cutoff <= 0 or beta < 0:
-            raise ValueError("OneEuroFilter: min_cutoff and d_cutoff must be > 0, beta >= 0")
+            raise CoreError("OneEuroFilter: min_cutoff and d_cutoff must be > 0, beta >= 0")
         self.min_cutoff, self.beta, self.d_cutoff = float(min_cutoff), float(beta), float(d_cutoff)
         self.reset()
 

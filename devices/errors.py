@@ -1,8 +1,10 @@
 """One error family for input sources. Every message names the device, field or value."""
 from __future__ import annotations
 
+from core.errors import SketchxError
 
-class DeviceError(Exception):
+
+class DeviceError(SketchxError):
     """Base of every error a source raises (open, read, decode, configuration)."""
 
 

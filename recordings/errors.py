@@ -1,8 +1,10 @@
 """One error family for recordings and their importers. Messages name file, offset/line, field."""
 from __future__ import annotations
 
+from core.errors import SketchxError
 
-class RecordingError(Exception):
+
+class RecordingError(SketchxError):
     """Base of every recording error."""
 
 

@@ -26,17 +26,10 @@ import time
 import numpy as np
 import zmq
 
+from .errors import ServiceError  # noqa: F401  (raised by Client.request)
 from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, Heartbeat, PoseFrame, ProtocolError,
                        Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX, decode_update,
                        topic_for)
-
-
-class ServiceError(Exception):
-    """The server answered ``ok: false``: ``code``, ``field`` and ``message`` from its reply."""
-
-    def __init__(self, code, message, field=None):
-        self.code, self.field, self.message = code, field, message
-        super().__init__(f"{code}: {message}" + (f" (field {field})" if field else ""))
 
 
 def _endpoints(where) -> Endpoints:

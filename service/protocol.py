@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import msgpack
 import numpy as np
 
+from .errors import EndpointError, ProtocolError  # noqa: F401  (ProtocolError: part of this module's API)
+
 #: Where a server binds by default: events PORT, commands PORT+1, poses PORT+2.
 DEFAULT_BASE = "tcp://127.0.0.1:5570"
 
@@ -56,14 +58,6 @@ HARD_MAX_MESSAGE = 1024 * 1024
 _F32 = np.dtype("<f4")
 _packb = msgpack.Packer(use_bin_type=True).pack
 _unpackb = msgpack.unpackb  # raw=False (str as str) is msgpack >= 1.0's default
-
-
-class ProtocolError(Exception):
-    """A message that does not follow the protocol; names the frame/field and the problem."""
-
-    def __init__(self, field: str, problem: str, code: str = "malformed"):
-        self.field, self.problem, self.code = field, problem, code
-        super().__init__(f"{field}: {problem}")
 
 
 def pack(obj) -> bytes:
@@ -128,7 +122,7 @@ class Endpoints:
         m = re.fullmatch(r"(ipc|inproc)://(.+)", base)
         if m:
             return cls([f"{base}-events"], [f"{base}-commands"], [f"{base}-poses"])
-        raise ValueError(f"endpoint {base!r}: expected tcp://HOST:PORT, tcp://HOST:*, ipc://PATH or inproc://NAME")
+        raise EndpointError(base, "expected tcp://HOST:PORT, tcp://HOST:*, ipc://PATH or inproc://NAME")
 
     def merge(self, other: "Endpoints") -> "Endpoints":
         return Endpoints(self.events + other.events, self.commands + other.commands, self.poses + other.poses)

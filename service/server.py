@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import zmq
 
-from core.errors import CoreError, EventError
+from core.errors import CoreError, EventError, SketchxError
 from core.events import COMMANDS, event_from_dict
 from core.transforms import JointFrames
 
@@ -92,8 +92,9 @@ class PosingServer:
     endpoints : Endpoints to bind.
     session_factory : ``character -> session`` with ``apply(event) -> Pose | None``,
         ``pose()``, ``state()``, ``load_state(state)``; default ``core.posing.PosingSession``.
-    recorder_factory : ``path -> writer`` with ``write(event_dict, received)`` and ``close()``;
-        default the ``recordings.format`` writer.
+    recorder_factory : ``(path, server) -> writer`` with ``write(event_dict, received)`` and
+        ``close()``; it may raise ``OSError`` or a ``SketchxError`` (the request is then
+        rejected); default :func:`_default_recorder` (the ``recordings.format`` writer).
     """
 
     def __init__(self, endpoints: Endpoints, *, options: ServerOptions | None = None,
@@ -538,7 +539,7 @@ class PosingServer:
         self._stop_recording()
         try:
             self.recorder = self.recorder_factory(path, self)
-        except (OSError, ValueError) as e:
+        except (OSError, SketchxError) as e:
             raise _Rejected("rejected", f"cannot record to {path!r}: {e}", "path") from None
         self.recording_path = path
         log.info("recording to %s", path)
@@ -565,10 +566,6 @@ def _rotations(pose):
 def _default_recorder(path, server):
     """The ``recordings.format`` writer, with a header naming the characters being posed."""
     from recordings import format as rformat
-    from recordings.errors import RecordingError
-    try:
-        return rformat.open_writer(path, characters={n: rformat.character_identity(s.character)
-                                                     for n, s in server.slots.items()},
-                                   meta={"writer": "sketchx serve", "epoch": server.epoch})
-    except RecordingError as e:
-        raise ValueError(str(e)) from None
+    return rformat.open_writer(path, characters={n: rformat.character_identity(s.character)
+                                                 for n, s in server.slots.items()},
+                               meta={"writer": "sketchx serve", "epoch": server.epoch})

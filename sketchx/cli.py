@@ -9,7 +9,9 @@ import argparse
 import importlib
 import sys
 
-from core.errors import CoreError
+from core.errors import SketchxError
+
+from .errors import CliError  # noqa: F401  (commands raise it; kept importable from here)
 
 #: Subcommand modules, in the order ``sketchx --help`` lists them.
 SUBCOMMANDS = [
@@ -25,10 +27,6 @@ SUBCOMMANDS = [
     "sketchx.commands.recording",
     "sketchx.commands.replay",
 ]
-
-
-class CliError(Exception):
-    """A user-facing error: printed as one line, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,14 +59,11 @@ def main(argv=None) -> int:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         return 130
-    except (CliError, CoreError, OSError) as e:
+    except (SketchxError, OSError) as e:   # every part's errors, the CLI's own among them
         msg = str(e) or type(e).__name__
         print(f"sketchx {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
 
 if __name__ == "__main__":  # pragma: no cover
-    # Run the imported module's main, so that ``CliError`` is the class the commands raise
-    # (this file, run as ``__main__``, is a second copy of the module).
-    from sketchx.cli import main as _main
-    sys.exit(_main())
+    sys.exit(main())

@@ -53,12 +53,8 @@ def run(args) -> int:
 
 
 def _load(spec):
-    from characters import CharacterFileError, load_character
-    from sketchx.cli import CliError
-    try:
-        return load_character(spec)
-    except CharacterFileError as e:
-        raise CliError(str(e)) from None
+    from characters import load_character
+    return load_character(spec)
 
 
 # -- check ------------------------------------------------------------------------------------
@@ -193,13 +189,12 @@ def _is_makehuman_rig(doc: dict) -> bool:
 
 
 def _init(args) -> int:
-    from characters import CharacterFileError
     from characters.autorig import JAW_RADIUS, auto_face_rig, propose_setup
     from characters.format import (CHARACTER_FORMAT, VERSION, _read_rig, _write_all, dumps,
                                            read_json, rig_to_dict, save_character, setup_to_dict)
     from characters.makehuman import makehuman_face_character
     from characters.mesh_import import read_mesh
-    from sketchx.cli import CliError
+    from sketchx.errors import CliError
 
     mesh = Path(args.mesh)
     out = Path(args.out)
@@ -227,8 +222,6 @@ def _init(args) -> int:
             rig, setup = c.rig, c.setup
             weights = {"auto": {"radii": {"jaw": JAW_RADIUS * c.metadata["face_box"]["height"]}}}
             how = "the default's 29-joint face rig placed by auto_face_rig"
-    except CharacterFileError as e:
-        raise CliError(str(e)) from None
     except ValueError as e:
         raise CliError(f"{mesh}: {e}") from None
     out.mkdir(parents=True, exist_ok=True)

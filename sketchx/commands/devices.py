@@ -25,7 +25,7 @@ def run(args) -> int:
     from devices.hid.enumerate import list_tablets
     from devices.source import available_sources
 
-    from ..cli import CliError
+    from ..errors import CliError
     try:
         tablets = list_tablets(args.backend)
     except (DeviceError, ImportError, OSError) as e:

@@ -29,10 +29,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from characters import CharacterFileError, load_character
-    from sketchx.cli import CliError
+    from characters import load_character
+    from sketchx.errors import CliError
     from characters.gltf_export import ExportError, export_animation, export_pose
-    from characters.posefile import (PoseFileError, check_animation_fits, check_pose_fits, read_animation,
+    from characters.posefile import (check_animation_fits, check_pose_fits, read_animation,
                                   read_pose)
     if (args.animation is None) == (args.pose is None):
         raise CliError("give either an ANIMATION file or --pose POSE (exactly one)")
@@ -41,16 +41,13 @@ def run(args) -> int:
     if not str(args.out).lower().endswith(".glb"):
         raise CliError(f"--out: expected a .glb path, got {args.out!r}")
     source = args.animation or args.pose
-    try:
-        character = load_character(args.character)
-        if args.pose:
-            pose = read_pose(source)
-            check_pose_fits(source, pose.state, character)
-        else:
-            anim = read_animation(source).animation
-            check_animation_fits(source, anim, character)
-    except (CharacterFileError, PoseFileError) as e:
-        raise CliError(str(e)) from None
+    character = load_character(args.character)
+    if args.pose:
+        pose = read_pose(source)
+        check_pose_fits(source, pose.state, character)
+    else:
+        anim = read_animation(source).animation
+        check_animation_fits(source, anim, character)
     try:
         if args.pose:
             export_pose(args.out, character, pose.state)

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from core.errors import CoreError
-from core.poses import PoseError, mirror_region, mirror_state
+from core.poses import mirror_region, mirror_state
 
 NAME = "pose"
 HELP = "apply a pose file to a character, or mirror a region's pose onto its twin"
@@ -48,36 +48,25 @@ def run(args) -> int:
 
 
 def _load(spec):
-    from characters import CharacterFileError, load_character
-    from sketchx.cli import CliError
-    try:
-        return load_character(spec)
-    except CharacterFileError as e:
-        raise CliError(str(e)) from None
+    from characters import load_character
+    return load_character(spec)
 
 
 def _read(path):
-    from sketchx.cli import CliError
-    from characters.posefile import PoseFileError, read_pose
-    try:
-        return read_pose(path)
-    except PoseFileError as e:
-        raise CliError(str(e)) from None
+    from characters.posefile import read_pose
+    return read_pose(path)
 
 
 def apply_pose_file(path, character):
     """(J, 3) joint world positions of the pose file ``path`` applied to ``character``."""
     from core.posing import PosingSession
-    from sketchx.cli import CliError
-    from characters.posefile import PoseFileError, check_pose_fits
+    from sketchx.errors import CliError
+    from characters.posefile import check_pose_fits
     pose = _read(path)
     if pose.setup_hash and pose.setup_hash != character.setup_hash():
         print(f"note: {path} was made on setup {pose.setup!r}; retargeting onto {character.name!r} "
               "by region names", file=sys.stderr)
-    try:
-        check_pose_fits(path, pose.state, character)
-    except PoseFileError as e:
-        raise CliError(str(e)) from None
+    check_pose_fits(path, pose.state, character)
     try:
         return PosingSession(character).load_state(pose.state).positions
     except CoreError as e:
@@ -115,21 +104,17 @@ def _apply(args) -> int:
 
 
 def _mirror(args) -> int:
-    from sketchx.cli import CliError
-    from characters.posefile import PoseFileError, write_pose
+    from characters.posefile import write_pose
     pose = _read(args.pose)
     character = _load(args.character) if args.character else None
     setup = character.setup if character is not None else None
-    try:
-        if args.region:
-            state = pose.state
-            for region in args.region:
-                state = mirror_region(state, region, setup, field=str(args.pose))
-        else:
-            state = mirror_state(pose.state, setup)
-        write_pose(args.out, state, character=character)
-    except (PoseError, PoseFileError) as e:
-        raise CliError(str(e)) from None
+    if args.region:
+        state = pose.state
+        for region in args.region:
+            state = mirror_region(state, region, setup, field=str(args.pose))
+    else:
+        state = mirror_state(pose.state, setup)
+    write_pose(args.out, state, character=character)
     done = ", ".join(args.region) if args.region else "every region"
     print(f"wrote {args.out}: mirrored {done} ({len(state['regions'])} regions set)", file=sys.stderr)
     return 0

@@ -55,14 +55,11 @@ def _device(ctx, front, back, control_ep, ready):
 def run(args) -> int:
     import zmq
 
-    from sketchx.cli import CliError
+    from sketchx.errors import CliError
     from service.server import Endpoints
 
-    try:
-        ups = [Endpoints.from_base(u) for u in args.upstream]
-        front = Endpoints.from_base(args.bind)
-    except ValueError as e:
-        raise CliError(str(e)) from None
+    ups = [Endpoints.from_base(u) for u in args.upstream]
+    front = Endpoints.from_base(args.bind)
     pose_ups = [ep for u in ups for ep in u.poses] + list(args.poses_upstream)
     cmd_up = args.commands_upstream or (ups[0].commands[0] if ups else None)
     ev_up = args.events_upstream or (ups[0].events[0] if ups else None)

@@ -27,7 +27,7 @@ def add_arguments(p) -> None:
 
 
 def _options(args):
-    from ..cli import CliError
+    from ..errors import CliError
     name, _, path = args.source.partition(":")
     opts = {}
     if path:
@@ -47,13 +47,10 @@ def run(args) -> int:
     from recordings.format import Header, RecordingWriter
 
     from characters import load_character
-    from ..cli import CliError
+    from ..errors import CliError
     name, opts = _options(args)
     character = load_character(args.character) if args.character else None
-    try:
-        src = open_source(name, **opts)
-    except (DeviceError, RecordingError) as e:
-        raise CliError(str(e)) from None
+    src = open_source(name, **opts)
     n = 0
     deadline = None if args.duration is None else time.monotonic() + args.duration
     try:

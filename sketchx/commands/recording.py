@@ -49,7 +49,7 @@ def add_arguments(p) -> None:
 def parse_axes(text):
     from devices.evdev_decode import AbsInfo
 
-    from ..cli import CliError
+    from ..errors import CliError
     if not text:
         return None
     out = {}
@@ -66,59 +66,46 @@ def parse_axes(text):
 
 
 def load(path, fmt=None, character=None, args=None):
-    """Import ``path`` with the capture options of ``args`` (CliError on bad input)."""
+    """Import ``path`` with the capture options of ``args`` (a device or recording error
+    on bad input)."""
     from devices.area import parse_area
-    from devices.errors import DeviceError
-    from recordings.errors import RecordingError
     from recordings.importers import import_file
 
-    from ..cli import CliError
     kw = {}
     if args is not None:
-        try:
-            kw = dict(area=parse_area(args.area), keep_aspect=args.keep_aspect, absinfo=parse_axes(args.axes))
-        except DeviceError as e:
-            raise CliError(str(e)) from None
-    try:
-        return import_file(path, fmt, character=character, **kw)
-    except (RecordingError, DeviceError) as e:
-        raise CliError(str(e)) from None
+        kw = dict(area=parse_area(args.area), keep_aspect=args.keep_aspect, absinfo=parse_axes(args.axes))
+    return import_file(path, fmt, character=character, **kw)
 
 
 def run(args) -> int:
-    from recordings.errors import RecordingError
     from recordings.format import Header, RecordingReader, RecordingWriter, character_identity
     from recordings.importers.jsonl import write_jsonl
 
     from characters import load_character
-    from ..cli import CliError
-    try:
-        if args.action == "import":
-            character = load_character(args.character) if args.character else None
-            imp = load(args.src, args.format, character, args)
-            chars = dict(imp.characters)
-            if character is not None:
-                chars[character.name] = character_identity(character)
-            header = Header.create(sources=imp.sources, characters=chars,
-                                   meta={"imported_from": str(args.src), "stats": imp.stats})
-            with RecordingWriter(args.out, header) as w:
-                for rt, ev in imp.events:
-                    w.write_event(ev, rt)
-            extra = f", {imp.stats['dropped_strokes']} strokes outside every canvas dropped" \
-                if imp.stats.get("dropped_strokes") else ""
-            print(f"imported {len(imp.events)} events ({imp.stats['format']}) to {args.out}{extra}",
-                  file=sys.stderr)
-        elif args.action == "export":
-            imp = load(args.rec)
-            n = write_jsonl(imp.events, "/dev/stdout" if args.out == "-" else args.out)
-            print(f"exported {n} events to {args.out}", file=sys.stderr)
-        else:
-            r = RecordingReader(args.rec)
-            kinds = {}
-            for rec in r:
-                kinds[rec.type] = kinds.get(rec.type, 0) + 1
-            print(json.dumps({"header": r.header.to_dict(), "records": kinds,
-                              "torn_tail": str(r.torn_tail) if r.torn_tail else None}, indent=2))
-    except RecordingError as e:
-        raise CliError(str(e)) from None
+    if args.action == "import":
+        character = load_character(args.character) if args.character else None
+        imp = load(args.src, args.format, character, args)
+        chars = dict(imp.characters)
+        if character is not None:
+            chars[character.name] = character_identity(character)
+        header = Header.create(sources=imp.sources, characters=chars,
+                               meta={"imported_from": str(args.src), "stats": imp.stats})
+        with RecordingWriter(args.out, header) as w:
+            for rt, ev in imp.events:
+                w.write_event(ev, rt)
+        extra = f", {imp.stats['dropped_strokes']} strokes outside every canvas dropped" \
+            if imp.stats.get("dropped_strokes") else ""
+        print(f"imported {len(imp.events)} events ({imp.stats['format']}) to {args.out}{extra}",
+              file=sys.stderr)
+    elif args.action == "export":
+        imp = load(args.rec)
+        n = write_jsonl(imp.events, "/dev/stdout" if args.out == "-" else args.out)
+        print(f"exported {n} events to {args.out}", file=sys.stderr)
+    else:
+        r = RecordingReader(args.rec)
+        kinds = {}
+        for rec in r:
+            kinds[rec.type] = kinds.get(rec.type, 0) + 1
+        print(json.dumps({"header": r.header.to_dict(), "records": kinds,
+                          "torn_tail": str(r.torn_tail) if r.torn_tail else None}, indent=2))
     return 0

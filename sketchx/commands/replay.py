@@ -76,7 +76,7 @@ def run(args) -> int:
     from recordings.replay import Pacer, replay
 
     from characters import load_character
-    from ..cli import CliError
+    from ..errors import CliError
     if args.speed is not None and not args.speed > 0:
         raise CliError(f"--speed {args.speed}: must be > 0")
     realtime = args.realtime or args.speed is not None

@@ -56,19 +56,16 @@ def _parse_character(spec: str):
 
 
 def run(args) -> int:
-    from characters import CharacterFileError, load_character
-    from sketchx.cli import CliError
+    from characters import load_character
+    from sketchx.errors import CliError
     from service.server import DEFAULT_BASE, Endpoints, PosingServer, ServerOptions, _Rejected
 
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
                         stream=sys.stderr, format="sketchx serve: %(levelname)s %(message)s")
     eps = Endpoints()
-    try:
-        for base in args.bind or ([] if (args.events_bind and args.commands_bind and args.poses_bind)
-                                  else [DEFAULT_BASE]):
-            eps = eps.merge(Endpoints.from_base(base))
-    except ValueError as e:
-        raise CliError(str(e)) from None
+    for base in args.bind or ([] if (args.events_bind and args.commands_bind and args.poses_bind)
+                              else [DEFAULT_BASE]):
+        eps = eps.merge(Endpoints.from_base(base))
     eps = eps.merge(Endpoints(args.events_bind, args.commands_bind, args.poses_bind))
     for ep in eps.events + eps.commands + eps.poses:
         if ep.startswith("tcp://") and not ep.split("//", 1)[1].startswith(("127.", "localhost", "[::1]")):
@@ -77,10 +74,7 @@ def run(args) -> int:
     characters = []
     for spec in args.character or ["default"]:
         name, path = _parse_character(spec)
-        try:
-            ch = load_character(path)
-        except CharacterFileError as e:
-            raise CliError(str(e)) from None
+        ch = load_character(path)
         characters.append((name or ch.name, ch))
     names = [n for n, _ in characters]
     if len(set(names)) != len(names):

@@ -50,14 +50,11 @@ class _Stats:
 
 
 def run(args) -> int:
-    from sketchx.cli import CliError
+    from sketchx.errors import CliError
     from service.client import Client, ServiceError
     from service.server import DEFAULT_BASE, Endpoints
 
-    try:
-        eps = Endpoints.from_base(args.connect or DEFAULT_BASE)
-    except ValueError as e:
-        raise CliError(str(e)) from None
+    eps = Endpoints.from_base(args.connect or DEFAULT_BASE)
     if args.poses:
         eps.poses = [args.poses]
     if args.commands:
@@ -102,8 +99,6 @@ def run(args) -> int:
             if args.count is not None and total >= args.count:
                 break
         sub.close()
-    except TimeoutError as e:
-        raise CliError(str(e)) from None
     finally:
         client.close()
         for s, h in old.items():

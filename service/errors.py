@@ -1,0 +1,29 @@
+"""One error family for the service: the server, its protocol and its clients."""
+from __future__ import annotations
+
+from core.errors import SketchxError
+
+
+class ServiceError(SketchxError):
+    """Base of the service's errors. Raised as such by a client when the server answered
+    ``ok: false``: ``code``, ``field`` and ``message`` from its reply."""
+
+    def __init__(self, code, message, field=None):
+        self.code, self.field, self.message = code, field, message
+        super().__init__(f"{code}: {message}" + (f" (field {field})" if field else ""))
+
+
+class ProtocolError(ServiceError):
+    """A message that does not follow the protocol; names the frame/field and the problem."""
+
+    def __init__(self, field: str, problem: str, code: str = "malformed"):
+        self.code, self.field, self.message, self.problem = code, field, problem, problem
+        SketchxError.__init__(self, f"{field}: {problem}")
+
+
+class EndpointError(ServiceError, ValueError):
+    """An endpoint string is not of a form the service binds or connects to."""
+
+    def __init__(self, endpoint: str, problem: str):
+        self.code, self.field, self.message, self.endpoint = "bad_endpoint", "endpoint", problem, endpoint
+        SketchxError.__init__(self, f"endpoint {endpoint!r}: {problem}")
