@@ -9,6 +9,7 @@ The service's UI connection hands each pointer event, as the page serialised it,
      "surface": "canvas", "canvas": "mouth",          # or "layout": true, or a mesh /
      "coalesced": [{"x": .., "y": .., "pressure": .., "tiltX": .., "tiltY": .., "timeStamp": ..}, ..],
      "character": "default"}                          # billboard ray: "origin", "direction"
+                                                      # or the camera form "px", "py", "camera"
 
 ``x``, ``y`` are already in the surface's coordinates (the page knows its canvases). A
 ``pointermove`` with ``coalesced`` samples gives one ``move`` per coalesced sample (the
@@ -29,7 +30,9 @@ from .source import Source
 
 PHASE = {"pointerdown": "down", "pointermove": "move", "pointerup": "up", "pointercancel": "cancel"}
 POINTER_TYPES = ("mouse", "pen", "touch")
-SURFACE_KEYS = ("surface", "canvas", "layout", "origin", "direction", "billboard")
+SURFACE_KEYS = ("surface", "canvas", "layout", "origin", "direction", "billboard", "camera", "region")
+#: Per-sample keys of a mesh/billboard ray: the world ray or the camera form (pixel + camera).
+RAY_KEYS = ("origin", "direction", "billboard", "px", "py", "camera")
 
 
 class PointerConverter:
@@ -80,7 +83,7 @@ class PointerConverter:
             if ptype == "mouse":
                 pressure = 1.0
             d = dict(surface)
-            for k in ("origin", "direction", "billboard"):  # a mesh ray moves with the pointer
+            for k in RAY_KEYS:  # a mesh ray moves with the pointer
                 if k in s:
                     d[k] = s[k]
             d.update(t=ts / 1000.0, kind="sample", stroke=stroke, phase=phase, x=s.get("x"),

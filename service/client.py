@@ -27,9 +27,9 @@ import numpy as np
 import zmq
 
 from .errors import ServiceError  # noqa: F401  (raised by Client.request)
-from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, Heartbeat, PoseFrame, ProtocolError,
-                       Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX, decode_update,
-                       topic_for)
+from .protocol import (DEFAULT_BASE, ECHO_PREFIX, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
+                       ProtocolError, Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX,
+                       decode_update, echo_topic_for, topic_for)
 
 
 def _endpoints(where) -> Endpoints:
@@ -134,13 +134,15 @@ class Client:
 
     # ------------------------------------------------------------ poses
     def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000,
-                  wait_connected: float = 2.0, sockopts=None, local: bool = False) -> "Subscription":
+                  wait_connected: float = 2.0, sockopts=None, local: bool = False,
+                  echoes: bool = False) -> "Subscription":
         """A :class:`Subscription` to one character, several, or all (``None``).
         ``sockopts``: extra ZeroMQ options of the SUB socket, e.g. ``{zmq.RCVBUF: 4096}``.
         ``local``: frames with local transforms (``trs/`` topics: ``frame.local_translations``,
-        ``frame.local_rotations``, ``frame.rotations``)."""
+        ``frame.local_rotations``, ``frame.rotations``).
+        ``echoes``: also receive :class:`EventEcho` s (every event applied or refused)."""
         return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm,
-                            wait_connected=wait_connected, sockopts=sockopts, local=local)
+                            wait_connected=wait_connected, sockopts=sockopts, local=local, echoes=echoes)
 
     def close(self) -> None:
         for s in (self._dealer, self._push):
@@ -170,10 +172,14 @@ class Subscription:
     server's high-water mark), ``resyncs`` (snapshots taken after the first), ``conflated``
     (frames skipped on purpose in ``latest_only`` mode), ``stale`` (frames not newer than
     the snapshot, dropped).
+
+    With ``echoes=True`` it also subscribes to the characters' event echoes (topic
+    ``event/``): :meth:`recv` returns each :class:`EventEcho` in arrival order, never
+    conflated (they carry no sequence number of the pose topic).
     """
 
     def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000,
-                 wait_connected: float = 2.0, sockopts=None, local: bool = False):
+                 wait_connected: float = 2.0, sockopts=None, local: bool = False, echoes: bool = False):
         self.client = client
         self.local = local
         if isinstance(characters, str):
@@ -183,13 +189,17 @@ class Subscription:
         self.tracks: dict[str, _Track] = {}
         self.gaps = self.resyncs = self.conflated = self.stale = 0
         self._pending = collections.OrderedDict()
+        self._echo_ids = itertools.count()
         s = client.ctx.socket(zmq.SUB)
         s.setsockopt(zmq.LINGER, 0)
         s.setsockopt(zmq.RCVHWM, rcvhwm)
         for k, v in (sockopts or {}).items():
             s.setsockopt(k, v)
         everything = TOPIC_LOCAL_PREFIX if local else TOPIC_PREFIX
-        for topic in ([topic_for(c, local) for c in self.characters] if self.characters else [everything]):
+        topics = [topic_for(c, local) for c in self.characters] if self.characters else [everything]
+        if echoes:
+            topics += [echo_topic_for(c) for c in self.characters] if self.characters else [ECHO_PREFIX]
+        for topic in topics:
             s.setsockopt(zmq.SUBSCRIBE, topic)
         monitor = s.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED) if wait_connected else None
         for ep in client.endpoints.poses:
@@ -227,6 +237,8 @@ class Subscription:
         c = msg.character
         if self.characters is not None and c not in self.characters:
             return None  # prefix match of another name (pose/bob vs pose/bobby)
+        if isinstance(msg, EventEcho):
+            return msg
         tr = self.tracks.get(c)
         resynced = None
         if tr is None or msg.epoch != tr.epoch:
@@ -258,7 +270,8 @@ class Subscription:
         return msg
 
     def recv(self, timeout: float | None = None):
-        """The next new :class:`PoseFrame` or :class:`RigChanged`, or None after ``timeout`` s."""
+        """The next new :class:`PoseFrame` or :class:`RigChanged` (or :class:`EventEcho`, when
+        subscribed to them), or None after ``timeout`` s."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             if self._pending:
@@ -284,7 +297,9 @@ class Subscription:
         msg = self._accept(msg)
         if msg is None:
             return
-        if self.latest_only and isinstance(msg, PoseFrame):
+        if isinstance(msg, EventEcho):
+            self._pending[("echo", next(self._echo_ids))] = msg
+        elif self.latest_only and isinstance(msg, PoseFrame):
             if self._pending.pop(msg.character, None) is not None:
                 self.conflated += 1
             self._pending[msg.character] = msg

@@ -11,6 +11,8 @@ Three sockets, three kinds of traffic (the ZeroMQ guide's Clone pattern):
   header's ``type``. Two topic families carry the same messages: ``pose/<character>`` (joint
   world positions) and, for subscribers that ask for them, ``trs/<character>`` (world
   positions and rotations plus each joint's transform relative to its parent).
+  Echoes of applied and refused events (:class:`EventEcho`) travel on the same socket under
+  their own topic prefix ``event/``, which pose subscribers (``pose/``, ``trs/``) never receive.
 
 A snapshot (``op: snapshot`` on the command socket) carries a :class:`RigDescription` and
 the current pose with the sequence number it reflects (:class:`Snapshot`).
@@ -40,6 +42,9 @@ TOPIC_PREFIX = b"pose/"
 
 #: Topic prefix of the same messages with local transforms: ``trs/<character>`` (opt-in).
 TOPIC_LOCAL_PREFIX = b"trs/"
+
+#: Topic prefix of event echoes on the pose socket: ``event/<character>`` (:class:`EventEcho`).
+ECHO_PREFIX = b"event/"
 
 #: Joint data layout of a pose frame: 3 little-endian float32 per joint (x, y, z), rig order.
 LAYOUT_POSITIONS = "p3"
@@ -92,6 +97,11 @@ def joint_trs(frames, positions, rotations=None) -> np.ndarray:
     out[:, 7:10] = t
     out[:, 10:14] = q
     return out
+
+
+def echo_topic_for(character: str) -> bytes:
+    """The event-echo topic of a character: ``b"event/" + name`` (UTF-8)."""
+    return ECHO_PREFIX + character.encode()
 
 
 def rig_hash16(full_hash: str) -> str:
@@ -274,9 +284,55 @@ class Heartbeat:
         return f"Heartbeat({self.character!r}, seq={self.seq})"
 
 
+class EventEcho:
+    """An event the server applied (``accepted``) or the posing core / time order refused,
+    published after the pose it produced: what every source did, for viewers that draw pen
+    cursors and live strokes (the studio) or report refusals to the sender.
+
+    Frames: ``[topic, header, b""]``, topic ``event/<character>`` (not ``pose/``: pose
+    subscribers do not receive it), header ``{v, type: "event", character, epoch, ts,
+    accepted: bool, seq: the pose it produced or nil, event: the event's dict form,
+    error: nil or {code, field, message}}``. Events refused before a character is known
+    (malformed, invalid, unknown character) are not echoed.
+    """
+
+    __slots__ = ("character", "epoch", "ts", "accepted", "seq", "event", "error")
+    type = "event"
+
+    def __init__(self, character: str, epoch: int, ts: float, accepted: bool, seq, event: dict,
+                 error: dict | None = None):
+        self.character, self.epoch, self.ts, self.accepted = character, epoch, ts, accepted
+        self.seq, self.event, self.error = seq, event, error
+
+    def encode(self) -> list:
+        header = _packb({"v": PROTOCOL_VERSION, "type": "event", "character": self.character,
+                         "epoch": self.epoch, "ts": self.ts, "accepted": self.accepted,
+                         "seq": self.seq, "event": self.event, "error": self.error})
+        return [echo_topic_for(self.character), header, b""]
+
+    def send(self, socket, flags: int = 0) -> None:
+        socket.send_multipart(self.encode(), flags)
+
+    def __repr__(self):
+        e = self.event
+        what = e.get("phase") or e.get("command")
+        return (f"EventEcho({self.character!r}, {e.get('kind')} {what!r}, source={e.get('source')!r}, "
+                f"accepted={self.accepted})")
+
+
+def _decode_echo(topic, h) -> EventEcho:
+    character = h["character"]
+    if bytes(topic) != echo_topic_for(character):
+        raise ProtocolError("topic", f"{bytes(topic)!r:.60} does not match character {character!r}")
+    event, error = h["event"], h.get("error")
+    if not isinstance(event, dict) or not (error is None or isinstance(error, dict)):
+        raise ProtocolError("header.event", "expected a map")
+    return EventEcho(character, h["epoch"], h["ts"], bool(h["accepted"]), h.get("seq"), event, error)
+
+
 def decode_update(frames):
-    """Decode one message from the pose socket: :class:`PoseFrame`, :class:`RigChanged` or
-    :class:`Heartbeat`.
+    """Decode one message from the pose socket: :class:`PoseFrame`, :class:`RigChanged`,
+    :class:`Heartbeat` or (topic ``event/``) :class:`EventEcho`.
 
     Raises :class:`ProtocolError` naming the frame or header field that is wrong.
     """
@@ -293,6 +349,8 @@ def decode_update(frames):
         raise ProtocolError("header.v", f"unsupported protocol version {h.get('v')!r:.20}", "version")
     try:
         character = h["character"]
+        if h.get("type") == "event":
+            return _decode_echo(topic, h)
         local = topic[:4] == TOPIC_LOCAL_PREFIX
         cut = 4 if local else 5
         if topic[cut:] != character.encode() or not (local or topic[:5] == TOPIC_PREFIX):

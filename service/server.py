@@ -30,8 +30,8 @@ from core.events import COMMANDS, event_from_dict
 from core.transforms import JointFrames
 
 from . import protocol as P
-from .protocol import (DEFAULT_BASE, Endpoints, Heartbeat, PoseFrame, ProtocolError, Reply,  # noqa: F401
-                       Request, RigChanged, RigDescription, Snapshot)
+from .protocol import (DEFAULT_BASE, Endpoints, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
+                       Reply, Request, RigChanged, RigDescription, Snapshot)
 
 log = logging.getLogger("sketchx.server")
 
@@ -55,6 +55,7 @@ class ServerOptions:
     command_burst: float = 1000.0           # token bucket size
     stroke_timeout: float = 5.0             # a stroke with no sample for this long is cancelled
     max_open_strokes: int = 64              # per character; beyond it the stalest is cancelled
+    echo: bool = True                       # publish an EventEcho (topic event/<character>) per event
 
 
 class _Slot:
@@ -146,12 +147,14 @@ class PosingServer:
         return s
 
     # ------------------------------------------------------------------ characters
-    def add_character(self, name: str, character, leader: str | None = None) -> _Slot:
-        """Load (or reload) a character under ``name``; publishes a :class:`RigChanged`."""
+    def add_character(self, name: str, character, leader: str | None = None, spec: str | None = None) -> _Slot:
+        """Load (or reload) a character under ``name``; publishes a :class:`RigChanged`.
+        ``spec``: what it was loaded from (``"default"`` or a path), reported by ``status``."""
         if not NAME_RE.match(name):
             raise _Rejected("bad_request", f"character name {name!r}: use 1-64 of A-Z a-z 0-9 _ . -", "name")
         old = self.slots.get(name)
         slot = _Slot(name, character, self.session_factory(character))
+        slot.spec = spec
         if old is not None:
             slot.seq, slot.leader = old.seq, old.leader
         if leader is not None:
@@ -246,6 +249,16 @@ class PosingServer:
             wanted = self._local_wanted[name] = any(topic.startswith(p) for p in self._subscriptions)
         return wanted
 
+    def echo_wanted(self, name: str) -> bool:
+        """Whether a subscriber's prefix covers ``event/<name>`` (event echoes are sent only then)."""
+        if self.poses.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+            self.read_subscriptions()
+        topic = P.echo_topic_for(name)
+        wanted = self._local_wanted.get(topic)      # the same cache, keyed by the topic's bytes
+        if wanted is None:
+            wanted = self._local_wanted[topic] = any(topic.startswith(p) for p in self._subscriptions)
+        return wanted
+
     def stop(self) -> None:
         self._running = False
 
@@ -290,21 +303,31 @@ class PosingServer:
                             f"(have {sorted(self.slots)})", "character")
         last = slot.last_t.get(event.source)
         if last is not None and event.t < last:
-            raise _Rejected("out_of_order", f"t {event.t} earlier than {last} (source {event.source!r}, "
-                            f"character {slot.name!r})", "t")
+            raise self._echo(slot, event, ts, None, _Rejected(
+                "out_of_order", f"t {event.t} earlier than {last} (source {event.source!r}, "
+                f"character {slot.name!r})", "t"))
         self._record(event, ts)
         try:
             pose = slot.session.apply(event)
         except CoreError as e:
-            raise _Rejected("rejected", f"{type(e).__name__}: {e}", getattr(e, "field", None)) from None
+            raise self._echo(slot, event, ts, None, _Rejected(
+                "rejected", f"{type(e).__name__}: {e}", getattr(e, "field", None))) from None
         slot.last_t[event.source] = event.t
         slot.t, slot.ts = event.t, ts
         self.counters["accepted"] += 1
         if event.kind == "sample":
             self._track_stroke(slot, event, ts)
-        if pose is None:
-            return None
-        return self._publish_all(slot, event.t, ts, pose)
+        seq = None if pose is None else self._publish_all(slot, event.t, ts, pose)
+        self._echo(slot, event, ts, seq)
+        return seq
+
+    def _echo(self, slot, event, ts, seq, rejected=None):
+        """Publish what became of an event (:class:`EventEcho`); returns ``rejected``."""
+        if self.options.echo and self.echo_wanted(slot.name):
+            error = None if rejected is None else {"code": rejected.code, "field": rejected.field,
+                                                   "message": rejected.message}
+            EventEcho(slot.name, self.epoch, ts, rejected is None, seq, event.to_dict(), error).send(self.poses)
+        return rejected
 
     def _publish_all(self, slot, t, ts, pose) -> int:
         """Publish a character's new pose, then retarget it onto its followers."""
@@ -372,8 +395,7 @@ class PosingServer:
         except CoreError as e:
             self._reject(_Rejected("rejected", f"cancelling stroke {last.stroke!r}: {e}", None))
             return
-        if pose is not None:
-            self._publish_all(slot, cancel.t, ts, pose)
+        self._echo(slot, cancel, ts, None if pose is None else self._publish_all(slot, cancel.t, ts, pose))
 
     def _publish(self, slot, t, ts, changed, positions, rotations=None) -> int:
         slot.seq += 1
@@ -460,7 +482,8 @@ class PosingServer:
                 "recent_rejections": list(self.recent),
                 "processing_us": self._processing_stats(),
                 "characters": {n: {"seq": s.seq, "joints": len(s.character.rig), "rig": s.rig,
-                                   "leader": s.leader, "regions": list(s.description.regions)}
+                                   "leader": s.leader, "regions": list(s.description.regions),
+                                   "spec": getattr(s, "spec", None)}
                                for n, s in self.slots.items()}}
 
     def _processing_stats(self) -> dict:
@@ -493,7 +516,8 @@ class PosingServer:
         except (CharacterFileError, CoreError, OSError) as e:
             raise _Rejected("rejected", f"cannot load {spec!r}: {e}", "spec") from None
         name = name if isinstance(name, str) else character.name
-        slot = self.add_character(name, character, leader=body.get("leader"))
+        slot = self.add_character(name, character, leader=body.get("leader"),
+                                  spec=spec if spec == "default" else os.path.abspath(spec))
         return {"character": name, "seq": slot.seq, "rig": slot.rig, "joints": len(character.rig)}
 
     def op_follow(self, body, ts) -> dict:
@@ -506,7 +530,16 @@ class PosingServer:
 
     def op_state(self, body, ts) -> dict:
         s = self._slot(body)
-        return {"character": s.name, "state": s.session.state()}
+        out = {"character": s.name, "state": s.session.state()}
+        if body.get("overlay"):  # what a viewer draws over the 3D view (core/overlay.py)
+            from core.overlay import overlay
+            out.update(overlay(s.session))
+        return out
+
+    def op_keys(self, body, ts) -> dict:
+        s = self._slot(body)
+        return {"character": s.name, "keys": [{"time": float(t), "pose": s.session.keys[t]}
+                                              for t in sorted(s.session.keys)]}
 
     def op_load_state(self, body, ts) -> dict:
         s = self._slot(body)
@@ -555,6 +588,7 @@ _OPS = {"status": PosingServer.op_status, "snapshot": PosingServer.op_snapshot,
         "event": PosingServer.op_event, "load_character": PosingServer.op_load_character,
         "follow": PosingServer.op_follow, "state": PosingServer.op_state,
         "load_state": PosingServer.op_load_state, "list_poses": PosingServer.op_list_poses,
+        "keys": PosingServer.op_keys,
         "record": PosingServer.op_record}
 
 

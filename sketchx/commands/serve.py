@@ -9,6 +9,7 @@ from __future__ import annotations
 import gc
 import json
 import logging
+import os
 import signal
 import sys
 
@@ -71,9 +72,10 @@ def run(args) -> int:
         if ep.startswith("tcp://") and not ep.split("//", 1)[1].startswith(("127.", "localhost", "[::1]")):
             logging.warning("%s is not a loopback address: anyone who can reach it can pose and read", ep)
 
-    characters = []
+    characters, specs = [], []
     for spec in args.character or ["default"]:
         name, path = _parse_character(spec)
+        specs.append(path if path == "default" else os.path.abspath(path))
         ch = load_character(path)
         characters.append((name or ch.name, ch))
     names = [n for n, _ in characters]
@@ -89,7 +91,8 @@ def run(args) -> int:
     try:
         try:
             for i, (name, ch) in enumerate(characters):
-                server.add_character(name, ch, leader=names[0] if (args.follow and i) else None)
+                server.add_character(name, ch, leader=names[0] if (args.follow and i) else None,
+                                     spec=specs[i])
             if args.record:
                 server.start_recording(args.record)
         except _Rejected as r:

@@ -1,0 +1,49 @@
+"""``GET /api/character/<name>``: what the page needs to draw and skin a character on the GPU.
+
+One JSON document (``docs/studio.md``): the rig (joint names, parents, rest positions), the
+regions with their joints and canvas, the canvas layout (boxes in layout units, y up), and the
+rest mesh as base64 little-endian arrays with the top-4 skin influences per vertex (the same
+reduction the glTF export writes: ``gltf_export.skin_influences``). Built once per character
+(load-time work) and cached by the gateway.
+"""
+from __future__ import annotations
+
+import base64
+
+import numpy as np
+
+from ..gltf_export import skin_influences, vertex_normals
+
+
+def _b64(a, dtype) -> str:
+    return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
+
+
+def describe(name: str, character) -> dict:
+    """The ``/api/character/<name>`` document of a core ``Character`` posed as ``name``."""
+    rig, setup = character.rig, character.setup
+    canvas_of = {}
+    for c in setup.canvases:
+        canvas_of.setdefault(c.region, c.name)
+    regions = {r.name: {"joints": [int(i) for i in character.region_joint_indices(r.name)],
+                        "canvas": canvas_of.get(r.name)} for r in setup.regions}
+    canvases = [{"name": c.name, "region": c.region, "box": list(c.rect)} for c in setup.canvases]
+    joints4, weights4 = skin_influences(character.weights, 4)
+    v = character.vertices
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    centre = (lo + hi) / 2
+    layout = character.metadata.get("layout") if isinstance(character.metadata, dict) else None
+    aspect = layout.get("aspect", 1.0) if isinstance(layout, dict) else 1.0
+    out = {"name": name, "joints": list(rig.joint_names), "parents": [int(p) for p in rig.parents],
+           "rest": rig.rest_positions.tolist(), "regions": regions, "canvases": canvases,
+           "layout_aspect": float(aspect),
+           "mesh": {"positions": _b64(v, "<f4"),
+                    "normals": _b64(vertex_normals(v, character.faces), "<f4"),
+                    "indices": _b64(character.faces, "<u4"),
+                    "joints4": _b64(joints4, "<u2"), "weights4": _b64(weights4, "<f4"),
+                    "vertices": int(len(v)), "triangles": int(len(character.faces)),
+                    "center": centre.tolist(), "radius": float(np.linalg.norm(hi - lo) / 2)}}
+    upm = character.metadata.get("units_per_metre") if isinstance(character.metadata, dict) else None
+    if isinstance(upm, (int, float)):
+        out["units_per_metre"] = float(upm)
+    return out
