@@ -12,7 +12,7 @@ import base64
 
 import numpy as np
 
-from ..gltf_export import skin_influences, vertex_normals
+from characters.gltf_export import skin_influences, vertex_normals
 
 
 def _b64(a, dtype) -> str:

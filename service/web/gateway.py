@@ -271,7 +271,7 @@ class Gateway:
                 raise web.HTTPConflict(text=_dumps({"error": f"the server does not say where character "
                                                              f"{name!r} was loaded from"}),
                                        content_type="application/json")
-            from ..characters import load_character
+            from characters import load_character
             ch = await self._loop.run_in_executor(self._work, load_character, spec)
         self._characters[name] = (info["rig"], ch)
         return ch
@@ -353,7 +353,7 @@ class Gateway:
         """(character, keys, times, positions) of the session's keys sampled at ``fps``, or a
         409 when there are no keys."""
         from core.animation import Animation
-        from ..gltf_export import animation_positions
+        from characters.gltf_export import animation_positions
         ch = await self.character(name)
         keys = (await self._call(self.request("keys", character=name)))["keys"]
         if not keys:
@@ -371,7 +371,7 @@ class Gateway:
                                   "keys": [k["time"] for k in keys]})
 
     async def api_export(self, request):
-        from ..gltf_export import build_gltf, glb_bytes
+        from characters.gltf_export import build_gltf, glb_bytes
         name, fps = request.query.get("character", "default"), self._fps(request)
         ch, _, times, positions = await self._animation(name, fps)
         data = await self._loop.run_in_executor(
