@@ -14,7 +14,7 @@ The rules are in ``docs/method.md``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -377,26 +377,20 @@ class PosingSession:
         return self._pose(0.0, changed)
 
 
-@dataclass
-class RetargetGroup:
-    """One stroke stream driving several characters live ("sketch once, use many", §5.1).
+def retarget(driver: PosingSession, follower: PosingSession, changed) -> Pose | None:
+    """Copy the regions ``changed`` of the driver's pose onto a follower ("sketch once, use
+    many", §5.1). The one retargeting rule: the server's followers and the tests use it.
 
-    Events go to the ``driver`` session; after each, the regions it changed are copied, as
-    pose state, onto every follower (same region names; each maps them into its own
-    deformation spaces). ``apply`` returns one pose per session (driver first), or None.
+    The changed regions' pose state (:meth:`PosingSession.state`: edit points in canvas
+    space or normalised in B, d, the model scale) is loaded into the follower, which maps
+    it into its *own* deformation spaces. Only regions both characters have are copied
+    (same names). A follower that has none of the changed regions is left as it was and
+    gets no pose: the result is then None (nothing moved, nothing to publish).
+
+    Returns the follower's new pose (``changed``: the copied regions), or None. Raises
+    :class:`~core.errors.CoreError` when the follower cannot take the state.
     """
-
-    driver: PosingSession
-    followers: list = field(default_factory=list)
-
-    def apply(self, event):
-        pose = self.driver.apply(event)
-        if pose is None:
-            return None
-        out = [pose]
-        regions = [r for r in pose.changed if r in self.driver.regions]
-        for f in self.followers:
-            shared = [r for r in regions if r in f.regions]
-            p = f.load_state(self.driver.state(shared)) if shared else f.pose()
-            out.append(replace(p, t=pose.t))
-        return out
+    shared = [r for r in changed if r in follower.regions and r in driver.regions]
+    if not shared:
+        return None
+    return follower.load_state(driver.state(shared))

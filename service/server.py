@@ -27,6 +27,7 @@ import zmq
 
 from core.errors import CoreError, EventError, SketchxError
 from core.events import COMMANDS, event_from_dict
+from core.posing import PosingSession, retarget
 from core.transforms import JointFrames
 
 from . import protocol as P
@@ -81,7 +82,6 @@ class _Rejected(Exception):
 
 
 def default_session_factory(character):
-    from core.posing import PosingSession
     return PosingSession(character)
 
 
@@ -333,15 +333,12 @@ class PosingServer:
         """Publish a character's new pose, then retarget it onto its followers."""
         seq = self._publish(slot, t, ts, pose.changed, pose.positions, _rotations(pose))
         for f in self.followers(slot.name):
-            # retarget: the changed regions' pose state, mapped into the follower's own
-            # deformation spaces (as core.posing.RetargetGroup does)
-            shared = [r for r in pose.changed if r in f.session.regions]
-            if not shared:
-                continue
             try:
-                fpose = f.session.load_state(slot.session.state(shared))
+                fpose = retarget(slot.session, f.session, pose.changed)
             except CoreError as e:
                 self._reject(_Rejected("rejected", f"retarget onto {f.name!r}: {e}", None))
+                continue
+            if fpose is None:        # the follower has none of the changed regions
                 continue
             f.t, f.ts = t, ts
             self._publish(f, t, ts, fpose.changed, fpose.positions, _rotations(fpose))

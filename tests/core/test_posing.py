@@ -12,7 +12,7 @@ import trimesh
 from core import mapping
 from core.errors import RegionError, StrokeError
 from core.events import Billboard, Command, StrokeSample
-from core.posing import PosingSession, RetargetGroup, SessionOptions
+from core.posing import PosingSession, SessionOptions, retarget
 from core.skinning import skin
 
 
@@ -342,17 +342,39 @@ def test_saved_poses_and_keys(session, character):
         session.apply(Command(t=5, command="load_pose", args={"name": "frown"}))
 
 
-def test_retarget_group_drives_followers(character, caster):
+def test_retarget_copies_the_changed_regions_onto_a_follower(character, caster):
+    from characters import load_character
+    driver, follower = PosingSession(character, caster=caster), PosingSession(load_character("default"))
+    c = next(c for c in character.setup.canvases if c.region == "brow_l")
+    out = []
+    for e in canvas_stroke(c.name, *arc()):
+        pose = driver.apply(e)
+        if pose is not None:
+            out.append(retarget(driver, follower, pose.changed))
+    assert out and all(p.changed == ("brow_l",) for p in out)
+    np.testing.assert_allclose(follower.curve("brow_l").edit_points, driver.curve("brow_l").edit_points)
+    np.testing.assert_array_equal(out[-1].positions, follower.positions)
+    moved = follower.regions["brow_l"].joints
+    assert not np.allclose(follower.positions[moved], follower.character.rig.rest_positions[moved])
+
+
+def test_retarget_onto_a_follower_without_the_region_leaves_it_and_gives_no_pose(character, caster):
+    """The documented rule for a follower that shares none of the changed regions."""
+    from dataclasses import replace
     from characters import load_character
     other = load_character("default")
-    group = RetargetGroup(PosingSession(character, caster=caster), [PosingSession(other)])
+    keep = [r for r in other.setup.regions if r.name != "brow_l"]
+    setup = replace(other.setup, regions=keep,
+                    canvases=[cv for cv in other.setup.canvases if cv.region != "brow_l"])
+    follower = PosingSession(replace(other, setup=setup))
+    driver = PosingSession(character, caster=caster)
     c = next(c for c in character.setup.canvases if c.region == "brow_l")
-    out = None
+    before = follower.positions
     for e in canvas_stroke(c.name, *arc()):
-        out = group.apply(e) or out
-    assert [p.changed for p in out] == [("brow_l",), ("brow_l",)]
-    f = group.followers[0]
-    np.testing.assert_allclose(f.curve("brow_l").edit_points, group.driver.curve("brow_l").edit_points)
+        pose = driver.apply(e)
+        if pose is not None:
+            assert retarget(driver, follower, pose.changed) is None
+    np.testing.assert_array_equal(follower.positions, before)
 
 
 def test_live_strokes_are_bounded(session, character):

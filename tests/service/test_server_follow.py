@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from core.events import event_from_dict
-from core.posing import PosingSession, RetargetGroup
+from core.posing import PosingSession, retarget
 from service.client import LocalServer
 
 from .server_helpers import finish_push, start_push, stroke_events, take, write_jsonl
@@ -21,12 +21,14 @@ def lps_file(lee_perry_smith_path, tmp_path_factory):
 
 
 def _offline(leader, follower, events):
-    group = RetargetGroup(PosingSession(leader), [PosingSession(follower)])
+    """[(leader positions, follower positions)] per pose, as the server retargets them."""
+    driver, other = PosingSession(leader), PosingSession(follower)
     out = []
     for d in events:
-        poses = group.apply(event_from_dict(d))
-        if poses is not None:
-            out.append([np.asarray(p.positions, dtype="<f4") for p in poses])
+        pose = driver.apply(event_from_dict(d))
+        if pose is not None:
+            out.append([np.asarray(p.positions, dtype="<f4")
+                        for p in (pose, retarget(driver, other, pose.changed))])
     return out
 
 
