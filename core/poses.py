@@ -17,8 +17,10 @@ A *pose state* is what :meth:`core.posing.PosingSession.state` returns and
 
 Because edit points are normalised (in the canvas, or in B), the same state applied to another
 character with the same region names lands in *that* character's deformation spaces
-(retargeting). This module is
-pure: no file I/O (files are ``characters/posefile.py``).
+(retargeting). This module is the one place of the pose state: :func:`region_entry` writes a
+region's entry (``PosingSession.state``), :func:`validate_state` checks a state where it enters
+(``PosingSession.load_state``, pose and animation files), :func:`region_from_entry` reads a
+checked entry into a region. It is pure: no file I/O (files are ``characters/posefile.py``).
 
 Mirroring (a pose library's most asked-for tool): a region's twin is the region whose name
 swaps the side token (``brow_l`` <-> ``brow_r``, ``eye.L`` <-> ``eye.R``). Regions list their
@@ -35,9 +37,16 @@ import re
 
 import numpy as np
 
+from . import mapping, stroke as st
 from .errors import CoreError
+from .nurbs import EPCurve
+from .surfaces import DENSE_PER_SPAN, RegionState, _lerp
 
+#: Version of the pose state (``{"version": 1, "regions": ...}``); defined here only.
 STATE_VERSION = 1
+#: At most this many edit points per region in a pose state (a curve is resampled to the
+#: region's joint count; more points than this say nothing a curve needs).
+MAX_STATE_POINTS = 1024
 SURFACES = ("canvas", "mesh", "billboard")
 REGION_KEYS = ("surface", "canvas", "d", "scale", "edit_points", "normal", "offset")
 
@@ -82,7 +91,9 @@ def _number(value, field: str, *, positive: bool = False) -> float:
 
 def _points(eps, field: str, dim: int) -> list:
     if not isinstance(eps, (list, tuple)) or len(eps) < 2:
-        raise PoseError(field, f"expected a list of at least 2 points, got {eps!r}")
+        raise PoseError(field, f"expected a list of at least 2 points, got {eps!r:.60}")
+    if len(eps) > MAX_STATE_POINTS:
+        raise PoseError(field, f"{len(eps)} points: at most {MAX_STATE_POINTS}")
     out = []
     for i, p in enumerate(eps):
         f = f"{field}[{i}]"
@@ -104,6 +115,8 @@ def validate_region_pose(pose, field: str = "region") -> dict:
 
     ``surface`` null means the region is at rest (only ``d`` and ``scale`` matter). Canvas
     edit points are 2D (the canvas's own [0, 1]^2); mesh and billboard ones 3D (normalised in B).
+    Without ``d`` the region keeps its setup's displacement; without ``scale`` the pose is
+    taken as made at the target's own size.
 
     Raises
     ------
@@ -118,9 +131,9 @@ def validate_region_pose(pose, field: str = "region") -> dict:
     surface = pose.get("surface")
     if surface is not None and surface not in SURFACES:
         raise PoseError(f"{field}.surface", f"expected one of {list(SURFACES)} or null, got {surface!r}")
-    if "d" not in pose:
-        raise PoseError(f"{field}.d", "missing")
-    out = {"surface": surface, "d": _vector(pose["d"], f"{field}.d", nonnegative=True)}
+    out = {"surface": surface}
+    if pose.get("d") is not None:
+        out["d"] = _vector(pose["d"], f"{field}.d", nonnegative=True)
     if pose.get("scale") is not None:
         out["scale"] = _number(pose["scale"], f"{field}.scale", positive=True)
     if surface is None:
@@ -192,6 +205,71 @@ def merge_states(base: dict, over: dict) -> dict:
     out = copy_state(base)
     out["regions"].update(copy.deepcopy(over["regions"]))
     return out
+
+
+# --------------------------------------------------------------------------- session <-> state
+def region_entry(m, s: RegionState, d: np.ndarray, scale: float) -> dict:
+    """One region's entry of a pose state (what ``PosingSession.state`` writes).
+
+    ``m`` : the region's ``RegionModel``; ``s`` : its committed ``RegionState``; ``d`` : (3,)
+    its displacement; ``scale`` : the model size. Canvas edit points stay in canvas space;
+    mesh and billboard ones are normalised in the deformation space B.
+    """
+    entry = {"surface": s.surface, "d": d.tolist(), "scale": scale}
+    if s.surface is None:
+        return entry
+    box = mapping.deformation_space(m.box, d)
+    if s.surface == "canvas":
+        entry["canvas"] = s.canvas
+        entry["edit_points"] = s.edit_points.tolist()
+    elif s.surface == "mesh":
+        entry["edit_points"] = mapping.normalise_in_box(s.edit_points, box).tolist()
+    else:
+        bb = s.billboard
+        centre = (box[0] + box[1]) / 2
+        uv = bb.in_plane(s.edit_points)
+        mapped = centre + uv[:, 0:1] * bb.right + uv[:, 1:2] * bb.up
+        entry["edit_points"] = mapping.normalise_in_box(mapped, box).tolist()
+        entry["normal"] = bb.normal.tolist()
+        entry["offset"] = (s.offset / scale).tolist()
+    return entry
+
+
+def region_from_entry(m, entry: dict, scale: float, caster, canvases) -> tuple:
+    """(d, RegionState) of one region from a *validated* entry (:func:`validate_region_pose`),
+    mapped into this character's deformation space (retargeting).
+
+    ``m`` : the region's ``RegionModel``; ``scale`` : this character's model size (d and a
+    billboard's offset are scaled by the ratio of the sizes); ``caster`` : its ``RayCaster``
+    (mesh points go back onto its surface); ``canvases`` : names of its canvases for this
+    region (a canvas entry naming another canvas, or none, takes the first).
+    """
+    d = np.asarray(entry["d"], dtype=np.float64) if "d" in entry else m.default_d
+    ratio = scale / entry.get("scale", scale)
+    d = d * ratio if ratio != 1.0 else d
+    surface = entry["surface"]
+    if surface is None:
+        return d, RegionState()
+    ep = np.asarray(entry["edit_points"], dtype=np.float64)
+    if len(ep) != m.count:                   # another rig: resample the curve (eq. 1 on it)
+        ep = st.edit_points(EPCurve(ep).sample(DENSE_PER_SPAN * (len(ep) - 1) + 1), m.count)
+    if surface == "canvas":
+        canvas = entry.get("canvas")
+        if canvas not in canvases:
+            if not canvases:
+                raise PoseError(f"pose.regions.{m.name}", "the character has no canvas for this region")
+            canvas = canvases[0]
+        return d, RegionState("canvas", canvas, ep)
+    box = mapping.deformation_space(m.box, d)
+    world = mapping.denormalise_in_box(ep, box)
+    if surface == "mesh":
+        return d, RegionState("mesh", None, caster.nearest(world)[0])
+    centre = (box[0] + box[1]) / 2
+    bb = mapping.BillboardFrame(centre, np.asarray(entry.get("normal", [0.0, 0.0, 1.0]), dtype=np.float64))
+    on_plane = world - np.outer((world - centre) @ bb.normal, bb.normal)
+    offset = np.asarray(entry.get("offset", [0.0, 0.0, 0.0]), dtype=np.float64) * scale
+    mid = _lerp(on_plane, np.array([(len(on_plane) - 1) / 2]))[0]
+    return d, RegionState("billboard", None, on_plane, bb, offset, mid)
 
 
 # --------------------------------------------------------------------------- mirroring

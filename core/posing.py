@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import mapping, stroke as st
+from . import mapping, poses
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
@@ -26,7 +26,6 @@ from .nurbs import EPCurve
 from .raycast import RayCaster
 from .surfaces import ActiveStroke, RegionModel, RegionState
 
-STATE_VERSION = 1
 #: Live strokes a session keeps at most; past it the oldest is dropped (as if cancelled), so
 #: sources that never send ``up`` cannot grow the session without bound.
 MAX_LIVE_STROKES = 64
@@ -330,45 +329,27 @@ class PosingSession:
 
     # ------------------------------------------------------------------ pose state
     def state(self, regions=None) -> dict:
-        """The pose as a JSON-able dict (see ``docs/poses-and-animation.md``): per region,
-        the curve's edit points in canvas space (2D canvases: the canvas's own [0, 1]^2;
+        """The pose as a JSON-able dict (``core.poses``; ``docs/poses-and-animation.md``): per
+        region, the curve's edit points in canvas space (2D canvases: the canvas's own [0, 1]^2;
         mesh and billboard curves: normalised in the deformation space B), d, the surface."""
         out = {}
         for name in (regions or self.regions):
             m = self._model(name)
-            s = self._state[m.name]
-            d = self._d[m.name]
-            entry = {"surface": s.surface, "d": d.tolist(), "scale": self.scale}
-            if s.surface is not None:
-                box = mapping.deformation_space(m.box, d)
-                if s.surface == "canvas":
-                    entry["canvas"] = s.canvas
-                    entry["edit_points"] = s.edit_points.tolist()
-                elif s.surface == "mesh":
-                    entry["edit_points"] = mapping.normalise_in_box(s.edit_points, box).tolist()
-                else:
-                    bb = s.billboard
-                    centre = (box[0] + box[1]) / 2
-                    uv = bb.in_plane(s.edit_points)
-                    mapped = centre + uv[:, 0:1] * bb.right + uv[:, 1:2] * bb.up
-                    entry["edit_points"] = mapping.normalise_in_box(mapped, box).tolist()
-                    entry["normal"] = bb.normal.tolist()
-                    entry["offset"] = (s.offset / self.scale).tolist()
-            out[m.name] = entry
-        return {"version": STATE_VERSION, "regions": out}
+            out[m.name] = poses.region_entry(m, self._state[m.name], self._d[m.name], self.scale)
+        return {"version": poses.STATE_VERSION, "regions": out}
 
     def load_state(self, state: dict) -> Pose:
         """Apply a pose state (from :meth:`state`, a pose file, or another character with the
         same region names: retargeting). Regions the state names are set (``surface: None``
-        puts one back to rest); the others are left as they are."""
-        from .surfaces import state_from_dict
-        regions = state.get("regions") if isinstance(state, dict) else None
-        if not isinstance(regions, dict):
-            raise CoreError("pose state: 'regions' must be a map of region name -> entry")
+        puts one back to rest); the others are left as they are. The state is checked first
+        (:func:`core.poses.validate_state`: a :class:`~core.poses.PoseError` naming the
+        field); nothing changes when any of it is wrong."""
+        state = poses.validate_state(state)
         new = {}
-        for name, entry in regions.items():
+        for name, entry in state["regions"].items():
             m = self._model(name)
-            new[m.name] = state_from_dict(self, m, entry)
+            canvases = [c.name for c in self.character.setup.canvases if c.region == m.name]
+            new[m.name] = poses.region_from_entry(m, entry, self.scale, self.caster, canvases)
         for name, (d, s) in new.items():
             self._set_d(name, d)
             self._state[name] = s

@@ -542,7 +542,7 @@ class PosingServer:
         s = self._slot(body)
         try:
             pose = s.session.load_state(body.get("state"))
-        except (CoreError, TypeError, KeyError) as e:
+        except CoreError as e:
             raise _Rejected("rejected", f"load_state: {type(e).__name__}: {e}", "state") from None
         return {"seq": self._publish(s, s.t, ts, pose.changed, pose.positions, _rotations(pose))}
 

@@ -69,7 +69,9 @@ def test_validate_defaults_and_ints():
     (state(nose={**NOSE, "normal": [0, 0, 0]}), "pose.regions.nose.normal"),
     (state(nose={**NOSE, "scale": 0}), "pose.regions.nose.scale"),
     (state(brow_l={**BROW_L, "colour": "red"}), "pose.regions.brow_l"),
-    (state(brow_l={"surface": "canvas", "edit_points": [[0, 0], [1, 1]]}), "pose.regions.brow_l.d"),
+    (state(brow_l={"surface": "canvas", "d": "abc", "edit_points": [[0, 0], [1, 1]]}), "pose.regions.brow_l.d"),
+    (state(brow_l={**BROW_L, "scale": "abc"}), "pose.regions.brow_l.scale"),
+    (state(brow_l=region([(0.1, 0.2)] * 1025)), "pose.regions.brow_l.edit_points"),
     (state(brow_l={"surface": "canvas", "d": [0, 0, 0]}), "pose.regions.brow_l.edit_points"),
     (state(brow_l=[1, 2]), "pose.regions.brow_l"),
     ({"version": 2, "regions": {}}, "pose.version"),
@@ -77,6 +79,7 @@ def test_validate_defaults_and_ints():
     ([], "pose"),
 ])
 def test_validate_names_the_field(bad, field):
+    """The one validator of pose states: pose files, animation keys and ``load_state``."""
     with pytest.raises(PoseError) as e:
         validate_state(bad)
     assert e.value.field == field
@@ -199,3 +202,25 @@ def test_merge_states():
     b = validate_state(state(nose=NOSE))
     m = merge_states(a, b)
     assert set(m["regions"]) == {"brow_l", "nose"} and set(a["regions"]) == {"brow_l"}
+
+
+def test_an_entry_without_d_keeps_the_setup_displacement():
+    from characters import load_character
+    from core.posing import PosingSession
+    session = PosingSession(load_character("default"))
+    d0 = session.displacement("brow_l")
+    session.load_state(state(brow_l={"surface": "canvas", "canvas": "brow_l",
+                                     "edit_points": [[0.1, 0.5], [0.5, 0.9], [0.9, 0.5]]}))
+    np.testing.assert_array_equal(session.displacement("brow_l"), d0)
+    assert session.curve("brow_l") is not None
+
+
+def test_load_state_checks_the_whole_state_before_changing_anything():
+    from characters import load_character
+    from core.posing import PosingSession
+    session = PosingSession(load_character("default"))
+    before = session.positions
+    bad = state(brow_l=region([(0.1, 0.2)] * 3), brow_r={**BROW_L, "scale": "abc"})
+    with pytest.raises(PoseError, match="pose.regions.brow_r.scale"):
+        session.load_state(bad)
+    np.testing.assert_array_equal(session.positions, before)

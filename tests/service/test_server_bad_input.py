@@ -100,6 +100,7 @@ def test_bad_requests_get_error_replies(server, client):
          "invalid", "d[2]"),
         ({"op": "clear_region", "character": "default", "region": "no_region"}, "rejected", None),
         ({"op": "load_character", "spec": "/no/such/file.character.json"}, "rejected", "spec"),
+        ({"op": "load_state", "character": "default", "state": "abc"}, "rejected", "state"),
     ]
     for fields, code, field in cases:
         with pytest.raises(ServiceError) as e:
@@ -122,6 +123,19 @@ def test_bad_requests_get_error_replies(server, client):
     finally:
         d.close()
     assert client.status()["protocol"] == 1
+
+
+def test_a_malformed_pose_state_is_a_core_error_naming_the_field(server, client):
+    """``load_state`` checks the state with the core's pose validator: a bad field is a
+    ``rejected`` reply naming it (not an ``internal`` error), and nothing changes."""
+    before = client.snapshot("default").positions
+    bad = {"version": 1, "regions": {"brow_l": {"surface": None, "d": [0, 0, 0], "scale": "abc"}}}
+    with pytest.raises(ServiceError) as e:
+        client.request("load_state", character="default", state=bad)
+    assert (e.value.code, e.value.field) == ("rejected", "state")
+    assert "PoseError: pose.regions.brow_l.scale: expected a finite number" in e.value.message
+    np.testing.assert_array_equal(client.snapshot("default").positions, before)
+    assert "internal" not in client.status()["rejected"]
 
 
 def test_command_flood_is_rate_limited_and_others_are_served(server, client):
@@ -148,13 +162,29 @@ def test_command_flood_is_rate_limited_and_others_are_served(server, client):
 
 
 def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, default_character):
+    """The frame is really delivered: the sender waits for the handshake before sending and
+    then sees the server's libzmq drop the connection (ZMQ_MAXMSGSIZE)."""
+    from zmq.utils.monitor import recv_monitor_message
     ctx = zmq.Context.instance()
     big = ctx.socket(zmq.PUSH)
     big.setsockopt(zmq.LINGER, 0)
-    big.connect(server.endpoints.events[0])
+    big.setsockopt(zmq.RECONNECT_IVL, 60_000)          # no reconnect while we watch
+    monitor = big.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_DISCONNECTED)
+
+    def wait_event(kind):
+        while monitor.poll(20_000):
+            if recv_monitor_message(monitor)["event"] == kind:
+                return True
+        return False
+
     try:
+        big.connect(server.endpoints.events[0])
+        assert wait_event(zmq.EVENT_HANDSHAKE_SUCCEEDED), "no handshake with the server"
         big.send(b"\x00" * (2 * 1024 * 1024))  # > ZMQ_MAXMSGSIZE: libzmq drops the peer
+        assert wait_event(zmq.EVENT_DISCONNECTED), "the server kept a peer that sent 2 MiB"
     finally:
+        big.disable_monitor()
+        monitor.close(0)
         big.close()
     events = _good_stroke(default_character, "after-big")
     for e in events:
