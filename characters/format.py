@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from core.character import Canvas, Character, Region, Rig, Setup, WEIGHT_TOLERAN
 from core.errors import CharacterError
 
 from .errors import CharacterFileError
+from .atomicfile import write_all
 from .jsonfile import read_json_object
 
 CHARACTER_FORMAT = "sketchx-character"
@@ -328,8 +328,9 @@ def load_character_file(path) -> Character:
     if not isinstance(meta, dict):
         raise CharacterFileError(path, "expected an object", "metadata")
     meta = dict(meta)
-    meta["files"] = {"manifest": str(path.resolve()), "mesh": str(mesh_path.resolve()),
-                     "setup": str(setup_path.resolve())}
+    # absolute but not resolved: a symlinked asset folder stays the path the user gave
+    meta["files"] = {"manifest": os.path.abspath(path), "mesh": os.path.abspath(mesh_path),
+                     "setup": os.path.abspath(setup_path)}
     if layout:
         meta["layout"] = layout
     return _character(path, name, vertices, faces, rig, weights, setup, meta)
@@ -463,7 +464,7 @@ def save_character(character: Character, target, *, layout: dict | None = None) 
         (directory / setup_name, lambda p: p.write_bytes(_json_bytes(setup_to_dict(character.setup, layout)))),
         (manifest, lambda p: p.write_bytes(_json_bytes(doc))),
     ]
-    _write_all(writers, directory)
+    write_all(writers)
     return manifest
 
 
@@ -471,7 +472,7 @@ def save_setup(setup: Setup, path, layout: dict | None = None) -> Path:
     """Write a setup file on its own (temporary file, then rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _write_all([(path, lambda p: p.write_bytes(_json_bytes(setup_to_dict(setup, layout))))], path.parent)
+    write_all([(path, lambda p: p.write_bytes(_json_bytes(setup_to_dict(setup, layout))))])
     return path
 
 
@@ -479,19 +480,3 @@ def _write_npz(path, w: scipy.sparse.csr_matrix, joint_names) -> None:
     with open(path, "wb") as fh:
         np.savez_compressed(fh, data=w.data, indices=w.indices, indptr=w.indptr,
                             shape=np.asarray(w.shape), joints=np.asarray(joint_names, dtype=str))
-
-
-def _write_all(writers, directory) -> None:
-    temps = []
-    try:
-        for final, write in writers:
-            fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=directory)
-            os.close(fd)
-            temps.append((Path(tmp), final))
-            write(Path(tmp))
-        for tmp, final in temps:
-            os.replace(tmp, final)
-    finally:
-        for tmp, _ in temps:
-            if tmp.exists():
-                tmp.unlink()

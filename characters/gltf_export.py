@@ -296,7 +296,7 @@ def glb_bytes(gltf: pygltflib.GLTF2) -> bytes:
 
 def export_positions(path, character: Character, times, positions, **kwargs) -> Path:
     """Build (see :func:`build_gltf`) and write a .glb atomically (temp file + rename)."""
-    from .posefile import write_bytes_atomic
+    from .atomicfile import write_bytes_atomic
     return write_bytes_atomic(path, glb_bytes(build_gltf(character, times, positions, **kwargs)))
 
 

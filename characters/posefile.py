@@ -23,14 +23,13 @@ to a temporary file in the same folder, renamed over the target: nothing is half
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from core.animation import Animation
 from core.poses import PoseError, STATE_VERSION, check_regions, validate_state
+from .atomicfile import write_bytes_atomic
 from .errors import PoseFileError
 from .jsonfile import read_json_object
 
@@ -92,26 +91,6 @@ _NUMBER_LIST = re.compile(r"\[\s*(-?[\d.eE+-]+(?:,\s*-?[\d.eE+-]+)*)\s*\]")
 def _one_line(match) -> str:
     """A list of numbers on one line: ``[0.1, 0.2]`` (files stay short and diffable)."""
     return "[" + ", ".join(x.strip() for x in match.group(1).split(",")) + "]"
-
-
-def write_bytes_atomic(path, data: bytes) -> Path:
-    """Write ``data`` to ``path``: temporary file beside it, fsync, rename (never half-written)."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
 
 
 def _header(fmt: str, setup, setup_hash, character) -> dict:

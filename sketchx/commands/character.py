@@ -111,6 +111,7 @@ def cache_dir() -> Path:
 def rest_mesh_file(character) -> Path:
     """A PLY of the character's rest mesh (vertices in order), named by its content hash so the
     same mesh always gives the same path; written once (temporary file, then rename)."""
+    from characters.atomicfile import write_all
     from characters.format import write_ply
 
     h = hashlib.sha256()
@@ -119,14 +120,7 @@ def rest_mesh_file(character) -> Path:
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in character.name)
     path = cache_dir() / f"{safe}-{h.hexdigest()[:16]}.ply"
     if not path.exists():
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
-        try:
-            write_ply(tmp, character.vertices, character.faces)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        write_all([(path, lambda p: write_ply(p, character.vertices, character.faces))], sync=False)
     return path
 
 
@@ -189,8 +183,9 @@ def _is_makehuman_rig(doc: dict) -> bool:
 
 
 def _init(args) -> int:
+    from characters.atomicfile import write_all
     from characters.autorig import JAW_RADIUS, auto_face_rig, propose_setup
-    from characters.format import (CHARACTER_FORMAT, VERSION, _read_rig, _write_all, dumps,
+    from characters.format import (CHARACTER_FORMAT, VERSION, _read_rig, dumps,
                                            read_json, rig_to_dict, save_character, setup_to_dict)
     from characters.makehuman import makehuman_face_character
     from characters.mesh_import import read_mesh
@@ -235,10 +230,10 @@ def _init(args) -> int:
         save_character(built, manifest)
     else:
         doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": name,
-               "mesh": {"path": os.path.relpath(mesh.resolve(), out.resolve())},
+               "mesh": {"path": os.path.relpath(os.path.abspath(mesh), os.path.abspath(out))},
                "rig": rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
-        _write_all([(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
-                    (manifest, lambda p: p.write_text(dumps(doc) + "\n", encoding="utf-8"))], out)
+        write_all([(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
+                   (manifest, lambda p: p.write_text(dumps(doc) + "\n", encoding="utf-8"))])
     print(f"{name}: {len(vertices)} vertices, {len(faces)} triangles; {how}")
     print(f"  wrote {manifest}")
     print(f"  wrote {setup_path}")
