@@ -288,7 +288,7 @@ def load_character_file(path) -> Character:
         s = read_gltf_skin(path)
         rig = Rig(s.joint_names, s.parents, s.rest_world)
         return _character(path, path.stem, s.vertices, s.faces, rig, s.weights, Setup(path.stem, ()),
-                          {"files": {"mesh": str(path)}})
+                          {"files": {"mesh": os.path.abspath(path)}, "rig_from": "skin"})
     doc = read_json(path)
     _check_header(path, doc, CHARACTER_FORMAT)
     base = path.parent
@@ -331,6 +331,10 @@ def load_character_file(path) -> Character:
     # absolute but not resolved: a symlinked asset folder stays the path the user gave
     meta["files"] = {"manifest": os.path.abspath(path), "mesh": os.path.abspath(mesh_path),
                      "setup": os.path.abspath(setup_path)}
+    if skin_weights is not None:
+        meta["rig_from"] = "skin"          # the glTF export keeps the source's skin joints
+        if rig_spec.get("skin") is not None:
+            meta["skin"] = rig_spec["skin"]
     if layout:
         meta["layout"] = layout
     return _character(path, name, vertices, faces, rig, weights, setup, meta)
@@ -415,7 +419,7 @@ def _json_bytes(doc: dict) -> bytes:
 def _jsonable(meta: dict) -> dict:
     out = {}
     for k, v in meta.items():
-        if k in ("files", "layout"):
+        if k in ("files", "layout", "rig_from", "skin"):
             continue
         try:
             json.dumps(v)

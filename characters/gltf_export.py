@@ -180,17 +180,22 @@ class _Blob:
         self.parts = []
         self.size = 0
 
-    def add(self, array, component: int, kind: str, target=None, minmax: bool = False) -> int:
-        data = np.ascontiguousarray(array, dtype=_NUMPY[component])
-        count = data.shape[0]
-        raw = data.tobytes()
+    def add_bytes(self, raw: bytes) -> int:
+        """Append raw bytes (4-byte aligned); returns their offset in the buffer."""
         pad = (-self.size) % 4
         if pad:
             self.parts.append(b"\0" * pad)
             self.size += pad
-        view = pygltflib.BufferView(buffer=0, byteOffset=self.size, byteLength=len(raw), target=target)
-        self.parts.append(raw)
+        offset = self.size
+        self.parts.append(bytes(raw))
         self.size += len(raw)
+        return offset
+
+    def add(self, array, component: int, kind: str, target=None, minmax: bool = False) -> int:
+        data = np.ascontiguousarray(array, dtype=_NUMPY[component])
+        count = data.shape[0]
+        raw = data.tobytes()
+        view = pygltflib.BufferView(buffer=0, byteOffset=self.add_bytes(raw), byteLength=len(raw), target=target)
         self.gltf.bufferViews.append(view)
         acc = pygltflib.Accessor(bufferView=len(self.gltf.bufferViews) - 1, componentType=component,
                                  count=count, type=kind)
@@ -220,16 +225,7 @@ def build_gltf(character: Character, times, positions, *, node_positions=None,
         Default: the rest pose.
     """
     rig = file_rig(character.rig)
-    times = np.asarray(times, dtype=np.float64).reshape(-1)
-    positions = np.asarray(positions, dtype=np.float64)
-    if positions.shape != (len(times), len(rig), 3):
-        raise ExportError(f"positions: expected ({len(times)}, {len(rig)}, 3), got {positions.shape}")
-    if not np.all(np.isfinite(positions)):
-        raise ExportError("positions: not all finite")
-    if len(times) == 0 or not np.all(np.isfinite(times)) or times[0] < 0 or np.any(np.diff(times) <= 0):
-        raise ExportError("times: expected a non-empty, strictly increasing list of times >= 0")
-    if len(np.unique(times.astype(np.float32))) != len(times):
-        raise ExportError("times: frames too close together to tell apart in 32-bit floats")
+    times, positions = check_frames(times, positions, len(rig))
 
     gltf = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator=GENERATOR))
     blob = _Blob(gltf)
@@ -248,13 +244,35 @@ def build_gltf(character: Character, times, positions, *, node_positions=None,
     primitive.attributes.WEIGHTS_0 = blob.add(weights, _FLOAT, "VEC4", pygltflib.ARRAY_BUFFER)
     gltf.meshes.append(pygltflib.Mesh(name=character.name, primitives=[primitive]))
 
+    joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions)
+    add_skin(gltf, blob, rig, joint_nodes, roots, f"{character.name}-rig")
+    gltf.nodes.append(pygltflib.Node(name=character.name, mesh=0, skin=0))
+    gltf.scenes.append(pygltflib.Scene(name=character.name, nodes=roots + [len(gltf.nodes) - 1]))
+    gltf.scene = 0
+
+    add_translation_animation(gltf, blob, list(range(len(rig))), times,
+                              local_translations(rig, positions), animation_name)
+    gltf.set_binary_blob(blob.finish())
+    return gltf
+
+
+def add_rig_nodes(gltf, rig: Rig, node_positions=None):
+    """Append one node per joint of ``rig`` (a :func:`file_rig`), in rig order, with its hierarchy
+    and rest local TRS (translations from ``node_positions`` (J, 3) when given).
+
+    Returns
+    -------
+    joint_nodes : list of J node indices, rig order
+    roots : the node indices of the rig's roots
+    """
+    base = len(gltf.nodes)
     translation, rotation, scale = rest_local_trs(rig)
     if node_positions is not None:
         translation = local_translations(rig, node_positions)
     children = [[] for _ in range(len(rig))]
     for j, p in enumerate(rig.parents):
         if p >= 0:
-            children[p].append(j)
+            children[p].append(base + j)
     for j, name in enumerate(rig.joint_names):
         node = pygltflib.Node(name=name, translation=[float(x) for x in translation[j]])
         if not np.allclose(rotation[j], (0, 0, 0, 1), atol=1e-12):
@@ -264,40 +282,57 @@ def build_gltf(character: Character, times, positions, *, node_positions=None,
         if children[j]:
             node.children = children[j]
         gltf.nodes.append(node)
-    roots = [j for j, p in enumerate(rig.parents) if p < 0]
-    ibm = np.linalg.inv(rig.rest_world).transpose(0, 2, 1).reshape(len(rig), 16)   # column-major
-    skin = pygltflib.Skin(name=f"{character.name}-rig", joints=list(range(len(rig))),
+    return [base + j for j in range(len(rig))], [base + j for j, p in enumerate(rig.parents) if p < 0]
+
+
+def add_skin(gltf, blob: _Blob, rig: Rig, joint_nodes, roots, name: str, mesh_world=None) -> int:
+    """Append a skin over ``joint_nodes`` whose inverse bind matrices are the inverse rest world
+    transforms (times ``mesh_world``, the skinned mesh node's world transform, when its stored
+    positions are not world positions). Returns the skin's index."""
+    inverse = np.linalg.inv(rig.rest_world)
+    if mesh_world is not None:
+        inverse = inverse @ np.asarray(mesh_world, dtype=np.float64)
+    ibm = inverse.transpose(0, 2, 1).reshape(len(rig), 16)           # column-major
+    skin = pygltflib.Skin(name=name, joints=[int(n) for n in joint_nodes],
                           inverseBindMatrices=blob.add(ibm, _FLOAT, "MAT4"))
     if len(roots) == 1:
-        skin.skeleton = roots[0]
+        skin.skeleton = int(roots[0])
     gltf.skins.append(skin)
-    gltf.nodes.append(pygltflib.Node(name=character.name, mesh=0, skin=0))
-    gltf.scenes.append(pygltflib.Scene(name=character.name, nodes=roots + [len(rig)]))
-    gltf.scene = 0
+    return len(gltf.skins) - 1
 
-    frames = local_translations(rig, positions)                       # (F, J, 3)
+
+def check_frames(times, positions, joints: int):
+    """Validate frame times (F,) and joint positions (F, J, 3); returns them as float64 arrays."""
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.shape != (len(times), joints, 3):
+        raise ExportError(f"positions: expected ({len(times)}, {joints}, 3), got {positions.shape}")
+    if not np.all(np.isfinite(positions)):
+        raise ExportError("positions: not all finite")
+    if len(times) == 0 or not np.all(np.isfinite(times)) or times[0] < 0 or np.any(np.diff(times) <= 0):
+        raise ExportError("times: expected a non-empty, strictly increasing list of times >= 0")
+    if len(np.unique(times.astype(np.float32))) != len(times):
+        raise ExportError("times: frames too close together to tell apart in 32-bit floats")
+    return times, positions
+
+
+def add_translation_animation(gltf, blob: _Blob, nodes, times, translations, name: str) -> None:
+    """One animation: a ``LINEAR`` translation channel per node of ``nodes`` (J,), sampled at
+    ``times`` (F,) with ``translations`` (F, J, 3) local translations; one shared input."""
     time_acc = blob.add(times, _FLOAT, "SCALAR", minmax=True)
-    animation = pygltflib.Animation(name=animation_name)
-    for j in range(len(rig)):
-        out = blob.add(frames[:, j], _FLOAT, "VEC3")
+    animation = pygltflib.Animation(name=name)
+    for k, node in enumerate(nodes):
+        out = blob.add(translations[:, k], _FLOAT, "VEC3")
         animation.samplers.append(pygltflib.AnimationSampler(input=time_acc, output=out, interpolation="LINEAR"))
         animation.channels.append(pygltflib.AnimationChannel(
-            sampler=j, target=pygltflib.AnimationChannelTarget(node=j, path="translation")))
+            sampler=k, target=pygltflib.AnimationChannelTarget(node=int(node), path="translation")))
     gltf.animations.append(animation)
-    gltf.set_binary_blob(blob.finish())
-    return gltf
 
 
 def glb_bytes(gltf: pygltflib.GLTF2) -> bytes:
     """The .glb container bytes of a built glTF."""
     data = gltf.save_to_bytes()
     return b"".join(data) if isinstance(data, (list, tuple)) else bytes(data)
-
-
-def export_positions(path, character: Character, times, positions, **kwargs) -> Path:
-    """Build (see :func:`build_gltf`) and write a .glb atomically (temp file + rename)."""
-    from .atomicfile import write_bytes_atomic
-    return write_bytes_atomic(path, glb_bytes(build_gltf(character, times, positions, **kwargs)))
 
 
 # --------------------------------------------------------------------------- from poses
@@ -327,20 +362,6 @@ def animation_positions(character: Character, animation, fps: float | None = Non
     playing = animation.with_rest(session_rest(session))
     times = playing.frame_times(fps)
     return times, pose_positions(character, [playing.state_at(t) for t in times], session)
-
-
-def export_animation(path, character: Character, animation, fps: float | None = None) -> Path:
-    """Sample ``animation`` (a :class:`core.animation.Animation`) at ``fps`` and write it."""
-    times, positions = animation_positions(character, animation, fps)
-    return export_positions(path, character, times, positions, animation_name="sketchx-animation")
-
-
-def export_pose(path, character: Character, state: dict) -> Path:
-    """One pose: the joint nodes hold it (viewers without animation show it) and a one-frame
-    animation holds it too."""
-    positions = pose_positions(character, [state])
-    return export_positions(path, character, [0.0], positions, node_positions=positions[0],
-                            animation_name="sketchx-pose")
 
 
 # --------------------------------------------------------------------------- reader

@@ -162,6 +162,10 @@ class _Document:
             self.world[i] = local if p is None else self._world(p) @ local
         return self.world[i]
 
+    def local(self, i: int) -> np.ndarray:
+        """(4, 4) node ``i``'s local transform."""
+        return _local_matrix(self.gltf.nodes[i])
+
     def node_name(self, i: int) -> str:
         return self.gltf.nodes[i].name or f"node{i}"
 
@@ -200,6 +204,21 @@ class _Document:
         return idx.reshape(-1, 3)
 
 
+#: The loaded document (buffers decoded, node world transforms), for the source-keeping export.
+GltfDocument = _Document
+
+
+def mesh_primitives(doc: _Document, skin: int | None = None, skinned: bool = False):
+    """``[(node, field, primitive), ...]``: the triangle primitives the readers merge, in their
+    order -- every mesh node of the default scene (:func:`read_gltf_mesh`), or with ``skinned``
+    the mesh nodes using the skin (:func:`read_gltf_skin`)."""
+    if skinned:
+        nodes = _skinned_nodes(doc, skin)[1]
+    else:
+        nodes = [n for n in doc.scene_nodes() if doc.gltf.nodes[n].mesh is not None]
+    return [(n, field, prim) for n in nodes for field, prim in doc.primitives(n)]
+
+
 def _local_matrix(node) -> np.ndarray:
     if node.matrix is not None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T  # column-major
@@ -232,14 +251,11 @@ def read_gltf_mesh(path) -> tuple:
     """
     doc = _Document(path)
     verts, faces, base = [], [], 0
-    for n in doc.scene_nodes():
-        if doc.gltf.nodes[n].mesh is None:
-            continue
-        for field, prim in doc.primitives(n):
-            p = doc.accessor(prim.attributes.POSITION, field + ".attributes.POSITION").astype(np.float64)
-            verts.append(_transform(p, doc.world[n]))
-            faces.append(doc.triangles(field, prim, len(p)) + base)
-            base += len(p)
+    for n, field, prim in mesh_primitives(doc):
+        p = doc.accessor(prim.attributes.POSITION, field + ".attributes.POSITION").astype(np.float64)
+        verts.append(_transform(p, doc.world[n]))
+        faces.append(doc.triangles(field, prim, len(p)) + base)
+        base += len(p)
     if not verts:
         raise CharacterFileError(doc.path, "no mesh with triangles in the default scene", "meshes")
     return np.concatenate(verts), np.concatenate(faces)

@@ -1,63 +1,118 @@
-"""``sketchx export``: write an animation (or one pose) on a character as a skinned glTF.
+"""``sketchx export``: any session, animation or pose on a character as a skinned glTF (.glb).
 
 ::
 
-    sketchx export ANIMATION --character C --out anim.glb [--fps N]
+    sketchx export SOURCE --character C --out anim.glb [--fps N] [--keys-only] [--drawn-on C0]
     sketchx export --pose POSE --character C --out pose.glb
 
-The animation's keys are sampled at ``--fps`` (default: the file's own ``fps``), each frame's
-pose state is applied to the character (retargeting, so any character with the pose's regions
-works) and the joint translations go into the file as one animation channel per joint.
+``SOURCE`` is an animation file (``*.anim.json``), a recording (``.sxrec``), a JSON-lines file of
+events, or a tablet capture (evemu, hid-recorder; mapped onto the character's canvas layout).
+A session is replayed onto the character (the one replay loop, ``recordings.replay``): when it
+set keys (``set_key``) the keys are the animation, sampled at ``--fps`` (default 30, or the
+animation file's); otherwise its pose stream is sampled at ``--fps`` (``--keys-only`` refuses
+that). Mesh and billboard strokes drawn on another character are retargeted from it through the
+pose state (``--drawn-on``, else the character the recording names when it can be loaded), or
+refused with the strokes named. The file is built from the character's source glTF when it has
+one (materials, textures, UVs, node names kept); see ``docs/poses-and-animation.md``.
 """
 from __future__ import annotations
 
+import json
 import sys
+from pathlib import Path
 
 from core.errors import CoreError
 
+from .recording import add_import_options, load
+from .replay import add_drawn_on_option, drawn_on_character
+
 NAME = "export"
-HELP = "write an animation or a pose on a character as a skinned glTF (.glb)"
+HELP = "write a session, an animation or a pose on a character as a skinned glTF (.glb)"
 DESCRIPTION = __doc__.split("\n\n")[0]
+DEFAULT_FPS = 30.0
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("animation", nargs="?", metavar="ANIMATION", help="an animation file (sketchx-animation JSON)")
-    parser.add_argument("--pose", "-p", metavar="POSE", help="export one pose file instead of an animation")
+    parser.add_argument("source", nargs="?", metavar="SOURCE",
+                        help="an animation file, a recording, a JSON-lines events file, or an evemu / "
+                             "hid-recorder tablet capture")
+    parser.add_argument("--pose", "-p", metavar="POSE", help="export one pose file instead")
     parser.add_argument("--character", "-c", default="default", help="character manifest, glTF or 'default'")
     parser.add_argument("--out", "-o", required=True, metavar="OUT.glb", help="the .glb file to write")
-    parser.add_argument("--fps", type=float, help="frame rate to sample the animation at (default: the file's)")
+    parser.add_argument("--fps", type=float,
+                        help=f"frame rate to sample at (default: an animation file's, else {DEFAULT_FPS:g})")
+    parser.add_argument("--keys-only", action="store_true",
+                        help="export the session's keys only; fail when it set none")
+    parser.add_argument("--input-format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
+                        help="format of a session SOURCE (default: guessed from the content)")
+    add_drawn_on_option(parser)
+    add_import_options(parser)
+
+
+def animation_file(path) -> bool:
+    """True when ``path`` holds one JSON object of the animation format (not JSON lines)."""
+    from characters.posefile import ANIMATION_FORMAT
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096).lstrip()
+            if not head.startswith(b"{"):
+                return False
+            doc = json.loads(head + f.read())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == ANIMATION_FORMAT
 
 
 def run(args) -> int:
-    from characters import load_character
+    from characters import ExportError, load_character
+    from characters.gltf_export import animation_positions
+    from characters.gltf_write import export_animation, export_positions, export_pose, source_gltf
+    from characters.posefile import check_animation_fits, check_pose_fits, read_animation, read_pose
+    from recordings.session import play
     from sketchx.errors import CliError
-    from characters.gltf_export import ExportError, export_animation, export_pose
-    from characters.posefile import (check_animation_fits, check_pose_fits, read_animation,
-                                  read_pose)
-    if (args.animation is None) == (args.pose is None):
-        raise CliError("give either an ANIMATION file or --pose POSE (exactly one)")
+    if (args.source is None) == (args.pose is None):
+        raise CliError("give either a SOURCE (session or animation file) or --pose POSE (exactly one)")
     if args.fps is not None and not args.fps > 0:
         raise CliError(f"--fps: expected a number > 0, got {args.fps}")
     if not str(args.out).lower().endswith(".glb"):
         raise CliError(f"--out: expected a .glb path, got {args.out!r}")
-    source = args.animation or args.pose
+    source = args.source or args.pose
     character = load_character(args.character)
-    if args.pose:
-        pose = read_pose(source)
-        check_pose_fits(source, pose.state, character)
-    else:
-        anim = read_animation(source).animation
-        check_animation_fits(source, anim, character)
     try:
         if args.pose:
+            pose = read_pose(source)
+            check_pose_fits(source, pose.state, character)
             export_pose(args.out, character, pose.state)
             what = "1 pose"
-        else:
+        elif animation_file(source):
+            anim = read_animation(source).animation
+            check_animation_fits(source, anim, character)
             fps = args.fps or anim.fps
             export_animation(args.out, character, anim, fps)
-            frames = len(anim.frame_times(fps))
-            what = f"{frames} frames at {fps:g} fps ({anim.duration:g} s, {len(anim.keys)} keys, {anim.interpolation})"
-    except (CoreError, ExportError) as e:
+            what = f"{len(anim.frame_times(fps))} frames at {fps:g} fps ({anim.duration:g} s, {len(anim.keys)} keys, {anim.interpolation})"
+        else:
+            imp = load(source, args.input_format, character, args)
+            drawn_on = drawn_on_character(args, imp, character)
+            take = play(imp.events, character, drawn_on=drawn_on)
+            fps = args.fps or DEFAULT_FPS
+            if take.keys:
+                anim = take.animation(fps)
+                times, positions = animation_positions(character, anim, fps)
+                what = f"{len(times)} frames at {fps:g} fps from the session's {len(anim.keys)} keys"
+            elif args.keys_only:
+                raise CliError(f"{source}: the session set no keys (set_key); drop --keys-only to "
+                               "export its pose stream")
+            else:
+                times, positions = take.sampled(fps, character.rig.rest_positions)
+                what = (f"{len(times)} frames at {fps:g} fps sampled from {take.result.poses} poses "
+                        f"({times[-1]:.3f} s)")
+            if drawn_on is not None:
+                what += f", retargeted from {drawn_on.name!r}"
+            if take.result.rejected:
+                what += f"; {take.result.rejected} events rejected by the core"
+            export_positions(args.out, character, times, positions, animation_name=Path(source).stem)
+    except (CoreError, ExportError) as e:            # name the source; file errors name their file
         raise CliError(f"{source}: {e}") from None
-    print(f"wrote {args.out}: {character.name!r}, {len(character.rig)} joints, {what}", file=sys.stderr)
+    kept = f", built from {source_gltf(character).name}" if source_gltf(character) else ""
+    print(f"wrote {args.out}: {character.name!r}, {len(character.rig)} joints, {what}{kept}", file=sys.stderr)
     return 0

@@ -31,7 +31,51 @@ def add_arguments(p) -> None:
     p.add_argument("--publish", metavar="ENDPOINT", default=None,
                    help="push the events to a server's events socket (e.g. tcp://127.0.0.1:5570)")
     p.add_argument("--strict", action="store_true", help="exit 1 if the core rejected any event")
+    add_drawn_on_option(p)
     add_import_options(p)
+
+
+def add_drawn_on_option(p) -> None:
+    p.add_argument("--drawn-on", metavar="C0", default=None,
+                   help="the character the session was drawn on ('default' or a character file): "
+                        "its mesh and billboard strokes are retargeted from it through the pose state "
+                        "(default: the character the recording names, when it is known)")
+
+
+def drawn_on_character(args, imp, target):
+    """The character ``imp``'s events were drawn on when it is not ``target`` (else None).
+
+    ``--drawn-on`` says it; otherwise the recording's header identity or the events' character
+    name is compared with ``target`` and the built-in default. A session with mesh or billboard
+    strokes drawn on a character that cannot be told is refused (naming the strokes)."""
+    from characters import load_character
+    from recordings.format import character_identity
+    from recordings.session import check_world_strokes
+    from ..errors import CliError
+    if args.drawn_on:
+        return load_character(args.drawn_on)
+    names = sorted({ev.character for _, ev in imp.events})
+    if not names:
+        return None
+    name = names[0]
+    if len(names) > 1:
+        label = getattr(args, "source", None) or getattr(args, "rec", "the session")
+        raise CliError(f"{label}: the session poses several characters {names}; record or import "
+                       "one at a time")
+    ident = imp.characters.get(name) if isinstance(imp.characters, dict) else None
+    mine = character_identity(target)
+    if ident:
+        same = all(ident.get(k) in (None, v) for k, v in mine.items())
+    else:
+        same = name == target.name
+    if same:
+        return None
+    if name == "default":
+        default = load_character("default")
+        if not ident or all(ident.get(k) in (None, v) for k, v in character_identity(default).items()):
+            return default
+    check_world_strokes(imp.events, name, target.name)
+    return None
 
 
 def _publish(events, endpoint, pacer) -> int:
@@ -74,6 +118,7 @@ def identity_note(recorded: dict, character) -> str | None:
 
 def run(args) -> int:
     from recordings.replay import Pacer, replay
+    from recordings.session import session_for
 
     from characters import load_character
     from ..errors import CliError
@@ -86,6 +131,10 @@ def run(args) -> int:
     note = identity_note(imp.characters, character)
     if note:
         print(f"replay: note: {note}", file=sys.stderr)
+    drawn_on = drawn_on_character(args, imp, character)
+    if drawn_on is not None:
+        print(f"replay: retargeting from {drawn_on.name!r} (the character the session was drawn on)",
+              file=sys.stderr)
     if args.publish:
         n = _publish(imp.events, args.publish, pacer)
         print(f"published {n} events to {args.publish}", file=sys.stderr)
@@ -95,7 +144,7 @@ def run(args) -> int:
     fmt = args.format or ("msgpack" if str(args.out).endswith((".msgpack", ".mpk")) else "jsonl")
     out = sys.stdout.buffer if args.out == "-" else open(args.out, "wb")
     try:
-        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer)
+        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session_for(character, drawn_on))
     finally:
         if out is not sys.stdout.buffer:
             out.close()

@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 from core.character import Character, Rig
-from characters.gltf_export import (animation_positions, export_animation, export_positions, read_joint_tracks,
+from characters.gltf_write import export_animation, export_positions
+from characters.gltf_export import (animation_positions, read_joint_tracks,
                                  skin_influences)
 from tests.characters.test_gltf_export import (GLTF_DIR, assert_valid, gltf_data, gltf_validator,  # noqa: F401
                                             skinned_vertices, small_character, three_key_animation, wobble)

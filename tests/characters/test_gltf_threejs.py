@@ -10,7 +10,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from characters.gltf_export import animation_positions, export_animation, local_translations, skin_influences
+from characters.gltf_export import animation_positions, local_translations, skin_influences
+from characters.gltf_write import export_animation
 from tests.characters.test_gltf_export import GLTF_DIR, three_key_animation
 
 FPS = 24
