@@ -12,7 +12,8 @@ import pygltflib
 import pytest
 
 from characters.default_head.demo_pose import EXPRESSION, stroke_for
-from characters.gltf_export import export_pose, export_positions, read_accessor
+from characters.gltf_export import read_accessor
+from characters.gltf_write import export_pose, export_positions
 from core.events import StrokeSample
 from core.posing import PosingSession
 from core.quaternion import canonical
@@ -56,9 +57,11 @@ def small_posed():
 
 
 def node_trs(path, count):
-    """(translations (J, 3), rotations (J, 4) canonical) of the first ``count`` nodes of a file."""
+    """(translations (J, 3), rotations (J, 4) canonical) of the ``count`` joint nodes of a file (the
+    skin's joints: a character from a glTF file keeps the file's own nodes before them)."""
     gltf = pygltflib.GLTF2().load(str(path))
-    nodes = gltf.nodes[:count]
+    nodes = [gltf.nodes[i] for i in gltf.skins[0].joints]
+    assert len(nodes) == count
     t = np.array([n.translation or [0.0, 0.0, 0.0] for n in nodes], dtype=np.float64)
     q = canonical(np.array([n.rotation or [0.0, 0.0, 0.0, 1.0] for n in nodes], dtype=np.float64))
     assert all(n.scale is None for n in nodes)                       # scale 1, as on the wire
