@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import itertools
+import re
 import time
 
 import numpy as np
@@ -38,6 +39,26 @@ def _endpoints(where) -> Endpoints:
     if isinstance(where, dict):
         return Endpoints(**{k: list(v) if isinstance(v, (list, tuple)) else [v] for k, v in where.items()})
     return Endpoints.from_base(where or DEFAULT_BASE)
+
+
+def endpoints_of(spec) -> Endpoints:
+    """Where a server is: a base endpoint (``tcp://HOST:PORT``), or the path of the ready file
+    ``sketchx serve --ready-file`` writes (its ``endpoints`` map). Raises ``ValueError``."""
+    import json
+    from pathlib import Path
+    if isinstance(spec, str) and not re.match(r"^[a-z]+://", spec):
+        path = Path(spec)
+        try:
+            ready = json.loads(path.read_text())
+        except OSError as e:
+            raise ValueError(f"{spec}: not an endpoint (tcp://HOST:PORT) and not a readable ready file "
+                             f"({e.strerror})") from None
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{spec}: not a ready file (line 1 is not JSON: {e.msg})") from None
+        if not isinstance(ready, dict) or not isinstance(ready.get("endpoints"), dict):
+            raise ValueError(f"{spec}: not a ready file (no 'endpoints' map)")
+        return _endpoints(ready["endpoints"])
+    return _endpoints(spec)
 
 
 class Client:

@@ -26,6 +26,7 @@ SUBCOMMANDS = [
     "sketchx.commands.record",
     "sketchx.commands.recording",
     "sketchx.commands.replay",
+    "sketchx.commands.bridge",
 ]
 
 

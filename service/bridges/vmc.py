@@ -1,0 +1,192 @@
+"""VMC (Virtual Motion Capture protocol: OSC over UDP) out of the posing server.
+
+``sketchx bridge vmc --server ENDPOINT_OR_READY_FILE --target HOST:PORT`` subscribes to a
+character's frames with local transforms (``trs/<character>``, ``docs/protocol.md``) and sends,
+per pose frame, what a VMC "Performer" sends a "Marionette" (VSeeFace, VMC4U / EVMC4U in Unity,
+Warudo, the project's Godot example):
+
+- ``/VMC/Ext/Root/Pos`` ``(s "root", f px py pz, f qx qy qz qw)``: the model's root, identity;
+- ``/VMC/Ext/Bone/Pos`` ``(s name, f px py pz, f qx qy qz qw)`` per joint: the joint's
+  transform **relative to its parent** (the VMC spec's bone "local" pose) -- the ``trs/`` frame's
+  local translation and rotation, in the receiver's axes (below);
+- ``/VMC/Ext/T`` ``(f seconds)``: time, seconds since the first pose the bridge sent, by the
+  server's receive stamps of the events (``ts``), so every bridge on a stream sends the same
+  times (0 until the first event); OSC floats are float32;
+- ``/VMC/Ext/OK`` ``(i 1)``: the frame is complete ("model loaded"), the frame boundary.
+
+**Axes.** The server speaks glTF: right-handed, Y up, the face looking along +Z, metres. VMC
+receivers speak Unity: **left-handed, Y up, +Z forward, metres**. The conversion is UniVRM's
+(VRM 1.0) glTF-to-Unity mirror of the X axis: a position ``(x, y, z)`` is sent as
+``(-x, y, z)``, a rotation quaternion ``(x, y, z, w)`` as ``(x, -y, -z, w)`` (the same rotation
+seen in the mirrored frame). The face still looks along +Z, which is Unity's forward; the
+character's left (+X in glTF) is Unity's -X, i.e. still its own left.
+
+**Datagrams.** Messages travel in OSC bundles (timetag "immediately") of at most
+:data:`MAX_DATAGRAM` bytes, so that no datagram is fragmented on a 1,280-byte-MTU path; a
+frame of many joints takes several bundles, the last one ending with ``T`` and ``OK``.
+
+Joint names are the rig's (``brow_l_inner``, ``jaw``, ...); ``rename`` maps them to a
+receiver's bone names (e.g. Unity's ``HumanBodyBones``: ``jaw=Jaw``).
+"""
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
+from pythonosc.osc_message_builder import OscMessageBuilder
+
+#: Largest UDP datagram the bridge sends (bytes).
+MAX_DATAGRAM = 1200
+
+ROOT_POS = "/VMC/Ext/Root/Pos"
+BONE_POS = "/VMC/Ext/Bone/Pos"
+TIME = "/VMC/Ext/T"
+OK = "/VMC/Ext/OK"
+
+_BUNDLE_HEADER = 16          # "#bundle\0" + 8-byte timetag
+_ELEMENT_SIZE = 4            # each bundle element is prefixed by its size (int32)
+
+
+class BridgeError(Exception):
+    """Bad bridge arguments (a target that is not HOST:PORT, a rename of an unknown joint)."""
+
+
+def to_unity(translations, rotations):
+    """glTF (right-handed, Y up) -> Unity/VMC (left-handed, Y up): mirror X.
+
+    Parameters
+    ----------
+    translations : (J, 3) float; rotations : (J, 4) float quaternions x y z w
+
+    Returns
+    -------
+    (J, 3) float32 ``(-x, y, z)``, (J, 4) float32 ``(x, -y, -z, w)``
+    """
+    t = np.array(translations, dtype=np.float32).reshape(-1, 3)
+    q = np.array(rotations, dtype=np.float32).reshape(-1, 4)
+    t[:, 0] = 0.0 - t[:, 0]          # 0.0 - x: no negative zeros in what receivers print
+    q[:, 1:3] = 0.0 - q[:, 1:3]
+    return t, q
+
+
+def from_unity(translations, rotations):
+    """The inverse of :func:`to_unity` (the mirror is its own inverse)."""
+    return to_unity(translations, rotations)
+
+
+def _message(address: str, *args) -> object:
+    b = OscMessageBuilder(address=address)
+    for a in args:
+        b.add_arg(a, "s" if isinstance(a, str) else "i" if isinstance(a, int) else "f")
+    return b.build()
+
+
+class VmcEncoder:
+    """One pose frame -> the OSC bundles (datagrams) of one VMC frame.
+
+    Parameters
+    ----------
+    joint_names : (J,) str, rig order
+    rename : {joint name: bone name the receiver knows}, optional
+    """
+
+    def __init__(self, joint_names, rename=None):
+        rename = dict(rename or {})
+        unknown = sorted(set(rename) - set(joint_names))
+        if unknown:
+            raise BridgeError(f"--rename: no joint named {unknown[0]!r} (joints: {', '.join(joint_names)})")
+        self.names = [rename.get(n, n) for n in joint_names]
+
+    def bundles(self, translations, rotations, seconds: float) -> list:
+        """``[bytes]``: datagrams of at most :data:`MAX_DATAGRAM` bytes for one frame.
+
+        ``translations`` (J, 3), ``rotations`` (J, 4): local transforms in glTF axes.
+        """
+        t, q = to_unity(translations, rotations)
+        msgs = [_message(ROOT_POS, "root", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]
+        for name, (px, py, pz), (qx, qy, qz, qw) in zip(self.names, t.tolist(), q.tolist()):
+            msgs.append(_message(BONE_POS, name, px, py, pz, qx, qy, qz, qw))
+        msgs.append(_message(TIME, float(np.float32(seconds))))
+        msgs.append(_message(OK, 1))
+        out, group, size = [], [], _BUNDLE_HEADER
+        for m in msgs:
+            n = _ELEMENT_SIZE + m.size
+            if _BUNDLE_HEADER + n > MAX_DATAGRAM:
+                raise BridgeError(f"an OSC message of {m.size} bytes does not fit a {MAX_DATAGRAM}-byte datagram")
+            if size + n > MAX_DATAGRAM:
+                out.append(_bundle(group))
+                group, size = [], _BUNDLE_HEADER
+            group.append(m)
+            size += n
+        out.append(_bundle(group))
+        return out
+
+
+def _bundle(messages) -> bytes:
+    b = OscBundleBuilder(IMMEDIATELY)
+    for m in messages:
+        b.add_content(m)
+    return b.build().dgram
+
+
+def parse_target(text: str) -> tuple:
+    """``HOST:PORT`` -> (host, port)."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise BridgeError(f"--target {text!r}: expected HOST:PORT (e.g. 127.0.0.1:39539)")
+    return host.strip("[]"), int(port)
+
+
+class VmcBridge:
+    """Subscribe to ``character`` on a server (``trs/`` frames) and send VMC over UDP.
+
+    Parameters
+    ----------
+    client : service.client.Client
+    character : str
+    target : (host, port)
+    rename : {joint: bone}, optional
+    """
+
+    def __init__(self, client, character: str, target, rename=None, sock=None):
+        self.client, self.character, self.target = client, character, tuple(target)
+        self.rename = rename
+        self.sub = client.subscribe(character, local=True)
+        snap = self.sub.snapshot(character)
+        self.encoder = VmcEncoder(snap.rig.joint_names, rename)
+        self.rig = snap.rig.rig
+        self.sock = sock or socket.socket(socket.AF_INET6 if ":" in self.target[0] else socket.AF_INET,
+                                          socket.SOCK_DGRAM)
+        self.ts0 = None
+        self.frames = self.datagrams = 0
+        self.send_frame(snap.as_frame(local=True))     # the current pose, straight away
+
+    def send_frame(self, frame) -> None:
+        if frame.trs is None:
+            return
+        if frame.rig != self.rig:            # a new rig: new joint names
+            snap = self.sub.snapshot(self.character)
+            self.encoder, self.rig = VmcEncoder(snap.rig.joint_names, self.rename), snap.rig.rig
+        if self.ts0 is None and frame.ts > 0:
+            self.ts0 = frame.ts      # the first event's server receive stamp: T = 0
+        seconds = frame.ts - self.ts0 if self.ts0 is not None else 0.0
+        for d in self.encoder.bundles(frame.local_translations, frame.local_rotations, seconds):
+            self.sock.sendto(d, self.target)
+            self.datagrams += 1
+        self.frames += 1
+
+    def step(self, timeout: float = 0.1) -> bool:
+        """Send the next frame (or a resynced snapshot's pose); False when none came in time."""
+        msg = self.sub.recv(timeout)
+        if msg is None:
+            return False
+        if msg.type == "pose":
+            self.send_frame(msg)
+        elif msg.type == "rig":
+            self.send_frame(self.sub.snapshot(self.character).as_frame(local=True))
+        return True
+
+    def close(self) -> None:
+        self.sub.close()
+        self.sock.close()

@@ -1,0 +1,186 @@
+"""The VMC bridge (``sketchx bridge vmc``) against receivers the project did not write: liblo's
+``oscdump`` (Debian ``liblo-tools``) and python-osc's UDP server. A session replayed through a
+real server arrives as one VMC frame per pose: every joint's local transform in Unity's axes,
+then ``/VMC/Ext/T`` and ``/VMC/Ext/OK``; every datagram under 1,200 bytes."""
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from pythonosc.dispatcher import Dispatcher
+from pythonosc.osc_bundle import OscBundle
+from pythonosc.osc_server import BlockingOSCUDPServer
+
+from core.transforms import JointFrames
+from service.bridges.vmc import MAX_DATAGRAM, BridgeError, VmcEncoder, from_unity, parse_target, to_unity
+from service.client import LocalServer, endpoints_of
+
+from .server_helpers import finish, offline_replay, push, start, stroke_events, wait_file, write_jsonl
+
+
+def test_unity_axes_mirror_x():
+    """glTF right-handed -> Unity left-handed: (x, y, z) -> (-x, y, z), q -> (x, -y, -z, w); the
+    mirrored rotation applied to the mirrored vector is the mirror of the rotated vector."""
+    from scipy.spatial.transform import Rotation
+    r = Rotation.from_euler("xyz", [20, -35, 50], degrees=True)
+    v = np.array([[0.3, -0.2, 0.7]])
+    t, q = to_unity(v, r.as_quat()[None])
+    mirror = np.diag([-1.0, 1.0, 1.0])
+    assert np.allclose(t, v @ mirror)
+    assert np.allclose(Rotation.from_quat(q[0]).apply(t[0]), mirror @ r.apply(v[0]), atol=1e-6)
+    back_t, back_q = from_unity(t, q)
+    assert np.allclose(back_t, v) and np.allclose(back_q, r.as_quat()[None], atol=1e-7)
+
+
+def test_bundles_stay_under_1200_bytes(default_character):
+    names = list(default_character.rig.joint_names)
+    enc = VmcEncoder(names, rename={names[3]: "x" * 200})
+    frames = JointFrames.of_rig(default_character.rig)
+    t, q = frames.local(default_character.rig.rest_positions)
+    grams = enc.bundles(t, q, 12.5)
+    assert len(grams) > 1 and all(len(g) <= MAX_DATAGRAM for g in grams)
+    contents = [m for g in grams for m in OscBundle(g)]
+    addresses = [m.address for m in contents]
+    assert addresses[0] == "/VMC/Ext/Root/Pos" and addresses[-2:] == ["/VMC/Ext/T", "/VMC/Ext/OK"]
+    bones = [m.params for m in contents if m.address == "/VMC/Ext/Bone/Pos"]
+    assert [b[0] for b in bones] == [("x" * 200 if i == 3 else n) for i, n in enumerate(names)]
+    assert contents[-2].params == [12.5] and contents[-1].params == [1]
+    with pytest.raises(BridgeError, match="no joint named 'nope'"):
+        VmcEncoder(names, rename={"nope": "Jaw"})
+    with pytest.raises(BridgeError, match="HOST:PORT"):
+        parse_target("localhost")
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_bound(port: int, proc, timeout: float = 10.0) -> None:
+    """Until someone (``proc``) has bound UDP ``port``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "oscdump exited"
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError:
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"oscdump did not bind UDP port {port}")
+
+
+class Frames:
+    """VMC frames as a python-osc server receives them: bones until ``/VMC/Ext/OK``."""
+
+    def __init__(self):
+        self.frames, self.times, self.bones, self.roots = [], [], {}, 0
+        d = Dispatcher()
+        d.map("/VMC/Ext/Bone/Pos", lambda a, name, *v: self.bones.__setitem__(name, v))
+        d.map("/VMC/Ext/Root/Pos", lambda a, *v: setattr(self, "roots", self.roots + 1))
+        d.map("/VMC/Ext/T", lambda a, t: self.times.append(t))
+        d.map("/VMC/Ext/OK", self._ok)
+        self.server = BlockingOSCUDPServer(("127.0.0.1", 0), d)
+        self.server.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self.port = self.server.server_address[1]
+        self.thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+        self.thread.start()
+
+    def _ok(self, address, loaded):
+        assert loaded == 1
+        self.frames.append(self.bones)
+        self.bones = {}
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def _parse_oscdump(text):
+    """oscdump lines -> frames [{name: (px, py, pz, qx, qy, qz, qw)}] and T values."""
+    frames, times, bones = [], [], {}
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) < 3:
+            continue
+        address, args = parts[1], parts[3:]
+        if address == "/VMC/Ext/Bone/Pos":
+            bones[args[0].strip('"')] = tuple(float(x) for x in args[1:])
+        elif address == "/VMC/Ext/T":
+            times.append(float(args[0]))
+        elif address == "/VMC/Ext/OK":
+            frames.append(bones)
+            bones = {}
+    return frames, times
+
+
+def _expected_local(character, positions):
+    frames = JointFrames.of_rig(character.rig)
+    t, q = frames.local(positions)
+    return to_unity(t, q)
+
+
+def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
+    oscdump = shutil.which("oscdump")
+    if oscdump is None:
+        pytest.skip("oscdump not installed (Debian package liblo-tools; .ci/run installs it)")
+    events = stroke_events(default_character, strokes_per_canvas=1, samples=8)
+    session = write_jsonl(tmp_path / "strokes.jsonl", events)
+    expected = offline_replay(default_character, events)
+    names = default_character.rig.joint_names
+    receiver = Frames()
+    dump_port = _free_udp_port()
+    dump = start([oscdump, "-L", dump_port])
+    try:
+        _wait_bound(dump_port, dump)
+        with LocalServer("--character", "default") as server:
+            ready = tmp_path / "server.ready"
+            ready.write_text(json.dumps(server.ready) + "\n")
+            assert endpoints_of(str(ready)).poses == server.endpoints.poses
+            bridges = []
+            for k, port in enumerate((receiver.port, dump_port)):
+                bridges.append(start([sys.executable, "-m", "sketchx", "bridge", "vmc", "--server", ready,
+                                      "--target", f"127.0.0.1:{port}", "--count", len(expected),
+                                      "--ready-file", tmp_path / f"bridge{k}.ready"]))
+            for k, b in enumerate(bridges):
+                wait_file(tmp_path / f"bridge{k}.ready", b)
+            assert push(server.endpoints, session, rate=400) == len(events)
+            results = [finish(b) for b in bridges]
+        for rc, lines, err in results:
+            assert rc == 0, err
+            assert lines[-1]["frames"] == len(expected) + 1 and lines[-1]["gaps"] == 0
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            dump.out_file.seek(0)
+            dump_text = dump.out_file.read()
+            if len(receiver.frames) > len(expected) and dump_text.count("/VMC/Ext/OK") > len(expected):
+                break
+            time.sleep(0.05)
+    finally:
+        receiver.close()
+        dump.terminate()
+        dump.wait(timeout=10)
+    dump_frames, dump_times = _parse_oscdump(dump_text)
+
+    rest = default_character.rig.rest_positions
+    want = [rest] + [p for _, p in expected]                   # the snapshot's pose, then each frame
+    for label, got, tol in (("python-osc", receiver.frames, 1e-7), ("oscdump", dump_frames, 1e-6)):
+        assert len(got) == len(want), label
+        for frame, positions in zip(got, want):
+            t, q = _expected_local(default_character, np.asarray(positions, dtype=np.float32))
+            assert list(frame) == list(names), label
+            values = np.array([frame[n] for n in names], dtype=np.float64)
+            assert np.abs(values[:, :3] - t).max() <= tol, label
+            assert np.abs(values[:, 3:] - q).max() <= tol, label
+    assert receiver.roots == len(want)
+    assert receiver.times[0] == 0.0 and np.all(np.diff(receiver.times) >= 0) and receiver.times[-1] > 0
+    assert np.allclose(dump_times, receiver.times, atol=1e-6)
+    (tmp_path / "oscdump.txt").write_text(dump_text)
