@@ -2,6 +2,7 @@
 
 - ``sketchx bridge vmc --server ENDPOINT_OR_READY_FILE --target HOST:PORT``: VMC over OSC/UDP
   (``service/bridges/vmc.py``): VSeeFace, Unity (EVMC4U), Warudo, the Godot example.
+- ``sketchx bridge godot-rig --character C --out rig.json``: the Godot example's rig file.
 - ``sketchx bridge blender-addon --out sketchx_live.zip``: the installable Blender add-on.
 """
 from __future__ import annotations
@@ -31,6 +32,11 @@ def add_arguments(p) -> None:
     v.add_argument("--ready-file", metavar="FILE",
                    help="write one JSON line here once subscribed (the snapshot's pose is sent)")
     v.add_argument("--timeout", type=float, default=2.0, help="snapshot request timeout, seconds")
+    g = sub.add_parser("godot-rig", help="write the rig file the Godot example's Skeleton is built from",
+                       description="Write a character's rig (joint names, parents, rest transforms "
+                       "relative to the parent) as the JSON service/bridges/godot/ reads.")
+    g.add_argument("--character", "-c", default="default", help="a character file or 'default'")
+    g.add_argument("--out", default="rig.json", help="the JSON to write (default rig.json)")
     b = sub.add_parser("blender-addon", help="build the Blender add-on's installable zip",
                        description="Write the Blender add-on (sketchx_live) as a zip to install "
                        "with Edit > Preferences > Add-ons > Install.")
@@ -38,7 +44,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    return _vmc(args) if args.bridge == "vmc" else _blender_addon(args)
+    return {"vmc": _vmc, "godot-rig": _godot_rig, "blender-addon": _blender_addon}[args.bridge](args)
 
 
 def _vmc(args) -> int:
@@ -93,6 +99,19 @@ def _pair(text: str) -> tuple:
     if not sep or not joint or not bone:
         raise ValueError(f"--rename {text!r}: expected JOINT=BONE")
     return joint, bone
+
+
+def _godot_rig(args) -> int:
+    from characters import CharacterFileError, load_character
+    from service.bridges.godot_rig import write_godot_rig
+    from sketchx.cli import CliError
+    try:
+        character = load_character(args.character)
+    except CharacterFileError as e:
+        raise CliError(str(e)) from None
+    path = write_godot_rig(args.out, character)
+    print(f"wrote {path}")
+    return 0
 
 
 def _blender_addon(args) -> int:
