@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import CoreError
 from .quaternion import canonical, conjugate, from_matrix, multiply, rotate, to_matrix
 
 
-class TransformError(ValueError):
+class TransformError(CoreError):
     """Arrays of the wrong shape or values (names which and why); ``joint``: the index of the
     joint at fault, when there is one."""
 

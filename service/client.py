@@ -27,7 +27,7 @@ import time
 import numpy as np
 import zmq
 
-from .errors import ServiceError  # noqa: F401  (raised by Client.request)
+from .errors import EndpointError, ServiceError  # noqa: F401  (raised by Client.request)
 from .protocol import (DEFAULT_BASE, ECHO_PREFIX, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
                        ProtocolError, Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX,
                        decode_update, echo_topic_for, topic_for)
@@ -43,20 +43,19 @@ def _endpoints(where) -> Endpoints:
 
 def endpoints_of(spec) -> Endpoints:
     """Where a server is: a base endpoint (``tcp://HOST:PORT``), or the path of the ready file
-    ``sketchx serve --ready-file`` writes (its ``endpoints`` map). Raises ``ValueError``."""
+    ``sketchx serve --ready-file`` writes (its ``endpoints`` map). Raises :class:`EndpointError`."""
     import json
     from pathlib import Path
     if isinstance(spec, str) and not re.match(r"^[a-z]+://", spec):
-        path = Path(spec)
         try:
-            ready = json.loads(path.read_text())
+            ready = json.loads(Path(spec).read_text())
         except OSError as e:
-            raise ValueError(f"{spec}: not an endpoint (tcp://HOST:PORT) and not a readable ready file "
-                             f"({e.strerror})") from None
+            raise EndpointError(spec, "not an endpoint (tcp://HOST:PORT) and not a readable ready file "
+                                f"({e.strerror})") from None
         except json.JSONDecodeError as e:
-            raise ValueError(f"{spec}: not a ready file (line 1 is not JSON: {e.msg})") from None
+            raise EndpointError(spec, f"not a ready file (not JSON: {e.msg})") from None
         if not isinstance(ready, dict) or not isinstance(ready.get("endpoints"), dict):
-            raise ValueError(f"{spec}: not a ready file (no 'endpoints' map)")
+            raise EndpointError(spec, "not a ready file (no 'endpoints' map)")
         return _endpoints(ready["endpoints"])
     return _endpoints(spec)
 

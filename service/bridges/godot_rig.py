@@ -33,7 +33,8 @@ def parents_first(parents) -> list:
                 order.append(j)
                 placed.add(j)
         if len(order) == before:
-            raise ValueError(f"rig.parents: a cycle among joints {sorted(set(range(len(parents))) - placed)}")
+            from .vmc import BridgeError
+            raise BridgeError(f"rig.parents: a cycle among joints {sorted(set(range(len(parents))) - placed)}")
     return order
 
 

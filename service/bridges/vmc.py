@@ -36,6 +36,10 @@ import numpy as np
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
+from core.errors import SketchxError
+
+from ..errors import ServiceError
+
 #: Largest UDP datagram the bridge sends (bytes).
 MAX_DATAGRAM = 1200
 
@@ -48,8 +52,12 @@ _BUNDLE_HEADER = 16          # "#bundle\0" + 8-byte timetag
 _ELEMENT_SIZE = 4            # each bundle element is prefixed by its size (int32)
 
 
-class BridgeError(Exception):
+class BridgeError(ServiceError):
     """Bad bridge arguments (a target that is not HOST:PORT, a rename of an unknown joint)."""
+
+    def __init__(self, message: str):
+        self.code, self.field, self.message = "bad_bridge", None, message
+        SketchxError.__init__(self, message)
 
 
 def to_unity(translations, rotations):

@@ -57,7 +57,7 @@ def _vmc(args) -> int:
         eps = endpoints_of(args.server)
         target = parse_target(args.target)
         rename = dict(_pair(r) for r in args.rename)
-    except (ValueError, BridgeError) as e:
+    except ValueError as e:          # --rename (EndpointError and BridgeError: the CLI prints them)
         raise CliError(str(e)) from None
     stop = []
     old = {s: signal.signal(s, lambda *a: stop.append(1)) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -64,7 +64,7 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
                         "--ready-file", tmp_path / "bridge.ready"])
         wait_file(tmp_path / "bridge.ready", bridge)
         replay = start([sys.executable, "-m", "sketchx", "replay", DEMO, "--character", "default",
-                        "--publish", server.endpoints.events[0], "--speed", 3])
+                        "--publish", server.endpoints.events[0], "--realtime"])
         rc, out, err = _finish_text(replay)
         assert rc == 0, err
         rc, lines, err = finish(bridge)

@@ -15,6 +15,9 @@ signal frame_applied(seconds)
 export(String) var rig_path = "res://rig.json"
 export(int) var port = 39539
 export(String) var bind_address = "127.0.0.1"
+# Bytes of datagrams held between two frames of the game (Godot's default, 64 KiB, is about
+# 25 VMC frames of a 29-joint face: a stall of the game longer than that drops packets).
+export(int) var recv_buffer = 1 << 22
 
 var udp = PacketPeerUDP.new()
 var bone_index = {}          # VMC bone name -> bone index
@@ -28,7 +31,7 @@ func _ready():
 	if err != OK:
 		push_error("vmc_skeleton: cannot load rig %s (error %d)" % [rig_path, err])
 		return
-	err = udp.listen(port, bind_address)
+	err = udp.listen(port, bind_address, recv_buffer)
 	if err != OK:
 		push_error("vmc_skeleton: cannot listen on UDP %s:%d (error %d)" % [bind_address, port, err])
 
