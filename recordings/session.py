@@ -6,8 +6,8 @@ the canvas. Mesh and billboard strokes are **world rays of the character they we
 cast at another character they hit the wrong places (the default head's mouth-corner rays end
 up 1.7 units inside the Lee Perry-Smith head). So a session drawn on character A and played
 onto B with mesh or billboard strokes runs on A's posing session, and every pose is carried
-onto B through the pose state (:class:`RetargetedSession`, the same copy as
-:class:`core.posing.RetargetGroup`); when A is not known, :func:`check_world_strokes` refuses
+onto B through the pose state (:class:`RetargetedSession`, with the one retargeting rule
+:func:`core.posing.retarget`); when A is not known, :func:`check_world_strokes` refuses
 with a message naming the strokes.
 
 Everything here uses the one replay loop, :func:`recordings.replay.replay`.
@@ -21,7 +21,7 @@ import numpy as np
 from core.animation import Animation
 from core.errors import CoreError
 from core.events import StrokeSample
-from core.posing import PosingSession, RetargetGroup
+from core.posing import PosingSession, retarget
 
 from .replay import ReplayResult, replay
 
@@ -41,7 +41,6 @@ class RetargetedSession:
     def __init__(self, drawn_on, target):
         self.driver = PosingSession(drawn_on)
         self.target = PosingSession(target)
-        self.group = RetargetGroup(self.driver, [self.target])
 
     @property
     def keys(self) -> dict:
@@ -52,11 +51,11 @@ class RetargetedSession:
         return self.driver.saved_poses
 
     def apply(self, event):
-        out = self.group.apply(event)
-        if out is None:
+        pose = self.driver.apply(event)
+        if pose is None:
             return None
-        pose = out[1]
-        return replace(pose, changed=tuple(r for r in out[0].changed if r in self.target.regions))
+        moved = retarget(self.driver, self.target, pose.changed)
+        return None if moved is None else replace(moved, t=pose.t)
 
 
 def world_strokes(events) -> list:
