@@ -21,24 +21,24 @@ from . import mapping
 
 def world_edit_points(session, region: str) -> np.ndarray | None:
     """(k, 3) float64 world positions of ``region``'s curve's edit points, or None (no curve)."""
-    m = session._model(region)
-    s = session._state[m.name]
+    m = session.model(region)
+    s = session.region_state(m.name)
     if s.edit_points is None:
         return None
     ep = np.asarray(s.edit_points, dtype=np.float64)
     if s.surface == "canvas":
-        frame = session._frames[s.canvas]
-        a, f, rest_depth = session._canvas_map(m, s.canvas)
+        frame = session.frame(s.canvas)
+        a, f, rest_depth = session.canvas_map(m, s.canvas)
         depth = np.full(len(ep), float(np.mean(rest_depth)))
-        return mapping.canvas_to_joints(session.caster, frame, a, f, ep, depth, session._near)
+        return mapping.canvas_to_joints(session.caster, frame, a, f, ep, depth, session.near)
     return ep.copy()
 
 
 def billboard(session, region: str) -> dict | None:
     """``{point, normal, right, up, size: [width, height]}`` (world, metres) of the region's
     billboard, or None. The quad is B's extent along the billboard's right and up axes."""
-    m = session._model(region)
-    bb = session._state[m.name].billboard
+    m = session.model(region)
+    bb = session.region_state(m.name).billboard
     if bb is None:
         return None
     box = session.deformation_space(m.name)

@@ -159,6 +159,50 @@ class PosingSession:
         except KeyError:
             raise RegionError(f"unknown region {region!r} (have {sorted(self.regions)})") from None
 
+    # ------------------------------------------------------------------ for strokes and viewers
+    # What a live stroke (``surfaces.ActiveStroke``) and a viewer (``core/overlay.py``) may
+    # read and write of the session; the rest of its state is its own.
+    def model(self, region: str) -> RegionModel:
+        """The region's load-time data (joints, rest box, edit point count); RegionError if unknown."""
+        return self._model(region)
+
+    def region_state(self, region: str) -> RegionState:
+        """The region's committed curve (what the last finished stroke or command left)."""
+        return self._state[self._model(region).name]
+
+    def frame(self, canvas: str) -> mapping.CanvasFrame:
+        """The view frame of a 2D canvas."""
+        return self._frames[canvas]
+
+    def canvas_map(self, m: RegionModel, canvas: str):
+        """(a, f, rest depth) of the map M of a region on a canvas (cached until d changes)."""
+        return self._canvas_map(m, canvas)
+
+    @property
+    def near(self) -> float:
+        """How far in front of the face a canvas joint's depth ray starts (world units, < 0)."""
+        return self._near
+
+    def region_joints(self, m: RegionModel) -> np.ndarray:
+        """(t, 3) copy of the region's current joint positions."""
+        return self._positions[m.joints].copy()
+
+    def place(self, m: RegionModel, positions) -> None:
+        """Set the region's joints (live feedback of a stroke; the stroke owns the region)."""
+        self._positions[m.joints] = positions
+
+    def nearest_region(self, p, normal=None) -> str:
+        """The region owning the joint nearest to p (§4.1; in-plane distance when a plane
+        ``normal`` is given, as on a billboard)."""
+        owned = self._region_of_joint >= 0
+        if not owned.any():
+            raise CoreError("the setup has no regions")
+        rel = self._positions - p
+        if normal is not None:
+            rel = rel - np.outer(rel @ normal, normal)
+        d2 = np.where(owned, np.einsum("ij,ij->i", rel, rel), np.inf)
+        return self._region_names[int(self._region_of_joint[int(np.argmin(d2))])]
+
     # ------------------------------------------------------------------ events
     def apply(self, event) -> Pose | None:
         """Apply a stroke sample or a command. Returns the new pose, or None when the event

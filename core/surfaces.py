@@ -3,7 +3,10 @@
 - :class:`RegionModel`: a region's load-time data (joints, rest box, edit point count).
 - :class:`RegionState`: a region's committed curve (edit points in its surface's space).
 - :class:`ActiveStroke`: a stroke being drawn; turns each new sample into a tentative
-  region state and joint positions (live feedback), and commits on pen-up.
+  region state and joint positions (live feedback), and commits on pen-up. It talks to the
+  session only through its public interface (``options``, ``caster``, ``character``,
+  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``deformation_space``,
+  ``joints_for``, ``region_joints``, ``place``, ``nearest_region``).
 
 Edit points live in the space of the surface they were drawn on: canvas (x, y) for a 2D
 canvas, world points on R_m for the mesh, world points on the billboard plane for a 2.5D
@@ -18,7 +21,7 @@ import math
 import numpy as np
 
 from . import mapping, stroke as st
-from .errors import CoreError, StrokeError
+from .errors import StrokeError
 from .nurbs import EPCurve
 
 DENSE_PER_SPAN = 16
@@ -162,7 +165,7 @@ class ActiveStroke:
             else:
                 c = setup.canvas(ev.canvas)
             a.canvas = c
-            a.frame = session._frames[c.name]
+            a.frame = session.frame(c.name)
             a.samples = _Buffer(2)
             a._xs, a._ys = [], []
             a._set_region(session, c.region)
@@ -174,14 +177,14 @@ class ActiveStroke:
         return a
 
     def _set_region(self, session, name):
-        m = session._model(name)
+        m = session.model(name)
         self.region, self.model = m.name, m
-        self.before = session._positions[m.joints].copy()
-        self.prior = session._state[m.name]
+        self.before = session.region_joints(m)
+        self.prior = session.region_state(m.name)
         self.state = self.prior
         opts = session.options
         if self.surface == "canvas":
-            a, f, _ = session._canvas_map(m, self.canvas.name)
+            a, f, _ = session.canvas_map(m, self.canvas.name)
             if m.direction is not None:
                 self.expected = (self.frame.to_frame(m.direction)[:2]) / np.where(a != 0, a, 1.0)
             if (opts.partial_redraw and self.prior.surface == "canvas"
@@ -251,7 +254,7 @@ class ActiveStroke:
         if self.filter is not None:
             p = self.filter(ev.t, p)
         if self.region is None:
-            self._set_region(session, ev.region or self._nearest_region(session, p))
+            self._set_region(session, ev.region or session.nearest_region(p))
         self.inside += 1
         self.samples.append(p)
         self.rays.append_pair(o, d)
@@ -282,8 +285,8 @@ class ActiveStroke:
         if self.billboard is None:
             if ev.billboard is not None:
                 self.billboard = mapping.BillboardFrame(ev.billboard.point, ev.billboard.normal)
-            elif self.region is not None and session._state[self.region].billboard is not None:
-                self.billboard = session._state[self.region].billboard
+            elif self.region is not None and session.region_state(self.region).billboard is not None:
+                self.billboard = session.region_state(self.region).billboard
             else:
                 raise StrokeError(self.stroke, "billboard sample without a billboard "
                                                "(give 'billboard', or 'region' with a set_billboard first)")
@@ -293,7 +296,7 @@ class ActiveStroke:
         if self.filter is not None:
             p = self.filter(ev.t, p)
         if self.region is None:
-            self._set_region(session, ev.region or self._nearest_region(session, p, self.billboard.normal))
+            self._set_region(session, ev.region or session.nearest_region(p, self.billboard.normal))
         self.inside += 1
         self.samples.append(p)
         if self.samples.n < 2:
@@ -306,21 +309,10 @@ class ActiveStroke:
             # A further curve on the region moves it whole: d = ep_mid(N_j+1) - ep_mid(N_j).
             self.state = replace(prior, offset=prior.offset + (mid - prior.mid), mid=mid,
                                  edit_points=prior.edit_points)
-            session._positions[self.model.joints] = self.before + (mid - prior.mid)
+            session.place(self.model, self.before + (mid - prior.mid))
             return True
         self.state = RegionState("billboard", None, ep, self.billboard, np.zeros(3), mid)
         return self._place(session)
-
-    def _nearest_region(self, session, p, normal=None) -> str:
-        """The region owning the joint nearest to p (in-plane distance on a billboard)."""
-        owned = session._region_of_joint >= 0
-        if not owned.any():
-            raise CoreError("the setup has no regions")
-        rel = session._positions - p
-        if normal is not None:
-            rel = rel - np.outer(rel @ normal, normal)
-        d2 = np.where(owned, np.einsum("ij,ij->i", rel, rel), np.inf)
-        return session._region_names[int(session._region_of_joint[int(np.argmin(d2))])]
 
     # ------------------------------------------------------------ edit points
     def _canvas_eq1(self, session) -> np.ndarray:
@@ -412,7 +404,7 @@ class ActiveStroke:
 
     def _place(self, session) -> bool:
         m = self.model
-        session._positions[m.joints] = session.joints_for(m, self.state)
+        session.place(m, session.joints_for(m, self.state))
         return True
 
     # ------------------------------------------------------------ pen-up

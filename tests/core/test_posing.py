@@ -251,7 +251,7 @@ def test_billboard_parallel_move_tangent_step_and_displacement_vector(session, c
     j1 = first.positions[m.joints]
     assert (surface_distance(j1) < tol).all()            # the tangent step puts them on R_m
     # before the tangent step the mapped joints moved parallel to the billboard
-    st = session._state["nose"]
+    st = session.region_state("nose")
     box = session.deformation_space("nose")
     on_plane = st.billboard.map_to_box(st.edit_points[m.drive], box, m.rest)
     np.testing.assert_allclose((on_plane - m.rest) @ st.billboard.normal, 0, atol=1e-12)

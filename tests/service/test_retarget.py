@@ -88,7 +88,7 @@ def test_default_pose_lands_in_every_region_of_the_target(default_pose_file, tar
         box = session.deformation_space(name)
         moved += np.abs(joints - target.rig.rest_positions[target.region_joint_indices(name)]).max() > tol
         if entry["surface"] == "canvas":
-            canvas = target.setup.canvas(session._state[name].canvas)
+            canvas = target.setup.canvas(session.region_state(name).canvas)
             for axis in (canvas.right, canvas.up):
                 lo, hi = mapping.box_extent(box, axis)
                 along = joints @ axis
