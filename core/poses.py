@@ -40,7 +40,7 @@ import numpy as np
 from . import mapping, stroke as st
 from .errors import CoreError
 from .nurbs import EPCurve
-from .surfaces import DENSE_PER_SPAN, RegionState, _lerp
+from .surfaces import DENSE_PER_SPAN, RegionState
 
 #: Version of the pose state (``{"version": 1, "regions": ...}``); defined here only.
 STATE_VERSION = 1
@@ -268,7 +268,7 @@ def region_from_entry(m, entry: dict, scale: float, caster, canvases) -> tuple:
     bb = mapping.BillboardFrame(centre, np.asarray(entry.get("normal", [0.0, 0.0, 1.0]), dtype=np.float64))
     on_plane = world - np.outer((world - centre) @ bb.normal, bb.normal)
     offset = np.asarray(entry.get("offset", [0.0, 0.0, 0.0]), dtype=np.float64) * scale
-    mid = _lerp(on_plane, np.array([(len(on_plane) - 1) / 2]))[0]
+    mid = st.lerp(on_plane, np.array([(len(on_plane) - 1) / 2]))[0]
     return d, RegionState("billboard", None, on_plane, bb, offset, mid)
 
 

@@ -12,6 +12,11 @@ joints (1 joint: the middle one; 2 joints: the first and the middle one).
 Beyond the paper (each off by default so the paper's method is the default):
 :func:`arc_length_edit_points` spaces edit points evenly along the stroke, and
 :class:`OneEuroFilter` (Casiez et al., CHI 2012) removes jitter from incoming samples.
+A stroke drawn against its region's joint order is read backwards (:func:`against_order`).
+
+These are the rules the posing session runs (``core.surfaces``): :func:`edit_point_indices`
+for mesh and billboard strokes and, on a canvas, :func:`eq1_points_2d` (eq. 1 on Python
+floats, bit-identical to :func:`edit_points`) -- there is no second copy.
 """
 from __future__ import annotations
 
@@ -43,6 +48,63 @@ def joint_edit_points(joints: int, two_joint_ends: bool = False) -> np.ndarray:
     return np.arange(joints)
 
 
+def lerp(samples: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Rows of ``samples`` at fractional indices ``idx >= 0`` (eq. 1's linear interpolation).
+
+    Parameters
+    ----------
+    samples : (n, d) float64, n >= 1
+    idx : (k,) float64, each in [0, n - 1]
+
+    Returns
+    -------
+    (k, d) float64 : ``s[lo] + (s[lo + 1] - s[lo]) * (idx - lo)``, lo = floor(idx)
+    """
+    n = len(samples)
+    if n == 1:
+        return np.repeat(samples, len(idx), axis=0)
+    lo = np.minimum(idx.astype(np.intp), n - 2)      # floor, for idx >= 0
+    f = (idx - lo)[:, None]
+    lo_rows = samples[lo]
+    return lo_rows + (samples[lo + 1] - lo_rows) * f
+
+
+def eq1_indices(n: int, count: int) -> np.ndarray:
+    """Eq. 1's fractional sample indices i·(n−1)/(count−1), i = 0..count−1 (exact: integers
+    times integers, one division)."""
+    return np.arange(count, dtype=np.float64) * (n - 1) / (count - 1)
+
+
+def arc_length_indices(samples: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Fractional sample indices at the given fractions (in [0, 1]) of the polyline's length;
+    a zero-length stroke falls back to the same fractions of its index range."""
+    n = len(samples)
+    seg = np.linalg.norm(np.diff(samples, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= 0:
+        return fractions * (n - 1)
+    return np.interp(fractions * cum[-1], cum, np.arange(n, dtype=np.float64))
+
+
+def edit_point_indices(samples: np.ndarray, count: int, *, arc_length: bool = False,
+                       expected=None) -> np.ndarray:
+    """The fractional sample indices of a stroke's ``count`` edit points: eq. 1 (or, with
+    ``arc_length``, evenly spaced along the stroke), read from the stroke's end when the
+    stroke runs against ``expected`` (the region's joint direction; None: never reversed).
+
+    This is what the posing session runs (``core.surfaces``): on the mesh the indices pick
+    rays to cast, elsewhere points (:func:`lerp`).
+    """
+    n = len(samples)
+    if arc_length:
+        idx = arc_length_indices(samples, np.arange(count) / (count - 1))
+    else:
+        idx = eq1_indices(n, count)
+    if expected is not None and against_order(samples, expected):
+        idx = (n - 1) - idx                  # the same points, read from the stroke's end
+    return idx
+
+
 def edit_points(samples, count: int) -> np.ndarray:
     """Eq. 1: ``count`` edit points of a stroke.
 
@@ -56,28 +118,38 @@ def edit_points(samples, count: int) -> np.ndarray:
     (count, d) float64
     """
     s = np.asarray(samples, dtype=np.float64)
-    n = len(s)
-    if n == 1:
-        return np.repeat(s, count, axis=0)
-    idx = np.arange(count) * (n - 1) / (count - 1)   # integers times integers: exact
-    lo = np.minimum(np.floor(idx).astype(np.intp), n - 2)
-    frac = (idx - lo)[:, None]
-    return s[lo] * (1.0 - frac) + s[lo + 1] * frac
+    return lerp(s, eq1_indices(len(s), count))
 
 
 def arc_length_edit_points(samples, count: int) -> np.ndarray:
     """Edit points evenly spaced along the stroke's length (optional stage, not the paper's).
 
-    Falls back to eq. 1 for a zero-length stroke.
+    Falls back to eq. 1's spacing for a zero-length stroke.
     """
     s = np.asarray(samples, dtype=np.float64)
-    seg = np.linalg.norm(np.diff(s, axis=0), axis=1)
-    total = float(seg.sum()) if len(seg) else 0.0
-    if total <= 0.0:
-        return edit_points(s, count)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    target = np.arange(count) * total / (count - 1)
-    return np.stack([np.interp(target, cum, s[:, k]) for k in range(s.shape[1])], axis=1)
+    return lerp(s, edit_point_indices(s, count, arc_length=True))
+
+
+def eq1_points_2d(xs: list, ys: list, count: int, expected=None) -> np.ndarray:
+    """:func:`edit_points` with the :func:`against_order` rule on 2D samples given as Python
+    floats: the same operations in the same order (so the same bits), without numpy's
+    per-call cost on a handful of points. The session's canvas strokes run it per sample.
+
+    ``xs``, ``ys`` : the n >= 2 samples' coordinates; ``expected`` : (2,) or None.
+    """
+    n = len(xs)
+    if (expected is not None
+            and (xs[-1] - xs[0]) * expected[0] + (ys[-1] - ys[0]) * expected[1] < 0.0):
+        idx = [(n - 1) - i * (n - 1) / (count - 1) for i in range(count)]
+    else:
+        idx = [i * (n - 1) / (count - 1) for i in range(count)]
+    out = []
+    for v in idx:
+        lo = min(int(v), n - 2)
+        f = v - lo
+        x0, y0 = xs[lo], ys[lo]
+        out.append((x0 + (xs[lo + 1] - x0) * f, y0 + (ys[lo + 1] - y0) * f))
+    return np.array(out)
 
 
 def polyline_length(samples) -> float:
@@ -93,12 +165,11 @@ def against_order(samples, expected_direction) -> bool:
     The stroke's direction is its last sample minus its first; the region's is the vector
     from its first joint to its last (given in the same space). The stroke is against the
     order when the two point apart (negative dot product); at right angles it keeps its order.
-    (``core.surfaces`` applies this same test inline on its per-sample paths.)
+    ``samples`` : (n, d) float64 array; ``expected_direction`` : (d,).
     """
-    s = np.asarray(samples, dtype=np.float64)
-    if len(s) < 2:
+    if len(samples) < 2:
         return False
-    return float((s[-1] - s[0]) @ np.asarray(expected_direction, dtype=np.float64)) < 0.0
+    return float((samples[-1] - samples[0]) @ expected_direction) < 0.0
 
 
 class OneEuroFilter:

@@ -44,7 +44,6 @@ class RegionModel:
         self.count = st.edit_point_count(t)
         self.drive = st.joint_edit_points(t, self.two_joint_ends)
         self.direction = self.rest[-1] - self.rest[0] if t >= 2 else None
-        self.steps = np.arange(self.count, dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,27 +81,6 @@ class _Buffer:
     @property
     def view(self) -> np.ndarray:
         return self.a[:self.n]
-
-
-def _lerp(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """Rows of ``a`` at fractional indices >= 0 (eq. 1's linear interpolation)."""
-    n = len(a)
-    if n == 1:
-        return np.repeat(a, len(idx), axis=0)
-    lo = np.minimum(idx.astype(np.intp), n - 2)      # floor, for idx >= 0
-    f = (idx - lo)[:, None]
-    lo_rows = a[lo]
-    return lo_rows + (a[lo + 1] - lo_rows) * f
-
-
-def _arc_indices(points: np.ndarray, fractions: np.ndarray) -> np.ndarray:
-    """Fractional sample indices at the given fractions of the polyline's length."""
-    n = len(points)
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    if cum[-1] <= 0:
-        return fractions * (n - 1)
-    return np.interp(fractions * cum[-1], cum, np.arange(n, dtype=np.float64))
 
 
 class _OldCurve:
@@ -240,7 +218,8 @@ class ActiveStroke:
             if session.options.arc_length:
                 ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
             else:
-                ep = self._canvas_eq1(session)
+                ep = st.eq1_points_2d(self._xs, self._ys, self.model.count,
+                                      self.expected if session.options.reorient else None)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
 
@@ -303,7 +282,7 @@ class ActiveStroke:
             return False
         pts = self.samples.view
         ep = self._edit_points(session, pts, self._lerp_points)
-        mid = _lerp(pts, np.array([(len(pts) - 1) / 2]))[0]
+        mid = st.lerp(pts, np.array([(len(pts) - 1) / 2]))[0]
         prior = self.prior
         if prior.surface == "billboard" and prior.mid is not None:
             # A further curve on the region moves it whole: d = ep_mid(N_j+1) - ep_mid(N_j).
@@ -315,34 +294,14 @@ class ActiveStroke:
         return self._place(session)
 
     # ------------------------------------------------------------ edit points
-    def _canvas_eq1(self, session) -> np.ndarray:
-        """Eq. 1 on a canvas stroke with Python floats: the same operations as
-        :func:`_lerp` in the same order (so the same bits), without numpy's per-call cost on
-        a handful of points."""
-        xs, ys = self._xs, self._ys
-        n = len(xs)
-        k = self.model.count
-        if (session.options.reorient and self.expected is not None
-                and (xs[-1] - xs[0]) * self.expected[0] + (ys[-1] - ys[0]) * self.expected[1] < 0.0):
-            idx = [(n - 1) - i * (n - 1) / (k - 1) for i in range(k)]
-        else:
-            idx = [i * (n - 1) / (k - 1) for i in range(k)]
-        out = []
-        for v in idx:
-            lo = min(int(v), n - 2)
-            f = v - lo
-            x0, y0 = xs[lo], ys[lo]
-            out.append((x0 + (xs[lo + 1] - x0) * f, y0 + (ys[lo + 1] - y0) * f))
-        return np.array(out)
-
     def _lerp_points(self, idx):
-        return _lerp(self.samples.view, idx)
+        return st.lerp(self.samples.view, idx)
 
     def _cast_at(self, session, idx):
         """Edit points on the mesh at fractional sample indices: the rays of the two
         neighbouring samples are interpolated and cast, so every edit point lies on R_m
         (where an interpolated ray misses, the nearer sample's hit is used)."""
-        rays = _lerp(self.rays.view, idx)
+        rays = st.lerp(self.rays.view, idx)
         p, faces = session.caster.cast(rays[:, :3], rays[:, 3:])
         if faces.min() < 0:
             hits = self.samples.view
@@ -360,16 +319,9 @@ class ActiveStroke:
 
     def _full_edit_points(self, session, pts, points_at):
         """Eq. 1 (or arc-length) edit points over the whole stroke, re-oriented."""
-        k = self.model.count
-        n = len(pts)
-        if session.options.arc_length:
-            idx = _arc_indices(pts, np.arange(k) / (k - 1))
-        else:
-            idx = self.model.steps * (n - 1) / (k - 1)      # eq. 1: i·(n−1)/(t−1), exact
-        if (session.options.reorient and self.expected is not None
-                and float((pts[n - 1] - pts[0]) @ self.expected) < 0.0):
-            idx = (n - 1) - idx                  # the same points, read from the stroke's end
-        return points_at(idx)
+        opts = session.options
+        return points_at(st.edit_point_indices(pts, self.model.count, arc_length=opts.arc_length,
+                                               expected=self.expected if opts.reorient else None))
 
     def _partial(self, session, pts, points_at):
         """A stroke starting and ending near the region's curve replaces only that part:
@@ -399,7 +351,7 @@ class ActiveStroke:
         fr = (self.old.ep_frac[inside] - lo_f) / (hi_f - lo_f)
         if not forward:
             fr = 1.0 - fr
-        ep[inside] = points_at(_arc_indices(pts, fr))
+        ep[inside] = points_at(st.arc_length_indices(pts, fr))
         return ep
 
     def _place(self, session) -> bool:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from core import mapping
+from core import mapping, stroke as st
 from core.errors import RegionError, StrokeError
 from core.events import Billboard, Command, StrokeSample
 from core.posing import PosingSession, SessionOptions, retarget
@@ -386,3 +386,50 @@ def test_live_strokes_are_bounded(session, character):
     assert len(session._active) == MAX_LIVE_STROKES
     assert ("default", 1000) not in session._active                      # the oldest went first
     assert ("default", 1000 + MAX_LIVE_STROKES + 9) in session._active
+
+
+# ---------------------------------------------------------------- session options beyond the paper
+
+def _brow_canvas(character):
+    return next(c for c in character.setup.canvases if c.region == "brow_l")
+
+
+def _uneven_stroke():
+    """A slow start (dense samples) then a fast finish, left to right, arched."""
+    x = np.concatenate([np.linspace(0.05, 0.3, 20), np.linspace(0.35, 0.95, 4)])
+    return x, 0.5 + 0.35 * np.sin(x * math.pi)
+
+
+def test_session_arc_length_option_spaces_edit_points_along_the_stroke(character, caster):
+    c = _brow_canvas(character)
+    x, y = _uneven_stroke()
+    samples = np.stack([x, y], axis=1)
+    paper = PosingSession(character, caster=caster)
+    even = PosingSession(character, SessionOptions(arc_length=True), caster=caster)
+    run(paper, canvas_stroke(c.name, x, y))
+    run(even, canvas_stroke(c.name, x, y))
+    k = paper.regions["brow_l"].count
+    np.testing.assert_array_equal(paper.curve("brow_l").edit_points, st.edit_points(samples, k))
+    np.testing.assert_allclose(even.curve("brow_l").edit_points, st.arc_length_edit_points(samples, k),
+                               rtol=0, atol=1e-15)
+    gaps = np.linalg.norm(np.diff(even.curve("brow_l").edit_points, axis=0), axis=1)
+    assert gaps.max() - gaps.min() < 0.1 * gaps.mean()          # evenly spaced along the stroke
+    assert not np.allclose(paper.positions, even.positions)
+
+
+def test_session_one_euro_option_filters_the_samples(character, caster):
+    c = _brow_canvas(character)
+    x, y = arc(40)
+    rng = np.random.default_rng(3)
+    y = np.clip(y + rng.normal(0, 0.02, len(y)), 0, 1)
+    params = (1.0, 0.007, 1.0)
+    plain = PosingSession(character, caster=caster)
+    smooth = PosingSession(character, SessionOptions(one_euro=params), caster=caster)
+    events = canvas_stroke(c.name, x, y)
+    run(plain, events)
+    run(smooth, events)
+    f = st.OneEuroFilter(*params)                     # the filter by hand, on the same samples
+    filtered = np.array([f(e.t, (e.x, e.y)) for e in events])
+    k = smooth.regions["brow_l"].count
+    np.testing.assert_array_equal(smooth.curve("brow_l").edit_points, st.edit_points(filtered, k))
+    assert not np.allclose(plain.curve("brow_l").edit_points, smooth.curve("brow_l").edit_points)

@@ -78,3 +78,26 @@ def test_one_euro_filter_smooths_jitter_and_is_deterministic():
     assert out1[50:].std(axis=0).max() < noisy[50:].std(axis=0).min() / 3
     with pytest.raises(ValueError):
         st.OneEuroFilter(min_cutoff=0)
+
+
+def test_the_canvas_fast_path_is_eq1_to_the_bit():
+    """``eq1_points_2d`` (the session's per-sample canvas path) gives the very bits of
+    ``edit_points`` / ``lerp`` at eq. 1's indices, forwards and read backwards."""
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 5, 17, 120):
+        pts = rng.random((n, 2))
+        xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
+        for count in (3, 4, 7):
+            assert st.eq1_points_2d(xs, ys, count).tobytes() == st.edit_points(pts, count).tobytes()
+            d = pts[-1] - pts[0]
+            back = st.lerp(pts, st.edit_point_indices(pts, count, expected=-d))
+            assert st.eq1_points_2d(xs, ys, count, -d).tobytes() == back.tobytes()
+            np.testing.assert_allclose(back, st.edit_points(pts[::-1], count), rtol=0, atol=1e-12)
+
+
+def test_edit_point_indices_read_a_stroke_against_the_order_backwards():
+    s = np.array([[0.0, 0], [0.1, 0], [0.2, 0], [0.3, 0], [1.0, 0]])
+    assert st.edit_point_indices(s, 3).tolist() == [0.0, 2.0, 4.0]
+    assert st.edit_point_indices(s, 3, expected=[-1.0, 0]).tolist() == [4.0, 2.0, 0.0]
+    assert st.edit_point_indices(s, 3, expected=[0.0, 1.0]).tolist() == [0.0, 2.0, 4.0]
+    np.testing.assert_allclose(st.edit_point_indices(s, 3, arc_length=True), [0.0, 3 + 2 / 7, 4.0])
