@@ -40,6 +40,10 @@ COMMANDS = {
     "load_pose": {"name": "str"},
     "set_key": {"time": "float"},
     "delete_key": {"time": "float"},
+    "undo": {},
+    "redo": {},
+    "apply_state": {"state": "state"},
+    "mirror_region": {"region": "str"},
 }
 
 MAX_ID_LEN = 128
@@ -131,6 +135,17 @@ def _camera_ray(d):
     except ValueError as e:
         raise EventError("camera", str(e)) from None
     return tuple(float(c) for c in o), tuple(float(c) for c in v)
+
+
+def _pose_state(d, key):
+    """A pose state argument (``core.poses``), validated and cleaned."""
+    from .poses import PoseError, validate_state
+    if key not in d or d[key] is None:
+        raise EventError(key, "missing")
+    try:
+        return validate_state(d[key], key)
+    except PoseError as e:
+        raise EventError(e.field, e.problem) from None
 
 
 @dataclass(frozen=True)
@@ -270,5 +285,7 @@ def event_from_dict(d) -> Event:
                 args[key] = _float(d, key)
             elif typ == "vec3":
                 args[key] = _vec3(d, key)
+            elif typ == "state":
+                args[key] = _pose_state(d, key)
         return Command(t=t, command=name, args=args, character=character, source=source)
     raise EventError("kind", f"expected 'sample' or 'command', got {kind!r:.40}")

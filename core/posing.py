@@ -22,6 +22,7 @@ from . import mapping, poses
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
+from .history import History
 from .nurbs import EPCurve
 from .raycast import RayCaster
 from .surfaces import ActiveStroke, RegionModel, RegionState
@@ -112,6 +113,7 @@ class PosingSession:
         self.saved_poses: dict = {}
         self.keys: dict = {}
         self._active: dict = {}
+        self.history = History()          # undo / redo (core/history.py)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -207,11 +209,15 @@ class PosingSession:
     def apply(self, event) -> Pose | None:
         """Apply a stroke sample or a command. Returns the new pose, or None when the event
         changed no joint (e.g. the first sample of a stroke, ``save_pose``)."""
-        if isinstance(event, StrokeSample):
-            return self._sample(event)
-        if isinstance(event, Command):
-            return self._command(event)
-        raise CoreError(f"not an event: {type(event).__name__}")
+        if isinstance(event, Command) and event.command in ("undo", "redo"):
+            changed = getattr(self.history, event.command)(self)
+            return self._pose(event.t, changed)
+        if not isinstance(event, (StrokeSample, Command)):
+            raise CoreError(f"not an event: {type(event).__name__}")
+        mark = self.history.before(self, event)
+        pose = self._sample(event) if isinstance(event, StrokeSample) else self._command(event)
+        self.history.after(self, event, mark)
+        return pose
 
     def _sample(self, ev: StrokeSample) -> Pose | None:
         key = (ev.source, ev.stroke)
@@ -308,6 +314,17 @@ class PosingSession:
             if self.keys.pop(float(a["time"]), None) is None:
                 raise RegionError(f"no key at time {a['time']}")
             return None
+        if name in ("apply_state", "mirror_region"):
+            from .poses import check_regions, mirror_region
+            if name == "apply_state":
+                state = a["state"]
+                check_regions(state, self.regions, "state")
+            else:
+                region = self._model(a["region"]).name
+                mirrored = mirror_region(self.state([region]), region, self.character.setup, "state")
+                state = {"regions": {k: v for k, v in mirrored["regions"].items() if k != region}
+                         or mirrored["regions"]}
+            return replace(self.load_state(state), t=ev.t)
         m = self._model(a["region"])
         if name == "set_displacement":
             self.set_displacement(m.name, a["d"])
