@@ -17,6 +17,7 @@ from .errors import CliError  # noqa: F401  (commands raise it; kept importable 
 SUBCOMMANDS = [
     "sketchx.commands.demo",
     "sketchx.commands.serve",
+    "sketchx.commands.studio",
     "sketchx.commands.watch",
     "sketchx.commands.proxy",
     "sketchx.commands.character",

@@ -143,6 +143,7 @@ class Gateway:
         self._latest = {}                 # character -> latest pose JSON text
         self._strokes = {}                # (character, source, stroke) -> canvas of a layout stroke
         self._state_tasks = {}
+        self._warming = set()
         self._state_again = set()
         self._loop = None
         self._thread = None
@@ -237,10 +238,12 @@ class Gateway:
                 await page.ws.close()
             except Exception:  # a connection already gone
                 pass
-        for task in list(self._state_tasks.values()):
-            task.cancel()
         if self._runner is not None:
             await self._runner.cleanup()
+        rest = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for task in rest:
+            task.cancel()
+        await asyncio.gather(*rest, return_exceptions=True)
 
     # ------------------------------------------------------------------ server access
     async def request(self, op: str, **fields) -> dict:
@@ -519,6 +522,7 @@ class Gateway:
                         sub = client.subscribe(None, latest_only=True, echoes=True, wait_connected=2.0)
                         for name in client.status()["characters"]:
                             self._post(sub.resync(name).as_frame())
+                            self._loop.call_soon_threadsafe(self._warm, name)
                     msg = sub.recv(timeout=0.1)
                 except (TimeoutError, ServiceError) as e:
                     log.warning("studio gateway: the posing server does not answer (%s); retrying", e)
@@ -641,16 +645,24 @@ class Gateway:
             out["canvas"] = canvas
         if e.get("phase") in ("up", "cancel"):
             self._strokes.pop(key, None)
-        if setup is None and echo.character not in self._state_tasks:
-            asyncio.ensure_future(self._warm(echo.character))
+        if setup is None:
+            self._warm(echo.character)
         return out
 
-    async def _warm(self, name: str):
-        """Load a character in the background (the sample echo's layout resolution needs it)."""
-        try:
-            await self.character(name)
-        except Exception as e:  # noqa: BLE001 -- best effort; the next echo tries again
-            log.debug("cannot load %s for echoes: %s", name, e)
+    def _warm(self, name: str) -> None:
+        """Load a character in the background (the sample echoes' canvas layout needs it)."""
+        if name in self._warming or name in self._characters:
+            return
+        self._warming.add(name)
+
+        async def load():
+            try:
+                await self.character(name)
+            except Exception as e:  # noqa: BLE001 -- best effort; the next echo tries again
+                log.debug("cannot load %s for echoes: %s", name, e)
+            finally:
+                self._warming.discard(name)
+        asyncio.ensure_future(load())
 
     def _state_changed(self, character: str) -> None:
         if not self._pages:

@@ -2,8 +2,10 @@
 
 Starts the posing server on 127.0.0.1, replays the bundled demo session through it (strokes on
 2D canvases, on the mesh and on a billboard, a displacement change, a saved pose), subscribes to
-the poses it publishes, and checks them against an offline replay of the same events. Then it
-keeps serving (Ctrl-C stops it) unless ``--headless``, which prints a summary and exits.
+the poses it publishes, and checks them against an offline replay of the same events. It serves
+the sketching studio page too (``--http``, default 127.0.0.1:8765) and prints "open URL and
+draw"; it keeps serving (Ctrl-C stops it) unless ``--headless``, which prints a summary and
+exits (and serves the page only when ``--http`` is given).
 """
 from __future__ import annotations
 
@@ -27,6 +29,9 @@ def add_arguments(p):
     p.add_argument("--speed", type=float, default=None,
                    help="replay speed: 1 = as recorded (default without --headless), 0 = as fast as possible")
     p.add_argument("--png", default=None, metavar="PATH", help="also render the final pose to a PNG")
+    p.add_argument("--http", default=None, metavar="HOST:PORT",
+                   help="where to serve the studio page (default 127.0.0.1:8765; port 0: a free port; "
+                        "--headless serves it only when given)")
 
 
 def offline_poses(character, events):
@@ -47,6 +52,8 @@ def run(args) -> int:
     from service.client import Client
     from sketchx.demo_session import load_demo_events
     from service.server import Endpoints, PosingServer
+    from service.web.gateway import DEFAULT_HTTP_PORT, Gateway, parse_http
+    from sketchx.errors import CliError
 
     headless = args.headless
     speed = args.speed if args.speed is not None else (0.0 if headless else 1.0)
@@ -56,15 +63,24 @@ def run(args) -> int:
     events = load_demo_events()
     reference, session = offline_poses(character, events)
 
+    http = args.http or (None if headless else f"127.0.0.1:{DEFAULT_HTTP_PORT}")
+    try:
+        http = parse_http(http) if http else None
+    except ValueError as e:
+        raise CliError(str(e)) from None
     server = PosingServer(Endpoints.from_base(bind))
-    server.add_character("default", character)
+    server.add_character("default", character, spec="default")
     thread = threading.Thread(target=server.run, name="sketchx-server", daemon=True)
     thread.start()
     ep = server.bound
+    gateway = None
     print(f"sketchx demo: posing server on events {ep.events[0]}  commands {ep.commands[0]}  "
           f"poses {ep.poses[0]}", flush=True)
     received = []
     try:
+        if http is not None:  # the studio page, a client of the server like the subscriber below
+            gateway = Gateway(ep, *http, characters={"default": character})
+            print(f"sketchx demo: open {gateway.start()} and draw", flush=True)
         with Client(ep, timeout=5.0) as client:
             sub = client.subscribe("default")
             t0_src = events[0]["t"]
@@ -120,6 +136,8 @@ def run(args) -> int:
             stop.wait(0.5)
         return 0
     finally:
+        if gateway is not None:
+            gateway.stop()
         server.stop()
         thread.join(timeout=5)
         server.close()

@@ -46,6 +46,9 @@ def add_arguments(p) -> None:
                    help="cancel a stroke whose source sent nothing for this long (default 5)")
     p.add_argument("--command-rate", type=float, default=None, metavar="N",
                    help="requests per second per client before 'rate_limited' (default 500)")
+    p.add_argument("--http", metavar="HOST:PORT", default=None,
+                   help="also serve the sketching studio page on HOST:PORT (port 0: a free port; "
+                        "docs/studio.md); the ready line gains \"http\"")
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
 
 
@@ -83,11 +86,20 @@ def run(args) -> int:
         raise CliError(f"--character: two characters named {sorted({n for n in names if names.count(n) > 1})}; "
                        "use NAME=SPEC")
 
+    http = None
+    if getattr(args, "http", None):
+        from service.web.gateway import parse_http
+        try:
+            http = parse_http(args.http)
+        except ValueError as e:
+            raise CliError(str(e)) from None
+
     opts = ServerOptions()
     for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate"):
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
     server = PosingServer(eps, options=opts)
+    gateway = None
     try:
         try:
             for i, (name, ch) in enumerate(characters):
@@ -100,6 +112,12 @@ def run(args) -> int:
         gc.freeze()  # the loaded characters are permanent: keep them out of GC passes (tail latency)
         ready = {"ready": True, "epoch": server.epoch, "endpoints": server.bound.to_map(),
                  "characters": names, "recording": server.recording_path}
+        if http is not None:  # the studio: a client of this server's sockets, in this process
+            from service.web.gateway import Gateway
+            gateway = Gateway(server.bound, *http, characters=dict(characters))
+            ready["http"] = gateway.start()
+            print(f"sketchx {getattr(args, 'command', None) or 'serve'}: open {ready['http']} and draw",
+                  file=sys.stderr, flush=True)
         line = json.dumps(ready)
         if args.ready_file:
             with open(args.ready_file, "w") as f:
@@ -116,5 +134,7 @@ def run(args) -> int:
                 signal.signal(s, h)
         logging.info("stopped: %s", json.dumps({**server.counters, "rejected": dict(server.rejections)}))
     finally:
+        if gateway is not None:
+            gateway.stop()
         server.close()
     return 0
