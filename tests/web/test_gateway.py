@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import sys
 
 import aiohttp
 import numpy as np
@@ -152,3 +153,145 @@ def test_malformed_messages_keep_the_connection_and_server(studio):
     assert server.proc.poll() is None
     with Client(server.endpoints) as c:
         assert c.status()["ok"]
+
+
+def test_undo_restores_rest_exactly_and_redo_the_stroke(studio, default_character):
+    server, gw, url, _ = studio
+    rest = default_character.rig.rest_positions.astype("<f4")
+    with Client(server.endpoints, timeout=10.0) as c:
+        sub = c.subscribe("default")
+
+        async def go():
+            async with Page(url) as page:
+                drawn = await draw(page, stroke_messages("lip_upper", bend=0.4))
+                out = [drawn]
+                for k, cmd in enumerate(["undo", "redo", "undo"]):
+                    await page.send({"type": "command", "character": "default", "command": cmd, "id": k})
+                    out.append(await page.reply(k))
+                return out
+        drawn, undo, redo, undo2 = run(go())
+        stroke = wait_seq(sub, "default", drawn["seq"])
+        assert not np.array_equal(stroke, rest)
+        assert all(m["type"] == "ack" for m in (undo, redo, undo2)), (undo, redo, undo2)
+        assert np.array_equal(wait_seq(sub, "default", undo["seq"]), rest)      # bit-equal float32
+        assert np.array_equal(wait_seq(sub, "default", redo["seq"]), stroke)
+        assert np.array_equal(wait_seq(sub, "default", undo2["seq"]), rest)
+        sub.close()
+
+
+def test_undo_with_nothing_to_undo_is_an_error_naming_it(tmp_path):
+    with LocalServer("--character", "default") as server:
+        gw = Gateway(server.endpoints, port=0)
+        url = gw.start()
+        try:
+            async def go():
+                async with Page(url) as page:
+                    await page.send({"type": "command", "command": "undo", "id": "u"})
+                    return await page.reply("u")
+            err = run(go())
+        finally:
+            gw.stop()
+    assert err["type"] == "error" and err["code"] == "rejected" and "nothing to undo" in err["message"]
+
+
+def test_keys_animation_and_export_glb(studio, tmp_path):
+    from characters.gltf_export import read_joint_tracks
+    server, gw, url, _ = studio
+
+    async def go():
+        async with Page(url) as page:
+            await page.send({"type": "command", "character": "twin", "command": "reset", "id": "r"})
+            await page.reply("r")
+            status, _, body = await _get(url + "api/export.glb?character=twin")
+            assert status == 409 and "no keys" in body
+            await page.send({"type": "command", "character": "twin", "command": "set_key", "time": 0.0, "id": "k0"})
+            for m in stroke_messages("jaw", character="twin", t0_ms=5000.0):
+                await page.send(m)
+            await page.reply("p1-15")
+            await page.send({"type": "command", "character": "twin", "command": "set_key", "time": 1.0, "id": "k1"})
+            assert (await page.reply("k1"))["type"] == "ack"
+            await page.send({"type": "request", "op": "list_poses", "character": "twin", "id": "lp"})
+            listed = await page.reply("lp")
+            assert listed["ok"] and listed["keys"] == [0.0, 1.0]
+        anim = json.loads((await _get(url + "api/animation/twin?fps=10"))[2])
+        glb = await _get(url + "api/export.glb?character=twin&fps=10", as_bytes=True)
+        bad = await _get(url + "api/animation/twin?fps=-1")
+        poses = json.loads((await _get(url + "api/poses?character=twin"))[2])
+        return anim, glb, bad, poses
+    anim, (status, ctype, data), bad, poses = run(go())
+    assert anim["fps"] == 10 and anim["keys"] == [0.0, 1.0] and len(anim["times"]) == 11
+    frames = np.array(anim["positions"]).reshape(11, -1, 3)
+    assert not np.allclose(frames[0], frames[-1])
+    assert status == 200 and ctype == "model/gltf-binary" and data[:4] == b"glTF"
+    path = tmp_path / "twin.glb"
+    path.write_bytes(data)
+    tracks = read_joint_tracks(path)
+    assert len(tracks.times) == 11
+    assert np.allclose(tracks.positions[-1], frames[-1], atol=1e-5)
+    assert bad[0] == 400 and "fps" in bad[2]
+    assert poses == {"character": "twin", "poses": [], "keys": [0.0, 1.0]}
+
+
+def test_browser_strokes_are_recorded_and_replay_to_the_same_poses(studio, tmp_path, default_character):
+    from recordings.format import RecordingReader
+    from recordings.replay import replay
+    server, gw, url, _ = studio
+    rec = tmp_path / "browser.sxrec"
+    with Client(server.endpoints, timeout=10.0) as c:
+        sub = c.subscribe("default")
+        c.record(True, str(rec))
+
+        async def go():
+            async with Page(url) as page:
+                await draw(page, stroke_messages("brow_r", t0_ms=100.0))
+                await page.send({"type": "command", "command": "undo", "id": "u"})
+                await page.reply("u")
+                for m in stroke_messages("nose", t0_ms=900.0, pointer=2, bend=-0.3, pointer_type="pen"):
+                    await page.send(m)
+                await page.send({"type": "command", "command": "mirror_region", "region": "brow_r", "id": "m"})
+                return await page.reply("m"), page.hello["source"]
+        last, source = run(go())
+        live = wait_seq(sub, "default", last["seq"] or sub.tracks["default"].seq)
+        c.record(False)
+        sub.close()
+    events = [e for _, e in RecordingReader(rec).events()]
+    assert {e.source for e in events} == {source}
+    assert sum(e.kind == "sample" for e in events) == 32
+    assert [e.command for e in events if e.kind == "command"] == ["reset", "undo", "mirror_region"]
+    finals = []
+    for _ in range(2):
+        poses = []
+        replay(RecordingReader(rec).events(), default_character,
+               on_pose=lambda seq, pose: poses.append(np.asarray(pose.positions, "<f4").tobytes()))
+        finals.append(poses)
+    assert finals[0] == finals[1]
+    assert np.frombuffer(finals[0][-1], "<f4").reshape(-1, 3).tobytes() == live.tobytes()
+
+
+def test_a_tablet_capture_replayed_into_the_server_shows_as_samples(studio, shared_assets, tmp_path):
+    from sketchx.cli import main
+    server, gw, url, _ = studio
+    capture = tmp_path / "capture.sxrec"
+    assert main(["recording", "import", str(shared_assets / "tablets/evemu/Wacom-Intuos4-6x9.stylus-drag.events"),
+                 "--out", str(capture), "--character", "default"]) == 0
+    from recordings.format import RecordingReader
+    sent = [e for _, e in RecordingReader(capture).events()]
+    tablet = {e.source for e in sent}
+    downs = sum(e.kind == "sample" and e.phase == "down" for e in sent)
+    assert downs >= 1
+
+    async def go():
+        async with Page(url) as page:
+            await page.send({"type": "command", "command": "reset", "id": "r"})
+            await page.reply("r")
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "sketchx.cli", "replay", str(capture), "--publish", server.endpoints.events[0])
+            assert await proc.wait() == 0
+            ups = []
+            while len(ups) < downs:
+                ups.append(await page.next("sample", phase="up"))
+            return [m for m in page.messages if m.get("type") == "sample"]
+    samples = run(go())
+    assert {m["source"] for m in samples} <= tablet and samples
+    assert all(m["surface"] == "canvas" and m["canvas"] and "layout_x" in m for m in samples)
+    assert all(0.0 <= m["layout_x"] <= 1.0 for m in samples if m["phase"] == "down")
