@@ -144,6 +144,7 @@ class Gateway:
         self._strokes = {}                # (character, source, stroke) -> canvas of a layout stroke
         self._state_tasks = {}
         self._warming = set()
+        self._leaders = {}                # character -> the character it follows (last status)
         self._state_again = set()
         self._loop = None
         self._thread = None
@@ -297,6 +298,7 @@ class Gateway:
     async def _session(self) -> dict:
         status = await self.request("status")
         chars = status["characters"]
+        self._leaders = {n: c.get("leader") for n, c in chars.items()}
         return {"characters": list(chars), "leaders": {n: c.get("leader") for n, c in chars.items()},
                 "http": self.url}
 
@@ -507,6 +509,8 @@ class Gateway:
             page.send({"type": "reply", "id": mid, "ok": False,
                        "error": {"code": e.code, "field": e.field, "message": e.message}})
             return
+        if op == "follow":
+            self._leaders[body["character"]] = body["leader"]
         out = {k: v for k, v in body.items() if k not in ("v", "id")}
         page.send(_jsonable({"type": "reply", "id": mid, **out}))
 
@@ -667,6 +671,9 @@ class Gateway:
     def _state_changed(self, character: str) -> None:
         if not self._pages:
             return
+        for follower, leader in self._leaders.items():   # retargeted onto its followers too
+            if leader == character and follower != character:
+                self._state_changed(follower)
         if character in self._state_tasks:
             self._state_again.add(character)
             return
