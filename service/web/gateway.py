@@ -460,6 +460,15 @@ class Gateway:
             page.send({"type": "error", "id": mid, "field": None, "code": "internal",
                        "message": f"{type(e).__name__}: {e}"})
 
+    async def _check_character(self, name: str) -> None:
+        """Refuse events for a character the server does not pose (it would drop them unechoed)."""
+        if name in self._leaders:
+            return
+        await self._session()
+        if name not in self._leaders:
+            raise _Refused("character", f"{name!r:.70} is not loaded (have {sorted(self._leaders)})",
+                           "unknown_character")
+
     def _expect(self, page: _Page, dicts, mid) -> None:
         for i, d in enumerate(dicts):
             page.expect.append((_event_key(d), mid, i == len(dicts) - 1))
@@ -477,6 +486,7 @@ class Gateway:
             if mid is not None:
                 page.send({"type": "ack", "id": mid})
             return
+        await self._check_character(events[0].character)
         dicts = [e.to_dict() for e in events]
         page.t = max(page.t, max(d["t"] for d in dicts))
         self._expect(page, dicts, mid)
@@ -493,6 +503,7 @@ class Gateway:
             ev = event_from_dict(d)
         except EventError as e:
             raise _Refused(e.field, e.problem, "invalid") from None
+        await self._check_character(ev.character)
         ev_d = ev.to_dict()
         self._expect(page, [ev_d], mid)
         await self._push([ev_d])

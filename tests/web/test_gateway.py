@@ -135,12 +135,14 @@ def test_malformed_messages_keep_the_connection_and_server(studio):
                                "d": [1, "x", 0]}),
                    json.dumps({"type": "command", "id": 6, "command": "clear_region", "region": "nowhere"}),
                    json.dumps({"type": "request", "id": 7, "op": "load_state", "state": {}}),
-                   json.dumps({"type": "request", "id": 8, "op": "state", "character": "nobody"})]
+                   json.dumps({"type": "request", "id": 8, "op": "state", "character": "nobody"}),
+                   json.dumps({**stroke_messages("brow_l", character="nobody")[0], "id": 9})]
             for b in bad:
                 await page.send(b)
             errors = [await page.next("error") for _ in range(2)]
             assert [e["id"] for e in errors] == [None, None] and all(e["message"] for e in errors)
-            fields = {i: await page.reply(i) for i in range(1, 9)}
+            fields = {i: await page.reply(i) for i in range(1, 10)}
+            assert fields[9]["field"] == "character" and "nobody" in fields[9]["message"]
             assert fields[1]["field"] == "type" and fields[2]["field"] == "event"
             assert fields[3]["field"] == "timeStamp" and fields[4]["field"] == "command"
             assert fields[5]["field"] == "d[1]"
