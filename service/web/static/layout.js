@@ -1,0 +1,248 @@
+// 2D canvas mode (paper §4.2.1): the selected character's canvas layout, one labelled box per
+// canvas ([data-canvas=NAME]); drawing in a box sends canvas samples in that canvas's own
+// [0, 1]^2 (y up). One overlay <canvas> over the layout draws the canvas curves (the EP curve
+// through the state's edit points), the edit points, live strokes from every source (the
+// page's own and `sample` echoes of tablets) and pen cursors.
+import { epCurve } from "./math3d.js";
+import { capture, isPrimaryDraw, pickRadius, pointerMessage } from "./pointer.js";
+
+const REGION_COLORS = ["#ffb74d", "#4fc3f7", "#aed581", "#f06292", "#ba68c8", "#4db6ac",
+  "#fff176", "#ff8a65", "#90caf9", "#e57373", "#81c784", "#ce93d8"];
+
+export function regionColor(character, region) {
+  const names = Object.keys(character.regions);
+  return REGION_COLORS[Math.max(0, names.indexOf(region)) % REGION_COLORS.length];
+}
+
+export class LayoutView {
+  constructor(app, root) {
+    this.app = app;
+    this.root = root;               // [data-layout]
+    this.character = null;
+    this.boxes = new Map();         // canvas name -> element
+    this.local = new Map();         // pointerId -> {canvas, points: [[lx, ly]], live}
+    this.drags = new Map();         // pointerId -> {region, index, canvas}
+    this.echoes = new Map();        // source -> {points, down, last, pressure, until}
+    this.overlay = document.createElement("canvas");
+    this.overlay.className = "layout-overlay";
+    this.dirty = true;
+    new ResizeObserver(() => this.fit()).observe(root.parentElement);
+  }
+
+  show(character) {
+    this.character = character;
+    this.root.replaceChildren();
+    this.boxes.clear();
+    this.root.style.setProperty("--aspect", character.layoutAspect);
+    for (const c of character.canvases) {
+      const [x0, y0, x1, y1] = c.box;
+      const box = document.createElement("div");
+      box.className = "canvas-box";
+      box.dataset.canvas = c.name;
+      box.dataset.region = c.region;
+      box.style.left = `${x0 * 100}%`;
+      box.style.top = `${(1 - y1) * 100}%`;
+      box.style.width = `${(x1 - x0) * 100}%`;
+      box.style.height = `${(y1 - y0) * 100}%`;
+      box.style.setProperty("--region", regionColor(character, c.region));
+      const label = document.createElement("span");
+      label.className = "canvas-label";
+      label.textContent = c.name === c.region ? c.name : `${c.name} → ${c.region}`;
+      box.append(label);
+      box.title = `canvas ${c.name} (region ${c.region}): draw a stroke; drag a dot to edit`;
+      this.bind(box, c);
+      this.root.append(box);
+      this.boxes.set(c.name, box);
+    }
+    this.root.append(this.overlay);
+    this.fit();
+  }
+
+  fit() {
+    if (!this.character) return;
+    const pane = this.root.parentElement;
+    const aspect = this.character.layoutAspect;
+    const w = Math.max(10, Math.min(pane.clientWidth - 8, (pane.clientHeight - 8) * aspect));
+    this.root.style.width = `${w}px`;
+    this.root.style.height = `${w / aspect}px`;
+    const dpr = window.devicePixelRatio || 1;
+    this.overlay.width = Math.round(w * dpr);
+    this.overlay.height = Math.round((w / aspect) * dpr);
+    this.dirty = true;
+  }
+
+  /** Canvas coordinates (y up) of a pointer event relative to a box. */
+  canvasXY(box, e) {
+    const r = box.getBoundingClientRect();
+    const clamp = (v) => Math.max(-1, Math.min(2, v));
+    return { x: clamp((e.clientX - r.left) / r.width), y: clamp(1 - (e.clientY - r.top) / r.height) };
+  }
+
+  toLayout(canvas, x, y) {
+    const c = this.character.canvasOf(canvas);
+    if (!c) return null;
+    const [x0, y0, x1, y1] = c.box;
+    return [x0 + x * (x1 - x0), y0 + y * (y1 - y0)];
+  }
+
+  /** Edit points of the region's curve when it lies on this canvas. */
+  editPoints(canvas) {
+    const st = this.character.stateRegions()[canvas.region];
+    return st && st.surface === "canvas" && st.canvas === canvas.name ? st.edit_points : null;
+  }
+
+  pick(box, canvas, e) {
+    const eps = this.editPoints(canvas);
+    if (!eps) return -1;
+    const r = box.getBoundingClientRect();
+    let best = -1, bestD = pickRadius(e);
+    eps.forEach(([x, y], i) => {
+      const d = Math.hypot(r.left + x * r.width - e.clientX, r.top + (1 - y) * r.height - e.clientY);
+      if (d < bestD) { best = i; bestD = d; }
+    });
+    return best;
+  }
+
+  bind(box, canvas) {
+    const app = this.app;
+    const fields = () => ({ character: this.character.name, surface: "canvas", canvas: canvas.name });
+    const where = (ev) => this.canvasXY(box, ev);
+    box.addEventListener("pointerdown", (e) => {
+      if (!isPrimaryDraw(e) && e.pointerType === "mouse") return;
+      capture(box, e);
+      app.selectRegion(canvas.region);
+      const index = this.pick(box, canvas, e);
+      if (index >= 0) {
+        this.drags.set(e.pointerId, { region: canvas.region, index, canvas: canvas.name, pending: null });
+        box.classList.add("dragging");
+        return;
+      }
+      const { x, y } = where(e);
+      this.local.set(e.pointerId, { canvas: canvas.name, points: [this.toLayout(canvas.name, x, y)], live: true });
+      app.latency.mark(e, this.character.name);
+      app.conn.send(pointerMessage(e, "down", where, fields()));
+      this.dirty = true;
+    });
+    box.addEventListener("pointermove", (e) => {
+      const drag = this.drags.get(e.pointerId);
+      if (drag) {
+        const { x, y } = where(e);
+        app.throttledCommand(`ep:${drag.region}`, this.character.name, "move_edit_point",
+          { region: drag.region, index: drag.index, x, y });
+        return;
+      }
+      const s = this.local.get(e.pointerId);
+      if (!s) return;
+      const samples = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
+      for (const c of samples.length ? samples : [e]) {
+        const { x, y } = where(c);
+        s.points.push(this.toLayout(canvas.name, x, y));
+      }
+      app.latency.mark(e, this.character.name);
+      app.conn.send(pointerMessage(e, "move", where, fields()));
+      this.dirty = true;
+    });
+    const end = (phase) => (e) => {
+      if (this.drags.delete(e.pointerId)) { box.classList.remove("dragging"); app.flushCommands(); return; }
+      const s = this.local.get(e.pointerId);
+      if (!s) return;
+      s.live = false;
+      s.ended = performance.now();
+      app.conn.send(pointerMessage(e, phase, where, fields()));
+      this.dirty = true;
+    };
+    box.addEventListener("pointerup", end("up"));
+    box.addEventListener("pointercancel", end("cancel"));
+  }
+
+  /** A `sample` echo from any source: the live stroke and the pen cursor. */
+  echo(msg) {
+    if (!this.character || msg.character !== this.character.name) return;
+    let p = null;
+    if (typeof msg.layout_x === "number" && typeof msg.layout_y === "number") p = [msg.layout_x, msg.layout_y];
+    else if (msg.surface === "canvas" && msg.canvas && typeof msg.x === "number") p = this.toLayout(msg.canvas, msg.x, msg.y);
+    if (!p) return;
+    let e = this.echoes.get(msg.source);
+    if (!e || msg.phase === "down") {
+      e = { points: [], down: true, source: msg.source, pointer: msg.source === this.app.source };
+      this.echoes.set(msg.source, e);
+    }
+    e.points.push(p);
+    if (e.points.length > 4000) e.points.splice(0, e.points.length - 4000);
+    e.last = p;
+    e.pressure = msg.pressure ?? 1;
+    e.down = msg.phase === "down" || msg.phase === "move";
+    e.seen = performance.now();
+    this.app.diag.echoes = (this.app.diag.echoes || 0) + 1;
+    this.app.diag.lastEcho = { source: msg.source, x: p[0], y: p[1], phase: msg.phase };
+    this.dirty = true;
+  }
+
+  /** Redraw the overlay when something changed (called once per animation frame). */
+  draw(now) {
+    if (!this.character) return;
+    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000)
+      || [...this.local.values()].some((s) => !s.live);
+    if (!this.dirty && !fading) return;
+    this.dirty = false;
+    const cv = this.overlay, g = cv.getContext("2d");
+    const W = cv.width, H = cv.height, dpr = window.devicePixelRatio || 1;
+    const L = (p) => [p[0] * W, (1 - p[1]) * H];
+    g.clearRect(0, 0, W, H);
+    g.lineCap = g.lineJoin = "round";
+    // Curves and edit points of every canvas curve.
+    for (const c of this.character.canvases) {
+      const eps = this.editPoints(c);
+      if (!eps) continue;
+      const color = regionColor(this.character, c.region);
+      const pts = epCurve(eps.map((q) => this.toLayout(c.name, q[0], q[1])), 16).map(L);
+      g.strokeStyle = color;
+      g.lineWidth = 3 * dpr;
+      g.beginPath();
+      pts.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.stroke();
+      for (const q of eps) {
+        const [x, y] = L(this.toLayout(c.name, q[0], q[1]));
+        g.fillStyle = "#fff";
+        g.beginPath(); g.arc(x, y, 5.5 * dpr, 0, 2 * Math.PI); g.fill();
+        g.fillStyle = color;
+        g.beginPath(); g.arc(x, y, 3.5 * dpr, 0, 2 * Math.PI); g.fill();
+      }
+    }
+    // The page's own strokes while drawing (and fading out after the pen lifts).
+    for (const [id, s] of this.local) {
+      const age = s.live ? 0 : now - s.ended;
+      if (age > 600) { this.local.delete(id); continue; }
+      g.globalAlpha = s.live ? 0.9 : 0.9 * (1 - age / 600);
+      g.strokeStyle = "#ffffff";
+      g.lineWidth = 2 * dpr;
+      g.beginPath();
+      s.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.stroke();
+      g.globalAlpha = 1;
+    }
+    // Other sources (pen tablets, replays, other pages): live stroke + pen cursor.
+    for (const [src, e] of this.echoes) {
+      const age = e.down ? 0 : now - e.seen;
+      if (age > 2000) { this.echoes.delete(src); continue; }
+      if (e.pointer) continue;   // the page's own stroke, drawn from its pointer events
+      const alpha = e.down ? 1 : 1 - age / 2000;
+      g.globalAlpha = 0.85 * alpha;
+      g.strokeStyle = "#80deea";
+      g.lineWidth = 2.5 * dpr;
+      g.beginPath();
+      e.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.stroke();
+      const [x, y] = L(e.last);
+      g.globalAlpha = alpha;
+      g.strokeStyle = "#80deea";
+      g.lineWidth = 2 * dpr;
+      g.beginPath(); g.arc(x, y, (5 + 9 * e.pressure) * dpr, 0, 2 * Math.PI); g.stroke();
+      g.beginPath(); g.moveTo(x - 14 * dpr, y); g.lineTo(x + 14 * dpr, y); g.moveTo(x, y - 14 * dpr); g.lineTo(x, y + 14 * dpr); g.stroke();
+      g.font = `${11 * dpr}px system-ui, sans-serif`;
+      g.fillStyle = "#80deea";
+      g.fillText(src, x + 12 * dpr, y - 12 * dpr);
+      g.globalAlpha = 1;
+    }
+  }
+}

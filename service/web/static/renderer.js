@@ -1,0 +1,205 @@
+// WebGL2 drawing of the 3D view: each character's mesh skinned on the GPU (linear blend
+// skinning, top-4 joints and weights per vertex, joint matrices in a float texture) and
+// translucent billboard quads. Curves, edit points and joints are drawn by the 2D overlay
+// (view3d.js) over this canvas.
+
+const MESH_VS = `#version 300 es
+layout(location = 0) in vec3 aPosition;
+layout(location = 1) in vec3 aNormal;
+layout(location = 2) in uvec4 aJoints;
+layout(location = 3) in vec4 aWeights;
+uniform mat4 uView;
+uniform mat4 uProj;
+uniform highp sampler2D uJoints;   // 4 texels (the columns of world-from-rest) per joint
+out vec3 vWorld;
+out vec3 vNormal;
+mat4 jointMatrix(uint j) {
+  int x = int(j) * 4;
+  return mat4(texelFetch(uJoints, ivec2(x, 0), 0), texelFetch(uJoints, ivec2(x + 1, 0), 0),
+              texelFetch(uJoints, ivec2(x + 2, 0), 0), texelFetch(uJoints, ivec2(x + 3, 0), 0));
+}
+void main() {
+  mat4 skin = aWeights.x * jointMatrix(aJoints.x) + aWeights.y * jointMatrix(aJoints.y)
+            + aWeights.z * jointMatrix(aJoints.z) + aWeights.w * jointMatrix(aJoints.w);
+  vec4 world = skin * vec4(aPosition, 1.0);
+  vWorld = world.xyz;
+  vNormal = mat3(skin) * aNormal;
+  gl_Position = uProj * uView * world;
+}`;
+
+const MESH_FS = `#version 300 es
+precision highp float;
+in vec3 vWorld;
+in vec3 vNormal;
+uniform vec3 uEye;
+uniform vec3 uColor;
+out vec4 outColor;
+void main() {
+  // The face normal of the *deformed* surface (screen derivatives) blended with the skinned
+  // vertex normal: joints only translate, so the vertex normal alone would not show a raised
+  // brow; the face normal alone would show facets.
+  vec3 faceN = normalize(cross(dFdx(vWorld), dFdy(vWorld)));
+  vec3 n = normalize(vNormal);
+  if (dot(n, faceN) < 0.0) faceN = -faceN;
+  n = normalize(mix(n, faceN, 0.55));
+  vec3 v = normalize(uEye - vWorld);
+  if (dot(n, v) < 0.0) n = -n;
+  vec3 key = normalize(vec3(0.45, 0.6, 0.75));
+  vec3 fill = normalize(vec3(-0.7, 0.1, 0.4));
+  float diff = max(dot(n, key), 0.0) * 0.75 + max(dot(n, fill), 0.0) * 0.25;
+  float spec = pow(max(dot(n, normalize(key + v)), 0.0), 40.0) * 0.18;
+  float rim = pow(1.0 - max(dot(n, v), 0.0), 3.0) * 0.25;
+  vec3 c = uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim;
+  outColor = vec4(pow(c, vec3(1.0 / 1.15)), 1.0);
+}`;
+
+const QUAD_VS = `#version 300 es
+layout(location = 0) in vec3 aPosition;
+uniform mat4 uView;
+uniform mat4 uProj;
+void main() { gl_Position = uProj * uView * vec4(aPosition, 1.0); }`;
+
+const QUAD_FS = `#version 300 es
+precision highp float;
+uniform vec4 uColor;
+out vec4 outColor;
+void main() { outColor = uColor; }`;
+
+function compile(gl, vs, fs) {
+  const prog = gl.createProgram();
+  for (const [type, src] of [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]]) {
+    const sh = gl.createShader(type);
+    gl.shaderSource(sh, src);
+    gl.compileShader(sh);
+    if (!gl.getShaderParameter(sh, gl.COMPILE_STATUS)) throw new Error(`shader: ${gl.getShaderInfoLog(sh)}`);
+    gl.attachShader(prog, sh);
+  }
+  gl.linkProgram(prog);
+  if (!gl.getProgramParameter(prog, gl.LINK_STATUS)) throw new Error(`program: ${gl.getProgramInfoLog(prog)}`);
+  const uniforms = {};
+  const n = gl.getProgramParameter(prog, gl.ACTIVE_UNIFORMS);
+  for (let i = 0; i < n; i++) {
+    const name = gl.getActiveUniform(prog, i).name;
+    uniforms[name] = gl.getUniformLocation(prog, name);
+  }
+  return { prog, uniforms };
+}
+
+export class Renderer {
+  constructor(canvas) {
+    const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: true });
+    if (!gl) throw new Error("this browser has no WebGL2");
+    this.gl = gl;
+    this.canvas = canvas;
+    this.mesh = compile(gl, MESH_VS, MESH_FS);
+    this.quad = compile(gl, QUAD_VS, QUAD_FS);
+    this.quadBuffer = gl.createBuffer();
+    this.quadVao = gl.createVertexArray();
+    gl.bindVertexArray(this.quadVao);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.quadBuffer);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
+    gl.bindVertexArray(null);
+    this.meshes = new Map();
+  }
+
+  /** Upload one character's mesh (arrays from /api/character, decoded). */
+  addMesh(name, { positions, normals, indices, joints4, weights4, jointCount }) {
+    const gl = this.gl;
+    const vao = gl.createVertexArray();
+    gl.bindVertexArray(vao);
+    const attrib = (loc, data, size, type, integer) => {
+      const b = gl.createBuffer();
+      gl.bindBuffer(gl.ARRAY_BUFFER, b);
+      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
+      gl.enableVertexAttribArray(loc);
+      if (integer) gl.vertexAttribIPointer(loc, size, type, 0, 0);
+      else gl.vertexAttribPointer(loc, size, type, false, 0, 0);
+    };
+    attrib(0, positions, 3, gl.FLOAT, false);
+    attrib(1, normals, 3, gl.FLOAT, false);
+    attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
+    attrib(3, weights4, 4, gl.FLOAT, false);
+    const ib = gl.createBuffer();
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, indices, gl.STATIC_DRAW);
+    gl.bindVertexArray(null);
+    const tex = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
+    this.meshes.set(name, { vao, count: indices.length, tex, jointCount });
+  }
+
+  /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
+  setJoints(name, matrices) {
+    const gl = this.gl;
+    const m = this.meshes.get(name);
+    gl.bindTexture(gl.TEXTURE_2D, m.tex);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, m.jointCount * 4, 1, gl.RGBA, gl.FLOAT, matrices);
+  }
+
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
+    const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w;
+      this.canvas.height = h;
+    }
+    return dpr;
+  }
+
+  clear() {
+    const gl = this.gl;
+    gl.viewport(0, 0, this.canvas.width, this.canvas.height);
+    gl.clearColor(0.13, 0.14, 0.16, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+  }
+
+  /** Draw one character into a viewport [x, y, w, h] in CSS pixels (y from the top).
+   *  `quads`: [{corners: [[x,y,z] x4], color: [r,g,b,a]}] drawn translucent after the mesh. */
+  draw(name, viewport, view, proj, eye, quads = [], color = [0.86, 0.7, 0.6]) {
+    const gl = this.gl;
+    const dpr = this.canvas.width / Math.max(1, this.canvas.clientWidth);
+    const [x, y, w, h] = viewport;
+    gl.viewport(Math.round(x * dpr), Math.round(this.canvas.height - (y + h) * dpr), Math.round(w * dpr), Math.round(h * dpr));
+    gl.enable(gl.DEPTH_TEST);
+    gl.depthMask(true);
+    gl.disable(gl.BLEND);
+    gl.enable(gl.CULL_FACE);
+    gl.cullFace(gl.BACK);
+    const m = this.meshes.get(name);
+    const { prog, uniforms } = this.mesh;
+    gl.useProgram(prog);
+    gl.uniformMatrix4fv(uniforms.uView, false, view);
+    gl.uniformMatrix4fv(uniforms.uProj, false, proj);
+    gl.uniform3fv(uniforms.uEye, eye);
+    gl.uniform3fv(uniforms.uColor, color);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, m.tex);
+    gl.uniform1i(uniforms.uJoints, 0);
+    gl.bindVertexArray(m.vao);
+    gl.drawElements(gl.TRIANGLES, m.count, gl.UNSIGNED_INT, 0);
+    gl.bindVertexArray(null);
+    if (!quads.length) return;
+    gl.disable(gl.CULL_FACE);
+    gl.enable(gl.BLEND);
+    gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
+    gl.depthMask(false);
+    gl.useProgram(this.quad.prog);
+    gl.uniformMatrix4fv(this.quad.uniforms.uView, false, view);
+    gl.uniformMatrix4fv(this.quad.uniforms.uProj, false, proj);
+    gl.bindVertexArray(this.quadVao);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.quadBuffer);
+    for (const q of quads) {
+      const [a, b, c, d] = q.corners;
+      gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([...a, ...b, ...c, ...a, ...c, ...d]), gl.STREAM_DRAW);
+      gl.uniform4fv(this.quad.uniforms.uColor, q.color);
+      gl.drawArrays(gl.TRIANGLES, 0, 6);
+    }
+    gl.bindVertexArray(null);
+    gl.depthMask(true);
+  }
+}

@@ -1,0 +1,321 @@
+// The live 3D view ([data-view="face"]): every loaded character side by side, each in its own
+// viewport with an orbit camera (shared yaw/pitch/zoom), skinned on the GPU from the published
+// joints. Drawing on it sends mesh samples in the camera form (px, py + view/projection/viewport,
+// docs/events.md): ray casting stays on the server. A 2D overlay draws the curves, their edit
+// points (drag one to move its joint: move_edit_point_world) and the stroke being drawn.
+import { OrbitCamera, project, unproject } from "./camera.js";
+import { add, epCurve, scale, sub } from "./math3d.js";
+import { regionColor } from "./layout.js";
+import { capture, isPrimaryDraw, pickRadius, pointerMessage } from "./pointer.js";
+import { Renderer } from "./renderer.js";
+
+export class FaceView {
+  constructor(app, canvas, overlay) {
+    this.app = app;
+    this.canvas = canvas;
+    this.overlay = overlay;
+    this.renderer = new Renderer(canvas);
+    this.cameras = new Map();        // character -> OrbitCamera
+    this.order = [];                 // characters shown, left to right
+    this.strokes = new Map();        // pointerId -> {character, points: [[px, py]], camera}
+    this.drags = new Map();          // pointerId -> {kind: "orbit"|"pan"|"edit", ...}
+    this.touches = new Map();        // pointerId -> [x, y] of touch pointers on the view
+    this.gesture = null;
+    this.billboardMode = false;
+    this.dirty = true;
+    this.bind();
+    new ResizeObserver(() => { this.dirty = true; }).observe(canvas);
+  }
+
+  add(character) {
+    this.renderer.addMesh(character.name, character.mesh);
+    this.renderer.setJoints(character.name, character.skinMatrices());
+    const cam = new OrbitCamera(character.center, character.radius);
+    const first = this.cameras.values().next().value;
+    if (first) { cam.yaw = first.yaw; cam.pitch = first.pitch; }
+    this.cameras.set(character.name, cam);
+    this.order.push(character.name);
+    this.dirty = true;
+  }
+
+  poseChanged(character) {
+    this.renderer.setJoints(character.name, character.skinMatrices());
+    this.dirty = true;
+  }
+
+  /** Viewport [x, y, w, h] (CSS px, y from the top) of each shown character. */
+  viewport(name) {
+    const i = this.order.indexOf(name), n = this.order.length || 1;
+    const w = this.canvas.clientWidth / n;
+    return [i * w, 0, w, this.canvas.clientHeight];
+  }
+
+  at(px) {
+    const n = this.order.length || 1;
+    const i = Math.max(0, Math.min(n - 1, Math.floor((px / Math.max(1, this.canvas.clientWidth)) * n)));
+    return this.order[i];
+  }
+
+  matrices(name) {
+    const cam = this.cameras.get(name), vp = this.viewport(name);
+    return { cam, vp, view: cam.view(), proj: cam.projection(vp[2] / Math.max(1, vp[3])) };
+  }
+
+  /** The camera form of docs/events.md for a character's viewport. */
+  cameraForm(name) {
+    const { vp, view, proj } = this.matrices(name);
+    return { view: Array.from(view), projection: Array.from(proj), viewport: vp };
+  }
+
+  setView(which) {
+    for (const c of this.cameras.values()) c.setView(which);
+    this.dirty = true;
+  }
+
+  frameAll() {
+    for (const name of this.order) {
+      const ch = this.app.characters.get(name), cam = this.cameras.get(name);
+      const [yaw, pitch] = [cam.yaw, cam.pitch];
+      cam.frame(ch.center, ch.radius);
+      [cam.yaw, cam.pitch] = [yaw, pitch];
+    }
+    this.dirty = true;
+  }
+
+  offset(e) {
+    const r = this.canvas.getBoundingClientRect();
+    return [e.clientX - r.left, e.clientY - r.top];
+  }
+
+  /** World edit points of every curve of a character: {region: [[x, y, z]...]}. */
+  worldEditPoints(ch) { return ch.state?.world_edit_points || {}; }
+
+  pick(name, px, py, radius) {
+    const ch = this.app.characters.get(name);
+    const { vp, view, proj } = this.matrices(name);
+    let best = null, bestD = radius;
+    for (const [region, pts] of Object.entries(this.worldEditPoints(ch))) {
+      pts.forEach((p, index) => {
+        const s = project(view, proj, vp, p);
+        if (!s) return;
+        const d = Math.hypot(s[0] - px, s[1] - py);
+        if (d < bestD) { bestD = d; best = { region, index, depth: s[2] }; }
+      });
+    }
+    return best;
+  }
+
+  bind() {
+    const el = this.canvas, app = this.app;
+    el.addEventListener("contextmenu", (e) => e.preventDefault());
+    el.addEventListener("wheel", (e) => {
+      e.preventDefault();
+      const f = Math.exp(e.deltaY * 0.0015);
+      for (const c of this.cameras.values()) c.zoom(f);
+      this.dirty = true;
+    }, { passive: false });
+    el.addEventListener("pointerdown", (e) => {
+      capture(el, e);
+      const [px, py] = this.offset(e);
+      const name = this.at(px);
+      if (!name) return;
+      if (e.pointerType === "touch") {
+        this.touches.set(e.pointerId, [px, py]);
+        if (this.touches.size >= 2) { this.startGesture(); return; }
+      }
+      if (e.pointerType === "mouse" && (e.button === 2 || (e.button === 0 && e.altKey))) {
+        this.drags.set(e.pointerId, { kind: "orbit", last: [px, py] });
+        return;
+      }
+      if (e.pointerType === "mouse" && (e.button === 1 || (e.button === 0 && e.shiftKey))) {
+        this.drags.set(e.pointerId, { kind: "pan", last: [px, py] });
+        return;
+      }
+      if (e.pointerType === "mouse" && !isPrimaryDraw(e)) return;
+      app.selectCharacter(name);
+      const hit = this.pick(name, px, py, pickRadius(e));
+      if (hit) {
+        app.selectRegion(hit.region);
+        this.drags.set(e.pointerId, { kind: "edit", character: name, ...hit });
+        return;
+      }
+      const camera = this.cameraForm(name);
+      const fields = { character: name, camera };
+      if (this.billboardMode) {
+        const ch = app.characters.get(name);
+        const point = ch.regionCentre(app.selectedRegion);
+        const normal = scale(this.cameras.get(name).forward(), -1);
+        Object.assign(fields, { surface: "billboard", billboard: { point, normal } });
+      } else {
+        fields.surface = "mesh";
+      }
+      const where = (ev) => { const [x, y] = this.offset(ev); return { px: x, py: y }; };
+      this.strokes.set(e.pointerId, { character: name, points: [[px, py]], fields, where });
+      app.latency.mark(e, name);
+      app.conn.send(pointerMessage(e, "down", where, fields));
+      this.dirty = true;
+    });
+    el.addEventListener("pointermove", (e) => {
+      const [px, py] = this.offset(e);
+      if (this.touches.has(e.pointerId)) {
+        this.touches.set(e.pointerId, [px, py]);
+        if (this.gesture) { this.moveGesture(); return; }
+      }
+      const drag = this.drags.get(e.pointerId);
+      if (drag) { this.moveDrag(drag, px, py, e); return; }
+      const s = this.strokes.get(e.pointerId);
+      if (!s) return;
+      const list = e.getCoalescedEvents ? e.getCoalescedEvents() : [];
+      for (const c of list.length ? list : [e]) s.points.push(this.offset(c));
+      app.latency.mark(e, s.character);
+      app.conn.send(pointerMessage(e, "move", s.where, s.fields));
+      this.dirty = true;
+    });
+    const end = (phase) => (e) => {
+      this.touches.delete(e.pointerId);
+      if (this.gesture && this.touches.size < 2) this.gesture = null;
+      if (this.drags.has(e.pointerId)) {
+        const d = this.drags.get(e.pointerId);
+        this.drags.delete(e.pointerId);
+        if (d.kind === "edit") app.flushCommands();
+        return;
+      }
+      const s = this.strokes.get(e.pointerId);
+      if (!s) return;
+      this.strokes.delete(e.pointerId);
+      app.conn.send(pointerMessage(e, phase, s.where, s.fields));
+      this.dirty = true;
+    };
+    el.addEventListener("pointerup", end("up"));
+    el.addEventListener("pointercancel", end("cancel"));
+  }
+
+  moveDrag(drag, px, py, e) {
+    if (drag.kind === "edit") {
+      // Keep the edit point at its depth: unproject the pointer at that NDC depth.
+      const { vp, view, proj } = this.matrices(drag.character);
+      const position = unproject(view, proj, vp, px, py, drag.depth);
+      this.app.throttledCommand(`epw:${drag.region}`, drag.character, "move_edit_point_world",
+        { region: drag.region, index: drag.index, position });
+      return;
+    }
+    const [dx, dy] = [px - drag.last[0], py - drag.last[1]];
+    drag.last = [px, py];
+    for (const c of this.cameras.values()) {
+      if (drag.kind === "orbit") c.orbit(dx, dy);
+      else c.pan(dx, dy, this.canvas.clientHeight);
+    }
+    this.dirty = true;
+  }
+
+  startGesture() {
+    // A second finger: the first finger's stroke is abandoned (cancel), the two orbit/zoom.
+    for (const [id, s] of this.strokes) {
+      this.app.conn.send({ type: "pointer", event: "pointercancel", pointerId: id, pointerType: "touch",
+        timeStamp: performance.now(), ...s.fields, px: s.points.at(-1)[0], py: s.points.at(-1)[1] });
+      this.strokes.delete(id);
+    }
+    this.drags.clear();
+    this.gesture = this.gestureState();
+  }
+
+  gestureState() {
+    const [a, b] = [...this.touches.values()];
+    return { mid: [(a[0] + b[0]) / 2, (a[1] + b[1]) / 2], dist: Math.hypot(a[0] - b[0], a[1] - b[1]) };
+  }
+
+  moveGesture() {
+    const g = this.gestureState();
+    const [dx, dy] = [g.mid[0] - this.gesture.mid[0], g.mid[1] - this.gesture.mid[1]];
+    const f = this.gesture.dist / Math.max(1, g.dist);
+    for (const c of this.cameras.values()) { c.orbit(dx, dy); c.zoom(f); }
+    this.gesture = g;
+    this.dirty = true;
+  }
+
+  /** Draw every character and its overlay; returns true when something was drawn. */
+  draw(force) {
+    if (!this.dirty && !force) return false;
+    this.dirty = false;
+    const dpr = this.renderer.resize();
+    this.renderer.clear();
+    const ov = this.overlay;
+    if (ov.width !== this.canvas.width || ov.height !== this.canvas.height) {
+      ov.width = this.canvas.width;
+      ov.height = this.canvas.height;
+    }
+    const g = ov.getContext("2d");
+    g.setTransform(1, 0, 0, 1, 0, 0);
+    g.clearRect(0, 0, ov.width, ov.height);
+    g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    for (const name of this.order) {
+      const ch = this.app.characters.get(name);
+      const { cam, vp, view, proj } = this.matrices(name);
+      const quads = [];
+      for (const [region, b] of Object.entries(ch.state?.billboards || {})) {
+        const [sw, sh] = Array.isArray(b.size) ? b.size : [b.size, b.size];
+        const r = scale(b.right, sw / 2), u = scale(b.up, sh / 2);
+        const corners = [sub(sub(b.point, r), u), sub(add(b.point, r), u), add(add(b.point, r), u), add(sub(b.point, r), u)];
+        const hex = regionColor(ch, region);
+        const rgb = [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16) / 255);
+        quads.push({ corners, color: [...rgb, region === this.app.selectedRegion ? 0.3 : 0.16] });
+      }
+      this.renderer.draw(name, vp, view, proj, cam.eye(), quads);
+      this.drawOverlay(g, ch, vp, view, proj);
+    }
+    return true;
+  }
+
+  drawOverlay(g, ch, vp, view, proj) {
+    const app = this.app;
+    g.save();
+    g.beginPath();
+    g.rect(vp[0], vp[1], vp[2], vp[3]);
+    g.clip();
+    g.lineCap = g.lineJoin = "round";
+    // Joints of the selected region.
+    if (ch.name === app.selected && app.selectedRegion) {
+      for (const j of ch.regions[app.selectedRegion]?.joints || []) {
+        const s = project(view, proj, vp, ch.joint(j));
+        if (!s) continue;
+        g.fillStyle = "rgba(255,255,255,0.35)";
+        g.beginPath(); g.arc(s[0], s[1], 3, 0, 2 * Math.PI); g.fill();
+      }
+    }
+    // Curves through the world edit points, and the points themselves.
+    for (const [region, pts] of Object.entries(this.worldEditPoints(ch))) {
+      if (!pts || pts.length < 2) continue;
+      const color = regionColor(ch, region);
+      const line = epCurve(pts, 10).map((p) => project(view, proj, vp, p)).filter(Boolean);
+      g.strokeStyle = color;
+      g.lineWidth = region === app.selectedRegion && ch.name === app.selected ? 3 : 2;
+      g.beginPath();
+      line.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.stroke();
+      for (const p of pts) {
+        const s = project(view, proj, vp, p);
+        if (!s) continue;
+        g.fillStyle = "#fff";
+        g.beginPath(); g.arc(s[0], s[1], 5, 0, 2 * Math.PI); g.fill();
+        g.fillStyle = color;
+        g.beginPath(); g.arc(s[0], s[1], 3.2, 0, 2 * Math.PI); g.fill();
+      }
+    }
+    // The stroke being drawn.
+    for (const s of this.strokes.values()) {
+      if (s.character !== ch.name) continue;
+      g.strokeStyle = this.billboardMode ? "#80deea" : "#ffffff";
+      g.lineWidth = 2;
+      g.beginPath();
+      s.points.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.stroke();
+    }
+    if (this.order.length > 1 || app.leaders?.[ch.name]) {
+      g.fillStyle = ch.name === app.selected ? "#fff" : "rgba(255,255,255,0.6)";
+      g.font = "13px system-ui, sans-serif";
+      const leader = app.leaders?.[ch.name];
+      g.fillText(leader ? `${ch.name} (follows ${leader})` : ch.name, vp[0] + 10, vp[1] + 20);
+    }
+    g.restore();
+  }
+}
