@@ -11,7 +11,7 @@ export class OrbitCamera {
   frame(center, radius) {
     this.target = center.slice();
     this.radius = radius;
-    this.distance = radius / Math.sin((this.fov * Math.PI) / 360) * 1.15;
+    this.distance = radius / Math.sin((this.fov * Math.PI) / 360) * 1.02;
     this.yaw = 0;       // 0: looking at the face (+Z) from the front
     this.pitch = 0;
   }
@@ -24,9 +24,16 @@ export class OrbitCamera {
 
   view() { return lookAt(this.eye(), this.target, [0, 1, 0]); }
 
+  /** The vertical field of view: `fov`, widened for portrait viewports so the head fits across. */
+  fovY(aspect) {
+    if (aspect >= 1) return this.fov;
+    return (360 / Math.PI) * Math.atan(Math.tan((this.fov * Math.PI) / 360) / aspect);
+  }
+
   projection(aspect) {
+    this.aspect = aspect;
     const near = Math.max(this.distance - this.radius * 3, this.distance * 0.02);
-    return perspective(this.fov, aspect, near, this.distance + this.radius * 3);
+    return perspective(this.fovY(aspect), aspect, near, this.distance + this.radius * 3);
   }
 
   /** The viewer's direction into the scene (unit, world). */
@@ -41,7 +48,7 @@ export class OrbitCamera {
     const f = this.forward();
     const right = normalize(cross(f, [0, 1, 0]));
     const up = cross(right, f);
-    const perPx = (2 * this.distance * Math.tan((this.fov * Math.PI) / 360)) / heightPx;
+    const perPx = (2 * this.distance * Math.tan((this.fovY(this.aspect || 1) * Math.PI) / 360)) / heightPx;
     this.target = add(this.target, add(scale(right, -dx * perPx), scale(up, dy * perPx)));
   }
 

@@ -185,6 +185,7 @@ export class Renderer {
     gl.bindVertexArray(null);
     if (!quads.length) return;
     gl.disable(gl.CULL_FACE);
+    gl.disable(gl.DEPTH_TEST);          // a billboard mostly lies inside the head: show it whole
     gl.enable(gl.BLEND);
     gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
     gl.depthMask(false);

@@ -145,7 +145,7 @@ export class FaceView {
         const ch = app.characters.get(name);
         const point = ch.regionCentre(app.selectedRegion);
         const normal = scale(this.cameras.get(name).forward(), -1);
-        Object.assign(fields, { surface: "billboard", billboard: { point, normal } });
+        Object.assign(fields, { surface: "billboard", billboard: { point, normal }, region: app.selectedRegion });
       } else {
         fields.surface = "mesh";
       }
@@ -258,21 +258,36 @@ export class FaceView {
         const corners = [sub(sub(b.point, r), u), sub(add(b.point, r), u), add(add(b.point, r), u), add(sub(b.point, r), u)];
         const hex = regionColor(ch, region);
         const rgb = [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16) / 255);
-        quads.push({ corners, color: [...rgb, region === this.app.selectedRegion ? 0.3 : 0.16] });
+        quads.push({ corners, color: [...rgb, region === this.app.selectedRegion ? 0.28 : 0.14], region });
       }
       this.renderer.draw(name, vp, view, proj, cam.eye(), quads);
-      this.drawOverlay(g, ch, vp, view, proj);
+      this.drawOverlay(g, ch, vp, view, proj, quads);
     }
     return true;
   }
 
-  drawOverlay(g, ch, vp, view, proj) {
+  drawOverlay(g, ch, vp, view, proj, quads) {
     const app = this.app;
     g.save();
     g.beginPath();
     g.rect(vp[0], vp[1], vp[2], vp[3]);
     g.clip();
     g.lineCap = g.lineJoin = "round";
+    // Billboard outlines (the translucent quads are drawn by the renderer).
+    for (const q of quads) {
+      const s = q.corners.map((p) => project(view, proj, vp, p));
+      if (s.some((p) => !p)) continue;
+      g.strokeStyle = regionColor(ch, q.region);
+      g.globalAlpha = 0.8;
+      g.setLineDash([5, 4]);
+      g.lineWidth = 1.5;
+      g.beginPath();
+      s.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.closePath();
+      g.stroke();
+      g.setLineDash([]);
+      g.globalAlpha = 1;
+    }
     // Joints of the selected region.
     if (ch.name === app.selected && app.selectedRegion) {
       for (const j of ch.regions[app.selectedRegion]?.joints || []) {

@@ -1,0 +1,434 @@
+"""The studio page in a real browser: Playwright (PyPI) driving Debian's chromium against a real
+posing server (``sketchx serve`` child process) and the studio gateway (in-process, the
+contract's entry point), with a ZeroMQ subscriber (``service.client``) checking what every
+other viewer sees.
+
+One browser and one server for the module; each test starts from the rest pose. Screenshots of
+the steps go to ``out/screenshots/`` (test artefacts, not committed). The pen-tablet test
+replays a real evdev capture of a Wacom Intuos4 (``../shared/assets/tablets/evemu``, MIT,
+Red Hat evemu-devices) into the same server with ``sketchx replay --publish``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SHOTS = ROOT / "out" / "screenshots"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+STATIC = ROOT / "service" / "web" / "static"
+
+if CHROMIUM is None:
+    pytest.skip("chromium is not installed (apt-get install -y chromium; .ci/run does)", allow_module_level=True)
+playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
+
+
+# ---------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def studio():
+    """A posing server with two characters (``default`` and ``second``, the default head
+    again) and the gateway in front of it."""
+    from service.client import Client, LocalServer
+    from service.web.gateway import Gateway
+    with LocalServer("--character", "default", "--character", "second=default", cwd=str(ROOT)) as srv:
+        gw = Gateway(srv.endpoints, host="127.0.0.1", port=0, static_dir=STATIC)
+        url = gw.start()
+        client = Client(srv.endpoints, timeout=10.0)
+        try:
+            yield {"url": url, "server": srv, "client": client, "endpoints": srv.endpoints}
+        finally:
+            client.close()
+            gw.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def open_page(browser, url, **context):
+    ctx = browser.new_context(viewport={"width": 1280, "height": 800}, **context)
+    page = ctx.new_page()
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.wait_for_selector("html[data-ready=true]", timeout=30000)
+    page.errors = errors
+    return page
+
+
+@pytest.fixture(scope="module")
+def page(browser, studio):
+    p = open_page(browser, studio["url"])
+    yield p
+    assert not p.errors, p.errors
+    p.context.close()
+
+
+@pytest.fixture()
+def rest(studio, page):
+    """Every character back to rest (and the page showing it); the rest positions."""
+    c = studio["client"]
+    out = {}
+    for name in ("default", "second"):
+        c.command("reset", character=name, source="test-reset", t=time.monotonic())
+        out[name] = c.snapshot(name).positions.copy()
+    page.evaluate("() => { for (const s of ['default']) window.sketchx.studio.select(s); }")
+    wait_for(page, "(r) => window.sketchx.joints('default').every((v, i) => Math.abs(v - r[i]) < 1e-7)",
+             out["default"].reshape(-1).tolist())
+    if page.evaluate("() => window.sketchx.studio.view.billboardMode"):
+        page.click('[data-action="billboard"]')
+    page.click('[data-action="view-front"]')
+    return out
+
+
+@pytest.fixture()
+def sub(studio):
+    s = studio["client"].subscribe(["default", "second"])
+    yield s
+    s.close()
+
+
+# ---------------------------------------------------------------------------- helpers
+def shot(page, name):
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.wait_for_timeout(150)
+    page.screenshot(path=str(SHOTS / f"{name}.png"))
+
+
+def wait_for(page, js, arg=None, timeout=15000):
+    page.wait_for_function(js, arg=arg, timeout=timeout)
+
+
+def box_point(box, u, v):
+    """Client coordinates of (u, v) in an element box, u right, v UP (canvas coordinates)."""
+    return box["x"] + u * box["width"], box["y"] + (1 - v) * box["height"]
+
+
+def drag(page, points, steps_between=1):
+    page.mouse.move(*points[0])
+    page.mouse.down()
+    for p in points[1:]:
+        page.mouse.move(*p, steps=steps_between)
+    page.mouse.up()
+
+
+def arc(box, u0, u1, v, bulge, n=24):
+    return [box_point(box, u0 + (u1 - u0) * i / (n - 1), v + bulge * math.sin(math.pi * i / (n - 1))) for i in range(n)]
+
+
+def latest(sub, character, timeout=10.0, until=None):
+    """Read pose frames of ``character`` until ``until(positions)`` holds (or the stream stays
+    quiet for a moment when no condition is given); returns (positions, changed regions seen)."""
+    deadline = time.monotonic() + timeout
+    pos, changed = None, set()
+    while time.monotonic() < deadline:
+        f = sub.recv(timeout=0.5 if until is None else 1.0)
+        if f is None:
+            if until is None and pos is not None:
+                break
+            continue
+        if getattr(f, "type", None) != "pose" or f.character != character:
+            continue
+        pos = np.asarray(f.positions, dtype=np.float32).copy()
+        changed |= set(f.changed)
+        if until is not None and until(pos):
+            return pos, changed
+    if until is not None:
+        raise AssertionError(f"no pose of {character} met the condition within {timeout} s (last {pos})")
+    return pos, changed
+
+
+def joint_index(page, name):
+    return page.evaluate("(n) => window.sketchx.studio.character.joints.indexOf(n)", name)
+
+
+def region_joints(page, region, character="default"):
+    return page.evaluate("([c, r]) => window.sketchx.studio.characters.get(c).regions[r].joints", [character, region])
+
+
+def moved(pos, rest_pos):
+    return np.flatnonzero(np.any(pos != rest_pos, axis=1))
+
+
+# ---------------------------------------------------------------------------- tests
+def test_page_contract_and_webgl(page, rest):
+    """The DOM contract of docs/studio.md; WebGL2 draws the shaded head."""
+    from characters import load_character
+    ch = load_character("default")
+    for c in ch.setup.canvases:
+        assert page.locator(f'[data-canvas="{c.name}"]').count() == 1, c.name
+    assert page.locator('[data-view="face"]').count() == 1
+    for action in ("undo", "redo", "save-pose", "set-key", "play", "export", "clear-region"):
+        assert page.locator(f'button[data-action="{action}"]').count() == 1, action
+    for s in ("d-x", "d-y", "d-z"):
+        assert page.locator(f'[data-slider="{s}"]').count() == 1, s
+    assert page.evaluate("() => getComputedStyle(document.querySelector('[data-view=face]')).touchAction") == "none"
+    assert page.evaluate("() => getComputedStyle(document.querySelector('[data-canvas=brow_l]')).touchAction") == "none"
+    # The head is drawn: the middle of the first viewport is shaded skin, the corner background.
+    px = page.evaluate("""() => {
+        const c = document.querySelector('[data-view=face]');
+        const g = document.createElement('canvas'); g.width = c.width; g.height = c.height;
+        const x = g.getContext('2d'); x.drawImage(c, 0, 0);
+        const n = window.sketchx.studio.view.order.length;
+        const at = (u, v) => Array.from(x.getImageData(Math.floor(u * c.width / n), Math.floor(v * c.height), 1, 1).data);
+        return {centre: at(0.5, 0.45), corner: at(0.02, 0.02)};
+    }""")
+    assert px["centre"][0] > px["corner"][0] + 60, px
+    assert page.evaluate("() => window.sketchx.studio.view.order") == ["default", "second"]
+    shot(page, "01-ready")
+
+
+def test_canvas_stroke_poses_only_its_region_and_undo_restores_rest(page, rest, sub):
+    """Draw in [data-canvas=brow_l]: a ZeroMQ subscriber sees only brow_l's joints move, live
+    (poses while the stroke is drawn); Undo (button) and Ctrl+Z give the rest pose exactly."""
+    r0 = rest["default"]
+    brow = set(region_joints(page, "brow_l"))
+    box = page.locator('[data-canvas="brow_l"]').bounding_box()
+    drag(page, arc(box, 0.1, 0.9, 0.6, 0.3))
+    pos, changed = latest(sub, "default")
+    assert changed == {"brow_l"}
+    assert set(moved(pos, r0)) == brow
+    assert pos[joint_index(page, "brow_l_mid"), 1] > r0[joint_index(page, "brow_l_mid"), 1]
+    # The curve stays visible: the state reached the page with brow_l's canvas curve.
+    wait_for(page, "() => window.sketchx.state()?.regions?.brow_l?.surface === 'canvas'")
+    shot(page, "02-brow-stroke")
+    assert page.evaluate("() => window.sketchx.latency.length") > 0
+    page.click('[data-action="undo"]')
+    pos, _ = latest(sub, "default", until=lambda p: not np.any(p != r0))
+    assert np.array_equal(pos, r0)
+    page.click('[data-action="redo"]')
+    latest(sub, "default", until=lambda p: set(moved(p, r0)) == brow)
+    page.locator('[data-view="face"]').hover()
+    page.keyboard.press("Control+z")
+    pos, _ = latest(sub, "default", until=lambda p: not np.any(p != r0))
+    assert np.array_equal(pos, r0)
+    page.keyboard.press("Control+Shift+z")
+    latest(sub, "default", until=lambda p: set(moved(p, r0)) == brow)
+
+
+def face_box(page):
+    """The first character's viewport inside [data-view=face]."""
+    b = page.locator('[data-view="face"]').bounding_box()
+    n = page.evaluate("() => window.sketchx.studio.view.order.length")
+    return {"x": b["x"], "y": b["y"], "width": b["width"] / n, "height": b["height"]}
+
+
+def screen_of(page, character, joint):
+    return page.evaluate("([c, j]) => { const ch = window.sketchx.studio.characters.get(c);"
+                         " return window.sketchx.screenOf(c, ch.joint(ch.joints.indexOf(j))); }", [character, joint])
+
+
+def test_mesh_strokes_from_two_viewpoints(page, rest, sub):
+    """Drag across the face view: mesh strokes (camera form; the server casts the rays) move
+    the joints of the region under the stroke, from the front and after orbiting."""
+    r0 = rest["default"]
+    x0, y0 = screen_of(page, "default", "mouth_corner_r")
+    x1, y1 = screen_of(page, "default", "mouth_corner_l")
+    pts = [(x0 + (x1 - x0) * i / 19, y0 + (y1 - y0) * i / 19 - 25 * math.sin(math.pi * i / 19) - 6) for i in range(20)]
+    drag(page, pts)
+    pos, changed = latest(sub, "default")
+    assert "mouth_corners" in changed, changed
+    assert set(moved(pos, r0)) <= set(region_joints(page, "mouth_corners"))
+    wait_for(page, "() => window.sketchx.state()?.regions?.mouth_corners?.surface === 'mesh'")
+    shot(page, "03-mesh-front")
+    # Orbit with the right button, then draw on the (now oblique) brow.
+    fb = face_box(page)
+    cx, cy = fb["x"] + fb["width"] * 0.5, fb["y"] + fb["height"] * 0.8
+    page.mouse.move(cx, cy)
+    page.mouse.down(button="right")
+    page.mouse.move(cx + 60, cy, steps=5)
+    page.mouse.up(button="right")
+    assert page.evaluate("() => window.sketchx.studio.view.cameras.get('default').yaw") < -0.2
+    ax, ay = screen_of(page, "default", "brow_r_outer")
+    bx, by = screen_of(page, "default", "brow_r_inner")
+    drag(page, [(ax + (bx - ax) * i / 15, ay + (by - ay) * i / 15 - 8 * math.sin(math.pi * i / 15) - 4) for i in range(16)])
+    pos, changed = latest(sub, "default")
+    assert "brow_r" in changed, changed
+    shot(page, "04-mesh-orbited")
+
+
+def test_billboard_pulls_the_nose(page, rest, sub):
+    """Billboard mode (§4.2.2) from the side: a stroke on a plane through the nose facing the
+    viewer, then a second stroke further forward pulls the nose out; the billboard is drawn."""
+    r0 = rest["default"]
+    page.select_option('[data-field="region"]', "nose")
+    page.click('[data-action="view-left"]')
+    page.click('[data-action="billboard"]')
+    tip = joint_index(page, "nose_tip")
+    x, y = screen_of(page, "default", "nose_tip")
+    drag(page, [(x, y - 30 + 60 * i / 15) for i in range(16)])
+    latest(sub, "default")
+    wait_for(page, "() => window.sketchx.state()?.regions?.nose?.surface === 'billboard'"
+                   " && Object.keys(window.sketchx.state().billboards || {}).includes('nose')")
+    # From the character's left, screen left is world +Z (forward): draw 40 px further left.
+    drag(page, [(x - 12, y - 30 + 60 * i / 15) for i in range(16)])
+    pos, _ = latest(sub, "default", until=lambda p: p[tip, 2] > r0[tip, 2] + 0.004)
+    assert set(moved(pos, r0)) <= set(region_joints(page, "nose"))
+    shot(page, "05-billboard-nose")
+
+
+def test_drag_edit_points_canvas_and_3d(page, rest, sub):
+    """Drag an edit point of a canvas curve (move_edit_point), then one in the 3D view
+    (move_edit_point_world): the joint follows."""
+    r0 = rest["default"]
+    box = page.locator('[data-canvas="brow_l"]').bounding_box()
+    drag(page, arc(box, 0.1, 0.9, 0.5, 0.0))
+    latest(sub, "default")
+    wait_for(page, "() => window.sketchx.state()?.regions?.brow_l?.edit_points?.length === 3")
+    eps = page.evaluate("() => window.sketchx.state().regions.brow_l.edit_points")
+    u, v = eps[1]
+    mid = joint_index(page, "brow_l_mid")
+    before = latest_positions(page)[mid]
+    drag(page, [box_point(box, u, v), box_point(box, u, v + 0.15), box_point(box, u, v + 0.35)], steps_between=3)
+    pos, _ = latest(sub, "default", until=lambda p: p[mid, 1] > before[1] + 0.002)
+    wait_for(page, "() => window.sketchx.state().regions.brow_l.edit_points[1][1] > 0.75")
+    shot(page, "06-edit-point-canvas")
+    # In 3D: the world edit point of the outer brow joint, dragged 30 px up.
+    outer = joint_index(page, "brow_l_outer")
+    wait_for(page, "() => (window.sketchx.state().world_edit_points?.brow_l || []).length === 3")
+    p3 = page.evaluate("() => window.sketchx.screenOf('default', window.sketchx.state().world_edit_points.brow_l[2])")
+    y_before = pos[outer, 1]
+    drag(page, [tuple(p3), (p3[0], p3[1] - 15), (p3[0], p3[1] - 30)], steps_between=3)
+    latest(sub, "default", until=lambda p: p[outer, 1] > y_before + 0.001)
+    shot(page, "07-edit-point-3d")
+
+
+def latest_positions(page, character="default"):
+    return np.asarray(page.evaluate("(c) => window.sketchx.joints(c)", character), dtype=np.float32).reshape(-1, 3)
+
+
+def test_d_slider_is_live(page, rest, sub):
+    """Moving the d y slider of the selected region changes its deformation space: the joints
+    of a curve drawn at the top of the canvas rise at once."""
+    box = page.locator('[data-canvas="brow_l"]').bounding_box()
+    drag(page, arc(box, 0.1, 0.9, 0.95, 0.0))
+    pos0, _ = latest(sub, "default")
+    mid = joint_index(page, "brow_l_mid")
+    slider = page.locator('[data-slider="d-y"]').bounding_box()
+    page.mouse.click(slider["x"] + slider["width"] * 0.95, slider["y"] + slider["height"] / 2)
+    pos, changed = latest(sub, "default", until=lambda p: p[mid, 1] > pos0[mid, 1] + 0.003)
+    wait_for(page, "() => window.sketchx.state().regions.brow_l.d[1] > 0.012")
+    shot(page, "08-d-slider")
+
+
+def test_save_pose_and_apply_it_to_the_second_character(page, rest, sub):
+    """Save a pose in the library panel, then apply it to `second` (retargeting); load it back
+    on `default` after a reset."""
+    r0 = rest["second"]
+    box = page.locator('[data-canvas="mouth_corners"]').bounding_box()
+    drag(page, arc(box, 0.05, 0.95, 0.5, 0.4))
+    posed, _ = latest(sub, "default")
+    page.fill('[data-field="pose-name"]', "smile")
+    page.click('[data-action="save-pose"]')
+    page.wait_for_selector('[data-poses] li[data-pose="smile"]')
+    page.select_option('[data-field="apply-target"]', "second")
+    page.click('[data-poses] li[data-pose="smile"] [data-action="apply-pose"]')
+    pos, _ = latest(sub, "second", until=lambda p: bool(np.any(p != r0)))
+    assert np.allclose(pos, posed, atol=1e-6)   # the same head: the same pose
+    shot(page, "09-pose-applied")
+    page.click('[data-action="reset"]')
+    latest(sub, "default", until=lambda p: not np.any(p != rest["default"]))
+    page.click('[data-poses] li[data-pose="smile"] [data-action="load-pose"]')
+    latest(sub, "default", until=lambda p: np.allclose(p, posed, atol=1e-6))
+
+
+def test_keys_play_and_export(page, rest, sub):
+    """Set two keys, play the interpolated animation in the page, export the glTF."""
+    r0 = rest["default"]
+    page.evaluate("() => window.sketchx.studio.panels.setTime(0)")
+    page.click('[data-action="set-key"]')                     # key 0: rest
+    wait_for(page, "() => (window.sketchx.studio.panels.keys || []).length === 1")
+    box = page.locator('[data-canvas="jaw"]').bounding_box()
+    drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.05) for i in range(12)])
+    posed, _ = latest(sub, "default")
+    page.click('[data-action="set-key"]')                     # key 1 s: jaw open
+    wait_for(page, "() => (window.sketchx.studio.panels.keys || []).length === 2")
+    assert page.evaluate("() => window.sketchx.studio.panels.keys") == [0.0, 1.0]
+    page.click('[data-action="play"]')
+    wait_for(page, "() => (window.sketchx.playFrames || 0) > 10")
+    jaw = joint_index(page, "jaw")
+    ys = set()
+    for _ in range(6):
+        page.wait_for_timeout(120)
+        ys.add(round(page.evaluate(f"() => window.sketchx.studio.characters.get('default').playback?.[{3 * jaw + 1}]"), 5))
+    assert len(ys) >= 3, ys                                   # the jaw moves while playing
+    assert min(ys) >= min(r0[jaw, 1], posed[jaw, 1]) - 1e-4 and max(ys) <= max(r0[jaw, 1], posed[jaw, 1]) + 1e-4
+    shot(page, "10-playing")
+    page.click('[data-action="play"]')                        # pause
+    with page.expect_download() as dl:
+        page.click('[data-action="export"]')
+    data = Path(dl.value.path()).read_bytes()
+    assert data[:4] == b"glTF"
+    for t in (0.0, 1.0):
+        studio_cmd(page, "delete_key", time=t)
+
+
+def studio_cmd(page, command, **args):
+    return page.evaluate("([c, a]) => window.sketchx.studio.command(c, a)", [command, args])
+
+
+def test_touch_strokes_and_taps(browser, studio, rest, sub):
+    """A touch screen (1280x800, has_touch): a finger stroke in a canvas box poses its region
+    (touch pointer events, dispatched through the DevTools protocol as real touches); a tap on
+    Undo undoes it (page.touchscreen)."""
+    r0 = rest["default"]
+    page = open_page(browser, studio["url"], has_touch=True)
+    try:
+        box = page.locator('[data-canvas="brow_r"]').bounding_box()
+        cdp = page.context.new_cdp_session(page)
+        pts = arc(box, 0.1, 0.9, 0.5, 0.35, n=16)
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [{"x": pts[0][0], "y": pts[0][1]}]})
+        for x, y in pts[1:]:
+            cdp.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": [{"x": x, "y": y}]})
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+        pos, changed = latest(sub, "default")
+        assert changed == {"brow_r"}
+        assert page.evaluate("() => window.scrollY") == 0
+        shot(page, "11-touch")
+        ub = page.locator('[data-action="undo"]').bounding_box()
+        page.touchscreen.tap(ub["x"] + ub["width"] / 2, ub["y"] + ub["height"] / 2)
+        latest(sub, "default", until=lambda p: not np.any(p != r0))
+        assert not page.errors, page.errors
+    finally:
+        page.context.close()
+
+
+def test_pen_tablet_replay_shows_on_the_page(page, studio, rest, sub, shared_assets):
+    """A real pen capture (Wacom Intuos4, evemu) replayed into the same server: the page shows
+    its live stroke and pen cursor over the canvas layout, and the subscriber sees poses."""
+    capture = shared_assets / "tablets" / "evemu" / "Wacom-Intuos4-6x9.stylus-drag.events"
+    if not capture.exists():
+        pytest.skip(f"{capture} missing")
+    page.evaluate("() => { window.sketchx.echoes = 0; }")
+    ep = studio["endpoints"].events[0]
+    proc = subprocess.Popen([sys.executable, "-m", "sketchx", "replay", str(capture), "--character", "default",
+                             "--publish", ep, "--realtime", "--speed", "2"], cwd=str(ROOT),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(page, "() => window.sketchx.echoes > 40 && !window.sketchx.lastEcho.source.startsWith('browser')",
+                 timeout=30000)
+        shot(page, "12-tablet-replay")
+        echo = page.evaluate("() => window.sketchx.lastEcho")
+        assert 0 <= echo["x"] <= 1 and 0 <= echo["y"] <= 1, echo
+        drawn = page.evaluate("() => [...window.sketchx.studio.layout.echoes.values()].some(e => e.points.length > 20)")
+        assert drawn
+    finally:
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    pos, changed = latest(sub, "default")
+    assert pos is not None and changed
