@@ -11,7 +11,7 @@ export class OrbitCamera {
   frame(center, radius) {
     this.target = center.slice();
     this.radius = radius;
-    this.distance = radius / Math.sin((this.fov * Math.PI) / 360) * 1.02;
+    this.distance = (0.8 * radius) / Math.sin((this.fov * Math.PI) / 360);  // the bounding sphere is loose around a head
     this.yaw = 0;       // 0: looking at the face (+Z) from the front
     this.pitch = 0;
   }

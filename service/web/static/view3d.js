@@ -43,17 +43,29 @@ export class FaceView {
     this.dirty = true;
   }
 
-  /** Viewport [x, y, w, h] (CSS px, y from the top) of each shown character. */
-  viewport(name) {
-    const i = this.order.indexOf(name), n = this.order.length || 1;
-    const w = this.canvas.clientWidth / n;
-    return [i * w, 0, w, this.canvas.clientHeight];
+  /** The grid of viewports: as many columns as keeps each cell the largest square. */
+  grid() {
+    const n = this.order.length || 1, W = this.canvas.clientWidth, H = this.canvas.clientHeight;
+    let best = { cols: 1, rows: n, size: 0 };
+    for (let cols = 1; cols <= n; cols++) {
+      const rows = Math.ceil(n / cols), size = Math.min(W / cols, H / rows);
+      if (size > best.size) best = { cols, rows, size };
+    }
+    return { ...best, w: W / best.cols, h: H / best.rows };
   }
 
-  at(px) {
-    const n = this.order.length || 1;
-    const i = Math.max(0, Math.min(n - 1, Math.floor((px / Math.max(1, this.canvas.clientWidth)) * n)));
-    return this.order[i];
+  /** Viewport [x, y, w, h] (CSS px, y from the top) of each shown character. */
+  viewport(name) {
+    const i = Math.max(0, this.order.indexOf(name)), g = this.grid();
+    return [(i % g.cols) * g.w, Math.floor(i / g.cols) * g.h, g.w, g.h];
+  }
+
+  /** The character whose viewport holds the pixel (px, py). */
+  at(px, py) {
+    const g = this.grid();
+    const col = Math.max(0, Math.min(g.cols - 1, Math.floor(px / g.w)));
+    const row = Math.max(0, Math.min(g.rows - 1, Math.floor(py / g.h)));
+    return this.order[Math.min(this.order.length - 1, row * g.cols + col)];
   }
 
   matrices(name) {
@@ -117,7 +129,7 @@ export class FaceView {
     el.addEventListener("pointerdown", (e) => {
       capture(el, e);
       const [px, py] = this.offset(e);
-      const name = this.at(px);
+      const name = this.at(px, py);
       if (!name) return;
       if (e.pointerType === "touch") {
         this.touches.set(e.pointerId, [px, py]);
