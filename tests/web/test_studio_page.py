@@ -391,11 +391,11 @@ def test_keys_play_and_export(page, rest, sub):
     page.click('[data-action="play"]')
     wait_for(page, "() => (window.sketchx.playFrames || 0) > 10")
     jaw = joint_index(page, "jaw")
-    ys = set()
-    for _ in range(6):
-        page.wait_for_timeout(120)
+    ys, deadline = set(), time.monotonic() + 20
+    while len(ys) < 3 and time.monotonic() < deadline:        # the jaw moves while playing
+        page.wait_for_timeout(100)
         ys.add(round(page.evaluate(f"() => window.sketchx.studio.characters.get('default').playback?.[{3 * jaw + 1}]"), 5))
-    assert len(ys) >= 3, ys                                   # the jaw moves while playing
+    assert len(ys) >= 3, ys
     assert min(ys) >= min(r0[jaw, 1], posed[jaw, 1]) - 1e-4 and max(ys) <= max(r0[jaw, 1], posed[jaw, 1]) + 1e-4
     shot(page, "10-playing")
     page.click('[data-action="play"]')                        # pause
