@@ -1,0 +1,197 @@
+"""The add-on's connection to a posing server: a subscriber of ``trs/<character>`` frames.
+
+Written from ``docs/protocol.md`` (it runs in Blender's Python, where the project itself is not
+installed): subscribe and connect the SUB socket first, wait for its handshake, take a snapshot
+on the command socket (DEALER), then apply only frames newer than the snapshot's ``seq``; take a
+new snapshot on a rig-changed notice, another ``epoch`` (a restarted server), a frame of another
+rig, or a heartbeat ahead of the last frame applied. No ``bpy`` here.
+
+A frame is a dict ``{"seq", "t", "ts", "trs", "snapshot"}``; ``trs`` is a list of J tuples of
+14 floats (layout ``p3q4t3q4``: world position, world rotation x y z w, local translation,
+local rotation x y z w; glTF axes).
+"""
+import json
+import os
+import re
+import struct
+import time
+
+import msgpack
+import zmq
+
+VERSION = 1
+LAYOUT = "p3q4t3q4"
+WIDTH = 14
+
+
+class LinkError(Exception):
+    """The server cannot be reached or answered with an error (the message says which)."""
+
+
+def endpoints(server: str) -> dict:
+    """``tcp://HOST:PORT`` (events PORT, commands PORT+1, poses PORT+2) or the path of the
+    ready file ``sketchx serve --ready-file`` writes -> ``{"commands": ep, "poses": ep}``."""
+    server = (server or "").strip()
+    m = re.fullmatch(r"tcp://(.+):(\d+)", server)
+    if m:
+        host, port = m.group(1), int(m.group(2))
+        return {"commands": f"tcp://{host}:{port + 1}", "poses": f"tcp://{host}:{port + 2}"}
+    path = os.path.expanduser(server)
+    if server and os.path.isfile(path):
+        try:
+            with open(path) as f:
+                eps = json.loads(f.readline())["endpoints"]
+            return {"commands": eps["commands"][0], "poses": eps["poses"][0]}
+        except (ValueError, KeyError, IndexError, TypeError) as e:
+            raise LinkError(f"{server}: not a ready file of 'sketchx serve' ({type(e).__name__})") from None
+    raise LinkError(f"server {server!r}: expected tcp://HOST:PORT or the path of a ready file")
+
+
+def _floats(data, count: int, what: str) -> list:
+    if not isinstance(data, (bytes, bytearray)) or len(data) != 4 * WIDTH * count:
+        raise LinkError(f"{what}: expected {4 * WIDTH * count} bytes for {count} joints")
+    flat = struct.unpack(f"<{WIDTH * count}f", data)
+    return [flat[i * WIDTH:(i + 1) * WIDTH] for i in range(count)]
+
+
+class Snapshot:
+    """The rig and the current pose (``docs/protocol.md`` §Late joiners)."""
+
+    def __init__(self, m: dict):
+        rig = m["rig"]
+        self.character, self.seq, self.epoch = m["character"], m["seq"], m["epoch"]
+        self.t, self.ts = m.get("t", 0.0), m.get("ts", 0.0)
+        self.joint_names = list(rig["joint_names"])
+        self.parents = list(rig["parents"])
+        self.rig = rig["rig"]
+        J = len(self.joint_names)
+        rest = struct.unpack(f"<{16 * J}f", rig["rest"])
+        self.rest_positions = [(rest[16 * j + 3], rest[16 * j + 7], rest[16 * j + 11]) for j in range(J)]
+        if "rest_local" not in rig or "trs" not in m:
+            raise LinkError("the server sends no local transforms (rest_local/trs): it predates them")
+        local = struct.unpack(f"<{7 * J}f", rig["rest_local"])
+        self.rest_local = [local[7 * j:7 * j + 7] for j in range(J)]
+        self.trs = _floats(m["trs"], J, "snapshot.trs")
+
+    def frame(self) -> dict:
+        return {"seq": self.seq, "t": self.t, "ts": self.ts, "trs": self.trs, "snapshot": True}
+
+
+class LiveLink:
+    """Sockets to one server for one character.
+
+    Parameters
+    ----------
+    server : ``tcp://HOST:PORT`` or a ready-file path
+    character : the character's name on the server
+    timeout : seconds to wait for the handshake and for each reply
+    """
+
+    def __init__(self, server: str, character: str = "default", timeout: float = 2.0, context=None):
+        self.server, self.character, self.timeout = server, character, timeout
+        self.eps = endpoints(server)
+        self.ctx = context or zmq.Context.instance()
+        self.topic = b"trs/" + character.encode()
+        self.frames = self.gaps = self.resyncs = 0
+        self._id = 0
+        self.sub = self.ctx.socket(zmq.SUB)
+        self.sub.setsockopt(zmq.LINGER, 0)
+        self.sub.setsockopt(zmq.SUBSCRIBE, self.topic)
+        monitor = self.sub.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED)
+        self.sub.connect(self.eps["poses"])
+        connected = monitor.poll(int(timeout * 1000))
+        self.sub.disable_monitor()
+        monitor.close(0)
+        self.dealer = None
+        if not connected:
+            self.close()
+            raise LinkError(f"no pose socket at {self.eps['poses']} (is the server running?)")
+        try:
+            self.snapshot = self.take_snapshot()
+        except LinkError:
+            self.close()
+            raise
+        self.seq = self.snapshot.seq
+
+    # ------------------------------------------------------------------ commands
+    def request(self, op: str, **fields) -> dict:
+        if self.dealer is None:
+            self.dealer = self.ctx.socket(zmq.DEALER)
+            self.dealer.setsockopt(zmq.LINGER, 0)
+            self.dealer.connect(self.eps["commands"])
+        self._id += 1
+        self.dealer.send(msgpack.packb({"v": VERSION, "op": op, "id": self._id, **fields}, use_bin_type=True))
+        deadline = time.monotonic() + self.timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self.dealer.poll(int(left * 1000) + 1):
+                self.dealer.close(0)
+                self.dealer = None
+                raise LinkError(f"no reply to {op!r} from {self.eps['commands']} within {self.timeout:g} s")
+            body = msgpack.unpackb(self.dealer.recv_multipart()[-1], raw=False)
+            if not isinstance(body, dict) or body.get("id") != self._id:
+                continue
+            if not body.get("ok"):
+                e = body.get("error") or {}
+                raise LinkError(f"{op}: {e.get('code')}: {e.get('message')}")
+            return body
+
+    def take_snapshot(self) -> Snapshot:
+        try:
+            return Snapshot(self.request("snapshot", character=self.character)["snapshot"])
+        except (KeyError, TypeError, struct.error) as e:
+            raise LinkError(f"snapshot: malformed ({type(e).__name__}: {e})") from None
+
+    def resync(self) -> dict:
+        self.resyncs += 1
+        self.snapshot = self.take_snapshot()
+        self.seq = self.snapshot.seq
+        return self.snapshot.frame()
+
+    # ------------------------------------------------------------------ poses
+    def receive(self, max_frames=None) -> list:
+        """New frames waiting on the socket, oldest first (non-blocking; at most ``max_frames``).
+        A resync puts the new snapshot's pose in the list, marked ``"snapshot": True``."""
+        out = []
+        while max_frames is None or len(out) < max_frames:
+            try:
+                topic, header, payload = self.sub.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            except ValueError:           # not three frames
+                continue
+            if topic != self.topic:
+                continue
+            try:
+                h = msgpack.unpackb(header, raw=False)
+            except ValueError:
+                continue
+            if not isinstance(h, dict) or h.get("v") != VERSION:
+                continue
+            kind = h.get("type")
+            if (h.get("epoch") != self.snapshot.epoch or kind == "rig" or (kind == "hb" and h.get("seq", 0) > self.seq)
+                    or (kind == "pose" and h.get("rig") != self.snapshot.rig)):
+                frame = self.resync()
+                if kind == "pose" and h["seq"] > self.seq and h.get("rig") == self.snapshot.rig:
+                    pass             # the frame is newer than the snapshot: apply it below
+                else:
+                    out.append(frame)
+                    continue
+            if kind != "pose" or h["seq"] <= self.seq or h.get("layout") != LAYOUT:
+                continue
+            if h["seq"] > self.seq + 1:
+                self.gaps += h["seq"] - self.seq - 1
+            self.seq = h["seq"]
+            try:
+                trs = _floats(payload, h["joints"], "pose frame")
+            except LinkError:
+                continue
+            self.frames += 1
+            out.append({"seq": h["seq"], "t": h["t"], "ts": h["ts"], "trs": trs, "snapshot": False})
+        return out
+
+    def close(self) -> None:
+        for s in (self.sub, self.dealer):
+            if s is not None:
+                s.close(0)
+        self.sub = self.dealer = None
