@@ -216,3 +216,29 @@ while got < count:
         np.testing.assert_array_equal(np.array(nf["local_translations"], dtype="<f4"), py_trs[f, :, 7:10])
         np.testing.assert_array_equal(np.array(nf["local_rotations"], dtype="<f4"), py_trs[f, :, 10:14])
     assert node_frames[-1]["gaps"] == 0
+
+
+def test_turning_joints_travel_in_the_frames():
+    """A pose with rotations (a hinge: ``Pose.rotations``) reaches subscribers as world rotations
+    ``Q R_rest`` and local transforms that compose back to them."""
+    from core.quaternion import from_axis_angle, multiply, rotate
+    c, pose, _ = small_posed()
+    frames = JointFrames.of_rig(c.rig)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (len(c.rig), 1))
+    jaw, chin = c.rig.index("jaw"), c.rig.index("chin")
+    q[jaw] = q[chin] = from_axis_angle([1, 0, 0], np.radians(12))
+    turned = type(pose)(pose.character, pose.t, pose.positions, pose.changed, q)
+    frame = wire_frame(c, turned)
+    assert np.abs(canonical(frame.rotations[jaw]) - canonical(multiply(q[jaw], frames.rest_quat[jaw]))).max() < 1e-6
+    parents = c.rig.parents
+    for j in range(len(parents)):
+        p = parents[j]
+        if p < 0:
+            continue
+        world_q = multiply(frame.rotations[p], frame.local_rotations[j])
+        world_x = frame.positions[p] + rotate(frame.rotations[p], frame.local_translations[j])
+        assert np.abs(canonical(world_q) - canonical(frame.rotations[j])).max() < 1e-6
+        assert np.abs(world_x - frame.positions[j]).max() < 1e-6
+    plain = wire_frame(c, pose)
+    assert np.abs(canonical(frame.local_rotations[chin]) - canonical(plain.local_rotations[chin])).max() < 1e-6
+    assert np.abs(frame.local_translations[chin] - plain.local_translations[chin]).max() > 1e-4
