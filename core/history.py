@@ -126,18 +126,16 @@ class History:
 
     def undo(self, session) -> tuple:
         """Restore the state before the latest step; returns the regions that changed."""
-        if not self._undo:
-            raise HistoryError("nothing to undo")
-        snap = self._undo.pop()
-        self._redo.append(_snapshot(session))
-        self._strokes.clear()
-        return _restore(session, snap)
+        return self._move(session, self._undo, self._redo, "nothing to undo")
 
     def redo(self, session) -> tuple:
         """Re-apply the latest undone step; returns the regions that changed."""
-        if not self._redo:
-            raise HistoryError("nothing to redo")
-        snap = self._redo.pop()
-        self._undo.append(_snapshot(session))
+        return self._move(session, self._redo, self._undo, "nothing to redo")
+
+    def _move(self, session, source, target, empty: str) -> tuple:
+        if not source:
+            raise HistoryError(empty)
+        snap = source.pop()
+        target.append(_snapshot(session))
         self._strokes.clear()
         return _restore(session, snap)

@@ -297,3 +297,85 @@ def test_a_tablet_capture_replayed_into_the_server_shows_as_samples(studio, shar
     assert {m["source"] for m in samples} <= tablet and samples
     assert all(m["surface"] == "canvas" and m["canvas"] and "layout_x" in m for m in samples)
     assert all(0.0 <= m["layout_x"] <= 1.0 for m in samples if m["phase"] == "down")
+
+
+def test_mesh_stroke_from_a_camera_moves_one_region(studio, default_character):
+    """The page sends pixels and its camera (three.js's column-major matrices); the server
+    casts the rays (docs/events.md camera form)."""
+    from core import camera
+    server, gw, url, _ = studio
+    ch = default_character
+    nose = ch.rig.rest_positions[ch.region_joint_indices("nose")]
+    centre = nose.mean(axis=0)
+    view = camera.look_at(centre + [0.0, 0.0, 0.5], centre)
+    proj = camera.perspective(30.0, 4 / 3, 0.05, 10.0)
+    vp = [0, 0, 800, 600]
+
+    def pixel(p):
+        c = proj @ view @ np.append(p, 1.0)
+        ndc = c[:3] / c[3]
+        return (ndc[0] + 1) / 2 * vp[2], (1 - ndc[1]) / 2 * vp[3]
+
+    cam = {"view": view.T.reshape(-1).tolist(), "projection": proj.T.reshape(-1).tolist(), "viewport": vp}
+    a, b = nose[0] + [-0.004, 0.003, 0.0], nose[-1] + [0.004, 0.003, 0.0]
+    msgs = []
+    for i in range(12):
+        px, py = pixel(a + (b - a) * i / 11)
+        event = "pointerdown" if i == 0 else "pointerup" if i == 11 else "pointermove"
+        msgs.append({"type": "pointer", "event": event, "pointerId": 7, "pointerType": "touch",
+                     "timeStamp": 20000.0 + 16 * i, "surface": "mesh", "px": px, "py": py,
+                     "character": "default", "id": f"m{i}", **({"camera": cam} if i == 0 else {})})
+    rest = ch.rig.rest_positions.astype("<f4")
+    with Client(server.endpoints, timeout=10.0) as c:
+        sub = c.subscribe("default")
+
+        async def go():
+            async with Page(url) as page:
+                last = await draw(page, msgs)
+                state = await page.state("default", lambda s: any(e["surface"] == "mesh"
+                                                                  for e in s["regions"].values()))
+                sample = await page.next("sample", surface="mesh", phase="down")
+                return last, state, sample
+        last, state, sample = run(go())
+        after = wait_seq(sub, "default", last["seq"])
+        sub.close()
+    drawn = [name for name, e in state["state"]["regions"].items() if e["surface"] == "mesh"]
+    assert len(drawn) == 1
+    moved = set(np.flatnonzero(np.any(after != rest, axis=1)).tolist())
+    assert moved and moved <= set(ch.region_joint_indices(drawn[0]).tolist())
+    assert len(state["state"]["world_edit_points"][drawn[0]]) >= 2
+    assert len(sample["origin"]) == 3 and len(sample["direction"]) == 3
+
+
+def test_billboard_placed_and_drawn_on(studio, default_character):
+    server, gw, url, _ = studio
+    ch = default_character
+    nose = ch.rig.rest_positions[ch.region_joint_indices("nose")]
+    point = (nose.mean(axis=0) + [0.0, 0.0, 0.02]).tolist()
+    msgs = []
+    for i in range(10):
+        target = np.array(point) + [-0.01 + 0.002 * i, 0.004 * np.sin(np.pi * i / 9), 0.0]
+        origin = target + [0.0, 0.0, 0.4]
+        event = "pointerdown" if i == 0 else "pointerup" if i == 9 else "pointermove"
+        msgs.append({"type": "pointer", "event": event, "pointerId": 3, "pointerType": "pen",
+                     "timeStamp": 30000.0 + 16 * i, "surface": "billboard", "region": "nose",
+                     "origin": origin.tolist(), "direction": [0.0, 0.0, -1.0], "character": "default",
+                     "id": f"b{i}"})
+
+    async def go():
+        async with Page(url) as page:
+            await page.send({"type": "command", "command": "reset", "id": "r"})
+            await page.reply("r")
+            await page.send({"type": "command", "command": "set_billboard", "region": "nose", "point": point,
+                             "normal": [0.0, 0.0, 1.0], "id": "bb"})
+            assert (await page.reply("bb"))["type"] == "ack"
+            placed = await page.state("default", lambda s: "nose" in s["billboards"])
+            last = await draw(page, msgs, reset=False)
+            drawn = await page.state("default", lambda s: s["regions"]["nose"]["surface"] == "billboard")
+            return placed, last, drawn
+    placed, last, drawn = run(go())
+    bb = placed["state"]["billboards"]["nose"]
+    assert np.allclose(bb["point"], point) and np.allclose(bb["normal"], [0, 0, 1])
+    assert len(bb["size"]) == 2 and min(bb["size"]) > 0
+    assert last["seq"] is not None
+    assert len(drawn["state"]["world_edit_points"]["nose"]) >= 2
