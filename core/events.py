@@ -37,14 +37,18 @@ COMMANDS = {
     "reset": {},
     "set_billboard": {"region": "str", "point": "vec3", "normal": "vec3"},
     "save_pose": {"name": "str"},
-    "load_pose": {"name": "str"},
+    "load_pose": {"name": "str", "from": "str?"},
     "set_key": {"time": "float"},
     "delete_key": {"time": "float"},
     "undo": {},
     "redo": {},
     "apply_state": {"state": "state"},
     "mirror_region": {"region": "str"},
+    "mirror_pose": {},
 }
+#: An argument kind ending in ``?`` is optional (left out of ``args`` when absent).
+#: ``load_pose``'s ``from`` names another character whose saved pose to load: the server
+#: resolves it into ``apply_state`` with that pose's state (what it records and applies).
 
 MAX_ID_LEN = 128
 
@@ -277,6 +281,10 @@ def event_from_dict(d) -> Event:
             raise EventError("command", f"unknown command {name!r} (known: {sorted(COMMANDS)})")
         args = {}
         for key, typ in COMMANDS[name].items():
+            if typ.endswith("?"):
+                if d.get(key) is None:
+                    continue
+                typ = typ[:-1]
             if typ == "str":
                 args[key] = _str(d, key)
             elif typ == "int":

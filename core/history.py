@@ -3,10 +3,10 @@
 An *action* is a finished stroke (its pen-up committed a curve) or a command that changed the
 pose state (``reset``, ``clear_region``, ``set_displacement``, ``move_edit_point``,
 ``move_edit_point_world``, ``set_billboard``, ``load_pose``, ``apply_state``,
-``mirror_region``). Before each action the session's committed pose state is kept: the joint
-positions, every region's curve state and displacement d (and the canvas maps derived from
-d), so ``undo`` puts back exactly what was there -- bit-equal joint positions -- and ``redo``
-re-applies exactly what was undone. A new action after an undo drops the redo steps, as
+``mirror_region``, ``mirror_pose``). Before each action the session's committed pose state is
+kept: the joint positions, every region's curve state and displacement d (and the canvas
+maps derived from d), so ``undo`` puts back exactly what was there -- bit-equal joint
+positions -- and ``redo`` re-applies exactly what was undone. A new action after an undo drops the redo steps, as
 editors do. At most ``limit`` steps are kept (the oldest go first).
 
 A stroke's step is taken at its pen-down, from the committed state: regions with other live
@@ -32,7 +32,7 @@ DEFAULT_LIMIT = 200
 #: Commands that change the pose state: each one is a step.
 STEP_COMMANDS = frozenset({"reset", "clear_region", "set_displacement", "move_edit_point",
                            "move_edit_point_world", "set_billboard", "load_pose", "apply_state",
-                           "mirror_region"})
+                           "mirror_region", "mirror_pose"})
 
 
 class HistoryError(CoreError):

@@ -304,6 +304,9 @@ class PosingSession:
             self.saved_poses[a["name"]] = self.state()
             return None
         if name == "load_pose":
+            if a.get("from") is not None:
+                raise RegionError(f"load_pose from another character ({a['from']!r}): the server "
+                                  "resolves it into apply_state; a session alone cannot")
             if a["name"] not in self.saved_poses:
                 raise RegionError(f"unknown pose {a['name']!r} (saved: {sorted(self.saved_poses)})")
             return replace(self.load_state(self.saved_poses[a["name"]]), t=ev.t)
@@ -314,11 +317,13 @@ class PosingSession:
             if self.keys.pop(float(a["time"]), None) is None:
                 raise RegionError(f"no key at time {a['time']}")
             return None
-        if name in ("apply_state", "mirror_region"):
-            from .poses import check_regions, mirror_region
+        if name in ("apply_state", "mirror_region", "mirror_pose"):
+            from .poses import check_regions, mirror_region, mirror_state
             if name == "apply_state":
                 state = a["state"]
                 check_regions(state, self.regions, "state")
+            elif name == "mirror_pose":
+                state = mirror_state(self.state(), self.character.setup)
             else:
                 region = self._model(a["region"]).name
                 mirrored = mirror_region(self.state([region]), region, self.character.setup, "state")

@@ -27,6 +27,7 @@ import zmq
 
 from core.errors import CoreError, EventError, SketchxError
 from core.events import COMMANDS, event_from_dict
+from core.poses import validate_state
 from core.posing import PosingSession, retarget
 from core.transforms import JointFrames
 
@@ -301,6 +302,8 @@ class PosingServer:
         if slot is None:
             raise _Rejected("unknown_character", f"character {event.character!r} is not loaded "
                             f"(have {sorted(self.slots)})", "character")
+        if event.kind == "command" and event.args.get("from") is not None:
+            event = self._pose_from(slot, event, ts)
         last = slot.last_t.get(event.source)
         if last is not None and event.t < last:
             raise self._echo(slot, event, ts, None, _Rejected(
@@ -320,6 +323,17 @@ class PosingServer:
         seq = None if pose is None else self._publish_all(slot, event.t, ts, pose)
         self._echo(slot, event, ts, seq)
         return seq
+
+    def _pose_from(self, slot, event, ts):
+        """``load_pose {name, from}``: another character's saved pose, as the ``apply_state``
+        event that is recorded and applied (a recording stays replayable on its own)."""
+        other = self.slots.get(event.args["from"])
+        saved = None if other is None else other.session.saved_poses.get(event.args["name"])
+        if saved is None:
+            raise self._echo(slot, event, ts, None, _Rejected(
+                "rejected", f"no pose {event.args['name']!r} saved on character {event.args['from']!r}", "from"))
+        state = {"regions": {k: v for k, v in saved["regions"].items() if k in slot.session.regions}}
+        return dataclasses.replace(event, command="apply_state", args={"state": validate_state(state)})
 
     def _echo(self, slot, event, ts, seq, rejected=None):
         """Publish what became of an event (:class:`EventEcho`); returns ``rejected``."""

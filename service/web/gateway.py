@@ -89,7 +89,9 @@ def _dumps(msg) -> str:
 
 
 def _event_key(d: dict) -> tuple:
-    return (d.get("kind"), d.get("t"), d.get("stroke"), d.get("phase"), d.get("command"))
+    # not the command's name: the server may resolve one command into another (load_pose
+    # from another character -> apply_state); a page's events are echoed in the order sent
+    return (d.get("kind"), d.get("t"), d.get("stroke"), d.get("phase"))
 
 
 class _Page:

@@ -379,3 +379,37 @@ def test_billboard_placed_and_drawn_on(studio, default_character):
     assert len(bb["size"]) == 2 and min(bb["size"]) > 0
     assert last["seq"] is not None
     assert len(drawn["state"]["world_edit_points"]["nose"]) >= 2
+
+
+def test_a_pose_saved_on_one_character_loaded_on_another_and_mirrored(studio, default_character):
+    server, gw, url, _ = studio
+    with Client(server.endpoints, timeout=10.0) as c:
+        sub = c.subscribe(["default", "twin"])
+
+        async def go():
+            async with Page(url) as page:
+                await page.send({"type": "command", "character": "twin", "command": "reset", "id": "rt"})
+                await page.reply("rt")
+                drawn = await draw(page, stroke_messages("brow_l", t0_ms=40000.0))
+                await page.send({"type": "command", "command": "save_pose", "name": "left", "id": "s"})
+                await page.reply("s")
+                await page.send({"type": "command", "character": "twin", "command": "load_pose", "name": "left",
+                                 "from": "default", "id": "l"})
+                loaded = await page.reply("l")
+                await page.send({"type": "command", "character": "twin", "command": "load_pose", "name": "nope",
+                                 "from": "default", "id": "n"})
+                missing = await page.reply("n")
+                await page.send({"type": "command", "command": "mirror_pose", "id": "mp"})
+                mirrored = await page.reply("mp")
+                return drawn, loaded, missing, mirrored
+        drawn, loaded, missing, mirrored = run(go())
+        assert loaded["type"] == "ack" and mirrored["type"] == "ack", (loaded, mirrored)
+        posed = wait_seq(sub, "default", drawn["seq"])
+        assert np.array_equal(wait_seq(sub, "twin", loaded["seq"]), posed)      # the same head: the same pose
+        assert missing["type"] == "error" and missing["field"] == "from" and "nope" in missing["message"]
+        after = wait_seq(sub, "default", mirrored["seq"])
+        sub.close()
+    ch = default_character
+    rest = ch.rig.rest_positions.astype("<f4")
+    left, right = ch.region_joint_indices("brow_l"), ch.region_joint_indices("brow_r")
+    assert np.array_equal(after[left], rest[left]) and not np.array_equal(after[right], rest[right])
