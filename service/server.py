@@ -7,6 +7,12 @@ starve the other), and publishes on the pose socket (PUB). Per accepted event::
     frame -> size check -> msgpack -> event_from_dict -> character -> time order
           -> stamp (server receive time) -> record -> session.apply -> PoseFrame -> PUB
 
+Events that are already queued when the loop reads are a batch: every one is applied and
+recorded in order, and each character they changed is published once at the end of the
+batch, with its latest pose (every frame carries the full pose); their echoes follow.
+``publish_every_event`` publishes one frame per event instead (replay-exact streams, tests
+that compare frames one by one).
+
 Every failure along that path is an error reply (command socket) or a counted, logged
 rejection (events socket) and the loop goes on. ``docs/protocol.md`` is the wire spec.
 
@@ -58,6 +64,7 @@ class ServerOptions:
     stroke_timeout: float = 5.0             # a stroke with no sample for this long is cancelled
     max_open_strokes: int = 64              # per character; beyond it the stalest is cancelled
     echo: bool = True                       # publish an EventEcho (topic event/<character>) per event
+    publish_every_event: bool = False       # one pose frame per event, not one per character per batch
 
 
 class _Slot:
@@ -74,6 +81,19 @@ class _Slot:
         self.last_t = {}          # source -> last accepted source time
         self.open = collections.OrderedDict()  # (source, stroke) -> (receive time, last sample)
         self.leader = None        # name of the character this one follows, or None
+
+
+class _Batched:
+    """A character's pose frame during a batch of events: published once, at its end."""
+
+    __slots__ = ("slot", "t", "ts", "pose", "changed", "seq")
+
+    def __init__(self, slot):
+        self.slot, self.changed, self.seq = slot, set(), None
+
+    def add(self, t, ts, pose) -> None:
+        self.t, self.ts, self.pose = t, ts, pose
+        self.changed.update(pose.changed)
 
 
 class _Rejected(Exception):
@@ -115,6 +135,9 @@ class PosingServer:
         self.recorder = None
         self.recording_path = None
         self._buckets = {}
+        self._pending = None      # during a batch of events: name -> _Batched (what to publish)
+        self._batch_echoes = []   # during a batch: the echoes, published after the frames
+        self._batch_t0 = []       # perf_counter at each batched event's receive
         self._running = False
         self.started = time.time()
         o = self.options
@@ -201,12 +224,17 @@ class PosingServer:
                 self.expire_strokes(time.time())
                 next_hb = time.monotonic() + (hb if hb > 0 else 1.0)
             if self.events in ready:
-                for _ in range(batch):
-                    try:
-                        frames = self.events.recv_multipart(zmq.NOBLOCK, copy=True)
-                    except zmq.Again:
-                        break
-                    self.on_event_frames(frames)
+                if not self.options.publish_every_event:
+                    self._pending = {}
+                try:
+                    for _ in range(batch):
+                        try:
+                            frames = self.events.recv_multipart(zmq.NOBLOCK, copy=True)
+                        except zmq.Again:
+                            break
+                        self.on_event_frames(frames)
+                finally:
+                    self.flush_batch()
             if self.commands in ready:
                 for _ in range(batch):
                     try:
@@ -283,7 +311,29 @@ class PosingServer:
         except Exception as e:  # a bug below must not stop the server for everyone
             log.exception("internal error on an event")
             self._reject(_Rejected("internal", f"{type(e).__name__}: {e}"))
-        self.processing.append(time.perf_counter() - t0)
+        if self._pending is None:
+            self.processing.append(time.perf_counter() - t0)
+        else:
+            self._batch_t0.append(t0)         # published (and timed) at the batch's end
+
+    def flush_batch(self) -> None:
+        """End a batch of events: publish each character it changed once, with its latest
+        pose and every region the batch changed (setup order), then its followers; then the
+        batch's event echoes, each with the seq of the frame that carries its pose."""
+        pending, self._pending = self._pending, None
+        for b in (pending or {}).values():
+            if self.slots.get(b.slot.name) is not b.slot:
+                continue                      # reloaded meanwhile: its rig notice went out
+            order = {r: i for i, r in enumerate(b.slot.description.regions)}
+            changed = tuple(sorted(b.changed, key=lambda r: order.get(r, len(order))))
+            b.seq = self._publish_all(b.slot, b.t, b.ts, dataclasses.replace(b.pose, changed=changed))
+        echoes, self._batch_echoes = self._batch_echoes, []
+        for slot, event, ts, seq, rejected in echoes:
+            self._echo(slot, event, ts, seq.seq if isinstance(seq, _Batched) else seq, rejected)
+        if self._batch_t0:
+            now = time.perf_counter()
+            self.processing.extend(now - t0 for t0 in self._batch_t0)
+            self._batch_t0 = []
 
     def handle_event(self, raw, ts: float, decoded=None):
         """Validate, stamp, record, apply, publish. Returns the seq published (or None)."""
@@ -336,15 +386,27 @@ class PosingServer:
         return dataclasses.replace(event, command="apply_state", args={"state": validate_state(state)})
 
     def _echo(self, slot, event, ts, seq, rejected=None):
-        """Publish what became of an event (:class:`EventEcho`); returns ``rejected``."""
+        """Publish what became of an event (:class:`EventEcho`); returns ``rejected``.
+        During a batch it is kept for :meth:`flush_batch` (after the frames)."""
+        if self._pending is not None:
+            if self.options.echo:
+                self._batch_echoes.append((slot, event, ts, seq, rejected))
+            return rejected
         if self.options.echo and self.echo_wanted(slot.name):
             error = None if rejected is None else {"code": rejected.code, "field": rejected.field,
                                                    "message": rejected.message}
             EventEcho(slot.name, self.epoch, ts, rejected is None, seq, event.to_dict(), error).send(self.poses)
         return rejected
 
-    def _publish_all(self, slot, t, ts, pose) -> int:
-        """Publish a character's new pose, then retarget it onto its followers."""
+    def _publish_all(self, slot, t, ts, pose):
+        """Publish a character's new pose, then retarget it onto its followers; returns the
+        seq. During a batch of events only note it and return the :class:`_Batched`."""
+        if self._pending is not None:
+            b = self._pending.get(slot.name)
+            if b is None:
+                b = self._pending[slot.name] = _Batched(slot)
+            b.add(t, ts, pose)
+            return b
         seq = self._publish(slot, t, ts, pose.changed, pose.positions, _rotations(pose))
         for f in self.followers(slot.name):
             try:

@@ -51,7 +51,7 @@ def run(args) -> int:
     from characters import load_character
     from service.client import Client
     from sketchx.demo_session import load_demo_events
-    from service.server import Endpoints, PosingServer
+    from service.server import Endpoints, PosingServer, ServerOptions
     from service.web.gateway import DEFAULT_HTTP_PORT, Gateway, parse_http
     from sketchx.errors import CliError
 
@@ -68,7 +68,8 @@ def run(args) -> int:
         http = parse_http(http) if http else None
     except ValueError as e:
         raise CliError(str(e)) from None
-    server = PosingServer(Endpoints.from_base(bind))
+    # one frame per event: the subscriber's stream is compared pose by pose with offline replay
+    server = PosingServer(Endpoints.from_base(bind), options=ServerOptions(publish_every_event=True))
     server.add_character("default", character, spec="default")
     thread = threading.Thread(target=server.run, name="sketchx-server", daemon=True)
     thread.start()

@@ -49,6 +49,9 @@ def add_arguments(p) -> None:
     p.add_argument("--http", metavar="HOST:PORT", default=None,
                    help="also serve the sketching studio page on HOST:PORT (port 0: a free port; "
                         "docs/studio.md); the ready line gains \"http\"")
+    p.add_argument("--publish-every-event", action="store_true",
+                   help="publish one pose frame per event (default: when events queue up, each "
+                        "character once per batch, with its latest pose)")
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
 
 
@@ -98,6 +101,7 @@ def run(args) -> int:
     for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate"):
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
+    opts.publish_every_event = args.publish_every_event
     server = PosingServer(eps, options=opts)
     gateway = None
     try:

@@ -36,7 +36,7 @@ def test_leader_stream_is_retargeted_onto_a_different_head(default_character, lp
     lps, path = lps_file
     events = stroke_events(default_character)
     expected = _offline(default_character, lps, events)
-    with LocalServer("-c", "default", "-c", f"lps={path}", "--follow") as server:
+    with LocalServer("-c", "default", "-c", f"lps={path}", "--follow", "--publish-every-event") as server:
         c = server.client(timeout=10.0)
         status = c.status()["characters"]
         assert status["lps"]["leader"] == "default" and status["default"]["leader"] is None
@@ -68,7 +68,7 @@ def test_leader_stream_is_retargeted_onto_a_different_head(default_character, lp
 
 def test_twins_share_a_stream_on_separate_topics(default_character, tmp_path):
     events = stroke_events(default_character, strokes_per_canvas=1)
-    with LocalServer("-c", "default", "-c", "twin=default", "--follow") as server:
+    with LocalServer("-c", "default", "-c", "twin=default", "--follow", "--publish-every-event") as server:
         c = server.client(timeout=10.0)
         only_twin = c.subscribe("twin")
         pusher = start_push(server.endpoints, write_jsonl(tmp_path / "s.jsonl", events))

@@ -19,7 +19,7 @@ def test_late_joiner_gets_snapshot_then_only_newer_frames(default_character, tmp
     first, second = write_jsonl(tmp_path / "a.jsonl", events[:half]), write_jsonl(tmp_path / "b.jsonl", events[half:])
     expected = offline_replay(default_character, events)
     n_first = len(offline_replay(default_character, events[:half]))
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--publish-every-event") as server:
         c = server.client(timeout=10.0)
         push(server.endpoints, first)
         wait_until(lambda: c.status()["counters"].get("accepted", 0) == half)
@@ -43,7 +43,7 @@ def test_late_joiner_gets_snapshot_then_only_newer_frames(default_character, tmp
 def test_subscriber_that_disconnects_mid_stream_recovers_through_the_snapshot(default_character, tmp_path):
     events = stroke_events(default_character)
     cut = len(events) // 3
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--publish-every-event") as server:
         c = server.client(timeout=10.0)
         sub = c.subscribe("default")
         pusher = start_push(server.endpoints, write_jsonl(tmp_path / "a.jsonl", events[:cut]))
@@ -93,7 +93,7 @@ def test_server_restart_is_detected_by_epoch_and_resynced(default_character, tmp
     events = stroke_events(default_character)
     cut = len(events) // 2
     base = _free_base()
-    server = LocalServer("--character", "default", bind=base)
+    server = LocalServer("--character", "default", "--publish-every-event", bind=base)
     try:
         c = Client(base, timeout=10.0)
         sub = c.subscribe("default")
@@ -102,7 +102,7 @@ def test_server_restart_is_detected_by_epoch_and_resynced(default_character, tmp
         finish_push(pusher)
         assert before[-1].epoch == server.epoch
         server.stop()
-        server = LocalServer("--character", "default", bind=base)  # same ports, new epoch
+        server = LocalServer("--character", "default", "--publish-every-event", bind=base)  # same ports, new epoch
         assert server.epoch != before[-1].epoch
         later = events[cut:]
         pusher = start_push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", later))

@@ -53,7 +53,7 @@ def test_python_and_node_subscribers_receive_the_offline_replay(session, default
     assert len(expected) > 50  # the session does pose the face
     _node_modules()
     rest = np.asarray(default_character.rig.rest_positions, dtype="<f4")
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--publish-every-event") as server:
         eps = json.dumps(server.endpoints.to_map())
         py = start_python(SUBSCRIBER, eps, "default", len(expected), tmp_path / "py.ready")
         node = start(["node", NODE_DIR / "subscriber.mjs", "--poses", server.endpoints.poses[0],

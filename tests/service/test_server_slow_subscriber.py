@@ -17,7 +17,7 @@ def test_slow_subscriber_drops_alone_and_recovers_latest_only(default_character,
     events = stroke_events(default_character, strokes_per_canvas=12)
     expected = offline_replay(default_character, events)
     path = write_jsonl(tmp_path / "burst.jsonl", events)
-    with LocalServer("--character", "default", "--pub-hwm", "1500", "--pub-sndbuf", "8192") as server:
+    with LocalServer("--character", "default", "--pub-hwm", "1500", "--pub-sndbuf", "8192", "--publish-every-event") as server:
         c = server.client(timeout=10.0)
         # the slow one: tiny queues, and it reads nothing until the burst is over
         slow = c.subscribe("default", latest_only=True, rcvhwm=2,

@@ -27,7 +27,7 @@ def test_serve_user_errors_are_one_line(capsys, tmp_path):
 def test_watch_prints_rate_latency_and_changed_regions(default_character, tmp_path):
     events = stroke_events(default_character, strokes_per_canvas=1)
     n = len(offline_replay(default_character, events))
-    with LocalServer("-c", "default") as server:
+    with LocalServer("-c", "default", "--publish-every-event") as server:
         watch = start([sys.executable, "-m", "sketchx.cli", "watch", "--poses", server.endpoints.poses[0],
                        "--commands", server.endpoints.commands[0], "--json", "--interval", "0.25",
                        "--count", n, "--duration", 60])
@@ -49,8 +49,8 @@ def test_watch_prints_rate_latency_and_changed_regions(default_character, tmp_pa
 def test_proxy_forwards_poses_snapshots_and_events(default_character, tmp_path):
     events = stroke_events(default_character, strokes_per_canvas=1)
     expected = offline_replay(default_character, events)
-    with LocalServer("-c", "default", "--heartbeat", "0.1") as a, \
-            LocalServer("-c", "other=default", "--heartbeat", "0.1") as b:
+    with LocalServer("-c", "default", "--heartbeat", "0.1", "--publish-every-event") as a, \
+            LocalServer("-c", "other=default", "--heartbeat", "0.1", "--publish-every-event") as b:
         proxy = start([sys.executable, "-m", "sketchx.cli", "proxy",
                        "--poses-upstream", a.endpoints.poses[0], "--poses-upstream", b.endpoints.poses[0],
                        "--commands-upstream", a.endpoints.commands[0], "--events-upstream", a.endpoints.events[0],
