@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from core.events import event_from_dict
-from core.posing import PosingSession, RetargetGroup
+from core.posing import PosingSession, retarget
 from recordings.format import RecordingReader
 from service.client import LocalServer
 
@@ -38,10 +38,12 @@ def _burst(server, client, events) -> None:
 def test_queued_events_publish_each_character_once_per_batch(default_character, tmp_path):
     events = stroke_events(default_character, strokes_per_canvas=2)
     expected = offline_replay(default_character, events)
-    group = RetargetGroup(PosingSession(default_character), [PosingSession(default_character)])
+    driver, follower = PosingSession(default_character), PosingSession(default_character)
     for d in events:
-        group.apply(event_from_dict(d))
-    twin_final = group.followers[0].positions.astype("<f4")
+        pose = driver.apply(event_from_dict(d))
+        if pose is not None:
+            retarget(driver, follower, pose.changed)
+    twin_final = follower.positions.astype("<f4")
     with LocalServer("-c", "default", "-c", "twin=default", "--follow", "--heartbeat", "0") as server:
         c = server.client(timeout=10.0)
         c.record(True, str(tmp_path / "burst.sxrec"))
