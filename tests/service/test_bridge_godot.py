@@ -56,7 +56,7 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
         for k in xdg:
             os.environ.pop(k)
     wait_file(tmp_path / "godot.ready", game)
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--publish-every-event") as server:
         ready = tmp_path / "server.ready"
         ready.write_text(json.dumps(server.ready) + "\n")
         bridge = start([sys.executable, "-m", "sketchx", "bridge", "vmc", "--server", ready,

@@ -141,7 +141,7 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
     dump = start([oscdump, "-L", dump_port])
     try:
         _wait_bound(dump_port, dump)
-        with LocalServer("--character", "default") as server:
+        with LocalServer("--character", "default", "--publish-every-event") as server:
             ready = tmp_path / "server.ready"
             ready.write_text(json.dumps(server.ready) + "\n")
             assert endpoints_of(str(ready)).poses == server.endpoints.poses

@@ -180,7 +180,7 @@ while got < count:
         got += 1
         print(json.dumps({"seq": f.seq, "trs": f.trs.tolist()}), flush=True)
 """
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--publish-every-event") as server:
         eps = json.dumps(server.endpoints.to_map())
         py = start_python(code, eps, len(expected), tmp_path / "py.ready")
         node = start(["node", NODE_DIR / "subscriber.mjs", "--poses", server.endpoints.poses[0],
