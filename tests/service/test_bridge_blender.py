@@ -62,7 +62,7 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
     expected = timed_replay(default_character, events)
     names = list(default_character.rig.joint_names)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "blender-user"))
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--publish-every-event") as server:
         ready = tmp_path / "server.ready"
         ready.write_text(json.dumps(server.ready) + "\n")
         ready_blender = tmp_path / "blender.ready"
