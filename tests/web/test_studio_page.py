@@ -127,7 +127,7 @@ def drag(page, points, steps_between=1):
     page.mouse.up()
 
 
-def arc(box, u0, u1, v, bulge, n=24):
+def arc(box, u0, u1, v, bulge, n=14):
     return [box_point(box, u0 + (u1 - u0) * i / (n - 1), v + bulge * math.sin(math.pi * i / (n - 1))) for i in range(n)]
 
 
@@ -364,9 +364,7 @@ def test_save_and_load_a_pose(page, rest, sub):
 
 def test_apply_a_saved_pose_to_the_second_character(page, rest, sub):
     """Apply a pose saved on `default` to `second` (retargeting, "sketch once, use many")."""
-    from core.events import COMMANDS
-    if "from" not in COMMANDS.get("load_pose", {}):
-        pytest.skip("load_pose has no 'from' (another character's library) yet (server side: studio-gw)")
+    needs_command("apply_state")
     r0 = rest["second"]
     posed = save_smile(page, sub)
     page.select_option('[data-field="apply-target"]', "second")
@@ -374,6 +372,19 @@ def test_apply_a_saved_pose_to_the_second_character(page, rest, sub):
     pos, _ = latest(sub, "second", until=lambda p: bool(np.any(p != r0)))
     assert np.allclose(pos, posed, atol=1e-6)   # the same head: the same pose
     shot(page, "09-pose-applied")
+
+
+def test_mirror_a_region_onto_its_twin(page, rest, sub):
+    """Draw the left brow, "Mirror region": the right brow takes the mirrored pose (x -> -x)."""
+    needs_command("mirror_region")
+    box = page.locator('[data-canvas="brow_l"]').bounding_box()
+    drag(page, arc(box, 0.1, 0.9, 0.4, 0.45))
+    posed, _ = latest(sub, "default")
+    page.click('[data-action="mirror-region"]')
+    lo, ro = joint_index(page, "brow_l_outer"), joint_index(page, "brow_r_outer")
+    pos, _ = latest(sub, "default", until=lambda p: bool(np.any(p[ro] != rest["default"][ro])))
+    assert abs(pos[ro, 0] + posed[lo, 0]) < 1e-3 and abs(pos[ro, 1] - posed[lo, 1]) < 1e-3, (pos[ro], posed[lo])
+    shot(page, "09b-mirrored")
 
 
 def test_keys_play_and_export(page, rest, sub):

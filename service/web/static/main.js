@@ -43,6 +43,7 @@ class Studio {
     for (const name of session.characters) await this.ensure(name);
     await this.conn.open();
     this.select(session.characters[0]);
+    Object.assign(this.diag, this.view.calibrate());
     this.bindKeys();
     requestAnimationFrame((t) => this.frame(t));
     setInterval(() => this.refreshSession(), 2000);

@@ -15,6 +15,7 @@ export class Panels {
     this.time = 0;
     this.lastTick = null;
     this.sliding = false;
+    this.saved = new Map();          // "character/pose" -> the pose state saved under that name
     this.bind();
   }
 
@@ -28,8 +29,9 @@ export class Panels {
     on("billboard", () => this.toggleBillboard());
     for (const v of ["front", "left", "right"]) on(`view-${v}`, () => app.view.setView(v));
     on("save-pose", () => this.savePose());
-    on("mirror", () => this.reply(app.command("mirror_pose")));
     on("mirror-region", () => app.selectedRegion && this.reply(app.command("mirror_region", { region: app.selectedRegion })));
+    on("mirror-lr", () => this.mirrorSide("_l"));
+    on("mirror-rl", () => this.mirrorSide("_r"));
     on("set-key", () => this.setKey());
     on("delete-key", () => this.reply(app.command("delete_key", { time: this.time }), () => this.refreshLibrary()));
     on("play", () => this.togglePlay());
@@ -142,17 +144,46 @@ export class Panels {
   async savePose() {
     const input = $('[data-field="pose-name"]');
     const name = input.value.trim() || "pose";
-    await this.reply(this.app.command("save_pose", { name }), () => {
+    const source = this.app.selected;
+    await this.reply(this.app.command("save_pose", { name }), async () => {
+      const state = await this.fetchState(source);
+      if (state) this.saved.set(`${source}/${name}`, state);
       const m = /^(.*?)(\d+)$/.exec(name);
       input.value = m ? `${m[1]}${Number(m[2]) + 1}` : `${name}-2`;
       this.refreshLibrary();
     });
   }
 
+  /** Mirror every posed region of one side (suffix `_l` or `_r`) onto its twin. */
+  async mirrorSide(suffix) {
+    const ch = this.app.character;
+    const posed = Object.entries(ch.stateRegions()).filter(([r, e]) => r.endsWith(suffix) && e.surface);
+    if (!posed.length) { this.app.error({ message: `no ${suffix === "_l" ? "left" : "right"} region is posed yet` }); return; }
+    for (const [region] of posed) await this.reply(this.app.command("mirror_region", { region }));
+  }
+
+  /** The pose state of a character (regions only), from the gateway. */
+  async fetchState(name) {
+    const r = await fetch(`/api/character/${encodeURIComponent(name)}/state`);
+    if (!r.ok) return null;
+    const s = await r.json();
+    return { version: s.version, regions: s.regions };
+  }
+
+  /** Apply a library pose to the character chosen in "apply to" (apply_state: retargeting
+   *  onto any character with the same region names). The pose's state is the one the page
+   *  read right after saving it; a pose saved elsewhere is loaded on its character first. */
   async applyPose(name) {
-    const target = $('[data-field="apply-target"]').value || this.app.selected;
-    const args = target === this.app.selected ? { name } : { name, from: this.app.selected };
-    return this.reply(this.app.command("load_pose", args, target));
+    const source = this.app.selected;
+    const target = $('[data-field="apply-target"]').value || source;
+    if (target === source) return this.reply(this.app.command("load_pose", { name }));
+    let state = this.saved.get(`${source}/${name}`);
+    if (!state) {
+      const r = await this.reply(this.app.command("load_pose", { name }, source));
+      if (r.type === "error") return r;
+      state = await this.fetchState(source);
+    }
+    return this.reply(this.app.command("apply_state", { state }, target));
   }
 
   refreshLibrarySoon() {

@@ -101,6 +101,24 @@ export class Renderer {
     gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
     gl.bindVertexArray(null);
     this.meshes = new Map();
+    this.scale = 1;          // render resolution / CSS pixels x devicePixelRatio (adaptive)
+  }
+
+  /** Pick the render resolution so one frame costs about `budgetMs` (software rasterisers
+   *  such as SwiftShader pay per pixel): draw a few frames at full size with `drawFrame`,
+   *  time them to completion, and scale the pixel count down (to 1/4 at most). */
+  calibrate(drawFrame, budgetMs = 10) {
+    const gl = this.gl;
+    this.scale = 1;
+    drawFrame();
+    gl.finish();
+    const t0 = performance.now();
+    for (let i = 0; i < 3; i++) drawFrame();
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+    const ms = (performance.now() - t0) / 3;
+    this.scale = ms > budgetMs ? Math.max(0.5, Math.sqrt(budgetMs / ms)) : 1;
+    this.frameMs = ms;
+    return this.scale;
   }
 
   /** Upload one character's mesh (arrays from /api/character, decoded). */
@@ -141,7 +159,7 @@ export class Renderer {
   }
 
   resize() {
-    const dpr = window.devicePixelRatio || 1;
+    const dpr = (window.devicePixelRatio || 1) * this.scale;
     const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
     const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
     if (this.canvas.width !== w || this.canvas.height !== h) {

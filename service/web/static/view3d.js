@@ -245,16 +245,25 @@ export class FaceView {
     this.dirty = true;
   }
 
+  /** Choose the 3D render resolution from the cost of a frame (Renderer.calibrate). */
+  calibrate() {
+    const scale = this.renderer.calibrate(() => this.draw(true));
+    this.dirty = true;
+    return { scale, frameMs: this.renderer.frameMs };
+  }
+
   /** Draw every character and its overlay; returns true when something was drawn. */
   draw(force) {
     if (!this.dirty && !force) return false;
     this.dirty = false;
-    const dpr = this.renderer.resize();
+    this.renderer.resize();
     this.renderer.clear();
-    const ov = this.overlay;
-    if (ov.width !== this.canvas.width || ov.height !== this.canvas.height) {
-      ov.width = this.canvas.width;
-      ov.height = this.canvas.height;
+    // The overlay's lines stay sharp at the full device resolution whatever the 3D scale.
+    const ov = this.overlay, dpr = window.devicePixelRatio || 1;
+    const ow = Math.max(1, Math.round(this.canvas.clientWidth * dpr)), oh = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
+    if (ov.width !== ow || ov.height !== oh) {
+      ov.width = ow;
+      ov.height = oh;
     }
     const g = ov.getContext("2d");
     g.setTransform(1, 0, 0, 1, 0, 0);
