@@ -60,9 +60,9 @@ def floor_samples(page, n):
 
 def isolated_moves(page, points):
     """Press at points[0], then move to each further point after the previous pose was drawn.
-    Returns (pointer -> drawn, pointer -> pose received) in ms."""
+    Returns (pointer -> drawn, pointer -> pose received, pointer -> handler ran) in ms."""
     lat = "window.sketchx.studio.latency"
-    page.evaluate(f"() => {{ {lat}.samples.length = 0; {lat}.arrivals.length = 0; }}")
+    page.evaluate(f"() => {{ {lat}.samples.length = 0; {lat}.arrivals.length = 0; {lat}.handled.length = 0; }}")
     page.mouse.move(*points[0])
     page.mouse.down()
     got = 0
@@ -75,7 +75,7 @@ def isolated_moves(page, points):
         got = page.evaluate(f"() => {lat}.samples.length")
     page.mouse.up()
     page.wait_for_timeout(300)
-    return page.evaluate(f"() => [{lat}.samples.slice(), {lat}.arrivals.slice()]")
+    return page.evaluate(f"() => [{lat}.samples.slice(), {lat}.arrivals.slice(), {lat}.handled.slice()]")
 
 
 def wiggle(x0, y0, x1, y1, n, amp):
@@ -139,16 +139,32 @@ def main(argv=None) -> int:
                 pts = wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
                              box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5, args.moves + 1,
                              box["height"] * 0.25)
-                drawn, arrived = isolated_moves(page, pts)
+                drawn, arrived, handled = isolated_moves(page, pts)
+                rows.append((f"canvas '{canvas}': pointer -> page handler (browser input delay)", stats(handled), floor))
                 rows.append((f"canvas '{canvas}': pointer -> pose received", stats(arrived), floor))
                 rows.append((f"canvas '{canvas}': pointer -> pose drawn", stats(drawn), floor))
                 # The face: across the middle of the 3D view, front camera.
                 view = page.locator('[data-view="face"]').bounding_box()
                 cx, cy = view["x"] + view["width"] * 0.5, view["y"] + view["height"] * 0.45
                 pts = wiggle(cx - view["width"] * 0.12, cy, cx + view["width"] * 0.12, cy, args.moves + 1, 6)
-                drawn, arrived = isolated_moves(page, pts)
+                drawn, arrived, handled = isolated_moves(page, pts)
+                rows.append(("mesh (3D view): pointer -> page handler (browser input delay)", stats(handled), floor))
                 rows.append(("mesh (3D view): pointer -> pose received", stats(arrived), floor))
                 rows.append(("mesh (3D view): pointer -> pose drawn", stats(drawn), floor))
+                # The same moves with the 3D view not rasterised (sketchx.skip3d): the path
+                # pointer -> gateway -> server -> page without the cost of drawing a frame.
+                page.evaluate("() => { window.sketchx.skip3d = true; }")
+                canvas = page.evaluate("(n) => window.sketchx.studio.characters.get(n).canvases[1].name", name)
+                box = page.locator(f'[data-canvas="{canvas}"]').bounding_box()
+                pts = wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
+                             box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5, args.moves + 1,
+                             box["height"] * 0.2)
+                drawn, arrived, handled = isolated_moves(page, pts)
+                rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> page handler", stats(handled), floor))
+                rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> pose received", stats(arrived), floor))
+                rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> pose taken in a frame", stats(drawn), floor))
+                page.evaluate("() => { window.sketchx.skip3d = false; }")
+                scale = page.evaluate("() => [window.sketchx.scale, window.sketchx.frameMs]")
                 idle = fps(page, args.seconds)
                 drawing = fps(page, args.seconds, wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
                                                          box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5,
@@ -157,7 +173,9 @@ def main(argv=None) -> int:
         finally:
             gw.stop()
     print(f"character: {described}; browser: {os.path.basename(chromium)} ({renderer}); "
-          f"viewport 1280x800; {args.moves} isolated moves per surface\n")
+          f"viewport 1280x800; {args.moves} isolated moves per surface; 3D render scale {scale[0]:.2f} "
+          f"(a full-size frame took {scale[1]:.0f} ms at start); load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} CPUs\n")
     print("| measure | n | p50 (ms) | p90 (ms) | p99 (ms) | p50 / floor | target |")
     print("|:---|---:|---:|---:|---:|---:|:---|")
     for label, s, fl in rows:

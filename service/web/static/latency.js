@@ -12,11 +12,14 @@ export class Latency {
     this.toDraw = [];      // marks whose pose arrived
     this.samples = [];     // ms, pointer event -> drawn
     this.arrivals = [];    // ms, pointer event -> pose message received
+    this.handled = [];     // ms, pointer event -> its handler ran (the browser's input delay)
     this.limit = limit;
   }
 
   mark(e, character) {
-    this.marks.push({ t0: e.timeStamp || performance.now(), character });
+    const t0 = e.timeStamp || performance.now();
+    this.handled.push(performance.now() - t0);
+    this.marks.push({ t0, character });
     if (this.marks.length > 256) this.marks.shift();
   }
 
@@ -33,6 +36,6 @@ export class Latency {
   drawn(now) {
     for (const m of this.toDraw) this.samples.push(now - m.t0);
     this.toDraw.length = 0;
-    for (const a of [this.samples, this.arrivals]) if (a.length > this.limit) a.splice(0, a.length - this.limit);
+    for (const a of [this.samples, this.arrivals, this.handled]) if (a.length > this.limit) a.splice(0, a.length - this.limit);
   }
 }

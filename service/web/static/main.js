@@ -168,7 +168,9 @@ class Studio {
   frame(t) {
     this.flushCommands();
     this.panels.tick(t);
-    const drew = this.view.draw(this.diag.continuous);
+    // `skip3d` (benchmark only): poses are taken in but the 3D view is not rasterised, which
+    // separates the input -> server -> page path from the cost of drawing a frame.
+    const drew = this.diag.skip3d ? this.latency.toDraw.length > 0 : this.view.draw(this.diag.continuous);
     this.layout.draw(t);
     const now = performance.now();
     if (drew) this.latency.drawn(now);

@@ -318,24 +318,29 @@ export class FaceView {
         g.beginPath(); g.arc(s[0], s[1], 3, 0, 2 * Math.PI); g.fill();
       }
     }
-    // Curves through the world edit points, and the points themselves.
+    // Curves through the world edit points, and the points themselves; the selected region's
+    // in full, the others lighter so the face stays readable.
     for (const [region, pts] of Object.entries(this.worldEditPoints(ch))) {
       if (!pts || pts.length < 2) continue;
       const color = regionColor(ch, region);
+      const selected = region === app.selectedRegion && ch.name === app.selected;
       const line = epCurve(pts, 10).map((p) => project(view, proj, vp, p)).filter(Boolean);
+      g.globalAlpha = selected ? 1 : 0.6;
       g.strokeStyle = color;
-      g.lineWidth = region === app.selectedRegion && ch.name === app.selected ? 3 : 2;
+      g.lineWidth = selected ? 3 : 1.6;
       g.beginPath();
       line.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
       g.stroke();
+      const r = selected ? 5 : 3.6;
       for (const p of pts) {
         const s = project(view, proj, vp, p);
         if (!s) continue;
         g.fillStyle = "#fff";
-        g.beginPath(); g.arc(s[0], s[1], 5, 0, 2 * Math.PI); g.fill();
+        g.beginPath(); g.arc(s[0], s[1], r, 0, 2 * Math.PI); g.fill();
         g.fillStyle = color;
-        g.beginPath(); g.arc(s[0], s[1], 3.2, 0, 2 * Math.PI); g.fill();
+        g.beginPath(); g.arc(s[0], s[1], r - 1.8, 0, 2 * Math.PI); g.fill();
       }
+      g.globalAlpha = 1;
     }
     // The stroke being drawn.
     for (const s of this.strokes.values()) {
