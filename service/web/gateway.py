@@ -38,6 +38,7 @@ import logging
 import math
 import secrets
 import threading
+import urllib.parse
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
@@ -193,7 +194,9 @@ class Gateway:
         return self.url
 
     def stop(self) -> None:
-        """Close every page connection and the HTTP server; join the threads."""
+        """Close every page connection and the HTTP server; join the threads (idempotent)."""
+        if self._stopping.is_set():
+            return
         self._stopping.set()
         if self._loop is not None and self._thread is not None and self._thread.is_alive():
             self._loop.call_soon_threadsafe(self._loop.stop)
@@ -388,6 +391,11 @@ class Gateway:
 
     # ------------------------------------------------------------------ WebSocket
     async def ws(self, request):
+        origin = request.headers.get("Origin")
+        if origin is not None and urllib.parse.urlsplit(origin).netloc != request.host:
+            # another web site open in the same browser must not pose (or load files) through us
+            raise web.HTTPForbidden(text=f"WebSocket from origin {origin!r:.80}: only the studio page "
+                                         f"({request.host}) may connect")
         ws = web.WebSocketResponse(max_msg_size=MAX_WS_MESSAGE, heartbeat=30.0)
         await ws.prepare(request)
         page = _Page(ws, f"browser:{self.token}:{next(self._page_ids)}")

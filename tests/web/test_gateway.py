@@ -151,6 +151,13 @@ def test_malformed_messages_keep_the_connection_and_server(studio):
             assert fields[8] == {"type": "reply", "id": 8, "ok": False, "error": fields[8]["error"]}
             await page.send({"type": "ping", "id": "still-there", "t": 42})
             assert await page.reply("still-there") == {"type": "pong", "id": "still-there", "t": 42}
+        async with aiohttp.ClientSession() as s:      # another web site's page may not connect
+            with pytest.raises(aiohttp.WSServerHandshakeError) as e:
+                await s.ws_connect(url + "ws", headers={"Origin": "http://evil.example"})
+            assert e.value.status == 403
+            same = url.rstrip("/")
+            async with s.ws_connect(url + "ws", headers={"Origin": same}) as ws:
+                assert (await ws.receive_json(timeout=20))["type"] == "hello"
     run(go())
     assert server.proc.poll() is None
     with Client(server.endpoints) as c:
