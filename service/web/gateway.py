@@ -129,10 +129,11 @@ class Gateway:
         (``sketchx studio`` passes the server's); others are loaded from the spec the server's
         ``status`` reports, on first use.
     static_dir : the page's files (default: ``service/web/static``)
+    timeout : seconds to wait for the server's reply to a request
     """
 
     def __init__(self, endpoints, host: str = "127.0.0.1", port: int = 0, *, characters=None,
-                 static_dir=None):
+                 static_dir=None, timeout: float = 5.0):
         self.endpoints = Client(endpoints).endpoints
         self.host, self.port = host, int(port)
         self.static_dir = Path(static_dir) if static_dir else STATIC_DIR
@@ -153,7 +154,8 @@ class Gateway:
         self._thread = None
         self._sub_thread = None
         self._stopping = threading.Event()
-        self._client = Client(self.endpoints, timeout=5.0)
+        self.timeout = timeout
+        self._client = Client(self.endpoints, timeout=timeout)
         self._zmq = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sketchx-gw-zmq")
         self._work = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="sketchx-gw-work")
         self._runner = None
@@ -264,7 +266,7 @@ class Gateway:
 
     async def character(self, name: str):
         """The core Character posed as ``name`` (loaded once per rig)."""
-        status = await self.request("status")
+        status = await self._call(self.request("status"))
         info = status["characters"].get(name)
         if info is None:
             raise web.HTTPNotFound(text=_dumps({"error": f"character {name!r} is not loaded",
@@ -308,7 +310,7 @@ class Gateway:
                 "http": self.url}
 
     async def api_session(self, request):
-        return web.json_response(await self._session())
+        return web.json_response(await self._call(self._session()))
 
     async def api_character(self, request):
         name = request.match_info["name"]
@@ -538,13 +540,14 @@ class Gateway:
     # ------------------------------------------------------------------ from the server
     def _sub_main(self):
         """The SUB thread: poses (latest only) and event echoes, handed to the loop."""
-        client = Client(self.endpoints, timeout=5.0)
+        client = Client(self.endpoints, timeout=self.timeout)
         sub = None
         try:
             while not self._stopping.is_set():
                 try:
                     if sub is None:
-                        sub = client.subscribe(None, latest_only=True, echoes=True, wait_connected=2.0)
+                        sub = client.subscribe(None, latest_only=True, echoes=True,
+                                               wait_connected=min(2.0, self.timeout))
                         for name in client.status()["characters"]:
                             self._post(sub.resync(name).as_frame())
                             self._loop.call_soon_threadsafe(self._warm, name)

@@ -420,3 +420,22 @@ def test_a_pose_saved_on_one_character_loaded_on_another_and_mirrored(studio, de
     rest = ch.rig.rest_positions.astype("<f4")
     left, right = ch.region_joint_indices("brow_l"), ch.region_joint_indices("brow_r")
     assert np.array_equal(after[left], rest[left]) and not np.array_equal(after[right], rest[right])
+
+
+def test_a_gateway_whose_server_is_gone_answers_with_errors():
+    with LocalServer("--character", "default") as server:
+        endpoints = server.endpoints
+    gw = Gateway(endpoints, port=0, timeout=0.5)     # the server is gone: do not wait 5 s per request
+    url = gw.start()
+    try:
+        status, ctype, body = run(_get(url + "api/session"))
+        assert status == 503 and ctype.startswith("application/json") and "no reply" in json.loads(body)["error"]
+
+        async def go():
+            async with aiohttp.ClientSession() as s:
+                async with s.ws_connect(url + "ws") as ws:
+                    return await ws.receive_json(timeout=20)
+        first = run(go())               # no hello: an error saying the server did not answer
+        assert first["type"] == "error" and "did not answer" in first["message"]
+    finally:
+        gw.stop()
