@@ -74,10 +74,6 @@ class EPCurve:
         """(k + 6,) the clamped knot vector (OpenNURBS/glTF-style full form)."""
         return self._full_knots.copy()
 
-    @property
-    def parameter_range(self) -> tuple:
-        return 0.0, float(len(self._ep) - 1)
-
     def evaluate(self, u) -> np.ndarray:
         """Points at parameters ``u`` in [0, k − 1] (edit point i is at u = i)."""
         u = np.clip(np.asarray(u, dtype=np.float64), 0.0, len(self._ep) - 1)

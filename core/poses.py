@@ -190,11 +190,6 @@ def check_regions(state: dict, region_names, field: str = "pose") -> None:
                         f"the character has no region {missing[0]!r} (it has {sorted(have)})")
 
 
-def empty_state() -> dict:
-    """A pose state with no region set (every region at rest)."""
-    return {"version": STATE_VERSION, "regions": {}}
-
-
 def copy_state(state: dict) -> dict:
     """A deep copy (pose states are plain JSON data)."""
     return copy.deepcopy(state)

@@ -156,10 +156,13 @@ class EventMessage:
         return [pack(d)]
 
     @staticmethod
-    def decode(frames):
-        """The decoded (not yet validated) event map; raises :class:`ProtocolError`."""
+    def decode(frames, max_size: int | None = None):
+        """The decoded (not yet validated) event map; raises :class:`ProtocolError`
+        (code ``malformed``, or ``too_large`` for a frame over ``max_size`` bytes)."""
         if len(frames) != 1:
             raise ProtocolError("event", f"expected 1 frame, got {len(frames)}")
+        if max_size is not None and len(frames[0]) > max_size:
+            raise ProtocolError("event", f"{len(frames[0])} bytes > {max_size}", "too_large")
         return unpack(frames[0], "event")
 
     @classmethod
@@ -378,11 +381,6 @@ def decode_update(frames):
         raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else 'character'}",
                             "missing or wrong type") from None
     raise ProtocolError("header.type", f"unknown update type {kind!r:.40}")
-
-
-def recv_update(socket, flags: int = 0):
-    """Receive and decode one message from a SUB socket (see :func:`decode_update`)."""
-    return decode_update(socket.recv_multipart(flags))
 
 
 # ----------------------------------------------------------------------------- snapshots

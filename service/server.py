@@ -38,7 +38,7 @@ from core.posing import PosingSession, retarget
 from core.transforms import JointFrames
 
 from . import protocol as P
-from .protocol import (DEFAULT_BASE, Endpoints, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
+from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
                        Reply, Request, RigChanged, RigDescription, Snapshot)
 
 log = logging.getLogger("sketchx.server")
@@ -303,9 +303,7 @@ class PosingServer:
         t0 = time.perf_counter()
         self.counters["events"] += 1
         try:
-            if len(frames) != 1:
-                raise _Rejected("malformed", f"expected 1 frame, got {len(frames)}", "event")
-            self.handle_event(frames[0], ts)
+            self.handle_event(None, ts, decoded=self._decode_event(frames))
         except _Rejected as r:
             self._reject(r)
         except Exception as e:  # a bug below must not stop the server for everyone
@@ -335,15 +333,18 @@ class PosingServer:
             self.processing.extend(now - t0 for t0 in self._batch_t0)
             self._batch_t0 = []
 
+    def _decode_event(self, frames):
+        """The event map of an events-socket message (``EventMessage.decode``)."""
+        try:
+            return EventMessage.decode(frames, self.options.max_message)
+        except ProtocolError as e:
+            raise _Rejected(e.code, str(e), e.field) from None
+
     def handle_event(self, raw, ts: float, decoded=None):
-        """Validate, stamp, record, apply, publish. Returns the seq published (or None)."""
+        """Validate, stamp, record, apply, publish. Returns the seq published (or None).
+        ``raw`` is one events-socket frame, or None when ``decoded`` (the event map) is given."""
         if decoded is None:
-            if len(raw) > self.options.max_message:
-                raise _Rejected("too_large", f"{len(raw)} bytes > {self.options.max_message}", "event")
-            try:
-                decoded = P.unpack(raw, "event")
-            except ProtocolError as e:
-                raise _Rejected("malformed", str(e), e.field) from None
+            decoded = self._decode_event([raw])
         try:
             event = event_from_dict(decoded)
         except EventError as e:
