@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import CoreError
 from core.events import event_from_dict
+from recordings.replay import replay
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -98,17 +98,11 @@ def write_jsonl(path, events) -> Path:
 
 def offline_replay(character, events) -> list:
     """[(changed, positions (J, 3) float32)] for every event that produced a pose, the way
-    the server applies them (core rejections leave the state unchanged)."""
-    from core.posing import PosingSession
-    session = PosingSession(character)
+    the server applies them (core rejections leave the state unchanged): the project's one
+    offline replay loop, ``recordings.replay.replay``, on the event dicts."""
     out = []
-    for d in events:
-        try:
-            pose = session.apply(event_from_dict(d))
-        except CoreError:
-            continue
-        if pose is not None:
-            out.append((tuple(pose.changed), np.asarray(pose.positions, dtype="<f4")))
+    replay(((d["t"], event_from_dict(d)) for d in events), character,
+           on_pose=lambda seq, pose: out.append((tuple(pose.changed), np.asarray(pose.positions, dtype="<f4"))))
     return out
 
 

@@ -38,3 +38,17 @@ def test_demo_session_uses_every_surface_and_commands():
     assert {"set_displacement", "save_pose"} <= commands
     canvases = {e["canvas"] for e in events if e.get("surface") == "canvas"}
     assert len(canvases) >= 4
+
+
+def test_demo_summary_counts_the_servers_rejections(capsys, default_character):
+    """``rejected`` is the sum of the server's rejections by code (its status ``rejected``)."""
+    import numpy as np
+    from sketchx.commands.demo import _summary
+    rest = default_character.rig.rest_positions
+    status = {"counters": {"accepted": 5}, "rejected": {"invalid": 2, "out_of_order": 1}}
+
+    class Session:
+        saved_poses = {}
+    same, _ = _summary(default_character, [{}] * 8, [rest], [np.array(rest)], status, Session(), 0.1)
+    out = capsys.readouterr().out
+    assert same and "events in            8 (server accepted 5, rejected 3)" in out
