@@ -1,4 +1,5 @@
-"""Skinned glTF 2.0 export of poses and animations (``.glb``), and a reader for checking them.
+"""Skinned glTF 2.0 export of poses and animations (``.glb``); files are read back with the one
+glTF reader, ``characters.gltf_import`` (``read_joint_tracks``).
 
 What a file holds (everything in one binary buffer):
 
@@ -23,8 +24,6 @@ The mesh node is a root with no transform of its own (glTF ignores it for skinne
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pygltflib
@@ -42,7 +41,6 @@ GENERATOR = "sketch-express"
 _FLOAT, _UBYTE, _USHORT, _UINT = (pygltflib.FLOAT, pygltflib.UNSIGNED_BYTE,
                                   pygltflib.UNSIGNED_SHORT, pygltflib.UNSIGNED_INT)
 _NUMPY = {_FLOAT: np.float32, _UBYTE: np.uint8, _USHORT: np.uint16, _UINT: np.uint32}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
 # --------------------------------------------------------------------------- rig maths
@@ -362,66 +360,3 @@ def animation_positions(character: Character, animation, fps: float | None = Non
     playing = animation.with_rest(session_rest(session))
     times = playing.frame_times(fps)
     return times, pose_positions(character, [playing.state_at(t) for t in times], session)
-
-
-# --------------------------------------------------------------------------- reader
-@dataclass(frozen=True)
-class JointTracks:
-    """What :func:`read_joint_tracks` finds in a skinned, translation-animated glTF."""
-
-    joint_names: tuple
-    times: np.ndarray          # (F,)
-    positions: np.ndarray      # (F, J, 3) joint world positions at each input time
-    node_positions: np.ndarray  # (J, 3) world positions from the nodes alone (no animation)
-    channels: int
-
-
-def read_accessor(gltf: pygltflib.GLTF2, blob: bytes, index: int) -> np.ndarray:
-    """(count, width) array of accessor ``index`` (not normalised; no sparse accessors)."""
-    acc = gltf.accessors[index]
-    view = gltf.bufferViews[acc.bufferView]
-    width = _WIDTH[acc.type]
-    dtype = np.dtype(_NUMPY[acc.componentType])
-    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
-    stride = view.byteStride or width * dtype.itemsize
-    raw = np.frombuffer(blob, dtype=np.uint8, count=stride * (acc.count - 1) + width * dtype.itemsize,
-                        offset=start)
-    rows = np.lib.stride_tricks.as_strided(raw, shape=(acc.count, width * dtype.itemsize), strides=(stride, 1))
-    return np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
-
-
-def node_matrix(node, translation=None) -> np.ndarray:
-    """(4, 4) local transform of a glTF node; ``translation`` replaces the node's own."""
-    if node.matrix:
-        return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T
-    m = np.eye(4)
-    if node.rotation:
-        m[:3, :3] = Rotation.from_quat(node.rotation).as_matrix()
-    if node.scale:
-        m[:3, :3] = m[:3, :3] * np.asarray(node.scale)[None, :]
-    m[:3, 3] = translation if translation is not None else (node.translation or (0.0, 0.0, 0.0))
-    return m
-
-
-def read_joint_tracks(path, skin: int = 0, animation: int = 0) -> JointTracks:
-    """Joint world positions per animation input time (translation channels; others ignored)."""
-    gltf = pygltflib.GLTF2().load(str(path))
-    blob = gltf.binary_blob() or b""
-    joints = gltf.skins[skin].joints
-    parent = {c: i for i, n in enumerate(gltf.nodes) for c in (n.children or [])}
-    anim = gltf.animations[animation] if gltf.animations else None
-    tracks, times = {}, np.zeros(1)
-    if anim is not None:
-        for ch in anim.channels:
-            if ch.target.path == "translation":
-                sampler = anim.samplers[ch.sampler]
-                times = read_accessor(gltf, blob, sampler.input)[:, 0].astype(np.float64)
-                tracks[ch.target.node] = read_accessor(gltf, blob, sampler.output).astype(np.float64)
-
-    def world(i, frame):
-        m = node_matrix(gltf.nodes[i], None if frame is None or i not in tracks else tracks[i][frame])
-        return m if i not in parent else world(parent[i], frame) @ m
-
-    frames = [np.array([world(j, f)[:3, 3] for j in joints]) for f in range(len(times))]
-    return JointTracks(tuple(gltf.nodes[j].name for j in joints), times, np.stack(frames),
-                       np.array([world(j, None)[:3, 3] for j in joints]), len(tracks))

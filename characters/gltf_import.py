@@ -1,6 +1,6 @@
 """glTF 2.0 import: meshes, skins and node hierarchies (``.glb`` and ``.gltf``) via pygltflib.
 
-Two readers:
+The one glTF reader of the project (import, and checking what ``gltf_export`` writes):
 
 - :func:`read_gltf_skin` -- a skinned mesh: joints (the skin's ``joints`` list, in order),
   parents (nearest ancestor node that is also a joint), rest world transforms (the node
@@ -12,6 +12,10 @@ Two readers:
   skinning with identity deltas about ``rest_world`` gives the rest mesh back exactly.
 - :func:`read_gltf_mesh` -- every triangle primitive of the default scene, in world space
   (for a glTF without a skin, rigged from joints given in the manifest).
+- :func:`read_joint_tracks` -- joint world positions per frame of a translation-animated skin
+  (what an exported animation holds, as a viewer plays it).
+- :class:`GltfDocument` -- the loaded document itself (accessors, nodes), for the export that
+  keeps a source file's content.
 
 Buffers may be the GLB binary chunk, base64 ``data:`` URIs or external files next to the
 ``.gltf``; accessors may be interleaved (``byteStride``) or sparse; primitives of every
@@ -66,16 +70,21 @@ class GltfSkin:
 class _Document:
     """A loaded glTF with its buffers decoded and node world transforms computed."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, gltf=None):
+        """``gltf``: an already loaded ``pygltflib.GLTF2`` (``path`` then only names it and
+        locates external buffers)."""
         import pygltflib
 
         self.path = Path(path)
-        if not self.path.is_file():
+        if gltf is not None:
+            self.gltf = gltf
+        elif not self.path.is_file():
             raise CharacterFileError(self.path, "file not found")
-        try:
-            self.gltf = pygltflib.GLTF2().load(str(self.path))
-        except Exception as e:  # pygltflib raises bare Exceptions / JSON errors
-            raise CharacterFileError(self.path, f"not a readable glTF 2.0 file ({e})") from None
+        else:
+            try:
+                self.gltf = pygltflib.GLTF2().load(str(self.path))
+            except Exception as e:  # pygltflib raises bare Exceptions / JSON errors
+                raise CharacterFileError(self.path, f"not a readable glTF 2.0 file ({e})") from None
         if self.gltf is None:
             raise CharacterFileError(self.path, "not a readable glTF 2.0 file")
         self.buffers = [self._buffer(i, b) for i, b in enumerate(self.gltf.buffers)]
@@ -106,7 +115,7 @@ class _Document:
             raise CharacterFileError(self.path, f"external buffer {str(ext)!r} not found", field + ".uri")
         return ext.read_bytes()
 
-    def accessor(self, index: int, field: str) -> np.ndarray:
+    def accessor(self, index: int, field: str = "accessor") -> np.ndarray:
         """(count, width) array of accessor ``index``; normalised integers become floats."""
         if index is None or not 0 <= index < len(self.gltf.accessors):
             raise CharacterFileError(self.path, f"accessor index {index} out of range", field)
@@ -157,14 +166,14 @@ class _Document:
 
     def _world(self, i: int) -> np.ndarray:
         if self.world[i] is None:
-            local = _local_matrix(self.gltf.nodes[i])
+            local = local_matrix(self.gltf.nodes[i])
             p = self.parent.get(i)
             self.world[i] = local if p is None else self._world(p) @ local
         return self.world[i]
 
     def local(self, i: int) -> np.ndarray:
         """(4, 4) node ``i``'s local transform."""
-        return _local_matrix(self.gltf.nodes[i])
+        return local_matrix(self.gltf.nodes[i])
 
     def node_name(self, i: int) -> str:
         return self.gltf.nodes[i].name or f"node{i}"
@@ -219,8 +228,10 @@ def mesh_primitives(doc: _Document, skin: int | None = None, skinned: bool = Fal
     return [(n, field, prim) for n in nodes for field, prim in doc.primitives(n)]
 
 
-def _local_matrix(node) -> np.ndarray:
-    if node.matrix is not None:
+def local_matrix(node, translation=None) -> np.ndarray:
+    """(4, 4) local transform of a glTF node (``matrix``, or T R S); ``translation`` (an
+    animation sample) replaces the node's own."""
+    if node.matrix is not None and translation is None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T  # column-major
     m = np.eye(4)
     if node.rotation is not None:
@@ -232,7 +243,9 @@ def _local_matrix(node) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
     if node.scale is not None:
         m[:3, :3] = m[:3, :3] * np.asarray(node.scale, dtype=np.float64)[None, :]
-    if node.translation is not None:
+    if translation is not None:
+        m[:3, 3] = translation
+    elif node.translation is not None:
         m[:3, 3] = node.translation
     return m
 
@@ -370,3 +383,39 @@ def _skin(points: np.ndarray, weights: scipy.sparse.csr_matrix, matrices: np.nda
         v = coo.row[sel]
         out[v] += coo.data[sel, None] * _transform(points[v], matrices[j])
     return out
+
+
+@dataclass(frozen=True)
+class JointTracks:
+    """What :func:`read_joint_tracks` finds in a skinned, translation-animated glTF."""
+
+    joint_names: tuple
+    times: np.ndarray          # (F,)
+    positions: np.ndarray      # (F, J, 3) joint world positions at each input time
+    node_positions: np.ndarray  # (J, 3) world positions from the nodes alone (no animation)
+    channels: int
+
+
+def read_joint_tracks(path, skin: int = 0, animation: int = 0) -> JointTracks:
+    """Joint world positions per animation input time (translation channels; others ignored)."""
+    doc = _Document(path)
+    gltf = doc.gltf
+    joints = gltf.skins[skin].joints
+    anim = gltf.animations[animation] if gltf.animations else None
+    tracks, times = {}, np.zeros(1)
+    if anim is not None:
+        for k, ch in enumerate(anim.channels):
+            if ch.target.path == "translation":
+                sampler = anim.samplers[ch.sampler]
+                field = f"animations[{animation}].samplers[{ch.sampler}]"
+                times = doc.accessor(sampler.input, field + ".input")[:, 0].astype(np.float64)
+                tracks[ch.target.node] = doc.accessor(sampler.output, field + ".output").astype(np.float64)
+
+    def world(i, frame):
+        t = None if frame is None or i not in tracks else tracks[i][frame]
+        m = local_matrix(gltf.nodes[i], t)
+        return m if i not in doc.parent else world(doc.parent[i], frame) @ m
+
+    frames = [np.array([world(j, f)[:3, 3] for j in joints]) for f in range(len(times))]
+    return JointTracks(tuple(gltf.nodes[j].name for j in joints), times, np.stack(frames),
+                       np.array([world(j, None)[:3, 3] for j in joints]), len(tracks))

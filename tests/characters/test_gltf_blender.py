@@ -23,8 +23,8 @@ import pytest
 
 from core.character import Character, Rig
 from characters.gltf_write import export_animation, export_positions
-from characters.gltf_export import (animation_positions, read_joint_tracks,
-                                 skin_influences)
+from characters.gltf_export import animation_positions, skin_influences
+from characters.gltf_import import read_joint_tracks
 from tests.characters.test_gltf_export import (GLTF_DIR, assert_valid, gltf_data, gltf_validator,  # noqa: F401
                                             skinned_vertices, small_character, three_key_animation, wobble)
 

@@ -16,8 +16,9 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from core.character import Canvas, Character, Region, Rig, Setup
-from characters.gltf_export import (ExportError, read_accessor, node_matrix, build_gltf, local_translations, read_joint_tracks,
-                                 rest_local_trs, skin_influences)
+from characters.gltf_export import (ExportError, build_gltf, local_translations, rest_local_trs,
+                                    skin_influences)
+from characters.gltf_import import GltfDocument, local_matrix, read_joint_tracks
 from characters.gltf_write import export_positions
 
 GLTF_DIR = Path(__file__).resolve().parents[1] / "gltf"
@@ -155,9 +156,9 @@ def test_skin_influences_top4_renormalised():
 
 
 def gltf_data(path):
-    gltf = pygltflib.GLTF2().load(str(path))
-    blob = gltf.binary_blob()
-    return gltf, (lambda i: read_accessor(gltf, blob, i))
+    """(the loaded glTF, accessor index -> array), read by the project's one glTF reader."""
+    doc = GltfDocument(path)
+    return doc.gltf, doc.accessor
 
 
 def skinned_vertices(path, frame):
@@ -174,7 +175,7 @@ def skinned_vertices(path, frame):
     local_t = {ch.target.node: acc(anim.samplers[ch.sampler].output)[frame] for ch in anim.channels}
 
     def world(i):
-        m = node_matrix(gltf.nodes[i], local_t.get(i))
+        m = local_matrix(gltf.nodes[i], local_t.get(i))
         return m if i not in parent else world(parent[i]) @ m
 
     mats = np.array([world(j) @ ibm[k] for k, j in enumerate(gltf.skins[0].joints)])

@@ -12,7 +12,7 @@ import pygltflib
 import pytest
 
 from characters.default_head.demo_pose import EXPRESSION, stroke_for
-from characters.gltf_export import read_accessor
+from characters.gltf_import import GltfDocument
 from characters.gltf_write import export_pose, export_positions
 from core.events import StrokeSample
 from core.posing import PosingSession
@@ -200,9 +200,9 @@ while got < count:
     times = np.arange(len(expected)) * 0.01
     glb = export_positions(tmp_path / "stream.glb", default_character, times, positions)
     gltf, _, node_q = node_trs(glb, len(default_character.rig))
-    blob = gltf.binary_blob()
+    doc = GltfDocument(glb, gltf)
     anim = gltf.animations[0]
-    file_t = np.stack([read_accessor(gltf, blob, anim.samplers[ch.sampler].output)
+    file_t = np.stack([doc.accessor(anim.samplers[ch.sampler].output)
                        for ch in sorted(anim.channels, key=lambda ch: ch.target.node)], axis=1)   # (F, J, 3)
     py_trs = np.array([line["trs"] for line in py_lines])
     node_frames = node_lines[1:]

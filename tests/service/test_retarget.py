@@ -116,7 +116,8 @@ def test_default_animation_exports_on_the_target(tmp_path, target, gltf_validato
     """An animation keyed on the default head, exported onto each character: the validator finds
     no error and at each key the file holds the target's own retargeted key pose."""
     from characters import load_character
-    from characters.gltf_export import pose_positions, read_joint_tracks
+    from characters.gltf_export import pose_positions
+    from characters.gltf_import import read_joint_tracks
     from characters.gltf_write import export_animation
     from tests.characters.test_gltf_export import assert_valid, three_key_animation
     anim, _ = three_key_animation(load_character("default"), "smooth")

@@ -9,7 +9,7 @@ import numpy as np
 import pygltflib
 import pytest
 
-from characters.gltf_export import read_accessor, read_joint_tracks
+from characters.gltf_import import GltfDocument, read_joint_tracks
 from sketchx.cli import main
 from tests.characters.test_gltf_export import assert_valid, gltf_validator  # noqa: F401  (fixture)
 from tests.conftest import ROOT
@@ -25,7 +25,7 @@ def lps_manifest(lee_perry_smith_path, tmp_path_factory):
 
 
 def _accessor_bytes(gltf, blob, index):
-    return read_accessor(gltf, blob, index).tobytes()
+    return GltfDocument("<loaded>", gltf).accessor(index).tobytes()
 
 
 def test_tablet_capture_to_lee_perry_smith_glb_in_one_command(tmp_path, shared_assets, lps_manifest,
@@ -134,7 +134,7 @@ def test_textured_skin_keeps_its_image(tmp_path, shared_assets, gltf_validator):
     assert img(got) == img(src) and got.images[0].mimeType == src.images[0].mimeType
     assert [t.to_dict() for t in got.textures] == [t.to_dict() for t in src.textures]
     assert got.materials[0].to_dict() == src.materials[0].to_dict()
-    uv = lambda g: read_accessor(g, g.binary_blob(), g.meshes[0].primitives[0].attributes.TEXCOORD_0).tobytes()
+    uv = lambda g: GltfDocument("<loaded>", g).accessor(g.meshes[0].primitives[0].attributes.TEXCOORD_0).tobytes()
     assert uv(got) == uv(src)
     assert got.skins[0].joints == src.skins[0].joints
     assert [n.name for n in got.nodes] == [n.name for n in src.nodes]

@@ -204,7 +204,7 @@ def test_undo_with_nothing_to_undo_is_an_error_naming_it(tmp_path):
 
 
 def test_keys_animation_and_export_glb(studio, tmp_path):
-    from characters.gltf_export import read_joint_tracks
+    from characters.gltf_import import read_joint_tracks
     server, gw, url, _ = studio
 
     async def go():
