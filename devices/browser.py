@@ -106,7 +106,7 @@ class BrowserSource(Source):
 
     kind = "browser"
 
-    def __init__(self, source: str = "browser", **_):
+    def __init__(self, source: str = "browser"):
         self.converter = PointerConverter(source)
         self.id = source
         self._queue = collections.deque()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import abc
 import importlib
+import inspect
 import time
 from importlib.metadata import entry_points
 
@@ -102,8 +103,18 @@ def source_class(name: str):
 
 
 def open_source(name: str, **options) -> Source:
-    """Instantiate the source registered under ``name`` with ``options``."""
+    """Instantiate the source registered under ``name`` with ``options``; an option the
+    source does not take (a misspelling) is a :class:`DeviceError` naming it and the known ones."""
     cls = source_class(name)
+    try:
+        params = inspect.signature(cls).parameters
+    except (TypeError, ValueError):     # no signature to read: let the call decide
+        params = None
+    if params is not None and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        unknown = sorted(set(options) - set(params))
+        if unknown:
+            raise DeviceError(f"source {name!r}: unknown option{'s' * (len(unknown) > 1)} "
+                              f"{', '.join(unknown)} (known: {', '.join(sorted(params))})")
     try:
         return cls(**options)
     except TypeError as e:

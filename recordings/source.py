@@ -25,7 +25,7 @@ BATCH = 4096
 class RecordedSource(Source):
     kind = "recorded"
 
-    def __init__(self, path, *, format=None, realtime=False, speed=1.0, clock=time.monotonic, **_):
+    def __init__(self, path, *, format=None, realtime=False, speed=1.0, clock=time.monotonic):
         try:
             self.imported = import_file(path, format)
         except RecordingError as e:

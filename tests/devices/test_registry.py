@@ -28,6 +28,17 @@ def test_unknown_source_and_bad_options():
         open_source("recorded")                          # its path is missing
 
 
+def test_a_misspelled_option_is_refused_naming_it(tmp_path):
+    p = tmp_path / "s.jsonl"
+    p.write_text('{"t": 0.0, "kind": "command", "command": "reset"}\n')
+    with pytest.raises(DeviceError, match=r"source 'recorded': unknown option sped \(known: .*speed"):
+        open_source("recorded", path=str(p), sped="2")
+    with pytest.raises(DeviceError, match="unknown option colour"):
+        open_source("browser", colour="red")
+    with open_source("recorded", path=str(p), speed="2") as src:
+        assert src.speed == 2.0
+
+
 def test_a_recorded_jsonl_file_as_a_source(tmp_path):
     p = tmp_path / "s.jsonl"
     p.write_text('{"t": 0.0, "kind": "command", "command": "reset"}\n'
