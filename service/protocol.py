@@ -378,9 +378,23 @@ def decode_update(frames):
         if kind == "hb":
             return Heartbeat(character, h["seq"], h["epoch"], h["ts"], h["rig"])
     except (KeyError, AttributeError, TypeError) as e:
-        raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else 'character'}",
+        raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else _bad_header_field(h)}",
                             "missing or wrong type") from None
     raise ProtocolError("header.type", f"unknown update type {kind!r:.40}")
+
+
+#: The type of each field of a pose-socket header (what :func:`decode_update` builds from).
+_HEADER_TYPES = (("character", str), ("type", str), ("seq", int), ("epoch", int),
+                 ("t", (int, float)), ("ts", (int, float)), ("changed", (list, tuple)),
+                 ("joints", int), ("rig", str))
+
+
+def _bad_header_field(h: dict) -> str:
+    """The first header field of the wrong type (looked for only once decoding failed)."""
+    for key, kind in _HEADER_TYPES:
+        if key in h and (isinstance(h[key], bool) or not isinstance(h[key], kind)):
+            return key
+    return "character"
 
 
 # ----------------------------------------------------------------------------- snapshots

@@ -50,6 +50,8 @@ def test_rig_changed_round_trip():
     (lambda fr: [fr[0], P.pack({**msgpack.unpackb(fr[1]), "layout": "q7"}), fr[2]], "header.layout"),
     (lambda fr: [fr[0], P.pack({k: v for k, v in msgpack.unpackb(fr[1]).items() if k != "seq"}), fr[2]],
      "header.seq"),
+    (lambda fr: [fr[0], P.pack({**msgpack.unpackb(fr[1]), "changed": 5}), fr[2]], "header.changed"),
+    (lambda fr: [fr[0], P.pack({**msgpack.unpackb(fr[1]), "character": 5}), fr[2]], "header.character"),
 ])
 def test_bad_updates_name_the_field(mutate, field):
     f, _ = _frame()
