@@ -103,11 +103,19 @@ def test_list_tablets_filters_and_explains(tmp_path):
     assert "uaccess" in UDEV_HINT
 
 
-def test_sketchx_devices_without_tablets_exits_cleanly(capsys):
+def test_sketchx_devices_without_tablets_exits_cleanly(capsys, monkeypatch):
+    """No HID tablet and no evdev pen (whatever this machine has): exactly what it prints."""
+    import json
+
+    import devices.evdev_source
+    import devices.hid.enumerate
+    from devices.source import available_sources
+    monkeypatch.setattr(devices.hid.enumerate, "list_tablets", lambda backend="auto": [])
+    monkeypatch.setattr(devices.evdev_source, "list_pens", lambda: [])
     assert main(["devices"]) == 0
-    out = capsys.readouterr().out
-    assert "no tablets found" in out or "HID tablets" in out
+    assert capsys.readouterr().out == "no tablets found\nsources: " + ", ".join(available_sources()) + "\n"
     assert main(["devices", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"hid": [], "evdev": [], "sources": available_sources()}
 
 
 def test_sketchx_devices_as_a_subprocess():

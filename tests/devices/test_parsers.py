@@ -44,28 +44,52 @@ def test_generic_parser_refuses_a_vendor_defined_descriptor(shared_assets):
         DescriptorParser(ReportDescriptor(rec.descriptor))
 
 
-def test_penpartner_capture_decodes_to_a_plausible_stroke_sequence(shared_assets):
+def _hand_decoded_penpartner(path) -> list:
+    """The capture's ``E:`` lines decoded here, by hand, from the layout documented in
+    shared/assets/README.md (not with the project's reader or parser): per report
+    (time, None) for vendor reports, else (time, (in proximity, x, y, tip, pressure))."""
+    out = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("E: "):
+            continue
+        _, sec, n, *hexbytes = line.split()
+        b = [int(h, 16) for h in hexbytes]
+        assert len(b) == int(n)
+        if b[0] != 0x02:                                   # 0x63: vendor data
+            out.append((float(sec), None))
+            continue
+        out.append((float(sec), (bool(b[1] & 0x80), b[2] | b[3] << 8, b[4] | b[5] << 8,
+                                 bool(b[1] & 0x01), b[6] | (b[7] & 3) << 8)))
+    return out
+
+
+def test_penpartner_capture_decodes_as_the_documented_layout(shared_assets):
     rec = read_hid_recording(shared_assets / PENPARTNER)
-    assert (rec.vid, rec.pid) == (0x056A, 0x0061) and len(rec.reports) == 874
+    hand = _hand_decoded_penpartner(shared_assets / PENPARTNER)
+    # the facts shared/assets/README.md states about this file
+    pen_hand = [v for _, v in hand if v is not None]
+    near_hand = [v for v in pen_hand if v[0]]
+    assert len(hand) == 874 and len(pen_hand) == 757
+    assert (min(v[1] for v in near_hand), max(v[1] for v in near_hand)) == (1077, 1912)
+    assert (min(v[2] for v in near_hand), max(v[2] for v in near_hand)) == (512, 1465)
+    assert (min(v[4] for v in near_hand if v[3]), max(v[4] for v in near_hand if v[3])) == (57, 194)
+    # the project's reader and parser give the same, report by report
+    assert (rec.vid, rec.pid) == (0x056A, 0x0061)
+    assert [t for t, _ in rec.reports] == [t for t, _ in hand]
     parser = match(rec.vid, rec.pid).make_parser()
     assert isinstance(parser, GraphireParser)
-    decoded = [(t, parser.parse(d)) for t, d in rec.reports]
-    pen = [(t, r) for t, r in decoded if r is not None]
-    assert len(pen) == 757
-    assert all(d[0] == 0x63 for (t, d), (_, r) in zip(rec.reports, decoded) if r is None)
-    times = [t for t, _ in rec.reports]
-    assert times == sorted(times) and times[0] == 0.0
-    near = [r for _, r in pen if r.in_range]
-    xs, ys = [r.x for r in near], [r.y for r in near]
-    assert (min(xs), max(xs), min(ys), max(ys)) == (1077, 1912, 512, 1465)
-    assert all(0 <= r.x <= parser.x_range[1] and 0 <= r.y <= parser.y_range[1] for r in near)
-    down = [round(r.pressure * 255) for r in near if r.tip]
-    assert down and (min(down), max(down)) == (57, 194)
-    up = [round(r.pressure * 255) for r in near if not r.tip]
-    assert max(up) < 57                       # hover noise stays below any tip-down pressure
-    tips = [r.tip for _, r in pen]
-    downs = sum(1 for a, b in zip([False] + tips, tips) if b and not a)
-    assert downs >= 2                          # several separate strokes
+    for (t, data), (_, want) in zip(rec.reports, hand):
+        got = parser.parse(data)
+        if want is None:
+            assert got is None
+        elif not want[0]:
+            assert not got.in_range
+        else:
+            assert (got.in_range, got.x, got.y, got.tip) == want[:4]
+            assert abs(got.pressure * 255 - want[4]) < 1e-9
+    tips = [v[3] for v in pen_hand]
+    assert sum(1 for a, b in zip([False] + tips, tips) if b and not a) >= 2   # several strokes
+    assert max(v[4] for v in near_hand if not v[3]) < 57   # hover noise below any tip-down pressure
 
 
 @pytest.mark.parametrize("cls,kw", [(GraphireParser, {}), (Intuos10Parser, {"distance": 12})])
