@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,20 @@ def _find_shared() -> Path | None:
 
 
 SHARED = _find_shared()
+
+
+def require_tools(*names: str, why: str) -> list:
+    """The one policy for tests that need an outside program (``node``, ``npm``, ...): the
+    paths of ``names``; when one is missing the test is skipped with a reason -- except in CI
+    (``CI`` set, as ``.ci/run`` and CI services do), where it must run and so fails."""
+    found = [shutil.which(n) for n in names]
+    missing = [n for n, p in zip(names, found) if p is None]
+    if missing:
+        msg = f"{' and '.join(missing)} not installed: {why} (.ci/run installs {'them' if len(missing) > 1 else 'it'})"
+        if os.environ.get("CI"):
+            pytest.fail(msg + "; in CI these tests must run")
+        pytest.skip(msg)
+    return found
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,6 @@ The validator is the npm package ``gltf-validator``, installed into ``tests/gltf
 (``npm install`` there; the fixture runs it when the folder is missing).
 """
 import json
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from characters.gltf_export import (ExportError, build_gltf, local_translations,
                                     skin_influences)
 from characters.gltf_import import GltfDocument, local_matrix, read_joint_tracks
 from characters.gltf_write import export_positions
+from tests.conftest import require_tools
 
 GLTF_DIR = Path(__file__).resolve().parents[1] / "gltf"
 
@@ -60,9 +60,7 @@ def small_character(name="small", extra_joints=0):
 @pytest.fixture(scope="session")
 def gltf_validator():
     """``validate(path) -> report`` with the Khronos validator (npm ``gltf-validator``)."""
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None or npm is None:
-        pytest.fail("node and npm are needed to run the Khronos glTF validator (tests/gltf)")
+    node, npm = require_tools("node", "npm", why="the Khronos glTF validator runs on Node (tests/gltf)")
     if not (GLTF_DIR / "node_modules" / "gltf-validator").is_dir():
         subprocess.run([npm, "install", "--no-audit", "--no-fund"], cwd=GLTF_DIR, check=True,
                        capture_output=True, timeout=240)

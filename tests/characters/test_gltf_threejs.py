@@ -4,7 +4,6 @@ three.js (npm ``three``) is installed into ``tests/gltf/node_modules`` with the 
 (``npm install`` there; the fixture runs it when ``three`` is missing).
 """
 import json
-import shutil
 import subprocess
 
 import numpy as np
@@ -13,6 +12,7 @@ import pytest
 from characters.gltf_export import animation_positions, local_translations, skin_influences
 from characters.gltf_write import export_animation
 from tests.characters.test_gltf_export import GLTF_DIR, three_key_animation
+from tests.conftest import require_tools
 
 FPS = 24
 
@@ -20,9 +20,7 @@ FPS = 24
 @pytest.fixture(scope="module")
 def three_load():
     """``load(path, vertices=()) -> dict``: what three.js's GLTFLoader makes of a .glb."""
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None or npm is None:
-        pytest.fail("node and npm are needed to load glTF files with three.js (tests/gltf)")
+    node, npm = require_tools("node", "npm", why="three.js loads the glTF files (tests/gltf)")
     if not (GLTF_DIR / "node_modules" / "three").is_dir():
         subprocess.run([npm, "install", "--no-audit", "--no-fund"], cwd=GLTF_DIR, check=True,
                        capture_output=True, timeout=240)

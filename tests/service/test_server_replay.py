@@ -3,13 +3,14 @@ as exactly the poses offline replay produces (default character, canvas strokes)
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 
 from service.client import LocalServer
+
+from tests.conftest import require_tools
 
 from .server_helpers import (ROOT, SUBSCRIBER, finish, offline_replay, push, start, start_python,
                              stroke_events, wait_file, write_jsonl)
@@ -21,9 +22,7 @@ def _node_modules() -> None:
     """Install the Node client's two packages when missing (skip only without npm)."""
     if (NODE_DIR / "node_modules" / "zeromq").is_dir() and (NODE_DIR / "node_modules" / "@msgpack").is_dir():
         return
-    npm = shutil.which("npm")
-    if npm is None or shutil.which("node") is None:
-        pytest.skip("node/npm not installed: the Node.js client test needs them")
+    _, npm = require_tools("node", "npm", why="the Node.js client test needs them")
     r = subprocess.run([npm, "install", "--no-audit", "--no-fund"], cwd=NODE_DIR, capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, f"npm install failed: {r.stderr[-2000:]}"
