@@ -17,8 +17,26 @@ from dataclasses import dataclass
 from ..errors import ReportError
 
 MAIN, GLOBAL, LOCAL = 0, 1, 2
+#: Main item tags (HID 1.11 §6.2.2.4).
 INPUT, OUTPUT, FEATURE, COLLECTION, END_COLLECTION = 0x8, 0x9, 0xB, 0xA, 0xC
 KINDS = {INPUT: "input", OUTPUT: "output", FEATURE: "feature"}
+#: Global item tags (HID 1.11 §6.2.2.7) with hid-tools' names: the global-state key each one
+#: sets and whether its data is signed. Push (10) and Pop (11) save and restore that state.
+GLOBAL_ITEMS = {
+    0: ("Usage Page", "page", False),
+    1: ("Logical Minimum", "lmin", True),
+    2: ("Logical Maximum", "lmax", True),
+    3: ("Physical Minimum", "pmin", True),
+    4: ("Physical Maximum", "pmax", True),
+    5: ("Unit Exponent", "uexp", True),
+    6: ("Unit", "unit", False),
+    7: ("Report Size", "size", False),
+    8: ("Report ID", "rid", False),
+    9: ("Report Count", "count", False),
+}
+PUSH, POP = 10, 11
+#: Local item tags (HID 1.11 §6.2.2.8).
+USAGE, USAGE_MINIMUM, USAGE_MAXIMUM = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -135,7 +153,7 @@ class ReportDescriptor:
         self.data = bytes(data)
         self.items = parse_items(self.data)
         self.uses_report_ids = any(it.type == GLOBAL and it.tag == 8 for it in self.items)
-        self.reports = self._build()
+        self.reports = _Walk(8 if self.uses_report_ids else 0).run(self.items)
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "ReportDescriptor":
@@ -155,85 +173,84 @@ class ReportDescriptor:
     def input_reports(self) -> list:
         return [r for (k, _), r in sorted(self.reports.items()) if k == "input"]
 
-    def _build(self) -> dict:
-        g = dict(page=0, lmin=0, lmax=0, pmin=0, pmax=0, unit=0, uexp=0, size=0, count=0, rid=0)
-        lmax_raw = None
-        stack, usages, umin, collections = [], [], None, []
-        offsets, fields = {}, {}
-        for it in self.items:
-            if it.type == GLOBAL:
-                t = it.tag
-                if t == 0:
-                    g["page"] = it.unsigned
-                elif t == 1:
-                    g["lmin"] = it.signed
-                elif t == 2:
-                    g["lmax"], lmax_raw = it.signed, it.unsigned
-                elif t == 3:
-                    g["pmin"] = it.signed
-                elif t == 4:
-                    g["pmax"] = it.signed
-                elif t == 5:
-                    g["uexp"] = it.signed
-                elif t == 6:
-                    g["unit"] = it.unsigned
-                elif t == 7:
-                    g["size"] = it.unsigned
-                elif t == 8:
-                    g["rid"] = it.unsigned
-                elif t == 9:
-                    g["count"] = it.unsigned
-                elif t == 10:
-                    stack.append((dict(g), lmax_raw))
-                elif t == 11:
-                    if not stack:
-                        raise ReportError(f"report descriptor: Pop without Push at offset {it.offset}")
-                    g, lmax_raw = stack.pop()
-                continue
-            if it.type == LOCAL:
-                if it.tag == 0:
-                    usages.append(self._usage(it, g["page"]))
-                elif it.tag == 1:
-                    umin = self._usage(it, g["page"])
-                elif it.tag == 2:
-                    if umin is None:
-                        raise ReportError(f"report descriptor: Usage Maximum without Minimum at offset {it.offset}")
-                    usages.extend(range(umin, self._usage(it, g["page"]) + 1))
-                    umin = None
-                continue
-            if it.type != MAIN:
-                continue
-            if it.tag == COLLECTION:
-                collections.append((it.unsigned, usages[0] if usages else 0))
-            elif it.tag == END_COLLECTION:
-                if not collections:
-                    raise ReportError(f"report descriptor: End Collection without Collection at offset {it.offset}")
-                collections.pop()
-            elif it.tag in KINDS:
-                kind = KINDS[it.tag]
-                key = (kind, g["rid"])
-                base = 8 if self.uses_report_ids else 0
-                off = offsets.get(key, base)
-                flags = it.unsigned
-                constant, variable = bool(flags & 1), bool(flags & 2)
-                lmax = g["lmax"]
-                if g["lmin"] >= 0 and lmax < 0:
-                    lmax = lmax_raw  # e.g. Logical Maximum (255) written in one byte
-                n = g["count"]
-                if constant or not usages:
-                    us = ()
-                elif variable:
-                    us = tuple(usages[i] if i < len(usages) else usages[-1] for i in range(n))
-                else:
-                    us = tuple(usages)
-                app = next((u for ctype, u in collections if ctype == 1), 0)
-                f = Field(kind, g["rid"], off, g["size"], n, us, g["lmin"], lmax, g["pmin"],
-                          g["pmax"], g["unit"], g["uexp"], constant, variable, app)
-                fields.setdefault(key, []).append(f)
-                offsets[key] = off + g["size"] * n
-            usages, umin = [], None
-        return {k: Report(k[0], k[1], tuple(fs), (offsets[k] + 7) // 8) for k, fs in fields.items()}
 
-    @staticmethod
-    def _usage(it: Item, page: int) -> int:
-        return it.unsigned if it.size == 4 else (page << 16) | it.unsigned
+def _usage(it: Item, page: int) -> int:
+    """A Usage item's 32-bit usage: its own page when it has 4 bytes, else the current page."""
+    return it.unsigned if it.size == 4 else (page << 16) | it.unsigned
+
+
+class _Walk:
+    """One pass over the items with the parser state of HID 1.11 §6.2.2: the global state
+    (and its Push/Pop stack), the pending local usages, the open collections and, per report,
+    the bit offset of the next field."""
+
+    def __init__(self, first_bit: int):
+        self.first_bit = first_bit       # 8 when reports start with their id byte
+        self.g = dict(page=0, lmin=0, lmax=0, pmin=0, pmax=0, unit=0, uexp=0, size=0, count=0, rid=0)
+        self.lmax_raw = None             # Logical Maximum read unsigned (see _main)
+        self.stack, self.usages, self.umin, self.collections = [], [], None, []
+        self.offsets, self.fields = {}, {}
+
+    def run(self, items) -> dict:
+        step = {GLOBAL: self._global, LOCAL: self._local, MAIN: self._main}
+        for it in items:
+            if it.type in step:
+                step[it.type](it)
+        return {k: Report(k[0], k[1], tuple(fs), (self.offsets[k] + 7) // 8) for k, fs in self.fields.items()}
+
+    def _global(self, it: Item) -> None:
+        if it.tag in GLOBAL_ITEMS:
+            _, key, signed = GLOBAL_ITEMS[it.tag]
+            self.g[key] = it.signed if signed else it.unsigned
+            if key == "lmax":
+                self.lmax_raw = it.unsigned
+        elif it.tag == PUSH:
+            self.stack.append((dict(self.g), self.lmax_raw))
+        elif it.tag == POP:
+            if not self.stack:
+                raise ReportError(f"report descriptor: Pop without Push at offset {it.offset}")
+            self.g, self.lmax_raw = self.stack.pop()
+
+    def _local(self, it: Item) -> None:
+        page = self.g["page"]
+        if it.tag == USAGE:
+            self.usages.append(_usage(it, page))
+        elif it.tag == USAGE_MINIMUM:
+            self.umin = _usage(it, page)
+        elif it.tag == USAGE_MAXIMUM:
+            if self.umin is None:
+                raise ReportError(f"report descriptor: Usage Maximum without Minimum at offset {it.offset}")
+            self.usages.extend(range(self.umin, _usage(it, page) + 1))
+            self.umin = None
+
+    def _main(self, it: Item) -> None:
+        if it.tag == COLLECTION:
+            self.collections.append((it.unsigned, self.usages[0] if self.usages else 0))
+        elif it.tag == END_COLLECTION:
+            if not self.collections:
+                raise ReportError(f"report descriptor: End Collection without Collection at offset {it.offset}")
+            self.collections.pop()
+        elif it.tag in KINDS:
+            self._field(KINDS[it.tag], it.unsigned)
+        self.usages, self.umin = [], None         # a main item ends the local state
+
+    def _field(self, kind: str, flags: int) -> None:
+        g, usages = self.g, self.usages
+        key = (kind, g["rid"])
+        off = self.offsets.get(key, self.first_bit)
+        constant, variable = bool(flags & 1), bool(flags & 2)
+        lmax = g["lmax"]
+        if g["lmin"] >= 0 and lmax < 0:
+            lmax = self.lmax_raw  # e.g. Logical Maximum (255) written in one byte
+        n = g["count"]
+        if constant or not usages:
+            us = ()
+        elif variable:
+            us = tuple(usages[i] if i < len(usages) else usages[-1] for i in range(n))
+        else:
+            us = tuple(usages)
+        app = next((u for ctype, u in self.collections if ctype == 1), 0)
+        self.fields.setdefault(key, []).append(
+            Field(kind, g["rid"], off, g["size"], n, us, g["lmin"], lmax, g["pmin"], g["pmax"],
+                  g["unit"], g["uexp"], constant, variable, app))
+        self.offsets[key] = off + g["size"] * n
