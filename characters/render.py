@@ -123,20 +123,40 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
     if f.ndim != 2 or f.shape[1] != 3:
         raise ValueError(f"faces: expected (F, 3), got {f.shape}")
     width, height = (int(size[0]) * supersample, int(size[1]) * supersample)
-    eye, basis, focal = look_at_camera(v, view, up)
+    camera = _Camera(v, view, up, width, height, orthographic)
+    xy, depth = camera.project(v)
+    image = np.empty((height, width, 3))
+    image[:] = BACKGROUND
+    _rasterise(image, xy, depth, f, _vertex_colours(v, f, camera.basis, colours))
+    if joints is not None:
+        jxy, _ = camera.project(np.asarray(joints, dtype=np.float64).reshape(-1, 3))
+        _draw_joints(image, jxy, joint_radius_px * supersample, supersample)
+    image = image.reshape(height // supersample, supersample, width // supersample, supersample, 3)
+    image = image.mean(axis=(1, 3))
+    return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
 
-    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
-    distance = float(np.linalg.norm(centre - eye))
 
-    def project(p):
-        c = (p - eye) @ basis.T                     # camera coordinates: x right, y up, z depth
-        half = height / 2.0
-        scale = focal * half / (np.full(len(c), distance) if orthographic else c[:, 2])
-        px = width / 2.0 + scale * c[:, 0]
-        py = height / 2.0 - scale * c[:, 1]
+class _Camera:
+    """The camera framing the whole mesh from ``view``: world points -> pixels and depth."""
+
+    def __init__(self, v, view, up, width: int, height: int, orthographic: bool):
+        self.eye, self.basis, self.focal = look_at_camera(v, view, up)
+        centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        self.distance = float(np.linalg.norm(centre - self.eye))
+        self.width, self.height, self.orthographic = width, height, orthographic
+
+    def project(self, p):
+        """((n, 2) pixel x, y (y down), (n,) depth) of world points ``p``."""
+        c = (p - self.eye) @ self.basis.T             # camera coordinates: x right, y up, z depth
+        half = self.height / 2.0
+        scale = self.focal * half / (np.full(len(c), self.distance) if self.orthographic else c[:, 2])
+        px = self.width / 2.0 + scale * c[:, 0]
+        py = self.height / 2.0 - scale * c[:, 1]
         return np.stack([px, py], axis=1), c[:, 2]
 
-    xy, depth = project(v)
+
+def _vertex_colours(v, f, basis, colours) -> np.ndarray:
+    """(V, 3) shaded vertex colours: the skin colour (or ``colours``) times the lighting."""
     shade = _vertex_shade(v, f, basis)
     if colours is None:
         base = np.broadcast_to(np.asarray(SKIN), (len(v), 3))
@@ -144,10 +164,12 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
         base = np.asarray(colours, dtype=np.float64)
         if base.shape != (len(v), 3):
             raise ValueError(f"colours: expected ({len(v)}, 3), got {base.shape}")
-    vertex_rgb = np.clip(base * shade[:, None], 0.0, 1.0)
+    return np.clip(base * shade[:, None], 0.0, 1.0)
 
-    image = np.empty((height, width, 3))
-    image[:] = BACKGROUND
+
+def _rasterise(image, xy, depth, f, vertex_rgb) -> None:
+    """Draw the front-facing triangles into ``image`` with a z-buffer, colours interpolated."""
+    height, width = image.shape[:2]
     zbuf = np.full((height, width), np.inf)
     tri = xy[f]                                      # (F, 3, 2)
     area = ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
@@ -177,25 +199,21 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
                + w2[closer, None] * vertex_rgb[c])
         image[y0:y1 + 1, x0:x1 + 1][closer] = rgb
 
-    if joints is not None:
-        j = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
-        jxy, _ = project(j)
-        r = joint_radius_px * supersample
-        yy, xx = np.mgrid[0:height, 0:width]
-        for k, (px, py) in enumerate(jxy):
-            colour = ROOT_COLOUR if k == 0 else JOINT_COLOUR
-            x0, x1 = int(max(px - r - 2, 0)), int(min(px + r + 2, width - 1))
-            y0, y1 = int(max(py - r - 2, 0)), int(min(py + r + 2, height - 1))
-            if x1 < x0 or y1 < y0:
-                continue
-            d2 = (xx[y0:y1 + 1, x0:x1 + 1] + 0.5 - px) ** 2 + (yy[y0:y1 + 1, x0:x1 + 1] + 0.5 - py) ** 2
-            patch = image[y0:y1 + 1, x0:x1 + 1]
-            patch[d2 <= (r + 1.5 * supersample) ** 2] = (1.0, 1.0, 1.0)
-            patch[d2 <= r * r] = colour
 
-    image = image.reshape(height // supersample, supersample, width // supersample, supersample, 3)
-    image = image.mean(axis=(1, 3))
-    return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+def _draw_joints(image, jxy, r: float, supersample: int) -> None:
+    """Joint dots on top, white-ringed; the first (the root) in blue."""
+    height, width = image.shape[:2]
+    yy, xx = np.mgrid[0:height, 0:width]
+    for k, (px, py) in enumerate(jxy):
+        colour = ROOT_COLOUR if k == 0 else JOINT_COLOUR
+        x0, x1 = int(max(px - r - 2, 0)), int(min(px + r + 2, width - 1))
+        y0, y1 = int(max(py - r - 2, 0)), int(min(py + r + 2, height - 1))
+        if x1 < x0 or y1 < y0:
+            continue
+        d2 = (xx[y0:y1 + 1, x0:x1 + 1] + 0.5 - px) ** 2 + (yy[y0:y1 + 1, x0:x1 + 1] + 0.5 - py) ** 2
+        patch = image[y0:y1 + 1, x0:x1 + 1]
+        patch[d2 <= (r + 1.5 * supersample) ** 2] = (1.0, 1.0, 1.0)
+        patch[d2 <= r * r] = colour
 
 
 def render_png(vertices, faces, path, *, joints=None, size=(512, 512), **options) -> Path:
