@@ -108,10 +108,9 @@ def write_demo_session(path: Path = DEMO_SESSION, character=None) -> Path:
         from characters import load_character
         character = load_character("default")
     path.parent.mkdir(parents=True, exist_ok=True)
+    from characters.atomicfile import write_bytes_atomic
     lines = [json.dumps(e, sort_keys=True, separators=(",", ":")) for e in build_demo_events(character)]
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
+    write_bytes_atomic(path, ("\n".join(lines) + "\n").encode())
     return path
 
 
