@@ -12,7 +12,7 @@ from .area import AreaMapping, parse_area, parse_flag
 from .errors import DeviceError
 from .evdev_decode import ABS_X, BTN_TOOL_PEN, EV_ABS, EV_KEY, AbsInfo, EvdevPenDecoder
 from .pen import PenStroker
-from .source import Source
+from .source import DeviceSource
 
 
 def _evdev():
@@ -46,7 +46,7 @@ def list_pens() -> list:
     return out
 
 
-class EvdevSource(Source):
+class EvdevSource(DeviceSource):
     """A pen from ``/dev/input/eventN``.
 
     Parameters
@@ -109,11 +109,3 @@ class EvdevSource(Source):
         return {"kind": self.kind, "id": f"evdev:{self.path}", "name": self.device.name if self.device else None,
                 "x_range": list(self.decoder.x_range), "y_range": list(self.decoder.y_range),
                 "area": self.mapping.describe()["rect"]}
-
-    def close(self) -> None:
-        if self.device is not None:
-            try:
-                self.device.close()
-            finally:
-                self.device = None
-                self.ended = True

@@ -74,6 +74,21 @@ class Source(abc.ABC):
         self.close()
 
 
+class DeviceSource(Source):
+    """A source reading an opened device (``self.device``, with ``close()``)."""
+
+    device = None
+
+    def close(self) -> None:
+        """Release the device once; the source has then ended."""
+        if self.device is not None:
+            try:
+                self.device.close()
+            finally:
+                self.device = None
+                self.ended = True
+
+
 def _registered() -> dict:
     found = dict(BUILTIN)
     for ep in entry_points(group=GROUP):

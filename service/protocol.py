@@ -232,6 +232,14 @@ class PoseFrame:
                 f"changed={self.changed}, joints={len(self.positions)})")
 
 
+def _header_only(msg, local: bool, **extra) -> list:
+    """``[topic, header, b""]`` of an update with no joint data (:class:`RigChanged`,
+    :class:`Heartbeat`): ``{v, type, character, seq, epoch, ts, [joints,] rig}``."""
+    header = {"v": PROTOCOL_VERSION, "type": msg.type, "character": msg.character,
+              "seq": msg.seq, "epoch": msg.epoch, "ts": msg.ts, **extra, "rig": msg.rig}
+    return [topic_for(msg.character, local), _packb(header), b""]
+
+
 class RigChanged:
     """A character was (re)loaded: its rig may differ; subscribers take a new snapshot.
 
@@ -247,10 +255,7 @@ class RigChanged:
         self.joints, self.rig = joints, rig
 
     def encode(self, local: bool = False) -> list:
-        header = _packb({"v": PROTOCOL_VERSION, "type": "rig", "character": self.character,
-                         "seq": self.seq, "epoch": self.epoch, "ts": self.ts,
-                         "joints": self.joints, "rig": self.rig})
-        return [topic_for(self.character, local), header, b""]
+        return _header_only(self, local, joints=self.joints)
 
     def send(self, socket, flags: int = 0, local: bool = False) -> None:
         socket.send_multipart(self.encode(local), flags)
@@ -276,9 +281,7 @@ class Heartbeat:
         self.character, self.seq, self.epoch, self.ts, self.rig = character, seq, epoch, ts, rig
 
     def encode(self, local: bool = False) -> list:
-        header = _packb({"v": PROTOCOL_VERSION, "type": "hb", "character": self.character,
-                         "seq": self.seq, "epoch": self.epoch, "ts": self.ts, "rig": self.rig})
-        return [topic_for(self.character, local), header, b""]
+        return _header_only(self, local)
 
     def send(self, socket, flags: int = 0, local: bool = False) -> None:
         socket.send_multipart(self.encode(local), flags)

@@ -106,6 +106,16 @@ def default_session_factory(character):
     return PosingSession(character)
 
 
+def _drain(socket, handle, batch: int) -> None:
+    """Handle at most ``batch`` waiting messages of ``socket`` (so no socket starves another)."""
+    for _ in range(batch):
+        try:
+            frames = socket.recv_multipart(zmq.NOBLOCK, copy=True)
+        except zmq.Again:
+            return
+        handle(frames)
+
+
 class PosingServer:
     """Sockets + loop. Build it, :meth:`add_character`, then :meth:`run` until :meth:`stop`.
 
@@ -227,21 +237,11 @@ class PosingServer:
                 if not self.options.publish_every_event:
                     self._pending = {}
                 try:
-                    for _ in range(batch):
-                        try:
-                            frames = self.events.recv_multipart(zmq.NOBLOCK, copy=True)
-                        except zmq.Again:
-                            break
-                        self.on_event_frames(frames)
+                    _drain(self.events, self.on_event_frames, batch)
                 finally:
                     self.flush_batch()
             if self.commands in ready:
-                for _ in range(batch):
-                    try:
-                        frames = self.commands.recv_multipart(zmq.NOBLOCK, copy=True)
-                    except zmq.Again:
-                        break
-                    self.on_request_frames(frames)
+                _drain(self.commands, self.on_request_frames, batch)
 
     def heartbeat(self) -> None:
         """Tell subscribers, per character, the last seq published (see :class:`Heartbeat`)."""

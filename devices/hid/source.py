@@ -11,14 +11,14 @@ import time
 from ..area import AreaMapping, parse_area, parse_flag
 from ..errors import DeviceError
 from ..pen import PenStroker
-from ..source import Source
+from ..source import DeviceSource
 from .enumerate import hid_module, list_tablets
 from .models import match, parser_for
 
 READ_SIZE = 64
 
 
-class HidTabletSource(Source):
+class HidTabletSource(DeviceSource):
     """Pen tablet over hidapi.
 
     Parameters
@@ -110,11 +110,3 @@ class HidTabletSource(Source):
                 "model": self.model.name if self.model else None, "parser": self.parser.name,
                 "x_range": list(self.parser.x_range), "y_range": list(self.parser.y_range),
                 "area": self.mapping.describe()["rect"]}
-
-    def close(self) -> None:
-        if self.device is not None:
-            try:
-                self.device.close()
-            finally:
-                self.device = None
-                self.ended = True

@@ -9,17 +9,13 @@ Small non-zero pressures occur while hovering: ``tip`` comes from the tip bit on
 from __future__ import annotations
 
 from ...pen import PenReport
+from .base import FixedLayoutParser
 
 
-class GraphireParser:
+class GraphireParser(FixedLayoutParser):
     name = "graphire"
     report_id = 0x02
     report_length = 8
-
-    def __init__(self, x_max: int, y_max: int, pressure_max: int, **_):
-        self.x_range = (0, int(x_max))
-        self.y_range = (0, int(y_max))
-        self._p = 1.0 / int(pressure_max)
 
     def parse(self, r: bytes):
         if len(r) < 8 or r[0] != 0x02:

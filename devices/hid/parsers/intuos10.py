@@ -8,17 +8,13 @@ distance = byte 8. These tablets start in mouse mode: send feature report ``02 0
 from __future__ import annotations
 
 from ...pen import PenReport
+from .base import FixedLayoutParser
 
 
-class Intuos10Parser:
+class Intuos10Parser(FixedLayoutParser):
     name = "intuos10"
     report_id = 0x02
     report_length = 10
-
-    def __init__(self, x_max: int, y_max: int, pressure_max: int, **_):
-        self.x_range = (0, int(x_max))
-        self.y_range = (0, int(y_max))
-        self._p = 1.0 / int(pressure_max)
 
     def parse(self, r: bytes):
         if len(r) < 9 or r[0] != 0x02:

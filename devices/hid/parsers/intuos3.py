@@ -7,17 +7,13 @@ tilt x / y = signed bytes 10 / 11 (degrees; 0 on models without tilt), distance 
 from __future__ import annotations
 
 from ...pen import PenReport
+from .base import FixedLayoutParser
 
 
-class Intuos3Parser:
+class Intuos3Parser(FixedLayoutParser):
     name = "intuos3"
     report_id = 0x10
     report_length = 27
-
-    def __init__(self, x_max: int, y_max: int, pressure_max: int, **_):
-        self.x_range = (0, int(x_max))
-        self.y_range = (0, int(y_max))
-        self._p = 1.0 / int(pressure_max)
 
     def parse(self, r: bytes):
         if len(r) < 17 or r[0] != 0x10:
