@@ -16,7 +16,6 @@ temporary name first and renames them into place last, so a failure leaves nothi
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 import scipy.sparse
 
 from core.character import Canvas, Character, Region, Rig, Setup, WEIGHT_TOLERANCE
+from core import fields
 from core.errors import CharacterError
 
 from .errors import CharacterFileError
@@ -58,19 +58,17 @@ def _check_header(path, doc: dict, fmt: str) -> None:
         raise CharacterFileError(path, f"version {v} is not supported (this sketchx reads {VERSION})", "version")
 
 
+# Fields are checked with the project's one set of validators (core/fields.py).
+def _error(path):
+    return lambda field, problem: CharacterFileError(path, problem, field)
+
+
 def _vec(path, value, field, n=3, nonneg=False) -> np.ndarray:
-    ok = isinstance(value, (list, tuple)) and len(value) == n and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
-    if not ok or (nonneg and min(value) < 0):
-        what = f"{n} finite numbers" + (" >= 0" if nonneg else "")
-        raise CharacterFileError(path, f"expected {what}, got {value!r}", field)
-    return np.asarray(value, dtype=np.float64)
+    return np.asarray(fields.vector(value, field, n, nonnegative=nonneg, error=_error(path)), dtype=np.float64)
 
 
 def _str(path, value, field) -> str:
-    if not isinstance(value, str) or not value:
-        raise CharacterFileError(path, f"expected a non-empty string, got {value!r}", field)
-    return value
+    return fields.text(value, field, error=_error(path))
 
 
 def _list(path, value, field) -> list:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from . import fields
 from .errors import EventError
 
 PHASES = ("down", "move", "up", "cancel")
@@ -53,64 +54,30 @@ COMMANDS = {
 MAX_ID_LEN = 128
 
 
-def _float(d, key, *, required=True, default=None, lo=None, hi=None):
+def _given(d, key, required: bool) -> bool:
+    """Whether ``d`` has a non-null ``key``; a missing required one is an error."""
     if key not in d or d[key] is None:
         if required:
             raise EventError(key, "missing")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise EventError(key, f"expected a number, got {type(v).__name__}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise EventError(key, f"not finite ({v})")
-    if lo is not None and v < lo or hi is not None and v > hi:
-        raise EventError(key, f"{v} outside [{lo}, {hi}]")
-    return v
+        return False
+    return True
+
+
+# The fields of an event are checked with the project's one set of validators (core/fields.py).
+def _float(d, key, *, required=True, default=None, lo=None, hi=None):
+    return fields.number(d[key], key, lo=lo, hi=hi, error=EventError) if _given(d, key, required) else default
 
 
 def _str(d, key, *, required=True, default=None):
-    if key not in d or d[key] is None:
-        if required:
-            raise EventError(key, "missing")
-        return default
-    v = d[key]
-    if not isinstance(v, str) or not v:
-        raise EventError(key, f"expected a non-empty string, got {v!r:.40}")
-    if len(v) > MAX_ID_LEN:
-        raise EventError(key, f"longer than {MAX_ID_LEN} characters")
-    return v
+    return fields.text(d[key], key, max_len=MAX_ID_LEN, error=EventError) if _given(d, key, required) else default
 
 
 def _int(d, key, *, required=True, default=None):
-    if key not in d or d[key] is None:
-        if required:
-            raise EventError(key, "missing")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, int):
-        if isinstance(v, float) and v.is_integer():
-            return int(v)
-        raise EventError(key, f"expected an integer, got {v!r:.40}")
-    return v
+    return fields.integer(d[key], key, error=EventError) if _given(d, key, required) else default
 
 
 def _vec3(d, key, *, required=True, nonzero=False):
-    if key not in d or d[key] is None:
-        if required:
-            raise EventError(key, "missing")
-        return None
-    v = d[key]
-    if not isinstance(v, (list, tuple)) or len(v) != 3:
-        raise EventError(key, f"expected [x, y, z], got {v!r:.60}")
-    out = []
-    for i, c in enumerate(v):
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c):
-            raise EventError(f"{key}[{i}]", f"expected a finite number, got {c!r}")
-        out.append(float(c))
-    if nonzero and not any(out):
-        raise EventError(key, "zero-length vector")
-    return tuple(out)
+    return fields.vector(d[key], key, nonzero=nonzero, error=EventError) if _given(d, key, required) else None
 
 
 def _camera_ray(d):

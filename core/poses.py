@@ -32,12 +32,11 @@ A region with no twin (``nose``, ``jaw``) mirrors onto itself.
 from __future__ import annotations
 
 import copy
-import math
 import re
 
 import numpy as np
 
-from . import mapping, stroke as st
+from . import fields, mapping, stroke as st
 from .errors import CoreError
 from .nurbs import EPCurve
 from .surfaces import DENSE_PER_SPAN, RegionState
@@ -65,49 +64,17 @@ class PoseError(CoreError):
 
 
 # --------------------------------------------------------------------------- validation
+# The fields are checked with the project's one set of validators (core/fields.py).
 def _vector(value, field: str, *, nonnegative: bool = False) -> list:
-    if not isinstance(value, (list, tuple)) or len(value) != 3:
-        raise PoseError(field, f"expected a list of 3 numbers, got {value!r}")
-    out = []
-    for k, x in enumerate(value):
-        if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise PoseError(f"{field}[{k}]", f"expected a number, got {x!r}")
-        x = float(x)
-        if not math.isfinite(x):
-            raise PoseError(f"{field}[{k}]", f"not a finite number ({x})")
-        if nonnegative and x < 0:
-            raise PoseError(f"{field}[{k}]", f"must be >= 0, got {x}")
-        out.append(x)
-    return out
+    return list(fields.vector(value, field, nonnegative=nonnegative, error=PoseError))
 
 
 def _number(value, field: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise PoseError(field, f"expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise PoseError(field, f"must be > 0, got {value!r}")
-    return float(value)
+    return fields.number(value, field, positive=positive, error=PoseError)
 
 
 def _points(eps, field: str, dim: int) -> list:
-    if not isinstance(eps, (list, tuple)) or len(eps) < 2:
-        raise PoseError(field, f"expected a list of at least 2 points, got {eps!r:.60}")
-    if len(eps) > MAX_STATE_POINTS:
-        raise PoseError(field, f"{len(eps)} points: at most {MAX_STATE_POINTS}")
-    out = []
-    for i, p in enumerate(eps):
-        f = f"{field}[{i}]"
-        if not isinstance(p, (list, tuple)) or len(p) != dim:
-            raise PoseError(f, f"expected {dim} numbers, got {p!r}")
-        row = []
-        for k, x in enumerate(p):
-            if isinstance(x, bool) or not isinstance(x, (int, float)):
-                raise PoseError(f"{f}[{k}]", f"expected a number, got {x!r}")
-            if not math.isfinite(float(x)):
-                raise PoseError(f"{f}[{k}]", f"not a finite number ({x})")
-            row.append(float(x))
-        out.append(row)
-    return out
+    return fields.points(eps, field, dim, max_count=MAX_STATE_POINTS, error=PoseError)
 
 
 def validate_region_pose(pose, field: str = "region") -> dict:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import msgpack
 
+from core import fields
 from core.errors import EventError
 from core.events import event_from_dict
 
@@ -92,14 +93,12 @@ class Header:
     def from_dict(cls, d, path="<recording>") -> "Header":
         if not isinstance(d, dict) or d.get("type") != "header":
             raise NotARecording(f"{path}: the first record is not a header")
-        v = d.get("version")
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise NotARecording(f"{path}: header.version: expected a positive integer, got {v!r}")
+        def error(field, problem):
+            return NotARecording(f"{path}: header.{field}: {problem}")
+        v = fields.integer(d.get("version"), "version", lo=1, error=error)   # core/fields.py
         if v > VERSION:
             raise NotARecording(f"{path}: header.version: {v} is newer than this reader ({VERSION})")
-        st = d.get("start_time", 0.0)
-        if isinstance(st, bool) or not isinstance(st, (int, float)):
-            raise NotARecording(f"{path}: header.start_time: expected a number, got {st!r:.40}")
+        st = fields.number(d.get("start_time", 0.0), "start_time", error=error)
         chars = d.get("characters") or {}
         if not isinstance(chars, dict):
             raise NotARecording(f"{path}: header.characters: expected a map")

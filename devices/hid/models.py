@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from core import fields
+
 from ..errors import DeviceError, ReportError
 from .parsers import PARSERS, DescriptorParser
 
@@ -68,10 +70,8 @@ def load_table(path=TABLE) -> tuple:
             raise DeviceError(f"{where}.parser: unknown parser {parser!r} (have {sorted(PARSERS)})")
         nums = {}
         for k in ("report_length", "x_max", "y_max", "pressure_max"):
-            v = e.get(k)
-            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-                raise DeviceError(f"{where}.{k}: expected a positive integer, got {v!r}")
-            nums[k] = v
+            nums[k] = fields.integer(e.get(k), f"{where}.{k}", lo=1,       # core/fields.py
+                                     error=lambda f, problem: DeviceError(f"{f}: {problem}"))
         if nums["report_length"] < PARSERS[parser].report_length and parser != "intuos3":
             raise DeviceError(f"{where}.report_length: {parser} reports need "
                               f"{PARSERS[parser].report_length} bytes")

@@ -152,7 +152,7 @@ def _setup_with(**change):
     ([{"name": "top", "joints": ["a_r", "a_l"], "displacement": [0, 0, 0]},
       {"name": "bottom", "joints": ["b", "a_l"], "displacement": [0, 0, 0]}], "regions[1].joints[1]", "two regions"),
     ([{"name": "top", "joints": [], "displacement": [0, 0, 0]}], "regions[0].joints", "empty"),
-    ([{"name": "top", "joints": ["a_r"], "displacement": [0, -1, 0]}], "regions[0].displacement", ">= 0"),
+    ([{"name": "top", "joints": ["a_r"], "displacement": [0, -1, 0]}], "regions[0].displacement[1]", "must be >= 0"),
     ([{"name": "top", "joints": ["a_r"]}], "regions[0].displacement", "missing"),
 ])
 def test_bad_regions_name_the_setup_file_and_field(tmp_path, sphere, regions, field, words):
@@ -197,7 +197,8 @@ def test_bad_rig_entries(tmp_path, sphere):
     assert e.field == "rig.joints[1].parent" and "ghost" in e.problem
     bad = [dict(JOINTS[0]), {"name": "a_r", "parent": "root", "position": [0, float("nan"), 0]}]
     p = write_tiny(tmp_path, sphere, manifest={"rig": {"joints": bad}})
-    assert _err(p).field == "rig.joints[1].position"
+    e = _err(p)
+    assert e.field == "rig.joints[1].position[1]" and e.problem == "not a finite number (nan)"
     bad = [dict(JOINTS[0]), {"name": "a_r", "parent": "root"}]
     assert _err(write_tiny(tmp_path, sphere, manifest={"rig": {"joints": bad}})).field == "rig.joints[1]"
     e = _err(write_tiny(tmp_path, sphere, manifest={"weights": {"from": "skin"}}))

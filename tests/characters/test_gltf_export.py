@@ -57,13 +57,19 @@ def small_character(name="small", extra_joints=0):
     return Character(name, mesh.vertices, mesh.faces, rig, scipy.sparse.csr_matrix(w), setup)
 
 
+def gltf_node(package: str, why: str) -> str:
+    """``node``, with tests/gltf's npm packages installed (``package`` among them) on first use."""
+    node, npm = require_tools("node", "npm", why=why)
+    if not (GLTF_DIR / "node_modules" / package).is_dir():
+        subprocess.run([npm, "install", "--no-audit", "--no-fund"], cwd=GLTF_DIR, check=True,
+                       capture_output=True, timeout=240)
+    return node
+
+
 @pytest.fixture(scope="session")
 def gltf_validator():
     """``validate(path) -> report`` with the Khronos validator (npm ``gltf-validator``)."""
-    node, npm = require_tools("node", "npm", why="the Khronos glTF validator runs on Node (tests/gltf)")
-    if not (GLTF_DIR / "node_modules" / "gltf-validator").is_dir():
-        subprocess.run([npm, "install", "--no-audit", "--no-fund"], cwd=GLTF_DIR, check=True,
-                       capture_output=True, timeout=240)
+    node = gltf_node("gltf-validator", "the Khronos glTF validator runs on Node (tests/gltf)")
 
     def validate(*paths):
         out = subprocess.run([node, str(GLTF_DIR / "validate.mjs"), *map(str, paths)], capture_output=True,

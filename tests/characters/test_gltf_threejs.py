@@ -11,8 +11,7 @@ import pytest
 
 from characters.gltf_export import animation_positions, local_translations, skin_influences
 from characters.gltf_write import export_animation
-from tests.characters.test_gltf_export import GLTF_DIR, three_key_animation
-from tests.conftest import require_tools
+from tests.characters.test_gltf_export import GLTF_DIR, gltf_node, three_key_animation
 
 FPS = 24
 
@@ -20,10 +19,7 @@ FPS = 24
 @pytest.fixture(scope="module")
 def three_load():
     """``load(path, vertices=()) -> dict``: what three.js's GLTFLoader makes of a .glb."""
-    node, npm = require_tools("node", "npm", why="three.js loads the glTF files (tests/gltf)")
-    if not (GLTF_DIR / "node_modules" / "three").is_dir():
-        subprocess.run([npm, "install", "--no-audit", "--no-fund"], cwd=GLTF_DIR, check=True,
-                       capture_output=True, timeout=240)
+    node = gltf_node("three", "three.js loads the glTF files (tests/gltf)")
 
     def load(path, vertices=()):
         cmd = [node, str(GLTF_DIR / "three_load.mjs"), str(path)]

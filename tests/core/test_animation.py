@@ -4,25 +4,12 @@ import pytest
 
 from core.animation import Animation, Key
 from core.poses import PoseError
+from tests.core.test_poses import close, region as _region, state
 
 
-def close(a, b):
-    return np.asarray(a).shape == np.asarray(b).shape and np.allclose(a, b, rtol=0, atol=1e-12)
-
-
-def pose(points, d=(0.01, 0.01, 0.0), surface="canvas", canvas="c", offset=None, normal=None):
-    r = {"surface": surface, "d": list(d), "edit_points": [list(p) for p in points]}
-    if surface == "canvas":
-        r["canvas"] = canvas
-    if offset is not None:
-        r["offset"] = list(offset)
-    if normal is not None:
-        r["normal"] = list(normal)
-    return r
-
-
-def state(**regions):
-    return {"version": 1, "regions": regions}
+def pose(points, d=(0.01, 0.01, 0.0), **kw):
+    """One region's pose (the pose tests' builder with this file's default d)."""
+    return _region(points, d=d, **kw)
 
 
 def brow(y, d=0.01):

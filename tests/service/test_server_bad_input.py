@@ -66,7 +66,7 @@ def test_bad_events_are_counted_with_their_field_and_never_applied(server, clien
         if code == "rejected":
             assert "no_such_canvas" in r["message"]
     np.testing.assert_array_equal(client.snapshot("default").positions, snap0.positions)
-    assert "rejected (invalid" in server.log() and "x: not finite" in server.log()
+    assert "rejected (invalid" in server.log() and "x: not a finite number" in server.log()
 
 
 def test_out_of_order_timestamps_are_rejected_per_source(server, client, default_character):
@@ -133,7 +133,7 @@ def test_a_malformed_pose_state_is_a_core_error_naming_the_field(server, client)
     with pytest.raises(ServiceError) as e:
         client.request("load_state", character="default", state=bad)
     assert (e.value.code, e.value.field) == ("rejected", "state")
-    assert "PoseError: pose.regions.brow_l.scale: expected a finite number" in e.value.message
+    assert "PoseError: pose.regions.brow_l.scale: expected a number, got str" in e.value.message
     np.testing.assert_array_equal(client.snapshot("default").positions, before)
     assert "internal" not in client.status()["rejected"]
 
