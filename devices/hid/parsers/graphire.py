@@ -9,23 +9,17 @@ Small non-zero pressures occur while hovering: ``tip`` comes from the tip bit on
 from __future__ import annotations
 
 from ...pen import PenReport
-from .base import FixedLayoutParser
+from .base import OUT_OF_RANGE, FixedLayoutParser
 
 
 class GraphireParser(FixedLayoutParser):
-    name = "graphire"
-    report_id = 0x02
-    report_length = 8
+    #: registry name, report id, report bytes, bytes read, the in-range bit of byte 1
+    name, report_id, report_length, min_length, in_range_mask = "graphire", 0x02, 8, 8, 0x80
 
-    def parse(self, r: bytes):
-        if len(r) < 8 or r[0] != 0x02:
-            return None
-        b1 = r[1]
-        if not b1 & 0x80:
-            return PenReport(0, 0, 0.0, False, False)
+    def _decode(self, r: bytes, b1: int) -> PenReport:
         tool = (b1 >> 5) & 3
         if tool > 1:  # a puck/mouse: not a pen
-            return PenReport(0, 0, 0.0, False, False)
+            return OUT_OF_RANGE
         p = (r[6] | (r[7] & 3) << 8) * self._p
         return PenReport(r[2] | r[3] << 8, r[4] | r[5] << 8, 1.0 if p > 1.0 else p,
                          bool(b1 & 1), True, (b1 >> 1) & 3, tool == 1)

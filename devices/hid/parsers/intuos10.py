@@ -12,16 +12,10 @@ from .base import FixedLayoutParser
 
 
 class Intuos10Parser(FixedLayoutParser):
-    name = "intuos10"
-    report_id = 0x02
-    report_length = 10
+    #: registry name, report id, report bytes, bytes read, the in-range bit of byte 1
+    name, report_id, report_length, min_length, in_range_mask = "intuos10", 0x02, 10, 9, 0x40
 
-    def parse(self, r: bytes):
-        if len(r) < 9 or r[0] != 0x02:
-            return None
-        b1 = r[1]
-        if not b1 & 0x40:
-            return PenReport(0, 0, 0.0, False, False)
+    def _decode(self, r: bytes, b1: int) -> PenReport:
         if b1 & 0x20:
             p = (r[6] | r[7] << 8) * self._p
             tip, barrel = bool(b1 & 1), (b1 >> 1) & 3

@@ -11,16 +11,10 @@ from .base import FixedLayoutParser
 
 
 class Intuos3Parser(FixedLayoutParser):
-    name = "intuos3"
-    report_id = 0x10
-    report_length = 27
+    #: registry name, report id, report bytes, bytes read, the in-range bit of byte 1
+    name, report_id, report_length, min_length, in_range_mask = "intuos3", 0x10, 27, 17, 0x20
 
-    def parse(self, r: bytes):
-        if len(r) < 17 or r[0] != 0x10:
-            return None
-        b1 = r[1]
-        if not b1 & 0x20:
-            return PenReport(0, 0, 0.0, False, False)
+    def _decode(self, r: bytes, b1: int) -> PenReport:
         p = (r[8] | r[9] << 8) * self._p
         tx, ty = r[10], r[11]
         return PenReport(r[2] | r[3] << 8 | r[4] << 16, r[5] | r[6] << 8 | r[7] << 16,
