@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
+from . import fields
 from .errors import CharacterError
 
 WEIGHT_TOLERANCE = 1e-4
@@ -204,16 +205,10 @@ class Setup:
         object.__setattr__(self, "_canvases", {c.name: c for c in self.canvases})
 
     def region(self, name: str) -> Region:
-        try:
-            return self._regions[name]
-        except KeyError:
-            raise CharacterError(f"unknown region {name!r} (have {sorted(self._regions)})") from None
+        return fields.lookup(self._regions, name, "region", CharacterError)
 
     def canvas(self, name: str) -> Canvas:
-        try:
-            return self._canvases[name]
-        except KeyError:
-            raise CharacterError(f"unknown canvas {name!r} (have {sorted(self._canvases)})") from None
+        return fields.lookup(self._canvases, name, "canvas", CharacterError)
 
     def canvas_at(self, layout_xy):
         """The canvas whose layout rectangle contains ``layout_xy``, or None."""

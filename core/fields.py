@@ -38,6 +38,14 @@ def short(v, n: int = 40) -> str:
     return r if len(r) <= n else r[:n - 3] + "..."
 
 
+def lookup(table: dict, name, what: str, error):
+    """``table[name]``; an unknown name is ``error("unknown <what> 'name' (have [...])")``."""
+    try:
+        return table[name]
+    except (KeyError, TypeError):
+        raise error(f"unknown {what} {name!r} (have {sorted(table)})") from None
+
+
 def get(d: dict, key: str, field: str | None = None, *, required: bool = True, default=None,
         error=FieldError):
     """``d[key]``; a missing (or null) key is ``default`` or, when ``required``, an error."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import mapping, poses
+from . import fields, mapping, poses
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
@@ -156,10 +156,7 @@ class PosingSession:
         return self._state[self._model(region).name].surface
 
     def _model(self, region: str) -> RegionModel:
-        try:
-            return self.regions[region]
-        except KeyError:
-            raise RegionError(f"unknown region {region!r} (have {sorted(self.regions)})") from None
+        return fields.lookup(self.regions, region, "region", RegionError)
 
     # ------------------------------------------------------------------ for strokes and viewers
     # What a live stroke (``surfaces.ActiveStroke``) and a viewer (``core/overlay.py``) may
