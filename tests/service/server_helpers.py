@@ -44,16 +44,19 @@ zmq.Context.instance().term()  # queued events are delivered (linger) before the
 print(n)
 """
 
-#: A Python subscriber process: snapshot, then one JSON line per new pose frame.
+#: A Python subscriber process: snapshot, then one JSON line per new pose frame; with a fifth
+#: argument ``local``: the local-transform topic, one ``{seq, trs}`` line per frame (no snapshot).
 SUBSCRIBER = r"""
 import json, sys
 from pathlib import Path
 from service.client import Client
 endpoints, character, count, ready = json.loads(sys.argv[1]), sys.argv[2], int(sys.argv[3]), sys.argv[4]
+local = sys.argv[5:] == ["local"]
 c = Client(endpoints, timeout=10.0)
-sub = c.subscribe(character)
-snap = sub.snapshot(character)
-print(json.dumps({"snapshot": {"seq": snap.seq, "positions": snap.positions.tolist()}}), flush=True)
+sub = c.subscribe(character, local=True) if local else c.subscribe(character)
+if not local:
+    snap = sub.snapshot(character)
+    print(json.dumps({"snapshot": {"seq": snap.seq, "positions": snap.positions.tolist()}}), flush=True)
 Path(ready).write_text("ready\n")
 got = 0
 while got < count:
@@ -63,6 +66,9 @@ while got < count:
     if f.type != "pose":
         continue
     got += 1
+    if local:
+        print(json.dumps({"seq": f.seq, "trs": f.trs.tolist()}), flush=True)
+        continue
     print(json.dumps({"seq": f.seq, "t": f.t, "changed": list(f.changed), "gaps": sub.gaps,
                       "positions": f.positions.tolist()}), flush=True)
 """

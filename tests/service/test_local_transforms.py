@@ -22,7 +22,7 @@ from service import protocol as P
 from service.client import LocalServer
 from tests.characters.test_gltf_export import small_character
 
-from .server_helpers import finish, offline_replay, push, start, start_python, stroke_events, wait_file, write_jsonl
+from .server_helpers import SUBSCRIBER, finish, offline_replay, push, start, start_python, stroke_events, wait_file, write_jsonl
 from .test_server_replay import NODE_DIR, _node_modules
 
 
@@ -163,26 +163,9 @@ def test_subscribers_of_a_real_server_get_the_exported_transforms(default_charac
     events = stroke_events(default_character, strokes_per_canvas=1, samples=10)
     path = write_jsonl(tmp_path / "strokes.jsonl", events)
     expected = offline_replay(default_character, events)
-    code = r"""
-import json, sys
-from pathlib import Path
-from service.client import Client
-eps, count, ready = json.loads(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
-c = Client(eps, timeout=10.0)
-sub = c.subscribe("default", local=True)
-Path(ready).write_text("ready\n")
-got = 0
-while got < count:
-    f = sub.recv(timeout=20.0)
-    if f is None:
-        sys.exit(3)
-    if f.type == "pose":
-        got += 1
-        print(json.dumps({"seq": f.seq, "trs": f.trs.tolist()}), flush=True)
-"""
     with LocalServer("--character", "default", "--publish-every-event") as server:
         eps = json.dumps(server.endpoints.to_map())
-        py = start_python(code, eps, len(expected), tmp_path / "py.ready")
+        py = start_python(SUBSCRIBER, eps, "default", len(expected), tmp_path / "py.ready", "local")
         node = start(["node", NODE_DIR / "subscriber.mjs", "--poses", server.endpoints.poses[0],
                       "--commands", server.endpoints.commands[0], "--count", len(expected),
                       "--timeout-ms", 20000, "--ready-file", tmp_path / "node.ready", "--local"])
