@@ -25,6 +25,11 @@ ABS_NAMES = {ABS_X: "ABS_X", ABS_Y: "ABS_Y", ABS_PRESSURE: "ABS_PRESSURE",
              ABS_DISTANCE: "ABS_DISTANCE", ABS_TILT_X: "ABS_TILT_X", ABS_TILT_Y: "ABS_TILT_Y"}
 
 
+#: The decoder's state attribute each absolute axis sets.
+_ABS_STATE = {ABS_X: "x", ABS_Y: "y", ABS_PRESSURE: "pressure", ABS_TILT_X: "tilt_x",
+              ABS_TILT_Y: "tilt_y", ABS_DISTANCE: "distance"}
+
+
 class AbsInfo(NamedTuple):
     """An absolute axis: range and resolution (units per mm; per radian for tilt)."""
 
@@ -88,18 +93,9 @@ class EvdevPenDecoder:
         if self._dropped:
             return None
         if etype == EV_ABS:
-            if code == ABS_X:
-                self.x = value
-            elif code == ABS_Y:
-                self.y = value
-            elif code == ABS_PRESSURE:
-                self.pressure = value
-            elif code == ABS_TILT_X:
-                self.tilt_x = value
-            elif code == ABS_TILT_Y:
-                self.tilt_y = value
-            elif code == ABS_DISTANCE:
-                self.distance = value
+            attr = _ABS_STATE.get(code)
+            if attr is not None:
+                setattr(self, attr, value)
         elif etype == EV_KEY:
             if code in PEN_TOOLS:
                 if value:
