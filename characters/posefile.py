@@ -38,24 +38,31 @@ ANIMATION_FORMAT = "sketchx-animation"
 FILE_VERSION = 1
 
 
+@dataclass(frozen=True, kw_only=True)
+class _Origin:
+    """Where a pose or animation was made: the setup (name and hash) and the character."""
+
+    setup: str | None = None
+    setup_hash: str | None = None
+    character: str | None = None
+
+    @classmethod
+    def _of(cls, doc: dict) -> dict:
+        return {k: doc.get(k) for k in ("setup", "setup_hash", "character")}
+
+
 @dataclass(frozen=True)
-class PoseFile:
+class PoseFile(_Origin):
     """A pose file's content: the validated pose ``state`` plus where it came from."""
 
     state: dict
-    setup: str | None = None
-    setup_hash: str | None = None
-    character: str | None = None
 
 
 @dataclass(frozen=True)
-class AnimationFile:
+class AnimationFile(_Origin):
     """An animation file's content."""
 
     animation: Animation
-    setup: str | None = None
-    setup_hash: str | None = None
-    character: str | None = None
 
 
 # --------------------------------------------------------------------------- common
@@ -116,7 +123,7 @@ def read_pose(path) -> PoseFile:
     if "regions" not in doc:
         raise PoseFileError(path, "missing", "regions")
     state = _file_state({"version": STATE_VERSION, "regions": doc["regions"]}, path, "pose")
-    return PoseFile(state, doc.get("setup"), doc.get("setup_hash"), doc.get("character"))
+    return PoseFile(state, **_Origin._of(doc))
 
 
 def write_pose(path, state: dict, *, character=None) -> Path:
@@ -163,7 +170,7 @@ def read_animation(path) -> AnimationFile:
                          interpolation=doc.get("interpolation", "linear"))
     except PoseError as e:
         raise PoseFileError(path, e.problem, e.field) from None
-    return AnimationFile(anim, doc.get("setup"), doc.get("setup_hash"), doc.get("character"))
+    return AnimationFile(anim, **_Origin._of(doc))
 
 
 def write_animation(path, animation: Animation, *, character=None) -> Path:
