@@ -38,6 +38,7 @@ from core.posing import PosingSession, retarget
 from core.transforms import JointFrames
 
 from . import protocol as P
+from .errors import ServiceError
 from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
                        Reply, Request, RigChanged, RigDescription, Snapshot)
 
@@ -96,10 +97,9 @@ class _Batched:
         self.changed.update(pose.changed)
 
 
-class _Rejected(Exception):
-    def __init__(self, code, message, field=None):
-        self.code, self.message, self.field = code, message, field
-        super().__init__(message)
+class _Rejected(ServiceError):
+    """An event or request the server refuses: the ``code``, ``message`` and ``field`` of the
+    error reply (or of the counted rejection, on the events socket)."""
 
 
 def default_session_factory(character):
