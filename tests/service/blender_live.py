@@ -15,20 +15,10 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
-
-def action_fcurves(action):
-    """The F-curves of an action: slotted actions (Blender >= 4.4) and legacy ones."""
-    if getattr(action, "layers", None) and len(action.layers):
-        curves = []
-        for layer in action.layers:
-            for strip in layer.strips:
-                for slot in action.slots:
-                    bag = strip.channelbag(slot)
-                    if bag is not None:
-                        curves.extend(bag.fcurves)
-        return curves
-    return list(getattr(action, "fcurves", ()))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gltf"))
+from blender_load import action_fcurves  # noqa: E402  (the one reader of an Action's F-curves)
 
 
 def heads(bpy, arm, names):
