@@ -77,6 +77,15 @@ class CanvasFrame:
         self.up = np.asarray(up, dtype=np.float64)
         self.right = np.cross(self.view, self.up)
         self.basis = np.stack([self.right, self.up, self.view])   # rows: world -> frame
+        self.view_rows = tuple(self.view.tolist())
+        # When right and up are coordinate axes (every canvas of a front or side view), each
+        # world coordinate of an in-plane point is one product (x·b or y·b), which any
+        # matrix product rounds the same way: canvas_to_joints then skips numpy.
+        cols = []
+        for j in range(3):
+            nz = [(r, float(self.basis[r, j])) for r in range(2) if self.basis[r, j] != 0]
+            cols.append(nz[0] if len(nz) == 1 else None if not nz else False)
+        self.axis_columns = None if False in cols else tuple(cols)
 
     def to_frame(self, points) -> np.ndarray:
         return np.asarray(points, dtype=np.float64) @ self.basis.T
@@ -96,18 +105,55 @@ def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, res
 
     Parameters
     ----------
-    canvas_xy : (t, 2) canvas coordinates of the driving edit points
+    canvas_xy : (t, 2) canvas coordinates of the driving edit points (an array, or rows)
+    a, f : (2,) the map M's coefficients (arrays, or Python floats)
     rest_depth : (t,) the joints' rest depth along ``view`` (used where the ray misses)
     near : float, a depth in front of the whole mesh along ``view``
 
     Returns
     -------
     (t, 3) world positions; x, y (along right/up) exactly as mapped.
+
+    The arithmetic runs on Python floats (a handful of joints per call: numpy's per-call
+    cost would dominate); each operation is the one numpy would do, in the same order.
     """
-    inplane = (canvas_xy * a + f) @ frame.basis[:2]               # x, y exactly as mapped
-    dist = caster.distances_along(inplane + frame.view * near, frame.view)
-    depth = np.where(np.isnan(dist), rest_depth, near + dist)
-    return inplane + depth[:, None] * frame.view
+    a0, a1 = a.tolist() if isinstance(a, np.ndarray) else a
+    f0, f1 = f.tolist() if isinstance(f, np.ndarray) else f
+    xy = canvas_xy.tolist() if isinstance(canvas_xy, np.ndarray) else canvas_xy
+    mapped = [(x * a0 + f0, y * a1 + f1) for x, y in xy]
+    cols = frame.axis_columns
+    if cols is not None:
+        (r0, b0), (r1, b1), (r2, b2) = (c or (0, 0.0) for c in cols)
+        inplane = [(m[r0] * b0, m[r1] * b1, m[r2] * b2) for m in mapped]
+        out = _place_on_mesh(caster, frame, inplane, rest_depth, near)
+        if out is not None:
+            return out
+    # the general frame (or a coordinate that came out exactly 0, whose sign the matrix
+    # product decides): numpy's matrix product
+    inplane = (np.array(mapped, dtype=np.float64).reshape(-1, 2) @ frame.basis[:2]).tolist()
+    return _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=True)
+
+
+def _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=False):
+    """The depth step of :func:`canvas_to_joints`: cast along ``view`` from in front of the
+    mesh; the hit's depth, or the rest depth where the ray misses. Unless ``exact``, returns
+    None when a coordinate is exactly 0 (its sign would depend on how ``inplane`` was made)."""
+    vx, vy, vz = frame.view_rows
+    nx, ny, nz = vx * near, vy * near, vz * near
+    origins = [(x + nx, y + ny, z + nz) for x, y, z in inplane]
+    out = []
+    if not exact:
+        for o in origins:
+            if 0.0 in o:
+                return None
+    dist = caster.distances_along_rows(origins, frame.view)
+    rest = rest_depth.tolist() if isinstance(rest_depth, np.ndarray) else rest_depth
+    for (x, y, z), t, r in zip(inplane, dist, rest):
+        depth = r if t != t else near + t                          # NaN: the ray missed
+        out.append((x + depth * vx, y + depth * vy, z + depth * vz))
+        if not exact and 0.0 in out[-1]:
+            return None
+    return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
 class BillboardFrame:

@@ -6,8 +6,12 @@ hit triangle's plane, so hit points lie on R_m to float64 precision.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import cKDTree
+
+_NAN = float("nan")
 
 
 class RayCaster:
@@ -59,8 +63,15 @@ class RayCaster:
         origins : (n, 3) float
         direction : (3,) float, unit
         """
-        o = np.asarray(origins, dtype=np.float64)
-        n = len(o)
+        o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        return np.array(self.distances_along_rows(o.tolist(), np.asarray(direction, dtype=np.float64)),
+                        dtype=np.float64).reshape(len(o))
+
+    def distances_along_rows(self, origins, direction) -> list:
+        """:meth:`distances_along` on Python rows: ``origins`` a list of (x, y, z), result a
+        list of floats (NaN where the ray misses). The same arithmetic on Python floats
+        (faster than numpy on a handful of rays: the per-sample path of 2D canvases)."""
+        n = len(origins)
         key = direction.tobytes()
         cached = self._along.get(key)
         if cached is None or len(cached[0]) < n:
@@ -70,11 +81,20 @@ class RayCaster:
                 # t = (n_f . v0 - n_f . o) / (n_f . d) = B_f - A_f . o   (faces seen edge-on: NaN)
                 coeff_a = np.where(nd[:, None] != 0, self.face_normals / nd[:, None], np.nan)
                 coeff_b = np.where(nd != 0, self._plane / nd, np.nan)
-            cached = self._along[key] = (d32, coeff_a, coeff_b)
-        prim = self._scene.run(o.astype(np.float32), cached[0][:n])
-        t = cached[2][prim] - (cached[1][prim] * o).sum(axis=1)
-        t[prim < 0] = np.nan
-        return t
+            cached = self._along[key] = (d32, coeff_a, coeff_b, {})
+        d32, coeff_a, coeff_b, face_rows = cached     # face_rows: face -> (A_f, B_f) as Python floats
+        prim = self._scene.run(np.array(origins, dtype=np.float32), d32[:n]).tolist() if n else []
+        out = []
+        for (ox, oy, oz), f in zip(origins, prim):
+            if f < 0:
+                out.append(_NAN)
+                continue
+            row = face_rows.get(f)
+            if row is None:
+                row = face_rows[f] = (*coeff_a[f].tolist(), float(coeff_b[f]))
+            ax, ay, az, b = row
+            out.append(b - (ax * ox + ay * oy + az * oz))
+        return out
 
     def cast(self, origins, directions):
         """First hits of rays on the mesh.
@@ -110,12 +130,35 @@ class RayCaster:
         points[bad] = np.nan
         return points, np.where(bad, -1, prim)
 
+    def cast_rows(self, rays) -> list:
+        """:meth:`cast` on Python rows: ``rays`` a list of (ox, oy, oz, dx, dy, dz); returns a
+        list of (point (x, y, z) or None, face or -1). The same arithmetic on Python floats
+        (the per-sample path of mesh strokes: a few rays, where numpy's per-call cost
+        dominates)."""
+        n = len(rays)
+        prim = self._scene.run(np.array([r[:3] for r in rays], dtype=np.float32).reshape(n, 3),
+                               np.array([r[3:] for r in rays], dtype=np.float32).reshape(n, 3)).tolist()
+        normals, plane, isfinite = self._normals_py, self._plane_py, math.isfinite
+        out = []
+        for (ox, oy, oz, dx, dy, dz), f in zip(rays, prim):
+            if f >= 0:
+                nx, ny, nz = normals[f]
+                den = nx * dx + ny * dy + nz * dz
+                if den != 0.0:
+                    t = (plane[f] - (nx * ox + ny * oy + nz * oz)) / den
+                    p = (ox + t * dx, oy + t * dy, oz + t * dz)
+                    if isfinite(p[0]) and isfinite(p[1]) and isfinite(p[2]):
+                        out.append((p, f))
+                        continue
+            out.append((None, -1))      # a miss, or a ray grazing its triangle
+        return out
+
     def cast_one(self, origin, direction):
-        """One ray: (point (3,) float64 or None, face or -1). The per-sample path of mesh
-        strokes: the float64 refinement is done in Python floats (a numpy call costs more
-        than the arithmetic on three numbers)."""
-        ox, oy, oz = (float(c) for c in origin)
-        dx, dy, dz = (float(c) for c in direction)
+        """One ray: (point (x, y, z) as Python floats, or None; face or -1). The per-sample
+        path of mesh strokes: the float64 refinement is done in Python floats (a numpy call
+        costs more than the arithmetic on three numbers), as :meth:`cast` does it."""
+        ox, oy, oz = map(float, origin)
+        dx, dy, dz = map(float, direction)
         f = int(self._scene.run(np.array([[ox, oy, oz]], dtype=np.float32),
                                 np.array([[dx, dy, dz]], dtype=np.float32))[0])
         if f < 0:
@@ -125,7 +168,7 @@ class RayCaster:
         if den == 0.0:
             return None, -1
         t = (self._plane_py[f] - (nx * ox + ny * oy + nz * oz)) / den
-        return np.array([ox + t * dx, oy + t * dy, oz + t * dz]), f
+        return (ox + t * dx, oy + t * dy, oz + t * dz), f
 
     def nearest(self, points):
         """Closest points on the mesh (exact).

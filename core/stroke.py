@@ -16,7 +16,10 @@ A stroke drawn against its region's joint order is read backwards (:func:`agains
 
 These are the rules the posing session runs (``core.surfaces``): :func:`edit_point_indices`
 for mesh and billboard strokes and, on a canvas, :func:`eq1_points_2d` (eq. 1 on Python
-floats, bit-identical to :func:`edit_points`) -- there is no second copy.
+floats, bit-identical to :func:`edit_points`) -- there is no second copy. The per-sample
+paths run the same rules on Python floats (:func:`eq1_rows_2d`; on the mesh
+:func:`eq1_index_rows`, :func:`lerp_rows`, :func:`against_order_rows`), bit-identical to the
+array forms (tested).
 """
 from __future__ import annotations
 
@@ -133,23 +136,56 @@ def arc_length_edit_points(samples, count: int) -> np.ndarray:
 def eq1_points_2d(xs: list, ys: list, count: int, expected=None) -> np.ndarray:
     """:func:`edit_points` with the :func:`against_order` rule on 2D samples given as Python
     floats: the same operations in the same order (so the same bits), without numpy's
-    per-call cost on a handful of points. The session's canvas strokes run it per sample.
+    per-call cost on a handful of points. ``(count, 2)`` array of :func:`eq1_rows_2d`.
 
     ``xs``, ``ys`` : the n >= 2 samples' coordinates; ``expected`` : (2,) or None.
     """
+    return np.array(eq1_rows_2d(xs, ys, count, expected))
+
+
+def eq1_rows_2d(xs: list, ys: list, count: int, expected=None) -> list:
+    """:func:`eq1_points_2d` as rows [(x, y)] (what the session's canvas strokes run per sample)."""
     n = len(xs)
-    if (expected is not None
-            and (xs[-1] - xs[0]) * expected[0] + (ys[-1] - ys[0]) * expected[1] < 0.0):
-        idx = [(n - 1) - i * (n - 1) / (count - 1) for i in range(count)]
-    else:
-        idx = [i * (n - 1) / (count - 1) for i in range(count)]
+    reverse = (expected is not None
+               and (xs[-1] - xs[0]) * expected[0] + (ys[-1] - ys[0]) * expected[1] < 0.0)
     out = []
-    for v in idx:
+    for v in eq1_index_rows(n, count, reverse):
         lo = min(int(v), n - 2)
         f = v - lo
         x0, y0 = xs[lo], ys[lo]
         out.append((x0 + (xs[lo + 1] - x0) * f, y0 + (ys[lo + 1] - y0) * f))
-    return np.array(out)
+    return out
+
+
+def eq1_index_rows(n: int, count: int, reverse: bool = False) -> list:
+    """:func:`eq1_indices` as Python floats (the same bits), read from the stroke's end
+    (``(n - 1) - idx``, as :func:`edit_point_indices` does) when ``reverse``."""
+    if reverse:
+        return [(n - 1) - i * (n - 1) / (count - 1) for i in range(count)]
+    return [i * (n - 1) / (count - 1) for i in range(count)]
+
+
+def lerp_rows(rows: list, idx: list) -> list:
+    """:func:`lerp` on rows given as tuples of Python floats (the same bits); n >= 2."""
+    n = len(rows)
+    out = []
+    for v in idx:
+        lo = min(int(v), n - 2)
+        f = v - lo
+        out.append(tuple(a + (b - a) * f for a, b in zip(rows[lo], rows[lo + 1])))
+    return out
+
+
+def against_order_rows(first, last, expected) -> bool:
+    """:func:`against_order` on a stroke's first and last samples given as 3D rows of Python
+    floats; a product within rounding of 0 (the sign could depend on how the dot product is
+    summed) is decided by numpy's own dot product, so the answer is always the same."""
+    u0, u1, u2 = last[0] - first[0], last[1] - first[1], last[2] - first[2]
+    e0, e1, e2 = expected
+    dot = u0 * e0 + u1 * e1 + u2 * e2
+    if abs(dot) <= 1e-12 * (abs(u0 * e0) + abs(u1 * e1) + abs(u2 * e2)):
+        dot = float((np.array(last) - np.array(first)) @ np.array(expected))
+    return dot < 0.0
 
 
 def polyline_length(samples) -> float:

@@ -44,6 +44,7 @@ class RegionModel:
         self.count = st.edit_point_count(t)
         self.drive = st.joint_edit_points(t, self.two_joint_ends)
         self.direction = self.rest[-1] - self.rest[0] if t >= 2 else None
+        self.drive_rows = self.drive.tolist()      # the same, as Python ints (per-sample paths)
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +98,8 @@ class _OldCurve:
 
     def locate(self, p):
         """(distance to the curve, arc fraction of the closest dense point)."""
-        d2 = np.einsum("ij,ij->i", self.dense - p, self.dense - p)
+        diff = self.dense - p
+        d2 = np.einsum("ij,ij->i", diff, diff)
         i = int(np.argmin(d2))
         return float(np.sqrt(d2[i])), float(self.frac[i])
 
@@ -119,12 +121,30 @@ class ActiveStroke:
         self._xs = self._ys = None   # canvas samples as Python floats (the eq. 1 fast path)
         self.rays = None             # _Buffer of (origin, direction) of mesh samples
         self.inside = 0              # samples that were on the surface
-        self.state = None
+        self._state = None           # the tentative RegionState (see ``state``)
+        self._rows = None            # or (surface, canvas, edit point rows), not yet a RegionState
+        self._hits = self._rays_py = None   # mesh samples / rays as Python rows
+        self._expected_py = None     # ``expected`` as Python floats
+        self._map_src = self._map_rows = None   # the canvas map M in use, and as Python floats
         self.before = None
         self.prior = None
         self.old = None              # _OldCurve for partial redraws
         self.starts_near = False
         self.expected = None         # the region's joint direction in the surface's space
+
+    @property
+    def state(self) -> RegionState:
+        """The region state this stroke would commit now. The per-sample paths keep only
+        edit point rows; the RegionState is built when it is read (pen-up, a partial redraw)."""
+        if self._rows is not None:
+            surface, canvas, rows = self._rows
+            self._state = RegionState(surface, canvas, np.array(rows), None, ZERO3)
+            self._rows = None
+        return self._state
+
+    @state.setter
+    def state(self, value) -> None:
+        self._state, self._rows = value, None
 
     # ------------------------------------------------------------ set-up
     @classmethod
@@ -150,6 +170,7 @@ class ActiveStroke:
         else:
             a.samples = _Buffer(3)
             a.rays = _Buffer(6)
+            a._hits, a._rays_py = [], []
             if ev.surface == "billboard" and ev.region is not None:
                 a._set_region(session, ev.region)
         return a
@@ -165,11 +186,13 @@ class ActiveStroke:
             a, f, _ = session.canvas_map(m, self.canvas.name)
             if m.direction is not None:
                 self.expected = (self.frame.to_frame(m.direction)[:2]) / np.where(a != 0, a, 1.0)
+                self._expected_py = tuple(self.expected.tolist())
             if (opts.partial_redraw and self.prior.surface == "canvas"
                     and self.prior.canvas == self.canvas.name):
                 self.old = _OldCurve(self.prior.edit_points)
         else:
             self.expected = m.direction
+            self._expected_py = None if m.direction is None else tuple(m.direction.tolist())
             if opts.partial_redraw and self.surface == "mesh" and self.prior.surface == "mesh":
                 self.old = _OldCurve(self.prior.edit_points)
 
@@ -188,11 +211,11 @@ class ActiveStroke:
         if not (all(map(math.isfinite, ev.origin)) and all(map(math.isfinite, ev.direction))
                 and any(ev.direction)):
             raise StrokeError(self.stroke, "non-finite or zero ray")
-        o = np.array(ev.origin, dtype=np.float64)
-        d = np.array(ev.direction, dtype=np.float64)
+        o = tuple(map(float, ev.origin))
+        d = tuple(map(float, ev.direction))
         if self.surface == "mesh":
             return self._add_mesh(session, ev, o, d)
-        return self._add_billboard(session, ev, o, d)
+        return self._add_billboard(session, ev, np.array(o), np.array(d))
 
     def _add_canvas(self, session, ev) -> bool:
         x, y = ev.x, ev.y
@@ -215,11 +238,10 @@ class ActiveStroke:
         if self.old is not None:
             ep = self._partial(session, self.samples.view, self._lerp_points)
         if ep is None:
-            if session.options.arc_length:
-                ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
-            else:
-                ep = st.eq1_points_2d(self._xs, self._ys, self.model.count,
-                                      self.expected if session.options.reorient else None)
+            if not session.options.arc_length:
+                return self._place_rows(session, st.eq1_rows_2d(
+                    self._xs, self._ys, self.model.count, self._expected_py if session.options.reorient else None))
+            ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
 
@@ -229,17 +251,25 @@ class ActiveStroke:
             if self.samples.n == 0:
                 return False                 # not on the mesh yet: the stroke starts at its first hit
             self._to_billboard(session)      # left the mesh: an automatic billboard (§4.2.2)
-            return self._add_billboard(session, ev, o, d)
+            return self._add_billboard(session, ev, np.array(o), np.array(d))
         if self.filter is not None:
-            p = self.filter(ev.t, p)
+            p = tuple(self.filter(ev.t, p).tolist())
         if self.region is None:
             self._set_region(session, ev.region or session.nearest_region(p))
         self.inside += 1
+        ray = o + d
         self.samples.append(p)
-        self.rays.append_pair(o, d)
+        self.rays.append(ray)
+        self._hits.append(p)
+        self._rays_py.append(ray)
         if self.samples.n < 2:
             return False
-        ep = self._edit_points(session, self.samples.view, lambda idx: self._cast_at(session, idx))
+        cast_at = lambda idx: self._cast_at(session, idx)  # noqa: E731
+        ep = None if self.old is None else self._partial(session, self.samples.view, cast_at)
+        if ep is None:
+            if not session.options.arc_length:
+                return self._place_rows(session, self._mesh_eq1(session))
+            ep = self._full_edit_points(session, self.samples.view, cast_at)
         self.state = RegionState("mesh", None, ep)
         return self._place(session)
 
@@ -301,13 +331,22 @@ class ActiveStroke:
         """Edit points on the mesh at fractional sample indices: the rays of the two
         neighbouring samples are interpolated and cast, so every edit point lies on R_m
         (where an interpolated ray misses, the nearer sample's hit is used)."""
-        rays = st.lerp(self.rays.view, idx)
-        p, faces = session.caster.cast(rays[:, :3], rays[:, 3:])
-        if faces.min() < 0:
-            hits = self.samples.view
-            near = hits[np.minimum(np.rint(idx).astype(np.intp), len(hits) - 1)]
-            p = np.where((faces >= 0)[:, None], p, near)
-        return p
+        hits = self._hits
+        rays = session.caster.cast_rows(st.lerp(self.rays.view, idx).tolist())
+        return np.array([p if p is not None else hits[min(round(v), len(hits) - 1)]  # np.rint's rounding
+                         for v, (p, _) in zip(idx.tolist(), rays)], dtype=np.float64).reshape(-1, 3)
+
+    def _mesh_eq1(self, session) -> list:
+        """Eq. 1 edit points of a mesh stroke as rows, on Python floats: the rules of
+        :meth:`_full_edit_points` with :meth:`_cast_at` (``core.stroke``'s row forms, so the
+        same bits) for the handful of edit points of one sample."""
+        hits = self._hits
+        n = len(hits)
+        e = self._expected_py
+        reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
+        idx = st.eq1_index_rows(n, self.model.count, reverse)
+        return [p if p is not None else hits[min(round(v), n - 1)]
+                for v, (p, _) in zip(idx, session.caster.cast_rows(st.lerp_rows(self._rays_py, idx)))]
 
     def _edit_points(self, session, pts, points_at):
         """Eq. 1 (or arc-length) edit points, re-oriented, or a partial redraw."""
@@ -357,6 +396,24 @@ class ActiveStroke:
     def _place(self, session) -> bool:
         m = self.model
         session.place(m, session.joints_for(m, self.state))
+        return True
+
+    def _place_rows(self, session, rows) -> bool:
+        """:meth:`_place` for edit points given as rows (canvas or mesh): the state keeps the
+        rows until it is read; the joints are what ``session.joints_for`` gives for them."""
+        m = self.model
+        drive = [rows[i] for i in m.drive_rows]
+        if self.surface == "canvas":
+            hit = session.canvas_map(m, self.canvas.name)       # (a, f, rest depth); changes with d
+            if hit is not self._map_src:
+                self._map_src, self._map_rows = hit, tuple(v.tolist() for v in hit)
+            a, f, rest_depth = self._map_rows
+            session.place(m, mapping.canvas_to_joints(session.caster, self.frame, a, f, drive,
+                                                      rest_depth, session.near))
+            self._rows = ("canvas", self.canvas.name, rows)
+        else:
+            session.place(m, drive)
+            self._rows = ("mesh", None, rows)
         return True
 
     # ------------------------------------------------------------ pen-up

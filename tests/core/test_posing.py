@@ -210,7 +210,8 @@ def test_mesh_stroke_joints_on_the_surface(session, character, surface_distance)
 
 def test_mesh_stroke_casts_only_new_work_per_sample(session, character):
     counts = []
-    orig_cast, orig_one = session.caster.cast, session.caster.cast_one
+    caster = session.caster
+    orig_cast, orig_one, orig_rows = caster.cast, caster.cast_one, caster.cast_rows
 
     def cast(o, d):
         counts[-1] += len(np.asarray(o).reshape(-1, 3))
@@ -219,15 +220,19 @@ def test_mesh_stroke_casts_only_new_work_per_sample(session, character):
     def cast_one(o, d):
         counts[-1] += 1
         return orig_one(o, d)
-    session.caster.cast, session.caster.cast_one = cast, cast_one
+
+    def cast_rows(rays):
+        counts[-1] += len(rays)
+        return orig_rows(rays)
+    caster.cast, caster.cast_one, caster.cast_rows = cast, cast_one, cast_rows
     try:
         for e in ray_stroke(region_line(character, "brow_r", n=40, lift=0.01)):
             counts.append(0)
             session.apply(e)
     finally:
-        session.caster.cast, session.caster.cast_one = orig_cast, orig_one
+        caster.cast, caster.cast_one, caster.cast_rows = orig_cast, orig_one, orig_rows
     k = session.regions["brow_r"].count
-    assert max(counts) <= 1 + k            # the new sample + the edit points, never the whole stroke
+    assert max(counts) == 1 + k            # the new sample + the edit points, never the whole stroke
 
 
 def test_mesh_stroke_leaving_the_mesh_makes_a_billboard(session, character):

@@ -1,0 +1,104 @@
+"""The per-sample paths run on Python floats (numpy's per-call cost dominates a handful of
+points); these tests hold them to the numpy formulas bit for bit, so they are optimisations
+and not a second mapping."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import mapping
+from core.events import StrokeSample
+from core.mapping import CanvasFrame
+from core.posing import PosingSession
+from core.stroke import lerp
+
+
+@pytest.fixture(scope="module")
+def session(default_character):
+    return PosingSession(default_character)
+
+
+def _numpy_canvas_to_joints(caster, frame, a, f, xy, rest_depth, near):
+    """§4.2.1 in numpy, as the project computed it before the Python-float path."""
+    inplane = (xy * a + f) @ frame.basis[:2]
+    o = inplane + frame.view * near
+    d32 = np.tile(frame.view.astype(np.float32), (len(o), 1))
+    prim = caster._scene.run(o.astype(np.float32), d32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nd = caster.face_normals @ frame.view
+        coeff_a = np.where(nd[:, None] != 0, caster.face_normals / nd[:, None], np.nan)
+        coeff_b = np.where(nd != 0, caster._plane / nd, np.nan)
+    t = coeff_b[prim] - (coeff_a[prim] * o).sum(axis=1)
+    t[prim < 0] = np.nan
+    depth = np.where(np.isnan(t), rest_depth, near + t)
+    return inplane + depth[:, None] * frame.view
+
+
+@pytest.mark.parametrize("tilted", [False, True])
+def test_canvas_to_joints_is_the_numpy_formula_bit_for_bit(session, tilted):
+    rng = np.random.default_rng(7)
+    for m in session.regions.values():
+        for canvas in session.character.setup.canvases:
+            frame = session.frame(canvas.name)
+            if tilted:         # a frame whose axes are not coordinate axes: the matrix-product path
+                frame = CanvasFrame(frame.view + [0.1, 0.2, 0.0], frame.up + [0.0, 0.0, 0.3])
+                frame = CanvasFrame(frame.view / np.linalg.norm(frame.view), frame.up / np.linalg.norm(frame.up))
+            a, f = frame.map_coefficients(session.deformation_space(m.name))
+            xy = rng.uniform(0, 1, (len(m.joints), 2))
+            xy[0] = 0.5                               # B centred on the symmetry plane: exact zeros
+            rest_depth = m.rest @ frame.view
+            got = mapping.canvas_to_joints(session.caster, frame, a, f, xy, rest_depth, session.near)
+            want = _numpy_canvas_to_joints(session.caster, frame, a, f, xy, rest_depth, session.near)
+            assert got.tobytes() == want.tobytes(), (m.name, canvas.name)
+            rows = mapping.canvas_to_joints(session.caster, frame, a.tolist(), f.tolist(), xy.tolist(),
+                                            rest_depth.tolist(), session.near)
+            assert rows.tobytes() == want.tobytes()
+
+
+def test_cast_rows_is_cast(session):
+    rng = np.random.default_rng(3)
+    lo, hi = session.caster.bounds
+    o = rng.uniform(lo, hi, (500, 3)) + [0, 0, 2 * session.scale]
+    d = rng.normal([0, 0, -1], 0.3, (500, 3))
+    d[:5] = [1.0, 0.0, 0.0]                            # misses
+    p, faces = session.caster.cast(o, d)
+    rows = session.caster.cast_rows(np.hstack([o, d]).tolist())
+    assert [f for _, f in rows] == faces.tolist()
+    hit = faces >= 0
+    assert 0 < hit.sum() < len(faces)
+    assert np.array([q for q, _ in rows if q is not None]).tobytes() == p[hit].tobytes()
+    for i in range(20):
+        q, f = session.caster.cast_one(o[i], d[i])
+        assert f == faces[i] and (q is None if f < 0 else np.array(q).tobytes() == p[i].tobytes())
+
+
+def test_mesh_edit_points_per_sample_are_the_array_path(session, default_character):
+    """Every sample of a mesh stroke: the Python-float eq. 1 + casts give the same edit points
+    as eq. 1 on the sample arrays + the array ray cast."""
+    m = session.regions["lip_lower"]
+    a, b = m.rest[0], m.rest[-1]
+    n, checked = 30, 0
+    for reverse in (False, True):
+        session.reset()
+        ends = (b, a) if reverse else (a, b)
+        for i in range(n):
+            p = ends[0] + (ends[1] - ends[0]) * i / (n - 1) + [0, 0.003 * np.sin(i / 4), 0]
+            session.apply(StrokeSample(t=i / 240, stroke=1 + reverse, surface="mesh",
+                                       phase="down" if i == 0 else "up" if i == n - 1 else "move",
+                                       origin=(float(p[0]), float(p[1]), float(p[2]) + 1.0),
+                                       direction=(0.0, 0.0, -1.0)))
+            active = session._active.get(("default", 1 + reverse))
+            if active is None or active.samples.n < 2:
+                continue
+            checked += 1
+            rows = np.array(active._mesh_eq1(session))
+
+            def cast_at(idx):
+                rays = lerp(active.rays.view, idx)
+                q, faces = session.caster.cast(rays[:, :3], rays[:, 3:])
+                near = active.samples.view[np.minimum(np.rint(idx).astype(np.intp), active.samples.n - 1)]
+                return np.where((faces >= 0)[:, None], q, near)
+            want = active._full_edit_points(session, active.samples.view, cast_at)
+            assert rows.tobytes() == want.tobytes(), i
+        assert session.region_surface("lip_lower") == "mesh"
+    assert checked == 2 * (n - 2)
