@@ -2,8 +2,11 @@
 
 On the Lee Perry-Smith head (17,684 triangles) with the project's 29-joint rig: the median
 time of ``PosingSession.apply`` for mesh and canvas stroke samples, beside a floor measured
-in the same run (one direct embreex ray query and one numpy no-op). Targets: mesh <= 50 us,
-canvas <= 30 us. Run: ``python benchmarks/bench_core.py [--shared ../shared]``.
+in the same run (one direct embreex ray query and one numpy no-op). Targets (issue
+"Hardening", item 7): canvas <= 12 us and mesh <= 20 us against a 1.5 us floor, i.e. at most
+8x and 13.3x the floor measured in the same run (the ratio is what this shared machine can
+check; absolute numbers move with its load). Run:
+``python benchmarks/bench_core.py [--shared ../shared] [--repeat 3]``.
 """
 from __future__ import annotations
 
@@ -24,6 +27,10 @@ sys.path.insert(0, str(ROOT))
 
 from core.events import StrokeSample  # noqa: E402
 from core.posing import PosingSession  # noqa: E402
+
+
+#: The floor the targets were set against (us): 12 us canvas, 20 us mesh at this floor.
+FLOOR_US = 1.5
 
 
 def load_head(shared: Path):
@@ -100,16 +107,21 @@ def main(argv=None) -> int:
     session.reset()
     mesh = timed(session.apply, mesh_events(character), args.repeat)
 
-    print(f"# one stroke sample -> updated pose, {label}, {len(character.rig)} joints, one thread")
-    print(f"| {'measure':<38} | {'median us':>9} | {'x floor':>7} | {'target':>8} |")
-    print(f"|{'-' * 40}|{'-' * 11}|{'-' * 9}|{'-' * 10}|")
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"# one stroke sample -> updated pose, {label}, {len(character.rig)} joints, one thread; "
+          f"load average {load}")
+    print(f"| {'measure':<38} | {'median us':>9} | {'x floor':>7} | {'target':>22} |")
+    print(f"|{'-' * 40}|{'-' * 11}|{'-' * 9}|{'-' * 24}|")
     rows = [("floor: embreex 1-ray query", ray, None), ("floor: numpy no-op", noop, None),
             ("floor: ray + no-op", floor, None),
-            ("canvas stroke sample -> pose", canvas, 30.0), ("mesh stroke sample -> pose", mesh, 50.0)]
+            ("canvas stroke sample -> pose", canvas, 12.0), ("mesh stroke sample -> pose", mesh, 20.0)]
     for name, us, target in rows:
         ratio = f"{us / floor:.1f}" if target else ""
-        tgt = f"<= {target:.0f}" if target else ""
-        print(f"| {name:<38} | {us:>9.2f} | {ratio:>7} | {tgt:>8} |")
+        tgt = ""
+        if target:
+            limit = target / FLOOR_US
+            tgt = f"<= {limit:.1f}x: {'met' if us / floor <= limit else 'NOT met'}"
+        print(f"| {name:<38} | {us:>9.2f} | {ratio:>7} | {tgt:>22} |")
     return 0
 
 

@@ -1,5 +1,6 @@
 """Replay speed (issue "Input"): a synthetic 10-minute, 240 Hz pen session replayed onto the
-default character, against real time. Target: >= 100x real time on one core.
+default character, against real time. Target: >= 150x real time on one core (issue
+"Hardening", item 7; it was 100x).
 
 Rows: a floor (the bare loop over the events, same run), the posing core alone
 (``PosingSession.apply``), and the full replay writing the JSON-lines and msgpack pose
@@ -27,7 +28,7 @@ from core.posing import PosingSession  # noqa: E402
 from recordings.replay import replay  # noqa: E402
 from characters import load_character  # noqa: E402
 
-TARGET = 100.0
+TARGET = 150.0
 STROKE_SECONDS = 0.5
 
 
@@ -88,8 +89,9 @@ def main(argv=None) -> int:
                 dt = time.perf_counter() - t0
             rows.append((f"replay -> {fmt} file", dt, f"{res.poses} poses, {path.stat().st_size / 1e6:.0f} MB"))
 
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"{len(events)} events ({args.minutes:g} min at {args.rate:g} Hz, {span:.0f} s), default character, "
-          f"{rejected} rejected by the core; target >= {TARGET:g}x real time")
+          f"{rejected} rejected by the core; target >= {TARGET:g}x real time; load average {load}")
     print(f"{'stage':<32} {'wall s':>8} {'us/event':>9} {'x real time':>12}")
     ok = True
     for name, dt, note in rows:

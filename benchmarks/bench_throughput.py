@@ -12,7 +12,14 @@ second. "accepted/s" counts until the server has handled every event sent (what 
 queued in socket buffers when the senders stopped is shown as the drain time). The baseline, in the same run, is the same load on the same server code with the
 mapping replaced by a fixed pose (``bench_latency.py --serve-floor``).
 
-Run: ``python benchmarks/bench_throughput.py [--seconds 30 | --minutes 10]``
+Each input rate (``--rates``, Hz per tablet; default 250 and 750: 5,000 and 15,000 events/s)
+is one pair of rows, floor then posing server. Targets (issue "Hardening", item 7): at 15,000
+offered events/s, >= 15,000 accepted per second (sent / (sending + drain time)); at 5,000/s no
+backlog (the queue drains within a second of the senders stopping). The server publishes
+each character once per batch of queued events (``docs/protocol.md``), so subscribers get
+fewer frames than events when the server is busy.
+
+Run: ``python benchmarks/bench_throughput.py [--seconds 30 | --minutes 10] [--rates 250,750]``
 """
 from __future__ import annotations
 
@@ -120,13 +127,14 @@ def proc_sample(pid: int):
     return rss, (int(parts[11]) + int(parts[12])) / CLK
 
 
-def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -> dict:
+def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str, rate: float) -> dict:
     me = [sys.executable, str(Path(__file__).resolve())]
-    stop = tmp / f"{label}.stop"
+    tag = f"{label}-{rate:g}"
+    stop = tmp / f"{tag}.stop"
     subs = []
     for i in range(args.subscribers):
-        ready = tmp / f"{label}.{i}.ready"
-        out = open(tmp / f"{label}.{i}.out", "w+")
+        ready = tmp / f"{tag}.{i}.ready"
+        out = open(tmp / f"{tag}.{i}.out", "w+")
         p = subprocess.Popen(me + ["--role", "subscriber", "--poses", server.endpoints.poses[0],
                                    "--commands", server.endpoints.commands[0], "--name", name,
                                    "--seconds", str(seconds), "--ready", str(ready), "--stop", str(stop)],
@@ -137,9 +145,9 @@ def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -
         if time.monotonic() > deadline:
             raise RuntimeError("subscribers did not start")
         time.sleep(0.05)
-    send_out = open(tmp / f"{label}.send.out", "w+")
+    send_out = open(tmp / f"{tag}.send.out", "w+")
     snd = subprocess.Popen(me + ["--role", "sender", "--events", server.endpoints.events[0], "--spec", spec,
-                                 "--name", name, "--sources", str(args.sources), "--rate", str(args.rate),
+                                 "--name", name, "--sources", str(args.sources), "--rate", str(rate),
                                  "--seconds", str(seconds)], stdout=send_out)
     samples = []
     t_start = time.monotonic()
@@ -174,7 +182,7 @@ def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -
     ts = np.array([s[0] for s in samples])
     warm = ts > min(10.0, ts[-1] / 5)
     slope = np.polyfit(ts[warm], rss[warm], 1)[0] * 60 if warm.sum() >= 3 else float("nan")
-    return {"label": label, "sent": sent["sent"], "send_s": sent["seconds"], "status": status,
+    return {"label": label, "rate": rate, "sent": sent["sent"], "send_s": sent["seconds"], "status": status,
             "drain": busy_end - sender_done,
             "wall": busy_end - t_start, "cpu": (cpu_end - cpu0) / (busy_end - t_start),
             "rss0": rss0 / 2**20, "rss_max": rss.max(), "rss_end": rss_end / 2**20, "slope": slope,
@@ -183,15 +191,18 @@ def run(server: LocalServer, spec, name, args, seconds, tmp: Path, label: str) -
 
 def report(rows, desc, args, seconds) -> None:
     print("### Sustained input, 10 subscribers, server memory\n")
-    print(f"{desc}; {args.sources} simulated tablets x {args.rate:g} Hz = {args.sources * args.rate:,.0f} "
-          f"events/s offered for {seconds:g} s (baseline: {rows[0]['send_s']:.0f} s); {args.subscribers} "
+    rates = " and ".join(f"{r:g} Hz = {args.sources * r:,.0f} events/s" for r in args.rate_list)
+    print(f"{desc}; {args.sources} simulated tablets x {rates} offered for {seconds:g} s "
+          f"(floor: {min(args.baseline_seconds, seconds):g} s); {args.subscribers} "
           f"subscriber processes; latency = subscriber receive - server receive stamp; "
           f"{os.cpu_count()} CPUs shared by all processes; load average {args.load_before} before, "
           f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after.\n")
-    print("| path | events sent | accepted | rejected | accepted/s | queue drained after the senders stopped (s) "
+    print("| offered | path | events sent | sent/s | accepted | rejected | accepted/s | accepted/s / floor's "
+          "| queue drained after the senders stopped (s) "
           "| frames published | frames per subscriber (min-max) | gaps (all subs) | latency p50 / p99 (ms) "
-          "| server CPU | RSS start / max / end (MB) | RSS slope (MB/min) |")
-    print("|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| server CPU | RSS start / max / end (MB) | RSS slope (MB/min) | target |")
+    print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|")
+    floor_rate = {}
     for r in rows:
         st = r["status"]
         acc = r["accepted"]
@@ -200,10 +211,21 @@ def report(rows, desc, args, seconds) -> None:
         gaps = sum(s["gaps"] for s in r["subs"])
         p50 = np.median([s["p50"] for s in r["subs"]]) * 1e3
         p99 = max(s["p99"] for s in r["subs"]) * 1e3
-        print(f"| {r['label']} | {r['sent']:,} | {acc:,} | {rej:,} | {acc / (r['send_s'] + r['drain']):,.0f} | {r['drain']:.1f} "
+        offered = args.sources * r["rate"]
+        per_s = acc / (r["send_s"] + r["drain"])
+        if r["label"].startswith("floor"):
+            floor_rate[r["rate"]] = per_s
+            target = "-"
+        elif offered >= 15000:
+            target = f">= 15,000 accepted/s: {'met' if per_s >= 15000 else 'NOT met'}"
+        else:
+            target = f"no backlog (drained <= 1 s): {'met' if r['drain'] <= 1.0 else 'NOT met'}"
+        vs = per_s / floor_rate[r["rate"]] if r["rate"] in floor_rate else 1.0
+        print(f"| {offered:,.0f}/s | {r['label']} | {r['sent']:,} | {r['sent'] / r['send_s']:,.0f} | {acc:,} | {rej:,} "
+              f"| {per_s:,.0f} | {vs:.2f} | {r['drain']:.1f} "
               f"| {r['published']:,} "
               f"| {min(fr):,}-{max(fr):,} | {gaps:,} | {p50:.2f} / {p99:.2f} | {r['cpu'] * 100:.0f}% "
-              f"| {r['rss0']:.1f} / {r['rss_max']:.1f} / {r['rss_end']:.1f} | {r['slope']:+.2f} |")
+              f"| {r['rss0']:.1f} / {r['rss_max']:.1f} / {r['rss_end']:.1f} | {r['slope']:+.2f} | {target} |")
     main_row = rows[-1]
     print("\nServer RSS over the posing run:\n")
     print("| t (s) | RSS (MB) | CPU s |")
@@ -221,7 +243,8 @@ def main(argv=None) -> int:
     p.add_argument("--minutes", type=float, default=None, help="posing run length in minutes (overrides --seconds)")
     p.add_argument("--baseline-seconds", type=float, default=10.0, help="floor run length (default 10)")
     p.add_argument("--sources", type=int, default=20)
-    p.add_argument("--rate", type=float, default=250.0, help="Hz per source (default 250)")
+    p.add_argument("--rate", type=float, default=250.0, help="Hz per source (--role sender)")
+    p.add_argument("--rates", default="250,750", help="Hz per source, one pair of runs each (default 250,750)")
     p.add_argument("--subscribers", type=int, default=10)
     p.add_argument("--sample-every", type=float, default=1.0)
     p.add_argument("--shared", default=None)
@@ -233,6 +256,7 @@ def main(argv=None) -> int:
     if args.role == "subscriber":
         return subscriber(args)
     seconds = args.minutes * 60 if args.minutes else args.seconds
+    args.rate_list = [float(x) for x in args.rates.split(",")]
     args.load_before = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
@@ -240,10 +264,11 @@ def main(argv=None) -> int:
         name = spec.split("=")[0] if "=" in spec else spec
         rows = []
         floor_cmd = [sys.executable, str(HERE / "bench_latency.py"), "--serve-floor"]
-        for label, cmd, secs in (("floor (fixed pose)", floor_cmd, min(args.baseline_seconds, seconds)),
-                                 ("posing server", None, seconds)):
+        for rate, label, cmd, secs in [(rate, *run_) for rate in args.rate_list for run_ in (
+                ("floor (fixed pose)", floor_cmd, min(args.baseline_seconds, seconds)),
+                ("posing server", None, seconds))]:
             with LocalServer("--character", spec, command=cmd) as server:
-                r = run(server, spec, name, args, secs, tmp, label)
+                r = run(server, spec, name, args, secs, tmp, label, rate)
                 st = r["status"]
                 r["accepted"] = st["counters"].get("accepted", 0)
                 r["published"] = st["counters"].get("published", 0)
