@@ -439,3 +439,22 @@ def test_a_gateway_whose_server_is_gone_answers_with_errors():
         assert first["type"] == "error" and "did not answer" in first["message"]
     finally:
         gw.stop()
+
+
+def test_a_follower_gets_its_state_with_its_leaders(studio):
+    server, gw, url, _ = studio
+
+    async def go():
+        async with Page(url) as page:
+            await page.send({"type": "request", "op": "follow", "character": "twin", "leader": "default", "id": "f"})
+            assert (await page.reply("f"))["leader"] == "default"
+            try:
+                await page.send({"type": "command", "character": "twin", "command": "reset", "id": "rt"})
+                await page.reply("rt")
+                await draw(page, stroke_messages("cheek_l", t0_ms=60000.0))
+                return await page.state("twin", lambda s: s["regions"]["cheek_l"]["surface"] == "canvas")
+            finally:
+                await page.send({"type": "request", "op": "follow", "character": "twin", "leader": None, "id": "u"})
+                assert (await page.reply("u"))["leader"] is None
+    state = run(go())
+    assert len(state["state"]["world_edit_points"]["cheek_l"]) >= 2
