@@ -68,7 +68,8 @@ def run(args) -> int:
     from service.server import DEFAULT_BASE, Endpoints, PosingServer, ServerOptions, _Rejected
 
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
-                        stream=sys.stderr, format="sketchx serve: %(levelname)s %(message)s")
+                        stream=sys.stderr,
+                        format=f"sketchx {getattr(args, 'command', None) or 'serve'}: %(levelname)s %(message)s")
     eps = Endpoints()
     for base in args.bind or ([] if (args.events_bind and args.commands_bind and args.poses_bind)
                               else [DEFAULT_BASE]):
