@@ -103,7 +103,14 @@ def vector(v, field: str, n: int = 3, *, nonnegative: bool = False, nonzero: boo
     if not isinstance(v, (list, tuple)) or len(v) != n:
         want = "[x, y, z]" if n == 3 else f"a list of {n} numbers"
         raise error(field, f"expected {want}, got {short(v)}")
-    out = tuple(number(c, f"{field}[{i}]", error=error) for i, c in enumerate(v))
+    out = []
+    for i, c in enumerate(v):            # the common case inline (events carry many vectors)
+        t = type(c)
+        if (t is float and math.isfinite(c)) or (t is int and INT_MIN <= c <= INT_MAX):
+            out.append(float(c))
+        else:
+            out.append(number(c, f"{field}[{i}]", error=error))
+    out = tuple(out)
     if nonnegative:
         for i, c in enumerate(out):
             if c < 0:
