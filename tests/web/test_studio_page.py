@@ -35,11 +35,11 @@ playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwri
 # ---------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def studio():
-    """A posing server with two characters (``default`` and ``second``, the default head
-    again) and the gateway in front of it."""
+    """A posing server with the default character (a second one, ``second``, is loaded by the
+    test that needs it, late in the module) and the gateway in front of it."""
     from service.client import Client, LocalServer
     from service.web.gateway import Gateway
-    with LocalServer("--character", "default", "--character", "second=default", cwd=str(ROOT)) as srv:
+    with LocalServer("--character", "default", cwd=str(ROOT)) as srv:
         gw = Gateway(srv.endpoints, host="127.0.0.1", port=0, static_dir=STATIC)
         url = gw.start()
         client = Client(srv.endpoints, timeout=10.0)
@@ -84,7 +84,7 @@ def rest(studio, page):
     """Every character back to rest (and the page showing it); the rest positions."""
     c = studio["client"]
     out = {}
-    for name in ("default", "second"):
+    for name in c.status()["characters"]:
         c.command("reset", character=name, source="test-reset", t=time.monotonic())
         out[name] = c.snapshot(name).positions.copy()
     page.evaluate("() => { for (const s of ['default']) window.sketchx.studio.select(s); }")
@@ -98,7 +98,7 @@ def rest(studio, page):
 
 @pytest.fixture()
 def sub(studio):
-    s = studio["client"].subscribe(["default", "second"])
+    s = studio["client"].subscribe(["default"])
     yield s
     s.close()
 
@@ -189,13 +189,13 @@ def test_page_contract_and_webgl(page, rest):
         return {centre: at(0.5, 0.45), corner: at(0.02, 0.02)};
     }""")
     assert px["centre"][0] > px["corner"][0] + 60, px
-    assert page.evaluate("() => window.sketchx.studio.view.order") == ["default", "second"]
     shot(page, "01-ready")
 
 
 def test_canvas_stroke_poses_only_its_region(page, rest, sub):
     """Draw in [data-canvas=brow_l]: a ZeroMQ subscriber sees only brow_l's joints move; the
-    curve reaches the page (state) and the page measured pointer -> drawn latencies."""
+    curve reaches the page (state) and the page measured pointer -> drawn latencies; Clear
+    region puts brow_l back to rest."""
     r0 = rest["default"]
     brow = set(region_joints(page, "brow_l"))
     box = page.locator('[data-canvas="brow_l"]').bounding_box()
@@ -208,6 +208,11 @@ def test_canvas_stroke_poses_only_its_region(page, rest, sub):
     wait_for(page, "() => window.sketchx.state()?.regions?.brow_l?.surface === 'canvas'")
     shot(page, "02-brow-stroke")
     assert page.evaluate("() => window.sketchx.latency.length") > 0
+    # Clear region (the region the stroke selected): brow_l back to rest, its curve forgotten.
+    assert page.evaluate("() => window.sketchx.selected().region") == "brow_l"
+    page.click('[data-action="clear-region"]')
+    latest(sub, "default", until=lambda p: not np.any(p != r0))
+    wait_for(page, "() => window.sketchx.state().regions.brow_l.surface === null")
 
 
 def needs_command(name):
@@ -362,18 +367,6 @@ def test_save_and_load_a_pose(page, rest, sub):
     latest(sub, "default", until=lambda p: np.allclose(p, posed, atol=1e-6))
 
 
-def test_apply_a_saved_pose_to_the_second_character(page, rest, sub):
-    """Apply a pose saved on `default` to `second` (retargeting, "sketch once, use many")."""
-    needs_command("apply_state")
-    r0 = rest["second"]
-    posed = save_smile(page, sub)
-    page.select_option('[data-field="apply-target"]', "second")
-    page.click('[data-poses] li[data-pose="smile"] [data-action="apply-pose"]')
-    pos, _ = latest(sub, "second", until=lambda p: bool(np.any(p != r0)))
-    assert np.allclose(pos, posed, atol=1e-6)   # the same head: the same pose
-    shot(page, "09-pose-applied")
-
-
 def test_mirror_a_region_onto_its_twin(page, rest, sub):
     """Draw the left brow, "Mirror region": the right brow takes the mirrored pose (x -> -x)."""
     needs_command("mirror_region")
@@ -472,3 +465,23 @@ def test_pen_tablet_replay_shows_on_the_page(page, studio, rest, sub, shared_ass
     assert proc.returncode == 0, err
     pos, changed = latest(sub, "default")
     assert pos is not None and changed
+
+
+def test_apply_a_saved_pose_to_the_second_character(page, studio, rest):
+    """A second character loaded into the running server by another client joins the 3D view
+    (side by side); a pose saved on `default` applied to it (retargeting, "sketch once, use
+    many"). Late in the module: two heads make every later frame dearer."""
+    needs_command("apply_state")
+    studio["client"].load_character("default", name="second")
+    wait_for(page, "() => window.sketchx.studio.view.order.join() === 'default,second'", timeout=30000)
+    r0 = studio["client"].snapshot("second").positions.copy()
+    sub = studio["client"].subscribe(["default", "second"])
+    try:
+        posed = save_smile(page, sub)
+        page.select_option('[data-field="apply-target"]', "second")
+        page.click('[data-poses] li[data-pose="smile"] [data-action="apply-pose"]')
+        pos, _ = latest(sub, "second", until=lambda p: bool(np.any(p != r0)))
+        assert np.allclose(pos, posed, atol=1e-6)   # the same head: the same pose
+        shot(page, "09-pose-applied")
+    finally:
+        sub.close()

@@ -26,6 +26,7 @@ export class LayoutView {
     this.overlay = document.createElement("canvas");
     this.overlay.className = "layout-overlay";
     this.dirty = true;
+    root.addEventListener("contextmenu", (e) => e.preventDefault());   // no long-press menu on touch
     new ResizeObserver(() => this.fit()).observe(root.parentElement);
   }
 

@@ -38,6 +38,7 @@ class Studio {
     this.conn.on("sample", (m) => this.layout.echo(m));
     this.conn.on("hello", (m) => { this.source = m.source; this.leaders = m.leaders || this.leaders; for (const c of m.characters || []) this.ensure(c); });
     this.conn.on("error", (m) => this.error(m));
+    this.conn.on("rig", (m) => this.reload(m.character));
     this.conn.on("ack", () => { this.diag.acks++; });
     this.conn.on("close", () => this.status("disconnected: reload the page", true));
     for (const name of session.characters) await this.ensure(name);
@@ -69,6 +70,16 @@ class Studio {
       })());
     }
     return this.loading.get(name);
+  }
+
+  /** A character was (re)loaded with another rig: fetch its description again. */
+  async reload(name) {
+    if (!this.characters.has(name)) { this.ensure(name); return; }
+    this.loading.delete(name);
+    this.characters.delete(name);
+    this.view.remove(name);
+    await this.ensure(name);
+    if (this.selected === name || !this.selected) this.select(name);
   }
 
   async refreshSession() {

@@ -34,7 +34,14 @@ export class FaceView {
     const first = this.cameras.values().next().value;
     if (first) { cam.yaw = first.yaw; cam.pitch = first.pitch; }
     this.cameras.set(character.name, cam);
-    this.order.push(character.name);
+    if (!this.order.includes(character.name)) this.order.push(character.name);
+    this.dirty = true;
+  }
+
+  remove(name) {
+    this.order = this.order.filter((n) => n !== name);
+    this.cameras.delete(name);
+    this.renderer.meshes.delete(name);
     this.dirty = true;
   }
 
