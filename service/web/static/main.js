@@ -51,7 +51,12 @@ class Studio {
     // Ready: every character loaded and the pose stream subscribed (the socket is open).
     this.diag.ready = true;
     document.documentElement.dataset.ready = "true";
-    this.status(`ready · ${this.characters.size} character${this.characters.size > 1 ? "s" : ""}`);
+    this.readyStatus();
+  }
+
+  readyStatus() {
+    const n = this.characters.size;
+    this.status(`ready · ${n} character${n > 1 ? "s" : ""}`);
   }
 
   /** Load a character the page does not know yet (first time only). */
@@ -66,6 +71,7 @@ class Studio {
         this.characters.set(name, ch);
         this.view.add(ch);
         this.panels.charactersChanged();
+        if (this.diag.ready) this.readyStatus();
         return ch;
       })());
     }
