@@ -144,6 +144,7 @@ class PosingServer:
         self.processing = collections.deque(maxlen=4096)  # seconds per event, receive -> published
         self.recorder = None
         self.recording_path = None
+        self.library = None           # a characters.library.PoseLibrary: saved poses and keys on disk
         self._buckets = {}
         self._pending = None      # during a batch of events: name -> _Batched (what to publish)
         self._batch_echoes = []   # during a batch: the echoes, published after the frames
@@ -194,6 +195,8 @@ class PosingServer:
         if leader is not None:
             self.set_leader(slot, leader)
         self.slots[name] = slot
+        if self.library is not None:
+            self.library.restore(name, slot.session)
         slot.seq += 1
         rig_changed = RigChanged(name, slot.seq, self.epoch, time.time(), len(character.rig), slot.rig)
         rig_changed.send(self.poses)
@@ -371,6 +374,8 @@ class PosingServer:
         self.counters["accepted"] += 1
         if event.kind == "sample":
             self._track_stroke(slot, event, ts)
+        elif self.library is not None:
+            self._keep_in_library(slot, event)
         seq = None if pose is None else self._publish_all(slot, event.t, ts, pose)
         self._echo(slot, event, ts, seq)
         return seq
@@ -385,6 +390,15 @@ class PosingServer:
                 "rejected", f"no pose {event.args['name']!r} saved on character {event.args['from']!r}", "from"))
         state = {"regions": {k: v for k, v in saved["regions"].items() if k in slot.session.regions}}
         return dataclasses.replace(event, command="apply_state", args={"state": validate_state(state)})
+
+    def _keep_in_library(self, slot, event) -> None:
+        """Write a saved pose or the keys to the library; a failed write is logged, not fatal."""
+        try:
+            self.library.after_command(event, slot.name, slot.session,
+                                       {n: s.session for n, s in self.slots.items()})
+        except (OSError, SketchxError) as e:
+            log.error("library %s: could not keep %s: %s", self.library.folder, event.command, e)
+            self.counters["library_errors"] += 1
 
     def _echo(self, slot, event, ts, seq, rejected=None):
         """Publish what became of an event (:class:`EventEcho`); returns ``rejected``.
@@ -626,7 +640,8 @@ class PosingServer:
     def op_list_poses(self, body, ts) -> dict:
         s = self._slot(body)
         return {"character": s.name, "poses": sorted(s.session.saved_poses),
-                "keys": sorted(float(k) for k in s.session.keys)}
+                "keys": sorted(float(k) for k in s.session.keys),
+                "library": None if self.library is None else str(self.library.folder)}
 
     def op_record(self, body, ts) -> dict:
         on = body.get("on")

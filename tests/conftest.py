@@ -37,6 +37,19 @@ def require_tools(*names: str, why: str) -> list:
     return found
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_data_home(tmp_path_factory):
+    """Servers started by tests keep their default pose library in a folder of this run, never in
+    the user's ``$XDG_DATA_HOME``."""
+    old = os.environ.get("XDG_DATA_HOME")
+    os.environ["XDG_DATA_HOME"] = str(tmp_path_factory.mktemp("data-home"))
+    yield
+    if old is None:
+        os.environ.pop("XDG_DATA_HOME", None)
+    else:
+        os.environ["XDG_DATA_HOME"] = old
+
+
 @pytest.fixture(scope="session")
 def shared_assets() -> Path:
     """``../shared/assets``; tests that use it skip with a reason when it is absent."""

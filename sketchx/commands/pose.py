@@ -4,13 +4,16 @@
 
     sketchx pose apply POSE [--character C] [--out POSITIONS.json] [--json]
     sketchx pose mirror POSE --out MIRRORED.pose.json [--region brow_l ...] [--character C]
+    sketchx pose list [--library DIR] [--json]
 
 ``apply`` maps the pose's edit points into the character's deformation spaces (the character
 need not be the one the pose was made on: retargeting) and prints the joint world positions,
 one ``name x y z`` line per joint, or writes them as JSON (``sketchx-positions``) with ``--out``.
 ``mirror`` copies each ``--region``'s pose, mirrored, onto its twin (``brow_l`` -> ``brow_r``);
 without ``--region`` the whole pose is mirrored. ``--character`` supplies the twin regions'
-joint counts and canvases (otherwise the names' side tokens are swapped).
+joint counts and canvases (otherwise the names' side tokens are swapped). ``list`` shows a pose
+library (``sketchx serve --library``; default: the user's, ``$XDG_DATA_HOME/sketchx/library``):
+its poses and the keys kept per character.
 """
 from __future__ import annotations
 
@@ -41,10 +44,14 @@ def add_arguments(parser) -> None:
                    help="region to mirror onto its twin (repeatable); default: mirror the whole pose")
     m.add_argument("--character", "-c", help="character whose setup names the twins' canvases")
     m.add_argument("--out", "-o", required=True, metavar="OUT.pose.json", help="where to write the result")
+    ls = sub.add_parser("list", help="list the poses and keys of a pose library")
+    ls.add_argument("--library", "-l", metavar="DIR",
+                    help="the library folder (default: $XDG_DATA_HOME/sketchx/library)")
+    ls.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args) -> int:
-    return {"apply": _apply, "mirror": _mirror}[args.pose_command](args)
+    return {"apply": _apply, "mirror": _mirror, "list": _list}[args.pose_command](args)
 
 
 def _load(spec):
@@ -117,4 +124,29 @@ def _mirror(args) -> int:
     write_pose(args.out, state, character=character)
     done = ", ".join(args.region) if args.region else "every region"
     print(f"wrote {args.out}: mirrored {done} ({len(state['regions'])} regions set)", file=sys.stderr)
+    return 0
+
+
+def _list(args) -> int:
+    from characters.library import default_library, open_library
+    library = open_library(args.library or default_library())
+    poses = library.poses()
+    keys = {name: library.keys(name) for name in library.key_files()}
+    if args.json:
+        print(json.dumps({"library": str(library.folder),
+                          "poses": [{"name": p.name, "file": str(p.path), "regions": sorted(p.state["regions"]),
+                                     "setup": p.setup, "character": p.character} for p in poses],
+                          "keys": {c: sorted(k) for c, k in keys.items()},
+                          "problems": library.problems}))
+        return 0
+    print(f"library {library.folder}" + ("" if library.folder.is_dir() else " (empty: not created yet)"))
+    print(f"poses ({len(poses)}):")
+    for p in poses:
+        made = f"made on {p.character!r}" if p.character else "made on ?"
+        print(f"  {p.name:<24} {len(p.state['regions']):>2} regions  {made}, setup {p.setup!r}")
+    print(f"keys ({sum(len(k) for k in keys.values())}):")
+    for c, k in keys.items():
+        print(f"  {c:<24} {len(k):>2} keys at " + ", ".join(f"{t:g}" for t in sorted(k)) + " s")
+    for problem in library.problems:
+        print(f"  skipped {problem}", file=sys.stderr)
     return 0

@@ -32,6 +32,10 @@ def add_arguments(p) -> None:
         p.add_argument(f"--{sock}-bind", action="append", default=[], metavar="ENDPOINT",
                        help=f"an extra endpoint for the {sock} socket")
     p.add_argument("--record", metavar="FILE", help="record every accepted event to FILE")
+    p.add_argument("--library", metavar="DIR",
+                   help="pose library: every save_pose and set_key is written here and loaded at start "
+                        "(default: REC.library/ beside --record REC, else $XDG_DATA_HOME/sketchx/library)")
+    p.add_argument("--no-library", action="store_true", help="keep saved poses and keys in memory only")
     p.add_argument("--ready-file", metavar="FILE", help="write the ready JSON (endpoints) here")
     p.add_argument("--max-message", type=int, default=None, metavar="BYTES",
                    help="largest accepted event/request (default 65536)")
@@ -105,6 +109,9 @@ def run(args) -> int:
     opts.publish_every_event = args.publish_every_event
     server = PosingServer(eps, options=opts)
     gateway = None
+    if not args.no_library:
+        from characters.library import default_library, open_library
+        server.library = open_library(args.library or default_library(args.record))
     try:
         try:
             for i, (name, ch) in enumerate(characters):
@@ -116,7 +123,8 @@ def run(args) -> int:
             raise CliError(r.message) from None
         gc.freeze()  # the loaded characters are permanent: keep them out of GC passes (tail latency)
         ready = {"ready": True, "epoch": server.epoch, "endpoints": server.bound.to_map(),
-                 "characters": names, "recording": server.recording_path}
+                 "characters": names, "recording": server.recording_path,
+                 "library": None if server.library is None else str(server.library.folder)}
         if http is not None:  # the studio: a client of this server's sockets, in this process
             from service.web.gateway import Gateway
             gateway = Gateway(server.bound, *http, characters=dict(characters))
