@@ -1,21 +1,16 @@
-"""A small headless software renderer: triangles -> PNG, numpy only (no display, no GPU).
+"""A small headless software renderer: triangles -> PNG (no display, no GPU).
 
-Used to draw the pictures in ``docs/images/`` (the default character at rest and posed by
-strokes). A pinhole (or orthographic) camera frames the mesh, by default from +Z (the face);
-triangles are rasterised into a z-buffer with smooth Lambert shading (per vertex, interpolated)
-from two lights that follow the camera; per-vertex colours are optional; joints can be drawn as
-dots on top; the image is supersampled, then averaged down for smooth edges. The PNG is written
-with ``zlib`` and ``struct`` (8-bit RGB, one IDAT chunk).
-
-Regenerate the documentation pictures with ``python -m characters.render`` (see
-:func:`render_docs_images`).
+Draws any character in any pose (``sketchx render``) and the pictures in ``docs/images/``
+(:func:`render_docs_images`, run by ``sketchx render --docs``; never by default). A pinhole (or
+orthographic) camera frames the mesh from one of :data:`VIEWS` (default the front, looking
+along -Z at the face); triangles are rasterised with numpy into a z-buffer with smooth Lambert
+shading (per vertex, interpolated) from two lights that follow the camera; per-vertex colours
+are optional; joints can be drawn as dots on top; the image is supersampled, then averaged down
+for smooth edges. The PNG is written by Pillow.
 """
 from __future__ import annotations
 
-import argparse
-import struct
-import sys
-import zlib
+import io
 from pathlib import Path
 
 import numpy as np
@@ -31,28 +26,33 @@ LIGHTS = (  # (direction towards the light in camera axes: right, up, towards th
 AMBIENT = 0.18
 
 
-def write_png(path, rgb: np.ndarray) -> None:
-    """Write an 8-bit RGB image.
+#: Named camera views: (direction the camera looks along, up). The face looks along +Z, so the
+#: front view looks along -Z; ``side`` is from the character's left (+X), ``three-quarter``
+#: from halfway between the front and the left.
+VIEWS = {
+    "front": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+    "side": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+    "three-quarter": ((-0.7071067811865476, 0.0, -0.7071067811865476), (0.0, 1.0, 0.0)),
+}
+
+
+def write_png(path, rgb: np.ndarray) -> Path:
+    """Write an 8-bit RGB image as PNG (Pillow; temporary file, then rename).
 
     Parameters
     ----------
     path : str or Path
     rgb : (H, W, 3) uint8
     """
+    from PIL import Image
+
+    from .atomicfile import write_bytes_atomic
     rgb = np.ascontiguousarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
-    h, w, _ = rgb.shape
-    raw = np.concatenate([np.zeros((h, 1), np.uint8), rgb.reshape(h, w * 3)], axis=1).tobytes()
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
-
-    png = (b"\x89PNG\r\n\x1a\n"
-           + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 9))
-           + chunk(b"IEND", b""))
-    Path(path).write_bytes(png)
+    buf = io.BytesIO()
+    Image.fromarray(rgb, "RGB").save(buf, format="PNG", optimize=True)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def look_at_camera(vertices: np.ndarray, view=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0),
@@ -227,15 +227,35 @@ def render_png(vertices, faces, path, *, joints=None, size=(512, 512), **options
     return Path(path)
 
 
-def render_docs_images(out_dir="docs/images", size=(512, 512)) -> list:
-    """Draw the documentation pictures of the default character into ``out_dir``:
-    ``default-character.png`` (rest, joints as dots, the root ``head`` in blue),
-    ``default-posed.png`` and ``default-posed-joints.png`` (posed by strokes through the real
-    posing session, see :mod:`characters.default_head.demo_pose`) and
-    ``default-side.png`` (rest, from the character's left). Returns the written paths."""
+def render_character(character, path, *, positions=None, rotations=None, view: str = "front",
+                     size: int = 512, joints: bool = False, colours=None) -> Path:
+    """A PNG of ``character`` posed at joint ``positions`` (J, 3) (default: rest) with optional
+    ``rotations`` (J, 4), seen from ``view`` (a name of :data:`VIEWS`), ``size`` pixels square;
+    ``joints`` draws the joints as dots (the root in blue)."""
+    from core import skinning
+    if view not in VIEWS:
+        raise ValueError(f"view: {view!r} is not one of {list(VIEWS)}")
+    if positions is None:
+        positions = character.rig.rest_positions
+    vertices = skinning.skin(character, positions, rotations)
+    direction, up = VIEWS[view]
+    return render_png(vertices, character.faces, path, joints=positions if joints else None,
+                      size=(int(size), int(size)), view=direction, up=up, colours=colours)
+
+
+def render_docs_images(out_dir, size=(512, 512), assets=None) -> list:
+    """Draw the documentation pictures into ``out_dir`` (no default: ``sketchx render --docs``
+    passes the checkout's ``docs/images``): ``default-character.png`` (rest, joints as dots, the
+    root ``head`` in blue), ``default-posed.png`` and ``default-posed-joints.png`` (posed by
+    strokes through the real posing session, see :mod:`characters.default_head.demo_pose`),
+    ``default-side.png`` (rest, from the character's left); with ``assets`` (the shared test
+    assets folder) also ``lee-perry-smith-rig.png`` / ``-posed.png`` and ``makehuman-face-rig.png``
+    / ``-posed.png``, posed with the default's example expression retargeted by pose state.
+    Returns the written paths."""
     from characters import load_character
-    from characters.default_head.demo_pose import posed_example
+    from characters.default_head.demo_pose import example_session, posed_example
     from characters.default_head.paint import paint
+    from core.posing import PosingSession
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -243,7 +263,7 @@ def render_docs_images(out_dir="docs/images", size=(512, 512)) -> list:
     colours = paint(ch.vertices)
     rest = ch.rig.rest_positions
     vertices, positions = posed_example(ch)
-    return [
+    written = [
         render_png(ch.vertices, ch.faces, out / "default-character.png", joints=rest, size=size,
                    colours=colours),
         render_png(vertices, ch.faces, out / "default-posed.png", size=size, colours=colours),
@@ -252,18 +272,16 @@ def render_docs_images(out_dir="docs/images", size=(512, 512)) -> list:
         render_png(ch.vertices, ch.faces, out / "default-side.png", size=size, colours=colours,
                    view=(-1.0, 0.0, 0.0)),
     ]
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m characters.render",
-                                     description="Regenerate the pictures in docs/images/.")
-    parser.add_argument("--out", default="docs/images", help="output folder (default: docs/images)")
-    parser.add_argument("--size", type=int, default=512, help="image width and height in pixels")
-    args = parser.parse_args(argv)
-    for p in render_docs_images(args.out, (args.size, args.size)):
-        print(p)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    if assets is not None:
+        from characters.autorig import lee_perry_smith_character
+        from characters.makehuman import makehuman_face
+        posed_state = example_session(ch).state()
+        for name, other in (("lee-perry-smith", lee_perry_smith_character(Path(assets) / "lee-perry-smith" / "LeePerrySmith.glb")),
+                            ("makehuman-face", makehuman_face(Path(assets) / "makehuman"))):
+            written.append(render_character(other, out / f"{name}-rig.png", joints=True, size=size[0]))
+            s = PosingSession(other)
+            shared = {r: e for r, e in posed_state["regions"].items() if r in s.regions}
+            pose = s.load_state({"version": posed_state["version"], "regions": shared})
+            written.append(render_character(other, out / f"{name}-posed.png", positions=pose.positions,
+                                            rotations=pose.rotations, size=size[0]))
+    return written

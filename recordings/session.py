@@ -113,18 +113,25 @@ class Take:
             raise ValueError(f"fps: expected a number > 0, got {fps}")
         if len(self.times) == 0:
             raise SessionError("the session moved no joint (no pose to export)")
-        order = np.argsort(self.times, kind="stable")
-        times, positions = self.times[order] - self.start, self.positions[order]
-        end = float(times[-1])
+        end = float(np.max(self.times) - self.start)
         frames = np.arange(0, int(np.floor(end * fps + 1e-9)) + 1) / fps
         if end - frames[-1] > 0.5 / fps:
             frames = np.append(frames, end)
         elif frames[-1] != end:
             frames[-1] = end
-        index = np.searchsorted(times, frames, side="right") - 1
+        return frames, self.positions_at(frames, rest)
+
+    def positions_at(self, times, rest) -> np.ndarray:
+        """(F, J, 3) the pose stream at ``times`` (F,) seconds from the first event: the last pose
+        at or before each time, ``rest`` (J, 3) before the first pose."""
+        order = np.argsort(self.times, kind="stable")
+        index = np.searchsorted(self.times[order] - self.start, np.asarray(times, dtype=np.float64),
+                                side="right") - 1
         rest = np.asarray(rest, dtype=np.float64)
-        out = np.where(index[:, None, None] >= 0, positions[np.maximum(index, 0)], rest[None])
-        return frames, out
+        if len(order) == 0:
+            return np.broadcast_to(rest, (len(index),) + rest.shape).copy()
+        chosen = self.positions[order][np.maximum(index, 0)]
+        return np.where(index[:, None, None] >= 0, chosen, rest[None])
 
     def animation(self, fps: float, interpolation: str = "linear") -> Animation:
         """The session's keys as an :class:`Animation` (SessionError when it set none)."""

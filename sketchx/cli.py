@@ -23,6 +23,7 @@ SUBCOMMANDS = [
     "sketchx.commands.character",
     "sketchx.commands.pose",
     "sketchx.commands.export",
+    "sketchx.commands.render",
     "sketchx.commands.devices",
     "sketchx.commands.record",
     "sketchx.commands.recording",

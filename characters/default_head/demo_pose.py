@@ -66,6 +66,18 @@ def stroke_for(session: PosingSession, region: str, targets: dict, stroke_id: in
             for i, (ph, (x, y)) in enumerate(zip(phases, pts))]
 
 
+def example_session(character, expression=None) -> PosingSession:
+    """A posing session of ``character`` (the default head, or one with its setup) posed by the
+    example strokes."""
+    session = PosingSession(character)
+    t = 0.0
+    for k, (region, targets) in enumerate((expression or EXPRESSION).items(), start=1):
+        for sample in stroke_for(session, region, targets, k, t):
+            session.apply(sample)
+        t += 1.0
+    return session
+
+
 def posed_example(character, expression=None):
     """Pose ``character`` (the default head, or one with its setup) with the example strokes.
 
@@ -74,11 +86,5 @@ def posed_example(character, expression=None):
     vertices : (V, 3) float, the skinned active mesh
     positions : (J, 3) float, joint world positions
     """
-    session = PosingSession(character)
-    t = 0.0
-    for k, (region, targets) in enumerate((expression or EXPRESSION).items(), start=1):
-        for sample in stroke_for(session, region, targets, k, t):
-            session.apply(sample)
-        t += 1.0
-    positions = session.positions
+    positions = example_session(character, expression).positions
     return skinning.skin(character, positions), positions

@@ -241,19 +241,15 @@ def test_example_expression_through_the_posing_session(ch):
 
 @pytest.mark.parametrize("orthographic", [False, True])
 def test_render_png_writes_a_picture_of_the_face(ch, tmp_path, orthographic):
-    import struct
-    import zlib
+    from PIL import Image
     from characters.default_head.paint import paint
     from characters.render import BACKGROUND, render_png
     path = render_png(ch.vertices, ch.faces, tmp_path / "head.png", joints=ch.rig.rest_positions,
                       size=(64, 48), colours=paint(ch.vertices), orthographic=orthographic)
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    width, height = struct.unpack(">II", data[16:24])
-    assert (width, height) == (64, 48)
-    idat = data[data.index(b"IDAT") + 4:data.index(b"IEND") - 8]
-    raw = np.frombuffer(zlib.decompress(idat), np.uint8).reshape(48, 1 + 64 * 3)
-    rgb = raw[:, 1:].reshape(48, 64, 3)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with Image.open(path) as im:
+        assert im.size == (64, 48) and im.mode == "RGB"
+        rgb = np.asarray(im)
     background = np.rint(np.array(BACKGROUND) * 255)
     covered = np.any(np.abs(rgb.astype(float) - background) > 3, axis=2)
     assert covered[24, 32]                      # the face is in the middle
