@@ -182,6 +182,20 @@ def _is_makehuman_rig(doc: dict) -> bool:
         isinstance(b, dict) and "head" in b and "tail" in b for b in doc.values())
 
 
+def _own_skin(mesh):
+    """The skin of a skinned glTF ``mesh`` (:class:`characters.gltf_import.GltfSkin`), else None."""
+    from characters import CharacterFileError
+    from characters.gltf_import import read_gltf_skin
+    if mesh.suffix.lower() not in (".glb", ".gltf"):
+        return None
+    try:
+        return read_gltf_skin(mesh)
+    except CharacterFileError as e:
+        if e.field == "skins":          # no skinned mesh: rig it like any other mesh
+            return None
+        raise
+
+
 def _init(args) -> int:
     from characters.atomicfile import write_all
     from characters.autorig import JAW_RADIUS, auto_face_rig, propose_setup
@@ -194,10 +208,18 @@ def _init(args) -> int:
     mesh = Path(args.mesh)
     out = Path(args.out)
     name = args.name or mesh.stem
-    built = None
+    built = rig_doc = None
     try:
         vertices, faces = read_mesh(mesh)
-        if args.joints:
+        skin = None if args.joints else _own_skin(mesh)
+        if skin is not None:
+            from core.character import Rig
+            rig = Rig(skin.joint_names, skin.parents, skin.rest_world)
+            setup = propose_setup(rig.joint_names, rig.parents, rig.rest_positions, name=f"{name}-setup")
+            vertices, faces = skin.vertices, skin.faces
+            rig_doc, weights = {"from": "skin"}, {"from": "skin"}
+            how = f"the file's own skin kept ({len(rig)} joints, its weights); regions proposed from its bones"
+        elif args.joints:
             doc = read_json(args.joints)
             if _is_makehuman_rig(doc):
                 name = args.name or "makehuman-face"
@@ -231,7 +253,7 @@ def _init(args) -> int:
     else:
         doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": name,
                "mesh": {"path": os.path.relpath(os.path.abspath(mesh), os.path.abspath(out))},
-               "rig": rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
+               "rig": rig_doc or rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
         write_all([(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
                    (manifest, lambda p: p.write_text(dumps(doc) + "\n", encoding="utf-8"))])
     print(f"{name}: {len(vertices)} vertices, {len(faces)} triangles; {how}")

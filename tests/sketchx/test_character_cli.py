@@ -155,3 +155,28 @@ def test_init_makehuman_face(capsys, tmp_path, shared_assets):
     assert c.rig_hash() == ref.rig_hash() and c.setup_hash() == ref.setup_hash()
     rc, out, _ = run(capsys, "character", "check", str(tmp_path / "mh" / "makehuman-face.character.json"))
     assert rc == 0 and "regions    11: brow_r(2)" in out
+
+
+def test_init_on_a_skinned_gltf_keeps_its_skin_and_proposes_regions_from_its_bones(tmp_path, shared_assets, capsys):
+    """Every Khronos sample skin (CesiumMan, Fox, RiggedSimple: CC-BY 4.0; SimpleSkin: CC0):
+    ``character init`` writes ``"rig": {"from": "skin"}`` and the skin's weights, and regions
+    proposed from the bones' names and positions; the character loads with the file's own rig."""
+    for path in sorted((shared_assets / "gltf-skins").glob("*.gl*")):
+        out = tmp_path / path.stem
+        assert main(["character", "init", str(path), "--out", str(out)]) == 0
+        said = capsys.readouterr().out
+        assert "the file's own skin kept" in said
+        manifest = out / f"{path.stem}.character.json"
+        doc = json.loads(manifest.read_text())
+        assert doc["rig"] == {"from": "skin"} and doc["weights"] == {"from": "skin"}
+        made, bare = load_character(manifest), load_character(path)
+        assert made.rig.joint_names == bare.rig.joint_names
+        assert np.array_equal(made.rig.rest_world, bare.rig.rest_world)
+        assert np.array_equal(made.vertices, bare.vertices)
+        assert (made.weights != bare.weights).nnz == 0
+        assert made.setup.regions and all(j in made.rig.joint_names for r in made.setup.regions for j in r.joints)
+        assert main(["character", "check", str(manifest)]) == 0
+        capsys.readouterr()
+    cesium = load_character(tmp_path / "CesiumMan" / "CesiumMan.character.json")
+    names = {r.name: r.joints for r in cesium.setup.regions}
+    assert "skeleton_arm_joint_r" in names and "skeleton_arm_joint_l" in names     # sides by name
