@@ -335,12 +335,42 @@ def load_character_file(path) -> Character:
             meta["skin"] = rig_spec["skin"]
     if layout:
         meta["layout"] = layout
-    return _character(path, name, vertices, faces, rig, weights, setup, meta)
+    return _character(path, name, vertices, faces, rig, weights, setup, meta,
+                      _metres_per_unit(path, doc, mesh_path))
 
 
-def _character(path, name, vertices, faces, rig, weights, setup, meta) -> Character:
+GLTF_SUFFIXES = (".glb", ".gltf")
+
+
+def _metres_per_unit(path, doc: dict, mesh_path) -> float:
+    """The manifest's ``metres_per_unit``: glTF meshes are in metres (glTF 2.0: "the units for
+    all linear distances are meters"), so 1; other meshes say it, 1 when left out."""
+    gltf = Path(mesh_path).suffix.lower() in GLTF_SUFFIXES
+    value = doc.get("metres_per_unit", 1.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise CharacterFileError(path, f"expected a number > 0 (metres per mesh unit), got {value!r}",
+                                 "metres_per_unit")
+    if gltf and value != 1:
+        raise CharacterFileError(path, f"a glTF mesh is in metres (glTF 2.0), so 1, not {value!r}; scale "
+                                 "the file itself to change its size", "metres_per_unit")
+    return float(value)
+
+
+def guess_metres_per_unit(vertices) -> tuple:
+    """``(metres per unit, why)`` for a mesh whose file does not say its units: the power of ten
+    that makes the mesh's height nearest to 1 m (between a head, 0.25 m, and a body, 1.8 m)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    height = float(np.ptp(v[:, 1])) if len(v) else 0.0
+    if not height > 0:
+        return 1.0, "a flat mesh: assumed metres"
+    k = int(np.round(-np.log10(height)))
+    mpu = 10.0 ** k
+    return mpu, f"the mesh is {height:.4g} units tall: {height * mpu:.3g} m at {mpu:g} m per unit"
+
+
+def _character(path, name, vertices, faces, rig, weights, setup, meta, metres_per_unit=1.0) -> Character:
     try:
-        return Character(name, vertices, faces, rig, weights, setup, meta)
+        return Character(name, vertices, faces, rig, weights, setup, meta, metres_per_unit)
     except CharacterError as e:
         raise CharacterFileError(path, str(e)) from None
 
@@ -454,8 +484,8 @@ def save_character(character: Character, target, *, layout: dict | None = None) 
     if layout is None:
         layout = character.metadata.get("layout")
     doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": character.name,
-           "mesh": {"path": mesh_name}, "rig": rig_to_dict(character.rig),
-           "weights": {"path": weights_name}, "setup": setup_name}
+           "mesh": {"path": mesh_name}, "metres_per_unit": character.metres_per_unit,
+           "rig": rig_to_dict(character.rig), "weights": {"path": weights_name}, "setup": setup_name}
     meta = _jsonable(character.metadata)
     if meta:
         doc["metadata"] = meta

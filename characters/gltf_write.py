@@ -29,6 +29,7 @@ hierarchy are kept as they are. What changes:
 from __future__ import annotations
 
 import base64
+import dataclasses
 import mimetypes
 from pathlib import Path
 from urllib.parse import unquote
@@ -37,7 +38,7 @@ import numpy as np
 import pygltflib
 from scipy.spatial.transform import Rotation
 
-from core.character import Character
+from core.character import Character, Rig
 
 from . import CharacterFileError
 from .atomicfile import write_bytes_atomic
@@ -217,10 +218,20 @@ def build_from_source(character: Character, source, times, positions, *, node_po
 # --------------------------------------------------------------------------- writing files
 def build(character: Character, times, positions, **kwargs) -> pygltflib.GLTF2:
     """The glTF document of ``character`` animated through ``positions``: from its source glTF
-    when it has one (:func:`build_from_source`), else a new one (:func:`build_gltf`)."""
+    when it has one (:func:`build_from_source`), else a new one (:func:`build_gltf`), in metres
+    (a character of ``metres_per_unit`` s is scaled by s: glTF's unit is the metre)."""
     source = source_gltf(character)
-    if source is not None:
+    if source is not None:                        # glTF characters are metres already
         return build_from_source(character, source, times, positions, **kwargs)
+    s = character.metres_per_unit
+    if s != 1.0:                                  # glTF is metres: scale the mesh, rig and frames
+        rest = character.rig.rest_world.copy()
+        rest[:, :3, 3] *= s
+        character = dataclasses.replace(character, vertices=character.vertices * s, metres_per_unit=1.0,
+                                        rig=Rig(character.rig.joint_names, character.rig.parents, rest))
+        positions = np.asarray(positions, dtype=np.float64) * s
+        if kwargs.get("node_positions") is not None:
+            kwargs["node_positions"] = np.asarray(kwargs["node_positions"], dtype=np.float64) * s
     return build_gltf(character, times, positions, **kwargs)
 
 

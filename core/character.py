@@ -229,6 +229,9 @@ class Character:
     rig : Rig
     weights : (V, J) scipy.sparse or dense float, rows sum to 1
     setup : Setup, every joint it names exists in the rig
+    metadata : dict, free-form (where the files came from, ...)
+    metres_per_unit : float > 0, the length of one unit of the mesh and rig in metres. Positions
+        everywhere (poses, the wire, pose files' d) are in these units; multiply by it for metres.
     """
 
     name: str
@@ -238,8 +241,13 @@ class Character:
     weights: scipy.sparse.csr_matrix
     setup: Setup
     metadata: dict = field(default_factory=dict)
+    metres_per_unit: float = 1.0
 
     def __post_init__(self):
+        mpu = self.metres_per_unit
+        if isinstance(mpu, bool) or not isinstance(mpu, (int, float)) or not np.isfinite(mpu) or mpu <= 0:
+            raise CharacterError(f"character {self.name!r}.metres_per_unit: expected a number > 0, got {mpu!r}")
+        object.__setattr__(self, "metres_per_unit", float(mpu))
         v = np.ascontiguousarray(self.vertices, dtype=np.float64)
         f = np.ascontiguousarray(self.faces, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0 or not np.all(np.isfinite(v)):

@@ -178,24 +178,25 @@ class PoseFrame:
 
     0. topic: ``pose/<character>`` (UTF-8)
     1. header: msgpack map ``{v, type: "pose", character, seq, epoch, t, ts, changed,
-       joints, rig, layout}``
+       joints, rig, layout, units}`` (``units``: metres per character unit)
     2. joint data: ``joints * 3`` little-endian float32, (x, y, z) per joint in rig order,
-       metres, world frame (layout ``p3``, topic ``pose/``); or, with ``trs`` (topic
+       character units (times ``units``: metres), world frame (layout ``p3``, topic ``pose/``); or, with ``trs`` (topic
        ``trs/``, layout ``p3q4t3q4``), ``joints * 14`` float32 per joint: world position,
        world rotation (x y z w), local translation, local rotation (x y z w).
 
     ``positions`` : (J, 3) float32; ``trs`` : (J, 14) float32 or None.
     """
 
-    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions", "trs")
+    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions", "trs", "units")
     type = "pose"
 
     def __init__(self, character: str, seq: int, epoch: int, t: float, ts: float,
-                 changed, rig: str, positions, trs=None):
+                 changed, rig: str, positions, trs=None, units: float = 1.0):
         self.character, self.seq, self.epoch = character, seq, epoch
         self.t, self.ts, self.changed, self.rig = t, ts, tuple(changed), rig
         self.positions = positions if trs is None else trs[:, 0:3]
         self.trs = trs
+        self.units = units
 
     @property
     def rotations(self):
@@ -221,7 +222,7 @@ class PoseFrame:
         header = _packb({"v": PROTOCOL_VERSION, "type": "pose", "character": self.character,
                          "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
                          "changed": list(self.changed), "joints": p.shape[0], "rig": self.rig,
-                         "layout": layout})
+                         "layout": layout, "units": self.units})
         return [prefix + self.character.encode(), header, p.tobytes()]
 
     def send(self, socket, flags: int = 0) -> None:
@@ -371,11 +372,12 @@ def decode_update(frames):
             if type(n) is not int or len(data) != n * 4 * width:
                 raise ProtocolError("joint data", f"expected {4 * width} bytes per joint for {n!r:.20} "
                                     f"joints, got {len(data)}")
+            units = h.get("units", 1.0)
             if local:
                 return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
-                                 None, np.ndarray((n, TRS_WIDTH), _F32, data))
+                                 None, np.ndarray((n, TRS_WIDTH), _F32, data), units)
             return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
-                             np.ndarray((n, 3), _F32, data))  # a read-only view of the frame
+                             np.ndarray((n, 3), _F32, data), units=units)  # a read-only view of the frame
         if kind == "rig":
             return RigChanged(character, h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
         if kind == "hb":
@@ -485,21 +487,22 @@ class Snapshot:
     ``rig`` (:class:`RigDescription` map), ``t`` (source time of the last event), ``ts``
     (server receive time of the last event, 0 before any), ``positions`` bin (J*3 float32,
     like a pose frame's joint data), ``trs`` bin (optional: J*14 float32, the same pose in
-    the ``p3q4t3q4`` layout of ``trs/`` frames).
+    the ``p3q4t3q4`` layout of ``trs/`` frames), ``units`` (metres per character unit).
     """
 
-    __slots__ = ("character", "seq", "epoch", "rig", "t", "ts", "positions", "trs")
+    __slots__ = ("character", "seq", "epoch", "rig", "t", "ts", "positions", "trs", "units")
 
-    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions, ts=0.0, trs=None):
+    def __init__(self, character, seq, epoch, rig: RigDescription, t, positions, ts=0.0, trs=None,
+                 units: float = 1.0):
         self.character, self.seq, self.epoch, self.rig, self.t = character, seq, epoch, rig, t
-        self.ts = ts
+        self.ts, self.units = ts, units
         self.positions = np.asarray(positions, dtype=_F32).reshape(-1, 3)
         self.trs = None if trs is None else np.asarray(trs, dtype=_F32).reshape(-1, TRS_WIDTH)
 
     def to_map(self) -> dict:
         m = {"character": self.character, "seq": self.seq, "epoch": self.epoch,
              "rig": self.rig.to_map(), "t": self.t, "ts": self.ts,
-             "positions": _f32_bytes(self.positions, (3,))}
+             "positions": _f32_bytes(self.positions, (3,)), "units": self.units}
         if self.trs is not None:
             m["trs"] = _f32_bytes(self.trs, (TRS_WIDTH,))
         return m
@@ -509,7 +512,7 @@ class Snapshot:
         frame (needs the snapshot's ``trs``)."""
         return PoseFrame(self.character, self.seq, self.epoch, self.t, self.ts,
                          tuple(self.rig.regions), self.rig.rig, self.positions,
-                         self.trs if local else None)
+                         self.trs if local else None, self.units)
 
     @classmethod
     def from_map(cls, m) -> "Snapshot":
@@ -521,7 +524,8 @@ class Snapshot:
             trs = m.get("trs")
             if trs is not None:
                 trs = _f32_array(trs, (len(rig.joint_names), TRS_WIDTH), "snapshot.trs")
-            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos, m.get("ts", 0.0), trs)
+            return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos, m.get("ts", 0.0), trs,
+                       m.get("units", 1.0))
         except KeyError as e:
             raise ProtocolError(f"snapshot.{e.args[0]}", "missing") from None
 

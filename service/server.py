@@ -487,10 +487,11 @@ class PosingServer:
 
     def _publish(self, slot, t, ts, changed, positions, rotations=None) -> int:
         slot.seq += 1
-        PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, positions).send(self.poses)
+        units = slot.character.metres_per_unit
+        PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, positions, units=units).send(self.poses)
         if self.local_wanted(slot.name):
             PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, None,
-                      P.joint_trs(slot.frames, positions, rotations)).send(self.poses)
+                      P.joint_trs(slot.frames, positions, rotations), units).send(self.poses)
         self.counters["published"] += 1
         return slot.seq
 
@@ -586,7 +587,8 @@ class PosingServer:
         s = self._slot(body)
         pose = s.session.pose()
         return {"snapshot": Snapshot(s.name, s.seq, self.epoch, s.description, s.t, pose.positions, s.ts,
-                                     P.joint_trs(s.frames, pose.positions, _rotations(pose))).to_map()}
+                                     P.joint_trs(s.frames, pose.positions, _rotations(pose)),
+                                     s.character.metres_per_unit).to_map()}
 
     def op_event(self, body, ts) -> dict:
         ev = body.get("event")

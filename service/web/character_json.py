@@ -43,7 +43,5 @@ def describe(name: str, character) -> dict:
                     "joints4": _b64(joints4, "<u2"), "weights4": _b64(weights4, "<f4"),
                     "vertices": int(len(v)), "triangles": int(len(character.faces)),
                     "center": centre.tolist(), "radius": float(np.linalg.norm(hi - lo) / 2)}}
-    upm = character.metadata.get("units_per_metre") if isinstance(character.metadata, dict) else None
-    if isinstance(upm, (int, float)):
-        out["units_per_metre"] = float(upm)
+    out["units_per_metre"] = 1.0 / character.metres_per_unit      # the manifest's metres_per_unit
     return out

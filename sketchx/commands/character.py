@@ -46,6 +46,9 @@ def add_arguments(parser) -> None:
                    help="joints {\"joints\": [{name, parent, position}]}; default: the auto face rig")
     i.add_argument("--name", "-n", help="character name (default: the mesh file's stem)")
     i.add_argument("--force", "-f", action="store_true", help="overwrite existing files")
+    i.add_argument("--metres-per-unit", type=float, default=None, metavar="M",
+                   help="length of one mesh unit in metres (glTF: always 1; OBJ, PLY, ...: guessed "
+                        "from the mesh's height when not given)")
 
 
 def run(args) -> int:
@@ -74,6 +77,7 @@ def _check(args) -> int:
     if files.get("setup"):
         print(f"  setup file {files['setup']}")
     print(f"  mesh       {len(c.vertices)} vertices, {len(c.faces)} triangles")
+    print(f"  units      {c.metres_per_unit:g} m per unit (positions, d and the wire are in these units)")
     print(f"  bounds     [{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"
           f"  (size {hi[0] - lo[0]:.4g} x {hi[1] - lo[1]:.4g} x {hi[2] - lo[2]:.4g})")
     print(f"  joints     {len(c.rig)} (roots: {', '.join(roots)}; {in_regions} in regions)")
@@ -149,6 +153,7 @@ def describe(character) -> dict:
                       "view": [float(x) for x in cv.view], "up": [float(x) for x in cv.up]}
                      for cv in c.setup.canvases],
         "setup": c.setup.name,
+        "metres_per_unit": c.metres_per_unit,
         "rig_hash": c.rig_hash(),
         "setup_hash": c.setup_hash(),
     }
@@ -182,6 +187,22 @@ def _is_makehuman_rig(doc: dict) -> bool:
         isinstance(b, dict) and "head" in b and "tail" in b for b in doc.values())
 
 
+def _units(mesh, vertices, given):
+    """``(metres per unit, how it was decided)`` for ``character init``."""
+    from characters.format import GLTF_SUFFIXES, guess_metres_per_unit
+    from sketchx.errors import CliError
+    if given is not None and not given > 0:
+        raise CliError(f"--metres-per-unit: expected a number > 0, got {given}")
+    if mesh.suffix.lower() in GLTF_SUFFIXES:
+        if given not in (None, 1.0):
+            raise CliError(f"--metres-per-unit {given:g}: a glTF file is in metres (glTF 2.0), so 1")
+        return 1.0, "glTF: metres"
+    if given is not None:
+        return float(given), "given"
+    mpu, why = guess_metres_per_unit(vertices)
+    return mpu, f"guessed: {why}; give --metres-per-unit to set it"
+
+
 def _own_skin(mesh):
     """The skin of a skinned glTF ``mesh`` (:class:`characters.gltf_import.GltfSkin`), else None."""
     from characters import CharacterFileError
@@ -211,6 +232,7 @@ def _init(args) -> int:
     built = rig_doc = None
     try:
         vertices, faces = read_mesh(mesh)
+        mpu, units = _units(mesh, vertices, args.metres_per_unit)     # the whole mesh's height
         skin = None if args.joints else _own_skin(mesh)
         if skin is not None:
             from core.character import Rig
@@ -241,6 +263,9 @@ def _init(args) -> int:
             how = "the default's 29-joint face rig placed by auto_face_rig"
     except ValueError as e:
         raise CliError(f"{mesh}: {e}") from None
+    if built is not None:
+        import dataclasses
+        built = dataclasses.replace(built, metres_per_unit=mpu)
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / f"{name}.character.json"
     setup_path = out / f"{setup.name}.setup.json"
@@ -253,10 +278,12 @@ def _init(args) -> int:
     else:
         doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": name,
                "mesh": {"path": os.path.relpath(os.path.abspath(mesh), os.path.abspath(out))},
+               "metres_per_unit": mpu,
                "rig": rig_doc or rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
         write_all([(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
                    (manifest, lambda p: p.write_text(dumps(doc) + "\n", encoding="utf-8"))])
     print(f"{name}: {len(vertices)} vertices, {len(faces)} triangles; {how}")
+    print(f"  units      {mpu:g} m per unit ({units})")
     print(f"  wrote {manifest}")
     print(f"  wrote {setup_path}")
     for r in setup.regions:
