@@ -23,8 +23,8 @@ from pathlib import Path
 
 from core.errors import CoreError
 
-from .recording import add_import_options, load
-from .replay import add_drawn_on_option, drawn_on_character
+from .recording import load
+from .replay import add_session_options, drawn_on_character
 
 NAME = "export"
 HELP = "write a session, an animation or a pose on a character as a skinned glTF (.glb)"
@@ -43,10 +43,7 @@ def add_arguments(parser) -> None:
                         help=f"frame rate to sample at (default: an animation file's, else {DEFAULT_FPS:g})")
     parser.add_argument("--keys-only", action="store_true",
                         help="export the session's keys only; fail when it set none")
-    parser.add_argument("--input-format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
-                        help="format of a session SOURCE (default: guessed from the content)")
-    add_drawn_on_option(parser)
-    add_import_options(parser)
+    add_session_options(parser)
 
 
 def animation_file(path) -> bool:

@@ -18,8 +18,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .recording import add_import_options, load
-from .replay import add_drawn_on_option, drawn_on_character
+from .recording import load
+from .replay import add_session_options, drawn_on_character
 
 NAME = "render"
 HELP = "draw a character in a pose (PNG), or redraw the documentation's pictures (--docs)"
@@ -43,10 +43,7 @@ def add_arguments(p) -> None:
     p.add_argument("--joints", action="store_true", help="draw the joints as dots (the root in blue)")
     p.add_argument("--assets", metavar="DIR",
                    help="with --docs: the shared test assets (Lee Perry-Smith, MakeHuman pictures)")
-    p.add_argument("--input-format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
-                   help="format of --recording (default: guessed from the content)")
-    add_drawn_on_option(p)
-    add_import_options(p)
+    add_session_options(p)
 
 
 def run(args) -> int:

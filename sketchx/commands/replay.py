@@ -24,22 +24,24 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default=None, help="pose stream to write ('-': stdout)")
     p.add_argument("--format", choices=("jsonl", "msgpack"), default=None,
                    help="pose stream format (default: msgpack for .msgpack/.mpk, else jsonl)")
-    p.add_argument("--input-format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
-                   help="format of REC (default: guessed from the content)")
     p.add_argument("--realtime", action="store_true", help="pace events by their recorded times")
     p.add_argument("--speed", type=float, default=None, help="pace X times faster than recorded")
     p.add_argument("--publish", metavar="ENDPOINT", default=None,
                    help="push the events to a server's events socket (e.g. tcp://127.0.0.1:5570)")
     p.add_argument("--strict", action="store_true", help="exit 1 if the core rejected any event")
-    add_drawn_on_option(p)
-    add_import_options(p)
+    add_session_options(p)
 
 
-def add_drawn_on_option(p) -> None:
+def add_session_options(p) -> None:
+    """Options of every command that reads a session (replay, export, render): its format, the
+    character it was drawn on, the capture options of ``sketchx recording import``."""
+    p.add_argument("--input-format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
+                   help="format of the session file (default: guessed from the content)")
     p.add_argument("--drawn-on", metavar="C0", default=None,
                    help="the character the session was drawn on ('default' or a character file): "
                         "its mesh and billboard strokes are retargeted from it through the pose state "
                         "(default: the character the recording names, when it is known)")
+    add_import_options(p)
 
 
 def drawn_on_character(args, imp, target):

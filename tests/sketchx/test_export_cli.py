@@ -112,6 +112,8 @@ def test_world_strokes_drawn_on_an_unknown_character_are_refused(tmp_path, lps_m
     err = capsys.readouterr().err
     assert "drawn as world rays on character 'bob'" in err and "stroke 7 (mesh" in err
     assert not (tmp_path / "x.glb").exists()
+    assert main(["replay", str(src), "--character", str(lps_manifest), "--out", str(tmp_path / "p.jsonl")]) == 2
+    assert "drawn as world rays on character 'bob'" in capsys.readouterr().err     # replay: the same rule
     assert main(["export", str(src), "--character", str(lps_manifest), "--drawn-on", "default",
                  "--out", str(tmp_path / "x.glb")]) == 0
     assert "retargeted from 'default'" in capsys.readouterr().err
