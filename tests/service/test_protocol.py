@@ -23,7 +23,7 @@ def test_pose_frame_round_trip_and_layout():
     h = msgpack.unpackb(frames[1])
     assert h == {"v": 1, "type": "pose", "character": "default", "seq": 7, "epoch": 42, "t": 1.25,
                  "ts": 1.7e9, "changed": ["brow_l", "jaw"], "joints": 29, "rig": "0123456789abcdef",
-                 "layout": "p3"}
+                 "layout": "p3", "units": 1.0}
     # joint data: little-endian float32, x y z per joint, rig order
     assert len(frames[2]) == 29 * 12
     assert struct.unpack_from("<3f", frames[2], 12 * 5) == tuple(np.float32(pos[5]).tolist())
@@ -32,6 +32,9 @@ def test_pose_frame_round_trip_and_layout():
     assert (g.character, g.seq, g.epoch, g.t, g.ts, g.changed, g.rig) == \
         ("default", 7, 42, 1.25, 1.7e9, ("brow_l", "jaw"), "0123456789abcdef")
     np.testing.assert_array_equal(g.positions, pos.astype("<f4"))
+    assert g.units == 1.0
+    scaled = P.PoseFrame("default", 8, 42, 1.5, 1.7e9, ("jaw",), "0123456789abcdef", pos, units=0.1)
+    assert P.decode_update(scaled.encode()).units == 0.1            # metres per character unit
 
 
 def test_rig_changed_round_trip():
