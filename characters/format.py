@@ -16,6 +16,7 @@ temporary name first and renames them into place last, so a failure leaves nothi
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
