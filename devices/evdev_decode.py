@@ -7,6 +7,14 @@ Per ``SYN_REPORT`` frame the decoder updates its state from ``EV_ABS`` (X, Y, pr
 distance, tilt) and ``EV_KEY`` (``BTN_TOOL_*`` = in proximity, ``BTN_TOUCH`` = tip,
 ``BTN_STYLUS``/``BTN_STYLUS2`` = barrel buttons) and emits one report. After
 ``SYN_DROPPED`` the events up to the next ``SYN_REPORT`` are discarded, as libevdev does.
+
+Pens without proximity: many UC-Logic, Huion and XP-Pen tablets on the generic HID driver
+report no ``BTN_TOOL_*`` code at all, only ``BTN_TOUCH`` (kernel
+``Documentation/input/event-codes.rst``: BTN_TOOL_<name> "should be set" by tablets, but
+BTN_TOUCH alone is the minimum for a touch/pen contact). For such a device the tip contact
+alone is the pen "in range": ``BTN_TOUCH`` 1 starts a stroke, 0 ends it. ``proximity``
+says which kind the device is (from its capabilities: :func:`reports_proximity`); with
+``None`` the decoder decides from the data: tip alone until the first ``BTN_TOOL_*`` event.
 """
 from __future__ import annotations
 
@@ -28,6 +36,11 @@ ABS_NAMES = {ABS_X: "ABS_X", ABS_Y: "ABS_Y", ABS_PRESSURE: "ABS_PRESSURE",
 #: The decoder's state attribute each absolute axis sets.
 _ABS_STATE = {ABS_X: "x", ABS_Y: "y", ABS_PRESSURE: "pressure", ABS_TILT_X: "tilt_x",
               ABS_TILT_Y: "tilt_y", ABS_DISTANCE: "distance"}
+
+
+def reports_proximity(key_codes) -> bool:
+    """Whether a device with these ``EV_KEY`` capability codes reports proximity (any BTN_TOOL_*)."""
+    return any(c in PEN_TOOLS for c in key_codes)
 
 
 class AbsInfo(NamedTuple):
@@ -55,9 +68,12 @@ class EvdevPenDecoder:
     Parameters
     ----------
     absinfo : {code: AbsInfo}; must contain ABS_X and ABS_Y (ABS_PRESSURE to get pressure)
+    proximity : True (the device reports BTN_TOOL_*), False (it does not: the tip contact
+        alone starts and ends strokes) or None (decide from the data: tip alone until a
+        BTN_TOOL_* event is seen)
     """
 
-    def __init__(self, absinfo: dict):
+    def __init__(self, absinfo: dict, proximity: bool | None = None):
         from .errors import DeviceError
         for code in (ABS_X, ABS_Y):
             if code not in absinfo:
@@ -76,6 +92,7 @@ class EvdevPenDecoder:
         self.buttons = 0
         self._dropped = False
         self.frames = 0
+        self.proximity = proximity
 
     def feed(self, etype: int, code: int, value: int):
         """Consume one event; at ``SYN_REPORT`` return the frame's PenReport, else None."""
@@ -98,6 +115,8 @@ class EvdevPenDecoder:
                 setattr(self, attr, value)
         elif etype == EV_KEY:
             if code in PEN_TOOLS:
+                if self.proximity is None:
+                    self.proximity = True
                 if value:
                     self.tool, self.eraser = code, code == BTN_TOOL_RUBBER
                 elif self.tool == code:
@@ -111,7 +130,7 @@ class EvdevPenDecoder:
         return None
 
     def report(self) -> PenReport:
-        if self.tool is None:
+        if self.tool is None and (self.proximity or not self.touch):
             return PenReport(self.x, self.y, 0.0, False, False)
         p = (self.pressure - self._pmin) * self._pscale
         p = 0.0 if p < 0.0 else 1.0 if p > 1.0 else p

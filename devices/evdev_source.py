@@ -10,7 +10,24 @@ import select
 
 from .area import AreaMapping, parse_area, parse_flag
 from .errors import DeviceError
-from .evdev_decode import ABS_X, BTN_TOOL_PEN, EV_ABS, EV_KEY, AbsInfo, EvdevPenDecoder
+from .evdev_decode import (ABS_PRESSURE, ABS_X, BTN_TOOL_PEN, BTN_TOUCH, EV_ABS, EV_KEY, AbsInfo,
+                           EvdevPenDecoder, reports_proximity)
+
+ABS_MT_POSITION_X = 0x35
+BTN_TOOL_FINGER = 0x145
+
+
+def is_pen(caps) -> bool:
+    """A pen: ABS_X and BTN_TOOL_PEN, or (tablets without proximity, e.g. UC-Logic on the
+    generic HID driver) ABS_X + ABS_PRESSURE + BTN_TOUCH and nothing of a touchpad/screen."""
+    keys, axes = caps.get(EV_KEY, []), caps.get(EV_ABS, [])
+    axes = [a[0] if isinstance(a, tuple) else a for a in axes]
+    if ABS_X not in axes:
+        return False
+    if BTN_TOOL_PEN in keys:
+        return True
+    return (BTN_TOUCH in keys and ABS_PRESSURE in axes and BTN_TOOL_FINGER not in keys
+            and ABS_MT_POSITION_X not in axes)
 from .pen import PenStroker
 from .source import DeviceSource
 
@@ -39,7 +56,7 @@ def list_pens() -> list:
             continue
         try:
             caps = d.capabilities()
-            if BTN_TOOL_PEN in caps.get(EV_KEY, []) and ABS_X in caps.get(EV_ABS, []):
+            if is_pen(caps):
                 out.append((p, d.name, f"{d.info.vendor:04x}:{d.info.product:04x}", True))
         finally:
             d.close()
@@ -71,9 +88,9 @@ class EvdevSource(DeviceSource):
         except OSError as e:
             raise DeviceError(f"evdev {path}: cannot open ({e})") from e
         self.path = path
-        absinfo = {code: AbsInfo(i.min, i.max, i.resolution)
-                   for code, i in self.device.capabilities(absinfo=True).get(EV_ABS, [])}
-        self.decoder = EvdevPenDecoder(absinfo)
+        caps = self.device.capabilities(absinfo=True)
+        absinfo = {code: AbsInfo(i.min, i.max, i.resolution) for code, i in caps.get(EV_ABS, [])}
+        self.decoder = EvdevPenDecoder(absinfo, proximity=reports_proximity(caps.get(EV_KEY, [])))
         if parse_flag(grab):
             self.device.grab()
         self.mapping = AreaMapping(self.decoder.x_range, self.decoder.y_range, area=parse_area(area),

@@ -3,7 +3,11 @@
 Format (evemu-record): ``N: <name>``, ``I: <bus> <vid> <pid> <version>`` (hex),
 ``A: <code> <min> <max> <fuzz> <flat> <resolution>`` per absolute axis, and per kernel event
 ``E: <sec>.<usec> <type> <code> <value>`` (type and code in hex, value decimal); ``#``
-starts a comment (also after an ``E:`` line).
+starts a comment (also after an ``E:`` line). ``B: <type> <bytes>`` lines are the
+capability bitmasks (8 bytes a line, consecutive lines of one type continue it): the
+``EV_KEY`` one says whether the pen reports proximity (``BTN_TOOL_*``); a device without
+it strokes on tip contact alone (:mod:`devices.evdev_decode`). Without ``B:`` lines the
+decoder decides from the events.
 
 Files without ``A:`` lines (bare event dumps) get their axis ranges from the data: X / Y
 span the positions seen while a tool is in proximity, the pressure maximum is the next
@@ -17,8 +21,8 @@ from pathlib import Path
 
 from devices.area import AreaMapping
 from devices.errors import DeviceError
-from devices.evdev_decode import (ABS_PRESSURE, ABS_TILT_X, ABS_TILT_Y, ABS_X, ABS_Y, AbsInfo,
-                                  EvdevPenDecoder)
+from devices.evdev_decode import (ABS_PRESSURE, ABS_TILT_X, ABS_TILT_Y, ABS_X, ABS_Y, EV_KEY, AbsInfo,
+                                  EvdevPenDecoder, reports_proximity)
 from devices.pen import PenStroker
 
 from ..errors import MalformedInput
@@ -33,6 +37,15 @@ class EvemuRecording:
     pid: int = 0
     absinfo: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
+    bits: dict = field(default_factory=dict)   # event type -> capability bitmask bytes (B: lines)
+
+    @property
+    def key_codes(self):
+        """The EV_KEY codes the device declares (``B: 01`` lines), or None without them."""
+        mask = self.bits.get(EV_KEY)
+        if mask is None:
+            return None
+        return [i * 8 + b for i, byte in enumerate(mask) for b in range(8) if byte >> b & 1]
 
 
 def read_evemu(path) -> EvemuRecording:
@@ -55,6 +68,12 @@ def read_evemu(path) -> EvemuRecording:
                 rec.vid, rec.pid = int(tokens[1], 16), int(tokens[2], 16)
             except (IndexError, ValueError):
                 raise MalformedInput(path, n, "I", f"expected <bus> <vid> <pid> <version>, got {rest.strip()!r}") from None
+        elif tag == "B":
+            try:
+                typ, data = int(tokens[0], 16), bytes(int(x, 16) for x in tokens[1:])
+            except (IndexError, ValueError):
+                raise MalformedInput(path, n, "B", f"expected <type> <hex bytes>, got {rest.strip()!r:.60}") from None
+            rec.bits[typ] = rec.bits.get(typ, b"") + data
         elif tag == "A":
             try:
                 code, lo, hi = int(tokens[0], 16), int(tokens[1]), int(tokens[2])
@@ -77,9 +96,14 @@ def read_evemu(path) -> EvemuRecording:
     return rec
 
 
+def _proximity(rec: EvemuRecording):
+    keys = rec.key_codes
+    return None if keys is None else reports_proximity(keys)
+
+
 def infer_absinfo(rec: EvemuRecording) -> dict:
     """Axis ranges from the data, for files without ``A:`` lines (see the module docstring)."""
-    probe = EvdevPenDecoder({ABS_X: AbsInfo(0, 1), ABS_Y: AbsInfo(0, 1)})
+    probe = EvdevPenDecoder({ABS_X: AbsInfo(0, 1), ABS_Y: AbsInfo(0, 1)}, proximity=_proximity(rec))
     xs, ys, top, tilts = [], [], 0, []
     for _, typ, code, value in rec.events:
         r = probe.feed(typ, code, value)
@@ -106,7 +130,7 @@ def import_evemu(path, *, area=None, keep_aspect=None, character="default", absi
     inferred = not rec.absinfo and absinfo is None
     try:
         info = absinfo or (infer_absinfo(rec) if inferred else rec.absinfo)
-        decoder = EvdevPenDecoder(info)
+        decoder = EvdevPenDecoder(info, proximity=_proximity(rec))
         mapping = AreaMapping(decoder.x_range, decoder.y_range, area=area, keep_aspect=keep_aspect)
     except DeviceError as e:
         raise MalformedInput(path, None, "A", str(e)) from None
@@ -127,5 +151,5 @@ def import_evemu(path, *, area=None, keep_aspect=None, character="default", absi
             "x_range": list(decoder.x_range), "y_range": list(decoder.y_range),
             "axes_inferred": inferred, "area": mapping.describe()["rect"]}
     stats = {"kernel_events": len(rec.events), "frames": decoder.frames,
-             "strokes": stroker.next_stroke - 1}
+             "strokes": stroker.next_stroke - 1, "proximity": decoder.proximity is not False}
     return events, desc, stats
