@@ -127,8 +127,11 @@ class TornTail:
 
 
 def frame(payload: dict) -> bytes:
-    """The bytes of one framed record."""
-    body = msgpack.packb(payload, use_bin_type=True)
+    """The bytes of one framed record (RecordingError when the payload cannot be packed)."""
+    try:
+        body = msgpack.packb(payload, use_bin_type=True)
+    except (OverflowError, TypeError, ValueError) as e:
+        raise RecordingError(f"record cannot be packed ({type(e).__name__}: {e})") from None
     if len(body) > MAX_RECORD:
         raise RecordingError(f"record of {len(body)} bytes exceeds the {MAX_RECORD}-byte limit")
     return FRAME.pack(MAGIC, len(body), zlib.crc32(body)) + body

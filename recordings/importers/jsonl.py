@@ -21,11 +21,16 @@ def iter_jsonl(path):
     """Yield ``(rt, event)`` per line. Raises MalformedInput naming the line and field."""
     path = Path(path)
     try:
-        f = open(path, encoding="utf-8")
+        f = open(path, "rb")
     except OSError as e:
         raise MalformedInput(path, None, None, f"cannot read ({e.strerror or e})") from None
     with f:
-        for n, line in enumerate(f, 1):
+        for n, raw in enumerate(f, 1):
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise MalformedInput(path, n, None, f"not UTF-8 (byte {e.object[e.start]:#04x} at column "
+                                     f"{e.start + 1})") from None
             s = line.strip()
             if not s or s.startswith("#"):
                 continue
@@ -33,8 +38,8 @@ def iter_jsonl(path):
                 d = json.loads(s)
             except json.JSONDecodeError as e:
                 raise MalformedInput(path, n, None, f"not JSON ({e.msg} at column {e.colno})") from None
-            except UnicodeDecodeError as e:
-                raise MalformedInput(path, n, None, f"not UTF-8 ({e})") from None
+            except RecursionError:
+                raise MalformedInput(path, n, None, "not JSON (nested too deeply)") from None
             try:
                 ev = event_from_dict(d)
             except EventError as e:

@@ -77,8 +77,32 @@ def load(path, fmt=None, character=None, args=None):
     return import_file(path, fmt, character=character, **kw)
 
 
+def _write_recording(path, header, events) -> int:
+    from recordings.format import RecordingWriter
+    with RecordingWriter(path, header) as w:
+        for rt, ev in events:
+            w.write_event(ev, rt)
+    return len(events)
+
+
+def write_whole(out, write):
+    """Write ``out`` through ``write(tmp_path)`` into a temporary file beside it, renamed into
+    place only when complete: a failed import or export leaves no partial file."""
+    import os
+    from pathlib import Path
+    out = Path(out)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.part")
+    try:
+        result = write(tmp)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return result
+
+
 def run(args) -> int:
-    from recordings.format import Header, RecordingReader, RecordingWriter, character_identity
+    from recordings.format import Header, RecordingReader, character_identity
     from recordings.importers.jsonl import write_jsonl
 
     from characters import load_character
@@ -90,17 +114,21 @@ def run(args) -> int:
             chars[character.name] = character_identity(character)
         header = Header.create(sources=imp.sources, characters=chars,
                                meta={"imported_from": str(args.src), "stats": imp.stats})
-        with RecordingWriter(args.out, header) as w:
-            for rt, ev in imp.events:
-                w.write_event(ev, rt)
+        write_whole(args.out, lambda tmp: _write_recording(tmp, header, imp.events))
         extra = f", {imp.stats['dropped_strokes']} strokes outside every canvas dropped" \
             if imp.stats.get("dropped_strokes") else ""
         print(f"imported {len(imp.events)} events ({imp.stats['format']}) to {args.out}{extra}",
               file=sys.stderr)
     elif args.action == "export":
         imp = load(args.rec)
-        n = write_jsonl(imp.events, "/dev/stdout" if args.out == "-" else args.out)
+        if args.out == "-":
+            n = write_jsonl(imp.events, "/dev/stdout")
+        else:
+            n = write_whole(args.out, lambda tmp: write_jsonl(imp.events, tmp))
         print(f"exported {n} events to {args.out}", file=sys.stderr)
+        if imp.stats.get("torn_tail"):
+            print(f"recording export: note: {args.rec}: {imp.stats['torn_tail']} (a cut file: every "
+                  "complete record before it was exported)", file=sys.stderr)
     else:
         r = RecordingReader(args.rec)
         kinds = {}

@@ -137,6 +137,9 @@ def run(args) -> int:
     if drawn_on is not None:
         print(f"replay: retargeting from {drawn_on.name!r} (the character the session was drawn on)",
               file=sys.stderr)
+    if imp.stats.get("torn_tail"):
+        print(f"replay: note: {args.rec}: {imp.stats['torn_tail']} (a cut file: replaying every "
+              "complete record before it)", file=sys.stderr)
     if args.publish:
         n = _publish(imp.events, args.publish, pacer)
         print(f"published {n} events to {args.publish}", file=sys.stderr)
