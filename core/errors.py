@@ -40,3 +40,4 @@ class StrokeError(CoreError):
 
 class RegionError(CoreError):
     """An unknown region, canvas or edit point was named."""
+

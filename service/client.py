@@ -28,9 +28,19 @@ import numpy as np
 import zmq
 
 from .errors import EndpointError, ServiceError  # noqa: F401  (raised by Client.request)
-from .protocol import (DEFAULT_BASE, ECHO_PREFIX, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
+from .protocol import (DEFAULT_BASE, ECHO_PREFIX, HARD_MAX_MESSAGE, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
                        ProtocolError, Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX,
                        decode_update, echo_topic_for, topic_for)
+
+
+def _check_size(frames) -> None:
+    """Never send a frame the server's libzmq would disconnect us for (ZMQ_MAXMSGSIZE): the
+    events queued behind it on this connection could be lost. Smaller oversized messages are
+    sent, and rejected and counted by the server (``too_large``)."""
+    for f in frames:
+        if len(f) > HARD_MAX_MESSAGE:
+            raise ValueError(f"a frame of {len(f)} bytes exceeds the server's hard limit of "
+                             f"{HARD_MAX_MESSAGE} bytes (docs/protocol.md, limits)")
 
 
 def _endpoints(where) -> Endpoints:
@@ -62,11 +72,16 @@ def endpoints_of(spec) -> Endpoints:
 
 class Client:
     """Sockets to one server (or proxy). ``where``: a base endpoint, an :class:`Endpoints`,
-    or the ``endpoints`` map of the server's ready line. ``timeout`` in seconds."""
+    or the ``endpoints`` map of the server's ready line. ``timeout`` in seconds.
 
-    def __init__(self, where=None, *, timeout: float = 2.0, context=None):
+    ``curve``: :class:`~service.curve.ClientKeys` for a server that uses CURVE
+    (``ClientKeys.load(server_key_file, client_secret_file)``); every socket of this client
+    then authenticates with them and is encrypted."""
+
+    def __init__(self, where=None, *, timeout: float = 2.0, context=None, curve=None):
         self.endpoints = _endpoints(where)
         self.timeout = timeout
+        self.curve = curve
         self.ctx = context or zmq.Context.instance()
         self._dealer = None
         self._push = None
@@ -75,12 +90,18 @@ class Client:
     # ------------------------------------------------------------ commands
     def _dealer_socket(self):
         if self._dealer is None:
-            s = self.ctx.socket(zmq.DEALER)
+            s = self._socket(zmq.DEALER)
             s.setsockopt(zmq.LINGER, 0)
             for ep in self.endpoints.commands:
                 s.connect(ep)
             self._dealer = s
         return self._dealer
+
+    def _socket(self, kind):
+        s = self.ctx.socket(kind)
+        if self.curve is not None:
+            self.curve.apply(s)
+        return s
 
     def request(self, op: str, *, timeout: float | None = None, **fields) -> dict:
         """Send one request and wait for its reply (matched by ``id``).
@@ -90,7 +111,9 @@ class Client:
         """
         s = self._dealer_socket()
         rid = next(self._ids)
-        s.send_multipart(Request.encode(op, id=rid, **fields))
+        frames = Request.encode(op, id=rid, **fields)
+        _check_size(frames)
+        s.send_multipart(frames)
         deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
         while True:
             left = deadline - time.monotonic()
@@ -140,8 +163,9 @@ class Client:
 
     def send_raw(self, frames) -> None:
         """Push frames as they are on the events socket (also: tests of bad input)."""
+        _check_size(frames)
         if self._push is None:
-            s = self.ctx.socket(zmq.PUSH)
+            s = self._socket(zmq.PUSH)
             s.setsockopt(zmq.LINGER, 10_000)  # on close, up to 10 s to deliver what is queued
             s.setsockopt(zmq.SNDTIMEO, int(1000 * self.timeout))
             for ep in self.endpoints.events:
@@ -210,7 +234,7 @@ class Subscription:
         self.gaps = self.resyncs = self.conflated = self.stale = 0
         self._pending = collections.OrderedDict()
         self._echo_ids = itertools.count()
-        s = client.ctx.socket(zmq.SUB)
+        s = client._socket(zmq.SUB)
         s.setsockopt(zmq.LINGER, 0)
         s.setsockopt(zmq.RCVHWM, rcvhwm)
         for k, v in (sockopts or {}).items():

@@ -14,7 +14,10 @@ class ServiceError(SketchxError):
 
 
 class ProtocolError(ServiceError):
-    """A message that does not follow the protocol; names the frame/field and the problem."""
+    """A message that does not follow the protocol; names the frame/field and the problem.
+    ``request_id``: the ``id`` of a request body that was a readable map (echoed in the reply)."""
+
+    request_id = None
 
     def __init__(self, field: str, problem: str, code: str = "malformed"):
         self.code, self.field, self.message, self.problem = code, field, problem, problem
@@ -27,3 +30,20 @@ class EndpointError(ServiceError, ValueError):
     def __init__(self, endpoint: str, problem: str):
         self.code, self.field, self.message, self.endpoint = "bad_endpoint", "endpoint", problem, endpoint
         SketchxError.__init__(self, f"endpoint {endpoint!r}: {problem}")
+
+
+class Forbidden(ServiceError):
+    """A path a client may not use (``service.files``); the message never tells whether the
+    file exists."""
+
+    def __init__(self, message: str):
+        self.code, self.field, self.message = "forbidden", None, message
+        SketchxError.__init__(self, message)
+
+
+class CurveKeyError(ServiceError):
+    """A CurveZMQ key file is missing or not a ZeroMQ certificate (names the file)."""
+
+    def __init__(self, message: str):
+        self.code, self.field, self.message = "bad_key", None, message
+        SketchxError.__init__(self, message)

@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 import msgpack
 import numpy as np
 
+from core.fields import short
+
 from .errors import EndpointError, ProtocolError  # noqa: F401  (ProtocolError: part of this module's API)
 
 #: Where a server binds by default: events PORT, commands PORT+1, poses PORT+2.
@@ -54,11 +56,16 @@ LAYOUT_POSITIONS = "p3"
 LAYOUT_LOCAL = "p3q4t3q4"
 TRS_WIDTH = 14
 
-#: Requests and events larger than this (bytes) get a counted ``too_large`` rejection.
+#: Requests and events larger than this (bytes, all frames of a message together) get a
+#: counted ``too_large`` rejection.
 MAX_MESSAGE = 64 * 1024
-#: ZMQ_MAXMSGSIZE on the inbound sockets: a peer sending more than this is disconnected by
-#: libzmq before the server sees the message (the application check above comes first).
-HARD_MAX_MESSAGE = 1024 * 1024
+#: ZMQ_MAXMSGSIZE on the inbound sockets (per frame): a peer sending a frame larger than
+#: this is disconnected by libzmq before the server sees it. Messages up to it are read and
+#: rejected ``too_large`` by the check above, so what the sender queued behind them arrives.
+HARD_MAX_MESSAGE = 4 * 1024 * 1024
+#: Deepest nesting of maps and arrays accepted in a decoded message (the event or request
+#: map itself is level 1).
+MAX_DEPTH = 32
 
 _F32 = np.dtype("<f4")
 _packb = msgpack.Packer(use_bin_type=True).pack
@@ -71,11 +78,31 @@ def pack(obj) -> bytes:
 
 
 def unpack(data, what: str = "message"):
-    """msgpack-decode one frame; raises :class:`ProtocolError` on anything malformed."""
+    """msgpack-decode one frame; raises :class:`ProtocolError` on anything malformed.
+
+    Bounded at the boundary: no string, bin, array or map may declare more elements than the
+    frame has bytes, and maps/arrays nest at most :data:`MAX_DEPTH` deep (``malformed``).
+    """
+    n = len(data)
     try:
-        return msgpack.unpackb(data, raw=False, strict_map_key=False)
+        obj = msgpack.unpackb(data, raw=False, strict_map_key=False, max_str_len=n, max_bin_len=n,
+                              max_array_len=n, max_map_len=n, max_ext_len=n)
     except (ValueError, msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, TypeError) as e:
-        raise ProtocolError(what, f"malformed msgpack ({type(e).__name__}: {e})") from None
+        raise ProtocolError(what, f"malformed msgpack ({type(e).__name__}: {str(e)[:200]})") from None
+    t = type(obj)
+    if (t is dict or t is list) and not _depth_ok(obj, MAX_DEPTH - 1):
+        raise ProtocolError(what, f"nested deeper than {MAX_DEPTH} levels")
+    return obj
+
+
+def _depth_ok(obj, left: int) -> bool:
+    """Whether the maps/arrays inside ``obj`` nest at most ``left`` further levels (recursion
+    bounded by ``left``, so never a RecursionError)."""
+    for v in (obj.values() if type(obj) is dict else obj):
+        t = type(v)
+        if (t is dict or t is list) and (left == 0 or not _depth_ok(v, left - 1)):
+            return False
+    return True
 
 
 def topic_for(character: str, local: bool = False) -> bytes:
@@ -551,14 +578,21 @@ class Request:
 
     @classmethod
     def decode_body(cls, envelope: list, raw) -> "Request":
+        """The request; :class:`ProtocolError` otherwise, whose ``request_id`` is the body's
+        ``id`` when the body was a readable map (the error reply echoes it)."""
         body = unpack(raw, "request")
         if not isinstance(body, dict):
             raise ProtocolError("request", f"expected a map, got {type(body).__name__}")
-        if body.get("v", PROTOCOL_VERSION) != PROTOCOL_VERSION:
-            raise ProtocolError("v", f"unsupported protocol version {body.get('v')!r:.20}", "version")
-        op = body.get("op")
-        if not isinstance(op, str) or not op:
-            raise ProtocolError("op", f"expected a non-empty string, got {op!r:.40}", "bad_request")
+        try:
+            v = body.get("v", PROTOCOL_VERSION)
+            if type(v) is not int or v != PROTOCOL_VERSION:
+                raise ProtocolError("v", f"unsupported protocol version {short(v)}", "version")
+            op = body.get("op")
+            if not isinstance(op, str) or not op:
+                raise ProtocolError("op", f"expected a non-empty string, got {short(op)}", "bad_request")
+        except ProtocolError as e:
+            e.request_id = body.get("id")
+            raise
         return cls(envelope, body)
 
     @property

@@ -32,13 +32,17 @@ from dataclasses import dataclass
 import zmq
 
 from core.errors import CoreError, EventError, SketchxError
+from core.fields import short
 from core.events import COMMANDS, event_from_dict
 from core.poses import validate_state
 from core.posing import PosingSession, retarget
 from core.transforms import JointFrames
+from recordings.errors import RecordingError
 
 from . import protocol as P
 from .errors import ServiceError
+from .files import BoundedRecorder, FileAccess, Forbidden
+from .limits import Cap, RateLimiter, recv_bounded
 from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
                        Reply, Request, RigChanged, RigDescription, Snapshot)
 
@@ -63,15 +67,21 @@ class ServerOptions:
     command_rate: float = 500.0             # requests per second per client (token refill)
     command_burst: float = 1000.0           # token bucket size
     stroke_timeout: float = 5.0             # a stroke with no sample for this long is cancelled
-    max_open_strokes: int = 64              # per character; beyond it the stalest is cancelled
+    max_open_strokes: int = 64              # per source of a character; beyond it its stalest is cancelled
     echo: bool = True                       # publish an EventEcho (topic event/<character>) per event
     publish_every_event: bool = False       # one pose frame per event, not one per character per batch
+    max_open_total: int = 4096              # per character, all sources; beyond it the stalest is cancelled
+    max_sources: int = 4096                 # sources remembered per character (time order), LRU
+    max_poses: int = 1000                   # saved poses per character (save_pose of a new name)
+    max_keys: int = 10000                   # animation keys per character (set_key at a new time)
+    max_peers: int = 4096                   # rate-limit buckets (command clients) remembered, LRU
+    max_subscriptions: int = 4096           # distinct topic prefixes tracked on the pose socket
 
 
 class _Slot:
     """One character being posed: its session, its sequence counter, who it follows."""
 
-    def __init__(self, name, character, session):
+    def __init__(self, name, character, session, max_sources: int = 4096):
         self.name, self.character, self.session = name, character, session
         self.frames = JointFrames.of_rig(character.rig)   # rest rotations: local transforms
         self.description = RigDescription.of_character(character, self.frames)
@@ -79,8 +89,9 @@ class _Slot:
         self.seq = 0
         self.t = 0.0              # source time of the last applied event
         self.ts = 0.0             # server receive time of the last applied event
-        self.last_t = {}          # source -> last accepted source time
+        self.last_t = Cap(max_sources)  # source -> last accepted source time (bounded, LRU)
         self.open = collections.OrderedDict()  # (source, stroke) -> (receive time, last sample)
+        self.open_per_source = collections.Counter()  # source -> strokes open
         self.leader = None        # name of the character this one follows, or None
 
 
@@ -106,14 +117,15 @@ def default_session_factory(character):
     return PosingSession(character)
 
 
-def _drain(socket, handle, batch: int) -> None:
-    """Handle at most ``batch`` waiting messages of ``socket`` (so no socket starves another)."""
+def _drain(socket, handle, batch: int, limit: int) -> None:
+    """Handle at most ``batch`` waiting messages of ``socket`` (so no socket starves another),
+    each read whole but copied only up to ``limit`` bytes (:func:`~service.limits.recv_bounded`)."""
     for _ in range(batch):
         try:
-            frames = socket.recv_multipart(zmq.NOBLOCK, copy=True)
+            frames, size, whole = recv_bounded(socket, limit)
         except zmq.Again:
             return
-        handle(frames)
+        handle(frames, size, whole)
 
 
 class PosingServer:
@@ -127,11 +139,17 @@ class PosingServer:
     recorder_factory : ``(path, server) -> writer`` with ``write(event_dict, received)`` and
         ``close()``; it may raise ``OSError`` or a ``SketchxError`` (the request is then
         rejected); default :func:`_default_recorder` (the ``recordings.format`` writer).
+    access : :class:`~service.files.FileAccess`, which files ``record`` and ``load_character``
+        requests may touch (default: none).
+    curve : :class:`~service.curve.CurveServer` to make every socket a CURVE server (only
+        authorised client keys connect), or None.
     """
 
     def __init__(self, endpoints: Endpoints, *, options: ServerOptions | None = None,
-                 session_factory=None, recorder_factory=None, context=None):
+                 session_factory=None, recorder_factory=None, context=None, access=None, curve=None):
         self.options = options or ServerOptions()
+        self.access = access or FileAccess()
+        self.curve = curve
         self.session_factory = session_factory or default_session_factory
         self.recorder_factory = recorder_factory or _default_recorder
         self.ctx = context or zmq.Context.instance()
@@ -139,13 +157,15 @@ class PosingServer:
         self.slots: dict[str, _Slot] = {}
         self.counters = collections.Counter(dict.fromkeys(
             ("events", "accepted", "published", "requests", "strokes_expired", "recording_errors"), 0))
-        self.rejections = collections.Counter()
+        self.rejections = collections.Counter()       # events socket: code -> count
+        self.request_errors = collections.Counter()   # command socket error replies: code -> count
         self.recent = collections.deque(maxlen=20)
         self.processing = collections.deque(maxlen=4096)  # seconds per event, receive -> published
         self.recorder = None
         self.recording_path = None
         self.library = None           # a characters.library.PoseLibrary: saved poses and keys on disk
-        self._buckets = {}
+        self._limiter = RateLimiter(self.options.command_rate, self.options.command_burst,
+                                    self.options.max_peers)
         self._pending = None      # during a batch of events: name -> _Batched (what to publish)
         self._batch_echoes = []   # during a batch: the echoes, published after the frames
         self._batch_t0 = []       # perf_counter at each batched event's receive
@@ -157,7 +177,7 @@ class PosingServer:
                                      ROUTER_MANDATORY=0)
         # XPUB: a PUB that also tells which topics are subscribed, so that frames with local
         # transforms (``trs/<character>``) are computed only while someone wants them.
-        self.poses = self._socket(zmq.XPUB, endpoints.poses, SNDHWM=o.pub_hwm,
+        self.poses = self._socket(zmq.XPUB, endpoints.poses, SNDHWM=o.pub_hwm, MAXMSGSIZE=1024,
                                   **({"SNDBUF": o.pub_sndbuf} if o.pub_sndbuf > 0 else {}))
         self._subscriptions = set()   # topic prefixes subscribers asked for
         self._local_wanted = {}       # character -> bool (cache, cleared when subscriptions change)
@@ -171,6 +191,8 @@ class PosingServer:
         s.setsockopt(zmq.LINGER, 200)
         if kind not in (zmq.PUB, zmq.XPUB):
             s.setsockopt(zmq.MAXMSGSIZE, P.HARD_MAX_MESSAGE)
+        if self.curve is not None:
+            self.curve.serve(s)
         for k, v in opts.items():
             s.setsockopt(getattr(zmq, k), v)
         try:
@@ -188,7 +210,7 @@ class PosingServer:
         if not NAME_RE.match(name):
             raise _Rejected("bad_request", f"character name {name!r}: use 1-64 of A-Z a-z 0-9 _ . -", "name")
         old = self.slots.get(name)
-        slot = _Slot(name, character, self.session_factory(character))
+        slot = _Slot(name, character, self.session_factory(character), self.options.max_sources)
         slot.spec = spec
         if old is not None:
             slot.seq, slot.leader = old.seq, old.leader
@@ -236,15 +258,16 @@ class PosingServer:
                     self.heartbeat()
                 self.expire_strokes(time.time())
                 next_hb = time.monotonic() + (hb if hb > 0 else 1.0)
+            limit = self.options.max_message
             if self.events in ready:
                 if not self.options.publish_every_event:
                     self._pending = {}
                 try:
-                    _drain(self.events, self.on_event_frames, batch)
+                    _drain(self.events, self.on_event_frames, batch, limit)
                 finally:
                     self.flush_batch()
             if self.commands in ready:
-                _drain(self.commands, self.on_request_frames, batch)
+                _drain(self.commands, self.on_request_frames, batch, limit)
 
     def heartbeat(self) -> None:
         """Tell subscribers, per character, the last seq published (see :class:`Heartbeat`)."""
@@ -265,8 +288,10 @@ class PosingServer:
                 return
             if not msg:
                 continue
-            if msg[0] == 1:
+            if msg[0] == 1 and len(self._subscriptions) < self.options.max_subscriptions:
                 self._subscriptions.add(msg[1:])
+            elif msg[0] == 1:
+                self._subscriptions.add(b"")  # too many to track: compute every topic
             elif msg[0] == 0:
                 self._subscriptions.discard(msg[1:])
             self._local_wanted.clear()
@@ -301,17 +326,21 @@ class PosingServer:
             s.close()
 
     # ------------------------------------------------------------------ events
-    def on_event_frames(self, frames) -> None:
+    def on_event_frames(self, frames, size: int = 0, whole: bool = True) -> None:
+        """One message from the events socket (not ``whole``: it was ``size`` bytes, over the
+        limit, and was not read)."""
         ts = time.time()
         t0 = time.perf_counter()
         self.counters["events"] += 1
         try:
+            if not whole:
+                raise _Rejected("too_large", f"{size} bytes > {self.options.max_message}", "event")
             self.handle_event(None, ts, decoded=self._decode_event(frames))
         except _Rejected as r:
             self._reject(r)
         except Exception as e:  # a bug below must not stop the server for everyone
             log.exception("internal error on an event")
-            self._reject(_Rejected("internal", f"{type(e).__name__}: {e}"))
+            self._reject(_Rejected("internal", f"{type(e).__name__}: {str(e)[:200]}"))
         if self._pending is None:
             self.processing.append(time.perf_counter() - t0)
         else:
@@ -354,7 +383,7 @@ class PosingServer:
             raise _Rejected("invalid", f"event.{e.field}: {e.problem}", e.field) from None
         slot = self.slots.get(event.character)
         if slot is None:
-            raise _Rejected("unknown_character", f"character {event.character!r} is not loaded "
+            raise _Rejected("unknown_character", f"character {event.character!r:.70} is not loaded "
                             f"(have {sorted(self.slots)})", "character")
         if event.kind == "command" and event.args.get("from") is not None:
             event = self._pose_from(slot, event, ts)
@@ -363,13 +392,21 @@ class PosingServer:
             raise self._echo(slot, event, ts, None, _Rejected(
                 "out_of_order", f"t {event.t} earlier than {last} (source {event.source!r}, "
                 f"character {slot.name!r})", "t"))
-        self._record(event, ts)
+        if event.kind == "command":
+            try:
+                self._check_caps(slot, event)
+            except _Rejected as r:
+                raise self._echo(slot, event, ts, None, r) from None
+        try:
+            self._record(event, ts)
+        except _Rejected as r:
+            raise self._echo(slot, event, ts, None, r) from None
         try:
             pose = slot.session.apply(event)
         except CoreError as e:
             raise self._echo(slot, event, ts, None, _Rejected(
                 "rejected", f"{type(e).__name__}: {e}", getattr(e, "field", None))) from None
-        slot.last_t[event.source] = event.t
+        slot.last_t.touch(event.source, event.t)
         slot.t, slot.ts = event.t, ts
         self.counters["accepted"] += 1
         if event.kind == "sample":
@@ -435,11 +472,24 @@ class PosingServer:
             self._publish(f, t, ts, fpose.changed, fpose.positions, _rotations(fpose))
         return seq
 
+    def _check_caps(self, slot, event) -> None:
+        """Per-character tables that commands grow are bounded (``limit``)."""
+        o, sess = self.options, slot.session
+        if event.command == "save_pose" and event.args["name"] not in sess.saved_poses \
+                and len(sess.saved_poses) >= o.max_poses:
+            raise _Rejected("limit", f"{slot.name!r} has {o.max_poses} saved poses (the most); "
+                            "overwrite one by name", "name")
+        if event.command == "set_key" and len(sess.keys) >= o.max_keys and \
+                all(abs(float(k) - event.args["time"]) > 1e-9 for k in sess.keys):
+            raise _Rejected("limit", f"{slot.name!r} has {o.max_keys} keys (the most)", "time")
+
     def _record(self, event, ts) -> None:
         if self.recorder is None:
             return
         try:
             self.recorder.write(event.to_dict(), ts)
+        except RecordingError as e:  # this event cannot be written: reject it, keep recording
+            raise _Rejected("invalid", f"event cannot be recorded: {e}", "event") from None
         except Exception as e:  # disk full, file removed: stop recording, keep serving
             log.error("recording to %s failed, recording stopped: %s", self.recording_path, e)
             self.counters["recording_errors"] += 1
@@ -453,12 +503,26 @@ class PosingServer:
         mid-stroke, a client that never sends ``up``) are cancelled instead of kept forever."""
         key = (event.source, event.stroke)
         if event.phase in ("up", "cancel"):
-            slot.open.pop(key, None)
+            if slot.open.pop(key, None) is not None:
+                self._closed(slot, event.source)
             return
+        if key not in slot.open:
+            slot.open_per_source[event.source] += 1
         slot.open[key] = (ts, event)
         slot.open.move_to_end(key)
-        while len(slot.open) > self.options.max_open_strokes:
-            self._expire(slot, next(iter(slot.open)), ts, "too many open strokes")
+        if slot.open_per_source[event.source] > self.options.max_open_strokes:
+            stalest = next(k for k in slot.open if k[0] == event.source)
+            self._expire(slot, stalest, ts, f"too many open strokes from source {event.source!r:.70}")
+        while len(slot.open) > self.options.max_open_total:
+            self._expire(slot, next(iter(slot.open)), ts, "too many open strokes on the character")
+
+    @staticmethod
+    def _closed(slot, source) -> None:
+        n = slot.open_per_source[source] - 1
+        if n > 0:
+            slot.open_per_source[source] = n
+        else:
+            del slot.open_per_source[source]
 
     def expire_strokes(self, now: float) -> None:
         """Cancel every stroke with no sample for ``stroke_timeout`` seconds."""
@@ -472,6 +536,7 @@ class PosingServer:
 
     def _expire(self, slot, key, ts, why: str) -> None:
         _, last = slot.open.pop(key)
+        self._closed(slot, key[0])
         cancel = dataclasses.replace(last, phase="cancel", t=slot.last_t.get(last.source, last.t))
         n = self.counters["strokes_expired"] = self.counters["strokes_expired"] + 1
         if n <= _LOG_FIRST or n % _LOG_EVERY == 0:
@@ -495,57 +560,57 @@ class PosingServer:
         self.counters["published"] += 1
         return slot.seq
 
-    def _reject(self, r: _Rejected) -> None:
-        n = self.rejections[r.code] = self.rejections[r.code] + 1
-        self.recent.append({"code": r.code, "field": r.field, "message": r.message})
+    def _reject(self, r: _Rejected, counter=None) -> None:
+        """Count a rejection: events (default) or, with ``counter=self.request_errors``, an
+        error reply on the command socket."""
+        counter = self.rejections if counter is None else counter
+        n = counter[r.code] = counter[r.code] + 1
+        self.recent.append({"code": r.code, "field": r.field, "message": r.message,
+                            "socket": "commands" if counter is self.request_errors else "events"})
         if n <= _LOG_FIRST or n % _LOG_EVERY == 0:
             log.warning("rejected (%s #%d): %s", r.code, n, r.message)
 
     # ------------------------------------------------------------------ commands
-    def on_request_frames(self, frames) -> None:
+    def on_request_frames(self, frames, size: int = 0, whole: bool = True) -> None:
+        """One message from the command socket (not ``whole``: over the size limit; ``frames``
+        are the leading frames that fitted, the envelope of the error reply)."""
         ts = time.time()
         self.counters["requests"] += 1
-        envelope, raw = Request.split(frames)
+        envelope, raw = Request.split(frames) if whole else (list(frames), None)
+        peer = envelope[0] if envelope else None
         rid = None
         try:
+            if not whole:
+                raise _Rejected("too_large", f"{size} bytes > {self.options.max_message}", "request")
             if not envelope:
                 raise _Rejected("malformed", "no envelope", "request")
-            if not self._take_token(envelope, ts):
-                raise _Rejected("rate_limited", f"more than {self.options.command_rate:g} requests/s", "request")
-            if len(raw) > self.options.max_message:
-                raise _Rejected("too_large", f"{len(raw)} bytes > {self.options.max_message}", "request")
+            if not self._limiter.allow(peer, ts):
+                raise _Rejected("rate_limited", f"more than {self.options.command_rate:g} requests/s "
+                                "from this connection", "request")
             try:
                 req = Request.decode_body(envelope, raw)
             except ProtocolError as e:
+                rid = e.request_id
                 raise _Rejected(e.code, str(e), e.field) from None
             rid = req.body.get("id")
             fields = self.handle_request(req, ts)
             reply = Reply.ok(envelope, rid, **fields)
         except _Rejected as r:
-            self._reject(r)
+            self._reject(r, self.request_errors)
             reply = Reply.error(envelope, r.code, r.message, r.field, rid)
         except Exception as e:  # a bug below must not stop the server for everyone
             log.exception("internal error on a request")
-            self._reject(_Rejected("internal", f"{type(e).__name__}: {e}"))
-            reply = Reply.error(envelope, "internal", f"{type(e).__name__}: {e}", None, rid)
+            msg = f"{type(e).__name__}: {str(e)[:200]}"
+            self._reject(_Rejected("internal", msg), self.request_errors)
+            reply = Reply.error(envelope, "internal", msg, None, rid)
         if envelope:
             self.commands.send_multipart(reply)
 
-    def _take_token(self, envelope, now) -> bool:
-        key = b"\0".join(envelope)
-        o = self.options
-        tokens, last = self._buckets.get(key, (o.command_burst, now))
-        tokens = min(o.command_burst, tokens + (now - last) * o.command_rate)
-        ok = tokens >= 1.0
-        self._buckets[key] = (tokens - 1.0 if ok else tokens, now)
-        if len(self._buckets) > 4096:
-            for k in [k for k, (tk, t0) in self._buckets.items() if now - t0 > 10.0]:
-                del self._buckets[k]
-        return ok
-
     def _slot(self, body, key="character") -> _Slot:
         name = body.get(key, "default")
-        slot = self.slots.get(name) if isinstance(name, str) else None
+        if not isinstance(name, str):
+            raise _Rejected("bad_request", f"expected {key!r}: a character name, got {short(name)}", key)
+        slot = self.slots.get(name)
         if slot is None:
             raise _Rejected("unknown_character", f"character {name!r:.70} is not loaded (have {sorted(self.slots)})", key)
         return slot
@@ -561,14 +626,16 @@ class PosingServer:
             d.setdefault("source", "command")
             d.setdefault("t", self._slot(body).t)
             return {"seq": self.handle_event(None, ts, decoded=d)}
-        raise _Rejected("unknown_op", f"unknown op {op!r:.40} (known: {sorted(_OPS) + sorted(COMMANDS)})", "op")
+        raise _Rejected("unknown_op", f"unknown op {short(op)} (known: {sorted(_OPS) + sorted(COMMANDS)})", "op")
 
     def op_status(self, body, ts) -> dict:
         return {"protocol": P.PROTOCOL_VERSION, "epoch": self.epoch, "pid": os.getpid(),
                 "uptime": ts - self.started, "endpoints": self.bound.to_map(),
                 "recording": self.recording_path,
                 "counters": dict(self.counters), "rejected": dict(self.rejections),
-                "recent_rejections": list(self.recent),
+                "request_errors": dict(self.request_errors),
+                "recent_rejections": list(self.recent), "files": self.access.describe(),
+                "curve": self.curve is not None,
                 "processing_us": self._processing_stats(),
                 "characters": {n: {"seq": s.seq, "joints": len(s.character.rig), "rig": s.rig,
                                    "leader": s.leader, "regions": list(s.description.regions),
@@ -578,7 +645,7 @@ class PosingServer:
     def _processing_stats(self) -> dict:
         """Server time per event (receive -> published), over the last 4096 events."""
         if not self.processing:
-            return {"events": 0}
+            return {"events": 0, "p50": None, "p99": None, "max": None}
         xs = sorted(self.processing)
         pick = lambda q: round(xs[min(len(xs) - 1, int(q * len(xs)))] * 1e6, 1)  # noqa: E731
         return {"events": len(xs), "p50": pick(0.5), "p99": pick(0.99), "max": round(xs[-1] * 1e6, 1)}
@@ -598,15 +665,24 @@ class PosingServer:
 
     def op_load_character(self, body, ts) -> dict:
         from characters import CharacterFileError, load_character
-        spec, name = body.get("spec", "default"), body.get("name")
-        if not isinstance(spec, str):
-            raise _Rejected("bad_request", "expected 'spec': a string", "spec")
+        spec, name, leader = body.get("spec", "default"), body.get("name"), body.get("leader")
+        if not isinstance(spec, str) or not spec:
+            raise _Rejected("bad_request", "expected 'spec': \"default\" or a path", "spec")
+        if name is not None and not isinstance(name, str):
+            raise _Rejected("bad_request", "expected 'name': a character name", "name")
+        if leader is not None and not isinstance(leader, str):
+            raise _Rejected("bad_request", "expected 'leader': a character name or nil", "leader")
+        if spec != "default":
+            try:
+                spec = str(self.access.readable(spec))
+            except Forbidden as e:
+                raise _Rejected("forbidden", str(e), "spec") from None
         try:
             character = load_character(spec)
-        except (CharacterFileError, CoreError, OSError) as e:
-            raise _Rejected("rejected", f"cannot load {spec!r}: {e}", "spec") from None
-        name = name if isinstance(name, str) else character.name
-        slot = self.add_character(name, character, leader=body.get("leader"),
+        except (CharacterFileError, CoreError, OSError, RecursionError) as e:
+            raise _Rejected("rejected", f"cannot load {spec[:200]!r}: {str(e)[:300]}", "spec") from None
+        name = name if name is not None else character.name
+        slot = self.add_character(name, character, leader=leader,
                                   spec=spec if spec == "default" else os.path.abspath(spec))
         return {"character": name, "seq": slot.seq, "rig": slot.rig, "joints": len(character.rig)}
 
@@ -636,7 +712,7 @@ class PosingServer:
         try:
             pose = s.session.load_state(body.get("state"))
         except CoreError as e:
-            raise _Rejected("rejected", f"load_state: {type(e).__name__}: {e}", "state") from None
+            raise _Rejected("rejected", f"load_state: {type(e).__name__}: {str(e)[:300]}", "state") from None
         return {"seq": self._publish(s, s.t, ts, pose.changed, pose.positions, _rotations(pose))}
 
     def op_list_poses(self, body, ts) -> dict:
@@ -653,18 +729,25 @@ class PosingServer:
             path = body.get("path")
             if not isinstance(path, str) or not path:
                 raise _Rejected("bad_request", "expected 'path': a file name", "path")
-            self.start_recording(path)
+            try:
+                real = self.access.writable(path)
+            except Forbidden as e:
+                raise _Rejected("forbidden", str(e), "path") from None
+            self.start_recording(str(real), max_bytes=self.access.max_record_bytes)
         else:
             self._stop_recording()
         return {"recording": self.recording_path}
 
     # ------------------------------------------------------------------ recording
-    def start_recording(self, path: str) -> None:
+    def start_recording(self, path: str, max_bytes: int | None = None) -> None:
+        """Record every accepted event to ``path`` (at most ``max_bytes``: then it stops)."""
         self._stop_recording()
         try:
             self.recorder = self.recorder_factory(path, self)
         except (OSError, SketchxError) as e:
             raise _Rejected("rejected", f"cannot record to {path!r}: {e}", "path") from None
+        if max_bytes is not None:
+            self.recorder = BoundedRecorder(self.recorder, max_bytes)
         self.recording_path = path
         log.info("recording to %s", path)
 

@@ -20,6 +20,7 @@ SUBCOMMANDS = [
     "sketchx.commands.studio",
     "sketchx.commands.watch",
     "sketchx.commands.proxy",
+    "sketchx.commands.keys",
     "sketchx.commands.character",
     "sketchx.commands.pose",
     "sketchx.commands.export",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gc
 import json
+import os
 import logging
 import os
 import signal
@@ -56,6 +57,20 @@ def add_arguments(p) -> None:
     p.add_argument("--publish-every-event", action="store_true",
                    help="publish one pose frame per event (default: when events queue up, each "
                         "character once per batch, with its latest pose)")
+    p.add_argument("--allow-load", action="append", default=[], metavar="DIR",
+                   help="let clients load_character files inside DIR (repeatable; default: only 'default')")
+    p.add_argument("--allow-record", action="append", default=[], metavar="DIR",
+                   help="let clients start recordings (new files) inside DIR (repeatable; default: off)")
+    p.add_argument("--max-load-bytes", type=int, default=None, metavar="BYTES",
+                   help="largest file a client may make the server load (default 256 MiB)")
+    p.add_argument("--max-record-bytes", type=int, default=None, metavar="BYTES",
+                   help="largest recording a client may start (default 4 GiB; then it stops)")
+    p.add_argument("--curve-secret", metavar="FILE",
+                   help="the server's secret certificate (sketchx keys): CURVE on every socket")
+    p.add_argument("--curve-clients", metavar="DIR",
+                   help="directory of authorised client public certificates (*.key)")
+    p.add_argument("--insecure", action="store_true",
+                   help="allow binding a non-loopback address without CURVE keys")
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
 
 
@@ -79,9 +94,7 @@ def run(args) -> int:
                               else [DEFAULT_BASE]):
         eps = eps.merge(Endpoints.from_base(base))
     eps = eps.merge(Endpoints(args.events_bind, args.commands_bind, args.poses_bind))
-    for ep in eps.events + eps.commands + eps.poses:
-        if ep.startswith("tcp://") and not ep.split("//", 1)[1].startswith(("127.", "localhost", "[::1]")):
-            logging.warning("%s is not a loopback address: anyone who can reach it can pose and read", ep)
+    curve = _curve(args, eps)
 
     characters, specs = [], []
     for spec in args.character or ["default"]:
@@ -101,13 +114,28 @@ def run(args) -> int:
             http = parse_http(args.http)
         except ValueError as e:
             raise CliError(str(e)) from None
+    if http is not None and args.curve_secret:
+        raise CliError("--http with --curve-secret: the in-process studio gateway has no CURVE keys; "
+                       "serve the studio from a separate client, or leave CURVE off on loopback")
 
+    from service.files import MAX_LOAD_BYTES, MAX_RECORD_BYTES, FileAccess
+    for d in args.allow_load + args.allow_record:
+        if not os.path.isdir(d):
+            raise CliError(f"--allow-load/--allow-record {d}: not a directory")
+    access = FileAccess(args.allow_load, args.allow_record,
+                        max_load_bytes=args.max_load_bytes or MAX_LOAD_BYTES,
+                        max_record_bytes=args.max_record_bytes or MAX_RECORD_BYTES)
     opts = ServerOptions()
     for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate"):
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
     opts.publish_every_event = args.publish_every_event
-    server = PosingServer(eps, options=opts)
+    try:
+        server = PosingServer(eps, options=opts, access=access, curve=curve)
+    except OSError:
+        if curve is not None:
+            curve.close()
+        raise
     gateway = None
     if not args.no_library:
         from characters.library import default_library, open_library
@@ -150,4 +178,28 @@ def run(args) -> int:
         if gateway is not None:
             gateway.stop()
         server.close()
+        if curve is not None:
+            curve.close()
     return 0
+
+
+def _curve(args, eps):
+    """The CurveServer of ``--curve-secret`` / ``--curve-clients``, or None; refuses to bind
+    beyond loopback without it unless ``--insecure``."""
+    from sketchx.cli import CliError
+    from service.curve import CurveKeyError, CurveServer, is_loopback
+    exposed = [ep for ep in eps.events + eps.commands + eps.poses if not is_loopback(ep)]
+    if bool(args.curve_secret) != bool(args.curve_clients):
+        raise CliError("--curve-secret and --curve-clients go together (sketchx keys makes both)")
+    if not args.curve_secret:
+        if exposed and not args.insecure:
+            raise CliError(f"{exposed[0]} is not a loopback address: give --curve-secret and "
+                           "--curve-clients (sketchx keys), or --insecure to serve it unauthenticated")
+        for ep in exposed:
+            logging.warning("%s is not a loopback address and --insecure: anyone who can reach it "
+                            "can pose and read", ep)
+        return None
+    try:
+        return CurveServer(args.curve_secret, args.curve_clients)
+    except CurveKeyError as e:
+        raise CliError(str(e)) from None

@@ -14,6 +14,8 @@ import json
 import signal
 import time
 
+from .keys import add_client_key_options, client_keys
+
 NAME = "watch"
 HELP = "subscribe to a posing server and print live rate, latency and changed regions"
 
@@ -30,6 +32,7 @@ def add_arguments(p) -> None:
     p.add_argument("--latest-only", action="store_true", help="conflate: only the newest pose per read")
     p.add_argument("--json", action="store_true", help="one JSON object per report line")
     p.add_argument("--timeout", type=float, default=2.0, help="snapshot request timeout, seconds")
+    add_client_key_options(p)
 
 
 class _Stats:
@@ -59,9 +62,10 @@ def run(args) -> int:
         eps.poses = [args.poses]
     if args.commands:
         eps.commands = [args.commands]
+    keys = client_keys(args)
     stop = []
     old = {s: signal.signal(s, lambda *a: stop.append(1)) for s in (signal.SIGINT, signal.SIGTERM)}
-    client = Client(eps, timeout=args.timeout)
+    client = Client(eps, timeout=args.timeout, curve=keys)
     try:
         try:
             sub = client.subscribe(args.character, latest_only=args.latest_only)

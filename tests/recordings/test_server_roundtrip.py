@@ -18,7 +18,7 @@ def test_publish_record_replay(shared_assets, tmp_path):
                  "--character", "default"]) == 0
     sent = sum(1 for _ in RecordingReader(capture).events())
     server_rec = tmp_path / "server.sxrec"
-    with LocalServer("--character", "default") as server:
+    with LocalServer("--character", "default", "--allow-record", tmp_path) as server:
         with server.client(timeout=10.0) as c:
             c.record(True, server_rec)
             assert main(["replay", str(capture), "--publish", server.endpoints.events[0]]) == 0

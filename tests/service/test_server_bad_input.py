@@ -99,8 +99,10 @@ def test_bad_requests_get_error_replies(server, client):
         ({"op": "set_displacement", "character": "default", "region": "jaw", "d": [0, 0, math.nan]},
          "invalid", "d[2]"),
         ({"op": "clear_region", "character": "default", "region": "no_region"}, "rejected", None),
-        ({"op": "load_character", "spec": "/no/such/file.character.json"}, "rejected", "spec"),
         ({"op": "load_state", "character": "default", "state": "abc"}, "rejected", "state"),
+        ({"op": "load_character", "spec": "/no/such/file.character.json"}, "forbidden", "spec"),
+        ({"op": "record", "on": True, "path": "/tmp/x.sxrec"}, "forbidden", "path"),
+        ({"op": "snapshot", "character": 123}, "bad_request", "character"),
     ]
     for fields, code, field in cases:
         with pytest.raises(ServiceError) as e:
@@ -158,7 +160,7 @@ def test_command_flood_is_rate_limited_and_others_are_served(server, client):
         assert codes.count(None) >= 200  # the burst went through
     finally:
         flood.close()
-    assert client.status()["rejected"]["rate_limited"] >= 1
+    assert client.status()["request_errors"]["rate_limited"] >= 1
 
 
 def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, default_character):
@@ -252,10 +254,12 @@ def test_internal_errors_and_a_failing_recording_do_not_stop_the_server(default_
     import threading
 
     from service.client import Client
+    from service.files import FileAccess
     from service.server import Endpoints, PosingServer
     ctx = zmq.Context.instance()
     server = PosingServer(Endpoints.from_base("inproc://sx-broken"), session_factory=_Broken,
-                          recorder_factory=_FailingRecorder, context=ctx)
+                          recorder_factory=_FailingRecorder, context=ctx,
+                          access=FileAccess(record_dirs=[tmp_path]))
     server.add_character("default", default_character)
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -270,7 +274,7 @@ def test_internal_errors_and_a_failing_recording_do_not_stop_the_server(default_
         c.request("event", event=dict(ev[-1], t=ev[-1]["t"] + 1.0))  # recording fails here
         st = c.status()
         assert st["recording"] is None and st["counters"]["recording_errors"] == 1
-        assert st["rejected"]["internal"] == 1
+        assert st["request_errors"]["internal"] == 1
         c.close()
     finally:
         server.stop()

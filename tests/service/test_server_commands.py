@@ -78,7 +78,7 @@ def test_recording_on_off_and_clean_shutdown(default_character, tmp_path, sig):
     events = stroke_events(default_character, strokes_per_canvas=1)
     half = len(events) // 2
     at_start, later = tmp_path / "start.sxrec", tmp_path / "later.sxrec"
-    server = LocalServer("--character", "default", "--record", at_start)
+    server = LocalServer("--character", "default", "--record", at_start, "--allow-record", tmp_path)
     try:
         c = server.client(timeout=10.0)
         assert c.status()["recording"] == str(at_start)
