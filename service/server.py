@@ -76,6 +76,7 @@ class ServerOptions:
     max_keys: int = 10000                   # animation keys per character (set_key at a new time)
     max_peers: int = 4096                   # rate-limit buckets (command clients) remembered, LRU
     max_subscriptions: int = 4096           # distinct topic prefixes tracked on the pose socket
+    max_characters: int = 64                # characters a client may have loaded (load_character)
 
 
 class _Slot:
@@ -682,6 +683,8 @@ class PosingServer:
         except (CharacterFileError, CoreError, OSError, RecursionError) as e:
             raise _Rejected("rejected", f"cannot load {spec[:200]!r}: {str(e)[:300]}", "spec") from None
         name = name if name is not None else character.name
+        if name not in self.slots and len(self.slots) >= self.options.max_characters:
+            raise _Rejected("limit", f"{len(self.slots)} characters are loaded (the most)", "name")
         slot = self.add_character(name, character, leader=leader,
                                   spec=spec if spec == "default" else os.path.abspath(spec))
         return {"character": name, "seq": slot.seq, "rig": slot.rig, "joints": len(character.rig)}
