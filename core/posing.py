@@ -29,7 +29,8 @@ from .surfaces import ActiveStroke, RegionModel, RegionState
 
 #: Live strokes a session keeps at most; past it the oldest is dropped (as if cancelled), so
 #: sources that never send ``up`` cannot grow the session without bound.
-MAX_LIVE_STROKES = 64
+MAX_LIVE_STROKES = 64        # per source
+MAX_LIVE_TOTAL = 4096        # per session, all sources
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,8 +227,8 @@ class PosingSession:
                 return None
             active = ActiveStroke.begin(self, ev)
             self._active[key] = active
-            while len(self._active) > MAX_LIVE_STROKES:
-                self._abort(next(iter(self._active.values())))
+            if len(self._active) > MAX_LIVE_STROKES:
+                self._bound_live(ev.source)
         if ev.phase == "cancel":
             return self._abort(active, ev.t)
         try:
@@ -246,6 +247,15 @@ class PosingSession:
         if not changed:
             return None
         return self._pose(ev.t, (active.region,))
+
+    def _bound_live(self, source) -> None:
+        """At most MAX_LIVE_STROKES live strokes per source (its oldest is dropped: another
+        source's strokes are never touched) and MAX_LIVE_TOTAL in all."""
+        mine = [a for k, a in self._active.items() if k[0] == source]
+        if len(mine) > MAX_LIVE_STROKES:
+            self._abort(mine[0])
+        while len(self._active) > MAX_LIVE_TOTAL:
+            self._abort(next(iter(self._active.values())))
 
     def _abort(self, active, t=None):
         """Drop a live stroke and put its region back as it was before the stroke."""

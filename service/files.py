@@ -51,7 +51,10 @@ class FileAccess:
         path = self._regular(spec)
         if path.suffix.lower() == ".json":
             for ref in _manifest_refs(path, self.max_load_bytes):
-                self._regular(str(path.parent / ref))
+                try:
+                    self._regular(str(path.parent / ref))
+                except Forbidden as e:
+                    raise Forbidden(f"{spec[:200]!r} refers to {e}") from None
         return path
 
     def _regular(self, spec: str) -> Path:

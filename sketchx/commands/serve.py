@@ -50,7 +50,9 @@ def add_arguments(p) -> None:
     p.add_argument("--stroke-timeout", type=float, default=None, metavar="SECONDS",
                    help="cancel a stroke whose source sent nothing for this long (default 5)")
     p.add_argument("--command-rate", type=float, default=None, metavar="N",
-                   help="requests per second per client before 'rate_limited' (default 500)")
+                   help="requests per second per connection before 'rate_limited' (default 500)")
+    p.add_argument("--command-burst", type=float, default=None, metavar="N",
+                   help="requests a connection may send at once above the rate (default 1000)")
     p.add_argument("--http", metavar="HOST:PORT", default=None,
                    help="also serve the sketching studio page on HOST:PORT (port 0: a free port; "
                         "docs/studio.md); the ready line gains \"http\"")
@@ -126,7 +128,8 @@ def run(args) -> int:
                         max_load_bytes=args.max_load_bytes or MAX_LOAD_BYTES,
                         max_record_bytes=args.max_record_bytes or MAX_RECORD_BYTES)
     opts = ServerOptions()
-    for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate"):
+    for attr in ("max_message", "pub_hwm", "pub_sndbuf", "heartbeat", "stroke_timeout", "command_rate",
+                 "command_burst"):
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
     opts.publish_every_event = args.publish_every_event

@@ -393,6 +393,19 @@ def test_live_strokes_are_bounded(session, character):
     assert ("default", 1000 + MAX_LIVE_STROKES + 9) in session._active
 
 
+def test_live_strokes_are_bounded_per_source(session, character):
+    """64+ pen-downs from one source drop that source's oldest strokes, never another's."""
+    from core.posing import MAX_LIVE_STROKES
+    c = character.setup.canvases[0]
+    session.apply(StrokeSample(t=0, stroke=1, phase="down", surface="canvas", canvas=c.name, x=0.5, y=0.5,
+                               source="A"))
+    for i in range(MAX_LIVE_STROKES + 10):
+        session.apply(StrokeSample(t=i, stroke=1000 + i, phase="down", surface="canvas", canvas=c.name,
+                                   x=0.5, y=0.5, source="B"))
+    assert ("A", 1) in session._active
+    assert sum(1 for k in session._active if k[0] == "B") == MAX_LIVE_STROKES
+
+
 # ---------------------------------------------------------------- session options beyond the paper
 
 def _brow_canvas(character):
