@@ -1,7 +1,8 @@
 // A posing-server subscriber in Node.js, written from docs/protocol.md alone.
 //
 // usage: node subscriber.mjs --poses EP --commands EP [--character NAME] [--count N]
-//                            [--timeout-ms MS] [--ready-file FILE] [--local]
+//                            [--timeout-ms MS] [--ready-file FILE]
+//                            [--server-key FILE --client-key FILE]   (a CURVE server) [--local]
 //
 // Subscribes first, then takes a snapshot (Clone pattern), then prints one JSON line per
 // new pose frame: {"seq", "t", "ts", "changed", "positions": [[x, y, z], ...]}. The first
@@ -13,6 +14,7 @@
 import { writeFileSync } from "node:fs";
 import { Dealer, Subscriber } from "zeromq";
 import { decode, encode } from "@msgpack/msgpack";
+import { curveOptions } from "./curvekeys.mjs";
 
 function parseArgs(argv) {
   const a = { character: "default", count: 1, timeoutMs: 5000, readyFile: null, local: false };
@@ -25,6 +27,8 @@ function parseArgs(argv) {
     else if (k === "--count") a.count = Number(v);
     else if (k === "--timeout-ms") a.timeoutMs = Number(v);
     else if (k === "--ready-file") a.readyFile = v;
+    else if (k === "--server-key") a.serverKey = v;
+    else if (k === "--client-key") a.clientKey = v;
     else throw new Error(`unknown argument ${k}`);
   }
   if (!a.poses || !a.commands) throw new Error("--poses and --commands are required");
@@ -109,12 +113,13 @@ async function handshake(socket, ms) {
 async function main() {
   const args = parseArgs(process.argv.slice(2));
   const topic = `${args.local ? "trs" : "pose"}/${args.character}`;
-  const sub = new Subscriber({ receiveTimeout: args.timeoutMs, linger: 0 });
+  const curve = curveOptions(args.serverKey, args.clientKey);
+  const sub = new Subscriber({ receiveTimeout: args.timeoutMs, linger: 0, ...curve });
   sub.subscribe(topic); // subscribe first, then snapshot
   const connected = handshake(sub, 2000);
   sub.connect(args.poses);
   await connected;
-  const dealer = new Dealer({ receiveTimeout: args.timeoutMs, linger: 0 });
+  const dealer = new Dealer({ receiveTimeout: args.timeoutMs, linger: 0, ...curve });
   dealer.connect(args.commands);
 
   let snap = await snapshot(dealer, args.character);

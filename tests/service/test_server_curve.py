@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 
 import msgpack
 import numpy as np
@@ -125,3 +126,26 @@ def test_binding_beyond_loopback_needs_keys_or_insecure(tmp_path):
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 2 and "not a loopback address" in r.stderr and "--insecure" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_node_client_takes_keys(server, keys, default_character):
+    from .server_helpers import finish, start
+    from .test_server_replay import NODE_DIR, _node_modules
+    _node_modules()
+    node = start(["node", NODE_DIR / "subscriber.mjs", "--poses", server.endpoints.poses[0], "--commands",
+                  server.endpoints.commands[0], "--count", "3", "--timeout-ms", "20000",
+                  "--server-key", keys / "server.key", "--client-key", keys / "alice.key_secret"])
+    alice = Client(server.endpoints, timeout=10.0, curve=ClientKeys.load(keys / "server.key", keys / "alice.key_secret"))
+    try:
+        events = stroke_events(default_character, strokes_per_canvas=1, samples=12, source="node")[:12]
+        for k in range(40):
+            if node.poll() is not None:
+                break
+            for e in events:
+                alice.send_event(dict(e, t=e["t"] + 2000.0 + k))
+            time.sleep(0.25)
+    finally:
+        alice.close()
+    rc, lines, err = finish(node, timeout=60)
+    assert rc == 0, err
+    assert "snapshot" in lines[0] and len(lines) == 4
