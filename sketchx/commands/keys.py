@@ -25,6 +25,41 @@ def add_client_key_options(p) -> None:
                    help="this client's secret certificate (NAME.key_secret), with --server-key")
 
 
+def add_curve_server_options(p, what: str = "server") -> None:
+    """``--curve-secret`` / ``--curve-clients`` / ``--insecure`` for commands that bind."""
+    p.add_argument("--curve-secret", metavar="FILE",
+                   help=f"the {what}'s secret certificate (sketchx keys): CURVE on every bound socket")
+    p.add_argument("--curve-clients", metavar="DIR",
+                   help="directory of authorised client public certificates (*.key)")
+    p.add_argument("--insecure", action="store_true",
+                   help="allow binding a non-loopback address without CURVE keys")
+
+
+def curve_server(args, endpoints, context=None):
+    """The :class:`~service.curve.CurveServer` of the options, or None; CliError when a
+    non-loopback endpoint would be served without keys and without ``--insecure``."""
+    import logging
+
+    from service.curve import CurveKeyError, CurveServer, is_loopback
+
+    from ..cli import CliError
+    exposed = [ep for ep in endpoints.events + endpoints.commands + endpoints.poses if not is_loopback(ep)]
+    if bool(args.curve_secret) != bool(args.curve_clients):
+        raise CliError("--curve-secret and --curve-clients go together (sketchx keys makes both)")
+    if not args.curve_secret:
+        if exposed and not args.insecure:
+            raise CliError(f"{exposed[0]} is not a loopback address: give --curve-secret and "
+                           "--curve-clients (sketchx keys), or --insecure to serve it unauthenticated")
+        for ep in exposed:
+            logging.warning("%s is not a loopback address and --insecure: anyone who can reach it "
+                            "can pose and read", ep)
+        return None
+    try:
+        return CurveServer(args.curve_secret, args.curve_clients, context)
+    except CurveKeyError as e:
+        raise CliError(str(e)) from None
+
+
 def client_keys(args, server_key=None, client_key=None):
     """The :class:`~service.curve.ClientKeys` of the options, or None (CliError when half given)."""
     from service.curve import ClientKeys, CurveKeyError

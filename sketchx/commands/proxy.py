@@ -19,7 +19,7 @@ import json
 import signal
 import threading
 
-from .keys import add_client_key_options, client_keys
+from .keys import add_client_key_options, add_curve_server_options, client_keys, curve_server
 
 NAME = "proxy"
 HELP = "forward poses (XSUB/XPUB), commands/snapshots (ROUTER/DEALER) and events between hosts"
@@ -39,12 +39,7 @@ def add_arguments(p) -> None:
                    help="front base endpoint (default tcp://127.0.0.1:5580; tcp://HOST:* for free ports)")
     p.add_argument("--ready-file", metavar="FILE", help="write the ready JSON here too")
     add_client_key_options(p)  # upstream: the servers' CURVE key and this proxy's
-    p.add_argument("--curve-secret", metavar="FILE",
-                   help="front side: the proxy's own secret certificate (CURVE on its bound sockets)")
-    p.add_argument("--curve-clients", metavar="DIR",
-                   help="front side: directory of authorised client public certificates")
-    p.add_argument("--insecure", action="store_true",
-                   help="allow binding a non-loopback front address without CURVE keys")
+    add_curve_server_options(p, "proxy")  # front: the proxy's own key, its clients' keys
 
 
 def _device(ctx, front, back, control_ep, ready):
@@ -74,20 +69,13 @@ def run(args) -> int:
     ev_up = args.events_upstream or (ups[0].events[0] if ups else None)
     if not pose_ups or cmd_up is None or ev_up is None:
         raise CliError("give --upstream BASE, or --poses-upstream, --commands-upstream and --events-upstream")
-    from service.curve import CurveKeyError, CurveServer, is_loopback
     upstream_keys = client_keys(args)
-    exposed = [ep for ep in front.events + front.commands + front.poses if not is_loopback(ep)]
-    if bool(args.curve_secret) != bool(args.curve_clients):
-        raise CliError("--curve-secret and --curve-clients go together (sketchx keys makes both)")
-    if exposed and not args.curve_secret and not args.insecure:
-        raise CliError(f"{exposed[0]} is not a loopback address: give --curve-secret and --curve-clients "
-                       "(sketchx keys), or --insecure to serve it unauthenticated")
     ctx = zmq.Context()
     try:
-        front_curve = CurveServer(args.curve_secret, args.curve_clients, ctx) if args.curve_secret else None
-    except CurveKeyError as e:
+        front_curve = curve_server(args, front, ctx)
+    except CliError:
         ctx.term()
-        raise CliError(str(e)) from None
+        raise
 
     def sock(kind, binds=(), connects=()):
         s = ctx.socket(kind)

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import gc
 import json
-import os
 import logging
 import os
 import signal
 import sys
+
+from .keys import add_curve_server_options, curve_server
 
 NAME = "serve"
 HELP = "run the posing server (ZeroMQ: events in, commands, poses out)"
@@ -67,12 +68,7 @@ def add_arguments(p) -> None:
                    help="largest file a client may make the server load (default 256 MiB)")
     p.add_argument("--max-record-bytes", type=int, default=None, metavar="BYTES",
                    help="largest recording a client may start (default 4 GiB; then it stops)")
-    p.add_argument("--curve-secret", metavar="FILE",
-                   help="the server's secret certificate (sketchx keys): CURVE on every socket")
-    p.add_argument("--curve-clients", metavar="DIR",
-                   help="directory of authorised client public certificates (*.key)")
-    p.add_argument("--insecure", action="store_true",
-                   help="allow binding a non-loopback address without CURVE keys")
+    add_curve_server_options(p)
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
 
 
@@ -96,7 +92,7 @@ def run(args) -> int:
                               else [DEFAULT_BASE]):
         eps = eps.merge(Endpoints.from_base(base))
     eps = eps.merge(Endpoints(args.events_bind, args.commands_bind, args.poses_bind))
-    curve = _curve(args, eps)
+    curve = curve_server(args, eps)
 
     characters, specs = [], []
     for spec in args.character or ["default"]:
@@ -184,25 +180,3 @@ def run(args) -> int:
         if curve is not None:
             curve.close()
     return 0
-
-
-def _curve(args, eps):
-    """The CurveServer of ``--curve-secret`` / ``--curve-clients``, or None; refuses to bind
-    beyond loopback without it unless ``--insecure``."""
-    from sketchx.cli import CliError
-    from service.curve import CurveKeyError, CurveServer, is_loopback
-    exposed = [ep for ep in eps.events + eps.commands + eps.poses if not is_loopback(ep)]
-    if bool(args.curve_secret) != bool(args.curve_clients):
-        raise CliError("--curve-secret and --curve-clients go together (sketchx keys makes both)")
-    if not args.curve_secret:
-        if exposed and not args.insecure:
-            raise CliError(f"{exposed[0]} is not a loopback address: give --curve-secret and "
-                           "--curve-clients (sketchx keys), or --insecure to serve it unauthenticated")
-        for ep in exposed:
-            logging.warning("%s is not a loopback address and --insecure: anyone who can reach it "
-                            "can pose and read", ep)
-        return None
-    try:
-        return CurveServer(args.curve_secret, args.curve_clients)
-    except CurveKeyError as e:
-        raise CliError(str(e)) from None

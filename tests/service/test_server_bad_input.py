@@ -10,6 +10,7 @@ import pytest
 import zmq
 
 from service.client import LocalServer, ServiceError
+from service.protocol import HARD_MAX_MESSAGE
 
 from .server_helpers import offline_replay, stroke_events, wait_until
 
@@ -18,13 +19,6 @@ from .server_helpers import offline_replay, stroke_events, wait_until
 def server():
     with LocalServer("--character", "default", "--command-rate", "200", "--stroke-timeout", "2") as s:
         yield s
-
-
-@pytest.fixture
-def client(server):
-    c = server.client(timeout=10.0)
-    yield c
-    c.close()
 
 
 def _rejected(client, code, before):
@@ -182,8 +176,8 @@ def test_oversized_beyond_maxmsgsize_disconnects_only_that_peer(server, client, 
     try:
         big.connect(server.endpoints.events[0])
         assert wait_event(zmq.EVENT_HANDSHAKE_SUCCEEDED), "no handshake with the server"
-        big.send(b"\x00" * (2 * 1024 * 1024))  # > ZMQ_MAXMSGSIZE: libzmq drops the peer
-        assert wait_event(zmq.EVENT_DISCONNECTED), "the server kept a peer that sent 2 MiB"
+        big.send(b"\x00" * (2 * HARD_MAX_MESSAGE))  # > ZMQ_MAXMSGSIZE: libzmq drops the peer
+        assert wait_event(zmq.EVENT_DISCONNECTED), "the server kept a peer that sent 8 MiB"
     finally:
         big.disable_monitor()
         monitor.close(0)

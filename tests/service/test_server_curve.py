@@ -149,3 +149,22 @@ def test_the_node_client_takes_keys(server, keys, default_character):
     rc, lines, err = finish(node, timeout=60)
     assert rc == 0, err
     assert "snapshot" in lines[0] and len(lines) == 4
+
+
+def test_the_proxy_takes_keys_upstream(server, keys, tmp_path):
+    """A proxy holding an authorised key forwards a keyless loopback client's requests to
+    the CURVE server."""
+    from .server_helpers import start, wait_file
+    ready = tmp_path / "proxy.json"
+    proxy = start([sys.executable, "-m", "sketchx", "proxy", "--events-upstream", server.endpoints.events[0], "--commands-upstream", server.endpoints.commands[0],
+                   "--poses-upstream", server.endpoints.poses[0], "--bind", "tcp://127.0.0.1:*",
+                   "--ready-file", ready, "--server-key", keys / "server.key", "--client-key", keys / "alice.key_secret"])
+    try:
+        wait_file(ready, proxy)
+        import json
+        front = json.loads(ready.read_text())["endpoints"]
+        with Client(front, timeout=10.0) as c:
+            assert c.status()["curve"] is True
+    finally:
+        proxy.terminate()
+        proxy.wait(timeout=20)

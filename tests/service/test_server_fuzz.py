@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import random
-import struct
 
 import msgpack
 import numpy as np

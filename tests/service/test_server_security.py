@@ -39,11 +39,11 @@ def server(dirs):
         yield s
 
 
-@pytest.fixture
-def client(server):
-    c = server.client(timeout=10.0)
-    yield c
-    c.close()
+def _dealer(server):
+    d = zmq.Context.instance().socket(zmq.DEALER)
+    d.setsockopt(zmq.LINGER, 0)
+    d.connect(server.endpoints.commands[0])
+    return d
 
 
 def _code(client, op, **fields):
@@ -85,10 +85,7 @@ def test_off_by_default():
 
 
 def test_rate_limit_is_per_connection_whatever_the_envelope(server, client):
-    ctx = zmq.Context.instance()
-    d = ctx.socket(zmq.DEALER)
-    d.setsockopt(zmq.LINGER, 0)
-    d.connect(server.endpoints.commands[0])
+    d = _dealer(server)
     try:
         n = 400
         for i in range(n):  # a fresh extra envelope frame each time used to make a fresh bucket
@@ -103,10 +100,7 @@ def test_rate_limit_is_per_connection_whatever_the_envelope(server, client):
 
 
 def test_size_limit_is_per_message_not_per_frame(server, client):
-    ctx = zmq.Context.instance()
-    d = ctx.socket(zmq.DEALER)
-    d.setsockopt(zmq.LINGER, 0)
-    d.connect(server.endpoints.commands[0])
+    d = _dealer(server)
     try:
         d.send_multipart([b"x" * 60_000] * 20 + [msgpack.packb({"v": 1, "op": "status", "id": 1})])
         assert d.poll(10_000)
@@ -191,3 +185,22 @@ def test_the_client_refuses_a_frame_beyond_the_hard_limit(client):
     from service.protocol import HARD_MAX_MESSAGE
     with pytest.raises(ValueError, match="hard limit"):
         client.send_raw([b"z" * (HARD_MAX_MESSAGE + 1)])
+
+
+def test_a_recording_goes_on_past_an_unpackable_looking_event(server, client, default_character, dirs):
+    """``"stroke": 1e30`` is refused at validation (int64), so the recording never meets an
+    event it cannot pack: every later event is in the file."""
+    from recordings.format import RecordingReader
+    client.record(True, "past-big.sxrec")
+    events = stroke_events(default_character, strokes_per_canvas=1, samples=12, source="rec")[:12]
+    for e in events:
+        e["t"] += 50_000.0
+    with pytest.raises(ServiceError) as e:
+        client.request("event", event=dict(events[0], stroke=1e30))
+    assert e.value.code == "invalid" and e.value.field == "stroke"
+    for ev in events:
+        client.request("event", event=ev)
+    assert client.record(False)["recording"] is None
+    got = [ev for _, ev in RecordingReader(dirs / "rec/past-big.sxrec").events()]
+    assert len(got) == len(events) and got[-1].phase == "up"
+    assert client.status()["counters"]["recording_errors"] == 0
