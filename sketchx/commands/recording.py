@@ -86,19 +86,13 @@ def _write_recording(path, header, events) -> int:
 
 
 def write_whole(out, write):
-    """Write ``out`` through ``write(tmp_path)`` into a temporary file beside it, renamed into
-    place only when complete: a failed import or export leaves no partial file."""
-    import os
-    from pathlib import Path
-    out = Path(out)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.part")
-    try:
-        result = write(tmp)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return result
+    """``write(tmp_path)`` into a temporary file beside ``out``, renamed into place only when
+    complete (``characters.atomicfile``): a failed import or export leaves no partial file.
+    Returns what ``write`` returned."""
+    from characters.atomicfile import write_all
+    result = []
+    write_all([(out, lambda tmp: result.append(write(tmp)))])
+    return result[0]
 
 
 def run(args) -> int:

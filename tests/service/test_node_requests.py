@@ -9,6 +9,27 @@ from service.client import LocalServer
 
 from .test_server_replay import NODE_DIR, _node_modules
 
+#: request name, error code, field, id echoed ("-": nil), as docs/protocol.md says
+ERRORS = """
+snapshot_int_character bad_request character 3
+snapshot_unknown_character unknown_character character 4
+op_not_a_string bad_request op 77
+op_missing bad_request op 78
+version_9 version v 79
+unknown_op unknown_op op 82
+not_msgpack malformed request -
+not_a_map malformed request -
+nested_too_deep malformed request -
+too_large too_large request -
+event_invalid_t invalid t 84
+event_not_a_map bad_request event 85
+event_stroke_beyond_int64 invalid stroke 86
+load_character_path forbidden spec 87
+record_on forbidden path 88
+event_out_of_order out_of_order t 92
+clear_unknown_region rejected - 95
+"""
+
 
 def test_requests_and_error_replies_as_documented():
     _node_modules()
@@ -18,27 +39,10 @@ def test_requests_and_error_replies_as_documented():
         assert r.returncode == 0, r.stderr[-3000:]
         log = server.log()
     out = json.loads(r.stdout)
-    errors = {  # name: (code, field, id echoed)
-        "snapshot_int_character": ("bad_request", "character", 3),
-        "snapshot_unknown_character": ("unknown_character", "character", 4),
-        "op_not_a_string": ("bad_request", "op", 77),
-        "op_missing": ("bad_request", "op", 78),
-        "version_9": ("version", "v", 79),
-        "unknown_op": ("unknown_op", "op", 82),
-        "not_msgpack": ("malformed", "request", None),
-        "not_a_map": ("malformed", "request", None),
-        "nested_too_deep": ("malformed", "request", None),
-        "too_large": ("too_large", "request", None),
-        "event_invalid_t": ("invalid", "t", 84),
-        "event_not_a_map": ("bad_request", "event", 85),
-        "event_stroke_beyond_int64": ("invalid", "stroke", 86),
-        "load_character_path": ("forbidden", "spec", 87),
-        "record_on": ("forbidden", "path", 88),
-        "event_out_of_order": ("out_of_order", "t", 92),
-        "clear_unknown_region": ("rejected", None, 95),
-    }
-    for name, (code, field, rid) in errors.items():
+    for line in ERRORS.strip().splitlines():
+        name, code, field, rid = [None if x == "-" else x for x in line.split()]
         got = out[name]
+        rid = None if rid is None else int(rid)
         assert (got["ok"], got["code"], got["field"], got["id"], got["v"]) == (False, code, field, rid, 1), (name, got)
         assert got["message"]
     for name in ("status_first", "snapshot_first", "v_left_out", "event_down", "event_move", "event_up",
