@@ -92,7 +92,6 @@ def run(args) -> int:
                               else [DEFAULT_BASE]):
         eps = eps.merge(Endpoints.from_base(base))
     eps = eps.merge(Endpoints(args.events_bind, args.commands_bind, args.poses_bind))
-    curve = curve_server(args, eps)
 
     characters, specs = [], []
     for spec in args.character or ["default"]:
@@ -129,6 +128,7 @@ def run(args) -> int:
         if getattr(args, attr) is not None:
             setattr(opts, attr, getattr(args, attr))
     opts.publish_every_event = args.publish_every_event
+    curve = curve_server(args, eps)   # refuses a non-loopback bind without keys (or --insecure)
     try:
         server = PosingServer(eps, options=opts, access=access, curve=curve)
     except OSError:

@@ -162,6 +162,7 @@ def test_the_proxy_takes_keys_upstream(server, keys, tmp_path):
     try:
         wait_file(ready, proxy)
         import json
+        wait_until(lambda: ready.read_text().endswith("\n"), timeout=30)  # written, not just created
         front = json.loads(ready.read_text())["endpoints"]
         with Client(front, timeout=10.0) as c:
             assert c.status()["curve"] is True
