@@ -169,3 +169,11 @@ def test_the_proxy_takes_keys_upstream(server, keys, tmp_path):
     finally:
         proxy.terminate()
         proxy.wait(timeout=20)
+
+
+def test_the_studio_page_is_not_served_with_curve(keys, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "sketchx", "serve", "--http", "127.0.0.1:0",
+                        "--curve-secret", str(keys / "server.key_secret"), "--curve-clients", str(keys / "clients")],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2 and "--http with --curve-secret" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -24,7 +24,8 @@ from .gateway_helpers import Page, stroke_messages
 def studio(tmp_path_factory):
     """A server (default + twin) recording to a file, and a gateway in front of it."""
     rec = tmp_path_factory.mktemp("studio") / "session.sxrec"
-    with LocalServer("--character", "default", "--character", "twin=default", "--record", rec) as server:
+    with LocalServer("--character", "default", "--character", "twin=default", "--record", rec,
+                     "--allow-record", rec.parent) as server:
         gw = Gateway(server.endpoints, port=0)
         url = gw.start()
         try:
@@ -244,8 +245,8 @@ def test_keys_animation_and_export_glb(studio, tmp_path):
 def test_browser_strokes_are_recorded_and_replay_to_the_same_poses(studio, tmp_path, default_character):
     from recordings.format import RecordingReader
     from recordings.replay import replay
-    server, gw, url, _ = studio
-    rec = tmp_path / "browser.sxrec"
+    server, gw, url, session = studio
+    rec = session.parent / "browser.sxrec"   # clients record inside --allow-record only
     with Client(server.endpoints, timeout=10.0) as c:
         sub = c.subscribe("default")
         c.record(True, str(rec))
