@@ -31,7 +31,7 @@ def keys(tmp_path_factory):
 @pytest.fixture(scope="module")
 def server(keys):
     with LocalServer("--character", "default", "--curve-secret", keys / "server.key_secret",
-                     "--curve-clients", keys / "clients") as s:
+                     "--curve-clients", keys / "clients", "--publish-every-event") as s:
         yield s
 
 
@@ -53,6 +53,7 @@ def test_an_authorised_key_connects_and_gets_poses(server, keys, default_charact
         frames = take(sub, len(expected))
         for f, (_, pos) in zip(frames, expected):
             np.testing.assert_array_equal(f.positions, pos)
+        wait_until(lambda: c.status()["counters"]["events"] >= len(events))  # none still in flight
         sub.close()
 
 

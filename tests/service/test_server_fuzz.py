@@ -150,7 +150,7 @@ def test_hostile_messages_on_both_sockets_change_nothing_but_their_counters(defa
     expected = offline_replay(default_character, valid)
     log = tmp_path / "server.log"
     with LocalServer("--character", "default", "--character", "fuzz=default", "--command-rate", "1000000",
-                     "--stroke-timeout", "3600", log_path=log) as server:
+                     "--stroke-timeout", "3600", "--publish-every-event", log_path=log) as server:
         c = server.client(timeout=20.0)
         sub = c.subscribe("default", rcvhwm=0)
         ctx = zmq.Context.instance()
