@@ -44,7 +44,8 @@ def test_queued_events_publish_each_character_once_per_batch(default_character, 
         if pose is not None:
             retarget(driver, follower, pose.changed)
     twin_final = follower.positions.astype("<f4")
-    with LocalServer("-c", "default", "-c", "twin=default", "--follow", "--heartbeat", "0") as server:
+    with LocalServer("-c", "default", "-c", "twin=default", "--follow", "--heartbeat", "0",
+                     "--allow-record", tmp_path) as server:
         c = server.client(timeout=10.0)
         c.record(True, str(tmp_path / "burst.sxrec"))
         sub = c.subscribe(["default", "twin"])
