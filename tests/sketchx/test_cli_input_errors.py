@@ -58,7 +58,7 @@ def test_invalid_utf8_in_jsonl_is_one_line(files, capsys):
 def test_an_id_beyond_int64_is_refused_and_leaves_no_file(files, capsys):
     out = files / "huge.sxrec"
     _one_line(capsys, main(["recording", "import", str(files / "huge.jsonl"), "--out", str(out)]),
-              "huge.jsonl:2", "stroke", "int64")
+              "huge.jsonl:2", "stroke", "outside")
     assert not out.exists() and not list(files.glob(".huge*"))
 
 
