@@ -376,7 +376,7 @@ class PosingServer:
     def handle_event(self, raw, ts: float, decoded=None):
         """Validate, stamp, record, apply, publish. Returns the seq published (or None).
         ``raw`` is one events-socket frame, or None when ``decoded`` (the event map) is given."""
-        if decoded is None:
+        if raw is not None:                   # (a decoded event may itself be nil: invalid)
             decoded = self._decode_event([raw])
         try:
             event = event_from_dict(decoded)
