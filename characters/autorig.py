@@ -42,7 +42,7 @@ from core.character import Canvas, Character, Region, Rig, Setup
 from core.raycast import RayCaster
 
 from .autoweights import auto_weights
-from .default_head.setup import CANVASES, REGIONS, SETUP_NAME
+from .default_head.setup import CANVASES, REGIONS, SETUP_NAME, jaw_hinge
 
 DEPTH_MAP_RES = 200
 MIN_FACING = 0.5
@@ -176,12 +176,25 @@ def round_d(d) -> np.ndarray:
     return np.array([float(f"{x:.3g}") for x in np.asarray(d, dtype=np.float64)])
 
 
-def face_setup(scale: float, name: str = SETUP_NAME) -> Setup:
-    """The default's setup (11 regions, its canvas layout) with d scaled by ``scale``."""
+#: The jaw's pivot relative to the nose tip, in nose-to-chin heights: a little below the tip
+#: and behind it, where the temporomandibular joints sit in front of the ears.
+JAW_PIVOT_BELOW, JAW_PIVOT_BEHIND = 0.1, 1.25
+
+
+def jaw_pivot(box: "FaceBox") -> np.ndarray:
+    """(3,) the jaw hinge's pivot for a front box."""
+    nose_to_chin = box.height / 2
+    return box.nose_tip - np.array([0.0, JAW_PIVOT_BELOW, JAW_PIVOT_BEHIND]) * nose_to_chin
+
+
+def face_setup(scale: float, name: str = SETUP_NAME, pivot=None) -> Setup:
+    """The default's setup (11 regions, its canvas layout) with d scaled by ``scale``, and
+    the jaw hinged about ``pivot`` (no hinge when None)."""
     regions = tuple(Region(r, joints, round_d(np.asarray(d) * scale)) for r, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0))
                      for c, (region, rect, view) in CANVASES.items())
-    return Setup(name, regions, canvases)
+    hinges = () if pivot is None else (jaw_hinge(pivot),)
+    return Setup(name, regions, canvases, hinges)
 
 
 def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = None) -> Character:
@@ -221,7 +234,7 @@ def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = Non
     weights = auto_weights(v, f, positions, parents, names=names,
                            radii={"jaw": JAW_RADIUS * box.height})
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
-    return Character(name, v, f, rig, weights, face_setup(scale, f"{name}-face"),
+    return Character(name, v, f, rig, weights, face_setup(scale, f"{name}-face", jaw_pivot(box)),
                      {"face_box": box.to_dict(), "rigged_by": "auto_face_rig"})
 
 

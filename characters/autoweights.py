@@ -1,27 +1,35 @@
-"""Automatic skin weights: bounded Gaussian falloff of geodesic distance, with a root remainder.
+"""Automatic skin weights: smooth functions on the surface, one per joint, the root taking the rest.
 
-For a mesh and a set of joint positions (e.g. joints given in a manifest for an OBJ, or the
-face rig that :mod:`~characters.autorig` places on a scan), each vertex v gets
+Two methods, compared side by side by ``benchmarks/bench_deformation.py`` (docs/method.md):
+
+- ``"biharmonic"`` (the default) -- the weights minimise the Laplacian energy of the surface
+  (libigl's ``harmonic`` with k = 2, cotangent Laplacian): w_j = 1 at the vertex nearest
+  joint j and 0 at the other joints' vertices, and every vertex *outside* the joints'
+  supports (below) is held by the root(s). The result is clamped to [0, 1], small weights
+  dropped and rows normalised. Being intrinsic to the surface, the weights follow it: across
+  an open mouth slit or between the lids of an open eye they meet only around the corners,
+  and separate pieces (eyeballs, teeth) are out of every support, so they stay with the root.
+  Measured: the smoothest weights of the three (fewest stretched edges, no folds), computed
+  in a fraction of a second; ``"bbw"`` (libigl's bounded biharmonic weights, Jacobson et al.
+  2011: the same energy with 0 <= w <= 1 as constraints) deforms about the same and takes
+  ~100x longer.
+- ``"geodesic"`` -- a bounded Gaussian falloff of the geodesic distance (below).
+
+The **support** of joint j: the vertices whose geodesic distance g_j(v) (Dijkstra along mesh
+edges from the vertex nearest the joint, plus that vertex's distance to the joint) is at most
+``cutoff * sigma_j``; ``sigma_j`` is ``radius_scale`` times the distance to the nearest other
+non-root joint (dense clusters get tight supports, lone joints wide ones) unless a radius is
+given for that joint.
+
+The geodesic method: each vertex v gets
 
     raw_j(v) = exp(-(g_j(v) / sigma_j)^2 / 2)        for g_j(v) <= cutoff * sigma_j, else 0
     rest(v)  = prod_{j not a root} (1 - raw_j(v))    the share no joint claims
     raw_r(v) = raw_r(v) as above + rest(v) / R       for each of the R root joints (parent -1)
     w_j(v)   = raw_j(v) / sum_k raw_k(v)
 
-- ``g_j(v)`` is a geodesic-like distance: the length of the shortest path along mesh edges
-  from the vertex nearest the joint, plus that vertex's straight-line distance to the joint.
-  Following the surface (instead of straight lines) keeps the upper lip from pulling the lower
-  lip when the mouth is a slit, and keeps separate pieces of a mesh (eyeballs, teeth)
-  unaffected by joints on other pieces.
-- ``sigma_j`` is the joint's radius: ``radius_scale`` times the distance to the nearest other
-  non-root joint (so dense joint clusters get tight falloffs and lone joints wide ones),
-  unless a radius is given explicitly for that joint.
-- ``rest`` goes to the roots: far from every joint the root takes everything (the head stays
-  rigid), on a joint that joint takes everything, in between the weights blend smoothly.
-
-Every weight is a smooth (C-infinity inside the cutoff, continuous at it because the Gaussian
-is ~1e-3 there) function of distance, the rows sum to 1 exactly, and weights below
-``min_weight`` are dropped (then rows are renormalised) to keep the matrix sparse.
+Either way the rows sum to 1 and weights below ``min_weight`` are dropped (then rows are
+renormalised) to keep the matrix sparse.
 """
 from __future__ import annotations
 
@@ -35,6 +43,8 @@ RADIUS_SCALE = 0.55
 #: Gaussians are cut at this many radii (exp(-cutoff^2 / 2) ~ 1e-3 at 3.7).
 CUTOFF = 3.7
 MIN_WEIGHT = 1e-4
+METHODS = ("biharmonic", "bbw", "geodesic")
+DEFAULT_METHOD = "biharmonic"
 
 
 def edge_graph(vertices: np.ndarray, faces: np.ndarray) -> scipy.sparse.csr_matrix:
@@ -78,8 +88,9 @@ def joint_radii(positions: np.ndarray, parents: np.ndarray, radius_scale: float 
 
 
 def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict | None = None,
-                 radius_scale: float = RADIUS_SCALE, cutoff: float = CUTOFF, min_weight: float = MIN_WEIGHT) -> scipy.sparse.csr_matrix:
-    """Skin weights for a mesh and joint positions (method in the module docstring).
+                 radius_scale: float = RADIUS_SCALE, cutoff: float = CUTOFF, min_weight: float = MIN_WEIGHT,
+                 method: str = DEFAULT_METHOD) -> scipy.sparse.csr_matrix:
+    """Skin weights for a mesh and joint positions (methods in the module docstring).
 
     Parameters
     ----------
@@ -89,6 +100,7 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     parents : (J,) int, -1 marks a root (roots take the remainder)
     names : (J,) str, needed only when ``radii`` names joints
     radii : {joint name: radius} overriding the automatic radius
+    method : ``"biharmonic"`` (default), ``"bbw"`` or ``"geodesic"``
 
     Returns
     -------
@@ -102,6 +114,8 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
         raise ValueError(f"vertices (V, 3) and positions (J, 3) expected, got {v.shape}, {p.shape}")
     if parents.shape != (len(p),):
         raise ValueError(f"parents: expected ({len(p)},), got {parents.shape}")
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {list(METHODS)}, got {method!r}")
     V, J = len(v), len(p)
     sigma = joint_radii(p, parents, radius_scale, radii, names)
     graph = edge_graph(v, f)
@@ -109,6 +123,9 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     roots = np.flatnonzero(parents < 0)
     if len(roots) == 0:
         roots = np.array([0])
+    if method != "geodesic":
+        return _smooth_weights(v, f, graph, near_d, near_i, sigma * cutoff, roots, min_weight,
+                               bounded=method == "bbw")
     rows, cols, vals = [], [], []
     log_rest = np.zeros(V)
     is_root = np.zeros(J, dtype=bool)
@@ -138,6 +155,46 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     w.data[w.data < min_weight] = 0.0
     w.eliminate_zeros()
     return _normalise(w)
+
+
+def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bounded):
+    """Biharmonic (or bounded biharmonic) weights: each joint's vertex holds 1 for it, every
+    vertex outside all supports holds the root(s); libigl solves for the rest."""
+    import igl
+
+    V, J = len(v), len(limit)
+    is_root = np.zeros(J, dtype=bool)
+    is_root[roots] = True
+    inside = np.zeros(V, dtype=bool)
+    handles = [j for j in range(J) if not is_root[j] and near_d[j] <= limit[j]]
+    for j in handles:
+        g = scipy.sparse.csgraph.dijkstra(graph, indices=int(near_i[j]), limit=limit[j] - near_d[j])
+        inside |= g + near_d[j] <= limit[j]
+    used = np.zeros(V, dtype=bool)
+    used[f.reshape(-1)] = True
+    far = np.flatnonzero(~inside | ~used)          # unreferenced vertices go to the root too
+    hv = near_i[handles]
+    if len(np.unique(hv)) != len(hv):
+        raise ValueError("auto_weights: two joints share their nearest vertex; move them apart "
+                         "or use method 'geodesic'")
+    far = np.setdiff1d(far, hv)
+    b = np.concatenate([hv, far]).astype(np.int64)
+    bc = np.zeros((len(b), J))
+    bc[np.arange(len(hv)), handles] = 1.0
+    bc[len(hv):, roots] = 1.0 / len(roots)
+    if bounded:
+        w = igl.bbw(v, f, b, bc, partition_unity=False, max_iter=20)
+    else:
+        w = igl.harmonic(v, f, b, bc, 2)
+    if not np.all(np.isfinite(w)):
+        raise ValueError("auto_weights: the surface's Laplacian is degenerate (zero-area triangles?); "
+                         "use method 'geodesic'")
+    w = np.clip(w, 0.0, 1.0)
+    w[w < min_weight] = 0.0
+    sums = w.sum(axis=1)
+    empty = sums <= 0
+    w[empty, roots[0]] = 1.0                       # cannot happen with a root held far away
+    return _normalise(scipy.sparse.csr_matrix(w))
 
 
 def _normalise(w: scipy.sparse.csr_matrix) -> scipy.sparse.csr_matrix:

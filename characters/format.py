@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 
-from core.character import Canvas, Character, Region, Rig, Setup, WEIGHT_TOLERANCE
+from core.character import Canvas, Character, Hinge, Region, Rig, Setup, WEIGHT_TOLERANCE
 from core import fields
 from core.errors import CharacterError
 
@@ -143,11 +143,35 @@ def load_setup_file(path, joint_names=None) -> tuple:
             canvases.append(Canvas(cname, region, tuple(rect), view, up))
         except CharacterError as e:
             raise CharacterFileError(path, str(e), f) from None
+    hinges = []
+    for k, h in enumerate(_list(path, doc.get("hinges", []), "hinges")):
+        f = f"hinges[{k}]"
+        if not isinstance(h, dict):
+            raise CharacterFileError(path, "expected an object", f)
+        joint = _str(path, h.get("joint"), f + ".joint")
+        if joint not in owner:
+            raise CharacterFileError(path, f"joint {joint!r} is in no region (a hinge turns a region joint)",
+                                     f + ".joint")
+        pivot = _vec(path, h.get("pivot"), f + ".pivot")
+        axis = _vec(path, h.get("axis"), f + ".axis")
+        limits = _vec(path, h.get("limits", [-180.0, 180.0]), f + ".limits", n=2)
+        if not (-180.0 <= limits[0] <= 0.0 <= limits[1] <= 180.0):
+            raise CharacterFileError(path, f"expected [lo, hi] degrees with -180 <= lo <= 0 <= hi <= 180, "
+                                     f"got {limits.tolist()}", f + ".limits")
+        carries = _list(path, h.get("carries", []), f + ".carries")
+        for i, j in enumerate(carries):
+            _str(path, j, f"{f}.carries[{i}]")
+            if known is not None and j not in known:
+                raise CharacterFileError(path, f"unknown joint {j!r}", f"{f}.carries[{i}]")
+        try:
+            hinges.append(Hinge(joint, pivot, axis, tuple(np.radians(limits)), tuple(carries)))
+        except CharacterError as e:
+            raise CharacterFileError(path, str(e), f) from None
     layout = doc.get("layout", {})
     if not isinstance(layout, dict):
         raise CharacterFileError(path, "expected an object", "layout")
     try:
-        return Setup(name, tuple(regions), tuple(canvases)), layout
+        return Setup(name, tuple(regions), tuple(canvases), tuple(hinges)), layout
     except CharacterError as e:
         raise CharacterFileError(path, str(e)) from None
 
@@ -234,10 +258,14 @@ def _read_weights(path, spec, rig: Rig, vertices, faces, skin_weights):
         opts = {} if spec == "auto" else spec["auto"]
         if not isinstance(opts, dict):
             raise CharacterFileError(path, "expected an object of options", "weights.auto")
-        allowed = {"radius_scale", "radii", "cutoff"}
+        allowed = {"radius_scale", "radii", "cutoff", "method"}
         extra = sorted(set(opts) - allowed)
         if extra:
             raise CharacterFileError(path, f"unknown options {extra} (allowed: {sorted(allowed)})", "weights.auto")
+        from .autoweights import METHODS
+        if opts.get("method", METHODS[0]) not in METHODS:
+            raise CharacterFileError(path, f"unknown method {opts['method']!r} (one of {list(METHODS)})",
+                                     "weights.auto.method")
         for k, v in opts.get("radii", {}).items():
             if k not in rig.joint_names:
                 raise CharacterFileError(path, f"unknown joint {k!r}", f"weights.auto.radii.{k}")
@@ -388,6 +416,11 @@ def setup_to_dict(setup: Setup, layout: dict | None = None) -> dict:
            "canvases": [{"name": c.name, "region": c.region, "rect": [float(x) for x in c.rect],
                          "view": [float(x) for x in c.view], "up": [float(x) for x in c.up]}
                         for c in setup.canvases]}
+    if setup.hinges:
+        doc["hinges"] = [{"joint": h.joint, "pivot": [float(x) for x in h.pivot],
+                          "axis": [float(x) for x in h.axis],
+                          "limits": [float(x) for x in np.degrees(h.limits)],
+                          "carries": list(h.carries)} for h in setup.hinges]
     if layout:
         doc["layout"] = layout
     return doc

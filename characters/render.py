@@ -98,7 +98,7 @@ def _vertex_shade(vertices, faces, basis):
 
 def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: int = 2,
                view=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), colours=None, joint_radius_px: float = 4.0,
-               orthographic: bool = False):
+               orthographic: bool = False, frame=None, margin: float = 1.12):
     """Rasterise a mesh to an RGB image.
 
     Parameters
@@ -111,6 +111,9 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
     view, up : (3,) the camera's viewing direction and up vector; it frames the whole mesh
     supersample : rendered at this many times the size, then averaged down (anti-aliasing)
     orthographic : parallel projection instead of the pinhole camera
+    frame : (n, 3) float or None, the points the camera frames (default: the mesh itself), e.g.
+        the rest mesh, so posed pictures share one camera
+    margin : how much room the camera leaves around the framed points
 
     Returns
     -------
@@ -123,7 +126,8 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
     if f.ndim != 2 or f.shape[1] != 3:
         raise ValueError(f"faces: expected (F, 3), got {f.shape}")
     width, height = (int(size[0]) * supersample, int(size[1]) * supersample)
-    camera = _Camera(v, view, up, width, height, orthographic)
+    framed = v if frame is None else np.asarray(frame, dtype=np.float64).reshape(-1, 3)
+    camera = _Camera(framed, view, up, width, height, orthographic, margin)
     xy, depth = camera.project(v)
     image = np.empty((height, width, 3))
     image[:] = BACKGROUND
@@ -137,10 +141,11 @@ def render_rgb(vertices, faces, *, joints=None, size=(512, 512), supersample: in
 
 
 class _Camera:
-    """The camera framing the whole mesh from ``view``: world points -> pixels and depth."""
+    """The camera framing points ``v`` (the mesh, or what ``frame`` gives) from ``view``: world
+    points -> pixels and depth."""
 
-    def __init__(self, v, view, up, width: int, height: int, orthographic: bool):
-        self.eye, self.basis, self.focal = look_at_camera(v, view, up)
+    def __init__(self, v, view, up, width: int, height: int, orthographic: bool, margin: float = 1.12):
+        self.eye, self.basis, self.focal = look_at_camera(v, view, up, margin=margin)
         centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
         self.distance = float(np.linalg.norm(centre - self.eye))
         self.width, self.height, self.orthographic = width, height, orthographic

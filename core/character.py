@@ -9,7 +9,8 @@ Conventions (glTF's): right-handed, Y up, metres, the face looking along +Z.
 - :class:`Region` -- an ordered list of joints driven by one stroke (paper §3) and its
   displacement d (§4.2).
 - :class:`Canvas` -- a fixed 2D drawing rectangle of one region (§4.2.1) in the canvas layout.
-- :class:`Setup` -- regions + canvases; shared by every character with the same rig.
+- :class:`Hinge` -- a region joint whose stroke turns it about a pivot and axis (a jaw).
+- :class:`Setup` -- regions + canvases + hinges; shared by every character with the same rig.
 - :class:`Character` -- mesh + rig + skin weights + setup, validated on construction.
 """
 from __future__ import annotations
@@ -173,16 +174,53 @@ class Canvas:
 
 
 @dataclass(frozen=True, eq=False)
+class Hinge:
+    """A region joint whose stroke drives a rotation about a fixed line (beyond the paper).
+
+    ``joint`` turns about the line through ``pivot`` along ``axis`` (unit; the angle is
+    positive counter-clockwise looking down the axis), within ``limits`` (lo, hi) in
+    radians; the joints in ``carries`` turn with it (``core/hinge.py``).
+    """
+
+    joint: str
+    pivot: np.ndarray
+    axis: np.ndarray
+    limits: tuple = (-np.pi, np.pi)
+    carries: tuple = ()
+
+    def __post_init__(self):
+        pivot = np.asarray(self.pivot, dtype=np.float64).reshape(-1)
+        if pivot.shape != (3,) or not np.all(np.isfinite(pivot)):
+            raise CharacterError(f"hinge {self.joint!r}.pivot: expected 3 finite numbers, got {pivot.tolist()}")
+        axis = _unit(self.axis, f"hinge {self.joint!r}.axis")
+        lo, hi = (float(x) for x in self.limits)
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > 0 or hi < 0 or lo < -np.pi or hi > np.pi:
+            raise CharacterError(f"hinge {self.joint!r}.limits: expected lo <= 0 <= hi within ±180°, "
+                                 f"got {np.degrees([lo, hi]).tolist()} degrees")
+        carries = tuple(str(j) for j in self.carries)
+        if self.joint in carries or len(set(carries)) != len(carries):
+            raise CharacterError(f"hinge {self.joint!r}.carries: a joint listed twice or the hinge itself")
+        for a in (pivot, axis):
+            a.setflags(write=False)
+        object.__setattr__(self, "pivot", pivot)
+        object.__setattr__(self, "axis", axis)
+        object.__setattr__(self, "limits", (lo, hi))
+        object.__setattr__(self, "carries", carries)
+
+
+@dataclass(frozen=True, eq=False)
 class Setup:
-    """Regions and canvases of a rig (the paper's setup file)."""
+    """Regions, canvases and hinges of a rig (the paper's setup file)."""
 
     name: str
     regions: tuple
     canvases: tuple = ()
+    hinges: tuple = ()
 
     def __post_init__(self):
         object.__setattr__(self, "regions", tuple(self.regions))
         object.__setattr__(self, "canvases", tuple(self.canvases))
+        object.__setattr__(self, "hinges", tuple(self.hinges))
         names = [r.name for r in self.regions]
         if len(set(names)) != len(names):
             raise CharacterError(f"setup {self.name!r}: duplicate region names")
@@ -201,6 +239,15 @@ class Setup:
         for c in self.canvases:
             if c.region not in names:
                 raise CharacterError(f"canvas {c.name!r}: unknown region {c.region!r}")
+        hinged = [h.joint for h in self.hinges]
+        if len(set(hinged)) != len(hinged):
+            raise CharacterError(f"setup {self.name!r}: a joint has two hinges")
+        for h in self.hinges:
+            if h.joint not in owner:
+                raise CharacterError(f"hinge {h.joint!r}: the joint is in no region")
+            for j in h.carries:
+                if j in hinged:
+                    raise CharacterError(f"hinge {h.joint!r}.carries: {j!r} is a hinge itself")
         object.__setattr__(self, "_regions", {r.name: r for r in self.regions})
         object.__setattr__(self, "_canvases", {c.name: c for c in self.canvases})
 
@@ -272,6 +319,10 @@ class Character:
             for j in r.joints:
                 if j not in self.rig._index:
                     raise CharacterError(f"region {r.name!r}: unknown joint {j!r}")
+        for h in self.setup.hinges:
+            for j in h.carries:
+                if j not in self.rig._index:
+                    raise CharacterError(f"hinge {h.joint!r}.carries: unknown joint {j!r}")
         for a in (v, f):
             a.setflags(write=False)
         object.__setattr__(self, "vertices", v)

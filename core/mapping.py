@@ -100,7 +100,8 @@ class CanvasFrame:
         return affine_map([0.0, 0.0], [1.0, 1.0], [ex[0], ey[0]], [ex[1], ey[1]])
 
 
-def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, rest_depth, near):
+def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, rest_depth, near,
+                     limit=None):
     """Joint positions for canvas edit points (§4.2.1).
 
     Parameters
@@ -109,10 +110,13 @@ def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, res
     a, f : (2,) the map M's coefficients (arrays, or Python floats)
     rest_depth : (t,) the joints' rest depth along ``view`` (used where the ray misses)
     near : float, a depth in front of the whole mesh along ``view``
+    limit : optional callable (t, 3) -> (t, 3), applied to the mapped joints at their rest
+        depth before the ray cast (the reach limits, ``core/reach.py``); it returns its
+        argument itself when nothing is limited.
 
     Returns
     -------
-    (t, 3) world positions; x, y (along right/up) exactly as mapped.
+    (t, 3) world positions; x, y (along right/up) exactly as mapped unless ``limit`` moved them.
 
     The arithmetic runs on Python floats (a handful of joints per call: numpy's per-call
     cost would dominate); each operation is the one numpy would do, in the same order.
@@ -125,13 +129,28 @@ def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, res
     if cols is not None:
         (r0, b0), (r1, b1), (r2, b2) = (c or (0, 0.0) for c in cols)
         inplane = [(m[r0] * b0, m[r1] * b1, m[r2] * b2) for m in mapped]
+        if limit is not None:
+            held = _limited(frame, inplane, rest_depth, limit)
+            if held is not None:
+                return _place_on_mesh(caster, frame, held, rest_depth, near, exact=True)
         out = _place_on_mesh(caster, frame, inplane, rest_depth, near)
         if out is not None:
             return out
     # the general frame (or a coordinate that came out exactly 0, whose sign the matrix
     # product decides): numpy's matrix product
     inplane = (np.array(mapped, dtype=np.float64).reshape(-1, 2) @ frame.basis[:2]).tolist()
+    if limit is not None:
+        inplane = _limited(frame, inplane, rest_depth, limit) or inplane
     return _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=True)
+
+
+def _limited(frame, inplane, rest_depth, limit):
+    """The in-plane joints after ``limit`` (at their rest depth), or None when it left them."""
+    at_rest = np.asarray(inplane, dtype=np.float64) + np.asarray(rest_depth, dtype=np.float64)[:, None] * frame.view
+    held = limit(at_rest)
+    if held is at_rest:
+        return None
+    return (held - (held @ frame.view)[:, None] * frame.view).tolist()
 
 
 def _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=False):

@@ -14,11 +14,13 @@ The rules are in ``docs/method.md``.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import fields, mapping, poses
+from . import fields, mapping, poses, quaternion, reach
+from .hinge import HingeModel
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
@@ -66,6 +68,10 @@ class SessionOptions:
     tangent_offset : p_aux = j + n · tangent_offset · model size (§4.2).
     two_joint_ends : 2-joint regions follow the stroke's two ends instead of the paper's
         first and middle edit points (e.g. mouth corners drawn corner to corner).
+    reach : keep every region's joints within reach of their neighbours and of rest
+        (``core/reach.py``), so no stroke can fold or tear the skinned mesh.
+    hinges : the setup's hinge joints turn on their arcs (``core/hinge.py``); off, they
+        translate like every other joint (the paper's method).
     """
 
     reorient: bool = True
@@ -75,6 +81,45 @@ class SessionOptions:
     redraw_tolerance: float = 0.05
     tangent_offset: float = mapping.TANGENT_OFFSET
     two_joint_ends: bool = False
+    reach: bool = True
+    hinges: bool = True
+
+
+#: Per character: the regions' reach limits (load-time data, shared by its sessions).
+_REACH = weakref.WeakKeyDictionary()
+
+
+def _carried(character: Character, region) -> list:
+    """Rig indices of the joints the hinges of a region carry."""
+    out = []
+    for h in character.setup.hinges:
+        if h.joint in region.joints:
+            out += [character.rig.index(j) for j in h.carries]
+    return out
+
+
+def region_limits(character: Character) -> dict:
+    """{region: :class:`core.reach.RegionReach`} of a character, computed once per character.
+
+    A region's weight slope sums the skin weights of its joints and of the joints its hinges
+    carry (they move together)."""
+    hit = _REACH.get(character)
+    if hit is None:
+        rest = character.rig.rest_positions
+        groups = [np.concatenate([character.region_joint_indices(r.name), _carried(character, r)]).astype(np.int64)
+                  for r in character.setup.regions]
+        slopes = reach.weight_slopes(character.vertices, character.faces, character.weights, groups)
+        hit = {}
+        own = reach.weight_slopes(character.vertices, character.faces, character.weights,
+                                  [[j] for j in range(len(rest))])
+        with np.errstate(divide="ignore"):
+            joint_reach = np.where(own > 0, reach.REACH / own, np.inf)
+        for r, g, c in zip(character.setup.regions, groups, slopes):
+            g = character.region_joint_indices(r.name)
+            hit[r.name] = reach.RegionReach(rest[g], reach.REACH / c if c > 0 else np.inf,
+                                            joint_reach=joint_reach[g])
+        _REACH[character] = hit
+    return hit
 
 
 class PosingSession:
@@ -111,6 +156,24 @@ class PosingSession:
         self._frames = {}
         for c in character.setup.canvases:
             self._frames[c.name] = mapping.CanvasFrame(c.view, c.up)
+        self._limits = region_limits(character) if self.options.reach else {}
+        #: Hinges: all of them (rig order of declaration) and, per region, (index in region, model).
+        self.hinges = []
+        self._region_hinges = {}
+        for h in (character.setup.hinges if self.options.hinges else ()):
+            j = character.rig.index(h.joint)
+            region = next(r.name for r in character.setup.regions if h.joint in r.joints)
+            lim = self._limits.get(region)
+            carried = [character.rig.index(k) for k in h.carries]
+            carried_reach = [self._limits[self.regions[self._region_names[self._region_of_joint[k]]].name].reach
+                             if self._limits and self._region_of_joint[k] >= 0 else np.inf for k in carried]
+            model = HingeModel(j, rest[j], h.pivot, h.axis, h.limits, carried,
+                               lim.reach if lim is not None else np.inf, rest[carried], carried_reach)
+            self.hinges.append(model)
+            idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
+            self._region_hinges.setdefault(region, []).append((idx, model))
+        #: {region: factor} of the regions whose latest pose the reach limits scaled down.
+        self.limited: dict = {}
         self.saved_poses: dict = {}
         self.keys: dict = {}
         self._active: dict = {}
@@ -122,6 +185,7 @@ class PosingSession:
         """Every region back to rest, displacements back to the setup's defaults."""
         self._positions = self._rest.copy()
         self._state = {name: RegionState() for name in self.regions}
+        self.limited = {}
         self._d = {name: m.default_d.copy() for name, m in self.regions.items()}
         self._maps = {}
         self._active.clear()
@@ -129,16 +193,45 @@ class PosingSession:
 
     @property
     def positions(self) -> np.ndarray:
-        """(J, 3) float64 copy of the current joint world positions."""
-        return self._positions.copy()
+        """(J, 3) float64 copy of the current joint world positions (carried joints turned
+        by their hinges)."""
+        return self._posed()[0]
+
+    @property
+    def rotations(self):
+        """(J, 4) world-from-rest quaternions x y z w, or None when no joint rotates."""
+        return self._posed()[1]
 
     def pose(self, t: float = 0.0) -> Pose:
         return self._pose(t, ())
 
-    def _pose(self, t, changed) -> Pose:
+    def _posed(self):
+        """(positions, rotations or None): the regions' joints, then each hinge's rotation
+        applied to itself and the joints it carries."""
         p = self._positions.copy()
+        rot = None
+        for h in self.hinges:
+            theta = h.angle_of(p[h.joint])
+            if abs(theta) <= 1e-12:
+                continue
+            if len(h.carried) and self._limits:
+                held = h.carry_limit(theta, p[h.carried])
+                if held != theta:
+                    theta = held
+                    p[h.joint] = h.at(theta)
+            if len(h.carried):
+                p[h.carried] = h.rotate(theta, p[h.carried])
+            if rot is None:
+                rot = quaternion.identity(len(p))
+            rot[h.joint] = rot[h.carried] = quaternion.from_axis_angle(h.axis, theta)
+        return p, rot
+
+    def _pose(self, t, changed) -> Pose:
+        p, rot = self._posed()
         p.setflags(write=False)
-        return Pose(self.character.name, float(t), p, tuple(changed))
+        if rot is not None:
+            rot.setflags(write=False)
+        return Pose(self.character.name, float(t), p, tuple(changed), rot)
 
     def displacement(self, region: str) -> np.ndarray:
         return self._d[self._model(region).name].copy()
@@ -271,20 +364,54 @@ class PosingSession:
         self._positions[m.joints] = self.joints_for(m, state)
 
     def joints_for(self, m: RegionModel, state: RegionState) -> np.ndarray:
-        """(t, 3) the region's joint positions for a state (rest when it has no curve)."""
+        """(t, 3) the region's joint positions for a state (rest when it has no curve); a
+        hinge joint lands on its arc (``core/hinge.py``)."""
+        p = self._region_joints(m, state)
+        hinges = self._region_hinges.get(m.name)
+        if hinges and p is not m.rest:
+            p = np.array(p, dtype=np.float64)
+            for i, h in hinges:
+                p[i] = h.place(p[i])[0]
+        return p
+
+    def _region_joints(self, m: RegionModel, state: RegionState) -> np.ndarray:
         if state.surface is None:
+            self.limited.pop(m.name, None)
             return m.rest
         ep = state.edit_points[m.drive]
         if state.surface == "canvas":
             frame = self._frames[state.canvas]
             a, f, rest_depth = self._canvas_map(m, state.canvas)
-            return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near)
+            limit = (lambda p: self.limit(m, p)) if self._limits else None
+            return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near, limit)
         if state.surface == "mesh":
-            return ep
+            placed = self.limit(m, ep)
+            return ep if placed is ep else self.caster.nearest(placed)[0]
         box = mapping.deformation_space(m.box, self._d[m.name])
         on_plane = state.billboard.map_to_box(ep, box, m.rest)
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
-        return placed + state.offset
+        return self.limit(m, placed + state.offset)
+
+    def moved_whole(self, m: RegionModel, positions) -> np.ndarray:
+        """Region joint positions moved as a whole (a further billboard curve): within reach,
+        hinge joints on their arcs."""
+        p = np.array(self.limit(m, positions), dtype=np.float64)
+        for i, h in self._region_hinges.get(m.name, ()):
+            p[i] = h.place(p[i])[0]
+        return p
+
+    def limit(self, m: RegionModel, positions) -> np.ndarray:
+        """A region's joint positions within reach (``core/reach.py``); records the factor in
+        :attr:`limited` when they had to be scaled back."""
+        lim = self._limits.get(m.name)
+        if lim is None:
+            return positions
+        out, factor = lim.limit(positions)
+        if factor < 1.0:
+            self.limited[m.name] = factor
+        else:
+            self.limited.pop(m.name, None)
+        return out
 
     def _canvas_map(self, m: RegionModel, canvas: str):
         """(a, f, rest depth) of M for a region on a canvas; cached until d changes."""

@@ -26,7 +26,7 @@ from .weights import skin_weights
 
 NAME = "default"
 #: Bump when the generator changes on purpose (the pinned fingerprint in the tests changes too).
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 
 def build_default_character() -> Character:
@@ -41,7 +41,7 @@ def build_default_character() -> Character:
     positions = joint_positions(vertices, faces)
     parents = np.array([-1 if n == ROOT else 0 for n in JOINT_NAMES], dtype=np.int64)
     rig = Rig.from_positions(JOINT_NAMES, parents, positions)
-    weights = skin_weights(vertices, positions)
+    weights = skin_weights(vertices, positions, faces)
     metadata = {
         "generator": "characters.default_head",
         "generator_version": GENERATOR_VERSION,

@@ -66,10 +66,10 @@ def stroke_for(session: PosingSession, region: str, targets: dict, stroke_id: in
             for i, (ph, (x, y)) in enumerate(zip(phases, pts))]
 
 
-def example_session(character, expression=None) -> PosingSession:
+def example_session(character, expression=None, options=None) -> PosingSession:
     """A posing session of ``character`` (the default head, or one with its setup) posed by the
-    example strokes."""
-    session = PosingSession(character)
+    example strokes (``options``: the session's :class:`core.posing.SessionOptions`)."""
+    session = PosingSession(character, options)
     t = 0.0
     for k, (region, targets) in enumerate((expression or EXPRESSION).items(), start=1):
         for sample in stroke_for(session, region, targets, k, t):
@@ -78,7 +78,7 @@ def example_session(character, expression=None) -> PosingSession:
     return session
 
 
-def posed_example(character, expression=None):
+def posed_example(character, expression=None, options=None):
     """Pose ``character`` (the default head, or one with its setup) with the example strokes.
 
     Returns
@@ -86,5 +86,5 @@ def posed_example(character, expression=None):
     vertices : (V, 3) float, the skinned active mesh
     positions : (J, 3) float, joint world positions
     """
-    positions = example_session(character, expression).positions
-    return skinning.skin(character, positions), positions
+    pose = example_session(character, expression, options).pose()
+    return skinning.skin(character, pose.positions, pose.rotations), pose.positions

@@ -14,7 +14,9 @@ points left) to sketch the jaw in profile (open, forward, back).
 """
 from __future__ import annotations
 
-from core.character import Canvas, Region, Setup
+import numpy as np
+
+from core.character import Canvas, Hinge, Region, Setup
 
 SETUP_NAME = "default-face-29"
 
@@ -55,9 +57,24 @@ CANVASES = {
 }
 
 
+#: The jaw is a hinge: it turns about the line through the jaw's pivot (where the
+#: temporomandibular joints sit, in front of the ears at the height of the nose's base) along
+#: +X, so a positive angle drops the chin and takes it back on an arc; the lower lip's joints
+#: ride on it, so the lips part. Limits in degrees (the reach limits may allow less).
+JAW_AXIS = (1.0, 0.0, 0.0)
+JAW_LIMITS = (-4.0, 28.0)
+JAW_CARRIES = ("lip_lower_r", "lip_lower_mid", "lip_lower_l")
+JAW_PIVOT = (0.0, -0.035, 0.005)
+
+
+def jaw_hinge(pivot) -> Hinge:
+    """The jaw's hinge about ``pivot`` (the rest is the same on every face rig)."""
+    return Hinge("jaw", pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), JAW_CARRIES)
+
+
 def default_setup() -> Setup:
     """The setup shared by every character built on the default 29-joint face rig."""
     regions = tuple(Region(name, joints, d) for name, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(name, region, rect, view, (0.0, 1.0, 0.0))
                      for name, (region, rect, view) in CANVASES.items())
-    return Setup(SETUP_NAME, regions, canvases)
+    return Setup(SETUP_NAME, regions, canvases, (jaw_hinge(JAW_PIVOT),))

@@ -1,19 +1,26 @@
-"""The default character's skin weights: smooth, compact falloffs around each region joint.
+"""The default character's skin weights: biharmonic weights on the surface, cut at the mouth and eyes.
 
-Each region joint j has a radius R_j (scaled to its feature) and a falloff
-``f_j(v) = (1 - (d/R_j)^2)^3`` for ``d < R_j`` (C2, zero with zero slope at ``R_j``), d being the
-rest distance from the vertex to the joint; lip, lid and jaw falloffs are cut at the mouth line or
-the eye line with a smooth step so the upper lip does not follow the lower one. Per vertex only
-the ``MAX_REGION_INFLUENCES`` strongest falloffs are kept; the vertex follows the region joints by
-``T = 1 - prod(1 - f_j)`` (1 at a joint, 0 outside every radius), shared in proportion to
-``f_j``, and the root ``head`` takes the remainder ``1 - sum``. Weights are rounded down to
-multiples of 2**-20 so every row sums to exactly 1.0 in floating point.
+1. **Biharmonic weights** (libigl, :func:`characters.autoweights.auto_weights` with
+   ``method="biharmonic"``): each region joint j holds weight 1 at its vertex, every vertex
+   further along the surface than the feature's radius R_j from every joint is held by the root
+   ``head``, and the weights in between minimise the surface's Laplacian energy -- smooth, with
+   no crease where two joints' pulls meet (the benchmark in ``docs/method.md`` compares them
+   with the earlier distance falloffs).
+2. **Cuts** where the face has a slit the closed mesh does not: the lips' and the jaw's weights
+   are multiplied by smooth (quintic) steps across the mouth line -- the upper lip pulls only
+   above it, the lower lip and the jaw only below it, handing over within ``MOUTH_BAND`` of
+   the line, so an opening mouth stretches that band instead of tearing one row of edges; the
+   lids pull only on the upper half of the eye (below the brow) and the brows only above the lids.
+3. Per vertex the ``MAX_REGION_INFLUENCES`` strongest region weights are kept, rounded down to
+   multiples of 2**-20, and the root ``head`` takes the remainder ``1 - sum``, so every row
+   sums to exactly 1.0 in floating point.
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse
 
+from ..autoweights import CUTOFF, auto_weights
 from .mesh import FEATURES
 from .rig import JOINT_NAMES
 
@@ -22,6 +29,10 @@ MAX_REGION_INFLUENCES = 4
 #: Weights are multiples of this (exact binary fractions).
 WEIGHT_QUANTUM = 2.0 ** -20
 
+#: Half-height (metres) of the band across the mouth line where the lips' and the jaw's pulls
+#: hand over: an opening mouth stretches this band, so it is wide enough to part the lips
+#: without tearing.
+MOUTH_BAND = 0.0035
 _MOUTH_Y = FEATURES["mouth_y"]
 _EYE_Y = FEATURES["eye"][1]
 _BROW_Y = FEATURES["brow_y"]
@@ -57,7 +68,7 @@ def _gate(name: str, vertices: np.ndarray) -> np.ndarray:
     """(V,) in [0, 1]: where joint ``name`` may pull at all."""
     x, y = vertices[:, 0], vertices[:, 1]
     mouth_line = _MOUTH_Y + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
-    above_mouth = _step(mouth_line - 0.0012, mouth_line + 0.0012, y)
+    above_mouth = _step(mouth_line - MOUTH_BAND, mouth_line + MOUTH_BAND, y)
     if name.startswith("lip_upper"):
         return above_mouth
     if name.startswith("lip_lower") or name == "jaw":
@@ -69,13 +80,14 @@ def _gate(name: str, vertices: np.ndarray) -> np.ndarray:
     return np.ones(len(vertices))
 
 
-def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray) -> scipy.sparse.csr_matrix:
+def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.ndarray) -> scipy.sparse.csr_matrix:
     """Skin weights of the default head.
 
     Parameters
     ----------
     vertices : (V, 3) float, rest mesh
     joint_positions : (J, 3) float, rest joints in ``JOINT_NAMES`` order (root first)
+    faces : (F, 3) int, the mesh's triangles
 
     Returns
     -------
@@ -87,22 +99,19 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray) -> scipy.spa
     if jp.shape != (len(JOINT_NAMES), 3):
         raise ValueError(f"joint_positions: expected ({len(JOINT_NAMES)}, 3), got {jp.shape}")
     region_joints = JOINT_NAMES[1:]          # the root is JOINT_NAMES[0]: column 0 below
-    f = np.zeros((len(v), len(region_joints)))
-    for k, name in enumerate(region_joints):
-        delta = v - jp[k + 1]
-        d2 = delta[:, 0] ** 2 + delta[:, 1] ** 2 + delta[:, 2] ** 2
-        s = np.clip(1.0 - d2 / _radius(name) ** 2, 0.0, None)
-        f[:, k] = s * s * s * _gate(name, v)
+    parents = np.array([-1] + [0] * len(region_joints))
+    # Biharmonic weights on the surface, each joint's support reaching its feature's radius.
+    radii = {name: _radius(name) / CUTOFF for name in region_joints}
+    smooth = auto_weights(v, faces, jp, parents, names=JOINT_NAMES, radii=radii, min_weight=0.0,
+                          method="biharmonic").toarray()
+    f = smooth[:, 1:] * np.column_stack([_gate(name, v) for name in region_joints])
 
     # Keep the strongest few per vertex (stable sort: ties break by joint order).
     order = np.argsort(-f, axis=1, kind="stable")
     drop = order[:, MAX_REGION_INFLUENCES:]
     np.put_along_axis(f, drop, 0.0, axis=1)
 
-    total = f.sum(axis=1)
-    follow = 1.0 - np.prod(1.0 - np.clip(f, 0.0, 1.0), axis=1)
-    share = np.where(total[:, None] > 0, f / np.where(total > 0, total, 1.0)[:, None], 0.0)
-    w_region = np.floor(share * follow[:, None] / WEIGHT_QUANTUM) * WEIGHT_QUANTUM
+    w_region = np.floor(f / WEIGHT_QUANTUM) * WEIGHT_QUANTUM
     w_root = 1.0 - w_region.sum(axis=1)
 
     dense = np.column_stack([w_root, w_region])

@@ -11,7 +11,7 @@ from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "35f4472a967d6f9b2ab892fd549cce045478b2df4631abe8baab3c2b3343e42e"
+PINNED_FINGERPRINT = "20474675a6f89207d9ac5710d3dd81bcb85795a1fd4948fa95a7e47911acabd6"
 
 REGIONS = {
     "brow_r": ["brow_r_outer", "brow_r_mid", "brow_r_inner"],
@@ -162,20 +162,28 @@ def test_every_region_joint_drives_the_vertices_at_it(ch):
 
 def test_weights_are_smooth_except_at_the_mouth_and_lid_lines(ch, mesh):
     from characters.default_head.mesh import FEATURES
+    from characters.default_head.weights import MOUTH_BAND
     w = ch.weights.toarray()
     a, b = mesh.edges_unique[:, 0], mesh.edges_unique[:, 1]
     jump = np.abs(w[a] - w[b]).max(axis=1)
     x = np.abs(0.5 * (ch.vertices[a, 0] + ch.vertices[b, 0]))
     y = 0.5 * (ch.vertices[a, 1] + ch.vertices[b, 1])
-    mouth = (np.abs(y - FEATURES["mouth_y"]) < 0.004) & (x < 0.03)
+    mouth = (np.abs(y - FEATURES["mouth_y"]) < 0.006) & (x < 0.03)
     ex, ey = FEATURES["eye"]
     lids = (np.abs(y - ey) < 0.005) & (np.abs(x - ex) < 0.015)
     # no seam elsewhere: neighbouring vertices (~2 mm apart) never differ by 0.4 of a weight
     assert jump[~mouth & ~lids].max() < 0.4
-    # the mouth line is a deliberate cut (upper lip above, lower lip and jaw below), and so
-    # is the lower edge of each upper lid
-    assert jump[mouth].max() > 0.5
+    # the mouth line and the lower edge of each upper lid are deliberate hand-overs
+    assert jump[mouth].max() > 0.3
     assert jump[lids].max() > 0.3
+    # across the mouth band the upper lip never pulls below it, the lower lip and jaw never above
+    names = list(ch.rig.joint_names)
+    v = ch.vertices
+    line = FEATURES["mouth_y"] + 0.0012 * (v[:, 0] / FEATURES["mouth_half_width"]) ** 2
+    upper = w[:, [names.index(n) for n in ("lip_upper_r", "lip_upper_mid", "lip_upper_l")]].sum(axis=1)
+    lower = w[:, [names.index(n) for n in ("lip_lower_r", "lip_lower_mid", "lip_lower_l", "jaw")]].sum(axis=1)
+    assert upper[v[:, 1] < line - MOUTH_BAND].max() == 0.0
+    assert lower[v[:, 1] > line + MOUTH_BAND].max() == 0.0
 
 
 def test_canvases_cover_every_region_in_a_face_layout(ch):
@@ -225,7 +233,9 @@ def test_raycast_reports_a_miss_clearly(ch):
 
 def test_example_expression_through_the_posing_session(ch):
     from characters.default_head.demo_pose import EXPRESSION, posed_example
-    vertices, positions = posed_example(ch)
+    from core.posing import SessionOptions
+    # the paper's method as written: no reach limits, the jaw translates
+    vertices, positions = posed_example(ch, options=SessionOptions(reach=False, hinges=False))
     moved = positions - ch.rig.rest_positions
     names = list(ch.rig.joint_names)
     for region, targets in EXPRESSION.items():

@@ -4,6 +4,7 @@ The Lee Perry-Smith head scan is CC-BY 3.0 (shared/assets/lee-perry-smith/LICENS
 29-joint test rig is the project's own (``characters.autorig``).
 """
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -32,9 +33,14 @@ def caster(character):
     return RayCaster(character.vertices, character.faces)
 
 
+#: The paper's method as written (§4): no reach limits, hinge joints translate like any other.
+#: The stages beyond the paper are tested in tests/core/test_reach.py and test_hinge.py.
+PAPER = SessionOptions(reach=False, hinges=False)
+
+
 @pytest.fixture
 def session(character, caster):
-    return PosingSession(character, caster=caster)
+    return PosingSession(character, PAPER, caster=caster)
 
 
 @pytest.fixture(scope="module")
@@ -155,10 +161,10 @@ def test_move_edit_point_moves_its_joint_and_reshapes_the_curve(session, charact
 def test_reorientation(character, caster):
     c = next(c for c in character.setup.canvases if c.region == "brow_r")
     xs, ys = np.linspace(0.1, 0.9, 8), np.linspace(0.2, 0.8, 8)
-    fwd = run(PosingSession(character, caster=caster), canvas_stroke(c.name, xs, ys))
-    back = run(PosingSession(character, caster=caster), canvas_stroke(c.name, xs[::-1], ys[::-1]))
+    fwd = run(PosingSession(character, PAPER, caster=caster), canvas_stroke(c.name, xs, ys))
+    back = run(PosingSession(character, PAPER, caster=caster), canvas_stroke(c.name, xs[::-1], ys[::-1]))
     np.testing.assert_array_equal(fwd.positions, back.positions)
-    off = PosingSession(character, SessionOptions(reorient=False), caster=caster)
+    off = PosingSession(character, replace(PAPER, reorient=False), caster=caster)
     raw = run(off, canvas_stroke(c.name, xs[::-1], ys[::-1]))
     m = off.regions["brow_r"]
     np.testing.assert_array_equal(raw.positions[m.joints], fwd.positions[m.joints][::-1])

@@ -17,7 +17,7 @@ import trimesh
 
 from core import mapping
 from core.events import Billboard
-from core.posing import PosingSession
+from core.posing import PosingSession, SessionOptions
 from characters.posefile import check_pose_fits, read_pose, write_pose
 from tests.characters.test_gltf_export import gltf_validator  # noqa: F401  (fixture)
 from tests.characters.test_posefile import canvas_stroke, mesh_stroke, run
@@ -76,7 +76,9 @@ def target(request):
 def test_default_pose_lands_in_every_region_of_the_target(default_pose_file, target):
     pose = read_pose(default_pose_file)
     check_pose_fits(default_pose_file, pose.state, target)
-    session = PosingSession(target)
+    # hinges off: the joints a hinge carries (the lower lip on the jaw) leave the surface on
+    # purpose (tests/core/test_hinge.py); here every joint lands where the pose maps it
+    session = PosingSession(target, SessionOptions(hinges=False))
     positions = session.load_state(pose.state).positions
     mesh = trimesh.Trimesh(target.vertices, target.faces, process=False)
     tol = 1e-6 * target.scale

@@ -1,0 +1,215 @@
+"""A standard set of facial expressions, as strokes on the default setup's front canvases.
+
+Each expression moves a few regions; each region's joints get an offset from their rest place
+**in canvas units** (the canvas's [0, 1]² spans the region's deformation space B), so the same
+expression retargets to every character with the default's region and canvas names (the
+default head, any head rigged by :func:`characters.autorig.auto_face_rig`, the MakeHuman face).
+:func:`expression_strokes` turns an expression into stroke samples for a posing session: each
+region gets one stroke whose eq. 1 edit points land on the wanted canvas points, so the pose
+goes through the same path as a pen's (map M, ray cast, reach limits, hinges).
+
+Used by ``benchmarks/bench_deformation.py`` and the contact sheet ``docs/images/expressions.png``
+(``python -m characters.expressions``).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from core import stroke as st
+from core.events import StrokeSample
+from core.mapping import CanvasFrame
+
+#: name -> {region: per-joint (dx, dy) canvas offsets from rest, in region order}. Region joints
+#: run from the character's right to its left (increasing X: the viewer's left to right).
+EXPRESSIONS = {
+    "brows up": {
+        "brow_r": [(0.0, 0.30), (0.0, 0.38), (0.0, 0.28)],
+        "brow_l": [(0.0, 0.28), (0.0, 0.38), (0.0, 0.30)],
+    },
+    "brows down": {
+        "brow_r": [(0.0, -0.10), (0.0, -0.20), (0.05, -0.30)],
+        "brow_l": [(-0.05, -0.30), (0.0, -0.20), (0.0, -0.10)],
+    },
+    "smile": {
+        "mouth_corners": [(-0.06, 0.38), (0.06, 0.38)],
+        "cheek_r": [(0.0, 0.25), (0.0, 0.30)],
+        "cheek_l": [(0.0, 0.30), (0.0, 0.25)],
+        "lip_upper": [(0.0, 0.12), (0.0, 0.08), (0.0, 0.12)],
+    },
+    "frown": {
+        "mouth_corners": [(0.04, -0.40), (-0.04, -0.40)],
+        "lip_lower": [(0.0, 0.10), (0.0, 0.20), (0.0, 0.10)],
+        "brow_r": [(0.0, 0.0), (0.0, -0.10), (0.05, -0.25)],
+        "brow_l": [(-0.05, -0.25), (0.0, -0.10), (0.0, 0.0)],
+    },
+    "jaw open": {
+        "jaw": [(0.0, -0.45)],
+    },
+    "lids closed": {
+        "lid_r": [(0.0, -0.40), (0.0, -0.45), (0.0, -0.40)],
+        "lid_l": [(0.0, -0.40), (0.0, -0.45), (0.0, -0.40)],
+    },
+    "sneer": {
+        "lip_upper": [(0.0, 0.32), (0.0, 0.15), (0.0, 0.04)],
+        "nose": [(0.0, 0.20), (0.0, 0.06), (0.0, 0.02)],
+        "cheek_r": [(0.0, 0.30), (0.0, 0.35)],
+        "brow_r": [(0.0, -0.05), (0.0, -0.12), (0.04, -0.25)],
+    },
+}
+SAMPLES_PER_SEGMENT = 8
+
+
+def rest_canvas_points(session, region: str, canvas: str | None = None) -> np.ndarray:
+    """(t, 2) the canvas coordinates of a region's rest joints (M inverted)."""
+    ch = session.character
+    c = ch.setup.canvas(canvas or region)
+    frame = CanvasFrame(c.view, c.up)
+    a, f = frame.map_coefficients(session.deformation_space(c.region))
+    rest = ch.rig.rest_positions[ch.region_joint_indices(c.region)]
+    return (frame.to_frame(rest)[:, :2] - f) / a
+
+
+def _resample(offsets, t: int) -> np.ndarray:
+    """(t, 2) per-joint offsets for a region of t joints (another rig's region may have a
+    different count: the offsets are read along the region, first to last)."""
+    o = np.asarray(offsets, dtype=np.float64).reshape(-1, 2)
+    if len(o) == t:
+        return o
+    if t == 1:
+        return o.mean(axis=0, keepdims=True)
+    src = np.linspace(0.0, 1.0, len(o))
+    dst = np.linspace(0.0, 1.0, t)
+    return np.column_stack([np.interp(dst, src, o[:, k]) for k in range(2)])
+
+
+def region_stroke(session, region: str, offsets, stroke_id: int, t0: float = 0.0) -> list:
+    """Stroke samples on the region's front canvas whose edit points drive its joints to their
+    rest canvas points plus ``offsets`` (t, 2)."""
+    ch = session.character
+    canvas = ch.setup.canvas(region)
+    t = len(ch.setup.region(region).joints)
+    driven = rest_canvas_points(session, region) + _resample(offsets, t)
+    count = st.edit_point_count(t)
+    eps = np.empty((count, 2))
+    eps[st.joint_edit_points(t)] = driven
+    if t == 1:                              # the joint takes the middle edit point
+        eps[0], eps[2] = driven[0] - (0.2, 0.0), driven[0] + (0.2, 0.0)
+    elif t == 2:                            # first and middle; the last continues the line
+        eps[2] = 2 * driven[1] - driven[0]
+    pts = [eps[0]]
+    for p, q in zip(eps[:-1], eps[1:]):     # equal samples per segment: eq. 1 hits the corners
+        for k in range(1, SAMPLES_PER_SEGMENT + 1):
+            pts.append(p + (q - p) * (k / SAMPLES_PER_SEGMENT))
+    pts = np.clip(np.array(pts), 0.0, 1.0)
+    phases = ["down"] + ["move"] * (len(pts) - 2) + ["up"]
+    return [StrokeSample(t=t0 + 0.01 * i, stroke=stroke_id, phase=ph, surface="canvas",
+                         character=ch.name, canvas=canvas.name, x=float(x), y=float(y))
+            for i, (ph, (x, y)) in enumerate(zip(phases, pts))]
+
+
+def expression_strokes(session, expression: dict, t0: float = 0.0) -> list:
+    """Every region's stroke of an expression (regions the character lacks are skipped)."""
+    out = []
+    for k, (region, offsets) in enumerate(expression.items(), start=1):
+        if region in session.regions:
+            out += region_stroke(session, region, offsets, k, t0 + k)
+    return out
+
+
+def pose_expression(session, expression: dict):
+    """Reset ``session`` and apply an expression's strokes. Returns the final Pose."""
+    session.reset()
+    pose = None
+    for sample in expression_strokes(session, expression):
+        p = session.apply(sample)
+        pose = p if p is not None else pose
+    return session.pose() if pose is None else pose
+
+
+def _face_frame(character) -> np.ndarray:
+    """(n, 3) the points a face picture frames: the region joints."""
+    idx = np.concatenate([character.region_joint_indices(r.name) for r in character.setup.regions])
+    return character.rig.rest_positions[idx]
+
+
+def contact_sheet(characters, out, size: int = 220) -> "Path":
+    """Render every expression on every character (rows) into one labelled PNG."""
+    from pathlib import Path
+
+    from PIL import Image, ImageDraw
+
+    from core import skinning
+    from core.posing import PosingSession
+
+    from .render import render_rgb
+
+    names = ["rest"] + list(EXPRESSIONS)
+    pad, label_h, left = 6, 18, 120
+    sheet = Image.new("RGB", (left + len(names) * (size + pad), label_h + len(characters) * (size + pad)),
+                      (255, 255, 255))
+    draw = ImageDraw.Draw(sheet)
+    for col, name in enumerate(names):
+        draw.text((left + col * (size + pad) + 4, 3), name, fill=(0, 0, 0))
+    for row, (label, ch, colours) in enumerate(characters):
+        session = PosingSession(ch)
+        face = _face_frame(ch)
+        y = label_h + row * (size + pad)
+        draw.text((4, y + size // 2), label, fill=(0, 0, 0))
+        for col, name in enumerate(names):
+            pose = session.reset() if name == "rest" else pose_expression(session, EXPRESSIONS[name])
+            verts = skinning.skin(ch, pose.positions, pose.rotations)
+            rgb = render_rgb(verts, ch.faces, size=(size, size), colours=colours, frame=face,
+                             margin=0.8)
+            sheet.paste(Image.fromarray(rgb), (left + col * (size + pad), y))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sheet.save(out)
+    return out
+
+
+def load_heads(shared) -> list:
+    """[(label, character, colours)] of the heads the benchmark and the contact sheet use:
+    the default, and from ``shared/assets`` (when present) Lee Perry-Smith, MakeHuman and
+    MediaPipe, each rigged by the project's importers."""
+    from pathlib import Path
+
+    from . import load_character
+    from .default_head.paint import paint
+
+    shared = Path(shared)
+    out = [("default", load_character("default"), None)]
+    out[0] = ("default", out[0][1], paint(out[0][1].vertices))
+    assets = shared / "assets"
+    lps = assets / "lee-perry-smith" / "LeePerrySmith.glb"
+    if lps.exists():
+        from .autorig import lee_perry_smith_character
+        out.append(("Lee Perry-Smith", lee_perry_smith_character(lps), None))
+    mh = assets / "makehuman"
+    if (mh / "base.obj").exists():
+        from .makehuman import makehuman_face
+        out.append(("MakeHuman", makehuman_face(mh), None))
+    mp = assets / "mediapipe" / "canonical_face_model.obj"
+    if mp.exists():
+        from .autorig import auto_face_rig
+        from .mesh_import import read_mesh
+        v, f = read_mesh(mp)
+        out.append(("MediaPipe", auto_face_rig(v, f, "mediapipe"), None))
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m characters.expressions",
+                                     description="Render the standard expressions on every head into one contact sheet.")
+    parser.add_argument("--shared", default="../shared", help="the shared folder with assets/ (default ../shared)")
+    parser.add_argument("--out", default="docs/images/expressions.png")
+    parser.add_argument("--size", type=int, default=220, help="pixels per picture")
+    args = parser.parse_args(argv)
+    print(contact_sheet(load_heads(args.shared), args.out, args.size))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""Hinge joints: a joint whose stroke drives a rotation (beyond the paper; e.g. a jaw).
+
+The paper moves joints only. A hinge (declared in the setup: :class:`core.character.Hinge`)
+turns its joint about a fixed **pivot** and **axis**: whatever surface the stroke is on, the
+joint's target position (from the map M, the ray cast, the reach limits) is projected onto
+the circle the joint's rest position describes about the axis, the angle
+
+    θ = atan2(a · (u0 × u), u0 · u),   u0 = rest − pivot, u = target − pivot (both ⟂ a)
+
+is clamped to the hinge's limits, and the joint goes to ``pivot + R(θ)(rest − pivot)``: the
+chin follows the stroke on an arc. The joint's rotation is R(θ) (world from rest), and the
+joints it **carries** (the lower lip on a jaw) are turned with it about the pivot, each from
+the position its own region gives it, and share the rotation. Skinning then rotates the
+vertices these joints weigh (``core.skinning.skin``), so the lips part.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import quaternion
+
+
+class HingeModel:
+    """Load-time data of one hinge.
+
+    Parameters
+    ----------
+    joint : int, rig index of the hinge joint
+    rest : (3,) its rest position
+    pivot, axis : (3,) the hinge line (axis of unit length)
+    limits : (lo, hi) radians
+    carried : (k,) int, rig indices of the carried joints
+    reach : float, the largest distance the joint may travel from rest (inf: none)
+    """
+
+    def __init__(self, joint, rest, pivot, axis, limits, carried, reach=math.inf, carried_rest=None,
+                 carried_reach=None):
+        self.joint = int(joint)
+        self.pivot = np.asarray(pivot, dtype=np.float64)
+        a = np.asarray(axis, dtype=np.float64)
+        self.axis = a / np.linalg.norm(a)
+        self.rest = np.asarray(rest, dtype=np.float64)
+        u0 = self.rest - self.pivot
+        u0 = u0 - self.axis * float(u0 @ self.axis)
+        self.radius = float(np.linalg.norm(u0))
+        if self.radius <= 0:
+            raise ValueError("hinge: the joint lies on its own axis")
+        self.e1 = u0 / self.radius
+        self.e2 = np.cross(self.axis, self.e1)
+        lo, hi = float(limits[0]), float(limits[1])
+        if math.isfinite(reach) and reach < 2 * self.radius:
+            turn = 2.0 * math.asin(reach / (2 * self.radius))
+            lo, hi = max(lo, -turn), min(hi, turn)
+        self.limits = (lo, hi)
+        self.carried = np.asarray(carried, dtype=np.int64)
+        k = len(self.carried)
+        self.carried_rest = (np.zeros((k, 3)) if carried_rest is None
+                             else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))
+        self.carried_reach = (np.full(k, np.inf) if carried_reach is None
+                              else np.asarray(carried_reach, dtype=np.float64).reshape(k))
+        self._e1 = tuple(float(x) for x in self.e1)
+        self._e2 = tuple(float(x) for x in self.e2)
+        self._c = tuple(float(x) for x in self.pivot)
+
+    def angle_of(self, p) -> float:
+        """The hinge angle of a position (its projection on the hinge's circle)."""
+        dx, dy, dz = float(p[0]) - self._c[0], float(p[1]) - self._c[1], float(p[2]) - self._c[2]
+        e1, e2 = self._e1, self._e2
+        return math.atan2(dx * e2[0] + dy * e2[1] + dz * e2[2], dx * e1[0] + dy * e1[1] + dz * e1[2])
+
+    def carry_limit(self, theta: float, carried_positions) -> float:
+        """θ reduced (towards 0) so that no carried joint, turned from ``carried_positions``
+        (k, 3), ends further than its own region's reach from its rest position (to first
+        order in θ: the offset o + θ·t, t = axis × (p − pivot))."""
+        if not len(self.carried) or not np.isfinite(self.carried_reach).any():
+            return theta
+        p = np.asarray(carried_positions, dtype=np.float64)
+        o = p - self.carried_rest
+        t = np.cross(self.axis, p - self.pivot) * np.sign(theta)
+        tt = np.einsum("ij,ij->i", t, t)
+        ot = np.einsum("ij,ij->i", o, t)
+        oo = np.einsum("ij,ij->i", o, o)
+        rr = self.carried_reach ** 2
+        disc = np.maximum(ot * ot - tt * (oo - rr), 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(tt > 0, (-ot + np.sqrt(disc)) / tt, np.inf)
+        room = float(np.max([0.0, np.min(room)]))
+        return math.copysign(min(abs(theta), room), theta)
+
+    def clamp(self, theta: float) -> float:
+        return min(max(theta, self.limits[0]), self.limits[1])
+
+    def place(self, target) -> tuple:
+        """(position (3,), θ) on the arc for a target position."""
+        theta = self.clamp(self.angle_of(target))
+        return self.at(theta), theta
+
+    def at(self, theta: float) -> np.ndarray:
+        """(3,) the joint's position at angle θ."""
+        return self.rotate(theta, self.rest[None])[0]
+
+    def matrix(self, theta: float) -> np.ndarray:
+        return quaternion.to_matrix(quaternion.from_axis_angle(self.axis, theta))
+
+    def rotate(self, theta: float, points) -> np.ndarray:
+        """(n, 3) points turned by θ about the hinge line."""
+        return (np.asarray(points, dtype=np.float64) - self.pivot) @ self.matrix(theta).T + self.pivot

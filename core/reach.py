@@ -1,0 +1,100 @@
+"""Regions that cannot tear the mesh: how far a region's joints may go (beyond the paper).
+
+The paper places joints wherever the stroke says (§4); a stroke that bunches a region's
+joints together (the first samples of any stroke do), or throws one far from its rest, folds
+or tears the skinned surface. Two load-time limits keep every joint *within reach*:
+
+- **spacing**: the vector between two neighbouring joints of a region (consecutive in the
+  region's order) changes by at most ``SPACING`` × its rest length, so neighbours never
+  come closer than ``1 − SPACING`` or further than ``1 + SPACING`` times their rest distance
+  and never pass each other. Where a pose breaks it, the joints' spread about their mean
+  displacement is scaled down until it holds.
+- **spread**: each joint's own part of the move (its displacement minus the region's mean)
+  is at most ``REACH / c_j``, ``c_j`` the steepest slope of that joint's own weight: a joint
+  moved alone changes an edge by at most ``c_j`` times its move. Scaled like the spacing.
+- **reach**: a joint moves at most ``ρ_R`` from rest, ``ρ_R = REACH / c_R`` with ``c_R`` the
+  steepest slope of the region's summed skin weight along any mesh edge (weight change per
+  unit length): a region moved rigidly by ``m`` changes an edge's length by at most
+  ``c_R·|m|`` times its rest length, so at ``ρ_R`` no edge stretches past ``1 + REACH``
+  (nor shrinks to nothing). Where a pose breaks it, the whole displacement is scaled down.
+
+Both limits cost a few operations on the region's t joints per pose (the slopes are computed
+when the session is made), and a pose within them is returned unchanged, bit for bit.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+
+from .deformation import mesh_edges
+
+#: Neighbouring joints keep their rest distance within a factor 1 ± SPACING.
+SPACING = 0.5
+#: At its reach, a rigidly moved region stretches no edge past 1 + REACH.
+REACH = 0.8
+
+
+def weight_slopes(vertices, faces, weights, groups) -> np.ndarray:
+    """(G,) the steepest slope along a mesh edge of each group's summed weight.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+    weights : (V, J) sparse or dense skin weights
+    groups : list of G index arrays (joints summed together, e.g. a region's)
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    e = mesh_edges(faces)
+    length = np.linalg.norm(v[e[:, 1]] - v[e[:, 0]], axis=1)
+    keep = length > 0
+    e, length = e[keep], length[keep]
+    w = scipy.sparse.csc_matrix(weights)
+    out = np.zeros(len(groups))
+    for k, g in enumerate(groups):
+        col = np.asarray(w[:, np.asarray(g)].sum(axis=1)).reshape(-1)
+        out[k] = float(np.max(np.abs(col[e[:, 1]] - col[e[:, 0]]) / length)) if len(e) else 0.0
+    return out
+
+
+class RegionReach:
+    """The spacing and reach limits of one region (see the module docstring).
+
+    Parameters
+    ----------
+    rest : (t, 3) the region's rest joints, in region order
+    reach : float, ρ_R (inf: no reach limit)
+    spacing : float, SPACING
+    """
+
+    def __init__(self, rest, reach: float, spacing: float = SPACING, joint_reach=None):
+        self.rest = np.asarray(rest, dtype=np.float64)
+        self.reach = float(reach)
+        self.joint_reach = None if joint_reach is None else np.asarray(joint_reach, dtype=np.float64)
+        gap = np.linalg.norm(np.diff(self.rest, axis=0), axis=1)
+        self.allowed = spacing * gap if len(gap) else None      # (t-1,) per neighbour pair
+        if self.allowed is not None and np.any(self.allowed <= 0):
+            self.allowed = np.where(self.allowed > 0, self.allowed, np.inf)
+
+    def limit(self, positions) -> tuple:
+        """(positions, factor): ``positions`` (t, 3) within the limits, and the factor by
+        which the displacement was scaled (1.0: unchanged, the same array returned)."""
+        delta = positions - self.rest
+        factor = 1.0
+        if self.allowed is not None:
+            rel = np.linalg.norm(np.diff(delta, axis=0), axis=1)
+            worst = float(np.max(rel / self.allowed))
+            mean = delta.mean(axis=0)
+            if self.joint_reach is not None:
+                spread = np.sqrt(np.einsum("ij,ij->i", delta - mean, delta - mean))
+                worst = max(worst, float(np.max(spread / self.joint_reach)))
+            if worst > 1.0:
+                delta = mean + (delta - mean) / worst
+                factor = 1.0 / worst
+        far = float(np.sqrt(np.max(np.einsum("ij,ij->i", delta, delta)))) / self.reach
+        if far > 1.0:
+            delta = delta / far
+            factor /= far
+        if factor == 1.0:
+            return positions, 1.0
+        return self.rest + delta, factor

@@ -1,0 +1,65 @@
+"""Regions that cannot tear the mesh (core/reach.py), on the default head."""
+import numpy as np
+import pytest
+
+from core.deformation import MeshGauge
+from core.events import StrokeSample
+from core.posing import PosingSession, SessionOptions
+from core.reach import SPACING, RegionReach
+from core.skinning import skin
+
+
+def brow_stroke(xs, ys):
+    n = len(xs)
+    return [StrokeSample(t=i / 240, stroke=1, surface="canvas", canvas="brow_l", x=float(x), y=float(y),
+                         phase="down" if i == 0 else "up" if i == n - 1 else "move")
+            for i, (x, y) in enumerate(zip(xs, ys))]
+
+
+def test_a_pose_within_reach_is_returned_unchanged():
+    lim = RegionReach(np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]), reach=1.0)
+    p = np.array([[0.0, 0.2, 0], [1.0, 0.3, 0], [2.0, 0.2, 0]])
+    out, factor = lim.limit(p)
+    assert out is p and factor == 1.0
+
+
+def test_bunched_joints_keep_their_spacing_and_far_joints_come_back():
+    rest = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
+    lim = RegionReach(rest, reach=0.5)
+    bunched = np.array([[0.0, 0, 0], [0.05, 0, 0], [0.1, 0, 0]])   # the first samples of a stroke
+    out, factor = lim.limit(bunched)
+    assert factor < 1.0
+    gaps = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    assert np.all(gaps >= (1 - SPACING) - 1e-12)
+    assert np.linalg.norm(out - rest, axis=1).max() <= 0.5 + 1e-12
+
+
+def test_the_start_of_a_stroke_never_folds_the_default_head(default_character):
+    """Every live pose of a brow stroke: the first samples bunch the three joints together
+    (eq. 1 on a short stroke); within reach the surface neither folds nor tears."""
+    ch = default_character
+    gauge = MeshGauge(ch.vertices, ch.faces)
+    x = np.linspace(0.04, 0.96, 24)
+    limited = False
+    for options, bound in ((SessionOptions(reach=False), None), (SessionOptions(), 4.0)):
+        s = PosingSession(ch, options)
+        worst = 0.0
+        for e in brow_stroke(x, 0.55 + 0.4 * np.sin(x * np.pi)):
+            pose = s.apply(e)
+            if pose is not None:
+                m = gauge.measure(skin(ch, pose.positions, pose.rotations))
+                worst = max(worst, m.max_stretch)
+                assert bound is None or m.flips == 0
+                limited |= bool(s.limited)
+        if bound is None:
+            assert worst > 6.0          # the paper's method tears the brow at the stroke's start
+        else:
+            assert worst <= bound
+    assert limited
+
+
+def test_reach_comes_from_the_weights(default_character):
+    s = PosingSession(default_character)
+    reach = {name: lim.reach for name, lim in s._limits.items()}
+    assert all(0 < r < default_character.scale for r in reach.values())
+    assert reach["cheek_l"] > reach["lid_l"]      # wide soft cheeks, tight lids
