@@ -71,22 +71,19 @@ class HingeModel:
         return math.atan2(dx * e2[0] + dy * e2[1] + dz * e2[2], dx * e1[0] + dy * e1[1] + dz * e1[2])
 
     def carry_limit(self, theta: float, carried_positions) -> float:
-        """θ reduced (towards 0) so that no carried joint, turned from ``carried_positions``
-        (k, 3), ends further than its own region's reach from its rest position (to first
-        order in θ: the offset o + θ·t, t = axis × (p − pivot))."""
+        """θ reduced (towards 0) so that the turn moves no carried joint (from
+        ``carried_positions`` (k, 3)) further than the reach its own region has left -- its
+        reach minus how far its own stroke took it from rest -- but always at least a fifth of its
+        reach (a lip drawn down does not lock the jaw). To first order in θ, a joint at p
+        moves by θ·|axis × (p − pivot)|."""
         if not len(self.carried) or not np.isfinite(self.carried_reach).any():
             return theta
         p = np.asarray(carried_positions, dtype=np.float64)
-        o = p - self.carried_rest
-        t = np.cross(self.axis, p - self.pivot) * np.sign(theta)
-        tt = np.einsum("ij,ij->i", t, t)
-        ot = np.einsum("ij,ij->i", o, t)
-        oo = np.einsum("ij,ij->i", o, o)
-        rr = self.carried_reach ** 2
-        disc = np.maximum(ot * ot - tt * (oo - rr), 0.0)
+        arm = np.linalg.norm(np.cross(self.axis, p - self.pivot), axis=1)
+        own = np.linalg.norm(p - self.carried_rest, axis=1)
+        left = np.maximum(self.carried_reach - own, 0.2 * self.carried_reach)
         with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(tt > 0, (-ot + np.sqrt(disc)) / tt, np.inf)
-        room = float(np.max([0.0, np.min(room)]))
+            room = float(np.min(np.where(arm > 0, left / arm, np.inf)))
         return math.copysign(min(abs(theta), room), theta)
 
     def clamp(self, theta: float) -> float:

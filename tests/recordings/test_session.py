@@ -35,7 +35,9 @@ def test_world_strokes_of_another_head_are_retargeted_not_cast(lps, demo_events,
     state, every joint stays near where the default session put it."""
     assert [s[2] for s in world_strokes(demo_events)] == ["mesh", "mesh", "billboard", "billboard"]
     corners = [lps.rig.joint_names.index(n) for n in ("mouth_corner_r", "mouth_corner_l")]
-    cast = play(demo_events, lps)
+    from core.posing import PosingSession, SessionOptions
+    # the paper's method as written (no reach limits: core/reach.py would bound the damage)
+    cast = play(demo_events, lps, session=PosingSession(lps, SessionOptions(reach=False)))
     assert _moved(cast, lps)[corners].min() > 0.1             # the defect this module prevents
     assert (cast.positions[-1, corners, 2] < lps.rig.rest_positions[corners, 2] - 1.0).all()
     retargeted = play(demo_events, lps, drawn_on=default_character)

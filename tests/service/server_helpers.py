@@ -102,13 +102,17 @@ def write_jsonl(path, events) -> Path:
     return path
 
 
-def offline_replay(character, events) -> list:
+def offline_replay(character, events, rotations: bool = False) -> list:
     """[(changed, positions (J, 3) float32)] for every event that produced a pose, the way
     the server applies them (core rejections leave the state unchanged): the project's one
-    offline replay loop, ``recordings.replay.replay``, on the event dicts."""
+    offline replay loop, ``recordings.replay.replay``, on the event dicts; with ``rotations``,
+    [(changed, positions, rotations (J, 4) or None)] (``Pose.rotations``: the hinged jaw)."""
     out = []
-    replay(((d["t"], event_from_dict(d)) for d in events), character,
-           on_pose=lambda seq, pose: out.append((tuple(pose.changed), np.asarray(pose.positions, dtype="<f4"))))
+
+    def keep(seq, pose):
+        item = (tuple(pose.changed), np.asarray(pose.positions, dtype="<f4"))
+        out.append(item + (pose.rotations,) if rotations else item)
+    replay(((d["t"], event_from_dict(d)) for d in events), character, on_pose=keep)
     return out
 
 

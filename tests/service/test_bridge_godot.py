@@ -43,8 +43,9 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
     shutil.copytree(GODOT_DIR, project)
     assert sketchx(["bridge", "godot-rig", "--character", "default", "--out", str(project / "rig.json")]) == 0
     events = [json.loads(line) for line in DEMO.read_text().splitlines() if line.strip()]
-    expected = offline_replay(default_character, events)
-    want = [np.asarray(default_character.rig.rest_positions, dtype="<f4")] + [p for _, p in expected]
+    expected = offline_replay(default_character, events, rotations=True)
+    want = [np.asarray(default_character.rig.rest_positions, dtype="<f4")] + [p for _, p, _ in expected]
+    turns = [None] + [q for _, _, q in expected]             # the jaw is a hinge: it turns
     port = _free_udp_port()
     xdg = {k: str(tmp_path / "home" / k) for k in ("XDG_DATA_HOME", "XDG_CONFIG_HOME", "XDG_CACHE_HOME")}
     os.environ.update(xdg)                        # Godot's user:// folders (start() copies os.environ)
@@ -76,10 +77,11 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
     frames = [json.loads(line) for line in (tmp_path / "godot-poses.jsonl").read_text().splitlines()]
     assert len(frames) == len(want)
     names = default_character.rig.joint_names
-    world_q = canonical(JointFrames.of_rig(default_character.rig).world_rotations())
+    joint_frames = JointFrames.of_rig(default_character.rig)
     moved = 0.0
-    for frame, positions in zip(frames, want):
+    for frame, positions, turn in zip(frames, want, turns):
         bones = np.array([frame["bones"][n] for n in names], dtype=np.float64)
+        world_q = canonical(joint_frames.world_rotations(turn))
         assert np.abs(bones[:, :3] - positions).max() <= 1e-5
         assert np.abs(canonical(bones[:, 3:]) - world_q).max() <= 1e-5
         moved = max(moved, float(np.abs(positions - want[0]).max()))

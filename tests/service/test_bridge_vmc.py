@@ -122,9 +122,9 @@ def _parse_oscdump(text):
     return frames, times
 
 
-def _expected_local(character, positions):
+def _expected_local(character, positions, rotations=None):
     frames = JointFrames.of_rig(character.rig)
-    t, q = frames.local(positions)
+    t, q = frames.local(positions, rotations)
     return to_unity(t, q)
 
 
@@ -134,7 +134,7 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
         pytest.skip("oscdump not installed (Debian package liblo-tools; .ci/run installs it)")
     events = stroke_events(default_character, strokes_per_canvas=1, samples=8)
     session = write_jsonl(tmp_path / "strokes.jsonl", events)
-    expected = offline_replay(default_character, events)
+    expected = offline_replay(default_character, events, rotations=True)
     names = default_character.rig.joint_names
     receiver = Frames()
     dump_port = _free_udp_port()
@@ -171,11 +171,12 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
     dump_frames, dump_times = _parse_oscdump(dump_text)
 
     rest = default_character.rig.rest_positions
-    want = [rest] + [p for _, p in expected]                   # the snapshot's pose, then each frame
+    want = [rest] + [p for _, p, _ in expected]                # the snapshot's pose, then each frame
+    turns = [None] + [q for _, _, q in expected]               # the hinged jaw turns
     for label, got, tol in (("python-osc", receiver.frames, 1e-7), ("oscdump", dump_frames, 1e-6)):
         assert len(got) == len(want), label
-        for frame, positions in zip(got, want):
-            t, q = _expected_local(default_character, np.asarray(positions, dtype=np.float32))
+        for frame, positions, turn in zip(got, want, turns):
+            t, q = _expected_local(default_character, np.asarray(positions, dtype=np.float32), turn)
             assert list(frame) == list(names), label
             values = np.array([frame[n] for n in names], dtype=np.float64)
             assert np.abs(values[:, :3] - t).max() <= tol, label
