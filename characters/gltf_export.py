@@ -31,7 +31,7 @@ import scipy.sparse
 from scipy.spatial.transform import Rotation
 
 from core.character import Character, Rig
-from core.transforms import TransformError, rest_rotations
+from core.transforms import JointFrames, TransformError, rest_rotations
 
 from .errors import ExportError
 
@@ -117,6 +117,24 @@ def local_translations(rig, positions) -> np.ndarray:
         delta = pos[:, child] - pos[:, parents[child]]                       # (F, C, 3)
         out[:, child] = np.einsum("cij,fcj->fci", inv, delta)
     return out[0] if single else out
+
+
+def joint_local_frames(character: Character, rig: Rig, positions):
+    """Local (parent-relative) translations (F, J, 3) and rotations (F, J, 4) or None of joint
+    world positions (F, J, 3) for the file rig ``rig`` (:func:`file_rig`). Rotations come from
+    the character's hinges (:func:`core.hinge.hinge_rotations`; None without hinges: the
+    joints keep their rest rotations)."""
+    from core.hinge import hinge_rotations
+    positions = np.asarray(positions, dtype=np.float64)
+    turns = hinge_rotations(character, positions)
+    if turns is None:
+        return local_translations(rig, positions), None
+    frames = JointFrames.of_rig(rig)
+    t = np.empty_like(positions)
+    q = np.empty(positions.shape[:-1] + (4,))
+    for f in range(len(positions)):
+        t[f], q[f] = frames.local(positions[f], turns[f])
+    return t, q
 
 
 def skin_influences(weights, max_influences: int = MAX_INFLUENCES):
@@ -242,21 +260,23 @@ def build_gltf(character: Character, times, positions, *, node_positions=None,
     primitive.attributes.WEIGHTS_0 = blob.add(weights, _FLOAT, "VEC4", pygltflib.ARRAY_BUFFER)
     gltf.meshes.append(pygltflib.Mesh(name=character.name, primitives=[primitive]))
 
-    joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions)
+    joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions, character)
     add_skin(gltf, blob, rig, joint_nodes, roots, f"{character.name}-rig")
     gltf.nodes.append(pygltflib.Node(name=character.name, mesh=0, skin=0))
     gltf.scenes.append(pygltflib.Scene(name=character.name, nodes=roots + [len(gltf.nodes) - 1]))
     gltf.scene = 0
 
-    add_translation_animation(gltf, blob, list(range(len(rig))), times,
-                              local_translations(rig, positions), animation_name)
+    translations, rotations = joint_local_frames(character, rig, positions)
+    add_translation_animation(gltf, blob, list(range(len(rig))), times, translations, animation_name,
+                              rotations)
     gltf.set_binary_blob(blob.finish())
     return gltf
 
 
-def add_rig_nodes(gltf, rig: Rig, node_positions=None):
+def add_rig_nodes(gltf, rig: Rig, node_positions=None, character=None):
     """Append one node per joint of ``rig`` (a :func:`file_rig`), in rig order, with its hierarchy
-    and rest local TRS (translations from ``node_positions`` (J, 3) when given).
+    and rest local TRS (translations from ``node_positions`` (J, 3) when given, and rotations
+    too where the ``character``'s hinges turn joints at those positions).
 
     Returns
     -------
@@ -266,7 +286,13 @@ def add_rig_nodes(gltf, rig: Rig, node_positions=None):
     base = len(gltf.nodes)
     translation, rotation, scale = rest_local_trs(rig)
     if node_positions is not None:
-        translation = local_translations(rig, node_positions)
+        if character is None:
+            translation = local_translations(rig, node_positions)
+        else:
+            t, q = joint_local_frames(character, rig, np.asarray(node_positions, dtype=np.float64)[None])
+            translation = t[0]
+            if q is not None:
+                rotation = q[0]
     children = [[] for _ in range(len(rig))]
     for j, p in enumerate(rig.parents):
         if p >= 0:
@@ -314,16 +340,29 @@ def check_frames(times, positions, joints: int):
     return times, positions
 
 
-def add_translation_animation(gltf, blob: _Blob, nodes, times, translations, name: str) -> None:
+def add_translation_animation(gltf, blob: _Blob, nodes, times, translations, name: str,
+                              rotations=None) -> None:
     """One animation: a ``LINEAR`` translation channel per node of ``nodes`` (J,), sampled at
-    ``times`` (F,) with ``translations`` (F, J, 3) local translations; one shared input."""
+    ``times`` (F,) with ``translations`` (F, J, 3) local translations; one shared input. With
+    ``rotations`` (F, J, 4) local quaternions x y z w (hinged joints), a ``LINEAR`` (slerp)
+    rotation channel too for every joint whose rotation changes over the frames."""
     time_acc = blob.add(times, _FLOAT, "SCALAR", minmax=True)
     animation = pygltflib.Animation(name=name)
     for k, node in enumerate(nodes):
         out = blob.add(translations[:, k], _FLOAT, "VEC3")
         animation.samplers.append(pygltflib.AnimationSampler(input=time_acc, output=out, interpolation="LINEAR"))
         animation.channels.append(pygltflib.AnimationChannel(
-            sampler=k, target=pygltflib.AnimationChannelTarget(node=int(node), path="translation")))
+            sampler=len(animation.samplers) - 1, target=pygltflib.AnimationChannelTarget(node=int(node), path="translation")))
+    if rotations is not None:
+        for k, node in enumerate(nodes):
+            q = rotations[:, k]
+            if np.abs(q - q[0]).max() <= 1e-12 and len(q) > 1:
+                continue
+            out = blob.add(q, _FLOAT, "VEC4")
+            animation.samplers.append(pygltflib.AnimationSampler(input=time_acc, output=out, interpolation="LINEAR"))
+            animation.channels.append(pygltflib.AnimationChannel(
+                sampler=len(animation.samplers) - 1,
+                target=pygltflib.AnimationChannelTarget(node=int(node), path="rotation")))
     gltf.animations.append(animation)
 
 

@@ -44,7 +44,8 @@ from . import CharacterFileError
 from .atomicfile import write_bytes_atomic
 from .gltf_export import (_FLOAT, _UBYTE, _USHORT, GENERATOR, ExportError, _Blob, add_rig_nodes, add_skin,
                           add_translation_animation, animation_positions, build_gltf, check_frames, file_rig,
-                          glb_bytes, local_translations, pose_positions, skin_influences)
+                          glb_bytes, joint_local_frames, local_translations, pose_positions,
+                          skin_influences)
 from .gltf_import import GltfDocument, mesh_primitives
 
 GLTF_SUFFIXES = (".glb", ".gltf")
@@ -162,13 +163,13 @@ def build_from_source(character: Character, source, times, positions, *, node_po
         for n in joint_nodes:
             _trs(gltf.nodes[n])
         skins = {n: skin for n, _, _ in parts}
-        frames = node_translations(doc, joint_nodes, positions)
+        frames, turns = node_translations(doc, joint_nodes, positions), None
         if node_positions is not None:
             for n, t in zip(joint_nodes, node_translations(doc, joint_nodes, np.asarray(node_positions)[None])[0]):
                 gltf.nodes[n].translation = [float(x) for x in t]
     else:
         rig = file_rig(rig)
-        joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions)
+        joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions, character)
         scene = gltf.scenes[gltf.scene or 0] if gltf.scenes else None
         if scene is None:
             gltf.scenes = [pygltflib.Scene(nodes=[r for r in range(len(gltf.nodes)) if r not in doc.parent])]
@@ -183,7 +184,7 @@ def build_from_source(character: Character, source, times, positions, *, node_po
                                           f"{character.name}-rig" + (f"-{len(by_matrix)}" if by_matrix else ""),
                                           mesh_world=doc.world[n])
             skins[n] = by_matrix[key]
-        frames = local_translations(rig, positions)
+        frames, turns = joint_local_frames(character, rig, positions)
 
     joints, weights = skin_influences(character.weights)
     joint_type = _UBYTE if len(rig) <= 256 else _USHORT
@@ -210,7 +211,7 @@ def build_from_source(character: Character, source, times, positions, *, node_po
             base += size
         node.skin = skins[n]
 
-    add_translation_animation(gltf, blob, joint_nodes, times, frames, animation_name)
+    add_translation_animation(gltf, blob, joint_nodes, times, frames, animation_name, turns)
     gltf.set_binary_blob(blob.finish())
     return gltf
 

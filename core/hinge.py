@@ -21,6 +21,9 @@ import numpy as np
 
 from . import quaternion
 
+#: A position within this fraction of the radius of a hinge's circle is on its arc.
+ON_ARC = 1e-4
+
 
 class HingeModel:
     """Load-time data of one hinge.
@@ -45,6 +48,7 @@ class HingeModel:
         u0 = self.rest - self.pivot
         u0 = u0 - self.axis * float(u0 @ self.axis)
         self.radius = float(np.linalg.norm(u0))
+        self._axial = float((self.rest - self.pivot) @ self.axis)
         if self.radius <= 0:
             raise ValueError("hinge: the joint lies on its own axis")
         self.e1 = u0 / self.radius
@@ -86,6 +90,13 @@ class HingeModel:
             room = float(np.min(np.where(arm > 0, left / arm, np.inf)))
         return math.copysign(min(abs(theta), room), theta)
 
+    def on_arc(self, p) -> bool:
+        """Whether p lies on the joint's circle about the axis (within ``ON_ARC`` × radius)."""
+        d = np.asarray(p, dtype=np.float64) - self.pivot
+        axial = float(d @ self.axis) - self._axial
+        radial = float(np.linalg.norm(d - self.axis * float(d @ self.axis))) - self.radius
+        return abs(axial) <= ON_ARC * self.radius and abs(radial) <= ON_ARC * self.radius
+
     def clamp(self, theta: float) -> float:
         return min(max(theta, self.limits[0]), self.limits[1])
 
@@ -104,3 +115,37 @@ class HingeModel:
     def rotate(self, theta: float, points) -> np.ndarray:
         """(n, 3) points turned by θ about the hinge line."""
         return (np.asarray(points, dtype=np.float64) - self.pivot) @ self.matrix(theta).T + self.pivot
+
+
+def hinge_models(character) -> list:
+    """The character's hinges as :class:`HingeModel` (no limits: for reading poses)."""
+    rest = character.rig.rest_positions
+    out = []
+    for h in character.setup.hinges:
+        j = character.rig.index(h.joint)
+        out.append(HingeModel(j, rest[j], h.pivot, h.axis, (-math.pi, math.pi),
+                              [character.rig.index(k) for k in h.carries]))
+    return out
+
+
+def hinge_rotations(character, positions):
+    """World-from-rest rotations (..., J, 4) that the character's hinges give joint positions
+    (..., J, 3) -- each hinge joint's angle on its arc, shared by the joints it carries -- or
+    None when the character has no hinges. Exports use it: a pose's positions determine its
+    rotations. A hinge joint off its arc (further than ``ON_ARC`` × its radius: positions not
+    made by a hinge, e.g. the paper's translation-only method) gets no rotation."""
+    models = hinge_models(character)
+    if not models:
+        return None
+    p = np.asarray(positions, dtype=np.float64)
+    flat = p.reshape(-1, p.shape[-2], 3)
+    q = np.zeros(flat.shape[:2] + (4,))
+    q[..., 3] = 1.0
+    for f, frame in enumerate(flat):
+        for h in models:
+            if not h.on_arc(frame[h.joint]):
+                continue
+            theta = h.angle_of(frame[h.joint])
+            if abs(theta) > 1e-12:
+                q[f, h.joint] = q[f, h.carried] = quaternion.from_axis_angle(h.axis, theta)
+    return q.reshape(p.shape[:-1] + (4,))

@@ -392,14 +392,6 @@ class PosingSession:
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
         return self.limit(m, placed + state.offset)
 
-    def moved_whole(self, m: RegionModel, positions) -> np.ndarray:
-        """Region joint positions moved as a whole (a further billboard curve): within reach,
-        hinge joints on their arcs."""
-        p = np.array(self.limit(m, positions), dtype=np.float64)
-        for i, h in self._region_hinges.get(m.name, ()):
-            p[i] = h.place(p[i])[0]
-        return p
-
     def limit(self, m: RegionModel, positions) -> np.ndarray:
         """A region's joint positions within reach (``core/reach.py``); records the factor in
         :attr:`limited` when they had to be scaled back."""

@@ -318,7 +318,8 @@ class ActiveStroke:
             # A further curve on the region moves it whole: d = ep_mid(N_j+1) - ep_mid(N_j).
             self.state = replace(prior, offset=prior.offset + (mid - prior.mid), mid=mid,
                                  edit_points=prior.edit_points)
-            session.place(self.model, session.moved_whole(self.model, self.before + (mid - prior.mid)))
+            # (the same as before + d while within reach; joints_for also applies the limits)
+            session.place(self.model, session.joints_for(self.model, self.state))
             return True
         self.state = RegionState("billboard", None, ep, self.billboard, np.zeros(3), mid)
         return self._place(session)

@@ -64,11 +64,12 @@ def _step(e0, e1, x):
     return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 
 
-def _gate(name: str, vertices: np.ndarray) -> np.ndarray:
+def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> np.ndarray:
     """(V,) in [0, 1]: where joint ``name`` may pull at all."""
     x, y = vertices[:, 0], vertices[:, 1]
     mouth_line = _MOUTH_Y + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
-    above_mouth = _step(mouth_line - MOUTH_BAND, mouth_line + MOUTH_BAND, y)
+    band = MOUTH_BAND if mouth_band is None else mouth_band
+    above_mouth = _step(mouth_line - band, mouth_line + band, y)
     if name.startswith("lip_upper"):
         return above_mouth
     if name.startswith("lip_lower") or name == "jaw":
@@ -112,6 +113,51 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.nd
     np.put_along_axis(f, drop, 0.0, axis=1)
 
     w_region = np.floor(f / WEIGHT_QUANTUM) * WEIGHT_QUANTUM
+    w_root = 1.0 - w_region.sum(axis=1)
+
+    dense = np.column_stack([w_root, w_region])
+    rows, cols = np.nonzero(dense)
+    return scipy.sparse.csr_matrix((dense[rows, cols], (rows, cols)), shape=dense.shape)
+
+
+def falloff_weights(vertices: np.ndarray, joint_positions: np.ndarray,
+                    mouth_band: float = 0.0012) -> scipy.sparse.csr_matrix:
+    """The default head's first weights (generator version 1), kept for the deformation
+    benchmark's side-by-side: a compact falloff ``(1 - (d/R_j)^2)^3`` of the straight-line
+    distance per joint, the same cuts (then +-1.2 mm across the mouth line), the vertex
+    following the joints by ``1 - prod(1 - f_j)``.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, rest mesh
+    joint_positions : (J, 3) float, rest joints in ``JOINT_NAMES`` order (root first)
+
+    Returns
+    -------
+    (V, J) csr_matrix, non-negative, every row sums to exactly 1, at most
+    ``MAX_REGION_INFLUENCES + 1`` non-zeros per row
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    jp = np.asarray(joint_positions, dtype=np.float64)
+    if jp.shape != (len(JOINT_NAMES), 3):
+        raise ValueError(f"joint_positions: expected ({len(JOINT_NAMES)}, 3), got {jp.shape}")
+    region_joints = JOINT_NAMES[1:]          # the root is JOINT_NAMES[0]: column 0 below
+    f = np.zeros((len(v), len(region_joints)))
+    for k, name in enumerate(region_joints):
+        delta = v - jp[k + 1]
+        d2 = delta[:, 0] ** 2 + delta[:, 1] ** 2 + delta[:, 2] ** 2
+        s = np.clip(1.0 - d2 / _radius(name) ** 2, 0.0, None)
+        f[:, k] = s * s * s * _gate(name, v, mouth_band)
+
+    # Keep the strongest few per vertex (stable sort: ties break by joint order).
+    order = np.argsort(-f, axis=1, kind="stable")
+    drop = order[:, MAX_REGION_INFLUENCES:]
+    np.put_along_axis(f, drop, 0.0, axis=1)
+
+    total = f.sum(axis=1)
+    follow = 1.0 - np.prod(1.0 - np.clip(f, 0.0, 1.0), axis=1)
+    share = np.where(total[:, None] > 0, f / np.where(total > 0, total, 1.0)[:, None], 0.0)
+    w_region = np.floor(share * follow[:, None] / WEIGHT_QUANTUM) * WEIGHT_QUANTUM
     w_root = 1.0 - w_region.sum(axis=1)
 
     dense = np.column_stack([w_root, w_region])

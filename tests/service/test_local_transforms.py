@@ -185,15 +185,20 @@ def test_subscribers_of_a_real_server_get_the_exported_transforms(default_charac
     gltf, _, node_q = node_trs(glb, len(default_character.rig))
     doc = GltfDocument(glb, gltf)
     anim = gltf.animations[0]
+    moves = [ch for ch in anim.channels if ch.target.path == "translation"]
     file_t = np.stack([doc.accessor(anim.samplers[ch.sampler].output)
-                       for ch in sorted(anim.channels, key=lambda ch: ch.target.node)], axis=1)   # (F, J, 3)
+                       for ch in sorted(moves, key=lambda ch: ch.target.node)], axis=1)   # (F, J, 3)
+    file_q = np.repeat(node_q[None], len(expected), axis=0)          # (F, J, 4): the nodes' own
+    for ch in anim.channels:                                          # ... or the hinged jaw's track
+        if ch.target.path == "rotation":
+            file_q[:, ch.target.node] = canonical(doc.accessor(anim.samplers[ch.sampler].output))
     py_trs = np.array([line["trs"] for line in py_lines])
     node_frames = node_lines[1:]
     assert py_trs.shape == (len(expected), len(default_character.rig), 14) and len(node_frames) == len(expected)
     for f, (_, pos) in enumerate(expected):
         np.testing.assert_array_equal(py_trs[f, :, :3], pos)
         assert np.abs(py_trs[f, :, 7:10] - file_t[f]).max() < 1e-7
-        assert np.abs(canonical(py_trs[f, :, 10:14]) - node_q).max() < 1e-7
+        assert np.abs(canonical(py_trs[f, :, 10:14]) - file_q[f]).max() < 1e-7
         nf = node_frames[f]
         np.testing.assert_array_equal(np.array(nf["positions"], dtype="<f4"), pos)
         np.testing.assert_array_equal(np.array(nf["local_translations"], dtype="<f4"), py_trs[f, :, 7:10])
