@@ -90,10 +90,18 @@ def blender_load(python, path, vertices_out):
 
 
 def linear_blend(character, positions):
-    """(V, 3): the mesh skinned with the four kept weights onto joint world positions (J, 3)."""
+    """(V, 3): the mesh skinned with the four kept weights onto joint world positions (J, 3),
+    hinged joints (the default head's jaw) turned as the export turns them."""
+    import scipy.sparse
+
+    from core.hinge import hinge_rotations
+    from core.skinning import skin
     joints, weights = skin_influences(character.weights)
-    return character.vertices + np.einsum("vk,vkc->vc", weights.astype(np.float64),
-                                          (positions - character.rig.rest_positions)[joints])
+    rows = np.repeat(np.arange(len(joints)), joints.shape[1])
+    kept = scipy.sparse.csr_matrix((weights.astype(np.float64).reshape(-1), (rows, joints.reshape(-1))),
+                                   shape=character.weights.shape)
+    four = Character(character.name, character.vertices, character.faces, character.rig, kept, character.setup)
+    return skin(four, positions, hinge_rotations(character, positions))
 
 
 @pytest.fixture(scope="module")
