@@ -156,12 +156,18 @@ def place_bones(base: BaseMesh, rig: dict, path="rig") -> dict:
     return out
 
 
-def _face_setup(scale: float) -> Setup:
-    from .default_head.setup import REGIONS as DEFAULT_REGIONS
+def _face_setup(scale: float, jaw_pivot=None) -> Setup:
+    """The face setup; the jaw hinged about ``jaw_pivot`` (the jaw bone's head, where MakeHuman
+    puts the temporomandibular joint), carrying the lower lip's bones."""
+    from .default_head.setup import REGIONS as DEFAULT_REGIONS, jaw_hinge
     regions = tuple(Region(r, tuple(b for b, _ in bones), round_d(np.asarray(DEFAULT_REGIONS[r][1]) * scale))
                     for r, bones in FACE_REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0)) for c, (region, rect, view) in CANVASES.items())
-    return Setup(SETUP_NAME, regions, canvases)
+    hinges = ()
+    if jaw_pivot is not None:
+        (jaw, _), = FACE_REGIONS["jaw"]
+        hinges = (jaw_hinge(jaw_pivot, jaw, [b for b, _ in FACE_REGIONS["lip_lower"]]),)
+    return Setup(SETUP_NAME, regions, canvases, hinges)
 
 
 def makehuman_face_character(base_obj, rig_json, name: str = "makehuman-face") -> Character:
@@ -209,7 +215,7 @@ def makehuman_face_character(base_obj, rig_json, name: str = "makehuman-face") -
     box = find_face_box(caster)
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
     return Character(name, vertices, faces, Rig.from_positions(names, parents, positions), weights,
-                     _face_setup(scale), {"source": "makehuman", "neck_cut_y": float(cut),
+                     _face_setup(scale, bones[FACE_REGIONS["jaw"][0][0]][0]), {"source": "makehuman", "neck_cut_y": float(cut),
                                           "snapped_to_skin": [n for n, o in zip(names[1:], off) if o],
                                           "bone_ends": {b: "tail" if where.get(b) == 1 else "head" for b in names}})
 

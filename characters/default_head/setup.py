@@ -67,9 +67,9 @@ JAW_CARRIES = ("lip_lower_r", "lip_lower_mid", "lip_lower_l")
 JAW_PIVOT = (0.0, -0.035, 0.005)
 
 
-def jaw_hinge(pivot) -> Hinge:
-    """The jaw's hinge about ``pivot`` (the rest is the same on every face rig)."""
-    return Hinge("jaw", pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), JAW_CARRIES)
+def jaw_hinge(pivot, joint: str = "jaw", carries=JAW_CARRIES) -> Hinge:
+    """The jaw's hinge about ``pivot`` (axis and limits are the same on every face rig)."""
+    return Hinge(joint, pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), tuple(carries))
 
 
 def default_setup() -> Setup:

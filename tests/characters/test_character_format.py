@@ -268,3 +268,26 @@ def test_a_skinned_glb_round_trips_with_rotated_joints(tmp_path, shared_assets):
     np.testing.assert_array_equal(d.vertices, c.vertices)
     assert d.rig.joint_names == c.rig.joint_names and (d.rig.parents == c.rig.parents).all()
     assert abs(d.weights - c.weights).max() == 0
+
+
+def test_hinges_round_trip_with_the_default_character(tmp_path, default_character):
+    manifest = fmt.save_character(default_character, tmp_path / "default.character.json")
+    doc = json.loads((tmp_path / f"{default_character.setup.name}.setup.json").read_text())
+    assert doc["hinges"][0]["joint"] == "jaw" and doc["hinges"][0]["limits"] == pytest.approx([-4.0, 28.0])
+    h, again = default_character.setup.hinges[0], load_character(manifest).setup.hinges[0]
+    assert (again.joint, again.carries) == (h.joint, h.carries)
+    np.testing.assert_array_equal(again.pivot, h.pivot)
+    np.testing.assert_array_equal(again.axis, h.axis)
+    np.testing.assert_allclose(again.limits, h.limits, rtol=1e-15)
+
+
+@pytest.mark.parametrize("hinge, field, words", [
+    ({"joint": "zz", "pivot": [0, 0, 0], "axis": [1, 0, 0]}, "hinges[0].joint", "in no region"),
+    ({"joint": "a_r", "axis": [1, 0, 0]}, "hinges[0].pivot", "3 finite numbers"),
+    ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [0, 0, 0]}, "hinges[0]", "zero-length"),
+    ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "limits": [5, 30]}, "hinges[0].limits", "lo <= 0"),
+    ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "carries": ["nope"]}, "hinges[0].carries[0]", "unknown joint"),
+])
+def test_bad_hinges_name_the_field(tmp_path, sphere, hinge, field, words):
+    e = _err(write_tiny(tmp_path, sphere, setup=_setup_with(hinges=[hinge])))
+    assert e.field == field and words in e.problem, (e.field, e.problem)

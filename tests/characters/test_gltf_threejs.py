@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from characters.gltf_export import animation_positions, local_translations, skin_influences
+from characters.gltf_export import animation_positions, file_rig, joint_local_frames
 from characters.gltf_write import export_animation
 from tests.characters.test_gltf_export import GLTF_DIR, gltf_node, three_key_animation
 
@@ -51,11 +51,14 @@ def test_three_js_loads_skinned_animation(exported, three_load):
     assert got["bones"] == len(rig) == 29
     assert got["boneNames"] == list(rig.joint_names)
     assert got["clips"] == 1
-    assert got["tracks"] == 29
-    assert got["trackNames"] == [f"{name}.position" for name in rig.joint_names]
+    # a position track per joint, and a rotation track per joint the hinged jaw turns
+    turned = [n for n in rig.joint_names if n in ("jaw",) + character.setup.hinges[0].carries]
+    assert got["tracks"] == 29 + len(turned) == 33
+    assert got["trackNames"] == ([f"{name}.position" for name in rig.joint_names]
+                                 + [f"{name}.quaternion" for name in turned])
     assert abs(got["duration"] - times[-1]) < 1e-6
 
-    local = local_translations(rig, positions)                     # (F, J, 3), what the exporter writes
+    local, _ = joint_local_frames(character, file_rig(rig), positions)   # what the exporter writes
     assert sorted(got["positionTracks"]) == sorted(rig.joint_names)
     for j, name in enumerate(rig.joint_names):
         track = got["positionTracks"][name]
@@ -70,9 +73,8 @@ def test_three_js_loads_skinned_animation(exported, three_load):
 def test_three_js_plays_the_clip_to_the_last_key(exported, three_load):
     """three.js's own evaluation (AnimationMixer, CPU skinning) lands on the exporter's last frame."""
     character, path, times, positions, _ = exported
-    joints, weights = skin_influences(character.weights)
-    expected = character.vertices + np.einsum("vk,vkc->vc", weights.astype(np.float64),
-                                              (positions[-1] - character.rig.rest_positions)[joints])
+    from .test_gltf_blender import linear_blend
+    expected = linear_blend(character, positions[-1])             # four weights, the jaw turned
     moved = np.linalg.norm(expected - character.vertices, axis=1)
     sample = sorted(set(np.argsort(-moved)[:40].tolist()) | set(range(0, len(moved), 101)))
     assert moved[sample].max() > 1e-3                              # the sample includes moving vertices

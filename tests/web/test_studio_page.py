@@ -336,9 +336,10 @@ def latest_positions(page, character="default"):
 
 def test_d_slider_is_live(page, rest, sub):
     """Moving the d y slider of the selected region changes its deformation space: the joints
-    of a curve drawn at the top of the canvas rise at once."""
+    of a curve drawn in the upper part of the canvas rise at once. (Not at its very top: there
+    the brow is already at its reach, docs/method.md, and a larger d cannot raise it further.)"""
     box = page.locator('[data-canvas="brow_l"]').bounding_box()
-    drag(page, arc(box, 0.1, 0.9, 0.95, 0.0))
+    drag(page, arc(box, 0.1, 0.9, 0.65, 0.0))
     pos0, _ = latest(sub, "default")
     mid = joint_index(page, "brow_l_mid")
     slider = page.locator('[data-slider="d-y"]').bounding_box()
