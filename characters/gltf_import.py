@@ -397,23 +397,32 @@ class JointTracks:
 
 
 def read_joint_tracks(path, skin: int = 0, animation: int = 0) -> JointTracks:
-    """Joint world positions per animation input time (translation channels; others ignored)."""
+    """Joint world positions per animation input time (translation channels, and rotation
+    channels -- hinged joints -- sampled at the same times; others ignored)."""
+    from core.quaternion import to_matrix
     doc = _Document(path)
     gltf = doc.gltf
     joints = gltf.skins[skin].joints
     anim = gltf.animations[animation] if gltf.animations else None
-    tracks, times = {}, np.zeros(1)
+    tracks, turns, times = {}, {}, np.zeros(1)
     if anim is not None:
         for k, ch in enumerate(anim.channels):
-            if ch.target.path == "translation":
+            if ch.target.path in ("translation", "rotation"):
                 sampler = anim.samplers[ch.sampler]
                 field = f"animations[{animation}].samplers[{ch.sampler}]"
-                times = doc.accessor(sampler.input, field + ".input")[:, 0].astype(np.float64)
-                tracks[ch.target.node] = doc.accessor(sampler.output, field + ".output").astype(np.float64)
+                out = doc.accessor(sampler.output, field + ".output").astype(np.float64)
+                if ch.target.path == "translation":
+                    times = doc.accessor(sampler.input, field + ".input")[:, 0].astype(np.float64)
+                    tracks[ch.target.node] = out
+                else:
+                    turns[ch.target.node] = out
 
     def world(i, frame):
         t = None if frame is None or i not in tracks else tracks[i][frame]
         m = local_matrix(gltf.nodes[i], t)
+        if frame is not None and i in turns:
+            scale = np.asarray(gltf.nodes[i].scale if gltf.nodes[i].scale is not None else (1.0, 1.0, 1.0))
+            m[:3, :3] = to_matrix(turns[i][min(frame, len(turns[i]) - 1)]) * scale[None, :]
         return m if i not in doc.parent else world(doc.parent[i], frame) @ m
 
     frames = [np.array([world(j, f)[:3, 3] for j in joints]) for f in range(len(times))]

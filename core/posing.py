@@ -172,6 +172,7 @@ class PosingSession:
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
+        self._rest_normals: dict = {}
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
         self.limited: dict = {}
         self.saved_poses: dict = {}
@@ -386,11 +387,22 @@ class PosingSession:
             return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near, limit)
         if state.surface == "mesh":
             placed = self.limit(m, ep)
-            return ep if placed is ep else self.caster.nearest(placed)[0]
+            return ep if placed is ep else self._onto_surface(m, placed)
         box = mapping.deformation_space(m.box, self._d[m.name])
         on_plane = state.billboard.map_to_box(ep, box, m.rest)
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
         return self.limit(m, placed + state.offset)
+
+    def _onto_surface(self, m: RegionModel, points) -> np.ndarray:
+        """Mesh joints the reach limits pulled back, put on R_m again: a ray along minus each
+        joint's rest surface normal, from a little outside (the tangent step with the rest
+        normal, one embree query); where it misses the point stays."""
+        normals = self._rest_normals.get(m.name)
+        if normals is None:
+            normals = self._rest_normals[m.name] = self.caster.nearest(m.rest)[2]
+        offset = self.options.tangent_offset * self.scale
+        hits, faces = self.caster.cast(points + normals * offset, -normals)
+        return np.where((faces >= 0)[:, None], hits, points)
 
     def limit(self, m: RegionModel, positions) -> np.ndarray:
         """A region's joint positions within reach (``core/reach.py``); records the factor in

@@ -75,10 +75,40 @@ class RegionReach:
         self.allowed = spacing * gap if len(gap) else None      # (t-1,) per neighbour pair
         if self.allowed is not None and np.any(self.allowed <= 0):
             self.allowed = np.where(self.allowed > 0, self.allowed, np.inf)
+        self._rest = self.rest.tolist()
+        self._allowed = None if self.allowed is None else self.allowed.tolist()
+        self._joint_reach = None if self.joint_reach is None else self.joint_reach.tolist()
+
+    def within(self, positions) -> bool:
+        """Whether ``positions`` (t, 3) keep every limit (Python floats: a few microseconds,
+        the per-sample check; :meth:`limit` does the scaling when they do not)."""
+        rows = positions.tolist()
+        rest = self._rest
+        d = [(a[0] - b[0], a[1] - b[1], a[2] - b[2]) for a, b in zip(rows, rest)]
+        t = len(d)
+        mx = sum(x[0] for x in d) / t
+        my = sum(x[1] for x in d) / t
+        mz = sum(x[2] for x in d) / t
+        r2 = self.reach * self.reach
+        for k, (x, y, z) in enumerate(d):
+            if x * x + y * y + z * z > r2:
+                return False
+            if self._joint_reach is not None:
+                ex, ey, ez = x - mx, y - my, z - mz
+                if ex * ex + ey * ey + ez * ez > self._joint_reach[k] ** 2:
+                    return False
+            if k and self._allowed is not None:
+                px, py, pz = d[k - 1]
+                ex, ey, ez = x - px, y - py, z - pz
+                if ex * ex + ey * ey + ez * ez > self._allowed[k - 1] ** 2:
+                    return False
+        return True
 
     def limit(self, positions) -> tuple:
         """(positions, factor): ``positions`` (t, 3) within the limits, and the factor by
         which the displacement was scaled (1.0: unchanged, the same array returned)."""
+        if self.within(positions):
+            return positions, 1.0
         delta = positions - self.rest
         factor = 1.0
         if self.allowed is not None:

@@ -283,7 +283,7 @@ def test_hinges_round_trip_with_the_default_character(tmp_path, default_characte
 
 @pytest.mark.parametrize("hinge, field, words", [
     ({"joint": "zz", "pivot": [0, 0, 0], "axis": [1, 0, 0]}, "hinges[0].joint", "in no region"),
-    ({"joint": "a_r", "axis": [1, 0, 0]}, "hinges[0].pivot", "3 finite numbers"),
+    ({"joint": "a_r", "axis": [1, 0, 0]}, "hinges[0].pivot", "expected [x, y, z]"),
     ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [0, 0, 0]}, "hinges[0]", "zero-length"),
     ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "limits": [5, 30]}, "hinges[0].limits", "lo <= 0"),
     ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "carries": ["nope"]}, "hinges[0].carries[0]", "unknown joint"),
