@@ -368,12 +368,29 @@ class PosingSession:
         """(t, 3) the region's joint positions for a state (rest when it has no curve); a
         hinge joint lands on its arc (``core/hinge.py``)."""
         p = self._region_joints(m, state)
+        return p if p is m.rest else self.hinged(m, p)
+
+    def hinged(self, m: RegionModel, p):
+        """A region's joint positions with its hinge joints put on their arcs (the same
+        array when the region has no hinge)."""
         hinges = self._region_hinges.get(m.name)
-        if hinges and p is not m.rest:
-            p = np.array(p, dtype=np.float64)
-            for i, h in hinges:
-                p[i] = h.place(p[i])[0]
+        if not hinges:
+            return p
+        p = np.array(p, dtype=np.float64)
+        for i, h in hinges:
+            p[i] = h.place(p[i])[0]
         return p
+
+    def limiter(self, m: RegionModel):
+        """The reach limit of a region as a callable for ``mapping.canvas_to_joints``, or None."""
+        return (lambda p: self.limit(m, p)) if self._limits else None
+
+    def mesh_joints(self, m: RegionModel, points):
+        """Joints of a mesh curve's driving edit points (on R_m): within reach, back on R_m
+        where the limits moved them."""
+        points = np.asarray(points, dtype=np.float64)
+        placed = self.limit(m, points)
+        return points if placed is points else self._onto_surface(m, placed)
 
     def _region_joints(self, m: RegionModel, state: RegionState) -> np.ndarray:
         if state.surface is None:
@@ -383,11 +400,10 @@ class PosingSession:
         if state.surface == "canvas":
             frame = self._frames[state.canvas]
             a, f, rest_depth = self._canvas_map(m, state.canvas)
-            limit = (lambda p: self.limit(m, p)) if self._limits else None
-            return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near, limit)
+            return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near,
+                                            self.limiter(m))
         if state.surface == "mesh":
-            placed = self.limit(m, ep)
-            return ep if placed is ep else self._onto_surface(m, placed)
+            return self.mesh_joints(m, ep)
         box = mapping.deformation_space(m.box, self._d[m.name])
         on_plane = state.billboard.map_to_box(ep, box, m.rest)
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)

@@ -409,11 +409,11 @@ class ActiveStroke:
             if hit is not self._map_src:
                 self._map_src, self._map_rows = hit, tuple(v.tolist() for v in hit)
             a, f, rest_depth = self._map_rows
-            session.place(m, mapping.canvas_to_joints(session.caster, self.frame, a, f, drive,
-                                                      rest_depth, session.near))
+            session.place(m, session.hinged(m, mapping.canvas_to_joints(
+                session.caster, self.frame, a, f, drive, rest_depth, session.near, session.limiter(m))))
             self._rows = ("canvas", self.canvas.name, rows)
         else:
-            session.place(m, drive)
+            session.place(m, session.hinged(m, session.mesh_joints(m, drive)))
             self._rows = ("mesh", None, rows)
         return True
 
