@@ -145,12 +145,19 @@ def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, res
 
 
 def _limited(frame, inplane, rest_depth, limit):
-    """The in-plane joints after ``limit`` (at their rest depth), or None when it left them."""
-    at_rest = np.asarray(inplane, dtype=np.float64) + np.asarray(rest_depth, dtype=np.float64)[:, None] * frame.view
+    """The in-plane joints after ``limit`` (rows at their rest depth -> rows), or None when it
+    left them as they are."""
+    vx, vy, vz = frame.view_rows
+    rest = rest_depth.tolist() if isinstance(rest_depth, np.ndarray) else rest_depth
+    at_rest = [(x + r * vx, y + r * vy, z + r * vz) for (x, y, z), r in zip(inplane, rest)]
     held = limit(at_rest)
     if held is at_rest:
         return None
-    return (held - (held @ frame.view)[:, None] * frame.view).tolist()
+    out = []
+    for x, y, z in held:
+        k = x * vx + y * vy + z * vz
+        out.append((x - k * vx, y - k * vy, z - k * vz))
+    return out
 
 
 def _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=False):

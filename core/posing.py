@@ -382,8 +382,20 @@ class PosingSession:
         return p
 
     def limiter(self, m: RegionModel):
-        """The reach limit of a region as a callable for ``mapping.canvas_to_joints``, or None."""
-        return (lambda p: self.limit(m, p)) if self._limits else None
+        """The reach limit of a region as a callable on rows of 3 floats (for
+        ``mapping.canvas_to_joints``; it returns its argument when nothing is limited), or None."""
+        lim = self._limits.get(m.name)
+        if lim is None:
+            return None
+
+        def limit(rows):
+            out, factor = lim.limit_rows(rows)
+            if factor < 1.0:
+                self.limited[m.name] = factor
+            elif self.limited:
+                self.limited.pop(m.name, None)
+            return out
+        return limit
 
     def mesh_joints(self, m: RegionModel, points):
         """Joints of a mesh curve's driving edit points (on R_m): within reach, back on R_m

@@ -23,6 +23,8 @@ when the session is made), and a pose within them is returned unchanged, bit for
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse
 
@@ -80,51 +82,48 @@ class RegionReach:
         self._joint_reach = None if self.joint_reach is None else self.joint_reach.tolist()
 
     def within(self, positions) -> bool:
-        """Whether ``positions`` (t, 3) keep every limit (Python floats: a few microseconds,
-        the per-sample check; :meth:`limit` does the scaling when they do not)."""
-        rows = positions.tolist()
+        """Whether ``positions`` (t, 3) keep every limit."""
+        return self.limit_rows(_rows(positions))[1] == 1.0
+
+    def limit_rows(self, rows) -> tuple:
+        """(rows, factor) for joint positions as rows of 3 floats: the same object and 1.0
+        when within the limits, else new rows. Python floats: the region has a handful of
+        joints, and this runs on every sample."""
         rest = self._rest
         d = [(a[0] - b[0], a[1] - b[1], a[2] - b[2]) for a, b in zip(rows, rest)]
         t = len(d)
         mx = sum(x[0] for x in d) / t
         my = sum(x[1] for x in d) / t
         mz = sum(x[2] for x in d) / t
-        r2 = self.reach * self.reach
+        worst = 0.0                                   # spacing and spread: scale the spread
         for k, (x, y, z) in enumerate(d):
-            if x * x + y * y + z * z > r2:
-                return False
-            if self._joint_reach is not None:
+            if self._joint_reach is not None and t > 1:
                 ex, ey, ez = x - mx, y - my, z - mz
-                if ex * ex + ey * ey + ez * ez > self._joint_reach[k] ** 2:
-                    return False
+                worst = max(worst, math.sqrt(ex * ex + ey * ey + ez * ez) / self._joint_reach[k])
             if k and self._allowed is not None:
                 px, py, pz = d[k - 1]
                 ex, ey, ez = x - px, y - py, z - pz
-                if ex * ex + ey * ey + ez * ez > self._allowed[k - 1] ** 2:
-                    return False
-        return True
+                worst = max(worst, math.sqrt(ex * ex + ey * ey + ez * ez) / self._allowed[k - 1])
+        factor = 1.0
+        if worst > 1.0:
+            d = [(mx + (x - mx) / worst, my + (y - my) / worst, mz + (z - mz) / worst) for x, y, z in d]
+            factor = 1.0 / worst
+        far = max(math.sqrt(x * x + y * y + z * z) for x, y, z in d) / self.reach
+        if far > 1.0:
+            d = [(x / far, y / far, z / far) for x, y, z in d]
+            factor /= far
+        if factor == 1.0:
+            return rows, 1.0
+        return [(b[0] + x, b[1] + y, b[2] + z) for (x, y, z), b in zip(d, rest)], factor
 
     def limit(self, positions) -> tuple:
         """(positions, factor): ``positions`` (t, 3) within the limits, and the factor by
         which the displacement was scaled (1.0: unchanged, the same array returned)."""
-        if self.within(positions):
-            return positions, 1.0
-        delta = positions - self.rest
-        factor = 1.0
-        if self.allowed is not None:
-            rel = np.linalg.norm(np.diff(delta, axis=0), axis=1)
-            worst = float(np.max(rel / self.allowed))
-            mean = delta.mean(axis=0)
-            if self.joint_reach is not None:
-                spread = np.sqrt(np.einsum("ij,ij->i", delta - mean, delta - mean))
-                worst = max(worst, float(np.max(spread / self.joint_reach)))
-            if worst > 1.0:
-                delta = mean + (delta - mean) / worst
-                factor = 1.0 / worst
-        far = float(np.sqrt(np.max(np.einsum("ij,ij->i", delta, delta)))) / self.reach
-        if far > 1.0:
-            delta = delta / far
-            factor /= far
+        out, factor = self.limit_rows(_rows(positions))
         if factor == 1.0:
             return positions, 1.0
-        return self.rest + delta, factor
+        return np.array(out, dtype=np.float64), factor
+
+
+def _rows(positions):
+    return positions.tolist() if isinstance(positions, np.ndarray) else positions
