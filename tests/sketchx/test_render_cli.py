@@ -52,7 +52,9 @@ def test_lee_perry_smith_at_a_time_of_a_tablet_capture(tmp_path, shared_assets, 
         shots[at] = _image(out, 128)
     assert f"at 9.000 s of {capture}" in capsys.readouterr().err
     assert _drawn(shots["0"]) > 0.1
-    assert np.abs(shots["9"] - shots["0"]).max() > 30                # the strokes moved the face
+    # the strokes moved the face (the reach limits, docs/method.md, keep the capture's wild strokes
+    # within reach, so the change is smaller than the raw strokes would make it)
+    assert np.abs(shots["9"] - shots["0"]).max() > 20
 
 
 def test_docs_pictures_only_when_asked(tmp_path, capsys):
