@@ -71,16 +71,16 @@ def from_matrix(m) -> np.ndarray:
     return canonical(q)
 
 
+#: Hamilton product as a matrix: ``a * b = (a[..., _MUL_IDX] * _MUL_SIGN) @ b`` (x y z w).
+_MUL_IDX = np.array([[3, 2, 1, 0], [2, 3, 0, 1], [1, 0, 3, 2], [0, 1, 2, 3]])
+_MUL_SIGN = np.array([[1.0, -1.0, 1.0, 1.0], [1.0, 1.0, -1.0, 1.0], [-1.0, 1.0, 1.0, 1.0], [-1.0, -1.0, -1.0, 1.0]])
+
+
 def multiply(a, b) -> np.ndarray:
     """(..., 4) Hamilton products ``a * b`` (x y z w): rotate by b, then by a."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], -1)
+    return ((a[..., _MUL_IDX] * _MUL_SIGN) @ b[..., None])[..., 0]
 
 
 def conjugate(q) -> np.ndarray:
@@ -90,13 +90,17 @@ def conjugate(q) -> np.ndarray:
     return q
 
 
+def _cross(u, v):
+    return u[..., [1, 2, 0]] * v[..., [2, 0, 1]] - u[..., [2, 0, 1]] * v[..., [1, 2, 0]]
+
+
 def rotate(q, v) -> np.ndarray:
     """(..., 3) vectors ``v`` rotated by unit quaternions ``q`` (..., 4)."""
     q = np.asarray(q, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     u, w = q[..., :3], q[..., 3:4]
-    t = 2 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2 * _cross(u, v)
+    return v + w * t + _cross(u, t)
 
 
 def canonical(q) -> np.ndarray:
