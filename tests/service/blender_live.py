@@ -55,10 +55,14 @@ def main(argv=None) -> int:
     settings.server, settings.character, settings.armature = args.server, args.character, arm
     assert "FINISHED" in bpy.ops.sketchx_live.connect(), sketchx_live.state["status"]
     report["connected"] = sketchx_live.state["status"]
+    report["unassigned"] = sketchx_live.state["unassigned"]
+    report["action_after_connect"] = arm.animation_data.action.name if arm.animation_data and arm.animation_data.action else None
     bonemap = sketchx_live.state["map"]
     names = [b for _, b in sorted(bonemap.pairs)]
     report["bones"] = names
     report["unmatched"] = bonemap.unmatched
+    scene0 = bpy.context.scene
+    scene0.frame_set(scene0.frame_start + 3)         # a frame change: an assigned Action would win
     report["snapshot_heads"] = heads(bpy, arm, names)
     assert "FINISHED" in bpy.ops.sketchx_live.record()
     with open(args.ready, "w") as f:

@@ -56,7 +56,9 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
     zip_path = tmp_path / "sketchx_live.zip"
     assert sketchx(["bridge", "blender-addon", "--out", str(zip_path)]) == 0
     rest = default_character.rig.rest_positions
-    glb = export_positions(tmp_path / "default.glb", default_character, [0.0], rest[None])
+    # the file's one-frame animation is not the server's pose: were it left assigned, a frame change
+    # would put the bones there
+    glb = export_positions(tmp_path / "default.glb", default_character, [0.0], rest[None] + 0.005)
     events = stroke_events(default_character, strokes_per_canvas=1, samples=6)
     session = write_jsonl(tmp_path / "strokes.jsonl", events)
     expected = timed_replay(default_character, events)
@@ -83,6 +85,7 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["bones"] == names and report["unmatched"] == []
     assert "pyzmq" in report["deps"] or "already importable" in report["deps"]
+    assert report["unassigned"] is not None and report["action_after_connect"] is None   # the file's animation
     assert np.abs(np.array(report["snapshot_heads"]) - to_blender(rest)).max() <= 1e-5
 
     # live: frame by frame, the armature's heads are the published joints

@@ -7,7 +7,8 @@ name; each pose is applied live (a ``bpy.app.timers`` timer calls :func:`receive
 keeps every frame that arrives; Bake writes what was recorded into a new Action, one key per
 scene frame at the scene's frame rate (the stream's source times, each frame holding the
 latest pose at its time). Disconnect / Connect again (to the same or another server) at any
-time. "Install dependencies" puts pyzmq and msgpack into Blender's Python (``deps.py``).
+time. Connect unassigns the armature's active Action (the glTF importer assigns the file's
+animation), which would otherwise put the bones back at its keys on every frame change. "Install dependencies" puts pyzmq and msgpack into Blender's Python (``deps.py``).
 """
 bl_info = {
     "name": "sketch-express live link",
@@ -27,7 +28,7 @@ from . import deps
 
 #: The live link's state (one connection per Blender session).
 state = {"link": None, "map": None, "recording": None, "status": "not connected", "applied": 0,
-         "armature": None}
+         "armature": None, "unassigned": None}
 
 
 def _settings(context=None):
@@ -56,12 +57,19 @@ def connect(server: str, character: str, armature, timeout: float = 2.0, use_tim
         raise RuntimeError(f"no bone of {armature.name!r} is named like a joint of {character!r}")
     for _, bone in bonemap.pairs:
         armature.pose.bones[bone].rotation_mode = "QUATERNION"
-    state.update(link=link, map=bonemap, armature=armature, applied=0)
+    # An active Action (the glTF importer assigns the file's animation) would put the bones back
+    # at its keys whenever the scene is evaluated at a frame: the live link takes its place.
+    ad = armature.animation_data
+    held = ad.action if ad is not None else None
+    if held is not None:
+        ad.action = None
+    state.update(link=link, map=bonemap, armature=armature, applied=0, unassigned=held.name if held else None)
     bonemap.apply(link.snapshot.trs)
     if state["recording"] is not None:
         state["recording"].append(link.snapshot.frame())
     state["status"] = (f"connected to {server}: {character}, {len(bonemap.pairs)} bones"
-                       + (f", {len(bonemap.unmatched)} joints without a bone" if bonemap.unmatched else ""))
+                       + (f", {len(bonemap.unmatched)} joints without a bone" if bonemap.unmatched else "")
+                       + (f"; action {held.name!r} unassigned" if held else ""))
     if use_timer and not bpy.app.timers.is_registered(_timer):
         bpy.app.timers.register(_timer, first_interval=0.0, persistent=True)
     return state["status"]
