@@ -1,7 +1,13 @@
 """The Godot example (``service/bridges/godot/``) in Godot 3 itself (Debian ``godot3-server``,
 headless): the demo recording replayed through a real server and the VMC bridge poses the
 example's Skeleton, built from the rig file ``sketchx bridge godot-rig`` writes; every frame's
-bone global poses equal the server's published joint world positions and rotations."""
+bone global poses equal the server's published joint world positions and rotations.
+
+VMC is UDP: when the game stalls longer than the kernel's socket buffer covers (about 200 kB,
+a quarter of a second of this stream; a busy CI machine does that), datagrams are dropped. So
+the test takes every frame Godot completed (all bones set since the previous frame), in
+order, and finds it among the published frames, in order: each must equal one of them, and at
+least 90 % of the frames, the last one among them, must have arrived whole."""
 from __future__ import annotations
 
 import json
@@ -52,7 +58,7 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
     try:
         game = start([godot, "--path", project, "-s", "headless_record.gd", "--", "--rig", project / "rig.json",
                       "--port", port, "--out", tmp_path / "godot-poses.jsonl", "--frames", len(want),
-                      "--timeout", 30, "--ready", tmp_path / "godot.ready"])
+                      "--idle", 5, "--timeout", 30, "--ready", tmp_path / "godot.ready"])
     finally:
         for k in xdg:
             os.environ.pop(k)
@@ -75,15 +81,22 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
     assert rc == 0, out + err
     (tmp_path / "godot-output.txt").write_text(out)
     frames = [json.loads(line) for line in (tmp_path / "godot-poses.jsonl").read_text().splitlines()]
-    assert len(frames) == len(want)
+    whole = [f for f in frames if f["complete"]]
+    assert len(whole) >= 0.9 * len(want), f"{len(whole)} of {len(want)} frames arrived whole"
     names = default_character.rig.joint_names
     joint_frames = JointFrames.of_rig(default_character.rig)
-    moved = 0.0
-    for frame, positions, turn in zip(frames, want, turns):
+    moved, k = 0.0, 0
+    for frame in whole:                           # in order, each one a published frame, in order
         bones = np.array([frame["bones"][n] for n in names], dtype=np.float64)
-        world_q = canonical(joint_frames.world_rotations(turn))
+        while k < len(want) and np.abs(bones[:, :3] - want[k]).max() > 1e-5:
+            k += 1
+        assert k < len(want), f"Godot frame {frame['frame']} is none of the published frames after the last match"
+        positions = want[k]
+        world_q = canonical(joint_frames.world_rotations(turns[k]))
         assert np.abs(bones[:, :3] - positions).max() <= 1e-5
         assert np.abs(canonical(bones[:, 3:]) - world_q).max() <= 1e-5
         moved = max(moved, float(np.abs(positions - want[0]).max()))
+    assert np.abs(np.array([whole[-1]["bones"][n] for n in names])[:, :3] - want[-1]).max() <= 1e-5
     assert moved > 5e-3                           # the recording does move the face
-    assert [f["frame"] for f in frames] == list(range(1, len(want) + 1))
+    assert [f["frame"] for f in frames] == list(range(1, len(frames) + 1))
+    assert np.all(np.diff([f["t"] for f in frames]) >= 0)

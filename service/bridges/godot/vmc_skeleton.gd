@@ -7,7 +7,9 @@
 # Each /VMC/Ext/Bone/Pos (name, position, rotation) is a joint's transform relative to its
 # parent in Unity's axes (left-handed): this script mirrors X back, (x, y, z) -> (-x, y, z)
 # and (qx, qy, qz, qw) -> (qx, -qy, -qz, qw), and sets the bone's pose so that
-# rest * pose = that local transform. /VMC/Ext/OK ends a frame: signal `frame_applied(t)`.
+# rest * pose = that local transform. /VMC/Ext/OK ends a frame: signal `frame_applied(t)`;
+# `complete` says whether every bone was set since the previous OK (a frame is several UDP
+# datagrams, and UDP may drop one when the game stalls).
 extends Skeleton
 
 signal frame_applied(seconds)
@@ -23,6 +25,8 @@ var udp = PacketPeerUDP.new()
 var bone_index = {}          # VMC bone name -> bone index
 var frames = 0
 var last_time = 0.0
+var bones_in_frame = 0       # Bone/Pos messages since the last OK
+var complete = false         # whether the last frame set every bone (UDP may lose a datagram)
 var unknown_bones = {}
 
 
@@ -116,10 +120,13 @@ func _message(address, args):
 			return 0
 		var local = _transform([-args[1], args[2], args[3]], [args[4], -args[5], -args[6], args[7]])
 		set_bone_pose(i, get_bone_rest(i).affine_inverse() * local)
+		bones_in_frame += 1
 	elif address == "/VMC/Ext/T" and args.size() >= 1:
 		last_time = args[0]
 	elif address == "/VMC/Ext/OK":
 		frames += 1
+		complete = bones_in_frame == get_bone_count()
+		bones_in_frame = 0
 		emit_signal("frame_applied", last_time)
 		return 1
 	return 0
