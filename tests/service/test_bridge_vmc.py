@@ -152,7 +152,8 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
                                       "--ready-file", tmp_path / f"bridge{k}.ready"]))
             for k, b in enumerate(bridges):
                 wait_file(tmp_path / f"bridge{k}.ready", b)
-            assert push(server.endpoints, session, rate=400) == len(events)
+            # 100 events/s: oscdump keeps the kernel default socket buffer (~200 kB, ~80 datagrams)
+            assert push(server.endpoints, session, rate=100) == len(events)
             results = [finish(b) for b in bridges]
         for rc, lines, err in results:
             assert rc == 0, err
