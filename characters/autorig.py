@@ -43,6 +43,7 @@ from core.raycast import RayCaster
 
 from .autoweights import auto_weights
 from .default_head.setup import CANVASES, REGIONS, SETUP_NAME, jaw_hinge
+from .errors import RigError
 
 DEPTH_MAP_RES = 200
 MIN_FACING = 0.5
@@ -114,7 +115,7 @@ def find_face_box(caster: RayCaster, res: int = DEPTH_MAP_RES) -> FaceBox:
     points, faces = caster.cast(origins, np.tile([0.0, 0.0, -1.0], (len(origins), 1)))
     hit = faces >= 0
     if not hit.any():
-        raise ValueError("auto_face_rig: no surface seen from the front (+Z)")
+        raise RigError("auto_face_rig: no surface seen from the front (+Z)")
     Z = np.where(hit, points[:, 2], np.nan).reshape(res, res)
     NZ = np.where(hit, caster.face_normals[np.maximum(faces, 0), 2], 0.0).reshape(res, res)
     ok = np.isfinite(Z) & (NZ > MIN_FACING)
@@ -130,7 +131,7 @@ def find_face_box(caster: RayCaster, res: int = DEPTH_MAP_RES) -> FaceBox:
     tip = np.unravel_index(np.argmax(np.where(np.isfinite(Z), Z, -np.inf)), Z.shape)
     labels, _ = scipy.ndimage.label(ok)
     if labels[tip] == 0:
-        raise ValueError("auto_face_rig: the frontmost point is not on a front-facing surface")
+        raise RigError("auto_face_rig: the frontmost point is not on a front-facing surface")
     iy, ix = np.nonzero(labels == labels[tip])
     nose = np.array([xs[tip[1]], ys[tip[0]], Z[tip]])
     chin = ys[iy].min() - 0.5 * px
@@ -220,7 +221,7 @@ def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = Non
     layout = dict(FACE_JOINT_LAYOUT)
     for k, val in (joint_layout or {}).items():
         if k not in layout:
-            raise ValueError(f"joint_layout: unknown joint {k!r} (the face rig has {sorted(layout)})")
+            raise RigError(f"joint_layout: unknown joint {k!r} (the face rig has {sorted(layout)})")
         layout[k] = (float(val[0]), float(val[1]))
     caster = RayCaster(v, f)
     box = find_face_box(caster)

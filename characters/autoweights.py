@@ -38,6 +38,8 @@ import scipy.sparse
 import scipy.sparse.csgraph
 from scipy.spatial import cKDTree
 
+from .errors import RigError
+
 #: Multiple of the nearest-joint spacing used as a joint's Gaussian radius.
 RADIUS_SCALE = 0.55
 #: Gaussians are cut at this many radii (exp(-cutoff^2 / 2) ~ 1e-3 at 3.7).
@@ -115,7 +117,7 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     if parents.shape != (len(p),):
         raise ValueError(f"parents: expected ({len(p)},), got {parents.shape}")
     if method not in METHODS:
-        raise ValueError(f"method: expected one of {list(METHODS)}, got {method!r}")
+        raise RigError(f"method: expected one of {list(METHODS)}, got {method!r}")
     V, J = len(v), len(p)
     sigma = joint_radii(p, parents, radius_scale, radii, names)
     graph = edge_graph(v, f)
@@ -150,7 +152,7 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     raw.data = np.maximum(raw.data, 0.0)
     sums = np.asarray(raw.sum(axis=1)).reshape(-1)
     if np.any(sums <= 0):  # only if the roots are joints whose raw is 0 and rest is 0: impossible
-        raise ValueError("auto_weights: a vertex got no weight")
+        raise RigError("auto_weights: a vertex got no weight")
     w = _normalise(raw)
     w.data[w.data < min_weight] = 0.0
     w.eliminate_zeros()
@@ -175,7 +177,7 @@ def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bound
     far = np.flatnonzero(~inside | ~used)          # unreferenced vertices go to the root too
     hv = near_i[handles]
     if len(np.unique(hv)) != len(hv):
-        raise ValueError("auto_weights: two joints share their nearest vertex; move them apart "
+        raise RigError("auto_weights: two joints share their nearest vertex; move them apart "
                          "or use method 'geodesic'")
     far = np.setdiff1d(far, hv)
     b = np.concatenate([hv, far]).astype(np.int64)
@@ -187,7 +189,7 @@ def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bound
     else:
         w = igl.harmonic(v, f, b, bc, 2)
     if not np.all(np.isfinite(w)):
-        raise ValueError("auto_weights: the surface's Laplacian is degenerate (zero-area triangles?); "
+        raise RigError("auto_weights: the surface's Laplacian is degenerate (zero-area triangles?); "
                          "use method 'geodesic'")
     w = np.clip(w, 0.0, 1.0)
     w[w < min_weight] = 0.0

@@ -27,3 +27,7 @@ class PoseFileError(_FileProblem):
 
 class ExportError(CharactersError, ValueError):
     """The character or the frames cannot be written as glTF (names what and why)."""
+
+
+class RigError(CharactersError, ValueError):
+    """A mesh cannot be rigged, weighted, drawn or built as asked (names what and why)."""

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import RigError
+
 BACKGROUND = (0.93, 0.94, 0.96)
 SKIN = (0.86, 0.68, 0.58)
 JOINT_COLOUR = (0.85, 0.12, 0.10)
@@ -239,7 +241,7 @@ def render_character(character, path, *, positions=None, rotations=None, view: s
     ``joints`` draws the joints as dots (the root in blue)."""
     from core import skinning
     if view not in VIEWS:
-        raise ValueError(f"view: {view!r} is not one of {list(VIEWS)}")
+        raise RigError(f"view: {view!r} is not one of {list(VIEWS)}")
     if positions is None:
         positions = character.rig.rest_positions
     vertices = skinning.skin(character, positions, rotations)

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import RigError
+
 #: Icosahedron subdivisions: 20 * 4**5 = 20,480 triangles, 10,242 vertices.
 SUBDIVISIONS = 5
 #: Strength of the slide of directions towards +Z (0 = uniform sphere; must be < 1).
@@ -252,6 +254,6 @@ def build_head_mesh():
     u = front_warp(directions, FRONT_WARP)
     r = head_radius(u)
     if not np.all(r > 0):  # cannot happen with the constants above; guards edits to them
-        raise ValueError("default head: a radius is not positive; the surface would fold")
+        raise RigError("default head: a radius is not positive; the surface would fold")
     vertices = np.rint(u * r[:, None] / QUANTUM) * QUANTUM
     return vertices, faces
