@@ -172,6 +172,7 @@ class PosingSession:
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
+        self._turns: dict = {}      # hinge index -> (its joints' positions, its turn): see _turn
         self._rest_normals: dict = {}
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
         self.limited: dict = {}
@@ -211,21 +212,41 @@ class PosingSession:
         applied to itself and the joints it carries."""
         p = self._positions.copy()
         rot = None
-        for h in self.hinges:
-            theta = h.angle_of(p[h.joint])
-            if abs(theta) <= 1e-12:
+        for i, h in enumerate(self.hinges):
+            turned = self._turn(i, h, p)
+            if turned is None:
                 continue
+            joint, carried, q = turned
+            p[h.joint] = joint
+            if carried is not None:
+                p[h.carried] = carried
+            if rot is None:
+                rot = quaternion.identity(len(p))
+            rot[h.joint] = rot[h.carried] = q
+        return p, rot
+
+    def _turn(self, i: int, h, p):
+        """Hinge ``i``'s turn of positions ``p``: (joint position, carried positions or None,
+        quaternion), or None when it does not turn. Most samples move other regions, so the
+        result is kept until the joint or the joints it carries move (the same numbers)."""
+        key = p[h.joint].tobytes() + p[h.carried].tobytes()
+        cached = self._turns.get(i)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        theta = h.angle_of(p[h.joint])
+        if abs(theta) <= 1e-12:
+            turned = None
+        else:
+            joint = p[h.joint].copy()
             if len(h.carried) and self._limits:
                 held = h.carry_limit(theta, p[h.carried])
                 if held != theta:
                     theta = held
-                    p[h.joint] = h.at(theta)
-            if len(h.carried):
-                p[h.carried] = h.rotate(theta, p[h.carried])
-            if rot is None:
-                rot = quaternion.identity(len(p))
-            rot[h.joint] = rot[h.carried] = quaternion.from_axis_angle(h.axis, theta)
-        return p, rot
+                    joint = h.at(theta)
+            carried = h.rotate(theta, p[h.carried]) if len(h.carried) else None
+            turned = (joint, carried, quaternion.from_axis_angle(h.axis, theta))
+        self._turns[i] = (key, turned)
+        return turned
 
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()
