@@ -79,7 +79,10 @@ def test_an_unknown_key_gets_nothing(server, keys, default_character, who):
             stranger.status()
         stranger.close()
         ev = stroke_events(default_character, strokes_per_canvas=1, samples=12, source="stranger")[0]
-        push.send(msgpack.packb(ev), zmq.NOBLOCK) if push.poll(0, zmq.POLLOUT) else None
+        try:  # the failed handshake may drop the pipe between poll and send: either way, not delivered
+            push.send(msgpack.packb(ev), zmq.NOBLOCK) if push.poll(0, zmq.POLLOUT) else None
+        except zmq.Again:
+            pass
         # alice makes poses happen; the stranger's SUB sees none of them (nor heartbeats)
         for e in stroke_events(default_character, strokes_per_canvas=1, samples=12, source=f"a-{who}")[:12]:
             e["t"] += 500.0
