@@ -18,9 +18,9 @@ import sys
 
 import numpy as np
 
-from core import stroke as st
-from core.events import StrokeSample
 from core.mapping import CanvasFrame
+
+from .canvas_strokes import canvas_stroke
 
 #: name -> {region: per-joint (dx, dy) canvas offsets from rest, in region order}. Region joints
 #: run from the character's right to its left (increasing X: the viewer's left to right).
@@ -59,7 +59,6 @@ EXPRESSIONS = {
         "brow_r": [(0.0, -0.05), (0.0, -0.12), (0.04, -0.25)],
     },
 }
-SAMPLES_PER_SEGMENT = 8
 
 
 def rest_canvas_points(session, region: str, canvas: str | None = None) -> np.ndarray:
@@ -92,22 +91,7 @@ def region_stroke(session, region: str, offsets, stroke_id: int, t0: float = 0.0
     canvas = ch.setup.canvas(region)
     t = len(ch.setup.region(region).joints)
     driven = rest_canvas_points(session, region) + _resample(offsets, t)
-    count = st.edit_point_count(t)
-    eps = np.empty((count, 2))
-    eps[st.joint_edit_points(t)] = driven
-    if t == 1:                              # the joint takes the middle edit point
-        eps[0], eps[2] = driven[0] - (0.2, 0.0), driven[0] + (0.2, 0.0)
-    elif t == 2:                            # first and middle; the last continues the line
-        eps[2] = 2 * driven[1] - driven[0]
-    pts = [eps[0]]
-    for p, q in zip(eps[:-1], eps[1:]):     # equal samples per segment: eq. 1 hits the corners
-        for k in range(1, SAMPLES_PER_SEGMENT + 1):
-            pts.append(p + (q - p) * (k / SAMPLES_PER_SEGMENT))
-    pts = np.clip(np.array(pts), 0.0, 1.0)
-    phases = ["down"] + ["move"] * (len(pts) - 2) + ["up"]
-    return [StrokeSample(t=t0 + 0.01 * i, stroke=stroke_id, phase=ph, surface="canvas",
-                         character=ch.name, canvas=canvas.name, x=float(x), y=float(y))
-            for i, (ph, (x, y)) in enumerate(zip(phases, pts))]
+    return canvas_stroke(ch.name, canvas.name, driven, stroke_id, t0)
 
 
 def expression_strokes(session, expression: dict, t0: float = 0.0) -> list:

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from core import skinning, stroke as st
-from core.events import StrokeSample
+from core import skinning
 from core.mapping import CanvasFrame
 from core.posing import PosingSession
+
+from ..canvas_strokes import canvas_stroke
 
 #: Wanted joint offsets from rest (metres, world), per region (front canvas of the same name).
 EXPRESSION = {
@@ -25,7 +26,6 @@ EXPRESSION = {
     "lip_lower": {"lip_lower_r": (0, -0.0060, 0), "lip_lower_mid": (0, -0.0070, 0), "lip_lower_l": (0, -0.0060, 0)},
     "jaw": {"jaw": (0, -0.0100, 0)},
 }
-SAMPLES_PER_SEGMENT = 8
 
 
 def stroke_for(session: PosingSession, region: str, targets: dict, stroke_id: int, t0: float = 0.0):
@@ -45,25 +45,7 @@ def stroke_for(session: PosingSession, region: str, targets: dict, stroke_id: in
     wanted = ch.rig.rest_positions[idx] + np.array([targets.get(j, (0, 0, 0)) for j in reg.joints], float)
     driven = (frame.to_frame(wanted)[:, :2] - f) / a              # canvas (x, y) of each joint
 
-    count = st.edit_point_count(len(reg.joints))
-    drive = st.joint_edit_points(len(reg.joints))
-    eps = np.empty((count, 2))
-    eps[drive] = driven
-    if len(reg.joints) == 1:                 # the joint takes the middle edit point
-        eps[0], eps[2] = driven[0] - (0.2, 0.0), driven[0] + (0.2, 0.0)
-    elif len(reg.joints) == 2:               # first and middle; the last continues the line
-        eps[2] = 2 * driven[1] - driven[0]
-    # A polyline with the same number of samples per segment puts eq. 1's edit points exactly
-    # on its corners.
-    pts = [eps[0]]
-    for p, q in zip(eps[:-1], eps[1:]):
-        for k in range(1, SAMPLES_PER_SEGMENT + 1):
-            pts.append(p + (q - p) * (k / SAMPLES_PER_SEGMENT))
-    pts = np.clip(np.array(pts), 0.0, 1.0)
-    phases = ["down"] + ["move"] * (len(pts) - 2) + ["up"]
-    return [StrokeSample(t=t0 + 0.01 * i, stroke=stroke_id, phase=ph, surface="canvas",
-                         character=ch.name, canvas=canvas.name, x=float(x), y=float(y))
-            for i, (ph, (x, y)) in enumerate(zip(phases, pts))]
+    return canvas_stroke(ch.name, canvas.name, driven, stroke_id, t0)
 
 
 def example_session(character, expression=None, options=None) -> PosingSession:

@@ -81,6 +81,22 @@ def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> n
     return np.ones(len(vertices))
 
 
+def _checked(vertices, joint_positions):
+    """(vertices, joint positions) as float64 arrays, the joints checked against ``JOINT_NAMES``."""
+    v = np.asarray(vertices, dtype=np.float64)
+    jp = np.asarray(joint_positions, dtype=np.float64)
+    if jp.shape != (len(JOINT_NAMES), 3):
+        raise ValueError(f"joint_positions: expected ({len(JOINT_NAMES)}, 3), got {jp.shape}")
+    return v, jp
+
+
+def _keep_strongest(f) -> None:
+    """Zero all but the ``MAX_REGION_INFLUENCES`` strongest joints per vertex of (V, J) ``f``,
+    in place (stable sort: ties break by joint order)."""
+    order = np.argsort(-f, axis=1, kind="stable")
+    np.put_along_axis(f, order[:, MAX_REGION_INFLUENCES:], 0.0, axis=1)
+
+
 def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.ndarray) -> scipy.sparse.csr_matrix:
     """Skin weights of the default head.
 
@@ -95,10 +111,7 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.nd
     (V, J) csr_matrix, non-negative, every row sums to exactly 1, at most
     ``MAX_REGION_INFLUENCES + 1`` non-zeros per row
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    jp = np.asarray(joint_positions, dtype=np.float64)
-    if jp.shape != (len(JOINT_NAMES), 3):
-        raise ValueError(f"joint_positions: expected ({len(JOINT_NAMES)}, 3), got {jp.shape}")
+    v, jp = _checked(vertices, joint_positions)
     region_joints = JOINT_NAMES[1:]          # the root is JOINT_NAMES[0]: column 0 below
     parents = np.array([-1] + [0] * len(region_joints))
     # Biharmonic weights on the surface, each joint's support reaching its feature's radius.
@@ -107,10 +120,7 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.nd
                           method="biharmonic").toarray()
     f = smooth[:, 1:] * np.column_stack([_gate(name, v) for name in region_joints])
 
-    # Keep the strongest few per vertex (stable sort: ties break by joint order).
-    order = np.argsort(-f, axis=1, kind="stable")
-    drop = order[:, MAX_REGION_INFLUENCES:]
-    np.put_along_axis(f, drop, 0.0, axis=1)
+    _keep_strongest(f)
 
     w_region = np.floor(f / WEIGHT_QUANTUM) * WEIGHT_QUANTUM
     w_root = 1.0 - w_region.sum(axis=1)
@@ -137,10 +147,7 @@ def falloff_weights(vertices: np.ndarray, joint_positions: np.ndarray,
     (V, J) csr_matrix, non-negative, every row sums to exactly 1, at most
     ``MAX_REGION_INFLUENCES + 1`` non-zeros per row
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    jp = np.asarray(joint_positions, dtype=np.float64)
-    if jp.shape != (len(JOINT_NAMES), 3):
-        raise ValueError(f"joint_positions: expected ({len(JOINT_NAMES)}, 3), got {jp.shape}")
+    v, jp = _checked(vertices, joint_positions)
     region_joints = JOINT_NAMES[1:]          # the root is JOINT_NAMES[0]: column 0 below
     f = np.zeros((len(v), len(region_joints)))
     for k, name in enumerate(region_joints):
@@ -149,10 +156,7 @@ def falloff_weights(vertices: np.ndarray, joint_positions: np.ndarray,
         s = np.clip(1.0 - d2 / _radius(name) ** 2, 0.0, None)
         f[:, k] = s * s * s * _gate(name, v, mouth_band)
 
-    # Keep the strongest few per vertex (stable sort: ties break by joint order).
-    order = np.argsort(-f, axis=1, kind="stable")
-    drop = order[:, MAX_REGION_INFLUENCES:]
-    np.put_along_axis(f, drop, 0.0, axis=1)
+    _keep_strongest(f)
 
     total = f.sum(axis=1)
     follow = 1.0 - np.prod(1.0 - np.clip(f, 0.0, 1.0), axis=1)
