@@ -217,8 +217,7 @@ def test_canvas_stroke_poses_only_its_region(page, rest, sub):
 
 def needs_command(name):
     from core.events import COMMANDS
-    if name not in COMMANDS:
-        pytest.skip(f"the core has no {name!r} command yet (server side: studio-gw)")
+    assert name in COMMANDS, f"the page sends {name!r}: the core must have that command"
 
 
 def test_undo_redo_buttons_and_keys_restore_the_pose_exactly(page, rest, sub):
