@@ -22,6 +22,7 @@ from core.quaternion import canonical
 from core.transforms import JointFrames
 from service.client import LocalServer
 from sketchx.cli import main as sketchx
+from tests.conftest import require_tools
 
 from .server_helpers import ROOT, finish, offline_replay, start, wait_file
 from .test_bridge_vmc import _free_udp_port
@@ -42,9 +43,7 @@ def _finish_text(proc, timeout=60.0):
 
 
 def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, capsys):
-    godot = shutil.which("godot3-server")
-    if godot is None:
-        pytest.skip("godot3-server not installed (Debian package godot3-server; .ci/run installs it)")
+    godot, = require_tools("godot3-server", why="the Godot example runs headless in it (Debian package godot3-server)")
     project = tmp_path / "godot"
     shutil.copytree(GODOT_DIR, project)
     assert sketchx(["bridge", "godot-rig", "--character", "default", "--out", str(project / "rig.json")]) == 0

@@ -5,7 +5,6 @@ then ``/VMC/Ext/T`` and ``/VMC/Ext/OK``; every datagram under 1,200 bytes."""
 from __future__ import annotations
 
 import json
-import shutil
 import socket
 import subprocess
 import sys
@@ -21,6 +20,7 @@ from pythonosc.osc_server import BlockingOSCUDPServer
 from core.transforms import JointFrames
 from service.bridges.vmc import MAX_DATAGRAM, BridgeError, VmcEncoder, from_unity, parse_target, to_unity
 from service.client import LocalServer, endpoints_of
+from tests.conftest import require_tools
 
 from .server_helpers import finish, offline_replay, push, start, stroke_events, wait_file, write_jsonl
 
@@ -129,9 +129,7 @@ def _expected_local(character, positions, rotations=None):
 
 
 def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
-    oscdump = shutil.which("oscdump")
-    if oscdump is None:
-        pytest.skip("oscdump not installed (Debian package liblo-tools; .ci/run installs it)")
+    oscdump, = require_tools("oscdump", why="the VMC bridge's outside receiver (Debian package liblo-tools)")
     events = stroke_events(default_character, strokes_per_canvas=1, samples=8)
     session = write_jsonl(tmp_path / "strokes.jsonl", events)
     expected = offline_replay(default_character, events, rotations=True)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import subprocess
 import sys
 import time
@@ -21,14 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import require_tools
+
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = ROOT / "out" / "screenshots"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 STATIC = ROOT / "service" / "web" / "static"
 
-if CHROMIUM is None:
-    pytest.skip("chromium is not installed (apt-get install -y chromium; .ci/run does)", allow_module_level=True)
 playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
 
 
@@ -52,8 +50,9 @@ def studio():
 
 @pytest.fixture(scope="module")
 def browser():
+    chromium, = require_tools("chromium", why="the studio page's browser tests (Debian package chromium)")
     with playwright_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        b = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         try:
             yield b
         finally:
