@@ -101,6 +101,16 @@ def fps(page, seconds, draw_points=None):
     return (f1[0] - f0[0]) * 1000.0 / (f1[1] - f0[1])
 
 
+def across_canvas(page, character, index, n, amplitude):
+    """(canvas name, its bounding box, ``n`` pointer points wiggling left to right across the
+    middle of the character's canvas ``index`` by ``amplitude`` of its height)."""
+    canvas = page.evaluate(f"(n) => window.sketchx.studio.characters.get(n).canvases[{int(index)}].name", character)
+    box = page.locator(f'[data-canvas="{canvas}"]').bounding_box()
+    pts = wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
+                 box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5, n, box["height"] * amplitude)
+    return canvas, box, pts
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--moves", type=int, default=120, help="isolated pointer moves per surface")
@@ -134,11 +144,7 @@ def main(argv=None) -> int:
                     return gl.getParameter(d ? d.UNMASKED_RENDERER_WEBGL : gl.RENDERER); }""")
                 floor = stats(floor_samples(page, args.moves))
                 rows.append(("floor: ws ping round trip + one rAF", floor, None))
-                canvas = page.evaluate("(n) => window.sketchx.studio.characters.get(n).canvases[0].name", name)
-                box = page.locator(f'[data-canvas="{canvas}"]').bounding_box()
-                pts = wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
-                             box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5, args.moves + 1,
-                             box["height"] * 0.25)
+                canvas, box, pts = across_canvas(page, name, 0, args.moves + 1, 0.25)
                 drawn, arrived, handled = isolated_moves(page, pts)
                 rows.append((f"canvas '{canvas}': pointer -> page handler (browser input delay)", stats(handled), floor))
                 rows.append((f"canvas '{canvas}': pointer -> pose received", stats(arrived), floor))
@@ -154,11 +160,7 @@ def main(argv=None) -> int:
                 # The same moves with the 3D view not rasterised (sketchx.skip3d): the path
                 # pointer -> gateway -> server -> page without the cost of drawing a frame.
                 page.evaluate("() => { window.sketchx.skip3d = true; }")
-                canvas = page.evaluate("(n) => window.sketchx.studio.characters.get(n).canvases[1].name", name)
-                box = page.locator(f'[data-canvas="{canvas}"]').bounding_box()
-                pts = wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
-                             box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5, args.moves + 1,
-                             box["height"] * 0.2)
+                canvas, box, pts = across_canvas(page, name, 1, args.moves + 1, 0.2)
                 drawn, arrived, handled = isolated_moves(page, pts)
                 rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> page handler", stats(handled), floor))
                 rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> pose received", stats(arrived), floor))
