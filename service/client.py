@@ -27,7 +27,7 @@ import time
 import numpy as np
 import zmq
 
-from .errors import EndpointError, ServiceError  # noqa: F401  (raised by Client.request)
+from .errors import CurveRefused, EndpointError, ServiceError  # noqa: F401  (raised by Client.request)
 from .protocol import (DEFAULT_BASE, ECHO_PREFIX, HARD_MAX_MESSAGE, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
                        ProtocolError, Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX,
                        decode_update, echo_topic_for, topic_for)
@@ -84,6 +84,7 @@ class Client:
         self.curve = curve
         self.ctx = context or zmq.Context.instance()
         self._dealer = None
+        self._watch = None        # with CURVE: the DEALER's handshakes (a refused key fails at once)
         self._push = None
         self._ids = itertools.count(1)
 
@@ -92,10 +93,19 @@ class Client:
         if self._dealer is None:
             s = self._socket(zmq.DEALER)
             s.setsockopt(zmq.LINGER, 0)
+            if self.curve is not None:
+                from .curve import HandshakeWatch
+                self._watch = HandshakeWatch(s)
             for ep in self.endpoints.commands:
                 s.connect(ep)
             self._dealer = s
         return self._dealer
+
+    def _drop_dealer(self) -> None:
+        if self._watch is not None:
+            self._watch.close()
+        self._dealer.close(0)
+        self._dealer = self._watch = None
 
     def _socket(self, kind):
         s = self.ctx.socket(kind)
@@ -107,7 +117,9 @@ class Client:
         """Send one request and wait for its reply (matched by ``id``).
 
         Raises :class:`ServiceError` on an error reply and :class:`TimeoutError` when no reply
-        came in time (the socket is then replaced, so a late reply cannot be mistaken).
+        came in time (the socket is then replaced, so a late reply cannot be mistaken); with
+        CURVE, :class:`~service.errors.CurveRefused` (a ``TimeoutError``) as soon as the server
+        refuses this client's key.
         """
         s = self._dealer_socket()
         rid = next(self._ids)
@@ -115,13 +127,23 @@ class Client:
         _check_size(frames)
         s.send_multipart(frames)
         deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        poller = zmq.Poller()
+        poller.register(s, zmq.POLLIN)
+        if self._watch is not None:
+            poller.register(self._watch.monitor, zmq.POLLIN)
         while True:
             left = deadline - time.monotonic()
-            if left <= 0 or not s.poll(int(left * 1000) + 1):
+            ready = dict(poller.poll(int(left * 1000) + 1)) if left > 0 else {}
+            if s not in ready:
+                # libzmq does not retry a connection whose key was refused: fail now, with the
+                # reason; the next request makes a new socket (and handshake)
+                why = self._watch.refused() if self._watch is not None else None
+                if why is not None:
+                    self._drop_dealer()
+                    raise CurveRefused(f"{self.endpoints.commands}: {why}")
                 if time.monotonic() < deadline:
                     continue
-                s.close(0)
-                self._dealer = None
+                self._drop_dealer()
                 raise TimeoutError(f"no reply to {op!r} from {self.endpoints.commands} within "
                                    f"{self.timeout if timeout is None else timeout:g} s")
             body = Reply.decode(s.recv_multipart())
@@ -189,10 +211,12 @@ class Client:
                             wait_connected=wait_connected, sockopts=sockopts, local=local, echoes=echoes)
 
     def close(self) -> None:
+        if self._watch is not None:
+            self._watch.close()
         for s in (self._dealer, self._push):
             if s is not None:
                 s.close()
-        self._dealer = self._push = None
+        self._dealer = self._push = self._watch = None
 
     def __enter__(self):
         return self

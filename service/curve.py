@@ -7,9 +7,12 @@ Key files are ZeroMQ's certificate format (``zmq.auth.create_certificates``): ``
 holds the public key, ``NAME.key_secret`` both keys. ``sketchx keys`` writes them.
 
 - server: :class:`CurveServer` (its secret certificate + the directory of authorised client
-  public certificates); :meth:`CurveServer.serve` makes a socket a CURVE server.
+  public certificates); :meth:`CurveServer.serve` makes a socket a CURVE server;
+  :meth:`CurveServer.own_client` authorises one more key pair, made in memory, for a client
+  in the server's own process (the studio gateway of ``sketchx serve --http``).
 - client: :class:`ClientKeys` (the server's public certificate + the client's secret
-  certificate); :meth:`ClientKeys.apply` makes a socket a CURVE client of that server.
+  certificate); :meth:`ClientKeys.apply` makes a socket a CURVE client of that server;
+  :class:`HandshakeWatch` tells a client that the server refused its key.
 
 An unknown client key gets no connection at all: the handshake fails and nothing is
 delivered either way.
@@ -57,23 +60,48 @@ def load_keys(path, *, secret: bool) -> tuple:
     return public, sec
 
 
+class _AuthorisedKeys:
+    """The ZAP handler's answer: is this client public key (z85 bytes) authorised? The keys
+    of the clients directory, read once at start, plus the server process's own."""
+
+    def __init__(self, keys):
+        self.keys = set(keys)
+
+    def callback(self, domain, key) -> bool:
+        return key in self.keys
+
+
 class CurveServer:
     """The server side: a secret certificate and the authorised client keys.
 
-    ``clients``: a directory of client public certificates (``*.key``); only those connect.
-    Starts a ZAP handler thread on ``context`` (stop it with :meth:`close`).
+    ``clients``: a directory of client public certificates (``*.key``), read once here; only
+    those connect (and the key pairs :meth:`own_client` made). Starts a ZAP handler thread on
+    ``context`` (stop it with :meth:`close`).
     """
 
     def __init__(self, secret_file, clients, context=None):
+        import zmq.auth
         from zmq.auth.thread import ThreadAuthenticator
         self.public, self.secret = load_keys(secret_file, secret=True)
         clients = Path(clients)
         if not clients.is_dir():
             raise CurveKeyError(f"{clients}: not a directory of authorised client keys")
         self.clients = clients
+        try:
+            self.authorised = _AuthorisedKeys(zmq.auth.load_certificates(str(clients)))
+        except (OSError, ValueError) as e:
+            raise CurveKeyError(f"{clients}: cannot read the client keys ({e})") from None
         self.auth = ThreadAuthenticator(context or zmq.Context.instance(), log=None)
         self.auth.start()
-        self.auth.configure_curve(domain="*", location=str(clients))
+        self.auth.configure_curve_callback(domain="*", credentials_provider=self.authorised)
+
+    def own_client(self) -> "ClientKeys":
+        """A new client key pair, made in memory and authorised for this server's lifetime
+        only: for a client in the server's own process (``sketchx serve --http``'s studio
+        gateway). The secret never leaves the process; no key file is written or read."""
+        public, secret = zmq.curve_keypair()
+        self.authorised.keys.add(public)
+        return ClientKeys(self.public, public, secret)
 
     def serve(self, socket) -> None:
         socket.curve_secretkey = self.secret
@@ -103,6 +131,39 @@ class ClientKeys:
         socket.curve_serverkey = self.server_public
         socket.curve_publickey = self.public
         socket.curve_secretkey = self.secret
+
+
+class HandshakeWatch:
+    """Watches a CURVE client socket's handshakes (a ZeroMQ socket monitor), so that a client
+    can say *why* nothing answers: :meth:`refused` is the reason the server gave for refusing
+    this client's key (its ZAP handler's status code), or None. libzmq does not reconnect
+    after such a refusal, so it stands until the socket is replaced. Read it from the thread
+    that uses the socket; :meth:`close` before closing the socket."""
+
+    EVENTS = zmq.EVENT_HANDSHAKE_FAILED_AUTH | zmq.EVENT_HANDSHAKE_SUCCEEDED
+
+    def __init__(self, socket):
+        self.monitor = socket.get_monitor_socket(self.EVENTS)
+        self._socket = socket
+        self.failed = None        # the status code of the last refusal, until a handshake succeeds
+
+    def refused(self) -> str | None:
+        """Read the events so far; a message when the last handshake was refused, else None."""
+        from zmq.utils.monitor import recv_monitor_message
+        while self.monitor.poll(0):
+            ev = recv_monitor_message(self.monitor)
+            self.failed = ev["value"] if ev["event"] == zmq.EVENT_HANDSHAKE_FAILED_AUTH else None
+        if self.failed is None:
+            return None
+        return (f"the server refused this client's CURVE key (ZAP status {self.failed}): its public key "
+                "is not among the server's authorised client keys (--curve-clients)")
+
+    def close(self) -> None:
+        try:
+            self._socket.disable_monitor()
+        except zmq.ZMQError:
+            pass
+        self.monitor.close(0)
 
 
 def is_loopback(endpoint: str) -> bool:

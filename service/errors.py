@@ -47,3 +47,12 @@ class CurveKeyError(ServiceError):
     def __init__(self, message: str):
         self.code, self.field, self.message = "bad_key", None, message
         SketchxError.__init__(self, message)
+
+
+class CurveRefused(ServiceError, TimeoutError):
+    """The server refused this client's CURVE key during the handshake (its ZAP handler does
+    not authorise it): no reply will come. A ``TimeoutError`` too, raised as soon as the
+    refusal is seen, so code that waits for a reply fails at once with the reason."""
+
+    def __init__(self, message: str):
+        super().__init__("curve_refused", message)

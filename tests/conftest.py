@@ -71,3 +71,16 @@ def lee_perry_smith_path(shared_assets) -> Path:
 def default_character():
     from characters import load_character
     return load_character("default")
+
+
+@pytest.fixture(scope="session")
+def curve_keys(tmp_path_factory) -> Path:
+    """CurveZMQ key pairs written by ``sketchx keys``: ``server``, ``alice`` (authorised:
+    ``clients/alice.key``) and ``mallory`` (not authorised)."""
+    from sketchx.cli import main
+    d = tmp_path_factory.mktemp("keys")
+    assert main(["keys", "server", "alice", "mallory", "--dir", str(d)]) == 0
+    clients = d / "clients"
+    clients.mkdir()
+    (clients / "alice.key").write_bytes((d / "alice.key").read_bytes())
+    return d

@@ -130,11 +130,14 @@ class Gateway:
         ``status`` reports, on first use.
     static_dir : the page's files (default: ``service/web/static``)
     timeout : seconds to wait for the server's reply to a request
+    curve : ``service.curve.ClientKeys`` for a server that uses CURVE (the same keys as
+        ``Client``'s), used on every ZeroMQ socket the gateway opens (DEALER, PUSH, SUB)
     """
 
     def __init__(self, endpoints, host: str = "127.0.0.1", port: int = 0, *, characters=None,
-                 static_dir=None, timeout: float = 5.0):
+                 static_dir=None, timeout: float = 5.0, curve=None):
         self.endpoints = Client(endpoints).endpoints
+        self.curve = curve
         self.host, self.port = host, int(port)
         self.static_dir = Path(static_dir) if static_dir else STATIC_DIR
         self.url = None
@@ -155,7 +158,7 @@ class Gateway:
         self._sub_thread = None
         self._stopping = threading.Event()
         self.timeout = timeout
-        self._client = Client(self.endpoints, timeout=timeout)
+        self._client = Client(self.endpoints, timeout=timeout, curve=curve)
         self._zmq = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sketchx-gw-zmq")
         self._work = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="sketchx-gw-work")
         self._runner = None
@@ -342,12 +345,12 @@ class Gateway:
         """Await a server request; its error becomes an HTTP error with a JSON body."""
         try:
             return await coro
+        except TimeoutError as e:   # no reply, or the server refused the gateway's CURVE key
+            raise web.HTTPServiceUnavailable(text=_dumps({"error": str(e)}), content_type="application/json")
         except ServiceError as e:
             cls = web.HTTPNotFound if e.code == "unknown_character" else web.HTTPBadRequest
             raise cls(text=_dumps({"error": e.message, "code": e.code, "field": e.field}),
                       content_type="application/json") from None
-        except TimeoutError as e:
-            raise web.HTTPServiceUnavailable(text=_dumps({"error": str(e)}), content_type="application/json")
 
     @staticmethod
     def _fps(request) -> float:
@@ -540,7 +543,7 @@ class Gateway:
     # ------------------------------------------------------------------ from the server
     def _sub_main(self):
         """The SUB thread: poses (latest only) and event echoes, handed to the loop."""
-        client = Client(self.endpoints, timeout=self.timeout)
+        client = Client(self.endpoints, timeout=self.timeout, curve=self.curve)
         sub = None
         try:
             while not self._stopping.is_set():

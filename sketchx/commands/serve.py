@@ -79,6 +79,29 @@ def _parse_character(spec: str):
     return None, spec
 
 
+def http_address(args):
+    """``--http`` as (host, port), or None; CliError for a bad one, or for a host beyond
+    loopback without ``--insecure`` (the page has no authentication: whoever reaches it poses)."""
+    import logging
+
+    from service.curve import is_loopback
+    from service.web.gateway import parse_http
+    from sketchx.errors import CliError
+    if not getattr(args, "http", None):
+        return None
+    try:
+        host, port = parse_http(args.http)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    if not is_loopback(f"tcp://{host}:{port}"):
+        if not args.insecure:
+            raise CliError(f"--http {args.http}: not a loopback address, and the studio page has no "
+                           "authentication (whoever reaches it poses); give --insecure to serve it anyway")
+        logging.warning("--http %s is not a loopback address and --insecure: anyone who can reach it "
+                        "can pose", args.http)
+    return host, port
+
+
 def run(args) -> int:
     from characters import load_character
     from sketchx.errors import CliError
@@ -104,16 +127,7 @@ def run(args) -> int:
         raise CliError(f"--character: two characters named {sorted({n for n in names if names.count(n) > 1})}; "
                        "use NAME=SPEC")
 
-    http = None
-    if getattr(args, "http", None):
-        from service.web.gateway import parse_http
-        try:
-            http = parse_http(args.http)
-        except ValueError as e:
-            raise CliError(str(e)) from None
-    if http is not None and args.curve_secret:
-        raise CliError("--http with --curve-secret: the in-process studio gateway has no CURVE keys; "
-                       "serve the studio from a separate client, or leave CURVE off on loopback")
+    http = http_address(args)
 
     from service.files import MAX_LOAD_BYTES, MAX_RECORD_BYTES, FileAccess
     for d in args.allow_load + args.allow_record:
@@ -154,7 +168,9 @@ def run(args) -> int:
                  "library": None if server.library is None else str(server.library.folder)}
         if http is not None:  # the studio: a client of this server's sockets, in this process
             from service.web.gateway import Gateway
-            gateway = Gateway(server.bound, *http, characters=dict(characters))
+            # with CURVE: a key pair made in memory and authorised for this server only
+            keys = curve.own_client() if curve is not None else None
+            gateway = Gateway(server.bound, *http, characters=dict(characters), curve=keys)
             ready["http"] = gateway.start()
             print(f"sketchx {getattr(args, 'command', None) or 'serve'}: open {ready['http']} and draw",
                   file=sys.stderr, flush=True)

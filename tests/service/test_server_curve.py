@@ -13,19 +13,15 @@ import zmq
 
 from service.client import Client, LocalServer
 from service.curve import ClientKeys
+from service.errors import CurveRefused
 from sketchx.cli import main
 
 from .server_helpers import offline_replay, start_python, stroke_events, take, wait_until
 
 
 @pytest.fixture(scope="module")
-def keys(tmp_path_factory):
-    d = tmp_path_factory.mktemp("keys")
-    assert main(["keys", "server", "alice", "mallory", "--dir", str(d)]) == 0
-    clients = d / "clients"
-    clients.mkdir()
-    (clients / "alice.key").write_bytes((d / "alice.key").read_bytes())
-    return d
+def keys(curve_keys):
+    return curve_keys
 
 
 @pytest.fixture(scope="module")
@@ -74,10 +70,14 @@ def test_an_unknown_key_gets_nothing(server, keys, default_character, who):
                    curve=ClientKeys.load(keys / "server.key", keys / "alice.key_secret"))
     try:
         before = alice.status()["counters"]
-        stranger = Client(server.endpoints, timeout=1.0, curve=curve)
-        with pytest.raises(TimeoutError):
+        # a refused key fails at once, naming the reason (a wait would end only at the timeout)
+        stranger = Client(server.endpoints, timeout=30.0 if curve is not None else 1.0, curve=curve)
+        with pytest.raises(TimeoutError) as refused:
             stranger.status()
         stranger.close()
+        if curve is not None:
+            assert isinstance(refused.value, CurveRefused), refused.value
+            assert "refused this client's CURVE key" in str(refused.value)
         ev = stroke_events(default_character, strokes_per_canvas=1, samples=12, source="stranger")[0]
         try:  # the failed handshake may drop the pipe between poll and send: either way, not delivered
             push.send(msgpack.packb(ev), zmq.NOBLOCK) if push.poll(0, zmq.POLLOUT) else None
@@ -173,11 +173,3 @@ def test_the_proxy_takes_keys_upstream(server, keys, tmp_path):
     finally:
         proxy.terminate()
         proxy.wait(timeout=20)
-
-
-def test_the_studio_page_is_not_served_with_curve(keys, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "sketchx", "serve", "--http", "127.0.0.1:0",
-                        "--curve-secret", str(keys / "server.key_secret"), "--curve-clients", str(keys / "clients")],
-                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    assert r.returncode == 2 and "--http with --curve-secret" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1

@@ -38,3 +38,11 @@ def test_bad_http_is_one_clear_error(capsys):
     assert main(["serve", "--bind", "tcp://127.0.0.1:*", "--http", "localhost:web"]) == 2
     err = capsys.readouterr().err
     assert "--http 'localhost:web'" in err and err.count("\n") == 1
+
+
+def test_http_beyond_loopback_needs_insecure(capsys):
+    """The page has no authentication: like a ZeroMQ socket without keys, it is served beyond
+    loopback only with --insecure."""
+    assert main(["serve", "--bind", "tcp://127.0.0.1:*", "--http", "0.0.0.0:0"]) == 2
+    err = capsys.readouterr().err
+    assert "--http 0.0.0.0:0: not a loopback address" in err and "--insecure" in err and err.count("\n") == 1
