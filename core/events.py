@@ -17,6 +17,11 @@ A stroke sample targets one surface:
 - ``billboard``: a world ray and ``billboard: {"point": [..], "normal": [..]}`` (the plane
   the stroke is drawn on; ``normal`` faces the viewer). Without ``billboard`` the region's
   current billboard is used.
+
+Any event may carry ``n``, the sender's own number of it: 0, 1, 2, ... per (``character``,
+``source``), so that the server can count events lost on the way in (``docs/protocol.md``,
+*Limits and protection*). It is the sender's bookkeeping, not part of what the event means:
+the posing core ignores it and two events that differ only in ``n`` are equal.
 """
 from __future__ import annotations
 
@@ -72,8 +77,24 @@ def _str(d, key, *, required=True, default=None):
     return fields.text(d[key], key, max_len=MAX_ID_LEN, error=EventError) if _given(d, key, required) else default
 
 
-def _int(d, key, *, required=True, default=None):
-    return fields.integer(d[key], key, error=EventError) if _given(d, key, required) else default
+def _int(d, key, *, required=True, default=None, lo=fields.INT_MIN):
+    return fields.integer(d[key], key, lo=lo, error=EventError) if _given(d, key, required) else default
+
+
+def numbering(d):
+    """``((character, source), n)`` of a decoded event map whose ``n``, ``character`` and
+    ``source`` are valid, else None; never raises. For an event refused by a later field: it
+    arrived, so the server does not count its number as lost."""
+    if not isinstance(d, dict):
+        return None
+    try:
+        n = _int(d, "n", required=False, lo=0)
+        if n is None:
+            return None
+        return (_str(d, "character", required=False, default="default"),
+                _str(d, "source", required=False, default="default")), n
+    except EventError:
+        return None
 
 
 def _vec3(d, key, *, required=True, nonzero=False):
@@ -148,12 +169,15 @@ class StrokeSample:
     pressure: float = 1.0
     tilt_x: float = 0.0
     tilt_y: float = 0.0
+    n: int | None = field(default=None, compare=False)  # the sender's number (per character, source)
 
     kind = "sample"
 
     def to_dict(self) -> dict:
         d = {"t": self.t, "kind": "sample", "stroke": self.stroke, "phase": self.phase,
              "surface": self.surface, "character": self.character, "source": self.source}
+        if self.n is not None:
+            d["n"] = self.n
         if self.surface == "canvas":
             if self.canvas is not None:
                 d["canvas"] = self.canvas
@@ -181,12 +205,15 @@ class Command:
     args: dict = field(default_factory=dict)
     character: str = "default"
     source: str = "default"
+    n: int | None = field(default=None, compare=False)  # the sender's number (per character, source)
 
     kind = "command"
 
     def to_dict(self) -> dict:
         d = {"t": self.t, "kind": "command", "command": self.command,
              "character": self.character, "source": self.source}
+        if self.n is not None:
+            d["n"] = self.n
         for k, v in self.args.items():
             d[k] = list(v) if isinstance(v, tuple) else v
         return d
@@ -207,6 +234,7 @@ def event_from_dict(d) -> Event:
     t = _float(d, "t", lo=0.0)
     character = _str(d, "character", required=False, default="default")
     source = _str(d, "source", required=False, default="default")
+    n = _int(d, "n", required=False, lo=0)
     if kind == "sample":
         stroke = _int(d, "stroke")
         phase = _str(d, "phase")
@@ -216,7 +244,7 @@ def event_from_dict(d) -> Event:
         if surface not in SURFACES:
             raise EventError("surface", f"{surface!r} is not one of {list(SURFACES)}")
         common = dict(t=t, stroke=stroke, phase=phase, surface=surface, character=character,
-                      source=source,
+                      source=source, n=n,
                       pressure=_float(d, "pressure", required=False, default=1.0, lo=0.0, hi=1.0),
                       tilt_x=_float(d, "tilt_x", required=False, default=0.0, lo=-90.0, hi=90.0),
                       tilt_y=_float(d, "tilt_y", required=False, default=0.0, lo=-90.0, hi=90.0))
@@ -262,5 +290,5 @@ def event_from_dict(d) -> Event:
                 args[key] = _vec3(d, key)
             elif typ == "state":
                 args[key] = _pose_state(d, key)
-        return Command(t=t, command=name, args=args, character=character, source=source)
+        return Command(t=t, command=name, args=args, character=character, source=source, n=n)
     raise EventError("kind", f"expected 'sample' or 'command', got {kind!r:.40}")

@@ -76,10 +76,17 @@ class Client:
 
     ``curve``: :class:`~service.curve.ClientKeys` for a server that uses CURVE
     (``ClientKeys.load(server_key_file, client_secret_file)``); every socket of this client
-    then authenticates with them and is encrypted."""
+    then authenticates with them and is encrypted.
 
-    def __init__(self, where=None, *, timeout: float = 2.0, context=None, curve=None):
+    ``number_events`` (default on): :meth:`send_event` numbers the events it pushes, ``n`` =
+    0, 1, 2, ... per (character, source), replacing any ``n`` they carry, so that the server
+    counts events lost on the way in (``status.counters.events_lost``, ``docs/protocol.md``)."""
+
+    def __init__(self, where=None, *, timeout: float = 2.0, context=None, curve=None,
+                 number_events: bool = True):
         self.endpoints = _endpoints(where)
+        self.number_events = number_events
+        self._numbers = {}        # (character, source) -> the next n to send
         self.timeout = timeout
         self.curve = curve
         self.ctx = context or zmq.Context.instance()
@@ -180,8 +187,21 @@ class Client:
         """Push one event (an ``Event`` or its dict form). Fire and forget: rejections are
         counted by the server (``status``), not answered; use ``request('event', ...)`` for
         an answer. Events still queued when a process exits are delivered only if its ZeroMQ
-        context is terminated: ``close()``, then ``zmq.Context.instance().term()``."""
-        self.send_raw(EventMessage.encode(event))
+        context is terminated: ``close()``, then ``zmq.Context.instance().term()``.
+        Numbered (``n``) unless the client was made with ``number_events=False``; a number
+        is used up only by an event that was handed to ZeroMQ."""
+        if not self.number_events:
+            return self.send_raw(EventMessage.encode(event))
+        if hasattr(event, "to_dict"):
+            key = (event.character, event.source)
+        else:                              # the server's defaults: a missing or nil name is "default"
+            c, s = event.get("character"), event.get("source")
+            key = ("default" if c is None else c, "default" if s is None else s)
+            if not (isinstance(key[0], str) and isinstance(key[1], str)):
+                return self.send_raw(EventMessage.encode(event))   # invalid: the server cannot number it either
+        n = self._numbers.get(key, 0)
+        self.send_raw(EventMessage.encode(event, n))
+        self._numbers[key] = n + 1
 
     def send_raw(self, frames) -> None:
         """Push frames as they are on the events socket (also: tests of bad input)."""

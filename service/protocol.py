@@ -178,8 +178,12 @@ class EventMessage:
     """
 
     @staticmethod
-    def encode(event) -> list:
+    def encode(event, n: int | None = None) -> list:
+        """The frames of an event (an ``Event`` or its dict form); ``n``: the sender's number
+        of it, set (or replaced) in the map."""
         d = event.to_dict() if hasattr(event, "to_dict") else dict(event)
+        if n is not None:
+            d["n"] = n
         return [pack(d)]
 
     @staticmethod

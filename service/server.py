@@ -43,6 +43,7 @@ from . import protocol as P
 from .errors import ServiceError
 from .files import BoundedRecorder, FileAccess, Forbidden
 from .limits import Cap, RateLimiter, recv_bounded
+from .losses import LossCount
 from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
                        Reply, Request, RigChanged, RigDescription, Snapshot)
 
@@ -159,6 +160,7 @@ class PosingServer:
         self.counters = collections.Counter(dict.fromkeys(
             ("events", "accepted", "published", "requests", "strokes_expired", "recording_errors"), 0))
         self.rejections = collections.Counter()       # events socket: code -> count
+        self.losses = LossCount(self.counters, self.options.max_sources)  # senders' numbers: events_lost
         self.request_errors = collections.Counter()   # command socket error replies: code -> count
         self.recent = collections.deque(maxlen=20)
         self.processing = collections.deque(maxlen=4096)  # seconds per event, receive -> published
@@ -336,7 +338,7 @@ class PosingServer:
         try:
             if not whole:
                 raise _Rejected("too_large", f"{size} bytes > {self.options.max_message}", "event")
-            self.handle_event(None, ts, decoded=self._decode_event(frames))
+            self.handle_event(None, ts, decoded=self._decode_event(frames), pushed=True)
         except _Rejected as r:
             self._reject(r)
         except Exception as e:  # a bug below must not stop the server for everyone
@@ -373,15 +375,20 @@ class PosingServer:
         except ProtocolError as e:
             raise _Rejected(e.code, str(e), e.field) from None
 
-    def handle_event(self, raw, ts: float, decoded=None):
+    def handle_event(self, raw, ts: float, decoded=None, pushed: bool = False):
         """Validate, stamp, record, apply, publish. Returns the seq published (or None).
-        ``raw`` is one events-socket frame, or None when ``decoded`` (the event map) is given."""
+        ``raw`` is one events-socket frame, or None when ``decoded`` (the event map) is given.
+        ``pushed``: it came on the events socket, so its ``n`` counts for ``events_lost``."""
         if raw is not None:                   # (a decoded event may itself be nil: invalid)
             decoded = self._decode_event([raw])
         try:
             event = event_from_dict(decoded)
         except EventError as e:
+            if pushed:
+                self.losses.seen_refused(decoded)
             raise _Rejected("invalid", f"event.{e.field}: {e.problem}", e.field) from None
+        if pushed and event.n is not None:
+            self.losses.seen((event.character, event.source), event.n)
         slot = self.slots.get(event.character)
         if slot is None:
             raise _Rejected("unknown_character", f"character {event.character!r:.70} is not loaded "
@@ -538,7 +545,7 @@ class PosingServer:
     def _expire(self, slot, key, ts, why: str) -> None:
         _, last = slot.open.pop(key)
         self._closed(slot, key[0])
-        cancel = dataclasses.replace(last, phase="cancel", t=slot.last_t.get(last.source, last.t))
+        cancel = dataclasses.replace(last, phase="cancel", t=slot.last_t.get(last.source, last.t), n=None)
         n = self.counters["strokes_expired"] = self.counters["strokes_expired"] + 1
         if n <= _LOG_FIRST or n % _LOG_EVERY == 0:
             log.info("stroke %r of source %r on %s cancelled (#%d): %s", last.stroke, last.source,

@@ -81,24 +81,20 @@ def drawn_on_character(args, imp, target):
 
 
 def _publish(events, endpoint, pacer) -> int:
-    import zmq
-
-    from service.protocol import EventMessage
-    ctx = zmq.Context.instance()
-    s = ctx.socket(zmq.PUSH)
-    s.setsockopt(zmq.LINGER, 5000)
-    s.setsockopt(zmq.SNDTIMEO, 10000)
-    s.connect(endpoint)
+    """Push the events to a running server's events socket, numbered anew (``n``: this is a
+    new sender; numbers a recording holds are its original sender's)."""
+    from service.client import Client, Endpoints
+    client = Client(Endpoints(events=[endpoint]), timeout=10.0)
     n = 0
     try:
         for rt, ev in events:
             pacer.wait(rt)
-            EventMessage.send(s, ev)
+            client.send_event(ev)
             n += 1
-    except zmq.Again:
+    except TimeoutError:
         raise TimeoutError(f"{endpoint}: not accepting events (is the server running?); {n} sent") from None
     finally:
-        s.close()
+        client.close()
     return n
 
 

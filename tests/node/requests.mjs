@@ -96,6 +96,20 @@ async function main() {
     if ((last.rejected.invalid ?? 0) >= 1) break;
     await new Promise((res) => setTimeout(res, 50));
   }
+
+  // numbered events (n: 0, 1, 2, ... per character and source): 3 and 4 are never sent, so
+  // the server counts them in status.counters.events_lost; then n = 0 again, as a restarted
+  // sender does: nothing more is lost
+  const numbers = [0, 1, 2, 5, 6, 0, 1];
+  for (let i = 0; i < numbers.length; i++) {
+    await push.send(encode({ kind: "command", command: "reset", t: 100 + i, character: "default",
+      source: "node-numbered", n: numbers[i] }));
+  }
+  for (let i = 0; i < 100; i++) {
+    last = await req("status_numbered", { v: 1, op: "status", id: 98 });
+    if (last.counters.events >= 1 + numbers.length) break;
+    await new Promise((res) => setTimeout(res, 50));
+  }
   push.close();
   dealer.close();
   console.log(JSON.stringify(out));

@@ -147,13 +147,35 @@ def test_record_from_a_recorded_source_keeps_receive_times(tmp_path):
     assert main(["record", "--source", "nope", "--out", str(rec)]) == 2
 
 
+def test_numbered_events_record_and_replay_to_the_same_bytes(default_character, tmp_path):
+    """A session whose events carry their sender's numbers (``n``, as a live server records
+    them), with a gap: recorded with the numbers, exported with them, and replayed to exactly
+    the bytes of the same session without numbers."""
+    plain = _session_lines()
+    numbered = [dict(d, n=i if i < 5 else i + 3) for i, d in enumerate(plain)]
+    outs = []
+    for name, lines in (("plain", plain), ("numbered", numbered)):
+        src, rec, out = tmp_path / f"{name}.jsonl", tmp_path / f"{name}.sxrec", tmp_path / f"{name}.poses.jsonl"
+        src.write_text("".join(json.dumps(d) + "\n" for d in lines))
+        assert main(["recording", "import", str(src), "--out", str(rec)]) == 0
+        assert main(["replay", str(rec), "--character", "default", "--out", str(out)]) == 0
+        outs.append(out.read_bytes())
+        assert [e.n for _, e in read_events(rec)[1]] == [d.get("n") for d in lines]
+        back = tmp_path / f"{name}.back.jsonl"
+        assert main(["recording", "export", str(rec), "--out", str(back)]) == 0
+        assert [json.loads(l).get("n") for l in back.read_text().splitlines()] == [d.get("n") for d in lines]
+    assert outs[0] == outs[1] and outs[0]
+
+
 def test_publish_pushes_event_maps_to_a_pull_socket(tmp_path):
+    """... numbered anew (``n`` 0, 1, 2, ...: ``replay --publish`` is a new sender; the numbers
+    a session holds are its original sender's)."""
     import zmq
     ctx = zmq.Context.instance()
     pull = ctx.socket(zmq.PULL)
     port = pull.bind_to_random_port("tcp://127.0.0.1")
     p = tmp_path / "s.jsonl"
-    p.write_text("".join(json.dumps(d) + "\n" for d in _session_lines()))
+    p.write_text("".join(json.dumps(dict(d, n=10 * i)) + "\n" for i, d in enumerate(_session_lines())))
     try:
         assert main(["replay", str(p), "--publish", f"tcp://127.0.0.1:{port}"]) == 0
         got = []
@@ -164,6 +186,7 @@ def test_publish_pushes_event_maps_to_a_pull_socket(tmp_path):
     finally:
         pull.close()
     assert [event_from_dict(d) for d in got] == [e for _, e in read_jsonl(p)]
+    assert [d["n"] for d in got] == list(range(len(_session_lines())))
 
 
 def test_replay_as_a_subprocess(tmp_path):

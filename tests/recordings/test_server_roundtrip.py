@@ -32,6 +32,8 @@ def test_publish_record_replay(shared_assets, tmp_path):
     assert "default" in reader.header.characters
     got = [e for _, e in reader.events()]
     assert got == [e for _, e in RecordingReader(capture).events()]
+    assert [e.n for e in got] == list(range(sent))          # replay --publish numbered them
+    assert status["counters"]["events_lost"] == 0
     for src, out in ((capture, "a.jsonl"), (server_rec, "b.jsonl")):
         assert main(["replay", str(src), "--out", str(tmp_path / out)]) == 0
     assert (tmp_path / "a.jsonl").read_bytes() == (tmp_path / "b.jsonl").read_bytes()

@@ -61,4 +61,8 @@ def test_requests_and_error_replies_as_documented():
     assert last["counters"]["events"] == 1 and last["counters"]["accepted"] == 4  # 3 samples + save_pose
     assert last["request_errors"]["bad_request"] == 4 and last["request_errors"]["malformed"] == 3
     assert "node-pose" in out["list_poses"]["body"]["poses"]
+    # numbered events 0 1 2 5 6 0 1: numbers 3 and 4 never arrived; 0 again is a restart
+    numbered = out["status_numbered"]["body"]["counters"]
+    assert numbered["events"] == 1 + 7 and numbered["events_lost"] == 2
+    assert first["counters"]["events_lost"] == 0
     assert "Traceback" not in log

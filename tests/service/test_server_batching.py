@@ -76,7 +76,8 @@ def test_queued_events_publish_each_character_once_per_batch(default_character, 
     assert status["counters"]["published"] == len(lead) + len(twin) + 2   # + the two rig notices
     assert status["processing_us"]["events"] == len(events)
     got = [e.to_dict() for _, e in RecordingReader(tmp_path / "burst.sxrec").events()]
-    assert got == [event_from_dict(d).to_dict() for d in events]
+    assert got == [event_from_dict(dict(d, n=i)).to_dict() for i, d in enumerate(events)]  # numbered by the client
+    assert status["counters"]["events_lost"] == 0
 
 
 def test_publish_every_event_sends_one_frame_per_pose(default_character, tmp_path):

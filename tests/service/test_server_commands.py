@@ -88,6 +88,8 @@ def test_recording_on_off_and_clean_shutdown(default_character, tmp_path, sig):
         assert c.record(True, later)["recording"] == str(later)
         push(server.endpoints, write_jsonl(tmp_path / "b.jsonl", events[half:]))
         wait_until(lambda: c.status()["counters"].get("accepted", 0) == len(events))
+        # each pusher numbers its events from 0 (n): the second one is a restart, nothing lost
+        assert c.status()["counters"]["events_lost"] == 0
         last = c.snapshot("default").positions
         c.close()
     finally:
@@ -99,7 +101,7 @@ def test_recording_on_off_and_clean_shutdown(default_character, tmp_path, sig):
         assert "default" in reader.header.characters
         recorded = [ev.to_dict() for _, ev in reader.events()]
         assert reader.torn_tail is None
-        assert recorded == [_canon(e) for e in part]
+        assert recorded == [_canon(dict(e, n=i)) for i, e in enumerate(part)]  # with the sender's numbers
     # the two recordings, replayed one after the other, end on the server's last pose
     recorded = [ev.to_dict() for p in (at_start, later) for _, ev in RecordingReader(p).events()]
     np.testing.assert_array_equal(last, offline_replay(default_character, recorded)[-1][1])

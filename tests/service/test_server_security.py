@@ -159,7 +159,9 @@ def test_caps_on_poses_keys_and_open_strokes_per_source(default_character, tmp_p
 @pytest.mark.parametrize("attempt", range(4))
 def test_events_behind_an_oversized_message_arrive(server, client, default_character, attempt):
     """120 valid events queued behind an over-1 MiB message on the same connection all
-    arrive (the big one is rejected ``too_large`` and counted); repeated."""
+    arrive (the big one is rejected ``too_large`` and counted); repeated. All are numbered
+    (``n``, the big one second): its number is never read, so it counts in ``events_lost``
+    too."""
     events = stroke_events(default_character, strokes_per_canvas=1, samples=12, source=f"after-big-{attempt}")[:120]
     for e in events:
         e["t"] += 10_000.0 * (attempt + 1)
@@ -168,17 +170,77 @@ def test_events_behind_an_oversized_message_arrive(server, client, default_chara
     push.setsockopt(zmq.LINGER, 10_000)
     push.connect(server.endpoints.events[0])
     st = client.status()
-    before, big_before = st["counters"]["accepted"], st["rejected"].get("too_large", 0)
+    before, big_before, lost_before = st["counters"]["accepted"], st["rejected"].get("too_large", 0), \
+        st["counters"]["events_lost"]
     try:
-        push.send(msgpack.packb({"kind": "sample", "pad": b"\0" * (1536 * 1024)}))
-        for e in events:
-            push.send(msgpack.packb(e))
+        push.send(msgpack.packb(dict(events[0], n=0)))
+        push.send(msgpack.packb({"kind": "sample", "source": f"after-big-{attempt}", "n": 1,
+                                 "pad": b"\0" * (1536 * 1024)}))
+        for n, e in enumerate(events[1:], 2):
+            push.send(msgpack.packb(dict(e, n=n)))
     finally:
         push.close()
     wait_until(lambda: client.status()["counters"]["accepted"] >= before + len(events), timeout=30)
     st = client.status()
     assert st["counters"]["accepted"] == before + len(events)
     assert st["rejected"]["too_large"] == big_before + 1
+    assert st["counters"]["events_lost"] == lost_before + 1
+
+
+def _monitor_event(monitor, event, timeout_ms=30_000) -> None:
+    """Read a socket monitor until ``event`` (e.g. ``zmq.EVENT_HANDSHAKE_SUCCEEDED``) comes."""
+    from zmq.utils.monitor import recv_monitor_message
+    while True:
+        assert monitor.poll(timeout_ms), f"no {event!r} within {timeout_ms} ms"
+        if recv_monitor_message(monitor)["event"] == event:
+            return
+
+
+def test_events_behind_a_frame_over_the_hard_limit_arrive_or_are_counted_lost(server, client,
+                                                                              default_character):
+    """A raw PUSH sends 60 numbered events, a frame over 4 MiB (ZMQ_MAXMSGSIZE: the server's
+    libzmq drops the connection; the frame is numbered too), 60 more and, once its ZeroMQ has
+    reconnected, one last: every number either arrived or is counted in ``events_lost``,
+    exactly, and the loss is logged. Nothing is silent."""
+    from service.protocol import HARD_MAX_MESSAGE
+    source = "behind-a-huge-frame"
+    events = stroke_events(default_character, strokes_per_canvas=1, samples=12, source=source)[:121]
+    for e in events:
+        e["t"] += 50_000.0
+    ctx = zmq.Context.instance()
+    push = ctx.socket(zmq.PUSH)
+    push.setsockopt(zmq.LINGER, 10_000)
+    monitor = push.get_monitor_socket(zmq.EVENT_DISCONNECTED | zmq.EVENT_HANDSHAKE_SUCCEEDED)
+    push.connect(server.endpoints.events[0])
+    sent = 0
+
+    def send(d):
+        nonlocal sent
+        push.send(msgpack.packb(dict(d, n=sent)))
+        sent += 1
+    try:
+        _monitor_event(monitor, zmq.EVENT_HANDSHAKE_SUCCEEDED)
+        st0 = client.status()["counters"]
+        for e in events[:60]:
+            send(e)
+        send({"kind": "command", "command": "reset", "t": events[59]["t"], "source": source,
+              "pad": b"\0" * (HARD_MAX_MESSAGE + 1)})
+        for e in events[60:120]:
+            send(e)
+        _monitor_event(monitor, zmq.EVENT_DISCONNECTED)         # the server dropped us ...
+        _monitor_event(monitor, zmq.EVENT_HANDSHAKE_SUCCEEDED)  # ... and we are back
+        send(events[120])
+        counted = lambda st: (st["events"] - st0["events"]) + (st["events_lost"] - st0["events_lost"])  # noqa: E731
+        wait_until(lambda: counted(client.status()["counters"]) >= sent, timeout=30)
+        st = client.status()["counters"]
+    finally:
+        push.disable_monitor()
+        monitor.close(0)
+        push.close()
+    received, lost = st["events"] - st0["events"], st["events_lost"] - st0["events_lost"]
+    assert received + lost == sent == 122
+    assert lost >= 1                  # at least the huge frame itself, which never arrives
+    assert "events lost" in server.log() and source in server.log()
 
 
 def test_the_client_refuses_a_frame_beyond_the_hard_limit(client):
