@@ -20,7 +20,7 @@ A stroke sample targets one surface:
 
 Any event may carry ``n``, the sender's own number of it: 0, 1, 2, ... per (``character``,
 ``source``), so that the server can count events lost on the way in (``docs/protocol.md``,
-*Limits and protection*). It is the sender's bookkeeping, not part of what the event means:
+*Numbered events*). It is the sender's bookkeeping, not part of what the event means:
 the posing core ignores it and two events that differ only in ``n`` are equal.
 """
 from __future__ import annotations
