@@ -59,6 +59,8 @@ class HingeModel:
             lo, hi = max(lo, -turn), min(hi, turn)
         self.limits = (lo, hi)
         self.carried = np.asarray(carried, dtype=np.int64)
+        #: The joints a turn moves: the hinge joint, then the joints it carries.
+        self.moved = np.concatenate([[self.joint], self.carried]).astype(np.int64)
         k = len(self.carried)
         self.carried_rest = (np.zeros((k, 3)) if carried_rest is None
                              else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))

@@ -102,84 +102,107 @@ class CanvasFrame:
 
 def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, rest_depth, near,
                      limit=None):
-    """Joint positions for canvas edit points (§4.2.1).
+    """Joint positions for canvas edit points (§4.2.1): ``CanvasPlacement(...).joints(canvas_xy)``
+    without the factor (see :class:`CanvasPlacement` for the parameters)."""
+    return CanvasPlacement(caster, frame, a, f, rest_depth, near, limit).joints(canvas_xy)[0]
+
+
+class CanvasPlacement:
+    """The map from a region's canvas edit points to its joints on one canvas (§4.2.1): M, the
+    in-plane point, the reach limits, the depth ray. Made once per map (it changes with d) and
+    used on every sample of a stroke, so its numbers are held as Python floats.
 
     Parameters
     ----------
-    canvas_xy : (t, 2) canvas coordinates of the driving edit points (an array, or rows)
+    caster : RayCaster of R_m
+    frame : CanvasFrame of the canvas
     a, f : (2,) the map M's coefficients (arrays, or Python floats)
     rest_depth : (t,) the joints' rest depth along ``view`` (used where the ray misses)
     near : float, a depth in front of the whole mesh along ``view``
-    limit : optional callable (t, 3) -> (t, 3), applied to the mapped joints at their rest
-        depth before the ray cast (the reach limits, ``core/reach.py``); it returns its
-        argument itself when nothing is limited.
+    limit : optional callable, rows of 3 floats -> (rows, factor): the region's reach limits
+        (``core.reach.RegionReach.limit_rows``), applied to the mapped joints at their rest
+        depth before the ray cast; it returns its argument itself (and 1.0) when nothing is
+        limited.
 
-    Returns
-    -------
-    (t, 3) world positions; x, y (along right/up) exactly as mapped unless ``limit`` moved them.
-
-    The arithmetic runs on Python floats (a handful of joints per call: numpy's per-call
-    cost would dominate); each operation is the one numpy would do, in the same order.
+    :meth:`joints` returns (t, 3) world positions -- x, y (along right/up) exactly as mapped
+    unless ``limit`` moved them -- and the limit's factor. The arithmetic runs on Python floats
+    (a handful of joints per call: numpy's per-call cost would dominate); each operation is
+    the one numpy would do, in the same order (tested bit for bit).
     """
-    a0, a1 = a.tolist() if isinstance(a, np.ndarray) else a
-    f0, f1 = f.tolist() if isinstance(f, np.ndarray) else f
-    xy = canvas_xy.tolist() if isinstance(canvas_xy, np.ndarray) else canvas_xy
-    mapped = [(x * a0 + f0, y * a1 + f1) for x, y in xy]
-    cols = frame.axis_columns
-    if cols is not None:
-        (r0, b0), (r1, b1), (r2, b2) = (c or (0, 0.0) for c in cols)
-        inplane = [(m[r0] * b0, m[r1] * b1, m[r2] * b2) for m in mapped]
-        if limit is not None:
-            held = _limited(frame, inplane, rest_depth, limit)
-            if held is not None:
-                return _place_on_mesh(caster, frame, held, rest_depth, near, exact=True)
-        out = _place_on_mesh(caster, frame, inplane, rest_depth, near)
-        if out is not None:
-            return out
-    # the general frame (or a coordinate that came out exactly 0, whose sign the matrix
-    # product decides): numpy's matrix product
-    inplane = (np.array(mapped, dtype=np.float64).reshape(-1, 2) @ frame.basis[:2]).tolist()
-    if limit is not None:
-        inplane = _limited(frame, inplane, rest_depth, limit) or inplane
-    return _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=True)
 
+    def __init__(self, caster: RayCaster, frame: CanvasFrame, a, f, rest_depth, near, limit=None):
+        self.caster, self.frame, self.limit = caster, frame, limit
+        a0, a1 = a.tolist() if isinstance(a, np.ndarray) else a
+        f0, f1 = f.tolist() if isinstance(f, np.ndarray) else f
+        self._af = (float(a0), float(a1), float(f0), float(f1))
+        self._rest = [float(r) for r in (rest_depth.tolist() if isinstance(rest_depth, np.ndarray)
+                                         else rest_depth)]
+        self.near = float(near)
+        self._view = frame.view_rows
+        vx, vy, vz = self._view
+        self._front = (vx * self.near, vy * self.near, vz * self.near)
+        cols = frame.axis_columns
+        self._cols = None if cols is None else tuple(c or (0, 0.0) for c in cols)
+        self._along = caster.along(frame.view)
 
-def _limited(frame, inplane, rest_depth, limit):
-    """The in-plane joints after ``limit`` (rows at their rest depth -> rows), or None when it
-    left them as they are."""
-    vx, vy, vz = frame.view_rows
-    rest = rest_depth.tolist() if isinstance(rest_depth, np.ndarray) else rest_depth
-    at_rest = [(x + r * vx, y + r * vy, z + r * vz) for (x, y, z), r in zip(inplane, rest)]
-    held = limit(at_rest)
-    if held is at_rest:
-        return None
-    out = []
-    for x, y, z in held:
-        k = x * vx + y * vy + z * vz
-        out.append((x - k * vx, y - k * vy, z - k * vz))
-    return out
+    def joints(self, canvas_xy) -> tuple:
+        """((t, 3) world joint positions, the reach factor: 1.0 when nothing was limited)."""
+        a0, a1, f0, f1 = self._af
+        xy = canvas_xy.tolist() if isinstance(canvas_xy, np.ndarray) else canvas_xy
+        mapped = [(x * a0 + f0, y * a1 + f1) for x, y in xy]
+        factor = 1.0
+        if self._cols is not None:
+            (r0, b0), (r1, b1), (r2, b2) = self._cols
+            inplane = [(m[r0] * b0, m[r1] * b1, m[r2] * b2) for m in mapped]
+            if self.limit is not None:
+                held, factor = self._limited(inplane)
+                if held is not None:
+                    return self._on_mesh(held, exact=True), factor
+            out = self._on_mesh(inplane)
+            if out is not None:
+                return out, factor
+        # the general frame (or a coordinate that came out exactly 0, whose sign the matrix
+        # product decides): numpy's matrix product
+        inplane = (np.array(mapped, dtype=np.float64).reshape(-1, 2) @ self.frame.basis[:2]).tolist()
+        if self.limit is not None:
+            held, factor = self._limited(inplane)
+            inplane = held or inplane
+        return self._on_mesh(inplane, exact=True), factor
 
+    def _limited(self, inplane):
+        """(the in-plane joints after the limit, or None when it left them as they are; its
+        factor): the limit sees them at their rest depth."""
+        vx, vy, vz = self._view
+        at_rest = [(x + r * vx, y + r * vy, z + r * vz) for (x, y, z), r in zip(inplane, self._rest)]
+        held, factor = self.limit(at_rest)
+        if held is at_rest:
+            return None, factor
+        out = []
+        for x, y, z in held:
+            k = x * vx + y * vy + z * vz
+            out.append((x - k * vx, y - k * vy, z - k * vz))
+        return out, factor
 
-def _place_on_mesh(caster, frame, inplane, rest_depth, near, exact=False):
-    """The depth step of :func:`canvas_to_joints`: cast along ``view`` from in front of the
-    mesh; the hit's depth, or the rest depth where the ray misses. Unless ``exact``, returns
-    None when a coordinate is exactly 0 (its sign would depend on how ``inplane`` was made)."""
-    vx, vy, vz = frame.view_rows
-    nx, ny, nz = vx * near, vy * near, vz * near
-    origins = [(x + nx, y + ny, z + nz) for x, y, z in inplane]
-    out = []
-    if not exact:
-        for o in origins:
-            if 0.0 in o:
+    def _on_mesh(self, inplane, exact=False):
+        """The depth step: cast along ``view`` from in front of the mesh; the hit's depth, or
+        the rest depth where the ray misses. Unless ``exact``, returns None when a coordinate
+        is exactly 0 (its sign would depend on how ``inplane`` was made)."""
+        vx, vy, vz = self._view
+        nx, ny, nz = self._front
+        near = self.near
+        origins = [(x + nx, y + ny, z + nz) for x, y, z in inplane]
+        if not exact:
+            for o in origins:
+                if 0.0 in o:
+                    return None
+        out = []
+        for (x, y, z), t, r in zip(inplane, self._along.distances(origins), self._rest):
+            depth = r if t != t else near + t                          # NaN: the ray missed
+            p = (x + depth * vx, y + depth * vy, z + depth * vz)
+            if not exact and 0.0 in p:
                 return None
-    dist = caster.distances_along_rows(origins, frame.view)
-    rest = rest_depth.tolist() if isinstance(rest_depth, np.ndarray) else rest_depth
-    for (x, y, z), t, r in zip(inplane, dist, rest):
-        depth = r if t != t else near + t                          # NaN: the ray missed
-        out.append((x + depth * vx, y + depth * vy, z + depth * vz))
-        if not exact and 0.0 in out[-1]:
-            return None
-    return np.array(out, dtype=np.float64).reshape(-1, 3)
+            out.append(p)
+        return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
 class BillboardFrame:

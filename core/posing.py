@@ -216,20 +216,23 @@ class PosingSession:
             turned = self._turn(i, h, p)
             if turned is None:
                 continue
-            joint, carried, q = turned
-            p[h.joint] = joint
-            if carried is not None:
-                p[h.carried] = carried
+            rows, q, alone = turned
+            p[h.moved] = rows
             if rot is None:
-                rot = quaternion.identity(len(p))
-            rot[h.joint] = rot[h.carried] = q
+                rot = alone                  # read-only, shared by the poses of this turn
+            else:
+                rot = rot.copy()
+                rot[h.moved] = q
+                rot.setflags(write=False)
         return p, rot
 
     def _turn(self, i: int, h, p):
-        """Hinge ``i``'s turn of positions ``p``: (joint position, carried positions or None,
-        quaternion), or None when it does not turn. Most samples move other regions, so the
-        result is kept until the joint or the joints it carries move (the same numbers)."""
-        key = p[h.joint].tobytes() + p[h.carried].tobytes()
+        """Hinge ``i``'s turn of positions ``p``: (the positions of ``h.moved`` -- the joint,
+        then the joints it carries --, its quaternion, the whole rig's rotations with only
+        this hinge turned (read-only)), or None when it does not turn. Most samples move other
+        regions, so the result is kept until the joint or the joints it carries move (the
+        same numbers)."""
+        key = p.take(h.moved, axis=0).tobytes()
         cached = self._turns.get(i)
         if cached is not None and cached[0] == key:
             return cached[1]
@@ -243,8 +246,15 @@ class PosingSession:
                 if held != theta:
                     theta = held
                     joint = h.at(theta)
-            carried = h.rotate(theta, p[h.carried]) if len(h.carried) else None
-            turned = (joint, carried, quaternion.from_axis_angle(h.axis, theta))
+            rows = np.empty((len(h.moved), 3))
+            rows[0] = joint
+            if len(h.carried):
+                rows[1:] = h.rotate(theta, p[h.carried])
+            q = quaternion.from_axis_angle(h.axis, theta)
+            alone = quaternion.identity(len(p))
+            alone[h.moved] = q
+            alone.setflags(write=False)
+            turned = (rows, q, alone)
         self._turns[i] = (key, turned)
         return turned
 
@@ -291,7 +301,7 @@ class PosingSession:
 
     def canvas_map(self, m: RegionModel, canvas: str):
         """(a, f, rest depth) of the map M of a region on a canvas (cached until d changes)."""
-        return self._canvas_map(m, canvas)
+        return self._canvas_map(m, canvas)[:3]
 
     @property
     def near(self) -> float:
@@ -402,21 +412,16 @@ class PosingSession:
             p[i] = h.place(p[i])[0]
         return p
 
-    def limiter(self, m: RegionModel):
-        """The reach limit of a region as a callable on rows of 3 floats (for
-        ``mapping.canvas_to_joints``; it returns its argument when nothing is limited), or None."""
-        lim = self._limits.get(m.name)
-        if lim is None:
-            return None
-
-        def limit(rows):
-            out, factor = lim.limit_rows(rows)
-            if factor < 1.0:
-                self.limited[m.name] = factor
-            elif self.limited:
-                self.limited.pop(m.name, None)
-            return out
-        return limit
+    def place_canvas(self, m: RegionModel, canvas: str, edit_points) -> np.ndarray:
+        """(t, 3) a region's joints for its driving canvas edit points (an array or rows):
+        M, the reach limits (their factor recorded in :attr:`limited`), the depth ray and the
+        hinges -- the per-sample path of canvas strokes."""
+        joints, factor = self._canvas_map(m, canvas)[3].joints(edit_points)
+        if factor < 1.0:
+            self.limited[m.name] = factor
+        elif self.limited:
+            self.limited.pop(m.name, None)
+        return self.hinged(m, joints)
 
     def mesh_joints(self, m: RegionModel, points):
         """Joints of a mesh curve's driving edit points (on R_m): within reach, back on R_m
@@ -431,10 +436,12 @@ class PosingSession:
             return m.rest
         ep = state.edit_points[m.drive]
         if state.surface == "canvas":
-            frame = self._frames[state.canvas]
-            a, f, rest_depth = self._canvas_map(m, state.canvas)
-            return mapping.canvas_to_joints(self.caster, frame, a, f, ep, rest_depth, self._near,
-                                            self.limiter(m))
+            joints, factor = self._canvas_map(m, state.canvas)[3].joints(ep)
+            if factor < 1.0:
+                self.limited[m.name] = factor
+            else:
+                self.limited.pop(m.name, None)
+            return joints
         if state.surface == "mesh":
             return self.mesh_joints(m, ep)
         box = mapping.deformation_space(m.box, self._d[m.name])
@@ -467,13 +474,18 @@ class PosingSession:
         return out
 
     def _canvas_map(self, m: RegionModel, canvas: str):
-        """(a, f, rest depth) of M for a region on a canvas; cached until d changes."""
+        """(a, f, rest depth, its mapping.CanvasPlacement) of M for a region on a canvas;
+        cached until d changes."""
         key = (m.name, canvas)
         hit = self._maps.get(key)
         if hit is None:
             frame = self._frames[canvas]
             a, f = frame.map_coefficients(mapping.deformation_space(m.box, self._d[m.name]))
-            hit = self._maps[key] = (a, f, m.rest @ frame.view)
+            depth = m.rest @ frame.view
+            lim = self._limits.get(m.name)
+            placement = mapping.CanvasPlacement(self.caster, frame, a, f, depth, self._near,
+                                                None if lim is None else lim.limit_rows)
+            hit = self._maps[key] = (a, f, depth, placement)
         return hit
 
     def _set_d(self, region: str, d):

@@ -69,32 +69,18 @@ class RayCaster:
 
     def distances_along_rows(self, origins, direction) -> list:
         """:meth:`distances_along` on Python rows: ``origins`` a list of (x, y, z), result a
-        list of floats (NaN where the ray misses). The same arithmetic on Python floats
-        (faster than numpy on a handful of rays: the per-sample path of 2D canvases)."""
-        n = len(origins)
-        key = direction.tobytes()
-        cached = self._along.get(key)
-        if cached is None or len(cached[0]) < n:
-            d32 = np.ascontiguousarray(np.tile(direction.astype(np.float32), (max(n, 64), 1)))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                nd = self.face_normals @ direction
-                # t = (n_f . v0 - n_f . o) / (n_f . d) = B_f - A_f . o   (faces seen edge-on: NaN)
-                coeff_a = np.where(nd[:, None] != 0, self.face_normals / nd[:, None], np.nan)
-                coeff_b = np.where(nd != 0, self._plane / nd, np.nan)
-            cached = self._along[key] = (d32, coeff_a, coeff_b, {})
-        d32, coeff_a, coeff_b, face_rows = cached     # face_rows: face -> (A_f, B_f) as Python floats
-        prim = self._scene.run(np.array(origins, dtype=np.float32), d32[:n]).tolist() if n else []
-        out = []
-        for (ox, oy, oz), f in zip(origins, prim):
-            if f < 0:
-                out.append(_NAN)
-                continue
-            row = face_rows.get(f)
-            if row is None:
-                row = face_rows[f] = (*coeff_a[f].tolist(), float(coeff_b[f]))
-            ax, ay, az, b = row
-            out.append(b - (ax * ox + ay * oy + az * oz))
-        return out
+        list of floats (NaN where the ray misses); ``self.along(direction).distances``."""
+        return self.along(direction).distances(origins)
+
+    def along(self, direction) -> "RaysAlong":
+        """The per-direction data of rays sharing one unit ``direction`` (made once per
+        direction and kept: a canvas's view)."""
+        d = np.asarray(direction, dtype=np.float64)
+        key = d.tobytes()
+        hit = self._along.get(key)
+        if hit is None:
+            hit = self._along[key] = RaysAlong(self, d)
+        return hit
 
     def cast(self, origins, directions):
         """First hits of rays on the mesh.
@@ -200,3 +186,45 @@ class RayCaster:
             k = int(np.argmin(np.einsum("ij,ij->i", cp - qi, cp - qi)))
             out[i], out_f[i] = cp[k], cand[k]
         return out, out_f, self.face_normals[out_f]
+
+
+class RaysAlong:
+    """Rays of one shared unit direction on a :class:`RayCaster`'s mesh: the fast path of 2D
+    canvases (one embree call per batch of origins; each distance refined in float64 on the
+    hit triangle's plane, on Python floats: faster than numpy on a handful of rays).
+
+    A ray from o meets face f's plane at t = (n_f . v0_f - n_f . o) / (n_f . d) = B_f - A_f . o,
+    with A_f = n_f / (n_f . d) and B_f = n_f . v0_f / (n_f . d) computed once per direction
+    (faces seen edge-on: NaN).
+    """
+
+    def __init__(self, caster: RayCaster, direction: np.ndarray):
+        self._run = caster._scene.run
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nd = caster.face_normals @ direction
+            self._a = np.where(nd[:, None] != 0, caster.face_normals / nd[:, None], np.nan)
+            self._b = np.where(nd != 0, caster._plane / nd, np.nan)
+        self._d32 = direction.astype(np.float32)
+        self._dirs = {}            # n -> (n, 3) float32 copies of the direction
+        self._faces = {}           # face -> (A_f, B_f) as Python floats
+
+    def distances(self, origins) -> list:
+        """Distances from each origin (rows of 3 floats) to the first hit, NaN on a miss."""
+        n = len(origins)
+        if not n:
+            return []
+        d32 = self._dirs.get(n)
+        if d32 is None:
+            d32 = self._dirs[n] = np.ascontiguousarray(np.tile(self._d32, (n, 1)))
+        faces = self._faces
+        out = []
+        for (ox, oy, oz), f in zip(origins, self._run(np.array(origins, dtype=np.float32), d32).tolist()):
+            if f < 0:
+                out.append(_NAN)
+                continue
+            row = faces.get(f)
+            if row is None:
+                row = faces[f] = (*self._a[f].tolist(), float(self._b[f]))
+            ax, ay, az, b = row
+            out.append(b - (ax * ox + ay * oy + az * oz))
+        return out

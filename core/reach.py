@@ -30,6 +30,8 @@ import scipy.sparse
 
 from .deformation import mesh_edges
 
+_sqrt = math.sqrt
+
 #: Neighbouring joints keep their rest distance within a factor 1 ± SPACING.
 SPACING = 0.5
 #: At its reach, a rigidly moved region stretches no edge past 1 + REACH.
@@ -87,34 +89,50 @@ class RegionReach:
 
     def limit_rows(self, rows) -> tuple:
         """(rows, factor) for joint positions as rows of 3 floats: the same object and 1.0
-        when within the limits, else new rows. Python floats: the region has a handful of
-        joints, and this runs on every sample."""
-        rest = self._rest
-        d = [(a[0] - b[0], a[1] - b[1], a[2] - b[2]) for a, b in zip(rows, rest)]
+        when within the limits, else new rows. Python floats in plain loops: the region has a
+        handful of joints, and this runs on every sample (sums run left to right from 0.0)."""
+        rest, jr, allowed = self._rest, self._joint_reach, self._allowed
+        d = []
+        sx = sy = sz = 0.0
+        for (ax, ay, az), (bx, by, bz) in zip(rows, rest):
+            x, y, z = ax - bx, ay - by, az - bz
+            d.append((x, y, z))
+            sx += x
+            sy += y
+            sz += z
         t = len(d)
-        mx = sum(x[0] for x in d) / t
-        my = sum(x[1] for x in d) / t
-        mz = sum(x[2] for x in d) / t
+        mx, my, mz = sx / t, sy / t, sz / t
         worst = 0.0                                   # spacing and spread: scale the spread
+        spread = jr is not None and t > 1
+        px = py = pz = 0.0
         for k, (x, y, z) in enumerate(d):
-            if self._joint_reach is not None and t > 1:
+            if spread:
                 ex, ey, ez = x - mx, y - my, z - mz
-                worst = max(worst, math.sqrt(ex * ex + ey * ey + ez * ez) / self._joint_reach[k])
-            if k and self._allowed is not None:
-                px, py, pz = d[k - 1]
+                v = _sqrt(ex * ex + ey * ey + ez * ez) / jr[k]
+                if v > worst:
+                    worst = v
+            if k and allowed is not None:
                 ex, ey, ez = x - px, y - py, z - pz
-                worst = max(worst, math.sqrt(ex * ex + ey * ey + ez * ez) / self._allowed[k - 1])
+                v = _sqrt(ex * ex + ey * ey + ez * ez) / allowed[k - 1]
+                if v > worst:
+                    worst = v
+            px, py, pz = x, y, z
         factor = 1.0
         if worst > 1.0:
             d = [(mx + (x - mx) / worst, my + (y - my) / worst, mz + (z - mz) / worst) for x, y, z in d]
             factor = 1.0 / worst
-        far = max(math.sqrt(x * x + y * y + z * z) for x, y, z in d) / self.reach
+        far = -1.0
+        for x, y, z in d:
+            v = _sqrt(x * x + y * y + z * z)
+            if v > far:
+                far = v
+        far /= self.reach
         if far > 1.0:
             d = [(x / far, y / far, z / far) for x, y, z in d]
             factor /= far
         if factor == 1.0:
             return rows, 1.0
-        return [(b[0] + x, b[1] + y, b[2] + z) for (x, y, z), b in zip(d, rest)], factor
+        return [(bx + x, by + y, bz + z) for (x, y, z), (bx, by, bz) in zip(d, rest)], factor
 
     def limit(self, positions) -> tuple:
         """(positions, factor): ``positions`` (t, 3) within the limits, and the factor by

@@ -5,7 +5,7 @@
 - :class:`ActiveStroke`: a stroke being drawn; turns each new sample into a tentative
   region state and joint positions (live feedback), and commits on pen-up. It talks to the
   session only through its public interface (``options``, ``caster``, ``character``,
-  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``deformation_space``,
+  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas``, ``deformation_space``,
   ``joints_for``, ``region_joints``, ``place``, ``nearest_region``).
 
 Edit points live in the space of the surface they were drawn on: canvas (x, y) for a 2D
@@ -125,7 +125,6 @@ class ActiveStroke:
         self._rows = None            # or (surface, canvas, edit point rows), not yet a RegionState
         self._hits = self._rays_py = None   # mesh samples / rays as Python rows
         self._expected_py = None     # ``expected`` as Python floats
-        self._map_src = self._map_rows = None   # the canvas map M in use, and as Python floats
         self.before = None
         self.prior = None
         self.old = None              # _OldCurve for partial redraws
@@ -405,12 +404,7 @@ class ActiveStroke:
         m = self.model
         drive = [rows[i] for i in m.drive_rows]
         if self.surface == "canvas":
-            hit = session.canvas_map(m, self.canvas.name)       # (a, f, rest depth); changes with d
-            if hit is not self._map_src:
-                self._map_src, self._map_rows = hit, tuple(v.tolist() for v in hit)
-            a, f, rest_depth = self._map_rows
-            session.place(m, session.hinged(m, mapping.canvas_to_joints(
-                session.caster, self.frame, a, f, drive, rest_depth, session.near, session.limiter(m))))
+            session.place(m, session.place_canvas(m, self.canvas.name, drive))
             self._rows = ("canvas", self.canvas.name, rows)
         else:
             session.place(m, session.hinged(m, session.mesh_joints(m, drive)))
