@@ -221,6 +221,51 @@ class Command:
 
 Event = StrokeSample | Command
 
+_FMAX = 1.7976931348623157e308
+_INT_MIN, _INT_MAX = fields.INT_MIN, fields.INT_MAX
+_SAMPLE_FIELDS = {f: None for f in StrokeSample.__dataclass_fields__}
+
+
+def _ident(v, default="default"):
+    """An optional id field in its plainest form (a non-empty str of at most MAX_ID_LEN, or
+    absent), else None."""
+    if v is None:
+        return default
+    if type(v) is str and 0 < len(v) <= MAX_ID_LEN:
+        return v
+    return None
+
+
+def _plain_canvas_sample(d):
+    """The StrokeSample of a canvas sample whose fields all come in their plainest form (the
+    stream of every tablet and mouse), or None to leave it to the full rules of
+    :func:`event_from_dict` -- which accept exactly what this accepts, and build the same
+    sample (tested). Per event at tablet rates, so no per-field function calls."""
+    t, x, y, stroke = d.get("t"), d.get("x"), d.get("y"), d.get("stroke")
+    if not (type(t) is float and 0.0 <= t <= _FMAX and type(x) is float and -1.0 <= x <= 2.0
+            and type(y) is float and -1.0 <= y <= 2.0 and type(stroke) is int
+            and _INT_MIN <= stroke <= _INT_MAX):
+        return None
+    phase, canvas = d.get("phase"), d.get("canvas")
+    if phase not in PHASES or type(phase) is not str or type(canvas) is not str \
+            or not 0 < len(canvas) <= MAX_ID_LEN or d.get("layout") not in (None, False):
+        return None
+    character, source = _ident(d.get("character")), _ident(d.get("source"))
+    pressure, tx, ty = d.get("pressure"), d.get("tilt_x"), d.get("tilt_y")
+    if character is None or source is None \
+            or not (pressure is None or (type(pressure) is float and 0.0 <= pressure <= 1.0)) \
+            or not (tx is None or (type(tx) is float and -90.0 <= tx <= 90.0)) \
+            or not (ty is None or (type(ty) is float and -90.0 <= ty <= 90.0)):
+        return None
+    sample = object.__new__(StrokeSample)
+    fields_ = sample.__dict__          # frozen: the fields are set once, here, as __init__ would
+    fields_.update(_SAMPLE_FIELDS)
+    fields_.update(t=t, stroke=stroke, phase=phase, surface="canvas", character=character,
+                   source=source, canvas=canvas, x=x, y=y, layout=False,
+                   pressure=1.0 if pressure is None else pressure,
+                   tilt_x=0.0 if tx is None else tx, tilt_y=0.0 if ty is None else ty)
+    return sample
+
 
 def event_from_dict(d) -> Event:
     """Validate a decoded event (from msgpack or JSON) and build it.
@@ -228,6 +273,15 @@ def event_from_dict(d) -> Event:
     Raises :class:`~core.errors.EventError` naming the first bad field. Unknown extra
     fields are ignored (outside tools may add their own).
     """
+    if type(d) is dict and d.get("surface") == "canvas" and d.get("kind") == "sample":
+        sample = _plain_canvas_sample(d)
+        if sample is not None:
+            return sample
+    return _checked_event(d)
+
+
+def _checked_event(d) -> Event:
+    """:func:`event_from_dict` by the full rules, field by field."""
     if not isinstance(d, dict):
         raise EventError("event", f"expected a map, got {type(d).__name__}")
     kind = d.get("kind")

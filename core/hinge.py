@@ -69,6 +69,11 @@ class HingeModel:
         self._e1 = tuple(float(x) for x in self.e1)
         self._e2 = tuple(float(x) for x in self.e2)
         self._c = tuple(float(x) for x in self.pivot)
+        self._axis = tuple(float(x) for x in self.axis)
+        self._rest = tuple(float(x) for x in self.rest)
+        self._carried_rest = [tuple(r) for r in self.carried_rest.tolist()]
+        self._carried_reach = self.carried_reach.tolist()
+        self._any_reach = bool(np.isfinite(self.carried_reach).any())
 
     def angle_of(self, p) -> float:
         """The hinge angle of a position (its projection on the hinge's circle)."""
@@ -81,15 +86,21 @@ class HingeModel:
         ``carried_positions`` (k, 3)) further than the reach its own region has left -- its
         reach minus how far its own stroke took it from rest -- but always at least a fifth of its
         reach (a lip drawn down does not lock the jaw). To first order in θ, a joint at p
-        moves by θ·|axis × (p − pivot)|."""
-        if not len(self.carried) or not np.isfinite(self.carried_reach).any():
+        moves by θ·|axis × (p − pivot)|. (Python floats: a few joints, on every turn.)"""
+        if not len(self.carried) or not self._any_reach:
             return theta
-        p = np.asarray(carried_positions, dtype=np.float64)
-        arm = np.linalg.norm(np.cross(self.axis, p - self.pivot), axis=1)
-        own = np.linalg.norm(p - self.carried_rest, axis=1)
-        left = np.maximum(self.carried_reach - own, 0.2 * self.carried_reach)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = float(np.min(np.where(arm > 0, left / arm, np.inf)))
+        ax, ay, az = self._axis
+        cx, cy, cz = self._c
+        room = math.inf
+        rows = carried_positions.tolist() if isinstance(carried_positions, np.ndarray) else carried_positions
+        for (px, py, pz), (rx, ry, rz), reach in zip(rows, self._carried_rest, self._carried_reach):
+            dx, dy, dz = px - cx, py - cy, pz - cz
+            ux, uy, uz = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+            arm = math.sqrt(ux * ux + uy * uy + uz * uz)
+            if arm > 0:
+                ox, oy, oz = px - rx, py - ry, pz - rz
+                left = max(reach - math.sqrt(ox * ox + oy * oy + oz * oz), 0.2 * reach)
+                room = min(room, left / arm)
         return math.copysign(min(abs(theta), room), theta)
 
     def on_arc(self, p) -> bool:
@@ -109,14 +120,41 @@ class HingeModel:
 
     def at(self, theta: float) -> np.ndarray:
         """(3,) the joint's position at angle θ."""
-        return self.rotate(theta, self.rest[None])[0]
+        return np.array(self._turned(theta, [self._rest])[0])
 
     def matrix(self, theta: float) -> np.ndarray:
-        return quaternion.to_matrix(quaternion.from_axis_angle(self.axis, theta))
+        """(3, 3) the rotation by θ about the axis (world from rest)."""
+        return np.array(self._matrix_rows(theta))
 
     def rotate(self, theta: float, points) -> np.ndarray:
         """(n, 3) points turned by θ about the hinge line."""
-        return (np.asarray(points, dtype=np.float64) - self.pivot) @ self.matrix(theta).T + self.pivot
+        rows = np.asarray(points, dtype=np.float64).reshape(-1, 3).tolist()
+        return np.array(self._turned(theta, rows), dtype=np.float64).reshape(-1, 3)
+
+    def _matrix_rows(self, theta: float) -> tuple:
+        """The rotation matrix of :func:`core.quaternion.to_matrix` (from_axis_angle(axis, θ))
+        as rows of Python floats: a turn is a handful of points, numpy's per-call cost would
+        dominate."""
+        ax, ay, az = self._axis
+        h = 0.5 * float(theta)
+        s = math.sin(h)
+        x, y, z, w = ax * s, ay * s, az * s, math.cos(h)
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / n, y / n, z / n, w / n
+        return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+                (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+                (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
+
+    def _turned(self, theta: float, rows) -> list:
+        """Rows of 3 floats turned by θ about the hinge line."""
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._matrix_rows(theta)
+        cx, cy, cz = self._c
+        out = []
+        for px, py, pz in rows:
+            dx, dy, dz = px - cx, py - cy, pz - cz
+            out.append((m00 * dx + m01 * dy + m02 * dz + cx, m10 * dx + m11 * dy + m12 * dz + cy,
+                        m20 * dx + m21 * dy + m22 * dz + cz))
+        return out
 
 
 def hinge_models(character) -> list:

@@ -10,6 +10,8 @@ vector without its outermost knot at each end::
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
@@ -88,3 +90,14 @@ class EPCurve:
         ep = self._ep.copy()
         ep[index] = point
         return EPCurve(ep)
+
+
+@functools.lru_cache(maxsize=64)
+def sample_matrix(edit_points: int, count: int) -> np.ndarray:
+    """(count, k) read-only: the curve through k edit points sampled at ``count`` parameters
+    evenly spaced (:meth:`EPCurve.sample`) is linear in the edit points, so
+    ``sample_matrix(k, count) @ ep`` samples it (to rounding) with one product instead of a
+    spline fit -- what a stroke does once at its pen-down for the region's old curve."""
+    m = EPCurve(np.eye(int(edit_points))).sample(int(count))
+    m.setflags(write=False)
+    return m

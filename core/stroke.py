@@ -23,6 +23,7 @@ array forms (tested).
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -80,13 +81,33 @@ def eq1_indices(n: int, count: int) -> np.ndarray:
 
 def arc_length_indices(samples: np.ndarray, fractions: np.ndarray) -> np.ndarray:
     """Fractional sample indices at the given fractions (in [0, 1]) of the polyline's length;
-    a zero-length stroke falls back to the same fractions of its index range."""
-    n = len(samples)
+    a zero-length stroke falls back to the same fractions of its index range
+    (:func:`arc_length_index_rows` on the polyline's cumulative lengths)."""
     seg = np.linalg.norm(np.diff(samples, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    if cum[-1] <= 0:
-        return fractions * (n - 1)
-    return np.interp(fractions * cum[-1], cum, np.arange(n, dtype=np.float64))
+    return np.array(arc_length_index_rows(cum.tolist(), np.asarray(fractions, dtype=np.float64).tolist()),
+                    dtype=np.float64)
+
+
+def arc_length_index_rows(cum: list, fractions: list) -> list:
+    """:func:`arc_length_indices` from a polyline's cumulative lengths ``cum`` (Python floats,
+    ``cum[0] = 0``, non-decreasing; one per sample): the index where the length reaches each
+    fraction of the whole, linear within a segment (a live stroke keeps ``cum`` as it grows)."""
+    n = len(cum)
+    total = cum[-1]
+    if total <= 0:
+        return [f * (n - 1) for f in fractions]
+    out = []
+    for f in fractions:
+        x = f * total
+        j = bisect.bisect_right(cum, x) - 1          # cum[j] <= x < cum[j + 1]
+        if j >= n - 1:
+            out.append(float(n - 1))
+        elif j < 0:
+            out.append(0.0)
+        else:
+            out.append(j + (x - cum[j]) / (cum[j + 1] - cum[j]))
+    return out
 
 
 def edit_point_indices(samples: np.ndarray, count: int, *, arc_length: bool = False,

@@ -20,9 +20,8 @@ import math
 
 import numpy as np
 
-from . import mapping, stroke as st
+from . import mapping, nurbs, stroke as st
 from .errors import StrokeError
-from .nurbs import EPCurve
 
 DENSE_PER_SPAN = 16
 ZERO3 = np.zeros(3)
@@ -84,20 +83,48 @@ class _Buffer:
         return self.a[:self.n]
 
 
+class _Samples(_Buffer):
+    """A stroke's samples: the array, the same as rows of Python floats, and the polyline's
+    cumulative length at each sample (what partial redraws read on every sample)."""
+
+    def __init__(self, dim: int):
+        super().__init__(dim)
+        self.rows = []
+        self.cum = []
+
+    def append(self, row):
+        row = tuple(row.tolist()) if isinstance(row, np.ndarray) else tuple(row)
+        super().append(row)
+        rows = self.rows
+        if not rows:
+            self.cum.append(0.0)
+        elif len(row) == 2:
+            (x, y), (px, py) = row, rows[-1]
+            self.cum.append(self.cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py)))
+        else:
+            (x, y, z), (px, py, pz) = row, rows[-1]
+            self.cum.append(self.cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py)
+                                                     + (z - pz) * (z - pz)))
+        rows.append(row)
+
+
 class _OldCurve:
     """The region's committed curve, densely sampled, for partial redraws."""
 
     def __init__(self, edit_points: np.ndarray):
         k = len(edit_points)
-        self.dense = EPCurve(edit_points).sample(DENSE_PER_SPAN * (k - 1) + 1)
+        self.dense = nurbs.sample_matrix(k, DENSE_PER_SPAN * (k - 1) + 1) @ np.asarray(edit_points, dtype=np.float64)
         seg = np.linalg.norm(np.diff(self.dense, axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(cum[-1])
         self.frac = cum / self.length if self.length > 0 else np.linspace(0, 1, len(cum))
         self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
+        self.ep_frac_rows = self.ep_frac.tolist()
+        self.edit_point_rows = [tuple(r) for r in np.asarray(edit_points, dtype=np.float64).tolist()]
 
     def locate(self, p):
-        """(distance to the curve, arc fraction of the closest dense point)."""
+        """(distance to the curve, arc fraction of the closest dense point) of a point (an
+        array or a row)."""
         diff = self.dense - p
         d2 = np.einsum("ij,ij->i", diff, diff)
         i = int(np.argmin(d2))
@@ -163,11 +190,11 @@ class ActiveStroke:
                 c = setup.canvas(ev.canvas)
             a.canvas = c
             a.frame = session.frame(c.name)
-            a.samples = _Buffer(2)
+            a.samples = _Samples(2)
             a._xs, a._ys = [], []
             a._set_region(session, c.region)
         else:
-            a.samples = _Buffer(3)
+            a.samples = _Samples(3)
             a.rays = _Buffer(6)
             a._hits, a._rays_py = [], []
             if ev.surface == "billboard" and ev.region is not None:
@@ -233,14 +260,14 @@ class ActiveStroke:
         self._ys.append(xy[1])
         if self.samples.n < 2:
             return False
-        ep = None
         if self.old is not None:
-            ep = self._partial(session, self.samples.view, self._lerp_points)
-        if ep is None:
-            if not session.options.arc_length:
-                return self._place_rows(session, st.eq1_rows_2d(
-                    self._xs, self._ys, self.model.count, self._expected_py if session.options.reorient else None))
-            ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
+            ep = self._partial(session, self._lerp_rows)
+            if ep is not None:
+                return self._place_rows(session, ep)
+        if not session.options.arc_length:
+            return self._place_rows(session, st.eq1_rows_2d(
+                self._xs, self._ys, self.model.count, self._expected_py if session.options.reorient else None))
+        ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
 
@@ -264,11 +291,13 @@ class ActiveStroke:
         if self.samples.n < 2:
             return False
         cast_at = lambda idx: self._cast_at(session, idx)  # noqa: E731
-        ep = None if self.old is None else self._partial(session, self.samples.view, cast_at)
-        if ep is None:
-            if not session.options.arc_length:
-                return self._place_rows(session, self._mesh_eq1(session))
-            ep = self._full_edit_points(session, self.samples.view, cast_at)
+        if self.old is not None:
+            ep = self._partial(session, cast_at)
+            if ep is not None:
+                return self._place_rows(session, ep)
+        if not session.options.arc_length:
+            return self._place_rows(session, self._mesh_eq1(session))
+        ep = np.array(self._full_edit_points(session, self.samples.view, cast_at), dtype=np.float64).reshape(-1, 3)
         self.state = RegionState("mesh", None, ep)
         return self._place(session)
 
@@ -284,7 +313,7 @@ class ActiveStroke:
         self.billboard = mapping.BillboardFrame(point, normal)
         pts = self.billboard.intersect(rays[:, :3], rays[:, 3:])
         self.surface = "billboard"
-        self.samples = _Buffer(3)
+        self.samples = _Samples(3)
         for q in pts[np.all(np.isfinite(pts), axis=1)]:
             self.samples.append(q)
         self.old = None
@@ -310,7 +339,7 @@ class ActiveStroke:
         if self.samples.n < 2:
             return False
         pts = self.samples.view
-        ep = self._edit_points(session, pts, self._lerp_points)
+        ep = self._full_edit_points(session, pts, self._lerp_points)
         mid = st.lerp(pts, np.array([(len(pts) - 1) / 2]))[0]
         prior = self.prior
         if prior.surface == "billboard" and prior.mid is not None:
@@ -327,34 +356,27 @@ class ActiveStroke:
     def _lerp_points(self, idx):
         return st.lerp(self.samples.view, idx)
 
-    def _cast_at(self, session, idx):
-        """Edit points on the mesh at fractional sample indices: the rays of the two
-        neighbouring samples are interpolated and cast, so every edit point lies on R_m
-        (where an interpolated ray misses, the nearer sample's hit is used)."""
-        hits = self._hits
-        rays = session.caster.cast_rows(st.lerp(self.rays.view, idx).tolist())
-        return np.array([p if p is not None else hits[min(round(v), len(hits) - 1)]  # np.rint's rounding
-                         for v, (p, _) in zip(idx.tolist(), rays)], dtype=np.float64).reshape(-1, 3)
+    def _lerp_rows(self, idx: list) -> list:
+        return st.lerp_rows(self.samples.rows, idx)
 
-    def _mesh_eq1(self, session) -> list:
-        """Eq. 1 edit points of a mesh stroke as rows, on Python floats: the rules of
-        :meth:`_full_edit_points` with :meth:`_cast_at` (``core.stroke``'s row forms, so the
-        same bits) for the handful of edit points of one sample."""
+    def _cast_at(self, session, idx) -> list:
+        """Edit points on the mesh at fractional sample indices (an array or a list), as rows:
+        the rays of the two neighbouring samples are interpolated and cast, so every edit
+        point lies on R_m (where an interpolated ray misses, the nearer sample's hit is used).
+        On Python floats (``core.stroke``'s row forms: the same bits as the array forms)."""
         hits = self._hits
         n = len(hits)
-        e = self._expected_py
-        reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
-        idx = st.eq1_index_rows(n, self.model.count, reverse)
-        return [p if p is not None else hits[min(round(v), n - 1)]
+        idx = idx.tolist() if isinstance(idx, np.ndarray) else idx
+        return [p if p is not None else hits[min(round(v), n - 1)]    # np.rint's rounding
                 for v, (p, _) in zip(idx, session.caster.cast_rows(st.lerp_rows(self._rays_py, idx)))]
 
-    def _edit_points(self, session, pts, points_at):
-        """Eq. 1 (or arc-length) edit points, re-oriented, or a partial redraw."""
-        if self.old is not None:
-            partial = self._partial(session, pts, points_at)
-            if partial is not None:
-                return partial
-        return self._full_edit_points(session, pts, points_at)
+    def _mesh_eq1(self, session) -> list:
+        """Eq. 1 edit points of a mesh stroke as rows: the rules of :meth:`_full_edit_points`
+        with :meth:`_cast_at`, on Python floats, for the handful of edit points of one sample."""
+        hits = self._hits
+        e = self._expected_py
+        reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
+        return self._cast_at(session, st.eq1_index_rows(len(hits), self.model.count, reverse))
 
     def _full_edit_points(self, session, pts, points_at):
         """Eq. 1 (or arc-length) edit points over the whole stroke, re-oriented."""
@@ -362,17 +384,19 @@ class ActiveStroke:
         return points_at(st.edit_point_indices(pts, self.model.count, arc_length=opts.arc_length,
                                                expected=self.expected if opts.reorient else None))
 
-    def _partial(self, session, pts, points_at):
+    def _partial(self, session, at_rows):
         """A stroke starting and ending near the region's curve replaces only that part:
         edit points whose place on the old curve lies between the stroke's ends move onto the
-        stroke (at the same fraction of its length); the others stay."""
+        stroke (at the same fraction of its length: ``at_rows`` of the fractional sample
+        indices); the others stay. Returns the edit points as rows, or None (a full redraw)."""
+        rows = self.samples.rows
         if self.samples.n == 2:                      # decided once, at the stroke's start
             self.tol = self._tolerance(session)
-            d_start, self.p_start = self.old.locate(pts[0])
+            d_start, self.p_start = self.old.locate(rows[0])
             self.starts_near = d_start <= self.tol
         if not self.starts_near:
             return None
-        d_end, p_b = self.old.locate(pts[-1])
+        d_end, p_b = self.old.locate(rows[-1])
         if d_end > self.tol:
             return None
         p_a = self.p_start
@@ -380,17 +404,19 @@ class ActiveStroke:
         lo_f, hi_f = (p_a, p_b) if forward else (p_b, p_a)
         if hi_f - lo_f <= 1e-9:
             return None
-        span = 1.0 / (len(self.old.ep_frac) - 1) / 2
+        ep_frac = self.old.ep_frac_rows
+        span = 1.0 / (len(ep_frac) - 1) / 2
         if lo_f <= span and hi_f >= 1 - span:
             return None                      # covers the whole curve: a full redraw
-        ep = self.prior.edit_points.copy()
-        inside = (self.old.ep_frac >= lo_f) & (self.old.ep_frac <= hi_f)
-        if not inside.any():
+        ep = list(self.old.edit_point_rows)
+        inside = [i for i, f in enumerate(ep_frac) if lo_f <= f <= hi_f]
+        if not inside:
             return ep
-        fr = (self.old.ep_frac[inside] - lo_f) / (hi_f - lo_f)
+        fr = [(ep_frac[i] - lo_f) / (hi_f - lo_f) for i in inside]
         if not forward:
-            fr = 1.0 - fr
-        ep[inside] = points_at(st.arc_length_indices(pts, fr))
+            fr = [1.0 - f for f in fr]
+        for i, p in zip(inside, at_rows(st.arc_length_index_rows(self.samples.cum, fr))):
+            ep[i] = p
         return ep
 
     def _place(self, session) -> bool:

@@ -102,3 +102,55 @@ def test_mesh_edit_points_per_sample_are_the_array_path(session, default_charact
             assert rows.tobytes() == want.tobytes(), i
         assert session.region_surface("lip_lower") == "mesh"
     assert checked == 2 * (n - 2)
+
+
+def _variants(rng):
+    """Canvas sample maps: plain ones, and each field in turn bent to an edge case."""
+    base = {"kind": "sample", "t": 0.5, "stroke": 3, "phase": "move", "surface": "canvas",
+            "canvas": "brow_l", "x": 0.3, "y": 0.6, "character": "lps", "source": "tablet-3"}
+    odd = {"t": [0, 0.0, -0.0, -1e-9, 1e308, float("inf"), float("nan"), True, "1", None, 2**70],
+           "stroke": [0, -1, 2**63 - 1, 2**63, -2**63, -2**63 - 1, 1.0, 1.5, True, None, "3"],
+           "phase": ["down", "up", "cancel", "hover", "", None, 1],
+           "canvas": ["", "x" * 128, "x" * 129, None, 3, "jaw"],
+           "x": [-1.0, 2.0, -1.0000001, 2.0000001, 0, 1, float("nan"), None, "0.5", True],
+           "y": [-1.0, 2.0, 2.5, 0, float("inf"), None],
+           "character": [None, "", "x" * 128, "x" * 129, 5, "default"],
+           "source": [None, "", "y" * 129, b"s", "pen"],
+           "pressure": [None, 0.0, 1.0, 1.5, -0.1, 0, 1, float("nan"), "1"],
+           "tilt_x": [None, -90.0, 90.0, 90.5, 45, "0"], "tilt_y": [None, 0.0, -91.0, 12],
+           "layout": [None, False, True, 0, 1, "yes"], "extra": [1, None, {"a": 1}]}
+    yield base
+    for key, values in odd.items():
+        for v in values:
+            d = dict(base)
+            d[key] = v
+            yield d
+    for _ in range(300):            # a few fields bent at once
+        d = dict(base)
+        for key in rng.choice(list(odd), size=3, replace=False):
+            values = odd[key]
+            d[key] = values[rng.integers(len(values))]
+        yield d
+
+
+def test_plain_canvas_samples_are_built_as_the_full_rules_build_them():
+    """``event_from_dict``'s fast path for plain canvas samples accepts exactly what the full
+    field-by-field rules accept and builds the same StrokeSample (values and types)."""
+    from core import events
+    from core.errors import EventError
+    rng = np.random.default_rng(11)
+    fast_taken = 0
+    for d in _variants(rng):
+        fast = events._plain_canvas_sample(d)
+        try:
+            full = events._checked_event(d)
+        except EventError:
+            assert fast is None, d
+            continue
+        if fast is None:
+            continue                         # left to the full rules: fine
+        fast_taken += 1
+        assert fast == full, d
+        assert [type(getattr(fast, f)) for f in events._SAMPLE_FIELDS] == \
+            [type(getattr(full, f)) for f in events._SAMPLE_FIELDS], d
+    assert fast_taken > 50
