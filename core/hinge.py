@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 
-from . import quaternion
 
 #: A position within this fraction of the radius of a hinge's circle is on its arc.
 ON_ARC = 1e-4
@@ -122,6 +121,28 @@ class HingeModel:
         """(3,) the joint's position at angle θ."""
         return np.array(self._turned(theta, [self._rest])[0])
 
+    def quaternion(self, theta: float) -> tuple:
+        """(x, y, z, w) the rotation by θ about the axis (``core.quaternion.from_axis_angle``)."""
+        ax, ay, az = self._axis
+        h = 0.5 * float(theta)
+        s = math.sin(h)
+        return (ax * s, ay * s, az * s, math.cos(h))
+
+    def turn(self, rows, limited: bool = True):
+        """The turn of the joints a hinge moves, from their positions ``rows`` (the joint's,
+        then the carried joints', rows of 3 floats): (θ, their turned positions as rows, the
+        quaternion), or None when θ is 0. ``limited``: the carried joints' reach holds θ back
+        (:meth:`carry_limit`)."""
+        theta = self.angle_of(rows[0])
+        if abs(theta) <= 1e-12:
+            return None
+        if limited and len(self.carried):
+            held = self.carry_limit(theta, rows[1:])
+            if held != theta:                # the joint goes back along its arc too
+                theta = held
+                return theta, self._turned(theta, [self._rest] + rows[1:]), self.quaternion(theta)
+        return theta, [tuple(rows[0])] + self._turned(theta, rows[1:]), self.quaternion(theta)
+
     def matrix(self, theta: float) -> np.ndarray:
         """(3, 3) the rotation by θ about the axis (world from rest)."""
         return np.array(self._matrix_rows(theta))
@@ -135,10 +156,7 @@ class HingeModel:
         """The rotation matrix of :func:`core.quaternion.to_matrix` (from_axis_angle(axis, θ))
         as rows of Python floats: a turn is a handful of points, numpy's per-call cost would
         dominate."""
-        ax, ay, az = self._axis
-        h = 0.5 * float(theta)
-        s = math.sin(h)
-        x, y, z, w = ax * s, ay * s, az * s, math.cos(h)
+        x, y, z, w = self.quaternion(theta)
         n = math.sqrt(x * x + y * y + z * z + w * w)
         x, y, z, w = x / n, y / n, z / n, w / n
         return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
@@ -187,5 +205,5 @@ def hinge_rotations(character, positions):
                 continue
             theta = h.angle_of(frame[h.joint])
             if abs(theta) > 1e-12:
-                q[f, h.joint] = q[f, h.carried] = quaternion.from_axis_angle(h.axis, theta)
+                q[f, h.joint] = q[f, h.carried] = h.quaternion(theta)
     return q.reshape(p.shape[:-1] + (4,))

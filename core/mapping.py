@@ -9,8 +9,11 @@
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from . import kernels
 from .errors import CoreError
 from .raycast import RayCaster
 
@@ -110,7 +113,7 @@ def canvas_to_joints(caster: RayCaster, frame: CanvasFrame, a, f, canvas_xy, res
 class CanvasPlacement:
     """The map from a region's canvas edit points to its joints on one canvas (§4.2.1): M, the
     in-plane point, the reach limits, the depth ray. Made once per map (it changes with d) and
-    used on every sample of a stroke, so its numbers are held as Python floats.
+    used on every sample of a stroke.
 
     Parameters
     ----------
@@ -119,62 +122,86 @@ class CanvasPlacement:
     a, f : (2,) the map M's coefficients (arrays, or Python floats)
     rest_depth : (t,) the joints' rest depth along ``view`` (used where the ray misses)
     near : float, a depth in front of the whole mesh along ``view``
-    limit : optional callable, rows of 3 floats -> (rows, factor): the region's reach limits
-        (``core.reach.RegionReach.limit_rows``), applied to the mapped joints at their rest
-        depth before the ray cast; it returns its argument itself (and 1.0) when nothing is
-        limited.
+    limit : optional ``core.reach.RegionReach``, the region's reach limits, applied to the
+        mapped joints at their rest depth before the ray cast.
 
     :meth:`joints` returns (t, 3) world positions -- x, y (along right/up) exactly as mapped
-    unless ``limit`` moved them -- and the limit's factor. The arithmetic runs on Python floats
-    (a handful of joints per call: numpy's per-call cost would dominate); each operation is
-    the one numpy would do, in the same order (tested bit for bit).
+    unless the limits moved them -- and the limits' factor (1.0: nothing limited). On a frame
+    whose right and up are coordinate axes (every front or side canvas) the arithmetic is
+    compiled (``core.kernels.canvas_origins`` / ``canvas_depths``): each world coordinate of
+    an in-plane point is then one product, which any matrix product rounds the same way. Other
+    frames, and an in-plane coordinate of exactly 0 (whose sign the matrix product decides),
+    take numpy's matrix product. Either way the result is the numpy formula's, bit for bit
+    (tested).
     """
 
     def __init__(self, caster: RayCaster, frame: CanvasFrame, a, f, rest_depth, near, limit=None):
         self.caster, self.frame, self.limit = caster, frame, limit
-        a0, a1 = a.tolist() if isinstance(a, np.ndarray) else a
-        f0, f1 = f.tolist() if isinstance(f, np.ndarray) else f
-        self._af = (float(a0), float(a1), float(f0), float(f1))
-        self._rest = [float(r) for r in (rest_depth.tolist() if isinstance(rest_depth, np.ndarray)
-                                         else rest_depth)]
+        a0, a1 = (a.tolist() if isinstance(a, np.ndarray) else a)
+        f0, f1 = (f.tolist() if isinstance(f, np.ndarray) else f)
+        self._af = np.array([a0, a1, f0, f1], dtype=np.float64)
+        self._rest = np.ascontiguousarray(rest_depth, dtype=np.float64).reshape(-1)
         self.near = float(near)
-        self._view = frame.view_rows
-        vx, vy, vz = self._view
-        self._front = (vx * self.near, vy * self.near, vz * self.near)
+        self._view = np.array(frame.view, dtype=np.float64)    # (kernels: writable arrays only)
+        self._front = np.array([v * self.near for v in frame.view_rows], dtype=np.float64)
         cols = frame.axis_columns
-        self._cols = None if cols is None else tuple(c or (0, 0.0) for c in cols)
+        self._cols = None
+        if cols is not None:
+            cols = [c or (0, 0.0) for c in cols]
+            self._cols = (np.array([r for r, _ in cols], dtype=np.int64),
+                          np.array([b for _, b in cols], dtype=np.float64))
         self._along = caster.along(frame.view)
+        if limit is None:
+            self._lim = (False, np.zeros((0, 3)), np.zeros(0), np.zeros(0), math.inf)
+        else:
+            self._lim = (True, limit.rest, limit.joint_reach_array, limit.allowed_array, limit.reach)
+        self._all = {}               # edit point count -> arange (every edit point drives)
+        self._scratch = {}           # joint count -> (in-plane points, ray origins): reused
 
-    def joints(self, canvas_xy) -> tuple:
-        """((t, 3) world joint positions, the reach factor: 1.0 when nothing was limited)."""
-        a0, a1, f0, f1 = self._af
-        xy = canvas_xy.tolist() if isinstance(canvas_xy, np.ndarray) else canvas_xy
-        mapped = [(x * a0 + f0, y * a1 + f1) for x, y in xy]
-        factor = 1.0
+    def joints(self, edit_points, drive=None) -> tuple:
+        """((t, 3) world joint positions, the reach factor: 1.0 when nothing was limited) for
+        canvas edit points (k, 2) (an array or rows), of which ``drive`` (int array; default
+        all) drive the joints in order."""
+        ep = edit_points
+        if not (isinstance(ep, np.ndarray) and ep.flags.writeable and ep.flags.c_contiguous
+                and ep.dtype == np.float64):
+            ep = np.array(ep, dtype=np.float64)
+        ep = ep.reshape(-1, 2)
+        if drive is None:
+            drive = self._all.get(len(ep))
+            if drive is None:
+                drive = self._all[len(ep)] = np.arange(len(ep), dtype=np.int64)
         if self._cols is not None:
-            (r0, b0), (r1, b1), (r2, b2) = self._cols
-            inplane = [(m[r0] * b0, m[r1] * b1, m[r2] * b2) for m in mapped]
-            if self.limit is not None:
-                held, factor = self._limited(inplane)
-                if held is not None:
-                    return self._on_mesh(held, exact=True), factor
-            out = self._on_mesh(inplane)
-            if out is not None:
+            t = len(drive)
+            scratch = self._scratch.get(t)
+            if scratch is None:
+                scratch = self._scratch[t] = (np.empty((t, 3)), np.empty((t, 3), dtype=np.float32))
+            inplane, origins = scratch
+            limited, rest, jr, allowed, reach = self._lim
+            factor, exact = kernels.canvas_origins(ep, drive, self._af, self._cols[0], self._cols[1],
+                                                   self._view, self._rest, self._front, limited, rest,
+                                                   jr, allowed, reach, inplane, origins)
+            out = np.empty((t, 3))
+            if kernels.canvas_depths(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
+                                     inplane, self._front, self._view, self._rest, self.near, exact, out):
                 return out, factor
         # the general frame (or a coordinate that came out exactly 0, whose sign the matrix
         # product decides): numpy's matrix product
+        a0, a1, f0, f1 = self._af.tolist()
+        mapped = [(x * a0 + f0, y * a1 + f1) for x, y in ep[drive].tolist()]
         inplane = (np.array(mapped, dtype=np.float64).reshape(-1, 2) @ self.frame.basis[:2]).tolist()
+        factor = 1.0
         if self.limit is not None:
             held, factor = self._limited(inplane)
             inplane = held or inplane
-        return self._on_mesh(inplane, exact=True), factor
+        return self._on_mesh(inplane), factor
 
     def _limited(self, inplane):
         """(the in-plane joints after the limit, or None when it left them as they are; its
         factor): the limit sees them at their rest depth."""
-        vx, vy, vz = self._view
-        at_rest = [(x + r * vx, y + r * vy, z + r * vz) for (x, y, z), r in zip(inplane, self._rest)]
-        held, factor = self.limit(at_rest)
+        vx, vy, vz = self.frame.view_rows
+        at_rest = [(x + r * vx, y + r * vy, z + r * vz) for (x, y, z), r in zip(inplane, self._rest.tolist())]
+        held, factor = self.limit.limit_rows(at_rest)
         if held is at_rest:
             return None, factor
         out = []
@@ -183,25 +210,17 @@ class CanvasPlacement:
             out.append((x - k * vx, y - k * vy, z - k * vz))
         return out, factor
 
-    def _on_mesh(self, inplane, exact=False):
-        """The depth step: cast along ``view`` from in front of the mesh; the hit's depth, or
-        the rest depth where the ray misses. Unless ``exact``, returns None when a coordinate
-        is exactly 0 (its sign would depend on how ``inplane`` was made)."""
-        vx, vy, vz = self._view
-        nx, ny, nz = self._front
+    def _on_mesh(self, inplane):
+        """The depth step on rows: cast along ``view`` from in front of the mesh; the hit's
+        depth, or the rest depth where the ray misses."""
+        vx, vy, vz = self.frame.view_rows
+        nx, ny, nz = self._front.tolist()
         near = self.near
         origins = [(x + nx, y + ny, z + nz) for x, y, z in inplane]
-        if not exact:
-            for o in origins:
-                if 0.0 in o:
-                    return None
         out = []
-        for (x, y, z), t, r in zip(inplane, self._along.distances(origins), self._rest):
+        for (x, y, z), t, r in zip(inplane, self._along.distances(origins), self._rest.tolist()):
             depth = r if t != t else near + t                          # NaN: the ray missed
-            p = (x + depth * vx, y + depth * vy, z + depth * vz)
-            if not exact and 0.0 in p:
-                return None
-            out.append(p)
+            out.append((x + depth * vx, y + depth * vy, z + depth * vz))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 

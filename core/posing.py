@@ -173,6 +173,7 @@ class PosingSession:
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
         self._turns: dict = {}      # hinge index -> (its joints' positions, its turn): see _turn
+        self._identity = quaternion.identity(len(rest))
         self._rest_normals: dict = {}
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
         self.limited: dict = {}
@@ -232,37 +233,26 @@ class PosingSession:
         this hinge turned (read-only)), or None when it does not turn. Most samples move other
         regions, so the result is kept until the joint or the joints it carries move (the
         same numbers)."""
-        key = p.take(h.moved, axis=0).tobytes()
+        moved = p.take(h.moved, axis=0)
+        key = moved.tobytes()
         cached = self._turns.get(i)
         if cached is not None and cached[0] == key:
             return cached[1]
-        theta = h.angle_of(p[h.joint])
-        if abs(theta) <= 1e-12:
+        turn = h.turn(moved.tolist(), bool(self._limits))
+        if turn is None:
             turned = None
         else:
-            joint = p[h.joint].copy()
-            if len(h.carried) and self._limits:
-                held = h.carry_limit(theta, p[h.carried])
-                if held != theta:
-                    theta = held
-                    joint = h.at(theta)
-            rows = np.empty((len(h.moved), 3))
-            rows[0] = joint
-            if len(h.carried):
-                rows[1:] = h.rotate(theta, p[h.carried])
-            q = quaternion.from_axis_angle(h.axis, theta)
-            alone = quaternion.identity(len(p))
+            _, rows, q = turn
+            alone = self._identity.copy()
             alone[h.moved] = q
             alone.setflags(write=False)
-            turned = (rows, q, alone)
+            turned = (np.array(rows, dtype=np.float64), q, alone)
         self._turns[i] = (key, turned)
         return turned
 
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()
-        p.setflags(write=False)
-        if rot is not None:
-            rot.setflags(write=False)
+        p.setflags(write=False)          # (rot: read-only already, see _turn)
         return Pose(self.character.name, float(t), p, tuple(changed), rot)
 
     def displacement(self, region: str) -> np.ndarray:
@@ -314,7 +304,7 @@ class PosingSession:
 
     def place(self, m: RegionModel, positions) -> None:
         """Set the region's joints (live feedback of a stroke; the stroke owns the region)."""
-        self._positions[m.joints] = positions
+        self._positions[m.index] = positions
 
     def nearest_region(self, p, normal=None) -> str:
         """The region owning the joint nearest to p (§4.1; in-plane distance when a plane
@@ -413,10 +403,10 @@ class PosingSession:
         return p
 
     def place_canvas(self, m: RegionModel, canvas: str, edit_points) -> np.ndarray:
-        """(t, 3) a region's joints for its driving canvas edit points (an array or rows):
-        M, the reach limits (their factor recorded in :attr:`limited`), the depth ray and the
-        hinges -- the per-sample path of canvas strokes."""
-        joints, factor = self._canvas_map(m, canvas)[3].joints(edit_points)
+        """(t, 3) a region's joints for its canvas edit points (k, 2) (an array or rows; the
+        region's ``drive`` ones drive the joints): M, the reach limits (their factor recorded in
+        :attr:`limited`), the depth ray and the hinges -- the per-sample path of canvas strokes."""
+        joints, factor = self._canvas_map(m, canvas)[3].joints(edit_points, m.drive)
         if factor < 1.0:
             self.limited[m.name] = factor
         elif self.limited:
@@ -424,11 +414,19 @@ class PosingSession:
         return self.hinged(m, joints)
 
     def mesh_joints(self, m: RegionModel, points):
-        """Joints of a mesh curve's driving edit points (on R_m): within reach, back on R_m
-        where the limits moved them."""
-        points = np.asarray(points, dtype=np.float64)
-        placed = self.limit(m, points)
-        return points if placed is points else self._onto_surface(m, placed)
+        """Joints of a mesh curve's driving edit points (on R_m; an array or rows): within
+        reach, back on R_m where the limits moved them. (t, 3) array."""
+        lim = self._limits.get(m.name)
+        if lim is None:
+            return np.array(points, dtype=np.float64).reshape(-1, 3)
+        rows = points.tolist() if isinstance(points, np.ndarray) else points
+        held, factor = lim.limit_rows(rows)
+        if factor < 1.0:
+            self.limited[m.name] = factor
+        else:
+            self.limited.pop(m.name, None)
+        return np.array(rows if held is rows else self._onto_surface(m, held),
+                        dtype=np.float64).reshape(-1, 3)
 
     def _region_joints(self, m: RegionModel, state: RegionState) -> np.ndarray:
         if state.surface is None:
@@ -436,7 +434,7 @@ class PosingSession:
             return m.rest
         ep = state.edit_points[m.drive]
         if state.surface == "canvas":
-            joints, factor = self._canvas_map(m, state.canvas)[3].joints(ep)
+            joints, factor = self._canvas_map(m, state.canvas)[3].joints(state.edit_points, m.drive)
             if factor < 1.0:
                 self.limited[m.name] = factor
             else:
@@ -449,16 +447,17 @@ class PosingSession:
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
         return self.limit(m, placed + state.offset)
 
-    def _onto_surface(self, m: RegionModel, points) -> np.ndarray:
-        """Mesh joints the reach limits pulled back, put on R_m again: a ray along minus each
-        joint's rest surface normal, from a little outside (the tangent step with the rest
-        normal, one embree query); where it misses the point stays."""
+    def _onto_surface(self, m: RegionModel, rows) -> list:
+        """Mesh joints the reach limits pulled back (rows of 3 floats), put on R_m again: a ray
+        along minus each joint's rest surface normal, from a little outside (the tangent step
+        with the rest normal, one embree query); where it misses the point stays."""
         normals = self._rest_normals.get(m.name)
         if normals is None:
-            normals = self._rest_normals[m.name] = self.caster.nearest(m.rest)[2]
+            normals = self._rest_normals[m.name] = [tuple(n) for n in self.caster.nearest(m.rest)[2].tolist()]
         offset = self.options.tangent_offset * self.scale
-        hits, faces = self.caster.cast(points + normals * offset, -normals)
-        return np.where((faces >= 0)[:, None], hits, points)
+        rays = [(x + nx * offset, y + ny * offset, z + nz * offset, -nx, -ny, -nz)
+                for (x, y, z), (nx, ny, nz) in zip(rows, normals)]
+        return [p if p is not None else q for q, (p, _) in zip(rows, self.caster.cast_rows(rays))]
 
     def limit(self, m: RegionModel, positions) -> np.ndarray:
         """A region's joint positions within reach (``core/reach.py``); records the factor in
@@ -483,8 +482,7 @@ class PosingSession:
             a, f = frame.map_coefficients(mapping.deformation_space(m.box, self._d[m.name]))
             depth = m.rest @ frame.view
             lim = self._limits.get(m.name)
-            placement = mapping.CanvasPlacement(self.caster, frame, a, f, depth, self._near,
-                                                None if lim is None else lim.limit_rows)
+            placement = mapping.CanvasPlacement(self.caster, frame, a, f, depth, self._near, lim)
             hit = self._maps[key] = (a, f, depth, placement)
         return hit
 

@@ -202,11 +202,21 @@ class RaysAlong:
         self._run = caster._scene.run
         with np.errstate(divide="ignore", invalid="ignore"):
             nd = caster.face_normals @ direction
-            self._a = np.where(nd[:, None] != 0, caster.face_normals / nd[:, None], np.nan)
-            self._b = np.where(nd != 0, caster._plane / nd, np.nan)
+            #: (F, 3) A_f and (F,) B_f (not to be written)
+            self.coeff_a = np.ascontiguousarray(np.where(nd[:, None] != 0, caster.face_normals / nd[:, None], np.nan))
+            self.coeff_b = np.ascontiguousarray(np.where(nd != 0, caster._plane / nd, np.nan))
         self._d32 = direction.astype(np.float32)
         self._dirs = {}            # n -> (n, 3) float32 copies of the direction
         self._faces = {}           # face -> (A_f, B_f) as Python floats
+
+    def faces(self, origins32) -> np.ndarray:
+        """(n,) int32: the face each ray from ``origins32`` ((n, 3) float32) hits first, -1
+        on a miss (one embree call)."""
+        n = len(origins32)
+        d32 = self._dirs.get(n)
+        if d32 is None:
+            d32 = self._dirs[n] = np.ascontiguousarray(np.tile(self._d32, (n, 1)))
+        return self._run(origins32, d32)
 
     def distances(self, origins) -> list:
         """Distances from each origin (rows of 3 floats) to the first hit, NaN on a miss."""
@@ -224,7 +234,7 @@ class RaysAlong:
                 continue
             row = faces.get(f)
             if row is None:
-                row = faces[f] = (*self._a[f].tolist(), float(self._b[f]))
+                row = faces[f] = (*self.coeff_a[f].tolist(), float(self.coeff_b[f]))
             ax, ay, az, b = row
             out.append(b - (ax * ox + ay * oy + az * oz))
         return out

@@ -19,18 +19,16 @@ or tears the skinned surface. Two load-time limits keep every joint *within reac
   (nor shrinks to nothing). Where a pose breaks it, the whole displacement is scaled down.
 
 Both limits cost a few operations on the region's t joints per pose (the slopes are computed
-when the session is made), and a pose within them is returned unchanged, bit for bit.
+when the session is made; the arithmetic is compiled: ``core.kernels.reach_limit``), and a
+pose within them is returned unchanged, bit for bit.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import scipy.sparse
 
+from . import kernels
 from .deformation import mesh_edges
-
-_sqrt = math.sqrt
 
 #: Neighbouring joints keep their rest distance within a factor 1 ± SPACING.
 SPACING = 0.5
@@ -79,9 +77,12 @@ class RegionReach:
         self.allowed = spacing * gap if len(gap) else None      # (t-1,) per neighbour pair
         if self.allowed is not None and np.any(self.allowed <= 0):
             self.allowed = np.where(self.allowed > 0, self.allowed, np.inf)
-        self._rest = self.rest.tolist()
-        self._allowed = None if self.allowed is None else self.allowed.tolist()
-        self._joint_reach = None if self.joint_reach is None else self.joint_reach.tolist()
+        # the same as arrays for the compiled limit (empty: no such limit)
+        self.rest = np.ascontiguousarray(self.rest)
+        self.joint_reach_array = np.ascontiguousarray(
+            np.zeros(0) if self.joint_reach is None else self.joint_reach, dtype=np.float64)
+        self.allowed_array = np.ascontiguousarray(
+            np.zeros(0) if self.allowed is None else self.allowed, dtype=np.float64)
 
     def within(self, positions) -> bool:
         """Whether ``positions`` (t, 3) keep every limit."""
@@ -89,50 +90,14 @@ class RegionReach:
 
     def limit_rows(self, rows) -> tuple:
         """(rows, factor) for joint positions as rows of 3 floats: the same object and 1.0
-        when within the limits, else new rows. Python floats in plain loops: the region has a
-        handful of joints, and this runs on every sample (sums run left to right from 0.0)."""
-        rest, jr, allowed = self._rest, self._joint_reach, self._allowed
-        d = []
-        sx = sy = sz = 0.0
-        for (ax, ay, az), (bx, by, bz) in zip(rows, rest):
-            x, y, z = ax - bx, ay - by, az - bz
-            d.append((x, y, z))
-            sx += x
-            sy += y
-            sz += z
-        t = len(d)
-        mx, my, mz = sx / t, sy / t, sz / t
-        worst = 0.0                                   # spacing and spread: scale the spread
-        spread = jr is not None and t > 1
-        px = py = pz = 0.0
-        for k, (x, y, z) in enumerate(d):
-            if spread:
-                ex, ey, ez = x - mx, y - my, z - mz
-                v = _sqrt(ex * ex + ey * ey + ez * ez) / jr[k]
-                if v > worst:
-                    worst = v
-            if k and allowed is not None:
-                ex, ey, ez = x - px, y - py, z - pz
-                v = _sqrt(ex * ex + ey * ey + ez * ez) / allowed[k - 1]
-                if v > worst:
-                    worst = v
-            px, py, pz = x, y, z
-        factor = 1.0
-        if worst > 1.0:
-            d = [(mx + (x - mx) / worst, my + (y - my) / worst, mz + (z - mz) / worst) for x, y, z in d]
-            factor = 1.0 / worst
-        far = -1.0
-        for x, y, z in d:
-            v = _sqrt(x * x + y * y + z * z)
-            if v > far:
-                far = v
-        far /= self.reach
-        if far > 1.0:
-            d = [(x / far, y / far, z / far) for x, y, z in d]
-            factor /= far
+        when within the limits, else new rows (``core.kernels.reach_limit``)."""
+        pos = np.array(rows, dtype=np.float64).reshape(-1, 3)
+        out = np.empty_like(pos)
+        factor = kernels.reach_limit(pos, self.rest, self.joint_reach_array, self.allowed_array,
+                                     self.reach, out)
         if factor == 1.0:
             return rows, 1.0
-        return [(bx + x, by + y, bz + z) for (x, y, z), (bx, by, bz) in zip(d, rest)], factor
+        return out.tolist(), factor
 
     def limit(self, positions) -> tuple:
         """(positions, factor): ``positions`` (t, 3) within the limits, and the factor by

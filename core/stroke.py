@@ -17,7 +17,7 @@ A stroke drawn against its region's joint order is read backwards (:func:`agains
 These are the rules the posing session runs (``core.surfaces``): :func:`edit_point_indices`
 for mesh and billboard strokes and, on a canvas, :func:`eq1_points_2d` (eq. 1 on Python
 floats, bit-identical to :func:`edit_points`) -- there is no second copy. The per-sample
-paths run the same rules on Python floats (:func:`eq1_rows_2d`; on the mesh
+paths run the same rules compiled (:func:`eq1_sampled_2d`) or on Python floats (on the mesh
 :func:`eq1_index_rows`, :func:`lerp_rows`, :func:`against_order_rows`), bit-identical to the
 array forms (tested).
 """
@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from . import kernels
 from .errors import CoreError
 
 MIN_EDIT_POINTS = 3
@@ -156,25 +157,27 @@ def arc_length_edit_points(samples, count: int) -> np.ndarray:
 
 def eq1_points_2d(xs: list, ys: list, count: int, expected=None) -> np.ndarray:
     """:func:`edit_points` with the :func:`against_order` rule on 2D samples given as Python
-    floats: the same operations in the same order (so the same bits), without numpy's
-    per-call cost on a handful of points. ``(count, 2)`` array of :func:`eq1_rows_2d`.
+    floats: the same operations in the same order (so the same bits), compiled
+    (:func:`eq1_sampled_2d`). ``(count, 2)`` array.
 
     ``xs``, ``ys`` : the n >= 2 samples' coordinates; ``expected`` : (2,) or None.
     """
-    return np.array(eq1_rows_2d(xs, ys, count, expected))
+    s = np.column_stack([np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)])
+    reverse = expected is not None and against_order_2d(s[0].tolist(), s[-1].tolist(), expected)
+    return eq1_sampled_2d(s, len(s), count, reverse)
 
 
-def eq1_rows_2d(xs: list, ys: list, count: int, expected=None) -> list:
-    """:func:`eq1_points_2d` as rows [(x, y)] (what the session's canvas strokes run per sample)."""
-    n = len(xs)
-    reverse = (expected is not None
-               and (xs[-1] - xs[0]) * expected[0] + (ys[-1] - ys[0]) * expected[1] < 0.0)
-    out = []
-    for v in eq1_index_rows(n, count, reverse):
-        lo = min(int(v), n - 2)
-        f = v - lo
-        x0, y0 = xs[lo], ys[lo]
-        out.append((x0 + (xs[lo + 1] - x0) * f, y0 + (ys[lo + 1] - y0) * f))
+def against_order_2d(first, last, expected) -> bool:
+    """:func:`against_order` on a 2D stroke's first and last samples (rows of Python floats)."""
+    return (last[0] - first[0]) * expected[0] + (last[1] - first[1]) * expected[1] < 0.0
+
+
+def eq1_sampled_2d(samples: np.ndarray, n: int, count: int, reverse: bool) -> np.ndarray:
+    """(count, 2) eq. 1 edit points of the first ``n`` (>= 2) rows of ``samples`` (N, 2),
+    read from the stroke's end when ``reverse`` -- what a canvas stroke runs per sample
+    (``core.kernels.eq1_points_2d``)."""
+    out = np.empty((count, 2))
+    kernels.eq1_points_2d(samples, n, count, reverse, out)
     return out
 
 

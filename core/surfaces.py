@@ -44,6 +44,10 @@ class RegionModel:
         self.drive = st.joint_edit_points(t, self.two_joint_ends)
         self.direction = self.rest[-1] - self.rest[0] if t >= 2 else None
         self.drive_rows = self.drive.tolist()      # the same, as Python ints (per-sample paths)
+        j = self.joints
+        #: the joints as a slice when they are consecutive in rig order (a cheaper index)
+        self.index = (slice(int(j[0]), int(j[-1]) + 1) if t and np.array_equal(j, np.arange(j[0], j[0] + t))
+                      else j)
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,16 +124,18 @@ class _OldCurve:
         self.frac = cum / self.length if self.length > 0 else np.linspace(0, 1, len(cum))
         self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
         self.ep_frac_rows = self.ep_frac.tolist()
+        self._half_qq = 0.5 * np.einsum("ij,ij->i", self.dense, self.dense)
+        self._dense_rows = self.dense.tolist()
+        self._frac_rows = self.frac.tolist()
         self.edit_point_rows = [tuple(r) for r in np.asarray(edit_points, dtype=np.float64).tolist()]
 
     def locate(self, p):
         """(distance to the curve, arc fraction of the closest dense point) of a point (an
-        array or a row)."""
-        diff = self.dense - p
-        d2 = np.einsum("ij,ij->i", diff, diff)
-        i = int(np.argmin(d2))
-        return float(np.sqrt(d2[i])), float(self.frac[i])
-
+        array or a row). The closest point minimises |q|^2/2 - q.p (one matrix-vector product
+        over the dense points); its distance is then computed directly."""
+        i = int(np.argmin(self._half_qq - self.dense @ np.asarray(p, dtype=np.float64)))
+        d = [a - b for a, b in zip(self._dense_rows[i], p)]
+        return math.sqrt(sum(c * c for c in d)), self._frac_rows[i]
 
 class ActiveStroke:
     """A stroke being drawn on one surface."""
@@ -145,7 +151,6 @@ class ActiveStroke:
         self.billboard = None        # the BillboardFrame of a billboard stroke
         self.filter = None
         self.samples = None          # _Buffer of points in the surface's space
-        self._xs = self._ys = None   # canvas samples as Python floats (the eq. 1 fast path)
         self.rays = None             # _Buffer of (origin, direction) of mesh samples
         self.inside = 0              # samples that were on the surface
         self._state = None           # the tentative RegionState (see ``state``)
@@ -191,7 +196,6 @@ class ActiveStroke:
             a.canvas = c
             a.frame = session.frame(c.name)
             a.samples = _Samples(2)
-            a._xs, a._ys = [], []
             a._set_region(session, c.region)
         else:
             a.samples = _Samples(3)
@@ -256,8 +260,6 @@ class ActiveStroke:
         if self.filter is not None:
             xy = self.filter(ev.t, xy)
         self.samples.append(xy)
-        self._xs.append(xy[0])
-        self._ys.append(xy[1])
         if self.samples.n < 2:
             return False
         if self.old is not None:
@@ -265,8 +267,11 @@ class ActiveStroke:
             if ep is not None:
                 return self._place_rows(session, ep)
         if not session.options.arc_length:
-            return self._place_rows(session, st.eq1_rows_2d(
-                self._xs, self._ys, self.model.count, self._expected_py if session.options.reorient else None))
+            e = self._expected_py if session.options.reorient else None
+            rows = self.samples.rows
+            reverse = e is not None and st.against_order_2d(rows[0], rows[-1], e)
+            return self._place_rows(session, st.eq1_sampled_2d(self.samples.a, self.samples.n,
+                                                               self.model.count, reverse))
         ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
@@ -428,12 +433,11 @@ class ActiveStroke:
         """:meth:`_place` for edit points given as rows (canvas or mesh): the state keeps the
         rows until it is read; the joints are what ``session.joints_for`` gives for them."""
         m = self.model
-        drive = [rows[i] for i in m.drive_rows]
         if self.surface == "canvas":
-            session.place(m, session.place_canvas(m, self.canvas.name, drive))
+            session.place(m, session.place_canvas(m, self.canvas.name, rows))
             self._rows = ("canvas", self.canvas.name, rows)
         else:
-            session.place(m, session.hinged(m, session.mesh_joints(m, drive)))
+            session.place(m, session.hinged(m, session.mesh_joints(m, [rows[i] for i in m.drive_rows])))
             self._rows = ("mesh", None, rows)
         return True
 

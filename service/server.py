@@ -361,8 +361,13 @@ class PosingServer:
             changed = tuple(sorted(b.changed, key=lambda r: order.get(r, len(order))))
             b.seq = self._publish_all(b.slot, b.t, b.ts, dataclasses.replace(b.pose, changed=changed))
         echoes, self._batch_echoes = self._batch_echoes, []
+        wanted = {}                           # character -> echo_wanted, once per batch
         for slot, event, ts, seq, rejected in echoes:
-            self._echo(slot, event, ts, seq.seq if isinstance(seq, _Batched) else seq, rejected)
+            w = wanted.get(slot.name)
+            if w is None:
+                w = wanted[slot.name] = self.echo_wanted(slot.name)
+            if w:
+                self._echo(slot, event, ts, seq.seq if isinstance(seq, _Batched) else seq, rejected)
         if self._batch_t0:
             now = time.perf_counter()
             self.processing.extend(now - t0 for t0 in self._batch_t0)

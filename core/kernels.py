@@ -1,0 +1,223 @@
+"""Compiled per-sample arithmetic: the reach limits and a canvas sample's joints.
+
+Every stroke sample runs these on a handful of joints. In Python each float operation costs
+an interpreter step and in numpy each call costs a microsecond, so the per-sample paths were
+bound by overhead, not arithmetic; numba compiles these loops once (cached on disk beside
+this file, or in numba's user cache where that is not writable).
+
+The arithmetic is plain IEEE double precision, each operation the one the numpy formulas do
+in the same order (no fast-math: no reassociation, no fused multiply-add), so the results are
+the same bits on every run and every machine; ``tests/core/test_per_sample_paths.py`` holds
+them to the numpy formulas.
+
+Arrays in, arrays out (preallocated by the caller); scalars are float64 / int64.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_CACHE = dict(cache=True, nogil=True)
+
+
+@njit(**_CACHE)
+def reach_limit(pos, rest, joint_reach, allowed, reach, out):
+    """The reach limits of one region (``core.reach``): ``pos`` (t, 3) joint positions; when a
+    limit is broken, the limited positions go to ``out`` (t, 3). Returns the factor by which
+    the displacement was scaled (1.0: within the limits, ``out`` untouched).
+
+    ``joint_reach`` (t,) or empty (no spread limit); ``allowed`` (t - 1,) or empty (no
+    spacing limit); ``reach`` ρ_R (inf: none)."""
+    t = pos.shape[0]
+    d = np.empty((t, 3))
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    for k in range(t):
+        x = pos[k, 0] - rest[k, 0]
+        y = pos[k, 1] - rest[k, 1]
+        z = pos[k, 2] - rest[k, 2]
+        d[k, 0] = x
+        d[k, 1] = y
+        d[k, 2] = z
+        sx += x
+        sy += y
+        sz += z
+    mx = sx / t
+    my = sy / t
+    mz = sz / t
+    worst = 0.0                                   # spacing and spread: scale the spread
+    spread = joint_reach.shape[0] > 0 and t > 1
+    spacing = allowed.shape[0] > 0
+    for k in range(t):
+        x = d[k, 0]
+        y = d[k, 1]
+        z = d[k, 2]
+        if spread:
+            ex = x - mx
+            ey = y - my
+            ez = z - mz
+            v = math.sqrt(ex * ex + ey * ey + ez * ez) / joint_reach[k]
+            if v > worst:
+                worst = v
+        if k > 0 and spacing:
+            ex = x - d[k - 1, 0]
+            ey = y - d[k - 1, 1]
+            ez = z - d[k - 1, 2]
+            v = math.sqrt(ex * ex + ey * ey + ez * ez) / allowed[k - 1]
+            if v > worst:
+                worst = v
+    factor = 1.0
+    if worst > 1.0:
+        for k in range(t):
+            d[k, 0] = mx + (d[k, 0] - mx) / worst
+            d[k, 1] = my + (d[k, 1] - my) / worst
+            d[k, 2] = mz + (d[k, 2] - mz) / worst
+        factor = 1.0 / worst
+    far = -1.0
+    for k in range(t):
+        x = d[k, 0]
+        y = d[k, 1]
+        z = d[k, 2]
+        v = math.sqrt(x * x + y * y + z * z)
+        if v > far:
+            far = v
+    far /= reach
+    if far > 1.0:
+        for k in range(t):
+            d[k, 0] = d[k, 0] / far
+            d[k, 1] = d[k, 1] / far
+            d[k, 2] = d[k, 2] / far
+        factor /= far
+    if factor != 1.0:
+        for k in range(t):
+            out[k, 0] = rest[k, 0] + d[k, 0]
+            out[k, 1] = rest[k, 1] + d[k, 1]
+            out[k, 2] = rest[k, 2] + d[k, 2]
+    return factor
+
+
+@njit(**_CACHE)
+def eq1_points_2d(samples, n, count, reverse, out):
+    """Eq. 1 on the first ``n`` rows of ``samples`` (N, 2): ``count`` edit points into ``out``
+    (count, 2), read from the stroke's end when ``reverse`` (``core.stroke.eq1_sampled_2d``)."""
+    for i in range(count):
+        v = i * (n - 1) / (count - 1)
+        if reverse:
+            v = (n - 1) - v
+        lo = min(int(v), n - 2)
+        f = v - lo
+        x0 = samples[lo, 0]
+        y0 = samples[lo, 1]
+        out[i, 0] = x0 + (samples[lo + 1, 0] - x0) * f
+        out[i, 1] = y0 + (samples[lo + 1, 1] - y0) * f
+
+
+@njit(**_CACHE)
+def canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front,
+                   limited, rest, joint_reach, allowed, reach, inplane, origins32):
+    """The first half of a canvas sample's joints (``core.mapping.CanvasPlacement``) on an
+    axis-aligned frame: M, the in-plane point, the reach limits (when ``limited``), and the
+    depth rays' origins.
+
+    ``ep`` (k, 2) edit points, ``drive`` (t,) the driving ones; ``af`` (a0, a1, f0, f1);
+    ``col_r`` (3,) int / ``col_b`` (3,): world coordinate j is mapped[col_r[j]] * col_b[j];
+    ``view`` (3,), ``rest_depth`` (t,), ``front`` = view * near (3,). Writes ``inplane``
+    (t, 3) and ``origins32`` (t, 3) float32. Returns (factor, exact): exact is False when
+    nothing was limited -- the caller must then check for exact zeros (``canvas_depths``).
+    """
+    t = drive.shape[0]
+    a0, a1, f0, f1 = af[0], af[1], af[2], af[3]
+    vx, vy, vz = view[0], view[1], view[2]
+    m = np.empty(2)
+    for k in range(t):
+        i = drive[k]
+        m[0] = ep[i, 0] * a0 + f0
+        m[1] = ep[i, 1] * a1 + f1
+        inplane[k, 0] = m[col_r[0]] * col_b[0]
+        inplane[k, 1] = m[col_r[1]] * col_b[1]
+        inplane[k, 2] = m[col_r[2]] * col_b[2]
+    factor = 1.0
+    exact = False
+    if limited:
+        at_rest = np.empty((t, 3))
+        for k in range(t):
+            r = rest_depth[k]
+            at_rest[k, 0] = inplane[k, 0] + r * vx
+            at_rest[k, 1] = inplane[k, 1] + r * vy
+            at_rest[k, 2] = inplane[k, 2] + r * vz
+        held = np.empty((t, 3))
+        factor = reach_limit(at_rest, rest, joint_reach, allowed, reach, held)
+        if factor != 1.0:
+            exact = True
+            for k in range(t):
+                x = held[k, 0]
+                y = held[k, 1]
+                z = held[k, 2]
+                kk = x * vx + y * vy + z * vz
+                inplane[k, 0] = x - kk * vx
+                inplane[k, 1] = y - kk * vy
+                inplane[k, 2] = z - kk * vz
+    for k in range(t):
+        origins32[k, 0] = inplane[k, 0] + front[0]
+        origins32[k, 1] = inplane[k, 1] + front[1]
+        origins32[k, 2] = inplane[k, 2] + front[2]
+    return factor, exact
+
+
+@njit(**_CACHE)
+def canvas_depths(prim, coeff_a, coeff_b, inplane, front, view, rest_depth, near, exact, out):
+    """The second half: each depth ray's hit (``prim``: embree's face per ray, -1: a miss)
+    refined in float64 on the hit face's plane (t = B_f - A_f . o), the joint at that depth
+    (its rest depth on a miss) into ``out`` (t, 3). Returns False, unless ``exact``, when a
+    coordinate of an origin or a joint is exactly 0 (its sign would depend on how the
+    in-plane point was made: the caller then takes numpy's matrix product instead)."""
+    t = inplane.shape[0]
+    vx, vy, vz = view[0], view[1], view[2]
+    for k in range(t):
+        x = inplane[k, 0]
+        y = inplane[k, 1]
+        z = inplane[k, 2]
+        ox = x + front[0]
+        oy = y + front[1]
+        oz = z + front[2]
+        if not exact and (ox == 0.0 or oy == 0.0 or oz == 0.0):
+            return False
+        f = prim[k]
+        if f < 0:
+            depth = rest_depth[k]
+        else:
+            tt = coeff_b[f] - (coeff_a[f, 0] * ox + coeff_a[f, 1] * oy + coeff_a[f, 2] * oz)
+            depth = rest_depth[k] if tt != tt else near + tt          # NaN: a face seen edge-on
+        px = x + depth * vx
+        py = y + depth * vy
+        pz = z + depth * vz
+        if not exact and (px == 0.0 or py == 0.0 or pz == 0.0):
+            return False
+        out[k, 0] = px
+        out[k, 1] = py
+        out[k, 2] = pz
+    return True
+
+
+def _warm() -> None:
+    """Compile (or load from numba's cache) every kernel for the types the core passes, at
+    import: the first stroke sample then costs what the others do."""
+    one = np.zeros((1, 3))
+    reach_limit(one, one, np.ones(1), np.zeros(0), 1.0, np.empty((1, 3)))
+    samples = np.zeros((2, 2))
+    ep = np.empty((3, 2))
+    eq1_points_2d(samples, 2, 3, False, ep)
+    drive = np.arange(1, dtype=np.int64)
+    col_r, col_b = np.zeros(3, dtype=np.int64), np.zeros(3)
+    view = np.array([0.0, 0.0, -1.0])
+    inplane, o32 = np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
+    canvas_origins(ep, drive, np.zeros(4), col_r, col_b, view, np.zeros(1), view, True, one,
+                   np.ones(1), np.zeros(0), 1.0, inplane, o32)
+    canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
+                  np.zeros(1), -1.0, True, np.empty((1, 3)))
+
+
+_warm()
