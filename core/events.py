@@ -251,8 +251,8 @@ def _plain_canvas_sample(d):
             or not 0 < len(canvas) <= MAX_ID_LEN or d.get("layout") not in (None, False):
         return None
     character, source = _ident(d.get("character")), _ident(d.get("source"))
-    pressure, tx, ty = d.get("pressure"), d.get("tilt_x"), d.get("tilt_y")
-    if character is None or source is None \
+    pressure, tx, ty, n = d.get("pressure"), d.get("tilt_x"), d.get("tilt_y"), d.get("n")
+    if character is None or source is None or not (n is None or (type(n) is int and 0 <= n <= _INT_MAX)) \
             or not (pressure is None or (type(pressure) is float and 0.0 <= pressure <= 1.0)) \
             or not (tx is None or (type(tx) is float and -90.0 <= tx <= 90.0)) \
             or not (ty is None or (type(ty) is float and -90.0 <= ty <= 90.0)):
@@ -263,7 +263,7 @@ def _plain_canvas_sample(d):
     fields_.update(t=t, stroke=stroke, phase=phase, surface="canvas", character=character,
                    source=source, canvas=canvas, x=x, y=y, layout=False,
                    pressure=1.0 if pressure is None else pressure,
-                   tilt_x=0.0 if tx is None else tx, tilt_y=0.0 if ty is None else ty)
+                   tilt_x=0.0 if tx is None else tx, tilt_y=0.0 if ty is None else ty, n=n)
     return sample
 
 

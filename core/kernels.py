@@ -1,4 +1,4 @@
-"""Compiled per-sample arithmetic: the reach limits and a canvas sample's joints.
+"""Compiled per-sample arithmetic: the reach limits, a canvas sample's joints, a mesh sample's rays.
 
 Every stroke sample runs these on a handful of joints. In Python each float operation costs
 an interpreter step and in numpy each call costs a microsecond, so the per-sample paths were
@@ -202,6 +202,79 @@ def canvas_depths(prim, coeff_a, coeff_b, inplane, front, view, rest_depth, near
     return True
 
 
+@njit(**_CACHE)
+def _round_half_even(v):
+    """Python's ``round`` of a non-negative float (ties to even), as an int."""
+    r = math.floor(v)
+    diff = v - r
+    if diff > 0.5 or (diff == 0.5 and r % 2 == 1):
+        r += 1
+    return int(r)
+
+
+@njit(**_CACHE)
+def lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback):
+    """Rays between a mesh stroke's samples at fractional sample indices ``idx`` (k,): each
+    ray (origin, direction) interpolated between the two neighbouring samples' rays
+    (``rays`` (N, 6), the first ``n`` rows), into ``o64``/``d64`` (k, 3) and their float32
+    copies ``o32``/``d32`` for embree; ``fallback`` (k, 3) gets the nearer sample's hit
+    (``samples`` (N, 3)), used where the interpolated ray misses."""
+    for i in range(idx.shape[0]):
+        v = idx[i]
+        lo = min(int(v), n - 2)
+        f = v - lo
+        for c in range(3):
+            a = rays[lo, c]
+            o64[i, c] = a + (rays[lo + 1, c] - a) * f
+            a = rays[lo, 3 + c]
+            d64[i, c] = a + (rays[lo + 1, 3 + c] - a) * f
+            o32[i, c] = o64[i, c]
+            d32[i, c] = d64[i, c]
+        j = min(_round_half_even(v), n - 1)
+        for c in range(3):
+            fallback[i, c] = samples[j, c]
+
+
+@njit(**_CACHE)
+def offset_rays(points, normals, offset, o64, d64, o32, d32):
+    """Rays back onto the mesh along minus each point's normal, from ``offset`` outside
+    (p + n * offset, -n) into ``o64``/``d64`` (t, 3) and their float32 copies."""
+    for i in range(points.shape[0]):
+        for c in range(3):
+            nc = normals[i, c]
+            o64[i, c] = points[i, c] + nc * offset
+            d64[i, c] = -nc
+            o32[i, c] = o64[i, c]
+            d32[i, c] = d64[i, c]
+
+
+@njit(**_CACHE)
+def refine_hits(prim, o64, d64, face_normals, plane, fallback, out):
+    """Each ray's first hit (``prim``: embree's face, -1 on a miss) refined in float64 on
+    the face's plane -- t = (n_f . v0_f - n_f . o) / (n_f . d), p = o + t d
+    (``core.raycast.RayCaster.cast``) -- into ``out`` (k, 3); where the ray misses, grazes
+    its face or the point is not finite, ``fallback``'s row. Returns how many rays hit."""
+    hits = 0
+    for i in range(prim.shape[0]):
+        f = prim[i]
+        ok = False
+        if f >= 0:
+            nx, ny, nz = face_normals[f, 0], face_normals[f, 1], face_normals[f, 2]
+            ox, oy, oz = o64[i, 0], o64[i, 1], o64[i, 2]
+            dx, dy, dz = d64[i, 0], d64[i, 1], d64[i, 2]
+            den = nx * dx + ny * dy + nz * dz
+            if den != 0.0:
+                t = (plane[f] - (nx * ox + ny * oy + nz * oz)) / den
+                px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
+                if math.isfinite(px) and math.isfinite(py) and math.isfinite(pz):
+                    out[i, 0], out[i, 1], out[i, 2] = px, py, pz
+                    ok = True
+                    hits += 1
+        if not ok:
+            out[i, 0], out[i, 1], out[i, 2] = fallback[i, 0], fallback[i, 1], fallback[i, 2]
+    return hits
+
+
 def _warm() -> None:
     """Compile (or load from numba's cache) every kernel for the types the core passes, at
     import: the first stroke sample then costs what the others do."""
@@ -218,6 +291,10 @@ def _warm() -> None:
                    np.ones(1), np.zeros(0), 1.0, inplane, o32)
     canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
                   np.zeros(1), -1.0, True, np.empty((1, 3)))
+    o64, d64, d32 = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
+    lerp_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, np.zeros(1), o64, d64, o32, d32, np.empty((1, 3)))
+    offset_rays(one, one, 0.1, o64, d64, o32, d32)
+    refine_hits(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)))
 
 
 _warm()

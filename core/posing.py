@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import fields, mapping, poses, quaternion, reach
+from . import fields, kernels, mapping, poses, quaternion, reach
 from .hinge import HingeModel
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
@@ -413,20 +413,20 @@ class PosingSession:
             self.limited.pop(m.name, None)
         return self.hinged(m, joints)
 
-    def mesh_joints(self, m: RegionModel, points):
-        """Joints of a mesh curve's driving edit points (on R_m; an array or rows): within
-        reach, back on R_m where the limits moved them. (t, 3) array."""
+    def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
+        """(t, 3) joints of a mesh curve's driving edit points (on R_m; an array or rows):
+        within reach, back on R_m where the limits moved them."""
+        pos = np.array(points, dtype=np.float64).reshape(-1, 3)
         lim = self._limits.get(m.name)
         if lim is None:
-            return np.array(points, dtype=np.float64).reshape(-1, 3)
-        rows = points.tolist() if isinstance(points, np.ndarray) else points
-        held, factor = lim.limit_rows(rows)
-        if factor < 1.0:
-            self.limited[m.name] = factor
-        else:
+            return pos
+        held = np.empty_like(pos)
+        factor = kernels.reach_limit(pos, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach, held)
+        if factor == 1.0:
             self.limited.pop(m.name, None)
-        return np.array(rows if held is rows else self._onto_surface(m, held),
-                        dtype=np.float64).reshape(-1, 3)
+            return pos
+        self.limited[m.name] = factor
+        return self._onto_surface(m, held)
 
     def _region_joints(self, m: RegionModel, state: RegionState) -> np.ndarray:
         if state.surface is None:
@@ -447,17 +447,14 @@ class PosingSession:
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
         return self.limit(m, placed + state.offset)
 
-    def _onto_surface(self, m: RegionModel, rows) -> list:
-        """Mesh joints the reach limits pulled back (rows of 3 floats), put on R_m again: a ray
-        along minus each joint's rest surface normal, from a little outside (the tangent step
-        with the rest normal, one embree query); where it misses the point stays."""
+    def _onto_surface(self, m: RegionModel, points) -> np.ndarray:
+        """Mesh joints the reach limits pulled back, put on R_m again: a ray along minus each
+        joint's rest surface normal, from a little outside (the tangent step with the rest
+        normal, one embree query); where it misses the point stays."""
         normals = self._rest_normals.get(m.name)
         if normals is None:
-            normals = self._rest_normals[m.name] = [tuple(n) for n in self.caster.nearest(m.rest)[2].tolist()]
-        offset = self.options.tangent_offset * self.scale
-        rays = [(x + nx * offset, y + ny * offset, z + nz * offset, -nx, -ny, -nz)
-                for (x, y, z), (nx, ny, nz) in zip(rows, normals)]
-        return [p if p is not None else q for q, (p, _) in zip(rows, self.caster.cast_rows(rays))]
+            normals = self._rest_normals[m.name] = np.array(self.caster.nearest(m.rest)[2], dtype=np.float64)
+        return self.caster.cast_back(points, normals, self.options.tangent_offset * self.scale)
 
     def limit(self, m: RegionModel, positions) -> np.ndarray:
         """A region's joint positions within reach (``core/reach.py``); records the factor in

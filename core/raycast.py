@@ -11,6 +11,8 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import kernels
+
 _NAN = float("nan")
 
 
@@ -27,8 +29,8 @@ class RayCaster:
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
-        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        self.vertices = np.array(vertices, dtype=np.float64)      # own, writable copies
+        self.faces = np.array(faces, dtype=np.int64)
         tri = self.vertices[self.faces]                    # (F, 3, 3)
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         area2 = np.linalg.norm(n, axis=1)
@@ -115,6 +117,31 @@ class RayCaster:
         bad = ~np.isfinite(points).all(axis=1)      # a miss, or a ray grazing its triangle
         points[bad] = np.nan
         return points, np.where(bad, -1, prim)
+
+    def cast_between(self, rays, samples, n: int, idx) -> np.ndarray:
+        """(k, 3) points on the mesh at fractional sample indices ``idx`` (k,) of a stroke:
+        the rays of the two neighbouring samples (``rays`` (N, 6) origin + direction, the first
+        ``n`` rows) interpolated and cast (one embree call), each hit refined in float64 as
+        :meth:`cast` does; where an interpolated ray misses, the nearer sample's own hit
+        (``samples`` (N, 3)). Compiled (``core.kernels.lerp_rays`` / ``refine_hits``)."""
+        idx = np.ascontiguousarray(idx, dtype=np.float64)
+        k = len(idx)
+        o64, d64, fallback, out = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+        o32, d32 = np.empty((k, 3), dtype=np.float32), np.empty((k, 3), dtype=np.float32)
+        kernels.lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback)
+        kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, fallback, out)
+        return out
+
+    def cast_back(self, points, normals, offset: float) -> np.ndarray:
+        """(t, 3) points put back on the mesh: a ray from ``offset`` outside each point along
+        minus its ``normals`` row (one embree call); where it misses the point stays."""
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        t = len(points)
+        o64, d64, out = np.empty((t, 3)), np.empty((t, 3)), np.empty((t, 3))
+        o32, d32 = np.empty((t, 3), dtype=np.float32), np.empty((t, 3), dtype=np.float32)
+        kernels.offset_rays(points, normals, float(offset), o64, d64, o32, d32)
+        kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, points, out)
+        return out
 
     def cast_rows(self, rays) -> list:
         """:meth:`cast` on Python rows: ``rays`` a list of (ox, oy, oz, dx, dy, dz); returns a

@@ -155,7 +155,6 @@ class ActiveStroke:
         self.inside = 0              # samples that were on the surface
         self._state = None           # the tentative RegionState (see ``state``)
         self._rows = None            # or (surface, canvas, edit point rows), not yet a RegionState
-        self._hits = self._rays_py = None   # mesh samples / rays as Python rows
         self._expected_py = None     # ``expected`` as Python floats
         self.before = None
         self.prior = None
@@ -200,7 +199,6 @@ class ActiveStroke:
         else:
             a.samples = _Samples(3)
             a.rays = _Buffer(6)
-            a._hits, a._rays_py = [], []
             if ev.surface == "billboard" and ev.region is not None:
                 a._set_region(session, ev.region)
         return a
@@ -291,8 +289,6 @@ class ActiveStroke:
         ray = o + d
         self.samples.append(p)
         self.rays.append(ray)
-        self._hits.append(p)
-        self._rays_py.append(ray)
         if self.samples.n < 2:
             return False
         cast_at = lambda idx: self._cast_at(session, idx)  # noqa: E731
@@ -302,8 +298,7 @@ class ActiveStroke:
                 return self._place_rows(session, ep)
         if not session.options.arc_length:
             return self._place_rows(session, self._mesh_eq1(session))
-        ep = np.array(self._full_edit_points(session, self.samples.view, cast_at), dtype=np.float64).reshape(-1, 3)
-        self.state = RegionState("mesh", None, ep)
+        self.state = RegionState("mesh", None, self._full_edit_points(session, self.samples.view, cast_at))
         return self._place(session)
 
     def _to_billboard(self, session):
@@ -364,21 +359,17 @@ class ActiveStroke:
     def _lerp_rows(self, idx: list) -> list:
         return st.lerp_rows(self.samples.rows, idx)
 
-    def _cast_at(self, session, idx) -> list:
-        """Edit points on the mesh at fractional sample indices (an array or a list), as rows:
+    def _cast_at(self, session, idx) -> np.ndarray:
+        """(k, 3) edit points on the mesh at fractional sample indices (an array or a list):
         the rays of the two neighbouring samples are interpolated and cast, so every edit
-        point lies on R_m (where an interpolated ray misses, the nearer sample's hit is used).
-        On Python floats (``core.stroke``'s row forms: the same bits as the array forms)."""
-        hits = self._hits
-        n = len(hits)
-        idx = idx.tolist() if isinstance(idx, np.ndarray) else idx
-        return [p if p is not None else hits[min(round(v), n - 1)]    # np.rint's rounding
-                for v, (p, _) in zip(idx, session.caster.cast_rows(st.lerp_rows(self._rays_py, idx)))]
+        point lies on R_m (where an interpolated ray misses, the nearer sample's hit is used;
+        ``RayCaster.cast_between``)."""
+        return session.caster.cast_between(self.rays.a, self.samples.a, self.samples.n, idx)
 
-    def _mesh_eq1(self, session) -> list:
-        """Eq. 1 edit points of a mesh stroke as rows: the rules of :meth:`_full_edit_points`
-        with :meth:`_cast_at`, on Python floats, for the handful of edit points of one sample."""
-        hits = self._hits
+    def _mesh_eq1(self, session) -> np.ndarray:
+        """Eq. 1 edit points of a mesh stroke: the rules of :meth:`_full_edit_points` with
+        :meth:`_cast_at` for the handful of edit points of one sample."""
+        hits = self.samples.rows
         e = self._expected_py
         reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
         return self._cast_at(session, st.eq1_index_rows(len(hits), self.model.count, reverse))

@@ -118,7 +118,8 @@ def _variants(rng):
            "source": [None, "", "y" * 129, b"s", "pen"],
            "pressure": [None, 0.0, 1.0, 1.5, -0.1, 0, 1, float("nan"), "1"],
            "tilt_x": [None, -90.0, 90.0, 90.5, 45, "0"], "tilt_y": [None, 0.0, -91.0, 12],
-           "layout": [None, False, True, 0, 1, "yes"], "extra": [1, None, {"a": 1}]}
+           "layout": [None, False, True, 0, 1, "yes"], "extra": [1, None, {"a": 1}],
+           "n": [None, 0, 7, -1, 2**63 - 1, 2**63, 1.0, 2.5, True, "1"]}
     yield base
     for key, values in odd.items():
         for v in values:
@@ -151,6 +152,6 @@ def test_plain_canvas_samples_are_built_as_the_full_rules_build_them():
             continue                         # left to the full rules: fine
         fast_taken += 1
         assert fast == full, d
-        assert [type(getattr(fast, f)) for f in events._SAMPLE_FIELDS] == \
-            [type(getattr(full, f)) for f in events._SAMPLE_FIELDS], d
+        for f in events._SAMPLE_FIELDS:      # every field, ``n`` too (left out of ==)
+            assert getattr(fast, f) == getattr(full, f) and type(getattr(fast, f)) is type(getattr(full, f)), (f, d)
     assert fast_taken > 50

@@ -217,26 +217,19 @@ def test_mesh_stroke_joints_on_the_surface(session, character, surface_distance)
 def test_mesh_stroke_casts_only_new_work_per_sample(session, character):
     counts = []
     caster = session.caster
-    orig_cast, orig_one, orig_rows = caster.cast, caster.cast_one, caster.cast_rows
+    scene = caster._scene
 
-    def cast(o, d):
-        counts[-1] += len(np.asarray(o).reshape(-1, 3))
-        return orig_cast(o, d)
-
-    def cast_one(o, d):
-        counts[-1] += 1
-        return orig_one(o, d)
-
-    def cast_rows(rays):
-        counts[-1] += len(rays)
-        return orig_rows(rays)
-    caster.cast, caster.cast_one, caster.cast_rows = cast, cast_one, cast_rows
+    class Counting:                         # every ray that reaches embree
+        def run(self, o, d, *a, **k):
+            counts[-1] += len(o)
+            return scene.run(o, d, *a, **k)
+    caster._scene = Counting()
     try:
         for e in ray_stroke(region_line(character, "brow_r", n=40, lift=0.01)):
             counts.append(0)
             session.apply(e)
     finally:
-        caster.cast, caster.cast_one, caster.cast_rows = orig_cast, orig_one, orig_rows
+        caster._scene = scene
     k = session.regions["brow_r"].count
     assert max(counts) == 1 + k            # the new sample + the edit points, never the whole stroke
 
