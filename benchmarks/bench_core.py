@@ -6,7 +6,7 @@ in the same run (one direct embreex ray query and one numpy no-op). Targets (iss
 "Hardening", item 7): canvas <= 12 us and mesh <= 20 us against a 1.5 us floor, i.e. at most
 8x and 13.3x the floor measured in the same run (the ratio is what this shared machine can
 check; absolute numbers move with its load). Run:
-``python benchmarks/bench_core.py [--shared ../shared] [--repeat 3]``.
+``python benchmarks/bench_core.py [--shared ../shared] [--rounds 7]``.
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def load_head(shared: Path):
 
 
 def timed(fn, items, repeat=1):
-    """Median ns of fn(item) over items."""
+    """Median us of fn(item) over items."""
     out = []
     pc = time.perf_counter_ns
     for _ in range(repeat):
@@ -91,7 +91,8 @@ def mesh_events(character, strokes=40, samples=120):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=7,
+                    help="rounds of floor, canvas and mesh measured in turn (default 7)")
     args = ap.parse_args(argv)
     character, label = load_head(args.shared)
     session = PosingSession(character)
@@ -100,28 +101,38 @@ def main(argv=None) -> int:
     d = np.array([[0.0, 0.0, -1.0]], dtype=np.float32)
     x = np.zeros(3)
     floor_items = range(20000)
-    ray = timed(lambda _: scene.run(o, d), floor_items, args.repeat)
-    noop = timed(lambda _: x + 0.0, floor_items, args.repeat)
-    floor = ray + noop
-    canvas = timed(session.apply, canvas_events(character), args.repeat)
-    session.reset()
-    mesh = timed(session.apply, mesh_events(character), args.repeat)
+    canvas_ev, mesh_ev = canvas_events(character), mesh_events(character)
+    rows = {k: [] for k in ("ray", "noop", "canvas", "mesh")}
+    # The machine's speed drifts (shared VM): each round measures the floor and both paths
+    # back to back, and a path's ratio is taken to the floor of its own round.
+    for _ in range(args.rounds):
+        rows["ray"].append(timed(lambda _: scene.run(o, d), floor_items))
+        rows["noop"].append(timed(lambda _: x + 0.0, floor_items))
+        session.reset()
+        rows["canvas"].append(timed(session.apply, canvas_ev))
+        session.reset()
+        rows["mesh"].append(timed(session.apply, mesh_ev))
+    floors = [a + b for a, b in zip(rows["ray"], rows["noop"])]
+    med = statistics.median
 
-    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    load = " / ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"# one stroke sample -> updated pose, {label}, {len(character.rig)} joints, one thread; "
-          f"load average {load}")
+          f"{args.rounds} rounds (floor, canvas, mesh in turn; medians over rounds); load average {load}")
     print(f"| {'measure':<38} | {'median us':>9} | {'x floor':>7} | {'target':>22} |")
     print(f"|{'-' * 40}|{'-' * 11}|{'-' * 9}|{'-' * 24}|")
-    rows = [("floor: embreex 1-ray query", ray, None), ("floor: numpy no-op", noop, None),
-            ("floor: ray + no-op", floor, None),
-            ("canvas stroke sample -> pose", canvas, 12.0), ("mesh stroke sample -> pose", mesh, 20.0)]
-    for name, us, target in rows:
-        ratio = f"{us / floor:.1f}" if target else ""
+    table = [("floor: embreex 1-ray query", med(rows["ray"]), None, None),
+             ("floor: numpy no-op", med(rows["noop"]), None, None),
+             ("floor: ray + no-op", med(floors), None, None),
+             ("canvas stroke sample -> pose", med(rows["canvas"]),
+              med([c / f for c, f in zip(rows["canvas"], floors)]), 12.0),
+             ("mesh stroke sample -> pose", med(rows["mesh"]),
+              med([m / f for m, f in zip(rows["mesh"], floors)]), 20.0)]
+    for name, us, ratio, target in table:
         tgt = ""
         if target:
             limit = target / FLOOR_US
-            tgt = f"<= {limit:.1f}x: {'met' if us / floor <= limit else 'NOT met'}"
-        print(f"| {name:<38} | {us:>9.2f} | {ratio:>7} | {tgt:>22} |")
+            tgt = f"<= {limit:.1f}x: {'met' if ratio <= limit else 'NOT met'}"
+        print(f"| {name:<38} | {us:>9.2f} | {'' if ratio is None else f'{ratio:.1f}':>7} | {tgt:>22} |")
     return 0
 
 

@@ -168,6 +168,16 @@ def canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front,
 
 
 @njit(**_CACHE)
+def canvas_sample_origins(samples, n, count, reverse, ep, drive, af, col_r, col_b, view, rest_depth,
+                          front, limited, rest, joint_reach, allowed, reach, inplane, origins32):
+    """:func:`eq1_points_2d` of a stroke's first ``n`` samples into ``ep``, then
+    :func:`canvas_origins` of them: a canvas sample's first half in one call."""
+    eq1_points_2d(samples, n, count, reverse, ep)
+    return canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front, limited, rest,
+                          joint_reach, allowed, reach, inplane, origins32)
+
+
+@njit(**_CACHE)
 def canvas_depths(prim, coeff_a, coeff_b, inplane, front, view, rest_depth, near, exact, out):
     """The second half: each depth ray's hit (``prim``: embree's face per ray, -1: a miss)
     refined in float64 on the hit face's plane (t = B_f - A_f . o), the joint at that depth
@@ -289,6 +299,8 @@ def _warm() -> None:
     inplane, o32 = np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
     canvas_origins(ep, drive, np.zeros(4), col_r, col_b, view, np.zeros(1), view, True, one,
                    np.ones(1), np.zeros(0), 1.0, inplane, o32)
+    canvas_sample_origins(samples, 2, 3, False, ep, drive, np.zeros(4), col_r, col_b, view, np.zeros(1),
+                          view, True, one, np.ones(1), np.zeros(0), 1.0, inplane, o32)
     canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
                   np.zeros(1), -1.0, True, np.empty((1, 3)))
     o64, d64, d32 = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)

@@ -163,32 +163,58 @@ class CanvasPlacement:
         canvas edit points (k, 2) (an array or rows), of which ``drive`` (int array; default
         all) drive the joints in order."""
         ep = edit_points
-        if not (isinstance(ep, np.ndarray) and ep.flags.writeable and ep.flags.c_contiguous
-                and ep.dtype == np.float64):
-            ep = np.array(ep, dtype=np.float64)
-        ep = ep.reshape(-1, 2)
+        if type(ep) is not np.ndarray or ep.ndim != 2 or ep.dtype != np.float64 \
+                or not (ep.flags.writeable and ep.flags.c_contiguous):   # (the kernels' array type)
+            ep = np.array(ep, dtype=np.float64).reshape(-1, 2)
         if drive is None:
             drive = self._all.get(len(ep))
             if drive is None:
                 drive = self._all[len(ep)] = np.arange(len(ep), dtype=np.int64)
         if self._cols is not None:
-            t = len(drive)
-            scratch = self._scratch.get(t)
-            if scratch is None:
-                scratch = self._scratch[t] = (np.empty((t, 3)), np.empty((t, 3), dtype=np.float32))
-            inplane, origins = scratch
-            limited, rest, jr, allowed, reach = self._lim
+            inplane, origins = self._scratch_for(len(drive))
             factor, exact = kernels.canvas_origins(ep, drive, self._af, self._cols[0], self._cols[1],
-                                                   self._view, self._rest, self._front, limited, rest,
-                                                   jr, allowed, reach, inplane, origins)
-            out = np.empty((t, 3))
-            if kernels.canvas_depths(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
-                                     inplane, self._front, self._view, self._rest, self.near, exact, out):
+                                                   self._view, self._rest, self._front, *self._lim,
+                                                   inplane, origins)
+            out = self._depths(inplane, origins, exact)
+            if out is not None:
                 return out, factor
-        # the general frame (or a coordinate that came out exactly 0, whose sign the matrix
-        # product decides): numpy's matrix product
+        return self._general(ep[drive])
+
+    def joints_of_stroke(self, samples, n: int, count: int, reverse: bool, drive) -> tuple:
+        """(edit points (count, 2), joints, factor): eq. 1 of a stroke's first ``n`` samples
+        (``samples`` (N, 2), read from its end when ``reverse``; ``core.stroke.eq1_sampled_2d``)
+        and :meth:`joints` of them -- a canvas sample in one compiled call and one ray cast."""
+        ep = np.empty((count, 2))
+        if self._cols is not None:
+            inplane, origins = self._scratch_for(len(drive))
+            factor, exact = kernels.canvas_sample_origins(
+                samples, n, count, reverse, ep, drive, self._af, self._cols[0], self._cols[1], self._view,
+                self._rest, self._front, *self._lim, inplane, origins)
+            out = self._depths(inplane, origins, exact)
+            if out is not None:
+                return ep, out, factor
+        else:
+            kernels.eq1_points_2d(samples, n, count, reverse, ep)
+        return (ep, *self._general(ep[drive]))
+
+    def _scratch_for(self, t: int):
+        scratch = self._scratch.get(t)
+        if scratch is None:
+            scratch = self._scratch[t] = (np.empty((t, 3)), np.empty((t, 3), dtype=np.float32))
+        return scratch
+
+    def _depths(self, inplane, origins, exact):
+        """The joints at the depth rays' hits (None: an exact zero, see ``canvas_depths``)."""
+        out = np.empty((len(inplane), 3))
+        ok = kernels.canvas_depths(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
+                                   inplane, self._front, self._view, self._rest, self.near, exact, out)
+        return out if ok else None
+
+    def _general(self, ep) -> tuple:
+        """(joints, factor) by numpy's matrix product: the general frame, or a coordinate
+        that came out exactly 0 (whose sign the matrix product decides)."""
         a0, a1, f0, f1 = self._af.tolist()
-        mapped = [(x * a0 + f0, y * a1 + f1) for x, y in ep[drive].tolist()]
+        mapped = [(x * a0 + f0, y * a1 + f1) for x, y in ep.tolist()]
         inplane = (np.array(mapped, dtype=np.float64).reshape(-1, 2) @ self.frame.basis[:2]).tolist()
         factor = 1.0
         if self.limit is not None:

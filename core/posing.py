@@ -407,6 +407,16 @@ class PosingSession:
         region's ``drive`` ones drive the joints): M, the reach limits (their factor recorded in
         :attr:`limited`), the depth ray and the hinges -- the per-sample path of canvas strokes."""
         joints, factor = self._canvas_map(m, canvas)[3].joints(edit_points, m.drive)
+        return self._placed(m, joints, factor)
+
+    def place_canvas_stroke(self, m: RegionModel, canvas: str, samples, n: int, reverse: bool):
+        """:meth:`place_canvas` of eq. 1's edit points of a canvas stroke's first ``n``
+        samples (``samples`` (N, 2); read from its end when ``reverse``): (edit points
+        (count, 2), joints (t, 3)) -- the per-sample path of canvas strokes, one compiled call."""
+        ep, joints, factor = self._canvas_map(m, canvas)[3].joints_of_stroke(samples, n, m.count, reverse, m.drive)
+        return ep, self._placed(m, joints, factor)
+
+    def _placed(self, m: RegionModel, joints, factor):
         if factor < 1.0:
             self.limited[m.name] = factor
         elif self.limited:

@@ -5,7 +5,8 @@
 - :class:`ActiveStroke`: a stroke being drawn; turns each new sample into a tentative
   region state and joint positions (live feedback), and commits on pen-up. It talks to the
   session only through its public interface (``options``, ``caster``, ``character``,
-  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas``, ``deformation_space``,
+  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas``,
+  ``place_canvas_stroke``, ``deformation_space``,
   ``joints_for``, ``region_joints``, ``place``, ``nearest_region``).
 
 Edit points live in the space of the surface they were drawn on: canvas (x, y) for a 2D
@@ -98,7 +99,10 @@ class _Samples(_Buffer):
 
     def append(self, row):
         row = tuple(row.tolist()) if isinstance(row, np.ndarray) else tuple(row)
-        super().append(row)
+        if self.n == len(self.a):
+            self.a = np.concatenate([self.a, np.empty_like(self.a)])
+        self.a[self.n] = row
+        self.n += 1
         rows = self.rows
         if not rows:
             self.cum.append(0.0)
@@ -254,7 +258,7 @@ class ActiveStroke:
         if 0.0 <= x <= 1.0 and 0.0 <= y <= 1.0:
             self.inside += 1
         # Drawing past the canvas's edge stays on the edge of B.
-        xy = (min(max(x, 0.0), 1.0), min(max(y, 0.0), 1.0))
+        xy = (0.0 if x < 0.0 else 1.0 if x > 1.0 else x, 0.0 if y < 0.0 else 1.0 if y > 1.0 else y)
         if self.filter is not None:
             xy = self.filter(ev.t, xy)
         self.samples.append(xy)
@@ -268,8 +272,11 @@ class ActiveStroke:
             e = self._expected_py if session.options.reorient else None
             rows = self.samples.rows
             reverse = e is not None and st.against_order_2d(rows[0], rows[-1], e)
-            return self._place_rows(session, st.eq1_sampled_2d(self.samples.a, self.samples.n,
-                                                               self.model.count, reverse))
+            m = self.model
+            ep, joints = session.place_canvas_stroke(m, self.canvas.name, self.samples.a, self.samples.n, reverse)
+            session.place(m, joints)
+            self._rows = ("canvas", self.canvas.name, ep)
+            return True
         ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
