@@ -285,6 +285,24 @@ def refine_hits(prim, o64, d64, face_normals, plane, fallback, out):
     return hits
 
 
+@njit(**_CACHE)
+def nearest_point(points, samples, row):
+    """(squared distance, index) of the first of ``points`` (m, d) nearest to
+    ``samples[row]`` (d,): a stroke's latest sample against the dense old curve."""
+    best = math.inf
+    at = 0
+    d = points.shape[1]
+    for i in range(points.shape[0]):
+        d2 = 0.0
+        for c in range(d):
+            e = points[i, c] - samples[row, c]
+            d2 += e * e
+        if d2 < best:
+            best = d2
+            at = i
+    return best, at
+
+
 def _warm() -> None:
     """Compile (or load from numba's cache) every kernel for the types the core passes, at
     import: the first stroke sample then costs what the others do."""
@@ -303,6 +321,8 @@ def _warm() -> None:
                           view, True, one, np.ones(1), np.zeros(0), 1.0, inplane, o32)
     canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
                   np.zeros(1), -1.0, True, np.empty((1, 3)))
+    nearest_point(samples, samples, 1)
+    nearest_point(one, one, 0)
     o64, d64, d32 = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
     lerp_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, np.zeros(1), o64, d64, o32, d32, np.empty((1, 3)))
     offset_rays(one, one, 0.1, o64, d64, o32, d32)

@@ -53,6 +53,8 @@ class RayCaster:
         self._plane = np.einsum("ij,ij->i", self.face_normals, tri[:, 0])   # n_f . v0_f
         self._along = {}
         self._normals_py = [tuple(n) for n in self.face_normals.tolist()]
+        self._one = (np.empty((1, 3), dtype=np.float32), np.empty((1, 3), dtype=np.float32))
+        self._scratch = {}        # ray count -> float64 / float32 ray buffers (reused per call)
         self._plane_py = self._plane.tolist()
 
     def distances_along(self, origins, direction) -> np.ndarray:
@@ -125,9 +127,8 @@ class RayCaster:
         :meth:`cast` does; where an interpolated ray misses, the nearer sample's own hit
         (``samples`` (N, 3)). Compiled (``core.kernels.lerp_rays`` / ``refine_hits``)."""
         idx = np.ascontiguousarray(idx, dtype=np.float64)
-        k = len(idx)
-        o64, d64, fallback, out = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
-        o32, d32 = np.empty((k, 3), dtype=np.float32), np.empty((k, 3), dtype=np.float32)
+        o64, d64, o32, d32, fallback = self._buffers(len(idx))
+        out = np.empty((len(idx), 3))
         kernels.lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback)
         kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, fallback, out)
         return out
@@ -136,12 +137,19 @@ class RayCaster:
         """(t, 3) points put back on the mesh: a ray from ``offset`` outside each point along
         minus its ``normals`` row (one embree call); where it misses the point stays."""
         points = np.ascontiguousarray(points, dtype=np.float64)
-        t = len(points)
-        o64, d64, out = np.empty((t, 3)), np.empty((t, 3)), np.empty((t, 3))
-        o32, d32 = np.empty((t, 3), dtype=np.float32), np.empty((t, 3), dtype=np.float32)
+        o64, d64, o32, d32, _ = self._buffers(len(points))
+        out = np.empty((len(points), 3))
         kernels.offset_rays(points, normals, float(offset), o64, d64, o32, d32)
         kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, points, out)
         return out
+
+    def _buffers(self, k: int):
+        """(o64, d64, o32, d32, fallback) scratch rays for ``k`` rays (overwritten by each call)."""
+        b = self._scratch.get(k)
+        if b is None:
+            b = self._scratch[k] = (np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3), dtype=np.float32),
+                                    np.empty((k, 3), dtype=np.float32), np.empty((k, 3)))
+        return b
 
     def cast_rows(self, rays) -> list:
         """:meth:`cast` on Python rows: ``rays`` a list of (ox, oy, oz, dx, dy, dz); returns a
@@ -172,8 +180,10 @@ class RayCaster:
         costs more than the arithmetic on three numbers), as :meth:`cast` does it."""
         ox, oy, oz = map(float, origin)
         dx, dy, dz = map(float, direction)
-        f = int(self._scene.run(np.array([[ox, oy, oz]], dtype=np.float32),
-                                np.array([[dx, dy, dz]], dtype=np.float32))[0])
+        o32, d32 = self._one
+        o32[0] = ox, oy, oz
+        d32[0] = dx, dy, dz
+        f = int(self._scene.run(o32, d32)[0])
         if f < 0:
             return None, -1
         nx, ny, nz = self._normals_py[f]

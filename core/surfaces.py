@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from . import mapping, nurbs, stroke as st
+from . import kernels, mapping, nurbs, stroke as st
 from .errors import StrokeError
 
 DENSE_PER_SPAN = 16
@@ -128,18 +128,14 @@ class _OldCurve:
         self.frac = cum / self.length if self.length > 0 else np.linspace(0, 1, len(cum))
         self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
         self.ep_frac_rows = self.ep_frac.tolist()
-        self._half_qq = 0.5 * np.einsum("ij,ij->i", self.dense, self.dense)
-        self._dense_rows = self.dense.tolist()
         self._frac_rows = self.frac.tolist()
         self.edit_point_rows = [tuple(r) for r in np.asarray(edit_points, dtype=np.float64).tolist()]
 
-    def locate(self, p):
-        """(distance to the curve, arc fraction of the closest dense point) of a point (an
-        array or a row). The closest point minimises |q|^2/2 - q.p (one matrix-vector product
-        over the dense points); its distance is then computed directly."""
-        i = int(np.argmin(self._half_qq - self.dense @ np.asarray(p, dtype=np.float64)))
-        d = [a - b for a, b in zip(self._dense_rows[i], p)]
-        return math.sqrt(sum(c * c for c in d)), self._frac_rows[i]
+    def locate(self, samples, row: int):
+        """(distance to the curve, arc fraction of the closest dense point) of a stroke's
+        sample ``samples[row]`` (``core.kernels.nearest_point``)."""
+        d2, i = kernels.nearest_point(self.dense, samples, row)
+        return math.sqrt(d2), self._frac_rows[i]
 
 class ActiveStroke:
     """A stroke being drawn on one surface."""
@@ -392,14 +388,13 @@ class ActiveStroke:
         edit points whose place on the old curve lies between the stroke's ends move onto the
         stroke (at the same fraction of its length: ``at_rows`` of the fractional sample
         indices); the others stay. Returns the edit points as rows, or None (a full redraw)."""
-        rows = self.samples.rows
         if self.samples.n == 2:                      # decided once, at the stroke's start
             self.tol = self._tolerance(session)
-            d_start, self.p_start = self.old.locate(rows[0])
+            d_start, self.p_start = self.old.locate(self.samples.a, 0)
             self.starts_near = d_start <= self.tol
         if not self.starts_near:
             return None
-        d_end, p_b = self.old.locate(rows[-1])
+        d_end, p_b = self.old.locate(self.samples.a, self.samples.n - 1)
         if d_end > self.tol:
             return None
         p_a = self.p_start
@@ -435,7 +430,8 @@ class ActiveStroke:
             session.place(m, session.place_canvas(m, self.canvas.name, rows))
             self._rows = ("canvas", self.canvas.name, rows)
         else:
-            session.place(m, session.hinged(m, session.mesh_joints(m, [rows[i] for i in m.drive_rows])))
+            drive = rows[m.drive] if isinstance(rows, np.ndarray) else [rows[i] for i in m.drive_rows]
+            session.place(m, session.hinged(m, session.mesh_joints(m, drive)))
             self._rows = ("mesh", None, rows)
         return True
 
