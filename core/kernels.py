@@ -100,13 +100,19 @@ def reach_limit(pos, rest, joint_reach, allowed, reach, out):
 
 
 @njit(**_CACHE)
+def eq1_index(i, n, count, reverse):
+    """Eq. 1's fractional sample index of edit point i: i (n - 1) / (count - 1), read from
+    the stroke's end (``(n - 1) - index``) when ``reverse`` (``core.stroke.eq1_index_rows``)."""
+    v = i * (n - 1) / (count - 1)
+    return (n - 1) - v if reverse else v
+
+
+@njit(**_CACHE)
 def eq1_points_2d(samples, n, count, reverse, out):
     """Eq. 1 on the first ``n`` rows of ``samples`` (N, 2): ``count`` edit points into ``out``
     (count, 2), read from the stroke's end when ``reverse`` (``core.stroke.eq1_sampled_2d``)."""
     for i in range(count):
-        v = i * (n - 1) / (count - 1)
-        if reverse:
-            v = (n - 1) - v
+        v = eq1_index(i, n, count, reverse)
         lo = min(int(v), n - 2)
         f = v - lo
         x0 = samples[lo, 0]
@@ -246,6 +252,16 @@ def lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback):
 
 
 @njit(**_CACHE)
+def eq1_rays(rays, samples, n, count, reverse, o64, d64, o32, d32, fallback):
+    """:func:`lerp_rays` at eq. 1's indices (:func:`eq1_index`) of a mesh stroke's ``n``
+    samples: the rays of its ``count`` edit points."""
+    idx = np.empty(count)
+    for i in range(count):
+        idx[i] = eq1_index(i, n, count, reverse)
+    lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback)
+
+
+@njit(**_CACHE)
 def offset_rays(points, normals, offset, o64, d64, o32, d32):
     """Rays back onto the mesh along minus each point's normal, from ``offset`` outside
     (p + n * offset, -n) into ``o64``/``d64`` (t, 3) and their float32 copies."""
@@ -325,6 +341,8 @@ def _warm() -> None:
     nearest_point(one, one, 0)
     o64, d64, d32 = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
     lerp_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, np.zeros(1), o64, d64, o32, d32, np.empty((1, 3)))
+    two, two32 = np.empty((2, 3)), np.empty((2, 3), dtype=np.float32)
+    eq1_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, 2, False, two, two.copy(), two32, two32.copy(), two.copy())
     offset_rays(one, one, 0.1, o64, d64, o32, d32)
     refine_hits(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)))
 

@@ -253,7 +253,10 @@ class PosingSession:
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()
         p.setflags(write=False)          # (rot: read-only already, see _turn)
-        return Pose(self.character.name, float(t), p, tuple(changed), rot)
+        pose = object.__new__(Pose)      # Pose(...) without the frozen dataclass's per-field
+        pose.__dict__.update(character=self.character.name, t=float(t), positions=p,  # __init__:
+                             changed=tuple(changed), rotations=rot)                   # one per sample
+        return pose
 
     def displacement(self, region: str) -> np.ndarray:
         return self._d[self._model(region).name].copy()
@@ -322,13 +325,19 @@ class PosingSession:
     def apply(self, event) -> Pose | None:
         """Apply a stroke sample or a command. Returns the new pose, or None when the event
         changed no joint (e.g. the first sample of a stroke, ``save_pose``)."""
-        if isinstance(event, Command) and event.command in ("undo", "redo"):
-            changed = getattr(self.history, event.command)(self)
-            return self._pose(event.t, changed)
-        if not isinstance(event, (StrokeSample, Command)):
+        if type(event) is StrokeSample:
+            mark = self.history.before(self, event)
+            pose = self._sample(event)
+        elif isinstance(event, Command):
+            if event.command in ("undo", "redo"):
+                return self._pose(event.t, getattr(self.history, event.command)(self))
+            mark = self.history.before(self, event)
+            pose = self._command(event)
+        elif isinstance(event, StrokeSample):
+            mark = self.history.before(self, event)
+            pose = self._sample(event)
+        else:
             raise CoreError(f"not an event: {type(event).__name__}")
-        mark = self.history.before(self, event)
-        pose = self._sample(event) if isinstance(event, StrokeSample) else self._command(event)
         self.history.after(self, event, mark)
         return pose
 

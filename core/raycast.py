@@ -128,8 +128,19 @@ class RayCaster:
         (``samples`` (N, 3)). Compiled (``core.kernels.lerp_rays`` / ``refine_hits``)."""
         idx = np.ascontiguousarray(idx, dtype=np.float64)
         o64, d64, o32, d32, fallback = self._buffers(len(idx))
-        out = np.empty((len(idx), 3))
         kernels.lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback)
+        return self._refined(o64, d64, o32, d32, fallback)
+
+    def cast_eq1(self, rays, samples, n: int, count: int, reverse: bool) -> np.ndarray:
+        """:meth:`cast_between` at eq. 1's indices of a stroke's ``n`` samples (``count``
+        edit points, read from the stroke's end when ``reverse``): the per-sample path of mesh
+        strokes (``core.kernels.eq1_rays``)."""
+        o64, d64, o32, d32, fallback = self._buffers(count)
+        kernels.eq1_rays(rays, samples, n, count, reverse, o64, d64, o32, d32, fallback)
+        return self._refined(o64, d64, o32, d32, fallback)
+
+    def _refined(self, o64, d64, o32, d32, fallback) -> np.ndarray:
+        out = np.empty((len(o64), 3))
         kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, fallback, out)
         return out
 
@@ -138,10 +149,8 @@ class RayCaster:
         minus its ``normals`` row (one embree call); where it misses the point stays."""
         points = np.ascontiguousarray(points, dtype=np.float64)
         o64, d64, o32, d32, _ = self._buffers(len(points))
-        out = np.empty((len(points), 3))
         kernels.offset_rays(points, normals, float(offset), o64, d64, o32, d32)
-        kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, points, out)
-        return out
+        return self._refined(o64, d64, o32, d32, points)
 
     def _buffers(self, k: int):
         """(o64, d64, o32, d32, fallback) scratch rays for ``k`` rays (overwritten by each call)."""

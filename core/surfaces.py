@@ -375,7 +375,7 @@ class ActiveStroke:
         hits = self.samples.rows
         e = self._expected_py
         reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
-        return self._cast_at(session, st.eq1_index_rows(len(hits), self.model.count, reverse))
+        return session.caster.cast_eq1(self.rays.a, self.samples.a, self.samples.n, self.model.count, reverse)
 
     def _full_edit_points(self, session, pts, points_at):
         """Eq. 1 (or arc-length) edit points over the whole stroke, re-oriented."""
