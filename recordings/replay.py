@@ -64,7 +64,7 @@ class PoseStreamWriter:
             self._slot[i] = k
         self._packer = msgpack.Packer(use_bin_type=True)
         if fmt == "jsonl":
-            self._prefix = [json.dumps(n) + ": [" for n in names]
+            self._prefix = [json.dumps(n) + ": " for n in names]
             self._cname = json.dumps(character)
         else:
             pk = self._packer.pack
@@ -85,7 +85,7 @@ class PoseStreamWriter:
 
     def _encode(self, i, r):
         if self.fmt == "jsonl":
-            return f"{self._prefix[i]}{r[0]!r}, {r[1]!r}, {r[2]!r}]"
+            return self._prefix[i] + repr(r)           # "[x, y, z]": each float's repr, ", "
         return self._prefix[i] + _ROW.pack(0x93, 0xCB, r[0], 0xCB, r[1], 0xCB, r[2])
 
     def write(self, seq: int, t: float, positions) -> None:
@@ -97,8 +97,8 @@ class PoseStreamWriter:
             for i, r in enumerate(rows):
                 cache[slot[i]] = enc(i, r)
         elif rows != last:
-            for i, r in enumerate(rows):
-                if r != last[i]:
+            for i, r, q in zip(range(len(rows)), rows, last):
+                if r != q:
                     cache[slot[i]] = enc(i, r)
         self._last = rows
         if self.fmt == "jsonl":

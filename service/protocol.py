@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import msgpack
 import numpy as np
+import zmq
 
 from core.fields import short
 
@@ -70,6 +71,18 @@ MAX_DEPTH = 32
 _F32 = np.dtype("<f4")
 _packb = msgpack.Packer(use_bin_type=True).pack
 _unpackb = msgpack.unpackb  # raw=False (str as str) is msgpack >= 1.0's default
+
+
+_SNDMORE = int(zmq.SNDMORE)
+
+
+def send_frames(socket, frames, flags: int = 0) -> None:
+    """``socket.send_multipart(frames, flags)`` with plain int flags: pyzmq's own does its
+    per-frame flag arithmetic on enums, a few microseconds per message on the publish path."""
+    flags = int(flags)
+    last = len(frames) - 1
+    for i, f in enumerate(frames):
+        socket.send(f, flags | _SNDMORE if i < last else flags)
 
 
 def pack(obj) -> bytes:
@@ -198,7 +211,7 @@ class EventMessage:
 
     @classmethod
     def send(cls, socket, event, flags: int = 0) -> None:
-        socket.send_multipart(cls.encode(event), flags)
+        send_frames(socket, cls.encode(event), flags)
 
 
 # ----------------------------------------------------------------------------- poses
@@ -257,7 +270,7 @@ class PoseFrame:
         return [prefix + self.character.encode(), header, p.tobytes()]
 
     def send(self, socket, flags: int = 0) -> None:
-        socket.send_multipart(self.encode(), flags)
+        send_frames(socket, self.encode(), flags)
 
     def __repr__(self):
         return (f"PoseFrame({self.character!r}, seq={self.seq}, t={self.t}, "
@@ -290,7 +303,7 @@ class RigChanged:
         return _header_only(self, local, joints=self.joints)
 
     def send(self, socket, flags: int = 0, local: bool = False) -> None:
-        socket.send_multipart(self.encode(local), flags)
+        send_frames(socket, self.encode(local), flags)
 
     def __repr__(self):
         return f"RigChanged({self.character!r}, seq={self.seq}, rig={self.rig})"
@@ -316,7 +329,7 @@ class Heartbeat:
         return _header_only(self, local)
 
     def send(self, socket, flags: int = 0, local: bool = False) -> None:
-        socket.send_multipart(self.encode(local), flags)
+        send_frames(socket, self.encode(local), flags)
 
     def __repr__(self):
         return f"Heartbeat({self.character!r}, seq={self.seq})"
@@ -349,7 +362,7 @@ class EventEcho:
         return [echo_topic_for(self.character), header, b""]
 
     def send(self, socket, flags: int = 0) -> None:
-        socket.send_multipart(self.encode(), flags)
+        send_frames(socket, self.encode(), flags)
 
     def __repr__(self):
         e = self.event

@@ -54,6 +54,10 @@ _LOG_FIRST = 10       # log the first N rejections of each kind, then every _LOG
 _LOG_EVERY = 1000
 
 
+#: plain ints: pyzmq's enums cost a microsecond per operation on the per-event path
+_EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)
+
+
 @dataclass
 class ServerOptions:
     """Tunables (the defaults are documented in ``docs/protocol.md``)."""
@@ -301,7 +305,7 @@ class PosingServer:
 
     def local_wanted(self, name: str) -> bool:
         """Whether a subscriber's prefix covers ``trs/<name>``."""
-        if self.poses.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+        if self.poses.getsockopt(_EVENTS) & _POLLIN:
             self.read_subscriptions()      # a subscription that arrived within this loop turn
         wanted = self._local_wanted.get(name)
         if wanted is None:
@@ -311,7 +315,7 @@ class PosingServer:
 
     def echo_wanted(self, name: str) -> bool:
         """Whether a subscriber's prefix covers ``event/<name>`` (event echoes are sent only then)."""
-        if self.poses.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+        if self.poses.getsockopt(_EVENTS) & _POLLIN:
             self.read_subscriptions()
         topic = P.echo_topic_for(name)
         wanted = self._local_wanted.get(topic)      # the same cache, keyed by the topic's bytes
