@@ -12,14 +12,15 @@ second. "accepted/s" counts until the server has handled every event sent (what 
 queued in socket buffers when the senders stopped is shown as the drain time). The baseline, in the same run, is the same load on the same server code with the
 mapping replaced by a fixed pose (``bench_latency.py --serve-floor``).
 
-Each input rate (``--rates``, Hz per tablet; default 250 and 750: 5,000 and 15,000 events/s)
-is one pair of rows, floor then posing server. Targets (issue "Hardening", item 7): at 15,000
-offered events/s, >= 15,000 accepted per second (sent / (sending + drain time)); at 5,000/s no
-backlog (the queue drains within a second of the senders stopping). The server publishes
+Each input rate (``--rates``, Hz per tablet; default 250, 750 and 1000: 5,000, 15,000 and
+20,000 events/s) is one pair of rows, floor then posing server. Targets (issue "Hardening", item
+7): >= 15,000 events accepted per second (sent / (sending + drain time)) -- checked where more
+than that is offered (20,000/s), since a server cannot accept more than it is sent; at 15,000/s
+and 5,000/s no backlog (the queue drains within a second of the senders stopping). The server publishes
 each character once per batch of queued events (``docs/protocol.md``), so subscribers get
 fewer frames than events when the server is busy.
 
-Run: ``python benchmarks/bench_throughput.py [--seconds 30 | --minutes 10] [--rates 250,750]``
+Run: ``python benchmarks/bench_throughput.py [--seconds 30 | --minutes 10] [--rates 250,750,1000]``
 """
 from __future__ import annotations
 
@@ -216,7 +217,7 @@ def report(rows, desc, args, seconds) -> None:
         if r["label"].startswith("floor"):
             floor_rate[r["rate"]] = per_s
             target = "-"
-        elif offered >= 15000:
+        elif offered > 15000:           # more offered than the target: what is accepted is the capacity
             target = f">= 15,000 accepted/s: {'met' if per_s >= 15000 else 'NOT met'}"
         else:
             target = f"no backlog (drained <= 1 s): {'met' if r['drain'] <= 1.0 else 'NOT met'}"
@@ -244,7 +245,7 @@ def main(argv=None) -> int:
     p.add_argument("--baseline-seconds", type=float, default=10.0, help="floor run length (default 10)")
     p.add_argument("--sources", type=int, default=20)
     p.add_argument("--rate", type=float, default=250.0, help="Hz per source (--role sender)")
-    p.add_argument("--rates", default="250,750", help="Hz per source, one pair of runs each (default 250,750)")
+    p.add_argument("--rates", default="250,750,1000", help="Hz per source, one pair of runs each (default 250,750,1000)")
     p.add_argument("--subscribers", type=int, default=10)
     p.add_argument("--sample-every", type=float, default=1.0)
     p.add_argument("--shared", default=None)

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from . import kernels
+
 
 #: A position within this fraction of the radius of a hinge's circle is on its arc.
 ON_ARC = 1e-4
@@ -68,39 +70,18 @@ class HingeModel:
         self._e1 = tuple(float(x) for x in self.e1)
         self._e2 = tuple(float(x) for x in self.e2)
         self._c = tuple(float(x) for x in self.pivot)
-        self._axis = tuple(float(x) for x in self.axis)
-        self._rest = tuple(float(x) for x in self.rest)
-        self._carried_rest = [tuple(r) for r in self.carried_rest.tolist()]
-        self._carried_reach = self.carried_reach.tolist()
-        self._any_reach = bool(np.isfinite(self.carried_reach).any())
+        # the same as owned, writable arrays for the compiled turn (core.kernels)
+        self._k = dict(pivot=np.array(self.pivot), axis=np.array(self.axis), e1=np.array(self.e1),
+                       e2=np.array(self.e2), rest=np.array(self.rest).reshape(1, 3))
+        self._carried_rest = np.array(self.carried_rest)
+        self._carried_reach = np.array(self.carried_reach)
+        self._limited = bool(np.isfinite(self.carried_reach).any())
 
     def angle_of(self, p) -> float:
         """The hinge angle of a position (its projection on the hinge's circle)."""
         dx, dy, dz = float(p[0]) - self._c[0], float(p[1]) - self._c[1], float(p[2]) - self._c[2]
         e1, e2 = self._e1, self._e2
         return math.atan2(dx * e2[0] + dy * e2[1] + dz * e2[2], dx * e1[0] + dy * e1[1] + dz * e1[2])
-
-    def carry_limit(self, theta: float, carried_positions) -> float:
-        """θ reduced (towards 0) so that the turn moves no carried joint (from
-        ``carried_positions`` (k, 3)) further than the reach its own region has left -- its
-        reach minus how far its own stroke took it from rest -- but always at least a fifth of its
-        reach (a lip drawn down does not lock the jaw). To first order in θ, a joint at p
-        moves by θ·|axis × (p − pivot)|. (Python floats: a few joints, on every turn.)"""
-        if not len(self.carried) or not self._any_reach:
-            return theta
-        ax, ay, az = self._axis
-        cx, cy, cz = self._c
-        room = math.inf
-        rows = carried_positions.tolist() if isinstance(carried_positions, np.ndarray) else carried_positions
-        for (px, py, pz), (rx, ry, rz), reach in zip(rows, self._carried_rest, self._carried_reach):
-            dx, dy, dz = px - cx, py - cy, pz - cz
-            ux, uy, uz = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
-            arm = math.sqrt(ux * ux + uy * uy + uz * uz)
-            if arm > 0:
-                ox, oy, oz = px - rx, py - ry, pz - rz
-                left = max(reach - math.sqrt(ox * ox + oy * oy + oz * oz), 0.2 * reach)
-                room = min(room, left / arm)
-        return math.copysign(min(abs(theta), room), theta)
 
     def on_arc(self, p) -> bool:
         """Whether p lies on the joint's circle about the axis (within ``ON_ARC`` × radius)."""
@@ -112,67 +93,51 @@ class HingeModel:
     def clamp(self, theta: float) -> float:
         return min(max(theta, self.limits[0]), self.limits[1])
 
-    def place(self, target) -> tuple:
-        """(position (3,), θ) on the arc for a target position."""
-        theta = self.clamp(self.angle_of(target))
-        return self.at(theta), theta
+    def place(self, target) -> np.ndarray:
+        """(3,) the joint's position on its arc for a target position (its angle clamped to
+        the limits; ``core.kernels.hinge_place``)."""
+        p = np.array(target, dtype=np.float64).reshape(1, 3)
+        self.place_row(p, 0)
+        return p[0]
+
+    def place_row(self, p, row: int) -> None:
+        """:meth:`place` of row ``row`` of ``p`` ((n, 3) float64, writable), in place."""
+        k = self._k
+        kernels.hinge_place(p, row, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
+                            self.limits[0], self.limits[1], p)
 
     def at(self, theta: float) -> np.ndarray:
         """(3,) the joint's position at angle θ."""
-        return np.array(self._turned(theta, [self._rest])[0])
-
-    def quaternion(self, theta: float) -> tuple:
-        """(x, y, z, w) the rotation by θ about the axis (``core.quaternion.from_axis_angle``)."""
-        ax, ay, az = self._axis
-        h = 0.5 * float(theta)
-        s = math.sin(h)
-        return (ax * s, ay * s, az * s, math.cos(h))
-
-    def turn(self, rows, limited: bool = True):
-        """The turn of the joints a hinge moves, from their positions ``rows`` (the joint's,
-        then the carried joints', rows of 3 floats): (θ, their turned positions as rows, the
-        quaternion), or None when θ is 0. ``limited``: the carried joints' reach holds θ back
-        (:meth:`carry_limit`)."""
-        theta = self.angle_of(rows[0])
-        if abs(theta) <= 1e-12:
-            return None
-        if limited and len(self.carried):
-            held = self.carry_limit(theta, rows[1:])
-            if held != theta:                # the joint goes back along its arc too
-                theta = held
-                return theta, self._turned(theta, [self._rest] + rows[1:]), self.quaternion(theta)
-        return theta, [tuple(rows[0])] + self._turned(theta, rows[1:]), self.quaternion(theta)
-
-    def matrix(self, theta: float) -> np.ndarray:
-        """(3, 3) the rotation by θ about the axis (world from rest)."""
-        return np.array(self._matrix_rows(theta))
+        return self.rotate(theta, self._k["rest"])[0]
 
     def rotate(self, theta: float, points) -> np.ndarray:
-        """(n, 3) points turned by θ about the hinge line."""
-        rows = np.asarray(points, dtype=np.float64).reshape(-1, 3).tolist()
-        return np.array(self._turned(theta, rows), dtype=np.float64).reshape(-1, 3)
-
-    def _matrix_rows(self, theta: float) -> tuple:
-        """The rotation matrix of :func:`core.quaternion.to_matrix` (from_axis_angle(axis, θ))
-        as rows of Python floats: a turn is a handful of points, numpy's per-call cost would
-        dominate."""
-        x, y, z, w = self.quaternion(theta)
-        n = math.sqrt(x * x + y * y + z * z + w * w)
-        x, y, z, w = x / n, y / n, z / n, w / n
-        return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-                (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-                (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
-
-    def _turned(self, theta: float, rows) -> list:
-        """Rows of 3 floats turned by θ about the hinge line."""
-        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._matrix_rows(theta)
-        cx, cy, cz = self._c
-        out = []
-        for px, py, pz in rows:
-            dx, dy, dz = px - cx, py - cy, pz - cz
-            out.append((m00 * dx + m01 * dy + m02 * dz + cx, m10 * dx + m11 * dy + m12 * dz + cy,
-                        m20 * dx + m21 * dy + m22 * dz + cz))
+        """(n, 3) points turned by θ about the hinge line (``core.kernels.hinge_rotate``: the
+        rotation matrix of :func:`core.quaternion.to_matrix`)."""
+        pts = np.array(points, dtype=np.float64).reshape(-1, 3)
+        out = np.empty_like(pts)
+        kernels.hinge_rotate(pts, self._k["pivot"], self._k["axis"], float(theta), out)
         return out
+
+    def quaternion(self, theta: float) -> np.ndarray:
+        """(4,) x y z w: the rotation by θ about the axis (``core.quaternion.from_axis_angle``)."""
+        h = 0.5 * float(theta)
+        s = math.sin(h)
+        return np.array([self.axis[0] * s, self.axis[1] * s, self.axis[2] * s, math.cos(h)])
+
+    def turn(self, moved, limited: bool = True):
+        """The turn of the joints a hinge moves, from their positions ``moved`` (k, 3): the
+        joint's, then the carried joints'. Returns (θ, their turned positions (k, 3), the
+        quaternion (4,)), or None when θ is 0. ``limited``: the carried joints' reach holds θ
+        back -- it moves no carried joint further than the reach its own region has left (its
+        reach minus how far its own stroke took it from rest), but always at least a fifth of
+        its reach (a lip drawn down does not lock the jaw); to first order in θ a joint at p
+        moves by θ·|axis × (p − pivot)| (``core.kernels.hinge_turn``)."""
+        k = self._k
+        moved = np.ascontiguousarray(moved, dtype=np.float64)
+        out, q = np.empty_like(moved), np.empty(4)
+        theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
+                                   self._carried_rest, self._carried_reach, limited and self._limited, out, q)
+        return None if theta == 0.0 else (theta, out, q)
 
 
 def hinge_models(character) -> list:

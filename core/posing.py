@@ -238,15 +238,15 @@ class PosingSession:
         cached = self._turns.get(i)
         if cached is not None and cached[0] == key:
             return cached[1]
-        turn = h.turn(moved.tolist(), bool(self._limits))
+        turn = h.turn(moved, bool(self._limits))
         if turn is None:
             turned = None
         else:
             _, rows, q = turn
             alone = self._identity.copy()
-            alone[h.moved] = q
+            alone[h.moved] = q                  # (q: an array, which numpy assigns fastest)
             alone.setflags(write=False)
-            turned = (np.array(rows, dtype=np.float64), q, alone)
+            turned = (rows, q, alone)
         self._turns[i] = (key, turned)
         return turned
 
@@ -408,7 +408,7 @@ class PosingSession:
             return p
         p = np.array(p, dtype=np.float64)
         for i, h in hinges:
-            p[i] = h.place(p[i])[0]
+            h.place_row(p, i)
         return p
 
     def place_canvas(self, m: RegionModel, canvas: str, edit_points) -> np.ndarray:

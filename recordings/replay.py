@@ -65,7 +65,7 @@ class PoseStreamWriter:
         self._packer = msgpack.Packer(use_bin_type=True)
         if fmt == "jsonl":
             self._prefix = [json.dumps(n) + ": " for n in names]
-            self._cname = json.dumps(character)
+            self._jmid = f', "character": {json.dumps(character)}, "joints": {{'.encode()
         else:
             pk = self._packer.pack
             self._prefix = [pk(n) for n in names]
@@ -85,7 +85,7 @@ class PoseStreamWriter:
 
     def _encode(self, i, r):
         if self.fmt == "jsonl":
-            return self._prefix[i] + repr(r)           # "[x, y, z]": each float's repr, ", "
+            return (self._prefix[i] + repr(r)).encode()   # "[x, y, z]": each float's repr, ", "
         return self._prefix[i] + _ROW.pack(0x93, 0xCB, r[0], 0xCB, r[1], 0xCB, r[2])
 
     def write(self, seq: int, t: float, positions) -> None:
@@ -102,8 +102,8 @@ class PoseStreamWriter:
                     cache[slot[i]] = enc(i, r)
         self._last = rows
         if self.fmt == "jsonl":
-            data = (f'{{"seq": {seq}, "t": {float(t)!r}, "character": {self._cname}, '
-                    f'"joints": {{{", ".join(cache)}}}}}\n').encode()
+            data = b"".join([b'{"seq": ', str(seq).encode(), b', "t": ', repr(float(t)).encode(), self._jmid,
+                             b", ".join(cache), b"}}\n"])
         else:
             pk = self._packer.pack
             data = b"".join([self._mhead, pk(seq), b"\xa1t", pk(float(t)), self._mmid, *cache])
