@@ -423,6 +423,21 @@ def hinge_rotate(points, pivot, axis, theta, out):
         _hinge_turned(axis, pivot, theta, points, i, out, i)
 
 
+@njit(**_CACHE)
+def changed_rows(a, b, out):
+    """The indices of the rows where ``a`` and ``b`` (n, d) differ (compared as floats:
+    -0.0 == 0.0) into ``out`` (n,) int64; returns how many (a pose writer re-encodes only
+    those joints)."""
+    k = 0
+    for i in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            if a[i, c] != b[i, c]:
+                out[k] = i
+                k += 1
+                break
+    return k
+
+
 def _warm() -> None:
     """Compile (or load from numba's cache) every kernel for the types the core passes, at
     import: the first stroke sample then costs what the others do."""
@@ -448,6 +463,7 @@ def _warm() -> None:
     hinge_turn(np.ones((2, 3)), np.zeros(3), x3, e1, x3, np.ones((1, 3)), np.ones((1, 3)), np.ones(1), True,
                np.empty((2, 3)), np.empty(4))
     hinge_rotate(np.ones((1, 3)), np.zeros(3), x3, 0.1, np.empty((1, 3)))
+    changed_rows(one, one, np.empty(1, dtype=np.int64))
     o64, d64, d32 = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
     lerp_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, np.zeros(1), o64, d64, o32, d32, np.empty((1, 3)))
     two, two32 = np.empty((2, 3)), np.empty((2, 3), dtype=np.float32)

@@ -25,7 +25,9 @@ import time
 from dataclasses import dataclass, field
 
 import msgpack
+import numpy as np
 
+from core import kernels
 from core.errors import CoreError
 
 FORMATS = ("jsonl", "msgpack")
@@ -90,17 +92,20 @@ class PoseStreamWriter:
 
     def write(self, seq: int, t: float, positions) -> None:
         """positions : (J, 3) float, rig order."""
-        rows = positions.tolist()
+        pos = np.array(positions, dtype=np.float64)
         last, cache, enc, slot = self._last, self._cache, self._encode, self._slot
-        if last is None or len(rows) != len(last):
-            cache = self._cache = [None] * len(rows)
-            for i, r in enumerate(rows):
+        if last is None or last.shape != pos.shape:
+            cache = self._cache = [None] * len(pos)
+            self._moved = np.empty(len(pos), dtype=np.int64)
+            for i, r in enumerate(pos.tolist()):
                 cache[slot[i]] = enc(i, r)
-        elif rows != last:
-            for i, r, q in zip(range(len(rows)), rows, last):
-                if r != q:
+        else:
+            k = kernels.changed_rows(pos, last, self._moved)   # (== as floats: -0.0 == 0.0)
+            if k:
+                moved = self._moved[:k]
+                for i, r in zip(moved.tolist(), pos[moved].tolist()):
                     cache[slot[i]] = enc(i, r)
-        self._last = rows
+        self._last = pos
         if self.fmt == "jsonl":
             data = b"".join([b'{"seq": ', str(seq).encode(), b', "t": ', repr(float(t)).encode(), self._jmid,
                              b", ".join(cache), b"}}\n"])
