@@ -6,8 +6,6 @@ hit triangle's plane, so hit points lie on R_m to float64 precision.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -159,29 +157,6 @@ class RayCaster:
             b = self._scratch[k] = (np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3), dtype=np.float32),
                                     np.empty((k, 3), dtype=np.float32), np.empty((k, 3)))
         return b
-
-    def cast_rows(self, rays) -> list:
-        """:meth:`cast` on Python rows: ``rays`` a list of (ox, oy, oz, dx, dy, dz); returns a
-        list of (point (x, y, z) or None, face or -1). The same arithmetic on Python floats
-        (the per-sample path of mesh strokes: a few rays, where numpy's per-call cost
-        dominates)."""
-        n = len(rays)
-        prim = self._scene.run(np.array([r[:3] for r in rays], dtype=np.float32).reshape(n, 3),
-                               np.array([r[3:] for r in rays], dtype=np.float32).reshape(n, 3)).tolist()
-        normals, plane, isfinite = self._normals_py, self._plane_py, math.isfinite
-        out = []
-        for (ox, oy, oz, dx, dy, dz), f in zip(rays, prim):
-            if f >= 0:
-                nx, ny, nz = normals[f]
-                den = nx * dx + ny * dy + nz * dz
-                if den != 0.0:
-                    t = (plane[f] - (nx * ox + ny * oy + nz * oz)) / den
-                    p = (ox + t * dx, oy + t * dy, oz + t * dz)
-                    if isfinite(p[0]) and isfinite(p[1]) and isfinite(p[2]):
-                        out.append((p, f))
-                        continue
-            out.append((None, -1))      # a miss, or a ray grazing its triangle
-        return out
 
     def cast_one(self, origin, direction):
         """One ray: (point (x, y, z) as Python floats, or None; face or -1). The per-sample

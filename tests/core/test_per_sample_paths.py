@@ -55,20 +55,26 @@ def test_canvas_to_joints_is_the_numpy_formula_bit_for_bit(session, tilted):
             assert rows.tobytes() == want.tobytes()
 
 
-def test_cast_rows_is_cast(session):
+def test_compiled_casts_are_cast(session):
+    """The per-sample casts (``cast_back``, ``cast_between``: core.kernels) and ``cast_one``
+    give :meth:`RayCaster.cast`'s hits bit for bit, and their fallback where it misses."""
     rng = np.random.default_rng(3)
-    lo, hi = session.caster.bounds
+    caster = session.caster
+    lo, hi = caster.bounds
     o = rng.uniform(lo, hi, (500, 3)) + [0, 0, 2 * session.scale]
     d = rng.normal([0, 0, -1], 0.3, (500, 3))
     d[:5] = [1.0, 0.0, 0.0]                            # misses
-    p, faces = session.caster.cast(o, d)
-    rows = session.caster.cast_rows(np.hstack([o, d]).tolist())
-    assert [f for _, f in rows] == faces.tolist()
+    p, faces = caster.cast(o, d)
     hit = faces >= 0
     assert 0 < hit.sum() < len(faces)
-    assert np.array([q for q, _ in rows if q is not None]).tobytes() == p[hit].tobytes()
+    want = np.where(hit[:, None], p, o)                # a miss keeps its point
+    assert caster.cast_back(o, -d, 0.0).tobytes() == want.tobytes()
+    rays = np.ascontiguousarray(np.hstack([o, d]))
+    idx = np.arange(len(o) - 1, dtype=np.float64)      # whole indices: each sample's own ray
+    between = caster.cast_between(rays, o, len(o), idx)
+    assert between.tobytes() == want[:-1].tobytes()
     for i in range(20):
-        q, f = session.caster.cast_one(o[i], d[i])
+        q, f = caster.cast_one(o[i], d[i])
         assert f == faces[i] and (q is None if f < 0 else np.array(q).tobytes() == p[i].tobytes())
 
 
