@@ -274,3 +274,40 @@ def test_internal_errors_and_a_failing_recording_do_not_stop_the_server(default_
         server.stop()
         thread.join(timeout=10)
         server.close()
+
+
+def test_an_event_flood_does_not_starve_another_connection(server, client, default_character):
+    """The events socket has no routing id to rate-limit by: libzmq fair-queues its
+    connections, each holding at most 100 queued messages, so a tablet is served while
+    another connection floods (docs/protocol.md, *Limits and protection*)."""
+    from service.protocol import EventEcho
+    ctx = zmq.Context.instance()
+    flood = ctx.socket(zmq.PUSH)
+    flood.setsockopt(zmq.LINGER, 0)
+    flood.setsockopt(zmq.SNDHWM, 0)                     # the whole flood queued on our side
+    flood.connect(server.endpoints.events[0])
+    sub = client.subscribe("default", echoes=True)
+    tablet = [dict(e, t=1e6 + e["t"]) for e in _good_stroke(default_character, "fair-tablet")]
+    try:
+        n = 4000
+        flood_stroke = _good_stroke(default_character, "flooder")
+        for i in range(n):
+            e = dict(flood_stroke[1 + i % 10], t=1e6 + i * 1e-3, phase="move")
+            flood.send(msgpack.packb(e))
+        for e in tablet:
+            client.send_event(e)
+        flood_before, seen = 0, set()
+        while len(seen) < len(tablet):
+            msg = sub.recv(timeout=30)
+            assert msg is not None, "the tablet's events did not come through"
+            if not isinstance(msg, EventEcho):
+                continue
+            source = msg.event.get("source")
+            if source == "fair-tablet":
+                seen.add(msg.event["t"])
+            elif source == "flooder":
+                flood_before += 1
+        assert flood_before < n / 2, f"the tablet waited behind {flood_before} of {n} flood events"
+    finally:
+        flood.close()
+        sub.close()
