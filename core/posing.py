@@ -435,7 +435,7 @@ class PosingSession:
     def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
         """(t, 3) joints of a mesh curve's driving edit points (on R_m; an array or rows):
         within reach, back on R_m where the limits moved them."""
-        pos = np.array(points, dtype=np.float64).reshape(-1, 3)
+        pos = np.array(points, dtype=np.float64).reshape(-1, 3)   # (an owned C array: the kernels' type)
         lim = self._limits.get(m.name)
         if lim is None:
             return pos

@@ -236,11 +236,15 @@ class ActiveStroke:
         """Take one sample; returns True when the region's joints moved."""
         if self.surface == "canvas":
             return self._add_canvas(session, ev)
-        if not (all(map(math.isfinite, ev.origin)) and all(map(math.isfinite, ev.direction))
-                and any(ev.direction)):
+        try:
+            ox, oy, oz = map(float, ev.origin)
+            dx, dy, dz = map(float, ev.direction)
+        except (TypeError, ValueError):
+            raise StrokeError(self.stroke, "origin and direction need 3 numbers each") from None
+        fin = math.isfinite
+        if not (fin(ox) and fin(oy) and fin(oz) and fin(dx) and fin(dy) and fin(dz)) or not (dx or dy or dz):
             raise StrokeError(self.stroke, "non-finite or zero ray")
-        o = tuple(map(float, ev.origin))
-        d = tuple(map(float, ev.direction))
+        o, d = (ox, oy, oz), (dx, dy, dz)
         if self.surface == "mesh":
             return self._add_mesh(session, ev, o, d)
         return self._add_billboard(session, ev, np.array(o), np.array(d))
