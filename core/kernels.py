@@ -302,6 +302,27 @@ def refine_hits(prim, o64, d64, face_normals, plane, fallback, out):
 
 
 @njit(**_CACHE)
+def mesh_edit_joints(prim, o64, d64, face_normals, plane, fallback, ep, drive, limited, rest,
+                     joint_reach, allowed, reach, normals, offset, pos, held, bo64, bd64, bo32, bd32):
+    """The middle of a mesh sample: the edit points' rays' hits (:func:`refine_hits` into
+    ``ep``), the driving ones (``drive``) into ``pos`` (t, 3), the reach limits (when
+    ``limited``: :func:`reach_limit` into ``held``) and, where they moved the joints, the rays
+    back onto R_m along ``normals`` (:func:`offset_rays` into ``bo64``... ``bd32``). Returns
+    the limits' factor: 1.0 -- the joints are ``pos``; else cast the back rays and
+    :func:`refine_hits` them with ``held`` as the fallback."""
+    refine_hits(prim, o64, d64, face_normals, plane, fallback, ep)
+    for k in range(drive.shape[0]):
+        for c in range(3):
+            pos[k, c] = ep[drive[k], c]
+    if not limited:
+        return 1.0
+    factor = reach_limit(pos, rest, joint_reach, allowed, reach, held)
+    if factor != 1.0:
+        offset_rays(held, normals, offset, bo64, bd64, bo32, bd32)
+    return factor
+
+
+@njit(**_CACHE)
 def nearest_point(points, samples, row):
     """(squared distance, index) of the first of ``points`` (m, d) nearest to
     ``samples[row]`` (d,): a stroke's latest sample against the dense old curve."""
@@ -469,6 +490,9 @@ def _warm() -> None:
     two, two32 = np.empty((2, 3)), np.empty((2, 3), dtype=np.float32)
     eq1_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, 2, False, two, two.copy(), two32, two32.copy(), two.copy())
     offset_rays(one, one, 0.1, o64, d64, o32, d32)
+    mesh_edit_joints(np.full(1, -1, dtype=np.int32), one, one, one, np.zeros(1), one, np.empty((1, 3)),
+                     drive, True, one, np.ones(1), np.zeros(0), 1.0, one, 0.1, np.empty((1, 3)),
+                     np.empty((1, 3)), o64, d64, o32, d32)
     refine_hits(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)))
 
 

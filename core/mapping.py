@@ -250,6 +250,65 @@ class CanvasPlacement:
         return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
+class MeshPlacement:
+    """The map from a region's mesh edit points (on R_m) to its joints (§4.1): the reach
+    limits and, where they moved joints off R_m, a ray back onto it along minus each joint's
+    rest surface normal from ``offset`` outside (the tangent step with the rest normal; where
+    it misses the point stays). Made once per region.
+
+    Parameters
+    ----------
+    caster : RayCaster of R_m
+    drive : (t,) int, which edit points drive the joints
+    rest_normals : (t, 3) the unit surface normals at the joints' rest positions
+    offset : float, world units
+    limit : optional ``core.reach.RegionReach``
+    """
+
+    def __init__(self, caster: RayCaster, drive, rest_normals, offset: float, limit=None):
+        self.caster, self.limit = caster, limit
+        self.drive = np.array(drive, dtype=np.int64)
+        self.normals = np.array(rest_normals, dtype=np.float64).reshape(-1, 3)
+        self.offset = float(offset)
+        if limit is None:
+            self._lim = (False, np.zeros((0, 3)), np.zeros(0), np.zeros(0), math.inf)
+        else:
+            self._lim = (True, limit.rest, limit.joint_reach_array, limit.allowed_array, limit.reach)
+
+    def joints(self, points) -> tuple:
+        """((t, 3) joints, the limits' factor) for the driving edit points ``points`` (t, 3)."""
+        pos = np.array(points, dtype=np.float64).reshape(-1, 3)   # (an owned C array: the kernels' type)
+        limited, rest, jr, allowed, reach = self._lim
+        if not limited:
+            return pos, 1.0
+        held = np.empty_like(pos)
+        factor = kernels.reach_limit(pos, rest, jr, allowed, reach, held)
+        if factor == 1.0:
+            return pos, 1.0
+        return self.caster.cast_back(held, self.normals, self.offset), factor
+
+    def joints_of_stroke(self, rays, samples, n: int, count: int, reverse: bool) -> tuple:
+        """(edit points (count, 3), joints (t, 3), factor): eq. 1's edit points of a mesh
+        stroke's first ``n`` samples (their rays interpolated and cast: ``kernels.eq1_rays``)
+        and their joints -- a mesh sample in two or three compiled calls and two or three
+        embree calls."""
+        caster = self.caster
+        o64, d64, o32, d32, fallback = caster.ray_buffers(count)
+        kernels.eq1_rays(rays, samples, n, count, reverse, o64, d64, o32, d32, fallback)
+        prim = caster.faces_hit(o32, d32)
+        t = len(self.drive)
+        bo64, bd64, bo32, bd32, _ = caster.ray_buffers(t, 1)
+        ep, pos, held = np.empty((count, 3)), np.empty((t, 3)), np.empty((t, 3))
+        factor = kernels.mesh_edit_joints(prim, o64, d64, caster.face_normals, caster.planes, fallback, ep,
+                                          self.drive, *self._lim, self.normals, self.offset, pos, held,
+                                          bo64, bd64, bo32, bd32)
+        if factor == 1.0:
+            return ep, pos, 1.0
+        out = np.empty((t, 3))
+        kernels.refine_hits(caster.faces_hit(bo32, bd32), bo64, bd64, caster.face_normals, caster.planes, held, out)
+        return ep, out, factor
+
+
 class BillboardFrame:
     """A billboard (2.5D canvas, §4.2.2): a plane through ``point`` whose ``normal`` faces
     the viewer. In-plane axes: ``up`` is world +Y projected on the plane (world −Z when the

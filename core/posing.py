@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import fields, kernels, mapping, poses, quaternion, reach
+from . import fields, mapping, poses, quaternion, reach
 from .hinge import HingeModel
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
@@ -174,7 +174,7 @@ class PosingSession:
             self._region_hinges.setdefault(region, []).append((idx, model))
         self._turns: dict = {}      # hinge index -> (its joints' positions, its turn): see _turn
         self._identity = quaternion.identity(len(rest))
-        self._rest_normals: dict = {}
+        self._mesh_placements: dict = {}   # region -> mapping.MeshPlacement (made when first used)
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
         self.limited: dict = {}
         self.saved_poses: dict = {}
@@ -434,18 +434,31 @@ class PosingSession:
 
     def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
         """(t, 3) joints of a mesh curve's driving edit points (on R_m; an array or rows):
-        within reach, back on R_m where the limits moved them."""
-        pos = np.array(points, dtype=np.float64).reshape(-1, 3)   # (an owned C array: the kernels' type)
-        lim = self._limits.get(m.name)
-        if lim is None:
-            return pos
-        held = np.empty_like(pos)
-        factor = kernels.reach_limit(pos, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach, held)
-        if factor == 1.0:
+        within reach, back on R_m where the limits moved them (``mapping.MeshPlacement``)."""
+        joints, factor = self._mesh_placement(m).joints(points)
+        return self._note_limit(m, joints, factor)
+
+    def place_mesh_stroke(self, m: RegionModel, rays, samples, n: int, reverse: bool):
+        """(edit points (count, 3), joints (t, 3)) of eq. 1 on a mesh stroke's first ``n``
+        samples (``rays`` (N, 6) and hits ``samples`` (N, 3); read from its end when
+        ``reverse``), the hinges applied -- the per-sample path of mesh strokes."""
+        ep, joints, factor = self._mesh_placement(m).joints_of_stroke(rays, samples, n, m.count, reverse)
+        return ep, self.hinged(m, self._note_limit(m, joints, factor))
+
+    def _note_limit(self, m: RegionModel, joints, factor):
+        if factor < 1.0:
+            self.limited[m.name] = factor
+        else:
             self.limited.pop(m.name, None)
-            return pos
-        self.limited[m.name] = factor
-        return self._onto_surface(m, held)
+        return joints
+
+    def _mesh_placement(self, m: RegionModel) -> mapping.MeshPlacement:
+        placement = self._mesh_placements.get(m.name)
+        if placement is None:
+            normals = self.caster.nearest(m.rest)[2]
+            placement = self._mesh_placements[m.name] = mapping.MeshPlacement(
+                self.caster, m.drive, normals, self.options.tangent_offset * self.scale, self._limits.get(m.name))
+        return placement
 
     def _region_joints(self, m: RegionModel, state: RegionState) -> np.ndarray:
         if state.surface is None:
@@ -465,15 +478,6 @@ class PosingSession:
         on_plane = state.billboard.map_to_box(ep, box, m.rest)
         placed = mapping.tangent_step(self.caster, on_plane, self.options.tangent_offset * self.scale)
         return self.limit(m, placed + state.offset)
-
-    def _onto_surface(self, m: RegionModel, points) -> np.ndarray:
-        """Mesh joints the reach limits pulled back, put on R_m again: a ray along minus each
-        joint's rest surface normal, from a little outside (the tangent step with the rest
-        normal, one embree query); where it misses the point stays."""
-        normals = self._rest_normals.get(m.name)
-        if normals is None:
-            normals = self._rest_normals[m.name] = np.array(self.caster.nearest(m.rest)[2], dtype=np.float64)
-        return self.caster.cast_back(points, normals, self.options.tangent_offset * self.scale)
 
     def limit(self, m: RegionModel, positions) -> np.ndarray:
         """A region's joint positions within reach (``core/reach.py``); records the factor in

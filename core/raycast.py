@@ -125,16 +125,8 @@ class RayCaster:
         :meth:`cast` does; where an interpolated ray misses, the nearer sample's own hit
         (``samples`` (N, 3)). Compiled (``core.kernels.lerp_rays`` / ``refine_hits``)."""
         idx = np.ascontiguousarray(idx, dtype=np.float64)
-        o64, d64, o32, d32, fallback = self._buffers(len(idx))
+        o64, d64, o32, d32, fallback = self.ray_buffers(len(idx))
         kernels.lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback)
-        return self._refined(o64, d64, o32, d32, fallback)
-
-    def cast_eq1(self, rays, samples, n: int, count: int, reverse: bool) -> np.ndarray:
-        """:meth:`cast_between` at eq. 1's indices of a stroke's ``n`` samples (``count``
-        edit points, read from the stroke's end when ``reverse``): the per-sample path of mesh
-        strokes (``core.kernels.eq1_rays``)."""
-        o64, d64, o32, d32, fallback = self._buffers(count)
-        kernels.eq1_rays(rays, samples, n, count, reverse, o64, d64, o32, d32, fallback)
         return self._refined(o64, d64, o32, d32, fallback)
 
     def _refined(self, o64, d64, o32, d32, fallback) -> np.ndarray:
@@ -146,16 +138,27 @@ class RayCaster:
         """(t, 3) points put back on the mesh: a ray from ``offset`` outside each point along
         minus its ``normals`` row (one embree call); where it misses the point stays."""
         points = np.ascontiguousarray(points, dtype=np.float64)
-        o64, d64, o32, d32, _ = self._buffers(len(points))
+        o64, d64, o32, d32, _ = self.ray_buffers(len(points))
         kernels.offset_rays(points, normals, float(offset), o64, d64, o32, d32)
         return self._refined(o64, d64, o32, d32, points)
 
-    def _buffers(self, k: int):
-        """(o64, d64, o32, d32, fallback) scratch rays for ``k`` rays (overwritten by each call)."""
-        b = self._scratch.get(k)
+    def faces_hit(self, o32, d32) -> np.ndarray:
+        """(n,) int32: the face each ray (origins ``o32``, directions ``d32``: (n, 3) float32)
+        hits first, -1 on a miss (one embree call)."""
+        return self._scene.run(o32, d32)
+
+    @property
+    def planes(self) -> np.ndarray:
+        """(F,) n_f . v0_f of each face (its plane: n_f . x = planes[f])."""
+        return self._plane
+
+    def ray_buffers(self, k: int, which: int = 0):
+        """(o64, d64, o32, d32, fallback) scratch rays for ``k`` rays (overwritten by each call;
+        ``which`` picks a second set, for a second cast in the same call)."""
+        b = self._scratch.get((k, which))
         if b is None:
-            b = self._scratch[k] = (np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3), dtype=np.float32),
-                                    np.empty((k, 3), dtype=np.float32), np.empty((k, 3)))
+            b = self._scratch[(k, which)] = (np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3), dtype=np.float32),
+                                             np.empty((k, 3), dtype=np.float32), np.empty((k, 3)))
         return b
 
     def cast_one(self, origin, direction):

@@ -6,7 +6,7 @@
   region state and joint positions (live feedback), and commits on pen-up. It talks to the
   session only through its public interface (``options``, ``caster``, ``character``,
   ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas``,
-  ``place_canvas_stroke``, ``deformation_space``,
+  ``place_canvas_stroke``, ``place_mesh_stroke``, ``deformation_space``,
   ``joints_for``, ``region_joints``, ``place``, ``nearest_region``).
 
 Edit points live in the space of the surface they were drawn on: canvas (x, y) for a 2D
@@ -304,7 +304,13 @@ class ActiveStroke:
             if ep is not None:
                 return self._place_rows(session, ep)
         if not session.options.arc_length:
-            return self._place_rows(session, self._mesh_eq1(session))
+            hits, e = self.samples.rows, self._expected_py
+            reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
+            m = self.model
+            ep, joints = session.place_mesh_stroke(m, self.rays.a, self.samples.a, self.samples.n, reverse)
+            session.place(m, joints)
+            self._rows = ("mesh", None, ep)
+            return True
         self.state = RegionState("mesh", None, self._full_edit_points(session, self.samples.view, cast_at))
         return self._place(session)
 
@@ -372,14 +378,6 @@ class ActiveStroke:
         point lies on R_m (where an interpolated ray misses, the nearer sample's hit is used;
         ``RayCaster.cast_between``)."""
         return session.caster.cast_between(self.rays.a, self.samples.a, self.samples.n, idx)
-
-    def _mesh_eq1(self, session) -> np.ndarray:
-        """Eq. 1 edit points of a mesh stroke: the rules of :meth:`_full_edit_points` with
-        :meth:`_cast_at` for the handful of edit points of one sample."""
-        hits = self.samples.rows
-        e = self._expected_py
-        reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
-        return session.caster.cast_eq1(self.rays.a, self.samples.a, self.samples.n, self.model.count, reverse)
 
     def _full_edit_points(self, session, pts, points_at):
         """Eq. 1 (or arc-length) edit points over the whole stroke, re-oriented."""

@@ -79,8 +79,9 @@ def test_compiled_casts_are_cast(session):
 
 
 def test_mesh_edit_points_per_sample_are_the_array_path(session, default_character):
-    """Every sample of a mesh stroke: the Python-float eq. 1 + casts give the same edit points
-    as eq. 1 on the sample arrays + the array ray cast."""
+    """Every sample of a mesh stroke: the compiled eq. 1 + casts (the edit points the stroke
+    keeps, ``mapping.MeshPlacement.joints_of_stroke``) are eq. 1 on the sample arrays + the
+    array ray cast, bit for bit."""
     m = session.regions["lip_lower"]
     a, b = m.rest[0], m.rest[-1]
     n, checked = 30, 0
@@ -97,7 +98,7 @@ def test_mesh_edit_points_per_sample_are_the_array_path(session, default_charact
             if active is None or active.samples.n < 2:
                 continue
             checked += 1
-            rows = np.array(active._mesh_eq1(session))
+            rows = np.array(active._rows[2])           # what this sample computed
 
             def cast_at(idx):
                 rays = lerp(active.rays.view, idx)
