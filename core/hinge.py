@@ -90,18 +90,9 @@ class HingeModel:
         radial = float(np.linalg.norm(d - self.axis * float(d @ self.axis))) - self.radius
         return abs(axial) <= ON_ARC * self.radius and abs(radial) <= ON_ARC * self.radius
 
-    def clamp(self, theta: float) -> float:
-        return min(max(theta, self.limits[0]), self.limits[1])
-
-    def place(self, target) -> np.ndarray:
-        """(3,) the joint's position on its arc for a target position (its angle clamped to
-        the limits; ``core.kernels.hinge_place``)."""
-        p = np.array(target, dtype=np.float64).reshape(1, 3)
-        self.place_row(p, 0)
-        return p[0]
-
     def place_row(self, p, row: int) -> None:
-        """:meth:`place` of row ``row`` of ``p`` ((n, 3) float64, writable), in place."""
+        """Row ``row`` of ``p`` ((n, 3) float64, writable) put on the joint's arc, in place: its
+        angle clamped to the limits, the rest position turned by it (``core.kernels.hinge_place``)."""
         k = self._k
         kernels.hinge_place(p, row, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
                             self.limits[0], self.limits[1], p)
