@@ -47,7 +47,7 @@ def godot_rig(character) -> dict:
     for j in parents_first(rig.parents):
         p = int(rig.parents[j])
         joints.append({"name": rig.joint_names[j], "parent": rig.joint_names[p] if p >= 0 else None,
-                       "rest_translation": [float(x) for x in t[j]],
+                       "rest_translation": [float(x) * character.metres_per_unit for x in t[j]],  # metres
                        "rest_rotation": [float(x) for x in q[j]]})
     return {"format": FORMAT, "version": VERSION, "character": character.name,
             "rig": rig_hash16(character.rig_hash()), "joints": joints}

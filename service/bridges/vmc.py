@@ -179,7 +179,9 @@ class VmcBridge:
         if self.ts0 is None and frame.ts > 0:
             self.ts0 = frame.ts      # the first event's server receive stamp: T = 0
         seconds = frame.ts - self.ts0 if self.ts0 is not None else 0.0
-        for d in self.encoder.bundles(frame.local_translations, frame.local_rotations, seconds):
+        # VMC (Unity) lengths are metres; the wire's are character units (``units`` m each)
+        metres = np.asarray(frame.local_translations, dtype=np.float64) * frame.units
+        for d in self.encoder.bundles(metres, frame.local_rotations, seconds):
             self.sock.sendto(d, self.target)
             self.datagrams += 1
         self.frames += 1

@@ -184,3 +184,46 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
     assert receiver.times[0] == 0.0 and np.all(np.diff(receiver.times) >= 0) and receiver.times[-1] > 0
     assert np.allclose(dump_times, receiver.times, atol=1e-6)
     (tmp_path / "oscdump.txt").write_text(dump_text)
+
+
+def test_vmc_and_the_godot_rig_are_in_metres_for_a_character_in_other_units(tmp_path, lee_perry_smith_path):
+    """VMC lengths are metres: a character whose unit is 2.5 cm (an OBJ) reaches a VMC
+    receiver, and the Godot rig file, scaled by its ``units`` -- the wire itself stays in
+    character units (``docs/protocol.md``)."""
+    import trimesh
+
+    from characters import load_character
+    from characters.mesh_import import read_mesh
+    from service.bridges.godot_rig import godot_rig
+    from service.bridges.vmc import VmcBridge
+    from sketchx.cli import main
+    v, f = read_mesh(lee_perry_smith_path)
+    obj = tmp_path / "lps.obj"
+    trimesh.Trimesh(v, f, process=False).export(obj)
+    assert main(["character", "init", str(obj), "--out", str(tmp_path), "--name", "lps",
+                 "--metres-per-unit", "0.025"]) == 0
+    character = load_character(tmp_path / "lps.character.json")
+    names = character.rig.joint_names
+    receiver = Frames()
+    try:
+        with LocalServer("--character", tmp_path / "lps.character.json") as server:
+            client = server.client()
+            bridge = VmcBridge(client, "lps", ("127.0.0.1", receiver.port))   # sends the rest pose
+            deadline = time.monotonic() + 20
+            while not receiver.frames and time.monotonic() < deadline:
+                time.sleep(0.05)
+            bridge.sub.close()
+            client.close()
+    finally:
+        receiver.close()
+    assert receiver.frames, "no VMC frame arrived"
+    t, q = _expected_local(character, np.asarray(character.rig.rest_positions, dtype=np.float32))
+    got = np.array([receiver.frames[0][n] for n in names], dtype=np.float64)
+    assert np.abs(got[:, :3] - t * 0.025).max() <= 1e-7                # metres, not units
+    assert np.abs(got[:, 3:] - q).max() <= 1e-7
+    assert np.abs(t).max() > 1.0                                         # (units really differ)
+    rig = godot_rig(character)
+    rest = JointFrames.of_rig(character.rig).rest_local[0]
+    for j in rig["joints"]:
+        k = names.index(j["name"])
+        assert np.allclose(j["rest_translation"], rest[k] * 0.025)
