@@ -361,34 +361,42 @@ def _hinge_quaternion(axis, theta, q):
 
 
 @njit(**_CACHE)
-def _hinge_turned(axis, pivot, theta, src, k, out, j):
-    """Row k of ``src`` turned by θ about the hinge line into row j of ``out``
-    (``HingeModel._turned``: the matrix of ``core.quaternion.to_matrix``)."""
+def _hinge_matrix(axis, theta):
+    """(3, 3) the turn by θ about the unit ``axis``: the matrix of ``core.quaternion.to_matrix``
+    of :func:`_hinge_quaternion`."""
     q = np.empty(4)
     _hinge_quaternion(axis, theta, q)
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     x, y, z, w = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-    m00, m01, m02 = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
-    m10, m11, m12 = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
-    m20, m21, m22 = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    m = np.empty((3, 3))
+    m[0, 0], m[0, 1], m[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    m[1, 0], m[1, 1], m[1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    m[2, 0], m[2, 1], m[2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    return m
+
+
+@njit(**_CACHE)
+def _turn_row(m, pivot, src, k, out, j):
+    """Row k of ``src`` turned by the matrix ``m`` about the hinge's ``pivot`` into row j of
+    ``out``."""
     dx = src[k, 0] - pivot[0]
     dy = src[k, 1] - pivot[1]
     dz = src[k, 2] - pivot[2]
-    out[j, 0] = m00 * dx + m01 * dy + m02 * dz + pivot[0]
-    out[j, 1] = m10 * dx + m11 * dy + m12 * dz + pivot[1]
-    out[j, 2] = m20 * dx + m21 * dy + m22 * dz + pivot[2]
+    out[j, 0] = m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz + pivot[0]
+    out[j, 1] = m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz + pivot[1]
+    out[j, 2] = m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz + pivot[2]
 
 
 @njit(**_CACHE)
 def hinge_place(p, k, pivot, axis, e1, e2, rest, lo, hi, out):
-    """Row k of ``p`` put on the hinge joint's arc (``HingeModel.place``): its angle clamped
+    """Row k of ``p`` put on the hinge joint's arc (``HingeModel.place_row``): its angle clamped
     to [lo, hi], the rest position ``rest`` (1, 3) turned by it, into row k of ``out``."""
     theta = _hinge_angle(p, k, pivot, e1, e2)
     if lo > theta:
         theta = lo
     if hi < theta:
         theta = hi
-    _hinge_turned(axis, pivot, theta, rest, 0, out, k)
+    _turn_row(_hinge_matrix(axis, theta), pivot, rest, 0, out, k)
 
 
 @njit(**_CACHE)
@@ -396,8 +404,8 @@ def hinge_turn(moved, pivot, axis, e1, e2, rest, carried_rest, carried_reach, li
     """The turn of the joints a hinge moves (``HingeModel.turn``): ``moved`` (k, 3) the
     joint's position, then the carried joints'. Writes their turned positions to ``out``
     (k, 3) and the quaternion to ``q`` (4,); returns θ, or 0.0 (nothing written) when
-    |θ| <= 1e-12. ``limited``: the carried joints' reach holds θ back
-    (``HingeModel.carry_limit``)."""
+    |θ| <= 1e-12. ``limited``: the carried joints' reach holds θ back (the rule is in
+    ``HingeModel.turn``'s docstring)."""
     theta = _hinge_angle(moved, 0, pivot, e1, e2)
     if abs(theta) <= 1e-12:
         return 0.0
@@ -426,13 +434,14 @@ def hinge_turn(moved, pivot, axis, e1, e2, rest, carried_rest, carried_reach, li
         if room < held:
             held = room
         held = math.copysign(held, theta)
+    m = _hinge_matrix(axis, held)
     if held != theta:                      # the joint goes back along its arc too
         theta = held
-        _hinge_turned(axis, pivot, theta, rest, 0, out, 0)
+        _turn_row(m, pivot, rest, 0, out, 0)
     else:
         out[0, 0], out[0, 1], out[0, 2] = moved[0, 0], moved[0, 1], moved[0, 2]
     for i in range(1, k):
-        _hinge_turned(axis, pivot, theta, moved, i, out, i)
+        _turn_row(m, pivot, moved, i, out, i)
     _hinge_quaternion(axis, theta, q)
     return theta
 
@@ -440,8 +449,9 @@ def hinge_turn(moved, pivot, axis, e1, e2, rest, carried_rest, carried_reach, li
 @njit(**_CACHE)
 def hinge_rotate(points, pivot, axis, theta, out):
     """``points`` (n, 3) turned by θ about the hinge line into ``out`` (n, 3)."""
+    m = _hinge_matrix(axis, theta)
     for i in range(points.shape[0]):
-        _hinge_turned(axis, pivot, theta, points, i, out, i)
+        _turn_row(m, pivot, points, i, out, i)
 
 
 @njit(**_CACHE)
