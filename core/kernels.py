@@ -455,18 +455,45 @@ def hinge_rotate(points, pivot, axis, theta, out):
 
 
 @njit(**_CACHE)
-def changed_rows(a, b, out):
-    """The indices of the rows where ``a`` and ``b`` (n, d) differ (compared as floats:
-    -0.0 == 0.0) into ``out`` (n,) int64; returns how many (a pose writer re-encodes only
-    those joints)."""
+def changed_rows(a, last, out, rows):
+    """The indices of the rows where ``a`` differs from ``last`` (n, d) (compared as floats:
+    -0.0 == 0.0) into ``out`` (n,) int64, and those rows of ``a`` into ``rows`` (n, d) and
+    into ``last`` (which then equals ``a``); returns how many (a pose writer re-encodes only
+    those joints). ``a`` may be read-only (a pose's positions)."""
     k = 0
     for i in range(a.shape[0]):
         for c in range(a.shape[1]):
-            if a[i, c] != b[i, c]:
+            if a[i, c] != last[i, c]:
                 out[k] = i
+                for cc in range(a.shape[1]):
+                    rows[k, cc] = a[i, cc]
+                    last[i, cc] = a[i, cc]
                 k += 1
                 break
     return k
+
+
+@njit(**_CACHE)
+def cached_turn(p, idx, key, rows):
+    """A hinge turn's cache check and its use in one call: True when rows ``idx`` of ``p``
+    (n, 3) are bit for bit ``key`` (k, 3) -- the positions the cached turn was made from;
+    then ``rows`` (k, 3; (0, 3): the hinge does not turn) are written over them. False (and
+    ``p`` untouched) when they differ or ``key`` has another length."""
+    k = idx.shape[0]
+    if key.shape[0] != k:
+        return False
+    for i in range(k):
+        j = idx[i]
+        for c in range(3):
+            a = p[j, c]
+            b = key[i, c]
+            if a != b or math.copysign(1.0, a) != math.copysign(1.0, b):
+                return False
+    for i in range(rows.shape[0]):
+        j = idx[i]
+        for c in range(3):
+            p[j, c] = rows[i, c]
+    return True
 
 
 def _warm() -> None:
@@ -494,7 +521,11 @@ def _warm() -> None:
     hinge_turn(np.ones((2, 3)), np.zeros(3), x3, e1, x3, np.ones((1, 3)), np.ones((1, 3)), np.ones(1), True,
                np.empty((2, 3)), np.empty(4))
     hinge_rotate(np.ones((1, 3)), np.zeros(3), x3, 0.1, np.empty((1, 3)))
-    changed_rows(one, one, np.empty(1, dtype=np.int64))
+    frozen = np.zeros((1, 3))
+    frozen.setflags(write=False)                 # (a pose's positions: read-only)
+    for a in (one, frozen):
+        changed_rows(a, np.zeros((1, 3)), np.empty(1, dtype=np.int64), np.empty((1, 3)))
+    cached_turn(np.ones((2, 3)), drive, one, np.empty((0, 3)))
     o64, d64, d32 = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
     lerp_rays(np.zeros((2, 6)), np.zeros((2, 3)), 2, np.zeros(1), o64, d64, o32, d32, np.empty((1, 3)))
     two, two32 = np.empty((2, 3)), np.empty((2, 3), dtype=np.float32)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import fields, mapping, poses, quaternion, reach
+from . import fields, kernels, mapping, poses, quaternion, reach
 from .hinge import HingeModel
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
@@ -33,6 +33,7 @@ from .surfaces import ActiveStroke, RegionModel, RegionState
 #: sources that never send ``up`` cannot grow the session without bound.
 MAX_LIVE_STROKES = 64        # per source
 MAX_LIVE_TOTAL = 4096        # per session, all sources
+_NO_TURN = np.empty((0, 3))  # a hinge's turned rows when it does not turn (never written)
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,7 +173,8 @@ class PosingSession:
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
-        self._turns: dict = {}      # hinge index -> (its joints' positions, its turn): see _turn
+        #: per hinge: (its joints' positions, their turned positions, rotations): see _turn
+        self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self.hinges)
         self._identity = quaternion.identity(len(rest))
         self._mesh_placements: dict = {}   # region -> mapping.MeshPlacement (made when first used)
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
@@ -214,41 +216,36 @@ class PosingSession:
         p = self._positions.copy()
         rot = None
         for i, h in enumerate(self.hinges):
-            turned = self._turn(i, h, p)
-            if turned is None:
+            key, rows, alone = self._turns[i]
+            if not kernels.cached_turn(p, h.moved, key, rows):
+                key, rows, alone = self._turns[i] = self._turn(h, p)
+                if alone is not None:
+                    p[h.moved] = rows
+            if alone is None:
                 continue
-            rows, q, alone = turned
-            p[h.moved] = rows
             if rot is None:
                 rot = alone                  # read-only, shared by the poses of this turn
             else:
                 rot = rot.copy()
-                rot[h.moved] = q
+                rot[h.moved] = alone[h.moved]
                 rot.setflags(write=False)
         return p, rot
 
-    def _turn(self, i: int, h, p):
-        """Hinge ``i``'s turn of positions ``p``: (the positions of ``h.moved`` -- the joint,
-        then the joints it carries --, its quaternion, the whole rig's rotations with only
-        this hinge turned (read-only)), or None when it does not turn. Most samples move other
-        regions, so the result is kept until the joint or the joints it carries move (the
-        same numbers)."""
-        moved = p.take(h.moved, axis=0)
-        key = moved.tobytes()
-        cached = self._turns.get(i)
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        turn = h.turn(moved, bool(self._limits))
+    def _turn(self, h, p):
+        """Hinge ``h``'s turn of positions ``p``: (the positions of ``h.moved`` -- the joint,
+        then the joints it carries -- it was made from, their turned positions ((0, 3) when
+        the hinge does not turn), the whole rig's rotations with only this hinge turned
+        (read-only; None when it does not turn)). Most samples move other regions, so
+        :meth:`_posed` keeps the turn until those positions change (``kernels.cached_turn``)."""
+        key = p.take(h.moved, axis=0)
+        turn = h.turn(key, bool(self._limits))
         if turn is None:
-            turned = None
-        else:
-            _, rows, q = turn
-            alone = self._identity.copy()
-            alone[h.moved] = q                  # (q: an array, which numpy assigns fastest)
-            alone.setflags(write=False)
-            turned = (rows, q, alone)
-        self._turns[i] = (key, turned)
-        return turned
+            return key, _NO_TURN, None
+        _, rows, q = turn
+        alone = self._identity.copy()
+        alone[h.moved] = q                  # (q: an array, which numpy assigns fastest)
+        alone.setflags(write=False)
+        return key, rows, alone
 
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import msgpack
 import numpy as np
+import orjson
 
 from core import kernels
 from core.errors import CoreError
@@ -35,6 +36,27 @@ MAX_LISTED = 20
 
 
 _ROW = struct.Struct(">BBdBdBd")   # msgpack: fixarray(3) of three float64
+
+
+def json_floats(values) -> bytes:
+    """``json.dumps`` of a list of floats, byte for byte (``"[x, y, z]"``: each float's
+    ``repr``, the shortest form that reads back to it, and ``", "``), at C speed. orjson
+    writes the same shortest digits; its text differs only where Python switches to an
+    exponent (``1e-05``, ``1e-08``: orjson writes ``0.00001``, ``1e-8``), so those lists --
+    rare in a face's coordinates -- take ``repr`` (as does everything, should an orjson
+    release write the boundary cases otherwise: checked at import)."""
+    s = _orjson_text(values) if _ORJSON_AGREES else None
+    return repr(values).encode() if s is None else s
+
+
+def _orjson_text(values):
+    s = orjson.dumps(values).decode()      # (str's "in" is several times faster than bytes')
+    return None if "e" in s or "0.0000" in s else s.replace(",", ", ").encode()
+
+
+_BOUNDARY = [1e16, 9999999999999998.0, 1e15, 1e-4, 1.5e-4, 9.999e-5, 1e-5, 1e-7, 0.1, -0.0, 5e-324,
+             1.7976931348623157e308, 2.0 ** 53 + 1.0, 123.456, 0.30000000000000004]
+_ORJSON_AGREES = all(_orjson_text([x]) in (None, json.dumps([x]).encode()) for x in _BOUNDARY)
 
 
 class PoseStreamWriter:
@@ -66,7 +88,7 @@ class PoseStreamWriter:
             self._slot[i] = k
         self._packer = msgpack.Packer(use_bin_type=True)
         if fmt == "jsonl":
-            self._prefix = [json.dumps(n) + ": " for n in names]
+            self._prefix = [json.dumps(n).encode() + b": " for n in names]
             self._jmid = f', "character": {json.dumps(character)}, "joints": {{'.encode()
         else:
             pk = self._packer.pack
@@ -87,27 +109,29 @@ class PoseStreamWriter:
 
     def _encode(self, i, r):
         if self.fmt == "jsonl":
-            return (self._prefix[i] + repr(r)).encode()   # "[x, y, z]": each float's repr, ", "
+            return self._prefix[i] + json_floats(r)
         return self._prefix[i] + _ROW.pack(0x93, 0xCB, r[0], 0xCB, r[1], 0xCB, r[2])
 
     def write(self, seq: int, t: float, positions) -> None:
         """positions : (J, 3) float, rig order."""
-        pos = np.array(positions, dtype=np.float64)
+        pos = positions
+        if type(pos) is not np.ndarray or pos.dtype != np.float64 or pos.ndim != 2 or not pos.flags.c_contiguous:
+            pos = np.array(pos, dtype=np.float64)
         last, cache, enc, slot = self._last, self._cache, self._encode, self._slot
         if last is None or last.shape != pos.shape:
+            self._last = pos.copy()
             cache = self._cache = [None] * len(pos)
             self._moved = np.empty(len(pos), dtype=np.int64)
+            self._rows = np.empty_like(pos)
             for i, r in enumerate(pos.tolist()):
                 cache[slot[i]] = enc(i, r)
         else:
-            k = kernels.changed_rows(pos, last, self._moved)   # (== as floats: -0.0 == 0.0)
+            k = kernels.changed_rows(pos, last, self._moved, self._rows)   # (and last = pos)
             if k:
-                moved = self._moved[:k]
-                for i, r in zip(moved.tolist(), pos[moved].tolist()):
+                for i, r in zip(self._moved[:k].tolist(), self._rows[:k].tolist()):
                     cache[slot[i]] = enc(i, r)
-        self._last = pos
         if self.fmt == "jsonl":
-            data = b"".join([b'{"seq": ', str(seq).encode(), b', "t": ', repr(float(t)).encode(), self._jmid,
+            data = b"".join([b'{"seq": ', b"%d" % seq, b', "t": ', json_floats([float(t)])[1:-1], self._jmid,
                              b", ".join(cache), b"}}\n"])
         else:
             pk = self._packer.pack
