@@ -165,11 +165,20 @@ class RayCaster:
         """One ray: (point (x, y, z) as Python floats, or None; face or -1). The per-sample
         path of mesh strokes: the float64 refinement is done in Python floats (a numpy call
         costs more than the arithmetic on three numbers), as :meth:`cast` does it."""
-        ox, oy, oz = map(float, origin)
-        dx, dy, dz = map(float, direction)
+        return self.cast_floats(tuple(map(float, origin)), tuple(map(float, direction)))
+
+    def cast_floats(self, origin: tuple, direction: tuple):
+        """:meth:`cast_one` of a ray whose origin and direction are tuples of three Python
+        floats already (a validated stroke sample's)."""
+        ox, oy, oz = origin
+        dx, dy, dz = direction
         o32, d32 = self._one
-        o32[0] = ox, oy, oz
-        d32[0] = dx, dy, dz
+        o32[0, 0] = ox                      # (element by element: a tuple costs more)
+        o32[0, 1] = oy
+        o32[0, 2] = oz
+        d32[0, 0] = dx
+        d32[0, 1] = dy
+        d32[0, 2] = dz
         f = int(self._scene.run(o32, d32)[0])
         if f < 0:
             return None, -1

@@ -101,18 +101,25 @@ class _Samples(_Buffer):
         row = tuple(row.tolist()) if isinstance(row, np.ndarray) else tuple(row)
         if self.n == len(self.a):
             self.a = np.concatenate([self.a, np.empty_like(self.a)])
-        self.a[self.n] = row
-        self.n += 1
-        rows = self.rows
-        if not rows:
-            self.cum.append(0.0)
-        elif len(row) == 2:
-            (x, y), (px, py) = row, rows[-1]
-            self.cum.append(self.cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py)))
+        a, n, rows, cum = self.a, self.n, self.rows, self.cum
+        self.n = n + 1
+        if len(row) == 2:
+            x, y = row
+            a[n, 0] = x                      # (element by element: a tuple costs more)
+            a[n, 1] = y
+            if rows:
+                px, py = rows[-1]
+                cum.append(cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py)))
         else:
-            (x, y, z), (px, py, pz) = row, rows[-1]
-            self.cum.append(self.cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py)
-                                                     + (z - pz) * (z - pz)))
+            x, y, z = row
+            a[n, 0] = x
+            a[n, 1] = y
+            a[n, 2] = z
+            if rows:
+                px, py, pz = rows[-1]
+                cum.append(cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py) + (z - pz) * (z - pz)))
+        if not rows:
+            cum.append(0.0)
         rows.append(row)
 
 
@@ -282,7 +289,7 @@ class ActiveStroke:
         return self._place(session)
 
     def _add_mesh(self, session, ev, o, d) -> bool:
-        p, _ = session.caster.cast_one(o, d)
+        p, _ = session.caster.cast_floats(o, d)
         if p is None:
             if self.samples.n == 0:
                 return False                 # not on the mesh yet: the stroke starts at its first hit
