@@ -386,11 +386,12 @@ class Gateway:
                                   "keys": [k["time"] for k in keys]})
 
     async def api_export(self, request):
-        from characters.gltf_export import build_gltf, glb_bytes
+        from characters.gltf_export import glb_bytes
+        from characters.gltf_write import build          # (metres, from the source glTF if any)
         name, fps = request.query.get("character", "default"), self._fps(request)
         ch, _, times, positions = await self._animation(name, fps)
         data = await self._loop.run_in_executor(
-            self._work, lambda: glb_bytes(build_gltf(ch, times, positions, animation_name="sketchx-studio")))
+            self._work, lambda: glb_bytes(build(ch, times, positions, animation_name="sketchx-studio")))
         return web.Response(body=data, content_type="model/gltf-binary",
                             headers={"Content-Disposition": f'attachment; filename="{name}.glb"'})
 

@@ -7,6 +7,7 @@ frame the armature's bone heads equal the published joints (≤ 1e-5 m); the bak
 per scene frame holding the newest pose; Disconnect + Connect applies the snapshot again."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -15,6 +16,7 @@ import zipfile
 import numpy as np
 import pytest
 
+from characters.format import save_character
 from characters.gltf_write import export_positions
 from core.errors import CoreError
 from core.events import event_from_dict
@@ -52,19 +54,26 @@ def test_addon_zip_holds_the_package(tmp_path):
     assert all(n.startswith("sketchx_live/") and n.endswith(".py") for n in names)
 
 
-def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_character, tmp_path):  # noqa: F811
+@pytest.mark.parametrize("units", [1.0, 0.025], ids=["metres", "units-of-2.5cm"])
+def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_character, tmp_path, units):  # noqa: F811
+    """With ``units`` 0.025 the character's unit is 2.5 cm: the glb is in metres (glTF), so the
+    bones must sit at the streamed positions times the frames' ``units``."""
     zip_path = tmp_path / "sketchx_live.zip"
     assert sketchx(["bridge", "blender-addon", "--out", str(zip_path)]) == 0
+    character, spec = default_character, "default"
+    if units != 1.0:
+        character = dataclasses.replace(default_character, metres_per_unit=units)
+        spec = f"default={save_character(character, tmp_path / 'scaled')}"
     rest = default_character.rig.rest_positions
     # the file's one-frame animation is not the server's pose: were it left assigned, a frame change
     # would put the bones there
-    glb = export_positions(tmp_path / "default.glb", default_character, [0.0], rest[None] + 0.005)
+    glb = export_positions(tmp_path / "default.glb", character, [0.0], rest[None] + 0.005)
     events = stroke_events(default_character, strokes_per_canvas=1, samples=6)
     session = write_jsonl(tmp_path / "strokes.jsonl", events)
     expected = timed_replay(default_character, events)
     names = list(default_character.rig.joint_names)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "blender-user"))
-    with LocalServer("--character", "default", "--publish-every-event") as server:
+    with LocalServer("--character", spec, "--publish-every-event") as server:
         ready = tmp_path / "server.ready"
         ready.write_text(json.dumps(server.ready) + "\n")
         ready_blender = tmp_path / "blender.ready"
@@ -86,6 +95,8 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
     assert report["bones"] == names and report["unmatched"] == []
     assert "pyzmq" in report["deps"] or "already importable" in report["deps"]
     assert report["unassigned"] is not None and report["action_after_connect"] is None   # the file's animation
+    rest = rest * units                                   # metres, from here on
+    expected = [(t, p * units) for t, p in expected]
     assert np.abs(np.array(report["snapshot_heads"]) - to_blender(rest)).max() <= 1e-5
 
     # live: frame by frame, the armature's heads are the published joints
@@ -94,7 +105,7 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
     for got, (_, positions) in zip(frames, expected):
         assert np.abs(got - to_blender(positions)).max() <= 1e-5
     assert np.allclose(report["times"], [t for t, _ in expected])
-    assert np.abs(frames[-1] - to_blender(rest)).max() > 1e-3            # the session moved the face
+    assert np.abs(frames[-1] - to_blender(rest)).max() > 1e-3 * units    # the session moved the face
 
     # bake: one key per scene frame; frame k holds the newest pose at k / fps after the first
     bake = report["bake"]

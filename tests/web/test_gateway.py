@@ -242,6 +242,40 @@ def test_keys_animation_and_export_glb(studio, tmp_path):
     assert poses == {"character": "twin", "poses": [], "keys": [0.0, 1.0]}
 
 
+def test_export_glb_is_in_metres_for_a_character_in_other_units(default_character, tmp_path):
+    """glTF lengths are metres: the studio's export of a character whose unit is 2.5 cm holds
+    the animation's positions (character units, as on the wire) times 0.025."""
+    import dataclasses
+
+    from characters.format import save_character
+    from characters.gltf_import import read_joint_tracks
+    scaled = save_character(dataclasses.replace(default_character, metres_per_unit=0.025), tmp_path / "c")
+    with LocalServer("--character", f"small={scaled}") as server:
+        gw = Gateway(server.endpoints, port=0)
+        url = gw.start()
+        try:
+            async def go():
+                async with Page(url) as page:
+                    await page.send({"type": "command", "character": "small", "command": "set_key", "time": 0.0,
+                                     "id": "k0"})
+                    await page.reply("k0")
+                    await draw(page, stroke_messages("jaw", character="small"), reset=False)
+                    await page.send({"type": "command", "character": "small", "command": "set_key", "time": 1.0,
+                                     "id": "k1"})
+                    assert (await page.reply("k1"))["type"] == "ack"
+                anim = json.loads((await _get(url + "api/animation/small?fps=10"))[2])
+                return anim, await _get(url + "api/export.glb?character=small&fps=10", as_bytes=True)
+            anim, (status, _, data) = run(go())
+        finally:
+            gw.stop()
+    assert status == 200
+    (tmp_path / "small.glb").write_bytes(data)
+    tracks = read_joint_tracks(tmp_path / "small.glb")
+    frames = np.array(anim["positions"]).reshape(len(anim["times"]), -1, 3)
+    assert np.abs(frames[-1] - frames[0]).max() > 1e-3                   # the jaw stroke moved joints
+    assert np.allclose(tracks.positions, frames * 0.025, atol=1e-7)      # metres, not units
+
+
 def test_browser_strokes_are_recorded_and_replay_to_the_same_poses(studio, tmp_path, default_character):
     from recordings.format import RecordingReader
     from recordings.replay import replay

@@ -8,7 +8,9 @@ rig, or a heartbeat ahead of the last frame applied. No ``bpy`` here.
 
 A frame is a dict ``{"seq", "t", "ts", "trs", "snapshot"}``; ``trs`` is a list of J tuples of
 14 floats (layout ``p3q4t3q4``: world position, world rotation x y z w, local translation,
-local rotation x y z w; glTF axes).
+local rotation x y z w; glTF axes), its lengths **in metres**: the wire is in character units,
+and each frame's (and the snapshot's) ``units`` -- metres per unit -- is applied here, because
+glTF files, and so the armatures Blender imports from them, are in metres.
 """
 import json
 import os
@@ -54,6 +56,23 @@ def _floats(data, count: int, what: str) -> list:
     return [flat[i * WIDTH:(i + 1) * WIDTH] for i in range(count)]
 
 
+def _metres(rows, units: float) -> list:
+    """``trs`` rows with their lengths (world position, local translation) times ``units``."""
+    if units == 1.0:
+        return rows
+    u = units
+    return [(r[0] * u, r[1] * u, r[2] * u, r[3], r[4], r[5], r[6], r[7] * u, r[8] * u, r[9] * u,
+             r[10], r[11], r[12], r[13]) for r in rows]
+
+
+def _units(m: dict) -> float:
+    """A header's or snapshot's ``units`` (metres per character unit; 1 from older servers)."""
+    u = m.get("units", 1.0)
+    if isinstance(u, bool) or not isinstance(u, (int, float)) or not u > 0 or u == float("inf"):
+        raise LinkError(f"units: expected a number > 0 (metres per character unit), got {u!r}")
+    return float(u)
+
+
 class Snapshot:
     """The rig and the current pose (``docs/protocol.md`` §Late joiners)."""
 
@@ -65,13 +84,14 @@ class Snapshot:
         self.parents = list(rig["parents"])
         self.rig = rig["rig"]
         J = len(self.joint_names)
+        self.units = u = _units(m)
         rest = struct.unpack(f"<{16 * J}f", rig["rest"])
-        self.rest_positions = [(rest[16 * j + 3], rest[16 * j + 7], rest[16 * j + 11]) for j in range(J)]
+        self.rest_positions = [(rest[16 * j + 3] * u, rest[16 * j + 7] * u, rest[16 * j + 11] * u) for j in range(J)]
         if "rest_local" not in rig or "trs" not in m:
             raise LinkError("the server sends no local transforms (rest_local/trs): it predates them")
         local = struct.unpack(f"<{7 * J}f", rig["rest_local"])
-        self.rest_local = [local[7 * j:7 * j + 7] for j in range(J)]
-        self.trs = _floats(m["trs"], J, "snapshot.trs")
+        self.rest_local = [(v[0] * u, v[1] * u, v[2] * u, *v[3:]) for v in (local[7 * j:7 * j + 7] for j in range(J))]
+        self.trs = _metres(_floats(m["trs"], J, "snapshot.trs"), u)
 
     def frame(self) -> dict:
         return {"seq": self.seq, "t": self.t, "ts": self.ts, "trs": self.trs, "snapshot": True}
@@ -183,7 +203,7 @@ class LiveLink:
                 self.gaps += h["seq"] - self.seq - 1
             self.seq = h["seq"]
             try:
-                trs = _floats(payload, h["joints"], "pose frame")
+                trs = _metres(_floats(payload, h["joints"], "pose frame"), _units(h))
             except LinkError:
                 continue
             self.frames += 1
