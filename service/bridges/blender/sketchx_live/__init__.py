@@ -13,7 +13,7 @@ animation), which would otherwise put the bones back at its keys on every frame 
 bl_info = {
     "name": "sketch-express live link",
     "author": "sketch-express",
-    "version": (1, 0, 0),
+    "version": (1, 1, 0),
     "blender": (4, 0, 0),
     "location": "View3D > Sidebar > sketchx",
     "description": "Pose an armature live from a sketch-express posing server; bake the stream into an Action",
