@@ -9,7 +9,11 @@ returns the rest pose). Character: the Lee Perry-Smith head auto-rigged with the
 29-joint face rig (falls back to the default character, with a note, when the asset is
 missing). Targets: p50 <= 1.3x floor, p99 <= 2 ms.
 
-Run: ``python benchmarks/bench_latency.py [--seconds 10] [--rates 240,1000]``
+Each rate is measured in rounds (``--rounds``, default 5): the floor, then the posing server, a
+fifth of the seconds each, in turn, so both paths see the same minutes of a machine whose speed
+drifts; a path's percentiles are over all its rounds' frames.
+
+Run: ``python benchmarks/bench_latency.py [--seconds 10] [--rates 240,1000] [--rounds 5]``
 """
 from __future__ import annotations
 
@@ -71,9 +75,11 @@ def stroke_templates(character):
     return out
 
 
-def run_load(endpoints, name: str, templates, rate: float, seconds: float, warmup: float = 0.5):
-    """Push samples at ``rate`` Hz; returns (latencies, sender -> server-stamp parts), in s,
-    of the frames after ``warmup``."""
+def run_load(endpoints, name: str, templates, rate: float, seconds: float, warmup: float = 0.5,
+             source: str | None = None):
+    """Push samples at ``rate`` Hz from ``source`` (its times start at 0: one source per run,
+    since a source's times may not go back); returns (latencies, sender -> server-stamp
+    parts), in s, of the frames after ``warmup``."""
     ctx = zmq.Context.instance()
     push = ctx.socket(zmq.PUSH)
     sub = ctx.socket(zmq.SUB)
@@ -89,7 +95,7 @@ def run_load(endpoints, name: str, templates, rate: float, seconds: float, warmu
     lat, hop1, pc = [], [], time.perf_counter
     t0 = pc()
     wall0 = time.time() - (pc() - t0)  # wall clock at t0: splits latency at the server's stamp
-    source = f"bench-{rate:g}"
+    source = source or f"bench-{rate:g}"
     next_t = t0 + 0.01
     i = 0
     stroke = 0
@@ -190,6 +196,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=10.0, help="measured seconds per rate and path (default 10)")
     p.add_argument("--rates", default="240,1000", help="input rates in Hz (default 240,1000)")
+    p.add_argument("--rounds", type=int, default=5,
+                   help="rounds per rate, floor and posing server in turn (default 5): the machine's "
+                        "speed drifts, so both paths are sampled across the same minutes")
     p.add_argument("--shared", default=None, help="the shared/ folder (default ../shared)")
     args = p.parse_args(argv)
     rates = [float(r) for r in args.rates.split(",")]
@@ -203,20 +212,27 @@ def main(argv=None) -> int:
         rows = []
         try:
             for rate in rates:
+                paths = (("floor (same hops, fixed pose)", floor), ("posing server", server))
+                got = {label: ([], []) for label, _ in paths}
+                for k in range(args.rounds):
+                    for label, srv in paths:
+                        lat, hop1 = run_load(srv.endpoints, name, templates, rate, args.seconds / args.rounds,
+                                             source=f"bench-{rate:g}-{k}")
+                        got[label][0].append(lat)
+                        got[label][1].append(hop1)
                 res = {}
-                for label, srv in (("floor (same hops, fixed pose)", floor), ("posing server", server)):
-                    lat = run_load(srv.endpoints, name, templates, rate, args.seconds)
+                for label, srv in paths:
                     c = srv.client(timeout=10.0)
                     proc = c.status()["processing_us"]
                     c.close()
-                    res[label] = (*lat, proc)
+                    res[label] = (np.concatenate(got[label][0]), np.concatenate(got[label][1]), proc)
                 rows.append((rate, res))
         finally:
             floor.stop()
             server.stop()
     print("### Event -> published pose latency (TCP loopback, 3 processes' worth of hops)\n")
     print(f"{desc}; canvas strokes (24 samples each, all 11 canvases in turn); {args.seconds:g} s "
-          f"measured per row after 0.5 s warm-up; sender and receiver in one process, server in "
+          f"measured per row, in {args.rounds} rounds of floor and posing server in turn, each after 0.5 s warm-up; sender and receiver in one process, server in "
           f"another; {os.cpu_count()} CPUs; load average {load_before} before, "
           f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after (other processes share the machine).\n")
     print("| input | path | frames | p50 (us) | p99 (us) | max (us) | p50 / floor | p50 to server stamp (us) "
