@@ -56,6 +56,18 @@ def timed(fn, items, repeat=1):
     return statistics.median(out) / 1000.0
 
 
+def floor_us(caster, calls: int = 20000) -> tuple:
+    """(ray, no-op) median us: one embreex 1-ray query on ``caster``'s scene and a numpy
+    no-op -- the floor the issue's targets are stated against (``FLOOR_US`` on a quiet
+    machine); measured beside every path, since the machine's speed drifts."""
+    scene = caster._scene
+    o = np.array([[0.0, 0.0, 10.0]], dtype=np.float32)
+    d = np.array([[0.0, 0.0, -1.0]], dtype=np.float32)
+    x = np.zeros(3)
+    items = range(calls)
+    return timed(lambda _: scene.run(o, d), items), timed(lambda _: x + 0.0, items)
+
+
 def canvas_events(character, strokes=40, samples=120):
     evs = []
     canvases = [c for c in character.setup.canvases]
@@ -96,18 +108,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     character, label = load_head(args.shared)
     session = PosingSession(character)
-    scene = session.caster._scene
-    o = np.array([[0.0, 0.0, 10.0]], dtype=np.float32)
-    d = np.array([[0.0, 0.0, -1.0]], dtype=np.float32)
-    x = np.zeros(3)
-    floor_items = range(20000)
     canvas_ev, mesh_ev = canvas_events(character), mesh_events(character)
     rows = {k: [] for k in ("ray", "noop", "canvas", "mesh")}
     # The machine's speed drifts (shared VM): each round measures the floor and both paths
     # back to back, and a path's ratio is taken to the floor of its own round.
     for _ in range(args.rounds):
-        rows["ray"].append(timed(lambda _: scene.run(o, d), floor_items))
-        rows["noop"].append(timed(lambda _: x + 0.0, floor_items))
+        ray, noop = floor_us(session.caster)
+        rows["ray"].append(ray)
+        rows["noop"].append(noop)
         session.reset()
         rows["canvas"].append(timed(session.apply, canvas_ev))
         session.reset()

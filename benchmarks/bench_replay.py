@@ -2,15 +2,22 @@
 default character, against real time. Target: >= 150x real time on one core (issue
 "Hardening", item 7; it was 100x).
 
-Rows: a floor (the bare loop over the events, same run), the posing core alone
-(``PosingSession.apply``), and the full replay writing the JSON-lines and msgpack pose
-streams to a file. Run: ``python benchmarks/bench_replay.py [--minutes 10] [--rate 240]``.
+Rows: the posing core alone (``PosingSession.apply``) and the full replay writing the
+JSON-lines and msgpack pose streams to a file, in rounds (``--rounds``, default 3), each stage
+beside the floor of ``bench_core.py`` (an embreex 1-ray query + a numpy no-op, 1.5 us on the
+quiet machine: ``FLOOR_US``) measured just before it. The machine's speed drifts by up to 1.5x,
+so the target is judged as the issue's other core targets are, against that floor: 150x real
+time is ``600 s / (150 x 144,060 events)`` = 27.8 us an event at the 1.5 us floor, i.e. at most
+18.5x the floor measured beside it. The raw x real time is printed too.
+
+Run: ``python benchmarks/bench_replay.py [--minutes 10] [--rate 240] [--rounds 3]``.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -21,12 +28,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from core.errors import CoreError  # noqa: E402
 from core.events import Command, StrokeSample  # noqa: E402
 from core.posing import PosingSession  # noqa: E402
 from recordings.replay import replay  # noqa: E402
 from characters import load_character  # noqa: E402
+from bench_core import FLOOR_US, floor_us  # noqa: E402
 
 TARGET = 150.0
 STROKE_SECONDS = 0.5
@@ -59,48 +68,67 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=240.0)
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of the three stages (default 3)")
     args = ap.parse_args(argv)
     character = load_character("default")
     events = session(character, args.minutes, args.rate)
     span = events[-1][0] + 1 / args.rate
-    rows = []
+    caster = PosingSession(character).caster              # the floor's scene: the default character's
+    stages = ("core: PosingSession.apply", "replay -> jsonl file", "replay -> msgpack file")
+    us = {k: [] for k in stages}
+    floors = {k: [] for k in stages}
+    notes, rejected = {}, 0
 
-    t0 = time.perf_counter()
-    for _rt, _ev in events:
-        pass
-    rows.append(("floor: loop over the events", time.perf_counter() - t0, None))
+    def core():
+        nonlocal rejected
+        s, rejected = PosingSession(character), 0
+        t0 = time.perf_counter()
+        for _rt, ev in events:
+            try:
+                s.apply(ev)
+            except CoreError:
+                rejected += 1
+        return time.perf_counter() - t0
 
-    s = PosingSession(character)
-    rejected = 0
-    t0 = time.perf_counter()
-    for _rt, ev in events:
-        try:
-            s.apply(ev)
-        except CoreError:
-            rejected += 1
-    rows.append(("core: PosingSession.apply", time.perf_counter() - t0, None))
-
-    with tempfile.TemporaryDirectory() as tmp:
-        for fmt in ("jsonl", "msgpack"):
+    def to_file(fmt):
+        def run():
             path = Path(tmp) / f"poses.{fmt}"
             with open(path, "wb") as f:
                 t0 = time.perf_counter()
                 res = replay(events, character, f, fmt=fmt)
                 dt = time.perf_counter() - t0
-            rows.append((f"replay -> {fmt} file", dt, f"{res.poses} poses, {path.stat().st_size / 1e6:.0f} MB"))
+            notes[f"replay -> {fmt} file"] = f"{res.poses} poses, {path.stat().st_size / 1e6:.0f} MB"
+            return dt
+        return run
 
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = dict(zip(stages, (core, to_file("jsonl"), to_file("msgpack"))))
+        for _ in range(args.rounds):
+            for name in stages:
+                ray, noop = floor_us(caster)
+                floors[name].append(ray + noop)
+                us[name].append(runs[name]() / len(events) * 1e6)
+
+    med = statistics.median
+    limit = span / (TARGET * len(events)) * 1e6 / FLOOR_US    # x floor = TARGET x real time at FLOOR_US
     load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"{len(events)} events ({args.minutes:g} min at {args.rate:g} Hz, {span:.0f} s), default character, "
-          f"{rejected} rejected by the core; target >= {TARGET:g}x real time; load average {load}")
-    print(f"{'stage':<32} {'wall s':>8} {'us/event':>9} {'x real time':>12}")
+          f"{rejected} rejected by the core; {args.rounds} rounds, medians; target >= {TARGET:g}x real time "
+          f"= <= {limit:.1f}x the floor (ray + no-op, {FLOOR_US} us on the quiet machine); load average {load}")
+    print(f"| {'stage':<26} | {'floor us':>8} | {'us/event':>8} | {'x floor':>7} | {'x real time':>11} | "
+          f"{'target':<34} | note")
+    print(f"|{'-' * 28}|{'-' * 10}|{'-' * 10}|{'-' * 9}|{'-' * 13}|{'-' * 36}|------")
     ok = True
-    for name, dt, note in rows:
-        x = span / dt if dt > 0 else float("inf")
+    for name in stages:
+        ratio = med([u / f for u, f in zip(us[name], floors[name])])
+        x = span / (med(us[name]) * 1e-6 * len(events))
         mark = ""
         if name.startswith("replay"):
-            mark = "ok" if x >= TARGET else "SLOW"
-            ok &= x >= TARGET
-        print(f"{name:<32} {dt:>8.3f} {dt / len(events) * 1e6:>9.2f} {x:>12.0f}  {mark} {note or ''}")
+            met = ratio <= limit
+            ok &= met
+            mark = f"<= {limit:.1f}x floor: {'met' if met else 'NOT met'} (raw: {'met' if x >= TARGET else 'not'})"
+        print(f"| {name:<26} | {med(floors[name]):>8.2f} | {med(us[name]):>8.2f} | {ratio:>7.1f} | {x:>11.0f} | "
+              f"{mark:<34} | {notes.get(name, '')}")
     return 0 if ok else 1
 
 
