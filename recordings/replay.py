@@ -45,18 +45,17 @@ def json_floats(values) -> bytes:
     exponent (``1e-05``, ``1e-08``: orjson writes ``0.00001``, ``1e-8``), so those lists --
     rare in a face's coordinates -- take ``repr`` (as does everything, should an orjson
     release write the boundary cases otherwise: checked at import)."""
-    s = _orjson_text(values) if _ORJSON_AGREES else None
-    return repr(values).encode() if s is None else s
-
-
-def _orjson_text(values):
-    s = orjson.dumps(values).decode()      # (str's "in" is several times faster than bytes')
-    return None if "e" in s or "0.0000" in s else s.replace(",", ", ").encode()
+    if _ORJSON_AGREES:
+        s = orjson.dumps(values).decode()      # (str's "in" is several times faster than bytes')
+        if "e" not in s and "0.0000" not in s:
+            return s.replace(",", ", ").encode()
+    return repr(values).encode()
 
 
 _BOUNDARY = [1e16, 9999999999999998.0, 1e15, 1e-4, 1.5e-4, 9.999e-5, 1e-5, 1e-7, 0.1, -0.0, 5e-324,
              1.7976931348623157e308, 2.0 ** 53 + 1.0, 123.456, 0.30000000000000004]
-_ORJSON_AGREES = all(_orjson_text([x]) in (None, json.dumps([x]).encode()) for x in _BOUNDARY)
+_ORJSON_AGREES = True                          # (while json_floats is checked against json.dumps:)
+_ORJSON_AGREES = all(json_floats([x]) == json.dumps([x]).encode() for x in _BOUNDARY)
 
 
 class PoseStreamWriter:
@@ -98,6 +97,7 @@ class PoseStreamWriter:
                 else b"\xdf" + n.to_bytes(4, "big")
             self._mhead = b"\x84" + pk("seq")
             self._mmid = pk("character") + pk(character) + pk("joints") + maphead
+        self._encode = self._encode_jsonl if fmt == "jsonl" else self._encode_msgpack
         self._last, self._cache = None, None
         self._buf, self._size = [], 0
 
@@ -107,9 +107,10 @@ class PoseStreamWriter:
         return {"seq": seq, "t": float(t), "character": self.character,
                 "joints": {n: rows[i] for n, i in zip(self._names, self._order)}}
 
-    def _encode(self, i, r):
-        if self.fmt == "jsonl":
-            return self._prefix[i] + json_floats(r)
+    def _encode_jsonl(self, i, r):
+        return self._prefix[i] + json_floats(r)
+
+    def _encode_msgpack(self, i, r):
         return self._prefix[i] + _ROW.pack(0x93, 0xCB, r[0], 0xCB, r[1], 0xCB, r[2])
 
     def write(self, seq: int, t: float, positions) -> None:
@@ -202,14 +203,13 @@ def replay(events, character, out=None, *, fmt: str = "jsonl", realtime: bool = 
     if out is not None:
         writer = PoseStreamWriter(out, fmt, character.rig.joint_names, character.name, live=pacer.realtime)
     res = ReplayResult()
-    seq, first = 0, None
+    seq, first, rt, i = 0, None, None, -1
+    realtime = pacer.realtime
     for i, (rt, ev) in enumerate(events):
         if first is None:
             first = rt
-        res.seconds = rt - first
-        if pacer.realtime:
+        if realtime:
             pacer.wait(rt)
-        res.events += 1
         try:
             pose = session.apply(ev)
         except CoreError as e:
@@ -224,7 +224,8 @@ def replay(events, character, out=None, *, fmt: str = "jsonl", realtime: bool = 
             writer.write(seq, pose.t, pose.positions)
         if on_pose is not None:
             on_pose(seq, pose)
-    res.poses = seq
+    res.events, res.poses = i + 1, seq
+    res.seconds = 0.0 if first is None else rt - first
     if writer is not None:
         writer.flush()
     return res
