@@ -20,6 +20,7 @@ and replay goes on; the state is as the core left it.
 from __future__ import annotations
 
 import json
+import math
 import struct
 import time
 from dataclasses import dataclass, field
@@ -42,18 +43,19 @@ def json_floats(values) -> bytes:
     """``json.dumps`` of a list of floats, byte for byte (``"[x, y, z]"``: each float's
     ``repr``, the shortest form that reads back to it, and ``", "``), at C speed. orjson
     writes the same shortest digits; its text differs only where Python switches to an
-    exponent (``1e-05``, ``1e-08``: orjson writes ``0.00001``, ``1e-8``), so those lists --
-    rare in a face's coordinates -- take ``repr`` (as does everything, should an orjson
-    release write the boundary cases otherwise: checked at import)."""
+    exponent (``1e-05``, ``1e-08``: orjson writes ``0.00001``, ``1e-8``) and for NaN and
+    infinities (orjson: ``null``), so those lists -- rare in a face's coordinates -- take
+    ``json.dumps`` itself (as does everything, should an orjson release write the boundary
+    cases otherwise: checked at import)."""
     if _ORJSON_AGREES:
         s = orjson.dumps(values).decode()      # (str's "in" is several times faster than bytes')
-        if "e" not in s and "0.0000" not in s:
+        if "e" not in s and "n" not in s and "0.0000" not in s:
             return s.replace(",", ", ").encode()
-    return repr(values).encode()
+    return json.dumps(values).encode()
 
 
 _BOUNDARY = [1e16, 9999999999999998.0, 1e15, 1e-4, 1.5e-4, 9.999e-5, 1e-5, 1e-7, 0.1, -0.0, 5e-324,
-             1.7976931348623157e308, 2.0 ** 53 + 1.0, 123.456, 0.30000000000000004]
+             1.7976931348623157e308, 2.0 ** 53 + 1.0, 123.456, 0.30000000000000004, math.nan, math.inf, -math.inf]
 _ORJSON_AGREES = True                          # (while json_floats is checked against json.dumps:)
 _ORJSON_AGREES = all(json_floats([x]) == json.dumps([x]).encode() for x in _BOUNDARY)
 

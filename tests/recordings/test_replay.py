@@ -75,14 +75,15 @@ def test_jsonl_writer_matches_json_dumps_and_msgpack_carries_the_same(default_ch
 
 
 def test_json_floats_is_json_dumps_byte_for_byte_at_every_magnitude():
-    """The fast float text (orjson, repr where Python writes an exponent) against json.dumps
-    on random doubles of every magnitude, random bit patterns and the switch-over points."""
+    """The fast float text (orjson, repr where Python writes an exponent, NaN or an infinity)
+    against json.dumps on random doubles of every magnitude, random bit patterns (NaNs too) and
+    the switch-over points."""
     rng = np.random.default_rng(11)
     mags = rng.normal(size=60_000) * 10.0 ** rng.integers(-12, 20, size=60_000)
     bits = rng.integers(0, 2 ** 63, size=20_000, dtype=np.int64).view(np.float64)
     edges = [1e16, np.nextafter(1e16, 0), 1e-4, np.nextafter(1e-4, 0), 1e-5, 9.5e-5, -0.0, 0.0, 1.0,
-             5e-324, 2.0 ** 53, 0.1 + 0.2, -1e-300, 1e300, 123456789.0]
-    values = [float(v) for v in np.concatenate([mags, bits[np.isfinite(bits)], edges])]
+             5e-324, 2.0 ** 53, 0.1 + 0.2, -1e-300, 1e300, 123456789.0, np.nan, np.inf, -np.inf]
+    values = [float(v) for v in np.concatenate([mags, bits, edges])]
     for i in range(0, len(values), 3):
         row = values[i:i + 3]
         assert json_floats(row) == json.dumps(row).encode(), row
