@@ -5,10 +5,11 @@ default character, against real time. Target: >= 150x real time on one core (iss
 Rows: the posing core alone (``PosingSession.apply``) and the full replay writing the
 JSON-lines and msgpack pose streams to a file, in rounds (``--rounds``, default 3), each stage
 beside the floor of ``bench_core.py`` (an embreex 1-ray query + a numpy no-op, 1.5 us on the
-quiet machine: ``FLOOR_US``) measured just before it. The machine's speed drifts by up to 1.5x,
-so the target is judged as the issue's other core targets are, against that floor: 150x real
-time is ``600 s / (150 x 144,060 events)`` = 27.8 us an event at the 1.5 us floor, i.e. at most
-18.5x the floor measured beside it. The raw x real time is printed too.
+quiet machine: ``FLOOR_US``): the mean of the floor measured just before and just after it.
+The machine's speed drifts by up to 1.5x, so the target is judged as the issue's other core
+targets are, against that floor: 150x real time is ``600 s / (150 x 144,060 events)`` =
+27.8 us an event at the 1.5 us floor, i.e. at most 18.5x the floor measured beside it. The raw
+x real time is printed too.
 
 Run: ``python benchmarks/bench_replay.py [--minutes 10] [--rate 240] [--rounds 3]``.
 """
@@ -105,9 +106,9 @@ def main(argv=None) -> int:
         runs = dict(zip(stages, (core, to_file("jsonl"), to_file("msgpack"))))
         for _ in range(args.rounds):
             for name in stages:
-                ray, noop = floor_us(caster)
-                floors[name].append(ray + noop)
+                before = sum(floor_us(caster))
                 us[name].append(runs[name]() / len(events) * 1e6)
+                floors[name].append((before + sum(floor_us(caster))) / 2)   # (the speed drifts meanwhile)
 
     med = statistics.median
     limit = span / (TARGET * len(events)) * 1e6 / FLOOR_US    # x floor = TARGET x real time at FLOOR_US

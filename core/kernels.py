@@ -323,6 +323,21 @@ def mesh_edit_joints(prim, o64, d64, face_normals, plane, fallback, ep, drive, l
 
 
 @njit(**_CACHE)
+def cumulative_length(points, out):
+    """A polyline's length up to each of its ``points`` (n, d) into ``out`` (n,): 0, then each
+    segment's length summed in order -- the bits of ``np.cumsum`` of
+    ``np.linalg.norm(np.diff(points, axis=0), axis=1)`` after a 0 (the old curve's arc
+    fractions, once per stroke)."""
+    out[0] = 0.0
+    for i in range(1, points.shape[0]):
+        s = 0.0
+        for c in range(points.shape[1]):
+            v = points[i, c] - points[i - 1, c]
+            s += v * v
+        out[i] = out[i - 1] + math.sqrt(s)
+
+
+@njit(**_CACHE)
 def nearest_point(points, samples, row):
     """(squared distance, index) of the first of ``points`` (m, d) nearest to
     ``samples[row]`` (d,): a stroke's latest sample against the dense old curve."""
@@ -515,6 +530,8 @@ def _warm() -> None:
     canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
                   np.zeros(1), -1.0, True, np.empty((1, 3)))
     nearest_point(samples, samples, 1)
+    cumulative_length(samples, np.empty(2))
+    cumulative_length(np.zeros((2, 3)), np.empty(2))
     nearest_point(one, one, 0)
     x3, e1 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     hinge_place(np.ones((1, 3)), 0, np.zeros(3), x3, e1, x3, np.ones((1, 3)), -1.0, 1.0, np.empty((1, 3)))

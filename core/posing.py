@@ -293,6 +293,12 @@ class PosingSession:
         """(a, f, rest depth) of the map M of a region on a canvas (cached until d changes)."""
         return self._canvas_map(m, canvas)[:3]
 
+    def canvas_direction(self, m: RegionModel, canvas: str):
+        """(the region's joint direction on a canvas in canvas units (2,) -- what a stroke's
+        orientation is checked against --, the same as a tuple of floats), or (None, None)
+        when the region has none; cached with M."""
+        return self._canvas_map(m, canvas)[4]
+
     @property
     def near(self) -> float:
         """How far in front of the face a canvas joint's depth ray starts (world units, < 0)."""
@@ -490,8 +496,9 @@ class PosingSession:
         return out
 
     def _canvas_map(self, m: RegionModel, canvas: str):
-        """(a, f, rest depth, its mapping.CanvasPlacement) of M for a region on a canvas;
-        cached until d changes."""
+        """(a, f, rest depth, its mapping.CanvasPlacement, the region's joint direction in
+        canvas units (see :meth:`canvas_direction`)) of M for a region on a canvas; cached
+        until d changes."""
         key = (m.name, canvas)
         hit = self._maps.get(key)
         if hit is None:
@@ -500,7 +507,12 @@ class PosingSession:
             depth = m.rest @ frame.view
             lim = self._limits.get(m.name)
             placement = mapping.CanvasPlacement(self.caster, frame, a, f, depth, self._near, lim)
-            hit = self._maps[key] = (a, f, depth, placement)
+            direction = (None, None)
+            if m.direction is not None:
+                e = frame.to_frame(m.direction)[:2] / np.where(a != 0, a, 1.0)
+                e.setflags(write=False)                  # (shared by the strokes on it)
+                direction = (e, tuple(e.tolist()))
+            hit = self._maps[key] = (a, f, depth, placement, direction)
         return hit
 
     def _set_d(self, region: str, d):

@@ -212,13 +212,6 @@ def against_order_rows(first, last, expected) -> bool:
     return dot < 0.0
 
 
-def polyline_length(samples) -> float:
-    s = np.asarray(samples, dtype=np.float64)
-    if len(s) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(s, axis=0), axis=1).sum())
-
-
 def against_order(samples, expected_direction) -> bool:
     """True when the stroke runs against the region's joint order.
 

@@ -129,8 +129,8 @@ class _OldCurve:
     def __init__(self, edit_points: np.ndarray):
         k = len(edit_points)
         self.dense = nurbs.sample_matrix(k, DENSE_PER_SPAN * (k - 1) + 1) @ np.asarray(edit_points, dtype=np.float64)
-        seg = np.linalg.norm(np.diff(self.dense, axis=0), axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        cum = np.empty(len(self.dense))
+        kernels.cumulative_length(self.dense, cum)
         self.length = float(cum[-1])
         self.frac = cum / self.length if self.length > 0 else np.linspace(0, 1, len(cum))
         self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
@@ -218,10 +218,7 @@ class ActiveStroke:
         self.state = self.prior
         opts = session.options
         if self.surface == "canvas":
-            a, f, _ = session.canvas_map(m, self.canvas.name)
-            if m.direction is not None:
-                self.expected = (self.frame.to_frame(m.direction)[:2]) / np.where(a != 0, a, 1.0)
-                self._expected_py = tuple(self.expected.tolist())
+            self.expected, self._expected_py = session.canvas_direction(m, self.canvas.name)
             if (opts.partial_redraw and self.prior.surface == "canvas"
                     and self.prior.canvas == self.canvas.name):
                 self.old = _OldCurve(self.prior.edit_points)
@@ -452,5 +449,5 @@ class ActiveStroke:
             raise StrokeError(self.stroke, f"wholly off the {where}")
         if n < 2:
             raise StrokeError(self.stroke, f"under 2 samples ({n})")
-        if st.polyline_length(self.samples.view) <= 0.0:
+        if self.samples.cum[-1] <= 0.0:             # (the polyline's length, kept sample by sample)
             raise StrokeError(self.stroke, "zero length")

@@ -141,6 +141,18 @@ def _variants(rng):
         yield d
 
 
+def test_cumulative_length_is_the_numpy_formula_bit_for_bit():
+    from core import kernels
+    rng = np.random.default_rng(3)
+    for d in (2, 3):
+        pts = rng.normal(size=(301, d)) * 10.0 ** rng.integers(-6, 3, size=(301, 1))
+        pts[5] = pts[4]                               # a zero-length segment
+        got = np.empty(len(pts))
+        kernels.cumulative_length(pts, got)
+        want = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        assert got.tobytes() == want.tobytes()
+
+
 def test_plain_canvas_samples_are_built_as_the_full_rules_build_them():
     """``event_from_dict``'s fast path for plain canvas samples accepts exactly what the full
     field-by-field rules accept and builds the same StrokeSample (values and types)."""
