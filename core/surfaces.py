@@ -44,7 +44,6 @@ class RegionModel:
         self.count = st.edit_point_count(t)
         self.drive = st.joint_edit_points(t, self.two_joint_ends)
         self.direction = self.rest[-1] - self.rest[0] if t >= 2 else None
-        self.drive_rows = self.drive.tolist()      # the same, as Python ints (per-sample paths)
         j = self.joints
         #: the joints as a slice when they are consecutive in rig order (a cheaper index)
         self.index = (slice(int(j[0]), int(j[-1]) + 1) if t and np.array_equal(j, np.arange(j[0], j[0] + t))
@@ -136,7 +135,7 @@ class _OldCurve:
         self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
         self.ep_frac_rows = self.ep_frac.tolist()
         self._frac_rows = self.frac.tolist()
-        self.edit_point_rows = [tuple(r) for r in np.asarray(edit_points, dtype=np.float64).tolist()]
+        self.edit_points = np.array(edit_points, dtype=np.float64)      # (k, d), own
 
     def locate(self, samples, row: int):
         """(distance to the curve, arc fraction of the closest dense point) of a stroke's
@@ -393,7 +392,7 @@ class ActiveStroke:
         """A stroke starting and ending near the region's curve replaces only that part:
         edit points whose place on the old curve lies between the stroke's ends move onto the
         stroke (at the same fraction of its length: ``at_rows`` of the fractional sample
-        indices); the others stay. Returns the edit points as rows, or None (a full redraw)."""
+        indices); the others stay. Returns the edit points (k, d), or None (a full redraw)."""
         if self.samples.n == 2:                      # decided once, at the stroke's start
             self.tol = self._tolerance(session)
             d_start, self.p_start = self.old.locate(self.samples.a, 0)
@@ -412,7 +411,7 @@ class ActiveStroke:
         span = 1.0 / (len(ep_frac) - 1) / 2
         if lo_f <= span and hi_f >= 1 - span:
             return None                      # covers the whole curve: a full redraw
-        ep = list(self.old.edit_point_rows)
+        ep = self.old.edit_points.copy()            # (the kernels' array type: no conversion later)
         inside = [i for i, f in enumerate(ep_frac) if lo_f <= f <= hi_f]
         if not inside:
             return ep
@@ -428,17 +427,17 @@ class ActiveStroke:
         session.place(m, session.joints_for(m, self.state))
         return True
 
-    def _place_rows(self, session, rows) -> bool:
-        """:meth:`_place` for edit points given as rows (canvas or mesh): the state keeps the
-        rows until it is read; the joints are what ``session.joints_for`` gives for them."""
+    def _place_rows(self, session, ep) -> bool:
+        """:meth:`_place` for a partial redraw's edit points ``ep`` (k, d; canvas or mesh): the
+        state keeps them until it is read; the joints are what ``session.joints_for`` gives
+        for them."""
         m = self.model
         if self.surface == "canvas":
-            session.place(m, session.place_canvas(m, self.canvas.name, rows))
-            self._rows = ("canvas", self.canvas.name, rows)
+            session.place(m, session.place_canvas(m, self.canvas.name, ep))
+            self._rows = ("canvas", self.canvas.name, ep)
         else:
-            drive = rows[m.drive] if isinstance(rows, np.ndarray) else [rows[i] for i in m.drive_rows]
-            session.place(m, session.hinged(m, session.mesh_joints(m, drive)))
-            self._rows = ("mesh", None, rows)
+            session.place(m, session.hinged(m, session.mesh_joints(m, ep[m.drive])))
+            self._rows = ("mesh", None, ep)
         return True
 
     # ------------------------------------------------------------ pen-up
