@@ -304,9 +304,7 @@ class MeshPlacement:
                                           bo64, bd64, bo32, bd32)
         if factor == 1.0:
             return ep, pos, 1.0
-        out = np.empty((t, 3))
-        kernels.refine_hits(caster.faces_hit(bo32, bd32), bo64, bd64, caster.face_normals, caster.planes, held, out)
-        return ep, out, factor
+        return ep, caster.cast_buffers(bo64, bd64, bo32, bd32, held), factor
 
 
 class BillboardFrame:

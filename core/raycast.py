@@ -127,9 +127,12 @@ class RayCaster:
         idx = np.ascontiguousarray(idx, dtype=np.float64)
         o64, d64, o32, d32, fallback = self.ray_buffers(len(idx))
         kernels.lerp_rays(rays, samples, n, idx, o64, d64, o32, d32, fallback)
-        return self._refined(o64, d64, o32, d32, fallback)
+        return self.cast_buffers(o64, d64, o32, d32, fallback)
 
-    def _refined(self, o64, d64, o32, d32, fallback) -> np.ndarray:
+    def cast_buffers(self, o64, d64, o32, d32, fallback) -> np.ndarray:
+        """(k, 3) the hits of rays already in :meth:`ray_buffers` (one embree call on the
+        float32 copies), refined in float64 (``core.kernels.refine_hits``); ``fallback``'s row
+        where a ray misses."""
         out = np.empty((len(o64), 3))
         kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, fallback, out)
         return out
@@ -140,7 +143,7 @@ class RayCaster:
         points = np.ascontiguousarray(points, dtype=np.float64)
         o64, d64, o32, d32, _ = self.ray_buffers(len(points))
         kernels.offset_rays(points, normals, float(offset), o64, d64, o32, d32)
-        return self._refined(o64, d64, o32, d32, points)
+        return self.cast_buffers(o64, d64, o32, d32, points)
 
     def faces_hit(self, o32, d32) -> np.ndarray:
         """(n,) int32: the face each ray (origins ``o32``, directions ``d32``: (n, 3) float32)
