@@ -23,6 +23,7 @@ import os
 import signal
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -78,8 +79,14 @@ def stroke_templates(character):
 def run_load(endpoints, name: str, templates, rate: float, seconds: float, warmup: float = 0.5,
              source: str | None = None):
     """Push samples at ``rate`` Hz from ``source`` (its times start at 0: one source per run,
-    since a source's times may not go back); returns (latencies, sender -> server-stamp
-    parts), in s, of the frames after ``warmup``."""
+    since a source's times may not go back) and time the pose frames that come back.
+
+    The sender is a thread of its own that sleeps to each sample's time on a fixed schedule
+    (``t0 + i / rate``), as a tablet's USB reports come, and the receiver another, blocked in
+    ``recv`` so each frame is stamped as it arrives. (A single loop waiting in ``poll`` cannot
+    pace 1 kHz: zmq's poll timeout is whole milliseconds, so samples went late and then two at
+    a time.) Returns (latencies, sender -> server-stamp parts, send lateness), in s, of the
+    frames after ``warmup`` (lateness: of every sample after it)."""
     ctx = zmq.Context.instance()
     push = ctx.socket(zmq.PUSH)
     sub = ctx.socket(zmq.SUB)
@@ -87,54 +94,54 @@ def run_load(endpoints, name: str, templates, rate: float, seconds: float, warmu
         s.setsockopt(zmq.LINGER, 0)
     sub.setsockopt(zmq.SUBSCRIBE, f"pose/{name}".encode())
     sub.setsockopt(zmq.RCVHWM, 100000)
+    sub.setsockopt(zmq.RCVTIMEO, 1000)
     sub.connect(endpoints.poses[0])
     push.connect(endpoints.events[0])
     time.sleep(0.3)  # let the subscription reach the server
     period = 1.0 / rate
     n = int((seconds + warmup) * rate)
-    lat, hop1, pc = [], [], time.perf_counter
-    t0 = pc()
-    wall0 = time.time() - (pc() - t0)  # wall clock at t0: splits latency at the server's stamp
+    pc = time.perf_counter
+    t0 = pc() + 0.01
+    wall0 = time.time() + (t0 - pc())  # wall clock at t0: splits latency at the server's stamp
     source = source or f"bench-{rate:g}"
-    next_t = t0 + 0.01
-    i = 0
-    stroke = 0
-    while i < n:
-        now = pc()
-        if now >= next_t:
+    late = []
+
+    def send():
+        stroke = 0
+        for i in range(n):
+            due = t0 + i * period
+            wait = due - pc()
+            if wait > 0:
+                time.sleep(wait)
+            now = pc()
             canvas, phase, x, y = templates[i % len(templates)]
             if phase == "down":
                 stroke += 1
             EventMessage.send(push, {"kind": "sample", "t": now - t0, "stroke": stroke, "phase": phase,
                                      "surface": "canvas", "canvas": canvas, "x": x, "y": y,
                                      "character": name, "source": source})
-            i += 1
-            next_t += period
+            if now - t0 >= warmup:
+                late.append(now - due)
+
+    sender = threading.Thread(target=send, name="bench-sender")
+    sender.start()
+    lat, hop1 = [], []
+    while True:
+        try:
+            frames = sub.recv_multipart()
+        except zmq.Again:                 # a second without frames: the sender is done
+            if not sender.is_alive():
+                break
             continue
-        left = next_t - now  # wait without spinning (leave the CPU to the server); a send up to
-        # 1 ms late does not matter: latency is measured from the actual send time
-        if sub.poll(max(1, int(left * 1000))):
-            while True:
-                try:
-                    frames = sub.recv_multipart(zmq.NOBLOCK)
-                except zmq.Again:
-                    break
-                got = pc()
-                f = decode_update(frames)
-                if isinstance(f, PoseFrame) and f.t >= warmup:
-                    lat.append(got - (t0 + f.t))
-                    hop1.append(f.ts - (wall0 + f.t))
-    end = pc() + 1.0
-    while pc() < end and sub.poll(100):
-        frames = sub.recv_multipart()
         got = pc()
         f = decode_update(frames)
         if isinstance(f, PoseFrame) and f.t >= warmup:
             lat.append(got - (t0 + f.t))
             hop1.append(f.ts - (wall0 + f.t))
+    sender.join()
     push.close()
     sub.close()
-    return np.array(lat), np.array(hop1)
+    return np.array(lat), np.array(hop1), np.array(late)
 
 
 class FixedPoseSession:
@@ -213,34 +220,36 @@ def main(argv=None) -> int:
         try:
             for rate in rates:
                 paths = (("floor (same hops, fixed pose)", floor), ("posing server", server))
-                got = {label: ([], []) for label, _ in paths}
+                got = {label: ([], [], []) for label, _ in paths}
                 for k in range(args.rounds):
                     for label, srv in paths:
-                        lat, hop1 = run_load(srv.endpoints, name, templates, rate, args.seconds / args.rounds,
-                                             source=f"bench-{rate:g}-{k}")
-                        got[label][0].append(lat)
-                        got[label][1].append(hop1)
+                        parts = run_load(srv.endpoints, name, templates, rate, args.seconds / args.rounds,
+                                         source=f"bench-{rate:g}-{k}")
+                        for into, part in zip(got[label], parts):
+                            into.append(part)
                 res = {}
                 for label, srv in paths:
                     c = srv.client(timeout=10.0)
                     proc = c.status()["processing_us"]
                     c.close()
-                    res[label] = (np.concatenate(got[label][0]), np.concatenate(got[label][1]), proc)
+                    res[label] = (*(np.concatenate(x) for x in got[label]), proc)
                 rows.append((rate, res))
         finally:
             floor.stop()
             server.stop()
     print("### Event -> published pose latency (TCP loopback, 3 processes' worth of hops)\n")
     print(f"{desc}; canvas strokes (24 samples each, all 11 canvases in turn); {args.seconds:g} s "
-          f"measured per row, in {args.rounds} rounds of floor and posing server in turn, each after 0.5 s warm-up; sender and receiver in one process, server in "
-          f"another; {os.cpu_count()} CPUs; load average {load_before} before, "
+          f"measured per row, in {args.rounds} rounds of floor and posing server in turn, each after 0.5 s warm-up; "
+          f"sender and receiver threads in one process (the sender on a fixed schedule), server in another; "
+          f"one frame per sample but a stroke's first (frames fewer than that: samples queued and published "
+          f"together); {os.cpu_count()} CPUs; load average {load_before} before, "
           f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} after (other processes share the machine).\n")
-    print("| input | path | frames | p50 (us) | p99 (us) | max (us) | p50 / floor | p50 to server stamp (us) "
-          "| p50 stamp to subscriber (us) | server work p50 / p99 (us) | targets |")
-    print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|:---|")
+    print("| input | path | samples / frames | sent late p50 / p99 (us) | p50 (us) | p99 (us) | max (us) | p50 / floor "
+          "| p50 to server stamp (us) | p50 stamp to subscriber (us) | server work p50 / p99 (us) | targets |")
+    print("|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|")
     for rate, res in rows:
         fl = res["floor (same hops, fixed pose)"][0]
-        for label, (lat, hop1, proc) in res.items():
+        for label, (lat, hop1, late, proc) in res.items():
             p50, p99, mx = np.percentile(lat, 50), np.percentile(lat, 99), lat.max()
             ratio = p50 / np.percentile(fl, 50)
             if label == "posing server":
@@ -251,7 +260,8 @@ def main(argv=None) -> int:
                 target = "-"
             h1 = np.percentile(hop1, 50)
             h2 = np.percentile(lat - hop1, 50)
-            print(f"| {rate:g} Hz | {label} | {len(lat):,} | {us(p50)} | {us(p99)} | {us(mx)} | {ratio:.2f} "
+            print(f"| {rate:g} Hz | {label} | {len(late):,} / {len(lat):,} | {us(np.percentile(late, 50))} / "
+                  f"{us(np.percentile(late, 99))} | {us(p50)} | {us(p99)} | {us(mx)} | {ratio:.2f} "
                   f"| {us(h1)} | {us(h2)} | {proc.get('p50', 0):,.0f} / {proc.get('p99', 0):,.0f} | {target} |")
     return 0
 

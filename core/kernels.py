@@ -102,7 +102,7 @@ def reach_limit(pos, rest, joint_reach, allowed, reach, out):
 @njit(**_CACHE)
 def eq1_index(i, n, count, reverse):
     """Eq. 1's fractional sample index of edit point i: i (n - 1) / (count - 1), read from
-    the stroke's end (``(n - 1) - index``) when ``reverse`` (``core.stroke.eq1_index_rows``)."""
+    the stroke's end (``(n - 1) - index``) when ``reverse`` (``core.stroke.eq1_indices``)."""
     v = i * (n - 1) / (count - 1)
     return (n - 1) - v if reverse else v
 
@@ -356,6 +356,111 @@ def nearest_point(points, samples, row):
 
 
 @njit(**_CACHE)
+def arc_length_index(cum, n, f):
+    """The fractional sample index where a polyline reaches the fraction ``f`` of its length:
+    ``cum`` its cumulative lengths at its first ``n`` samples (``cum[0] = 0``,
+    non-decreasing), linear within a segment; a zero-length polyline gives ``f (n - 1)``
+    (``core.stroke.arc_length_indices``)."""
+    total = cum[n - 1]
+    if total <= 0:
+        return f * (n - 1)
+    x = f * total
+    lo = 0
+    hi = n
+    while lo < hi:                    # bisect_right: the first j with cum[j] > x
+        mid = (lo + hi) // 2
+        if x < cum[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    j = lo - 1                        # cum[j] <= x < cum[j + 1]
+    if j >= n - 1:
+        return float(n - 1)
+    if j < 0:
+        return 0.0
+    return j + (x - cum[j]) / (cum[j + 1] - cum[j])
+
+
+@njit(**_CACHE)
+def partial_indices(dense, frac, ep_frac, inside, idx, samples, n, cum, p_start, tol):
+    """Which edit points a partial redraw moves, and where on the stroke (``core.surfaces``).
+
+    The stroke's latest sample ``samples[n - 1]`` is located on the old curve (``dense``
+    (m, d), its points' arc fractions ``frac``); when it lies within ``tol`` of it and the
+    stroke's ends (``p_start``: the first sample's fraction) span part of the curve, the old
+    edit points whose fraction ``ep_frac`` (k,) lies between the ends move onto the stroke,
+    at the same fraction of the stroke's length (``cum``: its cumulative lengths). Writes
+    their numbers into ``inside`` (k,) int and their fractional sample indices into ``idx``
+    (k,); returns how many, or -1: a full redraw (the end is far from the curve, the ends
+    meet, or they span all of it)."""
+    d2, at = nearest_point(dense, samples, n - 1)
+    if math.sqrt(d2) > tol:
+        return -1
+    p_b = frac[at]
+    forward = p_b >= p_start
+    if forward:
+        lo_f = p_start
+        hi_f = p_b
+    else:
+        lo_f = p_b
+        hi_f = p_start
+    if hi_f - lo_f <= 1e-9:
+        return -1
+    k = ep_frac.shape[0]
+    span = 1.0 / (k - 1) / 2
+    if lo_f <= span and hi_f >= 1 - span:
+        return -1
+    c = 0
+    for i in range(k):
+        f = ep_frac[i]
+        if lo_f <= f <= hi_f:
+            g = (f - lo_f) / (hi_f - lo_f)
+            if not forward:
+                g = 1.0 - g
+            inside[c] = i
+            idx[c] = arc_length_index(cum, n, g)
+            c += 1
+    return c
+
+
+@njit(**_CACHE)
+def partial_points(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep):
+    """A partial redraw's edit points ``ep`` (k, d): the old ones ``old_ep``, those that
+    :func:`partial_indices` moves interpolated between the stroke's samples (``core.stroke.lerp``).
+    Returns False: a full redraw (``ep`` unwritten)."""
+    c = partial_indices(dense, frac, ep_frac, inside, idx, samples, n, cum, p_start, tol)
+    if c < 0:
+        return False
+    d = ep.shape[1]
+    for i in range(ep.shape[0]):
+        for col in range(d):
+            ep[i, col] = old_ep[i, col]
+    for q in range(c):
+        v = idx[q]
+        lo = min(int(v), n - 2)
+        f = v - lo
+        i = inside[q]
+        for col in range(d):
+            a = samples[lo, col]
+            ep[i, col] = a + (samples[lo + 1, col] - a) * f
+    return True
+
+
+@njit(**_CACHE)
+def canvas_partial_origins(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep,
+                           drive, af, col_r, col_b, view, rest_depth, front, limited, rest, joint_reach,
+                           allowed, reach, inplane, origins32):
+    """:func:`partial_points` of a canvas stroke, then :func:`canvas_origins` of them: a
+    partial redraw's sample in one call. Returns (placed, factor, exact); not placed: a full
+    redraw."""
+    if not partial_points(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep):
+        return False, 1.0, False
+    factor, exact = canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front, limited, rest,
+                                   joint_reach, allowed, reach, inplane, origins32)
+    return True, factor, exact
+
+
+@njit(**_CACHE)
 def _hinge_angle(p, k, pivot, e1, e2):
     """The hinge angle of row k of ``p`` (``core.hinge.HingeModel.angle_of``)."""
     dx = p[k, 0] - pivot[0]
@@ -530,6 +635,16 @@ def _warm() -> None:
     canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
                   np.zeros(1), -1.0, True, np.empty((1, 3)))
     nearest_point(samples, samples, 1)
+    cum, ins, idx = np.zeros(2), np.empty(3, dtype=np.int64), np.empty(3)
+    arc_length_index(cum, 2, 0.5)
+    frac3 = np.linspace(0.0, 1.0, 3)
+    for d in (2, 3):
+        dense, old = np.zeros((3, d)), np.zeros((3, d))
+        partial_indices(dense, frac3, frac3, ins, idx, np.zeros((2, d)), 2, cum, 0.0, 1.0)
+        partial_points(dense, frac3, frac3, old, ins, idx, np.zeros((2, d)), 2, cum, 0.0, 1.0, np.empty((3, d)))
+    canvas_partial_origins(np.zeros((3, 2)), frac3, frac3, ep, ins, idx, samples, 2, cum, 0.0, 1.0, np.empty((3, 2)),
+                           drive, np.zeros(4), col_r, col_b, view, np.zeros(1), view, True, one, np.ones(1),
+                           np.zeros(0), 1.0, inplane, o32)
     cumulative_length(samples, np.empty(2))
     cumulative_length(np.zeros((2, 3)), np.empty(2))
     nearest_point(one, one, 0)

@@ -197,6 +197,25 @@ class CanvasPlacement:
             kernels.eq1_points_2d(samples, n, count, reverse, ep)
         return (ep, *self._general(ep[drive]))
 
+    def joints_of_partial(self, curve: tuple, samples, n: int, cum, p_start: float, tol: float, drive):
+        """(edit points (k, 2), joints, factor) of a partial redraw (``core.kernels.partial_points``
+        over the old curve's arrays ``curve``) and :meth:`joints` of them, or None: a full
+        redraw -- a partial redraw's sample in one compiled call and one ray cast."""
+        ep = np.empty_like(curve[3])
+        if self._cols is not None:
+            inplane, origins = self._scratch_for(len(drive))
+            placed, factor, exact = kernels.canvas_partial_origins(
+                *curve, samples, n, cum, p_start, tol, ep, drive, self._af, self._cols[0], self._cols[1],
+                self._view, self._rest, self._front, *self._lim, inplane, origins)
+            if not placed:
+                return None
+            out = self._depths(inplane, origins, exact)
+            if out is not None:
+                return ep, out, factor
+        elif not kernels.partial_points(*curve, samples, n, cum, p_start, tol, ep):
+            return None
+        return (ep, *self._general(ep[drive]))
+
     def _scratch_for(self, t: int):
         scratch = self._scratch.get(t)
         if scratch is None:

@@ -414,17 +414,24 @@ class PosingSession:
             h.place_row(p, i)
         return p
 
-    def place_canvas(self, m: RegionModel, canvas: str, edit_points) -> np.ndarray:
-        """(t, 3) a region's joints for its canvas edit points (k, 2) (an array or rows; the
-        region's ``drive`` ones drive the joints): M, the reach limits (their factor recorded in
-        :attr:`limited`), the depth ray and the hinges -- the per-sample path of canvas strokes."""
-        joints, factor = self._canvas_map(m, canvas)[3].joints(edit_points, m.drive)
-        return self._placed(m, joints, factor)
+    def place_canvas_partial(self, m: RegionModel, canvas: str, curve: tuple, samples, n: int, cum,
+                             p_start: float, tol: float):
+        """(edit points (k, 2), joints (t, 3)) of a partial redraw of a canvas stroke's first
+        ``n`` samples (``samples`` (N, 2), their cumulative lengths ``cum``) over the region's
+        old curve (``curve``: its arrays, ``core.surfaces._OldCurve.arrays``; the stroke's
+        first sample at its fraction ``p_start``, within ``tol``): M, the reach limits, the
+        depth ray and the hinges; or None: a full redraw (``core.kernels.partial_indices``)."""
+        got = self._canvas_map(m, canvas)[3].joints_of_partial(curve, samples, n, cum, p_start, tol, m.drive)
+        if got is None:
+            return None
+        ep, joints, factor = got
+        return ep, self._placed(m, joints, factor)
 
     def place_canvas_stroke(self, m: RegionModel, canvas: str, samples, n: int, reverse: bool):
-        """:meth:`place_canvas` of eq. 1's edit points of a canvas stroke's first ``n``
-        samples (``samples`` (N, 2); read from its end when ``reverse``): (edit points
-        (count, 2), joints (t, 3)) -- the per-sample path of canvas strokes, one compiled call."""
+        """(edit points (count, 2), joints (t, 3)) of eq. 1 on a canvas stroke's first ``n``
+        samples (``samples`` (N, 2); read from its end when ``reverse``): M, the reach limits
+        (their factor recorded in :attr:`limited`), the depth ray and the hinges -- the
+        per-sample path of canvas strokes, one compiled call."""
         ep, joints, factor = self._canvas_map(m, canvas)[3].joints_of_stroke(samples, n, m.count, reverse, m.drive)
         return ep, self._placed(m, joints, factor)
 

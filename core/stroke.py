@@ -15,15 +15,14 @@ Beyond the paper (each off by default so the paper's method is the default):
 A stroke drawn against its region's joint order is read backwards (:func:`against_order`).
 
 These are the rules the posing session runs (``core.surfaces``): :func:`edit_point_indices`
-for mesh and billboard strokes and, on a canvas, :func:`eq1_points_2d` (eq. 1 on Python
-floats, bit-identical to :func:`edit_points`) -- there is no second copy. The per-sample
-paths run the same rules compiled (:func:`eq1_sampled_2d`) or on Python floats (on the mesh
-:func:`eq1_index_rows`, :func:`lerp_rows`, :func:`against_order_rows`), bit-identical to the
-array forms (tested).
+for mesh and billboard strokes and, on a canvas, :func:`eq1_points_2d` (bit-identical to
+:func:`edit_points`) -- there is no second copy. The per-sample paths run the same rules
+compiled (:func:`eq1_sampled_2d`, ``core.kernels``: eq. 1, partial redraws) or on Python
+floats (:func:`against_order_2d`, :func:`against_order_rows`), bit-identical to the array
+forms (tested).
 """
 from __future__ import annotations
 
-import bisect
 import math
 
 import numpy as np
@@ -83,32 +82,12 @@ def eq1_indices(n: int, count: int) -> np.ndarray:
 def arc_length_indices(samples: np.ndarray, fractions: np.ndarray) -> np.ndarray:
     """Fractional sample indices at the given fractions (in [0, 1]) of the polyline's length;
     a zero-length stroke falls back to the same fractions of its index range
-    (:func:`arc_length_index_rows` on the polyline's cumulative lengths)."""
+    (``core.kernels.arc_length_index`` on the polyline's cumulative lengths, as a live stroke
+    keeps them)."""
     seg = np.linalg.norm(np.diff(samples, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    return np.array(arc_length_index_rows(cum.tolist(), np.asarray(fractions, dtype=np.float64).tolist()),
+    return np.array([kernels.arc_length_index(cum, len(cum), f) for f in np.asarray(fractions, dtype=np.float64).tolist()],
                     dtype=np.float64)
-
-
-def arc_length_index_rows(cum: list, fractions: list) -> list:
-    """:func:`arc_length_indices` from a polyline's cumulative lengths ``cum`` (Python floats,
-    ``cum[0] = 0``, non-decreasing; one per sample): the index where the length reaches each
-    fraction of the whole, linear within a segment (a live stroke keeps ``cum`` as it grows)."""
-    n = len(cum)
-    total = cum[-1]
-    if total <= 0:
-        return [f * (n - 1) for f in fractions]
-    out = []
-    for f in fractions:
-        x = f * total
-        j = bisect.bisect_right(cum, x) - 1          # cum[j] <= x < cum[j + 1]
-        if j >= n - 1:
-            out.append(float(n - 1))
-        elif j < 0:
-            out.append(0.0)
-        else:
-            out.append(j + (x - cum[j]) / (cum[j + 1] - cum[j]))
-    return out
 
 
 def edit_point_indices(samples: np.ndarray, count: int, *, arc_length: bool = False,
@@ -178,25 +157,6 @@ def eq1_sampled_2d(samples: np.ndarray, n: int, count: int, reverse: bool) -> np
     (``core.kernels.eq1_points_2d``)."""
     out = np.empty((count, 2))
     kernels.eq1_points_2d(samples, n, count, reverse, out)
-    return out
-
-
-def eq1_index_rows(n: int, count: int, reverse: bool = False) -> list:
-    """:func:`eq1_indices` as Python floats (the same bits), read from the stroke's end
-    (``(n - 1) - idx``, as :func:`edit_point_indices` does) when ``reverse``."""
-    if reverse:
-        return [(n - 1) - i * (n - 1) / (count - 1) for i in range(count)]
-    return [i * (n - 1) / (count - 1) for i in range(count)]
-
-
-def lerp_rows(rows: list, idx: list) -> list:
-    """:func:`lerp` on rows given as tuples of Python floats (the same bits); n >= 2."""
-    n = len(rows)
-    out = []
-    for v in idx:
-        lo = min(int(v), n - 2)
-        f = v - lo
-        out.append(tuple(a + (b - a) * f for a, b in zip(rows[lo], rows[lo + 1])))
     return out
 
 

@@ -5,7 +5,7 @@
 - :class:`ActiveStroke`: a stroke being drawn; turns each new sample into a tentative
   region state and joint positions (live feedback), and commits on pen-up. It talks to the
   session only through its public interface (``options``, ``caster``, ``character``,
-  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas``,
+  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas_partial``,
   ``place_canvas_stroke``, ``place_mesh_stroke``, ``deformation_space``,
   ``joints_for``, ``region_joints``, ``place``, ``nearest_region``).
 
@@ -89,18 +89,21 @@ class _Buffer:
 
 class _Samples(_Buffer):
     """A stroke's samples: the array, the same as rows of Python floats, and the polyline's
-    cumulative length at each sample (what partial redraws read on every sample)."""
+    cumulative length at each sample (``cum``, what partial redraws read on every sample;
+    ``length``, its latest value)."""
 
     def __init__(self, dim: int):
         super().__init__(dim)
         self.rows = []
-        self.cum = []
+        self.cum = np.empty(len(self.a))
+        self.length = 0.0
 
     def append(self, row):
         row = tuple(row.tolist()) if isinstance(row, np.ndarray) else tuple(row)
         if self.n == len(self.a):
             self.a = np.concatenate([self.a, np.empty_like(self.a)])
-        a, n, rows, cum = self.a, self.n, self.rows, self.cum
+            self.cum = np.concatenate([self.cum, np.empty_like(self.cum)])
+        a, n, rows = self.a, self.n, self.rows
         self.n = n + 1
         if len(row) == 2:
             x, y = row
@@ -108,7 +111,7 @@ class _Samples(_Buffer):
             a[n, 1] = y
             if rows:
                 px, py = rows[-1]
-                cum.append(cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py)))
+                self.length += math.sqrt((x - px) * (x - px) + (y - py) * (y - py))
         else:
             x, y, z = row
             a[n, 0] = x
@@ -116,14 +119,16 @@ class _Samples(_Buffer):
             a[n, 2] = z
             if rows:
                 px, py, pz = rows[-1]
-                cum.append(cum[-1] + math.sqrt((x - px) * (x - px) + (y - py) * (y - py) + (z - pz) * (z - pz)))
-        if not rows:
-            cum.append(0.0)
+                self.length += math.sqrt((x - px) * (x - px) + (y - py) * (y - py) + (z - pz) * (z - pz))
+        self.cum[n] = self.length
         rows.append(row)
 
 
 class _OldCurve:
-    """The region's committed curve, densely sampled, for partial redraws."""
+    """The region's committed curve, densely sampled, for partial redraws: ``arrays`` are
+    what ``core.kernels.partial_indices`` and ``partial_points`` take (the dense points,
+    their arc fractions, the edit points' fractions, the edit points (k, d), and scratch for
+    the moved edit points' numbers and sample indices)."""
 
     def __init__(self, edit_points: np.ndarray):
         k = len(edit_points)
@@ -132,16 +137,16 @@ class _OldCurve:
         kernels.cumulative_length(self.dense, cum)
         self.length = float(cum[-1])
         self.frac = cum / self.length if self.length > 0 else np.linspace(0, 1, len(cum))
-        self.ep_frac = self.frac[::DENSE_PER_SPAN]          # edit point i sits at u = i
-        self.ep_frac_rows = self.ep_frac.tolist()
-        self._frac_rows = self.frac.tolist()
+        self.ep_frac = np.ascontiguousarray(self.frac[::DENSE_PER_SPAN])   # edit point i sits at u = i
         self.edit_points = np.array(edit_points, dtype=np.float64)      # (k, d), own
+        self.inside, self.idx = np.empty(k, dtype=np.int64), np.empty(k)
+        self.arrays = (self.dense, self.frac, self.ep_frac, self.edit_points, self.inside, self.idx)
 
     def locate(self, samples, row: int):
         """(distance to the curve, arc fraction of the closest dense point) of a stroke's
         sample ``samples[row]`` (``core.kernels.nearest_point``)."""
         d2, i = kernels.nearest_point(self.dense, samples, row)
-        return math.sqrt(d2), self._frac_rows[i]
+        return math.sqrt(d2), float(self.frac[i])
 
 class ActiveStroke:
     """A stroke being drawn on one surface."""
@@ -267,10 +272,15 @@ class ActiveStroke:
         self.samples.append(xy)
         if self.samples.n < 2:
             return False
-        if self.old is not None:
-            ep = self._partial(session, self._lerp_rows)
-            if ep is not None:
-                return self._place_rows(session, ep)
+        if self.old is not None and self._starts_near(session):
+            s = self.samples
+            placed = session.place_canvas_partial(self.model, self.canvas.name, self.old.arrays, s.a, s.n, s.cum,
+                                                  self.p_start, self.tol)
+            if placed is not None:
+                ep, joints = placed
+                session.place(self.model, joints)
+                self._rows = ("canvas", self.canvas.name, ep)
+                return True
         if not session.options.arc_length:
             e = self._expected_py if session.options.reorient else None
             rows = self.samples.rows
@@ -302,10 +312,13 @@ class ActiveStroke:
         if self.samples.n < 2:
             return False
         cast_at = lambda idx: self._cast_at(session, idx)  # noqa: E731
-        if self.old is not None:
-            ep = self._partial(session, cast_at)
+        if self.old is not None and self._starts_near(session):
+            ep = self._partial_mesh(session)
             if ep is not None:
-                return self._place_rows(session, ep)
+                m = self.model
+                session.place(m, session.hinged(m, session.mesh_joints(m, ep[m.drive])))
+                self._rows = ("mesh", None, ep)
+                return True
         if not session.options.arc_length:
             hits, e = self.samples.rows, self._expected_py
             reverse = session.options.reorient and e is not None and st.against_order_rows(hits[0], hits[-1], e)
@@ -372,9 +385,6 @@ class ActiveStroke:
     def _lerp_points(self, idx):
         return st.lerp(self.samples.view, idx)
 
-    def _lerp_rows(self, idx: list) -> list:
-        return st.lerp_rows(self.samples.rows, idx)
-
     def _cast_at(self, session, idx) -> np.ndarray:
         """(k, 3) edit points on the mesh at fractional sample indices (an array or a list):
         the rays of the two neighbouring samples are interpolated and cast, so every edit
@@ -388,56 +398,34 @@ class ActiveStroke:
         return points_at(st.edit_point_indices(pts, self.model.count, arc_length=opts.arc_length,
                                                expected=self.expected if opts.reorient else None))
 
-    def _partial(self, session, at_rows):
-        """A stroke starting and ending near the region's curve replaces only that part:
-        edit points whose place on the old curve lies between the stroke's ends move onto the
-        stroke (at the same fraction of its length: ``at_rows`` of the fractional sample
-        indices); the others stay. Returns the edit points (k, d), or None (a full redraw)."""
-        if self.samples.n == 2:                      # decided once, at the stroke's start
-            self.tol = self._tolerance(session)
+    def _starts_near(self, session) -> bool:
+        """Whether the stroke starts near the region's curve, so that it may replace only part
+        of it (decided once, at the stroke's second sample). A partial redraw: edit points
+        whose place on the old curve lies between the stroke's ends move onto the stroke, at the
+        same fraction of its length; the others stay; a stroke whose end is far from the curve,
+        or that covers all of it, is a full redraw (``core.kernels.partial_indices``)."""
+        if self.samples.n == 2:
+            self.tol = float(self._tolerance(session))
             d_start, self.p_start = self.old.locate(self.samples.a, 0)
             self.starts_near = d_start <= self.tol
-        if not self.starts_near:
+        return self.starts_near
+
+    def _partial_mesh(self, session):
+        """A mesh stroke's partial redraw: the edit points (k, 3), the moved ones cast on R_m
+        (:meth:`_cast_at`), or None: a full redraw."""
+        s, old = self.samples, self.old
+        c = kernels.partial_indices(old.dense, old.frac, old.ep_frac, old.inside, old.idx, s.a, s.n, s.cum,
+                                    self.p_start, self.tol)
+        if c < 0:
             return None
-        d_end, p_b = self.old.locate(self.samples.a, self.samples.n - 1)
-        if d_end > self.tol:
-            return None
-        p_a = self.p_start
-        forward = p_b >= p_a
-        lo_f, hi_f = (p_a, p_b) if forward else (p_b, p_a)
-        if hi_f - lo_f <= 1e-9:
-            return None
-        ep_frac = self.old.ep_frac_rows
-        span = 1.0 / (len(ep_frac) - 1) / 2
-        if lo_f <= span and hi_f >= 1 - span:
-            return None                      # covers the whole curve: a full redraw
-        ep = self.old.edit_points.copy()            # (the kernels' array type: no conversion later)
-        inside = [i for i, f in enumerate(ep_frac) if lo_f <= f <= hi_f]
-        if not inside:
-            return ep
-        fr = [(ep_frac[i] - lo_f) / (hi_f - lo_f) for i in inside]
-        if not forward:
-            fr = [1.0 - f for f in fr]
-        for i, p in zip(inside, at_rows(st.arc_length_index_rows(self.samples.cum, fr))):
-            ep[i] = p
+        ep = old.edit_points.copy()            # (the kernels' array type: no conversion later)
+        if c:
+            ep[old.inside[:c]] = self._cast_at(session, old.idx[:c])
         return ep
 
     def _place(self, session) -> bool:
         m = self.model
         session.place(m, session.joints_for(m, self.state))
-        return True
-
-    def _place_rows(self, session, ep) -> bool:
-        """:meth:`_place` for a partial redraw's edit points ``ep`` (k, d; canvas or mesh): the
-        state keeps them until it is read; the joints are what ``session.joints_for`` gives
-        for them."""
-        m = self.model
-        if self.surface == "canvas":
-            session.place(m, session.place_canvas(m, self.canvas.name, ep))
-            self._rows = ("canvas", self.canvas.name, ep)
-        else:
-            session.place(m, session.hinged(m, session.mesh_joints(m, ep[m.drive])))
-            self._rows = ("mesh", None, ep)
         return True
 
     # ------------------------------------------------------------ pen-up
@@ -448,5 +436,5 @@ class ActiveStroke:
             raise StrokeError(self.stroke, f"wholly off the {where}")
         if n < 2:
             raise StrokeError(self.stroke, f"under 2 samples ({n})")
-        if self.samples.cum[-1] <= 0.0:             # (the polyline's length, kept sample by sample)
+        if self.samples.length <= 0.0:             # (the polyline's length, kept sample by sample)
             raise StrokeError(self.stroke, "zero length")

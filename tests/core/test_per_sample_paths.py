@@ -153,6 +153,87 @@ def test_cumulative_length_is_the_numpy_formula_bit_for_bit():
         assert got.tobytes() == want.tobytes()
 
 
+def _bisect_arc_length_index(cum, n, f):
+    """The arc-length index by the standard library's bisection (the reference)."""
+    import bisect
+    cum = cum[:n].tolist()
+    if cum[-1] <= 0:
+        return f * (n - 1)
+    x = f * cum[-1]
+    j = bisect.bisect_right(cum, x) - 1
+    if j >= n - 1:
+        return float(n - 1)
+    return 0.0 if j < 0 else j + (x - cum[j]) / (cum[j + 1] - cum[j])
+
+
+def test_arc_length_index_is_the_bisection_bit_for_bit():
+    from core import kernels
+    rng = np.random.default_rng(5)
+    for n in (2, 3, 7, 64, 200):
+        seg = rng.exponential(size=n - 1) * (rng.random(n - 1) > 0.2)   # zero-length segments too
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        for f in np.concatenate([[0.0, 1.0, 0.5], rng.random(40)]).tolist():
+            assert kernels.arc_length_index(cum, n, f) == _bisect_arc_length_index(cum, n, f), (n, f)
+        zero = np.zeros(n)
+        assert kernels.arc_length_index(zero, n, 0.25) == 0.25 * (n - 1)
+
+
+def _reference_partial(dense, frac, ep_frac, old_ep, samples, n, cum, p_start, tol):
+    """A partial redraw's edit points on Python floats and numpy, step by step as
+    ``core.kernels.partial_points`` documents them (None: a full redraw)."""
+    d2 = ((dense - samples[n - 1]) ** 2).sum(axis=1)
+    at = int(np.argmin(d2))
+    if np.sqrt(d2[at]) > tol:
+        return None
+    p_b = float(frac[at])
+    forward = p_b >= p_start
+    lo_f, hi_f = (p_start, p_b) if forward else (p_b, p_start)
+    ep_frac = ep_frac.tolist()
+    span = 1.0 / (len(ep_frac) - 1) / 2
+    if hi_f - lo_f <= 1e-9 or (lo_f <= span and hi_f >= 1 - span):
+        return None
+    ep = old_ep.copy()
+    for i, f in enumerate(ep_frac):
+        if lo_f <= f <= hi_f:
+            g = (f - lo_f) / (hi_f - lo_f)
+            g = g if forward else 1.0 - g
+            v = _bisect_arc_length_index(cum, n, g)
+            lo = min(int(v), n - 2)
+            ep[i] = [a + (b - a) * (v - lo) for a, b in zip(samples[lo].tolist(), samples[lo + 1].tolist())]
+    return ep
+
+
+def test_partial_points_are_the_reference_bit_for_bit():
+    """The compiled partial redraw (``core.kernels.partial_points``) on random old curves
+    and strokes, 2D and 3D, forward and backward, near and far."""
+    from core import kernels
+    from core.surfaces import _OldCurve
+    rng = np.random.default_rng(9)
+    placed = full = 0
+    for trial in range(300):
+        d, k = (2, 3)[trial % 2], int(rng.integers(3, 8))
+        old = _OldCurve(np.cumsum(rng.normal(size=(k, d)), axis=0))
+        n = int(rng.integers(2, 40))
+        a, b = sorted(rng.integers(0, len(old.dense), 2))
+        path = old.dense[np.linspace(a, b, n).astype(int)][:: 1 if trial % 3 else -1]
+        samples = np.zeros((64, d))
+        samples[:n] = path + rng.normal(scale=0.05, size=path.shape)
+        cum = np.zeros(64)
+        cum[1:n] = np.cumsum(np.sqrt(((samples[1:n] - samples[:n - 1]) ** 2).sum(axis=1)))
+        p_start = float(old.frac[int(np.argmin(((old.dense - samples[0]) ** 2).sum(axis=1)))])
+        tol = float(rng.choice([0.01, 0.2, 1.0]))
+        ep = np.empty_like(old.edit_points)
+        got = kernels.partial_points(*old.arrays, samples, n, cum, p_start, tol, ep)
+        want = _reference_partial(old.dense, old.frac, old.ep_frac, old.edit_points, samples, n, cum, p_start, tol)
+        assert got == (want is not None), trial
+        if got:
+            placed += 1
+            assert ep.tobytes() == want.tobytes(), trial
+        else:
+            full += 1
+    assert placed > 50 and full > 50
+
+
 def test_plain_canvas_samples_are_built_as_the_full_rules_build_them():
     """``event_from_dict``'s fast path for plain canvas samples accepts exactly what the full
     field-by-field rules accept and builds the same StrokeSample (values and types)."""
