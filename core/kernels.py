@@ -121,9 +121,75 @@ def eq1_points_2d(samples, n, count, reverse, out):
         out[i, 1] = y0 + (samples[lo + 1, 1] - y0) * f
 
 
+# ------------------------------------------------------------------ packed constants
+# numba unboxes each array argument of a call from Python (about 85 ns each), so the
+# per-sample entry points take a placement's or a curve's constants packed into one float64
+# and one int64 array; ``pack_*`` lay them out (once per map or stroke) and ``unpack_*`` read
+# them back as views.
+
+def pack_canvas(af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed, reach):
+    """A canvas placement's constants (``core.mapping.CanvasPlacement``) as (pf, pi):
+    ``af`` (a0, a1, f0, f1), ``col_r`` (3,) int / ``col_b`` (3,) (see :func:`_canvas_origins`),
+    ``view``, ``front`` (3,), ``near``, ``rest_depth`` (t,), and the reach limits (``limited``,
+    ``rest`` (t, 3) or (0, 3), ``joint_reach``, ``allowed``, ``reach``: :func:`reach_limit`)."""
+    pi = np.array([int(limited), len(rest_depth), len(rest), len(joint_reach), len(allowed), *col_r], dtype=np.int64)
+    pf = np.concatenate([af, col_b, view, front, [near, reach], rest_depth, np.ravel(rest), joint_reach,
+                         allowed]).astype(np.float64)
+    return pf, pi
+
+
 @njit(**_CACHE)
-def canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front,
-                   limited, rest, joint_reach, allowed, reach, inplane, origins32):
+def unpack_canvas(pf, pi):
+    """(af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed,
+    reach): views of :func:`pack_canvas`'s arrays."""
+    nd, nr, nj = pi[1], pi[2], pi[3]
+    o = 15
+    rest_depth = pf[o:o + nd]
+    o += nd
+    rest = pf[o:o + 3 * nr].reshape((nr, 3))
+    o += 3 * nr
+    joint_reach = pf[o:o + nj]
+    o += nj
+    return (pf[0:4], pi[5:8], pf[4:7], pf[7:10], pf[10:13], pf[13], rest_depth, pi[0] != 0, rest, joint_reach,
+            pf[o:o + pi[4]], pf[14])
+
+
+def pack_curve(dense, frac, ep_frac, edit_points):
+    """An old curve for partial redraws (``core.surfaces._OldCurve``: the dense points (m, d),
+    their arc fractions (m,), the edit points' fractions (k,), the edit points (k, d)) as
+    (cf, ci), with room for :func:`partial_indices`' scratch."""
+    m, d = dense.shape
+    k = len(ep_frac)
+    cf = np.empty(m * d + m + k + k * d + k)
+    ci = np.zeros(3 + k, dtype=np.int64)
+    ci[0], ci[1], ci[2] = m, k, d
+    o = 0
+    for a in (dense, frac, ep_frac, edit_points):
+        cf[o:o + a.size] = a.ravel()
+        o += a.size
+    return cf, ci
+
+
+@njit(**_CACHE)
+def unpack_curve(cf, ci):
+    """(dense, frac, ep_frac, edit points, inside, idx): views of :func:`pack_curve`'s
+    arrays (the last two: scratch)."""
+    m, k, d = ci[0], ci[1], ci[2]
+    o = m * d
+    dense = cf[:o].reshape((m, d))
+    frac = cf[o:o + m]
+    o += m
+    ep_frac = cf[o:o + k]
+    o += k
+    old_ep = cf[o:o + k * d].reshape((k, d))
+    o += k * d
+    return dense, frac, ep_frac, old_ep, ci[3:3 + k], cf[o:o + k]
+
+
+# ------------------------------------------------------------------ canvas samples
+@njit(**_CACHE)
+def _canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front,
+                    limited, rest, joint_reach, allowed, reach, inplane, origins32):
     """The first half of a canvas sample's joints (``core.mapping.CanvasPlacement``) on an
     axis-aligned frame: M, the in-plane point, the reach limits (when ``limited``), and the
     depth rays' origins.
@@ -174,22 +240,59 @@ def canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front,
 
 
 @njit(**_CACHE)
-def canvas_sample_origins(samples, n, count, reverse, ep, drive, af, col_r, col_b, view, rest_depth,
-                          front, limited, rest, joint_reach, allowed, reach, inplane, origins32):
-    """:func:`eq1_points_2d` of a stroke's first ``n`` samples into ``ep``, then
-    :func:`canvas_origins` of them: a canvas sample's first half in one call."""
-    eq1_points_2d(samples, n, count, reverse, ep)
-    return canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front, limited, rest,
-                          joint_reach, allowed, reach, inplane, origins32)
+def canvas_origins(ep, drive, pf, pi, inplane, origins32):
+    """:func:`_canvas_origins` of edit points ``ep`` (k, 2) with a placement's packed
+    constants (:func:`pack_canvas`). Returns (factor, exact)."""
+    af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed, reach = unpack_canvas(pf, pi)
+    return _canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front, limited, rest, joint_reach,
+                           allowed, reach, inplane, origins32)
 
 
 @njit(**_CACHE)
-def canvas_depths(prim, coeff_a, coeff_b, inplane, front, view, rest_depth, near, exact, out):
+def stroke_points_2d(cf, ci, near_start, p_start, tol, samples, n, cum, expected, eq1, ep):
+    """A canvas stroke's edit points ``ep`` (k, 2) for its first ``n`` samples: a partial
+    redraw of the old curve (``cf``, ``ci``: :func:`pack_curve`) when the stroke starts near
+    it (``near_start``; ``p_start``, ``tol``: :func:`partial_points`), else, with ``eq1``,
+    eq. 1 read from the stroke's end when it runs against ``expected`` ((2,), or empty: never
+    reversed; ``core.stroke.against_order_2d``). Returns 1 (partial), 2 (eq. 1) or 0 (neither:
+    the caller takes the arc-length rule)."""
+    if near_start:
+        dense, frac, ep_frac, old_ep, inside, idx = unpack_curve(cf, ci)
+        if partial_points(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep):
+            return 1
+    if not eq1:
+        return 0
+    reverse = False
+    if expected.shape[0] == 2:
+        reverse = (samples[n - 1, 0] - samples[0, 0]) * expected[0] + \
+            (samples[n - 1, 1] - samples[0, 1]) * expected[1] < 0.0
+    eq1_points_2d(samples, n, ep.shape[0], reverse, ep)
+    return 2
+
+
+@njit(**_CACHE)
+def canvas_stroke_origins(cf, ci, near_start, p_start, tol, samples, n, cum, expected, eq1, ep, drive, pf, pi,
+                          inplane, origins32):
+    """:func:`stroke_points_2d`, then :func:`canvas_origins` of the driving edit points: a
+    canvas sample's first half in one call. Returns (how, factor, exact); how 0: nothing
+    placed."""
+    how = stroke_points_2d(cf, ci, near_start, p_start, tol, samples, n, cum, expected, eq1, ep)
+    if how == 0:
+        return 0, 1.0, False
+    factor, exact = canvas_origins(ep, drive, pf, pi, inplane, origins32)
+    return how, factor, exact
+
+
+@njit(**_CACHE)
+def canvas_depths(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
     """The second half: each depth ray's hit (``prim``: embree's face per ray, -1: a miss)
     refined in float64 on the hit face's plane (t = B_f - A_f . o), the joint at that depth
     (its rest depth on a miss) into ``out`` (t, 3). Returns False, unless ``exact``, when a
     coordinate of an origin or a joint is exactly 0 (its sign would depend on how the
-    in-plane point was made: the caller then takes numpy's matrix product instead)."""
+    in-plane point was made: the caller then takes numpy's matrix product instead).
+    ``pf``, ``pi``: the placement's constants (:func:`pack_canvas`)."""
+    u = unpack_canvas(pf, pi)
+    view, front, near, rest_depth = u[3], u[4], u[5], u[6]
     t = inplane.shape[0]
     vx, vy, vz = view[0], view[1], view[2]
     for k in range(t):
@@ -447,20 +550,6 @@ def partial_points(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p
 
 
 @njit(**_CACHE)
-def canvas_partial_origins(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep,
-                           drive, af, col_r, col_b, view, rest_depth, front, limited, rest, joint_reach,
-                           allowed, reach, inplane, origins32):
-    """:func:`partial_points` of a canvas stroke, then :func:`canvas_origins` of them: a
-    partial redraw's sample in one call. Returns (placed, factor, exact); not placed: a full
-    redraw."""
-    if not partial_points(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep):
-        return False, 1.0, False
-    factor, exact = canvas_origins(ep, drive, af, col_r, col_b, view, rest_depth, front, limited, rest,
-                                   joint_reach, allowed, reach, inplane, origins32)
-    return True, factor, exact
-
-
-@njit(**_CACHE)
 def _hinge_angle(p, k, pivot, e1, e2):
     """The hinge angle of row k of ``p`` (``core.hinge.HingeModel.angle_of``)."""
     dx = p[k, 0] - pivot[0]
@@ -628,12 +717,17 @@ def _warm() -> None:
     col_r, col_b = np.zeros(3, dtype=np.int64), np.zeros(3)
     view = np.array([0.0, 0.0, -1.0])
     inplane, o32 = np.empty((1, 3)), np.empty((1, 3), dtype=np.float32)
-    canvas_origins(ep, drive, np.zeros(4), col_r, col_b, view, np.zeros(1), view, True, one,
-                   np.ones(1), np.zeros(0), 1.0, inplane, o32)
-    canvas_sample_origins(samples, 2, 3, False, ep, drive, np.zeros(4), col_r, col_b, view, np.zeros(1),
-                          view, True, one, np.ones(1), np.zeros(0), 1.0, inplane, o32)
-    canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, view, view,
-                  np.zeros(1), -1.0, True, np.empty((1, 3)))
+    for limited in (False, True):
+        pf, pi = pack_canvas(np.zeros(4), col_r, col_b, view, view, -1.0, np.zeros(1), limited,
+                             one if limited else np.zeros((0, 3)), np.ones(1) if limited else np.zeros(0), np.zeros(0),
+                             1.0 if limited else math.inf)
+        canvas_origins(ep, drive, pf, pi, inplane, o32)
+        canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
+                      np.empty((1, 3)))
+    cf, ci = pack_curve(np.zeros((3, 2)), np.linspace(0.0, 1.0, 3), np.linspace(0.0, 1.0, 3), np.zeros((3, 2)))
+    canvas_stroke_origins(cf, ci, True, 0.0, 1.0, samples, 2, np.zeros(2), np.zeros(2), True, ep, drive, pf, pi,
+                          inplane, o32)
+    stroke_points_2d(cf, ci, True, 0.0, 1.0, samples, 2, np.zeros(2), np.zeros(0), True, ep)
     nearest_point(samples, samples, 1)
     cum, ins, idx = np.zeros(2), np.empty(3, dtype=np.int64), np.empty(3)
     arc_length_index(cum, 2, 0.5)
@@ -642,9 +736,6 @@ def _warm() -> None:
         dense, old = np.zeros((3, d)), np.zeros((3, d))
         partial_indices(dense, frac3, frac3, ins, idx, np.zeros((2, d)), 2, cum, 0.0, 1.0)
         partial_points(dense, frac3, frac3, old, ins, idx, np.zeros((2, d)), 2, cum, 0.0, 1.0, np.empty((3, d)))
-    canvas_partial_origins(np.zeros((3, 2)), frac3, frac3, ep, ins, idx, samples, 2, cum, 0.0, 1.0, np.empty((3, 2)),
-                           drive, np.zeros(4), col_r, col_b, view, np.zeros(1), view, True, one, np.ones(1),
-                           np.zeros(0), 1.0, inplane, o32)
     cumulative_length(samples, np.empty(2))
     cumulative_length(np.zeros((2, 3)), np.empty(2))
     nearest_point(one, one, 0)

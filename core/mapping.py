@@ -128,7 +128,7 @@ class CanvasPlacement:
     :meth:`joints` returns (t, 3) world positions -- x, y (along right/up) exactly as mapped
     unless the limits moved them -- and the limits' factor (1.0: nothing limited). On a frame
     whose right and up are coordinate axes (every front or side canvas) the arithmetic is
-    compiled (``core.kernels.canvas_origins`` / ``canvas_depths``): each world coordinate of
+    compiled (``core.kernels.canvas_stroke_origins`` / ``canvas_depths``): each world coordinate of
     an in-plane point is then one product, which any matrix product rounds the same way. Other
     frames, and an in-plane coordinate of exactly 0 (whose sign the matrix product decides),
     take numpy's matrix product. Either way the result is the numpy formula's, bit for bit
@@ -152,9 +152,13 @@ class CanvasPlacement:
                           np.array([b for _, b in cols], dtype=np.float64))
         self._along = caster.along(frame.view)
         if limit is None:
-            self._lim = (False, np.zeros((0, 3)), np.zeros(0), np.zeros(0), math.inf)
+            lim = (False, np.zeros((0, 3)), np.zeros(0), np.zeros(0), math.inf)
         else:
-            self._lim = (True, limit.rest, limit.joint_reach_array, limit.allowed_array, limit.reach)
+            lim = (True, limit.rest, limit.joint_reach_array, limit.allowed_array, limit.reach)
+        col_r, col_b = self._cols or (np.zeros(3, dtype=np.int64), np.zeros(3))
+        #: the kernels' packed constants (``core.kernels.pack_canvas``)
+        self._pf, self._pi = kernels.pack_canvas(self._af, col_r, col_b, self._view, self._front, self.near,
+                                                 self._rest, *lim)
         self._all = {}               # edit point count -> arange (every edit point drives)
         self._scratch = {}           # joint count -> (in-plane points, ray origins): reused
 
@@ -172,47 +176,32 @@ class CanvasPlacement:
                 drive = self._all[len(ep)] = np.arange(len(ep), dtype=np.int64)
         if self._cols is not None:
             inplane, origins = self._scratch_for(len(drive))
-            factor, exact = kernels.canvas_origins(ep, drive, self._af, self._cols[0], self._cols[1],
-                                                   self._view, self._rest, self._front, *self._lim,
-                                                   inplane, origins)
+            factor, exact = kernels.canvas_origins(ep, drive, self._pf, self._pi, inplane, origins)
             out = self._depths(inplane, origins, exact)
             if out is not None:
                 return out, factor
         return self._general(ep[drive])
 
-    def joints_of_stroke(self, samples, n: int, count: int, reverse: bool, drive) -> tuple:
-        """(edit points (count, 2), joints, factor): eq. 1 of a stroke's first ``n`` samples
-        (``samples`` (N, 2), read from its end when ``reverse``; ``core.stroke.eq1_sampled_2d``)
-        and :meth:`joints` of them -- a canvas sample in one compiled call and one ray cast."""
+    def joints_of_sample(self, curve: tuple, near_start: bool, p_start: float, tol: float, samples, n: int,
+                         cum, expected, eq1: bool, drive, count: int):
+        """(edit points (count, 2), joints, factor) of a canvas stroke's first ``n`` samples
+        (``samples`` (N, 2), their cumulative lengths ``cum``), or None when neither rule
+        applies (the caller takes the arc-length rule): a partial redraw of the old curve
+        (``curve``: ``core.kernels.pack_curve``'s arrays) when the stroke starts near it, else
+        with ``eq1`` eq. 1 (``core.kernels.stroke_points_2d``), and :meth:`joints` of them --
+        a canvas sample in one compiled call and one ray cast."""
         ep = np.empty((count, 2))
         if self._cols is not None:
             inplane, origins = self._scratch_for(len(drive))
-            factor, exact = kernels.canvas_sample_origins(
-                samples, n, count, reverse, ep, drive, self._af, self._cols[0], self._cols[1], self._view,
-                self._rest, self._front, *self._lim, inplane, origins)
-            out = self._depths(inplane, origins, exact)
-            if out is not None:
-                return ep, out, factor
-        else:
-            kernels.eq1_points_2d(samples, n, count, reverse, ep)
-        return (ep, *self._general(ep[drive]))
-
-    def joints_of_partial(self, curve: tuple, samples, n: int, cum, p_start: float, tol: float, drive):
-        """(edit points (k, 2), joints, factor) of a partial redraw (``core.kernels.partial_points``
-        over the old curve's arrays ``curve``) and :meth:`joints` of them, or None: a full
-        redraw -- a partial redraw's sample in one compiled call and one ray cast."""
-        ep = np.empty_like(curve[3])
-        if self._cols is not None:
-            inplane, origins = self._scratch_for(len(drive))
-            placed, factor, exact = kernels.canvas_partial_origins(
-                *curve, samples, n, cum, p_start, tol, ep, drive, self._af, self._cols[0], self._cols[1],
-                self._view, self._rest, self._front, *self._lim, inplane, origins)
-            if not placed:
+            how, factor, exact = kernels.canvas_stroke_origins(
+                *curve, near_start, p_start, tol, samples, n, cum, expected, eq1, ep, drive, self._pf, self._pi,
+                inplane, origins)
+            if not how:
                 return None
             out = self._depths(inplane, origins, exact)
             if out is not None:
                 return ep, out, factor
-        elif not kernels.partial_points(*curve, samples, n, cum, p_start, tol, ep):
+        elif not kernels.stroke_points_2d(*curve, near_start, p_start, tol, samples, n, cum, expected, eq1, ep):
             return None
         return (ep, *self._general(ep[drive]))
 
@@ -226,7 +215,7 @@ class CanvasPlacement:
         """The joints at the depth rays' hits (None: an exact zero, see ``canvas_depths``)."""
         out = np.empty((len(inplane), 3))
         ok = kernels.canvas_depths(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
-                                   inplane, self._front, self._view, self._rest, self.near, exact, out)
+                                   inplane, self._pf, self._pi, exact, out)
         return out if ok else None
 
     def _general(self, ep) -> tuple:

@@ -414,25 +414,20 @@ class PosingSession:
             h.place_row(p, i)
         return p
 
-    def place_canvas_partial(self, m: RegionModel, canvas: str, curve: tuple, samples, n: int, cum,
-                             p_start: float, tol: float):
-        """(edit points (k, 2), joints (t, 3)) of a partial redraw of a canvas stroke's first
-        ``n`` samples (``samples`` (N, 2), their cumulative lengths ``cum``) over the region's
-        old curve (``curve``: its arrays, ``core.surfaces._OldCurve.arrays``; the stroke's
-        first sample at its fraction ``p_start``, within ``tol``): M, the reach limits, the
-        depth ray and the hinges; or None: a full redraw (``core.kernels.partial_indices``)."""
-        got = self._canvas_map(m, canvas)[3].joints_of_partial(curve, samples, n, cum, p_start, tol, m.drive)
+    def place_canvas_sample(self, m: RegionModel, canvas: str, curve: tuple, near_start: bool, p_start: float,
+                            tol: float, samples, n: int, cum, expected, eq1: bool):
+        """(edit points (count, 2), joints (t, 3)) of a canvas stroke's first ``n`` samples
+        (``samples`` (N, 2), their cumulative lengths ``cum``): a partial redraw of the
+        region's old curve (``curve``: ``core.kernels.pack_curve``'s arrays) when the stroke
+        started near it (``near_start``, its first sample at fraction ``p_start``, within
+        ``tol``), else with ``eq1`` eq. 1 read against ``expected`` (``core.kernels.stroke_points_2d``);
+        then M, the reach limits (their factor recorded in :attr:`limited`), the depth ray and
+        the hinges -- the per-sample path of canvas strokes. None: neither rule applied."""
+        got = self._canvas_map(m, canvas)[3].joints_of_sample(curve, near_start, p_start, tol, samples, n, cum,
+                                                             expected, eq1, m.drive, m.count)
         if got is None:
             return None
         ep, joints, factor = got
-        return ep, self._placed(m, joints, factor)
-
-    def place_canvas_stroke(self, m: RegionModel, canvas: str, samples, n: int, reverse: bool):
-        """(edit points (count, 2), joints (t, 3)) of eq. 1 on a canvas stroke's first ``n``
-        samples (``samples`` (N, 2); read from its end when ``reverse``): M, the reach limits
-        (their factor recorded in :attr:`limited`), the depth ray and the hinges -- the
-        per-sample path of canvas strokes, one compiled call."""
-        ep, joints, factor = self._canvas_map(m, canvas)[3].joints_of_stroke(samples, n, m.count, reverse, m.drive)
         return ep, self._placed(m, joints, factor)
 
     def _placed(self, m: RegionModel, joints, factor):

@@ -5,8 +5,8 @@
 - :class:`ActiveStroke`: a stroke being drawn; turns each new sample into a tentative
   region state and joint positions (live feedback), and commits on pen-up. It talks to the
   session only through its public interface (``options``, ``caster``, ``character``,
-  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas_partial``,
-  ``place_canvas_stroke``, ``place_mesh_stroke``, ``deformation_space``,
+  ``model``, ``region_state``, ``frame``, ``canvas_map``, ``place_canvas_sample``,
+  ``place_mesh_stroke``, ``deformation_space``,
   ``joints_for``, ``region_joints``, ``place``, ``nearest_region``).
 
 Edit points live in the space of the surface they were drawn on: canvas (x, y) for a 2D
@@ -25,6 +25,8 @@ from . import kernels, mapping, nurbs, stroke as st
 from .errors import StrokeError
 
 DENSE_PER_SPAN = 16
+_NO_CURVE = kernels.pack_curve(np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros((2, 2)))   # (never read)
+_NO_DIRECTION = np.zeros(0)
 ZERO3 = np.zeros(3)
 ZERO3.setflags(write=False)
 
@@ -125,10 +127,11 @@ class _Samples(_Buffer):
 
 
 class _OldCurve:
-    """The region's committed curve, densely sampled, for partial redraws: ``arrays`` are
-    what ``core.kernels.partial_indices`` and ``partial_points`` take (the dense points,
-    their arc fractions, the edit points' fractions, the edit points (k, d), and scratch for
-    the moved edit points' numbers and sample indices)."""
+    """The region's committed curve, densely sampled, for partial redraws: the dense points,
+    their arc fractions, the edit points' fractions, the edit points (k, d), scratch for the
+    moved edit points' numbers and sample indices (``core.kernels.partial_indices``), and,
+    for a canvas curve, all of them packed for the canvas kernels (``packed``:
+    ``core.kernels.pack_curve``)."""
 
     def __init__(self, edit_points: np.ndarray):
         k = len(edit_points)
@@ -140,7 +143,8 @@ class _OldCurve:
         self.ep_frac = np.ascontiguousarray(self.frac[::DENSE_PER_SPAN])   # edit point i sits at u = i
         self.edit_points = np.array(edit_points, dtype=np.float64)      # (k, d), own
         self.inside, self.idx = np.empty(k, dtype=np.int64), np.empty(k)
-        self.arrays = (self.dense, self.frac, self.ep_frac, self.edit_points, self.inside, self.idx)
+        self.packed = (kernels.pack_curve(self.dense, self.frac, self.ep_frac, self.edit_points)
+                       if self.edit_points.shape[1] == 2 else None)
 
     def locate(self, samples, row: int):
         """(distance to the curve, arc fraction of the closest dense point) of a stroke's
@@ -171,7 +175,9 @@ class ActiveStroke:
         self.prior = None
         self.old = None              # _OldCurve for partial redraws
         self.starts_near = False
+        self.p_start = self.tol = 0.0
         self.expected = None         # the region's joint direction in the surface's space
+        self._direction = _NO_DIRECTION  # canvas: ``expected`` for the kernels (empty: not re-oriented)
 
     @property
     def state(self) -> RegionState:
@@ -223,6 +229,8 @@ class ActiveStroke:
         opts = session.options
         if self.surface == "canvas":
             self.expected, self._expected_py = session.canvas_direction(m, self.canvas.name)
+            if opts.reorient and self.expected is not None:
+                self._direction = np.array(self.expected)           # (writable: the kernels' type)
             if (opts.partial_redraw and self.prior.surface == "canvas"
                     and self.prior.canvas == self.canvas.name):
                 self.old = _OldCurve(self.prior.edit_points)
@@ -269,28 +277,22 @@ class ActiveStroke:
         xy = (0.0 if x < 0.0 else 1.0 if x > 1.0 else x, 0.0 if y < 0.0 else 1.0 if y > 1.0 else y)
         if self.filter is not None:
             xy = self.filter(ev.t, xy)
-        self.samples.append(xy)
-        if self.samples.n < 2:
+        s = self.samples
+        s.append(xy)
+        if s.n < 2:
             return False
-        if self.old is not None and self._starts_near(session):
-            s = self.samples
-            placed = session.place_canvas_partial(self.model, self.canvas.name, self.old.arrays, s.a, s.n, s.cum,
-                                                  self.p_start, self.tol)
-            if placed is not None:
-                ep, joints = placed
-                session.place(self.model, joints)
-                self._rows = ("canvas", self.canvas.name, ep)
-                return True
-        if not session.options.arc_length:
-            e = self._expected_py if session.options.reorient else None
-            rows = self.samples.rows
-            reverse = e is not None and st.against_order_2d(rows[0], rows[-1], e)
-            m = self.model
-            ep, joints = session.place_canvas_stroke(m, self.canvas.name, self.samples.a, self.samples.n, reverse)
+        old = self.old
+        near = old is not None and self._starts_near(session)
+        m = self.model
+        placed = session.place_canvas_sample(m, self.canvas.name, _NO_CURVE if old is None else old.packed, near,
+                                             self.p_start, self.tol, s.a, s.n, s.cum, self._direction,
+                                             not session.options.arc_length)
+        if placed is not None:
+            ep, joints = placed
             session.place(m, joints)
             self._rows = ("canvas", self.canvas.name, ep)
             return True
-        ep = self._full_edit_points(session, self.samples.view, self._lerp_points)
+        ep = self._full_edit_points(session, s.view, self._lerp_points)
         self.state = RegionState("canvas", self.canvas.name, ep, None, ZERO3)
         return self._place(session)
 

@@ -223,7 +223,8 @@ def test_partial_points_are_the_reference_bit_for_bit():
         p_start = float(old.frac[int(np.argmin(((old.dense - samples[0]) ** 2).sum(axis=1)))])
         tol = float(rng.choice([0.01, 0.2, 1.0]))
         ep = np.empty_like(old.edit_points)
-        got = kernels.partial_points(*old.arrays, samples, n, cum, p_start, tol, ep)
+        got = kernels.partial_points(old.dense, old.frac, old.ep_frac, old.edit_points, old.inside, old.idx,
+                                     samples, n, cum, p_start, tol, ep)
         want = _reference_partial(old.dense, old.frac, old.ep_frac, old.edit_points, samples, n, cum, p_start, tol)
         assert got == (want is not None), trial
         if got:
@@ -231,7 +232,34 @@ def test_partial_points_are_the_reference_bit_for_bit():
             assert ep.tobytes() == want.tobytes(), trial
         else:
             full += 1
+        if d == 2:                   # the canvas kernels' packed curve: the same edit points
+            packed_ep = np.empty_like(ep)
+            how = kernels.stroke_points_2d(*old.packed, True, p_start, tol, samples, n, cum, np.zeros(0), False,
+                                           packed_ep)
+            assert how == (1 if got else 0), trial
+            if got:
+                assert packed_ep.tobytes() == ep.tobytes(), trial
     assert placed > 50 and full > 50
+
+
+def test_packed_constants_unpack_to_what_was_packed():
+    from core import kernels
+    rng = np.random.default_rng(2)
+    for t, limited in ((1, False), (3, True), (5, True)):
+        parts = (rng.random(4), np.array([2, 0, 1]), rng.random(3), rng.random(3), rng.random(3), -7.5,
+                 rng.random(t), limited, rng.random((t if limited else 0, 3)), rng.random(t if limited else 0),
+                 rng.random(t - 1 if limited else 0), 0.3 if limited else np.inf)
+        af, col_r, col_b, view, front, near, rest_depth, lim, rest, jr, allowed, reach = parts
+        pf, pi = kernels.pack_canvas(af, col_r, col_b, view, front, near, rest_depth, lim, rest, jr, allowed, reach)
+        got = kernels.unpack_canvas(pf, pi)
+        for want, have in zip(parts, got):
+            assert np.array_equal(np.asarray(want), np.asarray(have)) and np.shape(want) == np.shape(have)
+    for d in (2, 3):
+        dense, frac, ep_frac, ep = rng.random((33, d)), rng.random(33), rng.random(3), rng.random((3, d))
+        got = kernels.unpack_curve(*kernels.pack_curve(dense, frac, ep_frac, ep))
+        for want, have in zip((dense, frac, ep_frac, ep), got[:4]):
+            assert have.tobytes() == want.tobytes() and have.shape == want.shape
+        assert got[4].shape == got[5].shape == (3,)
 
 
 def test_plain_canvas_samples_are_built_as_the_full_rules_build_them():
