@@ -530,7 +530,9 @@ def partial_indices(dense, frac, ep_frac, inside, idx, samples, n, cum, p_start,
 def partial_points(dense, frac, ep_frac, old_ep, inside, idx, samples, n, cum, p_start, tol, ep):
     """A partial redraw's edit points ``ep`` (k, d): the old ones ``old_ep``, those that
     :func:`partial_indices` moves interpolated between the stroke's samples (``core.stroke.lerp``).
-    Returns False: a full redraw (``ep`` unwritten)."""
+    Returns False: a full redraw (``ep`` unwritten; also when ``ep`` is not ``old_ep``'s shape)."""
+    if ep.shape[0] != old_ep.shape[0] or ep.shape[1] != old_ep.shape[1]:
+        return False
     c = partial_indices(dense, frac, ep_frac, inside, idx, samples, n, cum, p_start, tol)
     if c < 0:
         return False

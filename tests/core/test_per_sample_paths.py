@@ -240,6 +240,9 @@ def test_partial_points_are_the_reference_bit_for_bit():
             if got:
                 assert packed_ep.tobytes() == ep.tobytes(), trial
     assert placed > 50 and full > 50
+    wrong = np.empty((old.edit_points.shape[0] + 1, old.edit_points.shape[1]))   # never read past the old curve
+    assert not kernels.partial_points(old.dense, old.frac, old.ep_frac, old.edit_points, old.inside, old.idx,
+                                      samples, n, cum, p_start, 10.0, wrong)
 
 
 def test_packed_constants_unpack_to_what_was_packed():
