@@ -110,7 +110,7 @@ def eq1_index(i, n, count, reverse):
 @njit(**_CACHE)
 def eq1_points_2d(samples, n, count, reverse, out):
     """Eq. 1 on the first ``n`` rows of ``samples`` (N, 2): ``count`` edit points into ``out``
-    (count, 2), read from the stroke's end when ``reverse`` (``core.stroke.eq1_sampled_2d``)."""
+    (count, 2), read from the stroke's end when ``reverse`` (``core.stroke.edit_points``)."""
     for i in range(count):
         v = eq1_index(i, n, count, reverse)
         lo = min(int(v), n - 2)
@@ -168,6 +168,10 @@ def pack_curve(dense, frac, ep_frac, edit_points):
         cf[o:o + a.size] = a.ravel()
         o += a.size
     return cf, ci
+
+
+#: no old curve (a stroke that is not a partial redraw: never read)
+NO_CURVE = pack_curve(np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros((2, 2)))
 
 
 @njit(**_CACHE)
@@ -254,7 +258,7 @@ def stroke_points_2d(cf, ci, near_start, p_start, tol, samples, n, cum, expected
     redraw of the old curve (``cf``, ``ci``: :func:`pack_curve`) when the stroke starts near
     it (``near_start``; ``p_start``, ``tol``: :func:`partial_points`), else, with ``eq1``,
     eq. 1 read from the stroke's end when it runs against ``expected`` ((2,), or empty: never
-    reversed; ``core.stroke.against_order_2d``). Returns 1 (partial), 2 (eq. 1) or 0 (neither:
+    reversed; ``core.stroke.against_order``). Returns 1 (partial), 2 (eq. 1) or 0 (neither:
     the caller takes the arc-length rule)."""
     if near_start:
         dense, frac, ep_frac, old_ep, inside, idx = unpack_curve(cf, ci)

@@ -294,9 +294,9 @@ class PosingSession:
         return self._canvas_map(m, canvas)[:3]
 
     def canvas_direction(self, m: RegionModel, canvas: str):
-        """(the region's joint direction on a canvas in canvas units (2,) -- what a stroke's
-        orientation is checked against --, the same as a tuple of floats), or (None, None)
-        when the region has none; cached with M."""
+        """The region's joint direction on a canvas in canvas units (2,), read-only -- what a
+        stroke's orientation is checked against --, or None when the region has none; cached
+        with M."""
         return self._canvas_map(m, canvas)[4]
 
     @property
@@ -509,11 +509,10 @@ class PosingSession:
             depth = m.rest @ frame.view
             lim = self._limits.get(m.name)
             placement = mapping.CanvasPlacement(self.caster, frame, a, f, depth, self._near, lim)
-            direction = (None, None)
+            direction = None
             if m.direction is not None:
-                e = frame.to_frame(m.direction)[:2] / np.where(a != 0, a, 1.0)
-                e.setflags(write=False)                  # (shared by the strokes on it)
-                direction = (e, tuple(e.tolist()))
+                direction = frame.to_frame(m.direction)[:2] / np.where(a != 0, a, 1.0)
+                direction.setflags(write=False)          # (shared by the strokes on it)
             hit = self._maps[key] = (a, f, depth, placement, direction)
         return hit
 

@@ -15,11 +15,10 @@ Beyond the paper (each off by default so the paper's method is the default):
 A stroke drawn against its region's joint order is read backwards (:func:`against_order`).
 
 These are the rules the posing session runs (``core.surfaces``): :func:`edit_point_indices`
-for mesh and billboard strokes and, on a canvas, :func:`eq1_points_2d` (bit-identical to
-:func:`edit_points`) -- there is no second copy. The per-sample paths run the same rules
-compiled (:func:`eq1_sampled_2d`, ``core.kernels``: eq. 1, partial redraws) or on Python
-floats (:func:`against_order_2d`, :func:`against_order_rows`), bit-identical to the array
-forms (tested).
+for mesh and billboard strokes and, on a canvas, ``core.kernels.stroke_points_2d`` (eq. 1
+and the orientation rule compiled, or a partial redraw; :func:`eq1_points_2d` runs it on
+given samples) -- there is no second copy. The mesh path reads its orientation on Python
+floats (:func:`against_order_rows`). Both are bit-identical to the array forms (tested).
 """
 from __future__ import annotations
 
@@ -135,28 +134,16 @@ def arc_length_edit_points(samples, count: int) -> np.ndarray:
 
 
 def eq1_points_2d(xs: list, ys: list, count: int, expected=None) -> np.ndarray:
-    """:func:`edit_points` with the :func:`against_order` rule on 2D samples given as Python
-    floats: the same operations in the same order (so the same bits), compiled
-    (:func:`eq1_sampled_2d`). ``(count, 2)`` array.
+    """:func:`edit_points` with the :func:`against_order` rule on 2D samples, by the kernel a
+    canvas stroke runs per sample (``core.kernels.stroke_points_2d``, no old curve): the
+    same operations in the same order, so the same bits. ``(count, 2)`` array.
 
     ``xs``, ``ys`` : the n >= 2 samples' coordinates; ``expected`` : (2,) or None.
     """
     s = np.column_stack([np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)])
-    reverse = expected is not None and against_order_2d(s[0].tolist(), s[-1].tolist(), expected)
-    return eq1_sampled_2d(s, len(s), count, reverse)
-
-
-def against_order_2d(first, last, expected) -> bool:
-    """:func:`against_order` on a 2D stroke's first and last samples (rows of Python floats)."""
-    return (last[0] - first[0]) * expected[0] + (last[1] - first[1]) * expected[1] < 0.0
-
-
-def eq1_sampled_2d(samples: np.ndarray, n: int, count: int, reverse: bool) -> np.ndarray:
-    """(count, 2) eq. 1 edit points of the first ``n`` (>= 2) rows of ``samples`` (N, 2),
-    read from the stroke's end when ``reverse`` -- what a canvas stroke runs per sample
-    (``core.kernels.eq1_points_2d``)."""
+    e = np.zeros(0) if expected is None else np.array(expected, dtype=np.float64).reshape(2)
     out = np.empty((count, 2))
-    kernels.eq1_points_2d(samples, n, count, reverse, out)
+    kernels.stroke_points_2d(*kernels.NO_CURVE, False, 0.0, 0.0, s, len(s), np.zeros(len(s)), e, True, out)
     return out
 
 

@@ -25,7 +25,6 @@ from . import kernels, mapping, nurbs, stroke as st
 from .errors import StrokeError
 
 DENSE_PER_SPAN = 16
-_NO_CURVE = kernels.pack_curve(np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros((2, 2)))   # (never read)
 _NO_DIRECTION = np.zeros(0)
 ZERO3 = np.zeros(3)
 ZERO3.setflags(write=False)
@@ -170,7 +169,7 @@ class ActiveStroke:
         self.inside = 0              # samples that were on the surface
         self._state = None           # the tentative RegionState (see ``state``)
         self._rows = None            # or (surface, canvas, edit point rows), not yet a RegionState
-        self._expected_py = None     # ``expected`` as Python floats
+        self._expected_py = None     # mesh: ``expected`` as Python floats
         self.before = None
         self.prior = None
         self.old = None              # _OldCurve for partial redraws
@@ -228,7 +227,7 @@ class ActiveStroke:
         self.state = self.prior
         opts = session.options
         if self.surface == "canvas":
-            self.expected, self._expected_py = session.canvas_direction(m, self.canvas.name)
+            self.expected = session.canvas_direction(m, self.canvas.name)
             if opts.reorient and self.expected is not None:
                 self._direction = np.array(self.expected)           # (writable: the kernels' type)
             if (opts.partial_redraw and self.prior.surface == "canvas"
@@ -284,7 +283,7 @@ class ActiveStroke:
         old = self.old
         near = old is not None and self._starts_near(session)
         m = self.model
-        placed = session.place_canvas_sample(m, self.canvas.name, _NO_CURVE if old is None else old.packed, near,
+        placed = session.place_canvas_sample(m, self.canvas.name, kernels.NO_CURVE if old is None else old.packed, near,
                                              self.p_start, self.tol, s.a, s.n, s.cum, self._direction,
                                              not session.options.arc_length)
         if placed is not None:
