@@ -86,7 +86,8 @@ class Field:
     ``usages`` : (count,) usages of a variable field (empty for padding)
     ``logical_min`` / ``logical_max`` : the value range (signed when ``logical_min < 0``)
     ``physical_min`` / ``physical_max``, ``unit``, ``unit_exponent`` : physical scaling
-    ``constant`` / ``variable`` : main item flags; ``application`` : enclosing application usage
+    ``constant`` / ``variable`` / ``relative`` : main item flags; ``application`` : enclosing
+    application usage
     """
 
     kind: str
@@ -104,6 +105,7 @@ class Field:
     constant: bool
     variable: bool
     application: int
+    relative: bool = False
 
     @property
     def signed(self) -> bool:
@@ -238,7 +240,7 @@ class _Walk:
         g, usages = self.g, self.usages
         key = (kind, g["rid"])
         off = self.offsets.get(key, self.first_bit)
-        constant, variable = bool(flags & 1), bool(flags & 2)
+        constant, variable, relative = bool(flags & 1), bool(flags & 2), bool(flags & 4)
         lmax = g["lmax"]
         if g["lmin"] >= 0 and lmax < 0:
             lmax = self.lmax_raw  # e.g. Logical Maximum (255) written in one byte
@@ -252,5 +254,5 @@ class _Walk:
         app = next((u for ctype, u in self.collections if ctype == 1), 0)
         self.fields.setdefault(key, []).append(
             Field(kind, g["rid"], off, g["size"], n, us, g["lmin"], lmax, g["pmin"], g["pmax"],
-                  g["unit"], g["uexp"], constant, variable, app))
+                  g["unit"], g["uexp"], constant, variable, app, relative))
         self.offsets[key] = off + g["size"] * n
