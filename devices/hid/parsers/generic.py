@@ -157,18 +157,20 @@ class DescriptorParser:
     fix : callable bytes -> bytes or None, optional: applied to each report before decoding
         (a vendor protocol's rewrite; None from it means "not a pen report")
     name : the parser name reported (default ``generic``; a vendor protocol's name with it)
+    notes : list, optional: where :attr:`notes` go (a vendor protocol's, shared with its fix)
     """
 
     name = "generic"
 
-    def __init__(self, descriptor, report_id: int | None = None, fix=None, name: str | None = None, **_):
+    def __init__(self, descriptor, report_id: int | None = None, fix=None, name: str | None = None,
+                 notes: list | None = None, **_):
         if not isinstance(descriptor, ReportDescriptor):
             descriptor = ReportDescriptor(descriptor)
         self.descriptor = descriptor
         if name:
             self.name = name
         self.fix = fix
-        self.notes = []
+        self.notes = notes if notes is not None else []
         self._noted = set()
         decoders = []
         for rep in descriptor.input_reports():
