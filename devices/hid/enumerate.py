@@ -9,6 +9,7 @@ import os
 import sys
 from dataclasses import dataclass
 
+from . import vendors
 from .models import DIGITIZER_PAGES, TABLET_VENDORS, match
 
 UDEV_HINT = ("no permission: install a udev rule (docs/tablets.md), e.g. "
@@ -81,6 +82,8 @@ def _parser_note(vid, pid, usage_page) -> str:
     m = match(vid, pid)
     if m is not None:
         return f"{m.parser} ({m.name})"
+    if vendors.family_of(vid) is not None:
+        return vendors.parser_name(vid, pid)
     if usage_page in DIGITIZER_PAGES:
         return "generic (from the report descriptor)"
     return "none (not a pen interface, or an unknown report format)"

@@ -1,8 +1,11 @@
 """A pen tablet over hidapi as a :class:`~devices.source.Source`.
 
 Opens the device by path (default: the first supported tablet), sends the model's init
-feature report (leaving mouse mode), reads reports without blocking, decodes them with the
-model's parser (or the descriptor-driven one) and turns them into strokes.
+feature report (leaving mouse mode) -- or, for a tablet not in the table, runs its family's
+vendor initialisation (``devices/hid/vendors``: UC-Logic parameter strings, the KYE enable
+report) -- reads reports without blocking, decodes them with the model's parser (or the
+descriptor-driven one, with the vendor protocol's fix) and turns them into strokes. The
+decisions (protocol, ranges) are in ``describe()["notes"]``.
 """
 from __future__ import annotations
 
@@ -13,7 +16,8 @@ from ..errors import DeviceError
 from ..pen import PenStroker
 from ..source import DeviceSource
 from .enumerate import hid_module, list_tablets
-from .models import match, parser_for
+from .choose import device_parser
+from .models import match
 
 READ_SIZE = 64
 
@@ -67,7 +71,7 @@ class HidTabletSource(DeviceSource):
                 descriptor = bytes(device.get_report_descriptor())
             except (OSError, IOError, AttributeError) as e:
                 raise DeviceError(f"hid {self.vidpid}: unknown model and no report descriptor ({e})") from e
-        self.parser, self.model = parser_for(self.vid, self.pid, descriptor)
+        self.parser, self.model, self.protocol = device_parser(device, self.vid, self.pid, descriptor)
         if self.model is not None and self.model.init_feature:
             try:
                 device.send_feature_report(list(self.model.init_feature))
@@ -108,5 +112,7 @@ class HidTabletSource(DeviceSource):
     def describe(self) -> dict:
         return {"kind": self.kind, "id": f"hid:{self.vidpid}",
                 "model": self.model.name if self.model else None, "parser": self.parser.name,
+                "init": list(self.protocol.init) if self.protocol else [],
+                "notes": list(getattr(self.parser, "notes", [])),
                 "x_range": list(self.parser.x_range), "y_range": list(self.parser.y_range),
                 "area": self.mapping.describe()["rect"]}

@@ -1,9 +1,11 @@
 """``sketchx recording import|export|info``: convert captures to and from recordings.
 
-- ``import SRC --out REC``: an evemu, hid-recorder, JSON-lines file (or a recording) into a
-  recording; the format is guessed from the content unless ``--format`` says it. With
-  ``--character`` tablet strokes are resolved onto its canvases and its identity goes into
-  the header.
+- ``import SRC --out REC``: an evemu, hid-recorder, usbhid-dump (with ``--descriptor RD``),
+  JSON-lines file (or a recording) into a recording; the format is guessed from the content
+  unless ``--format`` says it. With ``--character`` tablet strokes are resolved onto its
+  canvases and its identity goes into the header. The decoding notes (vendor protocol, ranges
+  learnt from the data) are printed one per line. An import with no events writes nothing and
+  exits with status 1 after one line saying why, unless ``--allow-empty``.
 - ``export REC --out FILE.jsonl``: a recording (or any importable file) as JSON lines.
 - ``info REC``: the header, the counts and a torn tail, if any.
 """
@@ -13,7 +15,7 @@ import json
 import sys
 
 NAME = "recording"
-HELP = "import captures (evemu, hid-recorder, jsonl) into recordings; export them as JSON lines"
+HELP = "import captures (evemu, hid-recorder, usbhid-dump, jsonl) into recordings; export them as JSON lines"
 
 AXES = {"x": 0x00, "y": 0x01, "pressure": 0x18, "tilt_x": 0x1A, "tilt_y": 0x1B}
 
@@ -35,8 +37,16 @@ def add_arguments(p) -> None:
     imp = sub.add_parser("import", help="a capture -> a recording")
     imp.add_argument("src")
     imp.add_argument("--out", required=True, help="recording to write (.sxrec)")
-    imp.add_argument("--format", choices=("evemu", "hid-recorder", "jsonl", "sxrec"), default=None,
-                     help="input format (default: guessed from the content)")
+    imp.add_argument("--format", choices=("evemu", "hid-recorder", "usbhid-dump", "jsonl", "sxrec"),
+                     default=None, help="input format (default: guessed from the content)")
+    imp.add_argument("--descriptor", default=None, metavar="RD",
+                     help="usbhid-dump: the report descriptor (hex text, as usbhid-dump writes it)")
+    imp.add_argument("--interface", type=int, default=None,
+                     help="usbhid-dump: the interface whose reports to decode (default: the descriptor's)")
+    imp.add_argument("--vid-pid", dest="vid_pid", default=None, metavar="VID:PID",
+                     help="usbhid-dump: the device's vendor and product id in hex (picks the vendor protocol)")
+    imp.add_argument("--allow-empty", dest="allow_empty", action="store_true",
+                     help="write the recording even when the capture gives no events (exit 0)")
     imp.add_argument("--character", default=None, help="\"default\" or a character path")
     add_import_options(imp)
     exp = sub.add_parser("export", help="a recording -> JSON lines")
@@ -74,7 +84,24 @@ def load(path, fmt=None, character=None, args=None):
     kw = {}
     if args is not None:
         kw = dict(area=parse_area(args.area), keep_aspect=args.keep_aspect, absinfo=parse_axes(args.axes))
+        for k in ("descriptor", "interface"):
+            if getattr(args, k, None) is not None:
+                kw[k] = getattr(args, k)
+        if getattr(args, "vid_pid", None):
+            kw["vid_pid"] = parse_vid_pid(args.vid_pid)
     return import_file(path, fmt, character=character, **kw)
+
+
+def parse_vid_pid(text):
+    from ..errors import CliError
+    v, sep, p = text.partition(":")
+    try:
+        vid, pid = int(v, 16), int(p, 16)
+    except ValueError:
+        vid = pid = -1
+    if not sep or not (0 <= vid <= 0xFFFF and 0 <= pid <= 0xFFFF):
+        raise CliError(f"--vid-pid {text!r}: expected VID:PID in hex, e.g. 256c:006e")
+    return vid, pid
 
 
 def _write_recording(path, header, events) -> int:
@@ -103,6 +130,12 @@ def run(args) -> int:
     if args.action == "import":
         character = load_character(args.character) if args.character else None
         imp = load(args.src, args.format, character, args)
+        for note in imp.stats.get("notes") or ():
+            print(f"recording import: note: {note}", file=sys.stderr)
+        if not imp.events and not args.allow_empty:
+            print(f"recording import: {args.src}: no events: {imp.stats.get('empty_reason')} "
+                  f"(nothing written; --allow-empty writes an empty recording)", file=sys.stderr)
+            return 1
         chars = dict(imp.characters)
         if character is not None:
             chars[character.name] = character_identity(character)

@@ -15,6 +15,9 @@ Facts:
   the first pen report whose pressure read little-endian is past the declared maximum while
   read big-endian it fits makes every later report big-endian (noted once); a device that
   sends little-endian never triggers it.
+- Without a vendor id (a usbhid-dump) the family is recognised by its pen report 16 as
+  Waltop descriptors lay it out: tip, barrel, invert, eraser, in range in bits 0-4 of byte 1
+  and pressure at byte 6 (or by the big-endian pressure in the data).
 """
 from __future__ import annotations
 
@@ -54,20 +57,30 @@ class WaltopFix:
         return bytes(d)
 
 
-def _protocol(descriptor, Protocol):
+LAYOUT = {"tip": 8, "barrel": 9, "invert": 10, "eraser": 11, "in_range": 12, "pressure": 48}
+
+
+def _bits(descriptor) -> dict:
+    """{role: first bit} of report 16's pen values, and the pressure field."""
     rep = ReportDescriptor(descriptor).reports.get(("input", PEN_ID))
-    f = None
-    if rep is not None:
-        found = pen_roles(rep).get("pressure")
-        if found is not None and found[0].bit_offset + found[1] * found[0].size == 48 and found[0].size == 16:
-            f = found[0]
+    if rep is None:
+        return {}
+    return {k: (f.bit_offset + i * f.size, f) for k, (f, i) in pen_roles(rep).items()}
+
+
+def _protocol(descriptor, Protocol):
+    found = _bits(descriptor).get("pressure")
+    f = found[1] if found is not None and found[0] == 48 and found[1].size == 16 else None
     p = Protocol("waltop", descriptor)
     p.fix = WaltopFix(f, p.notes)
     return p
 
 
 def for_capture(vid, descriptor: bytes, reports, Protocol):
-    if vid is None:     # unknown vendor: only when the data shows the big-endian pressure
+    if vid is None:     # unknown vendor: Waltop's report 16 layout, or big-endian pressure in the data
+        bits = _bits(descriptor)
+        if all(k in bits and bits[k][0] == b for k, b in LAYOUT.items()):
+            return _protocol(descriptor, Protocol)
         p = _protocol(descriptor, Protocol)
         for r in reports:
             p.fix(r)
