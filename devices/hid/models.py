@@ -20,7 +20,7 @@ TABLE = Path(__file__).with_name("tablets.json")
 
 #: vendors whose HID devices ``sketchx devices`` lists as tablets even without a parser
 TABLET_VENDORS = {0x056A: "Wacom", 0x256C: "Huion", 0x28BD: "XP-Pen", 0x5543: "UC-Logic",
-                  0x172F: "Waltop", 0x0B57: "Hanvon"}
+                  0x172F: "Waltop", 0x0B57: "Hanvon", 0x0458: "KYE / Genius"}
 DIGITIZER_PAGES = (0x0D, 0xFF0D)
 
 

@@ -131,10 +131,10 @@ def read_usbhid_dump(path, descriptor_path, *, interface: int | None = None, vid
                        vid=vid, pid=pid, descriptor=descriptor, kind="usbhid-dump")
     t0, last, fixed = kept[0][3], 0.0, 0
     for n, _, _, t, data in kept:
-        rt = check_time(round(t - t0, 6), path, n, "STREAM")   # usbhid-dump times are in us
-        if rt < last:
+        rt = round(t - t0, 6)                   # usbhid-dump times are in microseconds
+        if rt < last:                           # before the one before it (or the first)
             rt, fixed = last, fixed + 1
-        last = rt
+        last = check_time(rt, path, n, "STREAM")
         rec.reports.append((rt, data))
     if fixed:
         notes.append(f"{fixed} report times went backwards: each set to the time before it")
