@@ -93,3 +93,16 @@ def test_usbhid_dump_needs_its_descriptor_and_picks_its_interface(shared_assets,
     imp = import_file(p, "usbhid-dump", descriptor=base / "XP-Pen_Deco_01/rd/original1.txt")
     assert imp.stats["time_backwards_fixed"] == 1
     assert any("went backwards" in n for n in imp.stats["notes"])
+
+
+def test_an_empty_import_exits_1_as_a_subprocess(shared_assets, tmp_path):
+    import subprocess
+    import sys
+    src = shared_assets / D / "raw/XP-Pen_Deco_01/dumps/pen_buttons.txt"
+    rd = shared_assets / D / "raw/XP-Pen_Deco_01/rd/original1.txt"
+    r = subprocess.run([sys.executable, "-m", "sketchx.cli", "recording", "import", str(src), "--format",
+                        "usbhid-dump", "--descriptor", str(rd), "--out", str(tmp_path / "x.sxrec")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    assert "no events: no tip contact in the capture (1117 pen reports, parser generic)" in r.stderr
+    assert not (tmp_path / "x.sxrec").exists()
