@@ -84,3 +84,48 @@ def test_sketchx_devices_names_the_family_parser():
     found = list_tablets(devices=devs)
     assert [t.parser for t in found] == [parser_name(0x0458, 0x5005), parser_name(0x256C, 0x006E)]
     assert found[0].parser.startswith("kye") and found[1].parser.startswith("uclogic")
+
+
+def _touch_descriptor():
+    from devices.hid.vendors.template import GLOBAL, LOCAL, MAIN, item
+    g = lambda t, v: item(GLOBAL, t, v)
+    u = lambda v: item(LOCAL, 0, v)
+    body = g(0, 0x0D) + u(0x04) + item(MAIN, 0xA, 1, size=1) + g(8, 3) + u(0x22) + item(MAIN, 0xA, 2, size=1)
+    body += u(0x42) + g(1, 0) + g(2, 1) + g(7, 1) + g(9, 1) + item(MAIN, 8, 2, size=1)
+    body += g(9, 7) + item(MAIN, 8, 3, size=1)
+    body += g(0, 1) + u(0x30) + u(0x31) + g(2, 4095) + g(7, 16) + g(9, 2) + item(MAIN, 8, 2, size=1)
+    return body + item(MAIN, 0xC, size=0) + item(MAIN, 0xC, size=0)
+
+
+def test_touch_screen_reports_are_not_pen_reports():
+    import pytest
+
+    from devices.errors import ReportError
+    with pytest.raises(ReportError, match="no pen usages"):
+        DescriptorParser(_touch_descriptor())
+    p = DescriptorParser(pen_descriptor(7, 32000, 20000, 2047) + _touch_descriptor())
+    assert p.report_ids == [7]
+    assert p.parse(bytes([3, 1, 0, 1, 0, 1])) is None
+
+
+def test_live_values_past_the_declared_maximum_are_noted_once():
+    p = DescriptorParser(pen_descriptor(7, 32000, 20000, 1023))
+    r = p.parse(bytes([7, 0x41]) + (100).to_bytes(2, "little") + (200).to_bytes(2, "little") + (2047).to_bytes(2, "little"))
+    assert r.pressure == 1.0 and p.notes == ["pressure reaches 2047 past the declared maximum 1023: taken as "
+                                             "0..2047 from now on"]
+    r = p.parse(bytes([7, 0x41]) + (100).to_bytes(2, "little") + (200).to_bytes(2, "little") + (1023).to_bytes(2, "little"))
+    assert r.pressure == 1023 / 2047
+    p.parse(bytes([7, 0x41]) + (40000).to_bytes(2, "little") + (200).to_bytes(2, "little") + (5).to_bytes(2, "little"))
+    p.parse(bytes([7, 0x41]) + (40001).to_bytes(2, "little") + (200).to_bytes(2, "little") + (5).to_bytes(2, "little"))
+    assert len(p.notes) == 2 and "held at the edge" in p.notes[1]
+
+
+def test_a_capture_learns_its_ranges_and_its_report():
+    p = DescriptorParser(pen_descriptor(7, 32000, 20000, 1023) + pen_descriptor(9, 2048, 2048, 1023))
+    assert p.report_id == 7 and p.x_range == (0, 32000)
+    reps = [bytes([9, 0x41]) + (2048).to_bytes(2, "little") + (1024).to_bytes(2, "little") + (1800).to_bytes(2, "little")]
+    notes = p.learn(reps)
+    assert p.report_id == 9 and p.x_range == (0, 2048)
+    assert notes == ["report 9: pressure reaches 1800 past the declared maximum 1023: taken as 0..2047"]
+    r = p.parse(bytes([7, 0x41]) + (32000).to_bytes(2, "little") + (10000).to_bytes(2, "little") + (0).to_bytes(2, "little"))
+    assert (r.x, r.y) == (2048, 1024)          # report 7 in report 9's range

@@ -106,3 +106,16 @@ def test_an_empty_import_exits_1_as_a_subprocess(shared_assets, tmp_path):
     assert r.returncode == 1, r.stderr
     assert "no events: no tip contact in the capture (1117 pen reports, parser generic)" in r.stderr
     assert not (tmp_path / "x.sxrec").exists()
+
+
+@pytest.mark.parametrize("name", ["Huion_H58L__dumps_pen_coords.hidrec", "Waltop_PID_0052__dumps_pen_pressure.hidrec",
+                                  "XP-Pen_G430__dumps_pen_pressure.hidrec", "KYE_EasyPen_M406__dumps_pen_coords.hidrec"])
+def test_imported_captures_replay_byte_identically_twice(shared_assets, tmp_path, name):
+    rec = tmp_path / "r.sxrec"
+    assert main(["recording", "import", str(shared_assets / D / name), "--out", str(rec), "--character", "default"]) == 0
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"p{i}.jsonl"
+        assert main(["replay", str(rec), "--character", "default", "--out", str(out)]) == 0
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1] and outs[0].count(b"\n") > 10

@@ -4,7 +4,8 @@
 0x30 / 0x31) plus something that says the pen is there -- a tip (Digitizer Tip Switch 0x42),
 Tip Pressure (0x30), In Range (0x32) or a first button (Button page 1, the tip of a pen in a
 "mouse mode" report such as UC-Logic's and KYE's id 9) -- is a pen report, and each arriving
-report is decoded by its own id. Devices do not always send the first such report: Huion,
+report is decoded by its own id. Reports of a Touch Screen or Touch Pad application are
+fingers, not pens, and are left out. Devices do not always send the first such report: Huion,
 UC-Logic, Ugee and KYE tablets send id 9 in their default mode although id 7 (or 16) comes
 first in the descriptor.
 
@@ -23,8 +24,8 @@ place.
 
 **Values past the declared maximum** (XP-Pen G430 pressure to 2,047 against 1,023): a capture's
 ranges are learnt from its data (:meth:`learn`); on a live device a pressure past the maximum
-widens the pressure range to the next ``2**k - 1``. Each widening is reported once in
-:attr:`notes`. A vendor protocol (``devices/hid/vendors``) may hand in a replacement
+widens the pressure range to the next ``2**k - 1`` and a position past it is held at the
+edge (the area mapping clamps it). Each is reported once in :attr:`notes`. A vendor protocol (``devices/hid/vendors``) may hand in a replacement
 descriptor and a ``fix`` applied to every report before decoding, as the Linux drivers do.
 
 Each value is compiled once into (shift, mask, sign bit); :meth:`parse` converts the report
@@ -54,6 +55,8 @@ ROLES = {"x": X, "y": Y, "distance": DISTANCE, "pressure": TIP_PRESSURE, "in_ran
          "button1": _u(BUTTON, 1), "button2": _u(BUTTON, 2), "button3": _u(BUTTON, 3)}
 #: what makes a report with X and Y a pen report
 PRESENCE = ("tip", "pressure", "in_range", "button1")
+#: application collections of fingers, not pens (Digitizer Touch Screen, Touch Pad)
+TOUCH_APPLICATIONS = (_u(DIG, 0x04), _u(DIG, 0x05))
 
 
 def equivalent_usage(usage: int) -> int:
@@ -69,8 +72,11 @@ def equivalent_usage(usage: int) -> int:
 
 
 def pen_roles(rep) -> dict:
-    """``{role: (field, index)}`` of the pen usages of one report (absolute values only)."""
+    """``{role: (field, index)}`` of the pen usages of one report (absolute values only; none
+    for a report of a touch screen or touch pad application: fingers are not pens)."""
     found = {}
+    if any(equivalent_usage(f.application) in TOUCH_APPLICATIONS for f in rep.fields):
+        return found
     for f in rep.fields:
         if f.constant or not f.variable or f.relative:
             continue
@@ -309,6 +315,9 @@ class DescriptorParser:
             ty = clamp_tilt(d.ty.read(v) * a + b)
         dist = d.d.read(v) if d.d else None
         x, y = d.x.read(v), d.y.read(v)
+        if x > d.x.lmax or y > d.y.lmax:
+            self.note(("range", d.report_id, "xy"), f"a position ({x}, {y}) past the declared maximum "
+                      f"({d.x.lmax}, {d.y.lmax}): held at the edge")
         if d.xs is not None:
             x = round(d.xs[0] + (x - d.xs[2]) * d.xs[1])
             y = round(d.ys[0] + (y - d.ys[2]) * d.ys[1])

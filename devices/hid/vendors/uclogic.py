@@ -47,21 +47,29 @@ def le(b: bytes, off: int, n: int) -> int:
     return int.from_bytes(b[off:off + n], "little")
 
 
+def only_text(buf: bytes) -> bool:
+    """True when a string descriptor holds only printable UTF-16 text (some tablets answer every
+    unknown string with their model name: no parameters)."""
+    return all(0x20 <= buf[i] < 0x7F and buf[i + 1] == 0 for i in range(2, len(buf) - 1, 2))
+
+
 def parse_v2_params(buf: bytes):
     """(x_max, y_max, pressure_max, resolution) from string descriptor 200 (raw bytes with
     its two header bytes), or None when it is too short or only text."""
-    if len(buf) < 18:
+    if len(buf) < 18 or only_text(buf):
         return None
-    if all(0x20 <= buf[i] < 0x7F and buf[i + 1] == 0 for i in range(2, len(buf) - 1, 2)):
-        return None
-    return le(buf, 2, 3), le(buf, 5, 3), le(buf, 8, 2), le(buf, 10, 2)
+    x, y, p, res = le(buf, 2, 3), le(buf, 5, 3), le(buf, 8, 2), le(buf, 10, 2)
+    return (x, y, p, res) if x and y and p else None
 
 
 def parse_v1_params(buf: bytes):
-    """(x_max, y_max, pressure_max, resolution) from string descriptor 100, or None."""
-    if len(buf) != 12:
+    """(x_max, y_max, pressure_max, resolution) from string descriptor 100, or None (not 12
+    bytes, only text -- the text check is ours, hid-uclogic's v1 probe checks the length --
+    or a zero maximum)."""
+    if len(buf) != 12 or only_text(buf):
         return None
-    return le(buf, 2, 2), le(buf, 4, 2), le(buf, 8, 2), le(buf, 10, 2)
+    x, y, p, res = le(buf, 2, 2), le(buf, 4, 2), le(buf, 8, 2), le(buf, 10, 2)
+    return (x, y, p, res) if x and y and p else None
 
 
 def v1_fix(r: bytes):
