@@ -78,21 +78,56 @@ def permission_hint(path: bytes, vid: int) -> str:
     return UDEV_HINT % vid
 
 
-def _parser_note(vid, pid, usage_page) -> str:
+def sysfs_descriptor(path) -> bytes | None:
+    """The report descriptor of a hidraw node, read from sysfs without opening the device
+    (``/sys/class/hidraw/hidrawN/device/report_descriptor``), or None."""
+    p = path.decode(errors="replace") if isinstance(path, bytes) else str(path)
+    if not p.startswith("/dev/hidraw"):
+        return None
+    try:
+        with open(f"/sys/class/hidraw/{os.path.basename(p)}/device/report_descriptor", "rb") as f:
+            return f.read()
+    except OSError:
+        return None
+
+
+def _pen_reports(descriptor) -> str | None:
+    """``"7, 9"``: the ids of the pen reports a descriptor describes ("" for none), or None
+    when there is no (readable) descriptor."""
+    if not descriptor:
+        return None
+    from ..errors import ReportError
+    from .parsers import DescriptorParser
+    try:
+        ids = DescriptorParser(descriptor).report_ids
+    except ReportError:
+        return ""
+    return ", ".join("none" if i is None else str(i) for i in ids)
+
+
+def _parser_note(vid, pid, usage_page, descriptor=None) -> str:
     m = match(vid, pid)
     if m is not None:
         return f"{m.parser} ({m.name})"
+    pens = _pen_reports(descriptor)
     if vendors.family_of(vid) is not None:
-        return vendors.parser_name(vid, pid)
+        return vendors.parser_name(vid, pid) + (f"; descriptor pen reports: {pens}" if pens else "")
+    if pens:
+        return f"generic (descriptor pen reports: {pens})"
+    if pens == "":
+        return "none (the report descriptor describes no pen report)"
     if usage_page in DIGITIZER_PAGES:
         return "generic (from the report descriptor)"
     return "none (not a pen interface, or an unknown report format)"
 
 
-def list_tablets(backend: str = "auto", devices=None) -> list:
-    """TabletInfo for every HID interface that looks like a pen tablet.
+def list_tablets(backend: str = "auto", devices=None, read_descriptor=sysfs_descriptor) -> list:
+    """TabletInfo for every HID interface that looks like a pen tablet; the parser named is
+    the one the ``hid`` source would use (from the descriptor where it can be read without
+    opening the device: hidraw's sysfs node).
 
-    ``devices`` : an ``hid.enumerate()`` result to use instead of asking hidapi (tests).
+    ``devices`` : an ``hid.enumerate()`` result to use instead of asking hidapi (tests);
+    ``read_descriptor`` : path -> descriptor bytes or None.
     """
     if devices is None:
         devices = hid_module(backend).enumerate()
@@ -104,5 +139,5 @@ def list_tablets(backend: str = "auto", devices=None) -> list:
         path = d.get("path", b"")
         out.append(TabletInfo(path, vid, pid, d.get("interface_number", -1), page, d.get("usage", 0),
                               (d.get("product_string") or TABLET_VENDORS.get(vid, "")).strip(),
-                              _parser_note(vid, pid, page), permission_hint(path, vid)))
+                              _parser_note(vid, pid, page, read_descriptor(path)), permission_hint(path, vid)))
     return sorted(out, key=lambda t: (t.vid, t.pid, t.interface, t.path))

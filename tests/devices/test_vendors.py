@@ -129,3 +129,20 @@ def test_a_capture_learns_its_ranges_and_its_report():
     assert notes == ["report 9: pressure reaches 1800 past the declared maximum 1023: taken as 0..2047"]
     r = p.parse(bytes([7, 0x41]) + (32000).to_bytes(2, "little") + (10000).to_bytes(2, "little") + (0).to_bytes(2, "little"))
     assert (r.x, r.y) == (2048, 1024)          # report 7 in report 9's range
+
+
+def test_sketchx_devices_names_the_pen_reports_of_a_readable_descriptor(shared_assets):
+    from recordings.importers.hid_recorder import read_hid_recording
+    base = shared_assets / "tablets/digimend"
+    descs = {b"/dev/hidraw-a": read_hid_recording(base / "XP-Pen_G430__dumps_pen_coords.hidrec").descriptor,
+             b"/dev/hidraw-b": read_hid_recording(base / "10moons_10x6__dumps_pen_coords.hidrec").descriptor,
+             b"/dev/hidraw-c": bytes([0x06, 0x00, 0xFF, 0x09, 0x01, 0xA1, 0x01, 0x85, 0x02, 0x09, 0x01, 0x15, 0x00,
+                                      0x26, 0xFF, 0x00, 0x75, 0x08, 0x95, 0x07, 0x81, 0x02, 0xC0])}
+    devs = [{"path": b"/dev/hidraw-a", "vendor_id": 0x28BD, "product_id": 0x0075, "usage_page": 0x0D},
+            {"path": b"/dev/hidraw-b", "vendor_id": 0x08F2, "product_id": 0x6811, "usage_page": 0x0D},
+            {"path": b"/dev/hidraw-c", "vendor_id": 0x08F2, "product_id": 0x6812, "usage_page": 0x0D}]
+    found = {t.path: t.parser for t in list_tablets(devices=devs, read_descriptor=descs.get)}
+    assert found[b"/dev/hidraw-a"].endswith("; descriptor pen reports: 9")
+    assert found[b"/dev/hidraw-a"].startswith("uclogic")
+    assert found[b"/dev/hidraw-b"] == "generic (descriptor pen reports: 5)"
+    assert found[b"/dev/hidraw-c"] == "none (the report descriptor describes no pen report)"
