@@ -119,8 +119,9 @@ def for_capture(vid, descriptor: bytes, reports, Protocol):
         y_max = max(le(r, 5, 3) for r in pen)
         p = max(le(r, 8, 2) for r in pen)
         p_max = (1 << max(p, 1).bit_length()) - 1
+        pressure = f"pressure 0..{p_max}" if p else "pressure never above 0"
         note = (f"uclogic v2 (vendor-defined report 8): a capture has no parameter string, so the "
-                f"ranges are taken from the data: X 0..{x_max}, Y 0..{y_max}, pressure 0..{p_max}")
+                f"ranges are taken from the data: X 0..{x_max}, Y 0..{y_max}, {pressure}")
         return _v2_protocol(Protocol, max(x_max, 1), max(y_max, 1), p_max, [note])
     rep = d.reports.get(("input", V1_ID))
     if rep is None:
