@@ -127,13 +127,7 @@ H58L_S100 = _string((32000).to_bytes(2, "little") + (20000).to_bytes(2, "little"
                     + (2047).to_bytes(2, "little") + (5080).to_bytes(2, "little"))
 GT191_S200 = _string((86952).to_bytes(3, "little") + (47738).to_bytes(3, "little") + (8191).to_bytes(2, "little")
                      + (5080).to_bytes(2, "little") + bytes(6))
-LIVE = ["Huion_H58L__dumps_pen_coords.hidrec", "Huion_Kamvas_GT191__dumps_pen_coords.hidrec",
-        "KYE_EasyPen_M406__dumps_pen_pressure.hidrec", "Waltop_PID_0052__dumps_pen_pressure.hidrec",
-        "XP-Pen_G430__dumps_pen_pressure.hidrec", "Huion_H610__dumps_pen_pressure.hidrec",
-        "10moons_10x6__dumps_pen_coords.hidrec", "XP-Pen_Deco_01__dumps_pen_coords.hidrec"]
-
-
-@pytest.mark.parametrize("name", LIVE)
+@pytest.mark.parametrize("name", [n for n in _entries() if n.removesuffix(".hidrec") not in NO_TIP])
 def test_live_source_fed_the_captured_reports_strokes_as_the_import(shared_assets, name):
     path = shared_assets / DIGIMEND / name
     rec = read_hid_recording(path)
@@ -148,14 +142,12 @@ def test_live_source_fed_the_captured_reports_strokes_as_the_import(shared_asset
     imp = import_file(path)
     kye = "KYE" in name
     assert_plausible(got, pressure_varies=not kye)
-    assert src.describe()["parser"] == {"H58L": "uclogic-v1", "GT191": "uclogic-v2", "KYE": "kye",
-                                        "Waltop": "waltop"}.get(next((k for k in ("H58L", "GT191", "KYE", "Waltop")
-                                                                      if k in name), ""), "generic")
+    assert src.describe()["parser"] == PARSER[_entry(shared_assets, name)["model"]]
     assert len(_strokes(got)) == len(_strokes(imp.events))
     if kye:
         assert dev.features == [bytes([0x05, 0x12, 0x10, 0x11, 0x12, 0, 0, 0])]
     if "Huion" in name:
         assert 201 in dev.asked          # the UC-Logic initialisation reads the parameter strings
-    if "GT191" in name:                   # the same parameters as the data: the same strokes
+    if "GT191_" in name and "coords" in name:   # the parameters are this capture's maxima: same strokes
         assert [(e.phase, round(e.x, 9), round(e.y, 9), e.pressure) for _, e in got] == \
             [(e.phase, round(e.x, 9), round(e.y, 9), e.pressure) for _, e in imp.events]
