@@ -44,6 +44,13 @@ class PenReport(NamedTuple):
     distance: int | None = None
 
 
+def pressure_max_from_data(observed: int) -> int:
+    """The pressure maximum taken when only the data tells it (a capture without ranges, or
+    values past the declared maximum): the smallest ``2**k - 1`` at or above ``observed``
+    (at least 1) -- pressure sensors count in whole bits."""
+    return (1 << max(1, int(observed).bit_length())) - 1
+
+
 def clamp_tilt(v: float) -> float:
     return -90.0 if v < -90.0 else 90.0 if v > 90.0 else float(v)
 

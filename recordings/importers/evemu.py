@@ -23,7 +23,7 @@ from devices.area import AreaMapping
 from devices.errors import DeviceError
 from devices.evdev_decode import (ABS_PRESSURE, ABS_TILT_X, ABS_TILT_Y, ABS_X, ABS_Y, EV_KEY, AbsInfo,
                                   EvdevPenDecoder, reports_proximity)
-from devices.pen import PenStroker
+from devices.pen import PenStroker, pressure_max_from_data
 
 from ..errors import MalformedInput
 
@@ -117,7 +117,7 @@ def infer_absinfo(rec: EvemuRecording) -> dict:
     info = dict(rec.absinfo)
     info.setdefault(ABS_X, AbsInfo(min(xs), max(max(xs), min(xs) + 1)))
     info.setdefault(ABS_Y, AbsInfo(min(ys), max(max(ys), min(ys) + 1)))
-    info.setdefault(ABS_PRESSURE, AbsInfo(0, (1 << max(1, int(top).bit_length())) - 1))
+    info.setdefault(ABS_PRESSURE, AbsInfo(0, pressure_max_from_data(top)))
     tilt = AbsInfo(-64, 63) if tilts and min(tilts) < 0 else AbsInfo(0, 127)
     info.setdefault(ABS_TILT_X, tilt)
     info.setdefault(ABS_TILT_Y, tilt)

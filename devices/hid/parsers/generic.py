@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from ...errors import ReportError
 from ...pen import PenReport, clamp_tilt
+from ...pen import pressure_max_from_data as _widened
 from ..descriptor import ReportDescriptor
 
 GD, DIG, BUTTON, WACOM_DIG = 0x01, 0x0D, 0x09, 0xFF0D
@@ -114,11 +115,6 @@ class _Value:
         if self.sign and x & self.sign:
             x -= self.mask + 1
         return x
-
-
-def _widened(observed: int) -> int:
-    """The range maximum taken for a pressure seen past the declared one: the next 2**k - 1."""
-    return (1 << int(observed).bit_length()) - 1
 
 
 class _PenReportDecoder:

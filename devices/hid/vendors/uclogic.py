@@ -33,6 +33,7 @@ either way, v1 is assumed as the driver does).
 """
 from __future__ import annotations
 
+from ...pen import pressure_max_from_data
 from ..descriptor import ReportDescriptor
 from ..parsers.generic import pen_roles
 from .template import pen_descriptor
@@ -118,7 +119,7 @@ def for_capture(vid, descriptor: bytes, reports, Protocol):
         x_max = max(le(r, 2, 3) for r in pen)
         y_max = max(le(r, 5, 3) for r in pen)
         p = max(le(r, 8, 2) for r in pen)
-        p_max = (1 << max(p, 1).bit_length()) - 1
+        p_max = pressure_max_from_data(p)
         pressure = f"pressure 0..{p_max}" if p else "pressure never above 0"
         note = (f"uclogic v2 (vendor-defined report 8): a capture has no parameter string, so the "
                 f"ranges are taken from the data: X 0..{x_max}, Y 0..{y_max}, {pressure}")
