@@ -11,7 +11,6 @@ yields no events says why in ``stats["empty_reason"]`` (one line).
 """
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,7 @@ from core.events import event_from_dict
 from ..errors import MalformedInput
 from ..format import SIGNATURE, RecordingReader
 from .evemu import import_evemu
-from .hid_recorder import import_hid_recorder
+from .hid_recorder import check_time, import_hid_recorder
 from .jsonl import read_jsonl
 from .usbhid_dump import HEADER as _USBHID_HEADER
 from .usbhid_dump import import_usbhid_dump
@@ -72,8 +71,7 @@ def guess_format(path) -> str:
 def _check_readable(path, events) -> None:
     """Raise MalformedInput for the first event the recording reader would refuse."""
     for i, (rt, ev) in enumerate(events):
-        if not (isinstance(rt, (int, float)) and math.isfinite(rt) and rt >= 0):
-            raise MalformedInput(path, None, f"event {i}", f"receive time {rt!r} is not a finite time >= 0")
+        check_time(rt, path, None, f"event {i}")
         try:
             event_from_dict(ev.to_dict())
         except EventError as e:

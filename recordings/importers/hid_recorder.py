@@ -49,8 +49,9 @@ def _hex_bytes(tokens, path, n, what):
 
 
 def check_time(t: float, path, n, what) -> float:
-    """A report time as the recording reader will accept it: finite and not negative."""
-    if not math.isfinite(t) or t < 0:
+    """A time as the recording reader will accept it: a finite number, not negative (else
+    MalformedInput naming line ``n`` and ``what``)."""
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
         raise MalformedInput(path, n, what, f"time {t!r} is not a finite time >= 0")
     return t
 
