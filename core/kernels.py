@@ -2,8 +2,10 @@
 
 Every stroke sample runs these on a handful of joints. In Python each float operation costs
 an interpreter step and in numpy each call costs a microsecond, so the per-sample paths were
-bound by overhead, not arithmetic; numba compiles these loops once (cached on disk beside
-this file, or in numba's user cache where that is not writable).
+bound by overhead, not arithmetic; numba compiles these loops at their first call (or all at
+once: :func:`warm`), never at import, and caches them on disk: beside this file, or where that
+is not writable (a read-only install) in numba's user cache, ``$XDG_CACHE_HOME/numba``
+(``~/.cache/numba``), where the next process finds them.
 
 The arithmetic is plain IEEE double precision, each operation the one the numpy formulas do
 in the same order (no fast-math: no reassociation, no fused multiply-add), so the results are
@@ -711,9 +713,13 @@ def cached_turn(p, idx, key, rows):
     return True
 
 
-def _warm() -> None:
-    """Compile (or load from numba's cache) every kernel for the types the core passes, at
-    import: the first stroke sample then costs what the others do."""
+def warm() -> None:
+    """Compile (or load from numba's cache) every kernel for the types the core passes.
+
+    Nothing compiles at import: each kernel compiles (or loads from the cache) at its first
+    call. A server calls this before it takes events, so that its first stroke sample costs
+    what the others do (loading the cached kernels takes ~0.5 s; compiling them, on a fresh
+    cache, several seconds: ``benchmarks/bench_startup.py``)."""
     one = np.zeros((1, 3))
     reach_limit(one, one, np.ones(1), np.zeros(0), 1.0, np.empty((1, 3)))
     samples = np.zeros((2, 2))
@@ -765,5 +771,3 @@ def _warm() -> None:
                      np.empty((1, 3)), o64, d64, o32, d32)
     refine_hits(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)))
 
-
-_warm()

@@ -120,6 +120,8 @@ class _Rejected(ServiceError):
 
 
 def default_session_factory(character):
+    from core.kernels import warm
+    warm()               # the kernels compiled (or loaded from the cache) before the first event
     return PosingSession(character)
 
 

@@ -22,7 +22,6 @@ import sys
 from pathlib import Path
 
 from core.errors import CoreError
-from core.poses import mirror_region, mirror_state
 
 NAME = "pose"
 HELP = "apply a pose file to a character, or mirror a region's pose onto its twin"
@@ -112,6 +111,7 @@ def _apply(args) -> int:
 
 def _mirror(args) -> int:
     from characters.posefile import write_pose
+    from core.poses import mirror_region, mirror_state
     pose = _read(args.pose)
     character = _load(args.character) if args.character else None
     setup = character.setup if character is not None else None

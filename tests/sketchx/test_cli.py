@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from sketchx.cli import SUBCOMMANDS, main
+from sketchx.cli import COMMANDS, command_module, main
 
 
 def test_help_lists_every_subcommand(capsys):
@@ -12,9 +12,37 @@ def test_help_lists_every_subcommand(capsys):
         main(["--help"])
     assert e.value.code == 0
     out = capsys.readouterr().out
-    for mod in SUBCOMMANDS:
-        name = __import__(mod, fromlist=["NAME"]).NAME
+    for name, _ in COMMANDS:
         assert f"    {name} " in out or f"    {name}\n" in out, name
+
+
+def test_each_command_module_matches_its_row():
+    """The table ``--help`` lists from is each command module's own name and help line."""
+    for name, help in COMMANDS:
+        mod = __import__(command_module(name), fromlist=["NAME"])
+        assert (mod.NAME, mod.HELP) == (name, help)
+
+
+def test_help_imports_no_command_module():
+    """``sketchx --help`` (and ``--version``) import no command's module, nor numpy."""
+    code = ("import sys; from sketchx.cli import main\n"
+            "for argv in (['--help'], ['--version']):\n"
+            "    try: main(argv)\n"
+            "    except SystemExit: pass\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('sketchx.commands.', 'numpy', 'numba'))))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_command_imports_only_its_own_module():
+    code = ("import sys; from sketchx.cli import main\n"
+            "try: main(['keys', '--help'])\n"
+            "except SystemExit: pass\n"
+            "print(sorted(m for m in sys.modules if m.startswith('sketchx.commands.')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "['sketchx.commands.keys']"
 
 
 @pytest.mark.parametrize("argv, needle", [
