@@ -35,7 +35,7 @@ def test_standard_expressions_on_the_default_head_stay_within_the_targets(defaul
     session = PosingSession(ch)
     for name, expression in EXPRESSIONS.items():
         pose = pose_expression(session, expression)
-        assert pose.changed or pose.rotations is not None or name, name
+        assert pose.changed, name                          # some region moved
         moved = np.abs(pose.positions - ch.rig.rest_positions).max()
         assert moved > 1e-3, name                          # the expression does something
         check(gauge, ch, pose, name)

@@ -11,7 +11,6 @@ least 90 % of the frames, the last one among them, must have arrived whole."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import sys
 
@@ -42,7 +41,7 @@ def _finish_text(proc, timeout=60.0):
     return proc.returncode, out[0], out[1]
 
 
-def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, capsys):
+def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, capsys, monkeypatch):
     godot, = require_tools("godot3-server", why="the Godot example runs headless in it (Debian package godot3-server)")
     project = tmp_path / "godot"
     shutil.copytree(GODOT_DIR, project)
@@ -52,15 +51,12 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
     want = [np.asarray(default_character.rig.rest_positions, dtype="<f4")] + [p for _, p, _ in expected]
     turns = [None] + [q for _, _, q in expected]             # the jaw is a hinge: it turns
     port = _free_udp_port()
-    xdg = {k: str(tmp_path / "home" / k) for k in ("XDG_DATA_HOME", "XDG_CONFIG_HOME", "XDG_CACHE_HOME")}
-    os.environ.update(xdg)                        # Godot's user:// folders (start() copies os.environ)
-    try:
+    with monkeypatch.context() as m:              # Godot's user:// folders (start() copies os.environ)
+        for k in ("XDG_DATA_HOME", "XDG_CONFIG_HOME", "XDG_CACHE_HOME"):
+            m.setenv(k, str(tmp_path / "home" / k))
         game = start([godot, "--path", project, "-s", "headless_record.gd", "--", "--rig", project / "rig.json",
                       "--port", port, "--out", tmp_path / "godot-poses.jsonl", "--frames", len(want),
                       "--idle", 5, "--timeout", 30, "--ready", tmp_path / "godot.ready"])
-    finally:
-        for k in xdg:
-            os.environ.pop(k)
     wait_file(tmp_path / "godot.ready", game)
     with LocalServer("--character", "default", "--publish-every-event") as server:
         ready = tmp_path / "server.ready"

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
-import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,20 +18,52 @@ from service.client import LocalServer
 
 from .server_helpers import offline_replay, stroke_events, take, wait_until
 
-pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="needs SIGSTOP/SIGCONT (POSIX)")
+pytestmark = pytest.mark.skipif(not (hasattr(signal, "SIGSTOP") and Path("/proc/net/tcp").exists()),
+                                reason="needs SIGSTOP/SIGCONT and /proc/net/tcp (Linux)")
+
+
+def _wire_bytes(frames) -> int:
+    """The bytes of one message on a ZMTP 3 connection: per frame a flags byte, its size
+    (1 byte, or 8 above 255) and its body."""
+    return sum(1 + (1 if len(f) <= 255 else 8) + len(f) for f in map(memoryview, frames))
+
+
+def _received_unread(port: int) -> int:
+    """Bytes the kernel holds, received and not yet read, on the established TCP connections
+    whose local end is 127.0.0.1:``port`` (``/proc/net/tcp``'s rx_queue)."""
+    total = 0
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, _, state, queues = line.split()[1:5]
+        if state == "01" and local == f"0100007F:{port:04X}":
+            total += int(queues.split(":")[1], 16)
+    return total
+
+
+def _stopped(pid: int) -> bool:
+    """Every thread of process ``pid`` is stopped (SIGSTOP is delivered asynchronously)."""
+    tasks = Path(f"/proc/{pid}/task")
+    return all((t / "stat").read_text().rsplit(")", 1)[1].split()[0] == "T" for t in tasks.iterdir())
 
 
 def _burst(server, client, events) -> None:
     """Push ``events`` while the server is stopped, so that they are queued when it resumes
-    (the first one goes before, so the events connection is up)."""
+    (the first one goes before, so the events connection is up): the server is let go once
+    the kernel holds every byte of them in the server's receive buffer."""
     client.send_event(events[0])
     wait_until(lambda: client.status()["counters"].get("events", 0) == 1, timeout=30)
+    port = int(server.endpoints.events[0].rsplit(":", 1)[1])
+    sent = []
+    send_raw = client.send_raw
+    client.send_raw = lambda frames: (sent.append(_wire_bytes(frames)), send_raw(frames))
     os.kill(server.pid, signal.SIGSTOP)
     try:
+        wait_until(lambda: _stopped(server.pid), timeout=30, interval=0.01)
+        before = _received_unread(port)
         for e in events[1:]:
             client.send_event(e)
-        time.sleep(0.3)      # let the bytes reach the server's socket buffers (not a check)
+        wait_until(lambda: _received_unread(port) >= before + sum(sent), timeout=30, interval=0.01)
     finally:
+        del client.send_raw
         os.kill(server.pid, signal.SIGCONT)
 
 
