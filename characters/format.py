@@ -534,14 +534,6 @@ def save_character(character: Character, target, *, layout: dict | None = None) 
     return manifest
 
 
-def save_setup(setup: Setup, path, layout: dict | None = None) -> Path:
-    """Write a setup file on its own (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_all([(path, lambda p: p.write_bytes(_json_bytes(setup_to_dict(setup, layout))))])
-    return path
-
-
 def _write_npz(path, w: scipy.sparse.csr_matrix, joint_names) -> None:
     with open(path, "wb") as fh:
         np.savez_compressed(fh, data=w.data, indices=w.indices, indptr=w.indptr,

@@ -19,7 +19,6 @@ from .errors import CoreError
 
 #: Integers stay within int64 (what msgpack and the recordings carry).
 INT_MIN, INT_MAX = -(1 << 63), (1 << 63) - 1
-_MISSING = object()
 
 
 class FieldError(CoreError):
@@ -44,17 +43,6 @@ def lookup(table: dict, name, what: str, error):
         return table[name]
     except (KeyError, TypeError):
         raise error(f"unknown {what} {name!r} (have {sorted(table)})") from None
-
-
-def get(d: dict, key: str, field: str | None = None, *, required: bool = True, default=None,
-        error=FieldError):
-    """``d[key]``; a missing (or null) key is ``default`` or, when ``required``, an error."""
-    v = d.get(key, _MISSING) if isinstance(d, dict) else _MISSING
-    if v is _MISSING or v is None:
-        if required:
-            raise error(field or key, "missing")
-        return _MISSING if default is _MISSING else default
-    return v
 
 
 def number(v, field: str, *, lo=None, hi=None, positive: bool = False, error=FieldError) -> float:

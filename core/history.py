@@ -87,16 +87,6 @@ class History:
         self._redo = collections.deque(maxlen=limit)
         self._strokes = collections.OrderedDict()   # (source, stroke) -> snapshot at its pen-down
 
-    @property
-    def can_undo(self) -> int:
-        """How many steps can be undone."""
-        return len(self._undo)
-
-    @property
-    def can_redo(self) -> int:
-        """How many undone steps can be redone."""
-        return len(self._redo)
-
     def before(self, session, event):
         """Called before ``event`` is applied; returns what :meth:`after` needs (or None)."""
         if event.kind == "command":

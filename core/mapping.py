@@ -93,9 +93,6 @@ class CanvasFrame:
     def to_frame(self, points) -> np.ndarray:
         return np.asarray(points, dtype=np.float64) @ self.basis.T
 
-    def to_world(self, coords) -> np.ndarray:
-        return np.asarray(coords, dtype=np.float64) @ self.basis
-
     def map_coefficients(self, box):
         """(a, f), each (2,): canvas (x, y) -> frame (right, up) coordinates on B."""
         ex = box_extent(box, self.right)

@@ -85,12 +85,6 @@ class EPCurve:
         """(count, d) points evenly spaced in parameter."""
         return self.evaluate(np.linspace(0.0, len(self._ep) - 1, count))
 
-    def with_edit_point(self, index: int, point) -> "EPCurve":
-        """A new curve with edit point ``index`` moved to ``point`` (the curve re-shapes)."""
-        ep = self._ep.copy()
-        ep[index] = point
-        return EPCurve(ep)
-
 
 @functools.lru_cache(maxsize=64)
 def sample_matrix(edit_points: int, count: int) -> np.ndarray:

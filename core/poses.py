@@ -162,13 +162,6 @@ def copy_state(state: dict) -> dict:
     return copy.deepcopy(state)
 
 
-def merge_states(base: dict, over: dict) -> dict:
-    """``base`` with the regions of ``over`` replacing its own (both validated states)."""
-    out = copy_state(base)
-    out["regions"].update(copy.deepcopy(over["regions"]))
-    return out
-
-
 # --------------------------------------------------------------------------- session <-> state
 def region_entry(m, s: RegionState, d: np.ndarray, scale: float) -> dict:
     """One region's entry of a pose state (what ``PosingSession.state`` writes).

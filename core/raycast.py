@@ -55,25 +55,6 @@ class RayCaster:
         self._scratch = {}        # ray count -> float64 / float32 ray buffers (reused per call)
         self._plane_py = self._plane.tolist()
 
-    def distances_along(self, origins, direction) -> np.ndarray:
-        """Distances from each origin along one shared unit ``direction`` to the first hit
-        (NaN where the ray misses). The fast path of 2D canvases: one embree call, the
-        distance refined in float64 on the hit triangle's plane.
-
-        Parameters
-        ----------
-        origins : (n, 3) float
-        direction : (3,) float, unit
-        """
-        o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
-        return np.array(self.distances_along_rows(o.tolist(), np.asarray(direction, dtype=np.float64)),
-                        dtype=np.float64).reshape(len(o))
-
-    def distances_along_rows(self, origins, direction) -> list:
-        """:meth:`distances_along` on Python rows: ``origins`` a list of (x, y, z), result a
-        list of floats (NaN where the ray misses); ``self.along(direction).distances``."""
-        return self.along(direction).distances(origins)
-
     def along(self, direction) -> "RaysAlong":
         """The per-direction data of rays sharing one unit ``direction`` (made once per
         direction and kept: a canvas's view)."""
@@ -164,15 +145,11 @@ class RayCaster:
                                              np.empty((k, 3), dtype=np.float32), np.empty((k, 3)))
         return b
 
-    def cast_one(self, origin, direction):
-        """One ray: (point (x, y, z) as Python floats, or None; face or -1). The per-sample
-        path of mesh strokes: the float64 refinement is done in Python floats (a numpy call
-        costs more than the arithmetic on three numbers), as :meth:`cast` does it."""
-        return self.cast_floats(tuple(map(float, origin)), tuple(map(float, direction)))
-
     def cast_floats(self, origin: tuple, direction: tuple):
-        """:meth:`cast_one` of a ray whose origin and direction are tuples of three Python
-        floats already (a validated stroke sample's)."""
+        """One ray whose origin and direction are tuples of three Python floats (a validated
+        stroke sample's): (point (x, y, z) as Python floats, or None; face or -1). The
+        per-sample path of mesh strokes: the float64 refinement is done in Python floats (a
+        numpy call costs more than the arithmetic on three numbers), as :meth:`cast` does it."""
         ox, oy, oz = origin
         dx, dy, dz = direction
         o32, d32 = self._one

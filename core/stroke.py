@@ -10,14 +10,13 @@ computed (:func:`edit_point_count`); :func:`joint_edit_points` picks the ones th
 joints (1 joint: the middle one; 2 joints: the first and the middle one).
 
 Beyond the paper (each off by default so the paper's method is the default):
-:func:`arc_length_edit_points` spaces edit points evenly along the stroke, and
+``edit_point_indices(..., arc_length=True)`` spaces edit points evenly along the stroke, and
 :class:`OneEuroFilter` (Casiez et al., CHI 2012) removes jitter from incoming samples.
 A stroke drawn against its region's joint order is read backwards (:func:`against_order`).
 
 These are the rules the posing session runs (``core.surfaces``): :func:`edit_point_indices`
 for mesh and billboard strokes and, on a canvas, ``core.kernels.stroke_points_2d`` (eq. 1
-and the orientation rule compiled, or a partial redraw; :func:`eq1_points_2d` runs it on
-given samples) -- there is no second copy. The mesh path reads its orientation on Python
+and the orientation rule compiled, or a partial redraw) -- there is no second copy. The mesh path reads its orientation on Python
 floats (:func:`against_order_rows`). Both are bit-identical to the array forms (tested).
 """
 from __future__ import annotations
@@ -122,29 +121,6 @@ def edit_points(samples, count: int) -> np.ndarray:
     """
     s = np.asarray(samples, dtype=np.float64)
     return lerp(s, eq1_indices(len(s), count))
-
-
-def arc_length_edit_points(samples, count: int) -> np.ndarray:
-    """Edit points evenly spaced along the stroke's length (optional stage, not the paper's).
-
-    Falls back to eq. 1's spacing for a zero-length stroke.
-    """
-    s = np.asarray(samples, dtype=np.float64)
-    return lerp(s, edit_point_indices(s, count, arc_length=True))
-
-
-def eq1_points_2d(xs: list, ys: list, count: int, expected=None) -> np.ndarray:
-    """:func:`edit_points` with the :func:`against_order` rule on 2D samples, by the kernel a
-    canvas stroke runs per sample (``core.kernels.stroke_points_2d``, no old curve): the
-    same operations in the same order, so the same bits. ``(count, 2)`` array.
-
-    ``xs``, ``ys`` : the n >= 2 samples' coordinates; ``expected`` : (2,) or None.
-    """
-    s = np.column_stack([np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)])
-    e = np.zeros(0) if expected is None else np.array(expected, dtype=np.float64).reshape(2)
-    out = np.empty((count, 2))
-    kernels.stroke_points_2d(*kernels.NO_CURVE, False, 0.0, 0.0, s, len(s), np.zeros(len(s)), e, True, out)
-    return out
 
 
 def against_order_rows(first, last, expected) -> bool:

@@ -74,15 +74,6 @@ class _Buffer:
         self.a[self.n] = row
         self.n += 1
 
-    def append_pair(self, a, b):
-        """Append one row made of two halves (a ray's origin and direction)."""
-        if self.n == len(self.a):
-            self.a = np.concatenate([self.a, np.empty_like(self.a)])
-        h = len(a)
-        self.a[self.n, :h] = a
-        self.a[self.n, h:] = b
-        self.n += 1
-
     @property
     def view(self) -> np.ndarray:
         return self.a[:self.n]

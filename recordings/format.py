@@ -294,14 +294,6 @@ class RecordingWriter:
         self._write({"type": "event", "rt": float(rt), "event": event_dict})
         self.count += 1
 
-    def write_record(self, type_: str, payload: dict, rt: float | None = None) -> None:
-        """Record something other than an event (``type_`` must not be header/event)."""
-        if type_ in ("header", "event"):
-            raise RecordingError(f"write_record: type {type_!r} is reserved")
-        if rt is None:
-            rt = self._clock() - self._t0
-        self._write({**payload, "type": type_, "rt": float(rt)})
-
     def close(self) -> None:
         if self._f is not None:
             self._f.close()
@@ -319,10 +311,3 @@ def open_writer(path, *, character=None, characters=None, sources=(), meta=None,
     """A writer for a new recording whose clock starts now (what the server records with)."""
     return RecordingWriter(path, Header.create(character, sources, meta=meta, characters=characters),
                            fsync=fsync)
-
-
-def read_events(path) -> tuple:
-    """(header, [(rt, event)], torn_tail) of a whole recording."""
-    r = RecordingReader(path)
-    evs = list(r.events())
-    return r.header, evs, r.torn_tail

@@ -409,9 +409,12 @@ class Subscription:
 
 
 class LocalServer:
-    """A ``python -m sketchx serve`` child process on free loopback ports (tests, benchmarks,
-    the demo). ``args`` are ``sketchx serve`` arguments (without ``--library``, the server keeps
-    no pose library: ``--no-library``); the endpoints come from its ready line. Use as a context manager; :meth:`stop` sends SIGTERM and returns the exit status.
+    """A ``python -m sketchx serve`` child process on free loopback ports, for scripts (the
+    tests and benchmarks start their servers with it; ``sketchx demo`` runs its server in a
+    thread of its own process instead). ``args`` are ``sketchx serve`` arguments (without
+    ``--library``, the server keeps no pose library: ``--no-library``); the endpoints come from
+    its ready line. Use as a context manager; :meth:`stop` sends SIGTERM and returns the exit
+    status.
     ``command`` replaces ``python -m sketchx serve`` (any program that takes ``--bind`` and
     prints the same ready line).
     """
@@ -426,7 +429,7 @@ class LocalServer:
         import tempfile
         cmd = list(command or [sys.executable, "-m", "sketchx", "serve"]) + ["--bind", bind, *map(str, args)]
         if command is None and "--library" not in cmd:
-            cmd.append("--no-library")    # tests, benchmarks and the demo leave the user's library alone
+            cmd.append("--no-library")    # scripts, tests and benchmarks leave the user's library alone
         self._log = open(log_path, "w+") if log_path else tempfile.TemporaryFile("w+")
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
                                      env=env, cwd=cwd, start_new_session=True)

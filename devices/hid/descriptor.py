@@ -159,17 +159,6 @@ class ReportDescriptor:
     def from_bytes(cls, data: bytes) -> "ReportDescriptor":
         return cls(data)
 
-    @classmethod
-    def from_hex(cls, text: str) -> "ReportDescriptor":
-        """From hex text as in hid-recorder's ``R: <len> <bytes>`` (the length is optional)."""
-        parts = text.split()
-        if parts and parts[0].isdigit() and len(parts) - 1 == int(parts[0]):
-            parts = parts[1:]
-        try:
-            return cls(bytes(int(p, 16) for p in parts))
-        except ValueError as e:
-            raise ReportError(f"report descriptor: not hex bytes: {e}") from None
-
     def input_reports(self) -> list:
         return [r for (k, _), r in sorted(self.reports.items()) if k == "input"]
 

@@ -240,7 +240,8 @@ def test_setup_reader_and_writer_side_by_side(tmp_path):
     p = tmp_path / "s.setup.json"
     p.write_text(json.dumps(SETUP))
     setup, layout = fmt.load_setup_file(p)
-    out = fmt.save_setup(setup, tmp_path / "again.setup.json", layout)
+    out = tmp_path / "again.setup.json"
+    out.write_text(json.dumps(fmt.setup_to_dict(setup, layout)))
     again, layout2 = fmt.load_setup_file(out)
     assert fmt.setup_to_dict(again, layout2) == fmt.setup_to_dict(setup, layout)
     assert layout2 == {"aspect": 1.0}

@@ -1,17 +1,35 @@
 """The built-in default character: a closed head mesh, its 29-joint rig, weights and setup."""
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 import trimesh
 
-from characters.default_head import build_default_character, fingerprint
+from characters.default_head import build_default_character
 from characters.default_head.mesh import front_warp, icosphere
 from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
 PINNED_FINGERPRINT = "20474675a6f89207d9ac5710d3dd81bcb85795a1fd4948fa95a7e47911acabd6"
+
+
+def fingerprint(character) -> str:
+    """sha256 over the mesh, joint rest transforms and skin weights (little-endian bytes)."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(character.vertices, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(character.faces, dtype="<i8").tobytes())
+    h.update("\0".join(character.rig.joint_names).encode())
+    h.update(np.ascontiguousarray(character.rig.rest_world, dtype="<f8").tobytes())
+    w = character.weights.tocsr()
+    w.sort_indices()
+    h.update(np.ascontiguousarray(w.indptr, dtype="<i8").tobytes())
+    h.update(np.ascontiguousarray(w.indices, dtype="<i8").tobytes())
+    h.update(np.ascontiguousarray(w.data, dtype="<f8").tobytes())
+    return h.hexdigest()
+
 
 REGIONS = {
     "brow_r": ["brow_r_outer", "brow_r_mid", "brow_r_inner"],

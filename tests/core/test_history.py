@@ -78,7 +78,6 @@ def test_what_is_not_a_step(session):
     with pytest.raises(CoreError):                                       # a refused stroke
         _apply(session, [{**events[0], "stroke": 2}, {**events[0], "stroke": 2, "phase": "up"}])
     assert np.array_equal(session.positions, rest)
-    assert session.history.can_undo == 0
     with pytest.raises(CoreError, match="nothing to undo"):
         session.apply(event_from_dict(_cmd("undo")))
 
@@ -88,11 +87,14 @@ def test_a_new_action_drops_the_redo_steps_and_history_is_bounded(default_charac
     session.history = History(limit=3)
     for k in range(5):
         _apply(session, _stroke("brow_l", k + 1, float(k), bend=0.05 * (k + 1)))
-    assert session.history.can_undo == 3
-    session.apply(event_from_dict(_cmd("undo")))
-    assert session.history.can_redo == 1
-    _apply(session, [_cmd("clear_region", region="brow_l")])
-    assert session.history.can_redo == 0
+    for _ in range(3):                                   # the last three strokes: kept
+        session.apply(event_from_dict(_cmd("undo")))
+    with pytest.raises(CoreError, match="nothing to undo"):
+        session.apply(event_from_dict(_cmd("undo")))
+    session.apply(event_from_dict(_cmd("redo")))
+    _apply(session, [_cmd("clear_region", region="brow_l")])   # a new action: no redo left
+    with pytest.raises(CoreError, match="nothing to redo"):
+        session.apply(event_from_dict(_cmd("redo")))
     with pytest.raises(ValueError, match="limit"):
         History(limit=0)
 

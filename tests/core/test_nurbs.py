@@ -23,7 +23,7 @@ def test_maya_knots_for_three_edit_points():
 
 def test_moving_an_edit_point_reshapes_the_curve():
     c = EPCurve([[0, 0], [1, 1], [2, 0], [3, 1]])
-    c2 = c.with_edit_point(1, [1, 2])
+    c2 = EPCurve([[0, 0], [1, 2], [2, 0], [3, 1]])
     np.testing.assert_allclose(c2.evaluate(1.0), [1, 2], atol=1e-12)
     np.testing.assert_allclose(c2.evaluate([0.0, 2.0, 3.0]), [[0, 0], [2, 0], [3, 1]], atol=1e-12)
     assert not np.allclose(c.evaluate(0.5), c2.evaluate(0.5))

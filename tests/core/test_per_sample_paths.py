@@ -56,7 +56,7 @@ def test_canvas_to_joints_is_the_numpy_formula_bit_for_bit(session, tilted):
 
 
 def test_compiled_casts_are_cast(session):
-    """The per-sample casts (``cast_back``, ``cast_between``: core.kernels) and ``cast_one``
+    """The per-sample casts (``cast_back``, ``cast_between``: core.kernels) and ``cast_floats``
     give :meth:`RayCaster.cast`'s hits bit for bit, and their fallback where it misses."""
     rng = np.random.default_rng(3)
     caster = session.caster
@@ -74,7 +74,7 @@ def test_compiled_casts_are_cast(session):
     between = caster.cast_between(rays, o, len(o), idx)
     assert between.tobytes() == want[:-1].tobytes()
     for i in range(20):
-        q, f = caster.cast_one(o[i], d[i])
+        q, f = caster.cast_floats(tuple(map(float, o[i])), tuple(map(float, d[i])))
         assert f == faces[i] and (q is None if f < 0 else np.array(q).tobytes() == p[i].tobytes())
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from core.character import Canvas, Region, Setup
 from core.errors import CoreError
-from core.poses import (PoseError, check_regions, merge_states, mirror_region, mirror_region_pose,
+from core.poses import (PoseError, check_regions, mirror_region, mirror_region_pose,
                         mirror_state, twin_name, validate_state)
 
 
@@ -195,13 +195,6 @@ def test_mirror_state_swaps_twins_and_is_an_involution():
     for name in s["regions"]:
         assert close(back["regions"][name]["edit_points"], s["regions"][name]["edit_points"])
         assert back["regions"][name].get("canvas") == s["regions"][name].get("canvas")
-
-
-def test_merge_states():
-    a = validate_state(state(brow_l=BROW_L))
-    b = validate_state(state(nose=NOSE))
-    m = merge_states(a, b)
-    assert set(m["regions"]) == {"brow_l", "nose"} and set(a["regions"]) == {"brow_l"}
 
 
 def test_an_entry_without_d_keeps_the_setup_displacement():

@@ -427,7 +427,7 @@ def test_session_arc_length_option_spaces_edit_points_along_the_stroke(character
     run(even, canvas_stroke(c.name, x, y))
     k = paper.regions["brow_l"].count
     np.testing.assert_array_equal(paper.curve("brow_l").edit_points, st.edit_points(samples, k))
-    np.testing.assert_allclose(even.curve("brow_l").edit_points, st.arc_length_edit_points(samples, k),
+    np.testing.assert_allclose(even.curve("brow_l").edit_points, st.lerp(samples, st.edit_point_indices(samples, k, arc_length=True)),
                                rtol=0, atol=1e-15)
     gaps = np.linalg.norm(np.diff(even.curve("brow_l").edit_points, axis=0), axis=1)
     assert gaps.max() - gaps.min() < 0.1 * gaps.mean()          # evenly spaced along the stroke

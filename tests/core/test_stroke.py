@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from core import stroke as st
+from core import kernels, stroke as st
 
 S = np.array([[0.0], [1.0], [4.0], [9.0], [16.0]])      # n = 5, s_i = i^2
 
@@ -57,7 +57,7 @@ def test_arc_length_edit_points_are_evenly_spaced():
     # a slow start (dense samples) then a fast finish: eq. 1 bunches up, arc length does not
     s = np.array([[0.0, 0], [0.1, 0], [0.2, 0], [0.3, 0], [1.0, 0]])
     np.testing.assert_allclose(st.edit_points(s, 3)[:, 0], [0.0, 0.2, 1.0])
-    np.testing.assert_allclose(st.arc_length_edit_points(s, 3)[:, 0], [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(st.lerp(s, st.edit_point_indices(s, 3, arc_length=True))[:, 0], [0.0, 0.5, 1.0])
 
 
 def test_against_order():
@@ -80,18 +80,28 @@ def test_one_euro_filter_smooths_jitter_and_is_deterministic():
         st.OneEuroFilter(min_cutoff=0)
 
 
+def eq1_points_2d(xs: list, ys: list, count: int, expected=None) -> np.ndarray:
+    """``(count, 2)`` edit points of 2D samples by the kernel a canvas stroke runs per sample
+    (``core.kernels.stroke_points_2d``, no old curve); ``expected`` : (2,) or None."""
+    s = np.column_stack([np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)])
+    e = np.zeros(0) if expected is None else np.array(expected, dtype=np.float64).reshape(2)
+    out = np.empty((count, 2))
+    kernels.stroke_points_2d(*kernels.NO_CURVE, False, 0.0, 0.0, s, len(s), np.zeros(len(s)), e, True, out)
+    return out
+
+
 def test_the_canvas_fast_path_is_eq1_to_the_bit():
-    """``eq1_points_2d`` (the session's per-sample canvas path) gives the very bits of
-    ``edit_points`` / ``lerp`` at eq. 1's indices, forwards and read backwards."""
+    """The session's per-sample canvas path gives the very bits of ``edit_points`` / ``lerp``
+    at eq. 1's indices, forwards and read backwards."""
     rng = np.random.default_rng(7)
     for n in (2, 3, 5, 17, 120):
         pts = rng.random((n, 2))
         xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
         for count in (3, 4, 7):
-            assert st.eq1_points_2d(xs, ys, count).tobytes() == st.edit_points(pts, count).tobytes()
+            assert eq1_points_2d(xs, ys, count).tobytes() == st.edit_points(pts, count).tobytes()
             d = pts[-1] - pts[0]
             back = st.lerp(pts, st.edit_point_indices(pts, count, expected=-d))
-            assert st.eq1_points_2d(xs, ys, count, -d).tobytes() == back.tobytes()
+            assert eq1_points_2d(xs, ys, count, -d).tobytes() == back.tobytes()
             np.testing.assert_allclose(back, st.edit_points(pts[::-1], count), rtol=0, atol=1e-12)
 
 

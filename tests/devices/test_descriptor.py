@@ -62,11 +62,9 @@ def test_push_pop_and_unsigned_logical_max():
     assert rep.fields[1].bit_offset == 8 and rep.fields[1].constant and rep.size == 2
 
 
-def test_from_hex_reads_a_hid_recorder_descriptor_line(shared_assets):
-    line = next(l for l in (shared_assets / "tablets/hid/Wacom-PenPartner.hidrecord.txt").read_text().splitlines()
-                if l.startswith("R:"))
-    d = ReportDescriptor.from_hex(line[2:])
+def test_a_hid_recorder_descriptor_line_parses(shared_assets):
+    from recordings.importers.hid_recorder import read_hid_recording
+    rec = read_hid_recording(shared_assets / "tablets/hid/Wacom-PenPartner.hidrecord.txt")
+    d = ReportDescriptor(rec.descriptor)
     assert len(d.data) == 110
     assert {k for k in d.reports if k[0] == "input"} == {("input", 1), ("input", 2), ("input", 99)}
-    with pytest.raises(ReportError, match="not hex"):
-        ReportDescriptor.from_hex("05 zz")

@@ -7,7 +7,9 @@ import pytest
 from core.events import event_from_dict
 from recordings.errors import BadRecord, CorruptRecord, NotARecording, RecordingError
 from recordings.format import (MAGIC, SIGNATURE, Header, RecordingReader, RecordingWriter, frame,
-                               open_writer, read_events)
+                               open_writer)
+
+from .recording_helpers import read_events
 
 
 def _events(n):
@@ -137,12 +139,11 @@ def test_bad_content_names_the_record_and_field(tmp_path):
 def test_unknown_record_types_are_kept_and_skipped_by_events(tmp_path):
     src = tmp_path / "r.sxrec"
     with RecordingWriter(src, Header()) as w:
-        w.write_record("note", {"text": "hello"}, rt=0.5)
         w.write_event(_events(1)[0], rt=1.0)
-        with pytest.raises(RecordingError, match="reserved"):
-            w.write_record("event", {})
+    with open(src, "ab") as f:                   # a record of a type this version does not write
+        f.write(frame({"type": "note", "rt": 1.5, "text": "hello"}))
     r = RecordingReader(src)
-    assert [(x.type, x.rt) for x in r] == [("note", 0.5), ("event", 1.0)]
+    assert [(x.type, x.rt) for x in r] == [("event", 1.0), ("note", 1.5)]
     assert len(list(r.events())) == 1
 
 

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from core.events import event_from_dict
-from recordings.format import read_events
 from recordings.importers.jsonl import read_jsonl
 from recordings.replay import Pacer, PoseStreamWriter, json_floats, replay
 from sketchx.cli import main
+
+from .recording_helpers import read_events
 
 EVEMU = ("tablets/evemu/Wacom-Cintiq-13HD-touch-Pen.events", "tablets/evemu/Wacom-Intuos4-6x9.stylus-drag.events")
 

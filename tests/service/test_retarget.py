@@ -96,7 +96,8 @@ def test_default_pose_lands_in_every_region_of_the_target(default_pose_file, tar
                 along = joints @ axis
                 assert np.all(along >= lo - tol) and np.all(along <= hi + tol), (name, along, lo, hi)
             depth = trimesh.proximity.closest_point(mesh, joints)[1]
-            hit = ~np.isnan(session.caster.distances_along(joints - canvas.view * target.scale, canvas.view))
+            rows = (joints - canvas.view * target.scale).tolist()
+            hit = ~np.isnan(session.caster.along(canvas.view).distances(rows))
             assert np.all(depth[hit] < tol), (name, depth)
         else:
             assert np.all(joints >= box[0] - tol) and np.all(joints <= box[1] + tol), (name, joints, box)
