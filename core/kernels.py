@@ -127,16 +127,52 @@ def eq1_points_2d(samples, n, count, reverse, out):
 # numba unboxes each array argument of a call from Python (about 85 ns each), so the
 # per-sample entry points take a placement's or a curve's constants packed into one float64
 # and one int64 array; ``pack_*`` lay them out (once per map or stroke) and ``unpack_*`` read
-# them back as views.
+# them back as views. The layouts are named here, once, for both sides.
+
+#: A canvas placement's floats ``pf``: where each fixed field starts (then its length).
+CANVAS_AF = 0            # (4,) a0, a1, f0, f1: canvas (x, y) -> frame (right, up) on B: x a0 + f0, y a1 + f1
+CANVAS_COL_B = 4         # (3,) world coordinate j = mapped[col_r[j]] * col_b[j] (an axis-aligned frame)
+CANVAS_VIEW = 7          # (3,) the canvas's view direction (the depth rays')
+CANVAS_FRONT = 10        # (3,) view * near: a depth ray's origin off its in-plane point
+CANVAS_NEAR = 13         # () near: the depth of the rays' origins
+CANVAS_REACH = 14        # () ρ_R, the region's reach (inf: none)
+CANVAS_VARIABLE = 15     # then, in order: rest_depth (t,), rest (r, 3), joint_reach (j,), allowed (a,)
+#: A canvas placement's ints ``pi``.
+CANVAS_LIMITED = 0       # () 1: the reach limits apply
+CANVAS_T = 1             # () t, the joints placed (rest_depth's length)
+CANVAS_R = 2             # () r, rest's rows (t when limited, else 0)
+CANVAS_J = 3             # () j, joint_reach's length (0: no spread limit)
+CANVAS_A = 4             # () a, allowed's length (0: no spacing limit)
+CANVAS_COL_R = 5         # (3,) int: see CANVAS_COL_B
+CANVAS_INTS = 8
+
+#: An old curve's ints ``ci`` (its floats ``cf``: dense (m, d), frac (m,), ep_frac (k,),
+#: edit points (k, d), then k floats of scratch).
+CURVE_M = 0              # () m, the dense points
+CURVE_K = 1              # () k, the edit points
+CURVE_D = 2              # () d, their dimension
+CURVE_SCRATCH = 3        # (k,) int scratch of partial_indices
+
 
 def pack_canvas(af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed, reach):
-    """A canvas placement's constants (``core.mapping.CanvasPlacement``) as (pf, pi):
-    ``af`` (a0, a1, f0, f1), ``col_r`` (3,) int / ``col_b`` (3,) (see :func:`_canvas_origins`),
-    ``view``, ``front`` (3,), ``near``, ``rest_depth`` (t,), and the reach limits (``limited``,
-    ``rest`` (t, 3) or (0, 3), ``joint_reach``, ``allowed``, ``reach``: :func:`reach_limit`)."""
-    pi = np.array([int(limited), len(rest_depth), len(rest), len(joint_reach), len(allowed), *col_r], dtype=np.int64)
-    pf = np.concatenate([af, col_b, view, front, [near, reach], rest_depth, np.ravel(rest), joint_reach,
-                         allowed]).astype(np.float64)
+    """A canvas placement's constants (``core.mapping.CanvasPlacement``) as (pf, pi), laid out
+    as ``CANVAS_*`` says: ``af`` (a0, a1, f0, f1), ``col_r`` (3,) int / ``col_b`` (3,) (see
+    :func:`_canvas_origins`), ``view``, ``front`` (3,), ``near``, ``rest_depth`` (t,), and the
+    reach limits (``limited``, ``rest`` (t, 3) or (0, 3), ``joint_reach``, ``allowed``,
+    ``reach``: :func:`reach_limit`)."""
+    rest = np.ravel(rest)
+    pi = np.zeros(CANVAS_INTS, dtype=np.int64)
+    pi[CANVAS_LIMITED] = int(limited)
+    pi[CANVAS_T], pi[CANVAS_R] = len(rest_depth), len(rest) // 3
+    pi[CANVAS_J], pi[CANVAS_A] = len(joint_reach), len(allowed)
+    pi[CANVAS_COL_R:CANVAS_COL_R + 3] = col_r
+    pf = np.empty(CANVAS_VARIABLE + len(rest_depth) + len(rest) + len(joint_reach) + len(allowed))
+    pf[CANVAS_AF:CANVAS_AF + 4] = af
+    pf[CANVAS_COL_B:CANVAS_COL_B + 3] = col_b
+    pf[CANVAS_VIEW:CANVAS_VIEW + 3] = view
+    pf[CANVAS_FRONT:CANVAS_FRONT + 3] = front
+    pf[CANVAS_NEAR], pf[CANVAS_REACH] = near, reach
+    pf[CANVAS_VARIABLE:] = np.concatenate([rest_depth, rest, joint_reach, allowed])
     return pf, pi
 
 
@@ -144,27 +180,29 @@ def pack_canvas(af, col_r, col_b, view, front, near, rest_depth, limited, rest, 
 def unpack_canvas(pf, pi):
     """(af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed,
     reach): views of :func:`pack_canvas`'s arrays."""
-    nd, nr, nj = pi[1], pi[2], pi[3]
-    o = 15
-    rest_depth = pf[o:o + nd]
-    o += nd
-    rest = pf[o:o + 3 * nr].reshape((nr, 3))
-    o += 3 * nr
-    joint_reach = pf[o:o + nj]
-    o += nj
-    return (pf[0:4], pi[5:8], pf[4:7], pf[7:10], pf[10:13], pf[13], rest_depth, pi[0] != 0, rest, joint_reach,
-            pf[o:o + pi[4]], pf[14])
+    t, r, j, a = pi[CANVAS_T], pi[CANVAS_R], pi[CANVAS_J], pi[CANVAS_A]
+    o = CANVAS_VARIABLE
+    rest_depth = pf[o:o + t]
+    o += t
+    rest = pf[o:o + 3 * r].reshape((r, 3))
+    o += 3 * r
+    joint_reach = pf[o:o + j]
+    o += j
+    allowed = pf[o:o + a]
+    return (pf[CANVAS_AF:CANVAS_AF + 4], pi[CANVAS_COL_R:CANVAS_COL_R + 3], pf[CANVAS_COL_B:CANVAS_COL_B + 3],
+            pf[CANVAS_VIEW:CANVAS_VIEW + 3], pf[CANVAS_FRONT:CANVAS_FRONT + 3], pf[CANVAS_NEAR], rest_depth,
+            pi[CANVAS_LIMITED] != 0, rest, joint_reach, allowed, pf[CANVAS_REACH])
 
 
 def pack_curve(dense, frac, ep_frac, edit_points):
     """An old curve for partial redraws (``core.surfaces._OldCurve``: the dense points (m, d),
     their arc fractions (m,), the edit points' fractions (k,), the edit points (k, d)) as
-    (cf, ci), with room for :func:`partial_indices`' scratch."""
+    (cf, ci), laid out as ``CURVE_*`` says, with room for :func:`partial_indices`' scratch."""
     m, d = dense.shape
     k = len(ep_frac)
     cf = np.empty(m * d + m + k + k * d + k)
-    ci = np.zeros(3 + k, dtype=np.int64)
-    ci[0], ci[1], ci[2] = m, k, d
+    ci = np.zeros(CURVE_SCRATCH + k, dtype=np.int64)
+    ci[CURVE_M], ci[CURVE_K], ci[CURVE_D] = m, k, d
     o = 0
     for a in (dense, frac, ep_frac, edit_points):
         cf[o:o + a.size] = a.ravel()
@@ -180,7 +218,7 @@ NO_CURVE = pack_curve(np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros((2, 2
 def unpack_curve(cf, ci):
     """(dense, frac, ep_frac, edit points, inside, idx): views of :func:`pack_curve`'s
     arrays (the last two: scratch)."""
-    m, k, d = ci[0], ci[1], ci[2]
+    m, k, d = ci[CURVE_M], ci[CURVE_K], ci[CURVE_D]
     o = m * d
     dense = cf[:o].reshape((m, d))
     frac = cf[o:o + m]
@@ -189,7 +227,7 @@ def unpack_curve(cf, ci):
     o += k
     old_ep = cf[o:o + k * d].reshape((k, d))
     o += k * d
-    return dense, frac, ep_frac, old_ep, ci[3:3 + k], cf[o:o + k]
+    return dense, frac, ep_frac, old_ep, ci[CURVE_SCRATCH:CURVE_SCRATCH + k], cf[o:o + k]
 
 
 # ------------------------------------------------------------------ canvas samples
@@ -297,8 +335,7 @@ def canvas_depths(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
     coordinate of an origin or a joint is exactly 0 (its sign would depend on how the
     in-plane point was made: the caller then takes numpy's matrix product instead).
     ``pf``, ``pi``: the placement's constants (:func:`pack_canvas`)."""
-    u = unpack_canvas(pf, pi)
-    view, front, near, rest_depth = u[3], u[4], u[5], u[6]
+    _, _, _, view, front, near, rest_depth, _, _, _, _, _ = unpack_canvas(pf, pi)
     t = inplane.shape[0]
     vx, vy, vz = view[0], view[1], view[2]
     for k in range(t):
