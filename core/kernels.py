@@ -9,8 +9,8 @@ is not writable (a read-only install) in numba's user cache, ``$XDG_CACHE_HOME/n
 
 The arithmetic is plain IEEE double precision, each operation the one the numpy formulas do
 in the same order (no fast-math: no reassociation, no fused multiply-add), so the results are
-the same bits on every run and every machine; ``tests/core/test_per_sample_paths.py`` holds
-them to the numpy formulas.
+the same bits on every run and every machine; ``tests/core/test_canvas_kernels.py`` (every
+canvas branch) and ``tests/core/test_per_sample_paths.py`` hold them to numpy references.
 
 Arrays in, arrays out (preallocated by the caller); scalars are float64 / int64.
 """
