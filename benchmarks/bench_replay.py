@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from core import kernels  # noqa: E402
 from core.errors import CoreError  # noqa: E402
 from core.events import Command, StrokeSample  # noqa: E402
 from core.posing import PosingSession  # noqa: E402
@@ -73,6 +74,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     character = load_character("default")
     events = session(character, args.minutes, args.rate)
+    kernels.warm()            # compiled or loaded before the timed stages (as a server does at start)
     span = events[-1][0] + 1 / args.rate
     caster = PosingSession(character).caster              # the floor's scene: the default character's
     stages = ("core: PosingSession.apply", "replay -> jsonl file", "replay -> msgpack file")

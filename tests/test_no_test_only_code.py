@@ -18,6 +18,7 @@ or what is kept for a reason stands in :data:`ALLOWED`, each with its reason.
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -159,7 +160,8 @@ def _allowed(module: str, name: str) -> bool:
                for m, n in ALLOWED)
 
 
-def _without_caller() -> list:
+@functools.lru_cache(maxsize=1)
+def _without_caller() -> tuple:
     """(module, name) of every public function, class and method no production code calls
     (``name`` is ``Class.method`` for a method)."""
     trees, used, attrs = _scan()
@@ -178,7 +180,7 @@ def _without_caller() -> list:
                     continue
                 if not any(i != q for _, i in attrs.get(meth.name, ())):
                     out.append((m, q))
-    return out
+    return tuple(out)
 
 
 def test_every_public_function_and_class_has_a_production_caller():
