@@ -117,6 +117,8 @@ def _serve_until_stopped(endpoints, thread) -> None:
 
 def _http(args):
     """(host, port) where the studio page is served, or None."""
+    if args.headless and not args.http:
+        return None                       # (the gateway and aiohttp are then not even imported)
     from service.web.gateway import DEFAULT_HTTP_PORT, parse_http
     from sketchx.errors import CliError
     http = args.http or (None if args.headless else f"127.0.0.1:{DEFAULT_HTTP_PORT}")
@@ -128,7 +130,6 @@ def _http(args):
 
 def run(args) -> int:
     from characters import load_character
-    from service.web.gateway import Gateway
     from sketchx.demo_session import load_demo_events
 
     speed = args.speed if args.speed is not None else (0.0 if args.headless else 1.0)
@@ -142,6 +143,7 @@ def run(args) -> int:
     gateway = None
     try:
         if http is not None:  # the studio page, a client of the server like the subscriber below
+            from service.web.gateway import Gateway
             gateway = Gateway(server.bound, *http, characters={"default": character})
             print(f"sketchx demo: open {gateway.start()} and draw", flush=True)
         received, status = _stream(server.bound, events, speed, len(reference))
