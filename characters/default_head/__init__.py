@@ -7,9 +7,8 @@
 - :mod:`.weights` -- smooth compact skin weights, rows summing to exactly 1,
 - :mod:`.setup` -- 11 regions with their displacement d and the canvas layout.
 
-Everything is deterministic: the same bytes on every run (a test hashes them,
-and pins the value). It takes a few tens of milliseconds, so ``load_character("default")`` simply
-builds it. See ``docs/default-character.md``.
+Everything is deterministic: the same bytes on every run (a test hashes them and pins the
+value). It takes a few tens of milliseconds, so ``load_character("default")`` simply builds it. See ``docs/default-character.md``.
 """
 from __future__ import annotations
 
