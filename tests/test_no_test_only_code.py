@@ -33,6 +33,10 @@ ALLOWED = {
     ("core.history", "History.undo"): "called by the command's name: getattr(history, event.command) in PosingSession.apply",
     ("core.history", "History.redo"): "called by the command's name: getattr(history, event.command) in PosingSession.apply",
     ("service.curve", "_AuthorisedKeys.callback"): "pyzmq's authenticator calls it for each CURVE client key",
+    ("devices.hid.vendors.*", "for_capture"): "a vendor protocol module's interface: devices.hid.vendors calls "
+                                              "it on each module of its table",
+    ("devices.hid.vendors.*", "for_device"): "a vendor protocol module's interface: devices.hid.vendors calls "
+                                             "it on the family's module",
     ("service.bridges.blender.sketchx_live", "register"): "Blender calls it when the add-on is enabled",
     ("service.bridges.blender.sketchx_live", "unregister"): "Blender calls it when the add-on is disabled",
     ("service.bridges.blender.sketchx_live", "SKETCHX_OT_connect.execute"): "Blender runs an operator's execute",

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from core import fields
 
-from ..errors import DeviceError, ReportError
+from ..errors import DeviceError
 from .parsers import PARSERS, DescriptorParser
 
 TABLE = Path(__file__).with_name("tablets.json")
@@ -101,14 +101,3 @@ def match(vid: int, pid: int, report_length: int | None = None):
         if m.vid == vid and m.pid == pid and (report_length is None or m.report_length == report_length):
             return m
     return None
-
-
-def parser_for(vid: int, pid: int, descriptor: bytes | None = None, report_length: int | None = None):
-    """(parser, model or None): the dedicated parser when the table knows the device, else
-    the descriptor-driven one. Raises ReportError when neither applies."""
-    m = match(vid, pid, report_length)
-    if m is not None:
-        return m.make_parser(), m
-    if descriptor:
-        return DescriptorParser(descriptor), None
-    raise ReportError(f"{vid:04x}:{pid:04x}: not in the tablet table and no report descriptor")

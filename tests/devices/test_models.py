@@ -6,7 +6,8 @@ import json
 import pytest
 
 from devices.errors import DeviceError, ReportError
-from devices.hid.models import load_table, match, models, parser_for
+from devices.hid.choose import capture_parser
+from devices.hid.models import load_table, match, models
 from devices.hid.parsers import PARSERS
 
 
@@ -30,7 +31,7 @@ def test_every_table_entry_builds_its_parser():
 
 def test_unknown_devices_need_a_descriptor():
     with pytest.raises(ReportError, match="1234:5678"):
-        parser_for(0x1234, 0x5678, None)
+        capture_parser(0x1234, 0x5678, None, [])
 
 
 @pytest.mark.parametrize("entry,message", [

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from recordings.errors import MalformedInput
-from recordings.format import read_events
+from .recording_helpers import read_events
 from recordings.importers import guess_format, import_file
 from sketchx.cli import main
 
