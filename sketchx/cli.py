@@ -31,7 +31,7 @@ COMMANDS = [
     ("render", "draw a character in a pose (PNG), or redraw the documentation's pictures (--docs)"),
     ("devices", "list pen tablets (VID:PID, interface, usage page, parser, permissions) and sources"),
     ("record", "capture events from a source (tablet, evdev pen, recording) into a recording file"),
-    ("recording", "import captures (evemu, hid-recorder, jsonl) into recordings; export them as JSON lines"),
+    ("recording", "import captures (evemu, hid-recorder, usbhid-dump, jsonl) into recordings; export them as JSON lines"),
     ("replay", "replay a recording onto a character (deterministic pose stream) or into a server"),
     ("bridge", "stream poses into other tools: VMC/OSC (Unity, VSeeFace, Godot); build the Blender add-on"),
 ]
