@@ -86,6 +86,11 @@ class SessionOptions:
     hinges: bool = True
 
 
+#: The paper's method as written (``--paper``): eq. 1's edit points followed as drawn (no
+#: re-orientation), the map M, no reach limits, hinge joints translated like any other.
+PAPER = SessionOptions(reorient=False, reach=False, hinges=False)
+
+
 #: Per character: the regions' reach limits (load-time data, shared by its sessions).
 _REACH = weakref.WeakKeyDictionary()
 

@@ -38,9 +38,9 @@ class RetargetedSession:
     ``target``'s through the pose state. ``apply(event)`` returns the target's pose (or None);
     ``keys`` and ``saved_poses`` are the driving session's (pose states retarget anywhere)."""
 
-    def __init__(self, drawn_on, target):
-        self.driver = PosingSession(drawn_on)
-        self.target = PosingSession(target)
+    def __init__(self, drawn_on, target, options=None):
+        self.driver = PosingSession(drawn_on, options)
+        self.target = PosingSession(target, options)
 
     @property
     def keys(self) -> dict:
@@ -83,14 +83,15 @@ def check_world_strokes(events, drawn_on: str, target_name: str) -> None:
         f"the pose state")
 
 
-def session_for(target, drawn_on=None):
+def session_for(target, drawn_on=None, options=None):
     """The session to replay onto ``target``: its own, or a :class:`RetargetedSession` when the
-    events were drawn on another character ``drawn_on`` (a Character)."""
+    events were drawn on another character ``drawn_on`` (a Character); ``options``: the
+    sessions' :class:`core.posing.SessionOptions` (None: the defaults)."""
     if drawn_on is None or (drawn_on.rig_hash() == target.rig_hash()
                             and drawn_on.setup_hash() == target.setup_hash()
                             and np.array_equal(drawn_on.vertices, target.vertices)):
-        return PosingSession(target)
-    return RetargetedSession(drawn_on, target)
+        return PosingSession(target, options)
+    return RetargetedSession(drawn_on, target, options)
 
 
 @dataclass
@@ -140,10 +141,11 @@ class Take:
         return Animation.from_session_keys(self.keys, fps=fps, interpolation=interpolation)
 
 
-def play(events, target, *, drawn_on=None, session=None) -> Take:
+def play(events, target, *, drawn_on=None, session=None, options=None) -> Take:
     """Replay ``(rt, event)`` pairs onto ``target`` (retargeted from ``drawn_on`` when given and
-    different) and keep the keys and the pose stream."""
-    session = session or session_for(target, drawn_on)
+    different) and keep the keys and the pose stream (``options``: the session's
+    :class:`core.posing.SessionOptions`)."""
+    session = session or session_for(target, drawn_on, options)
     events = list(events)
     times, positions = [], []
 

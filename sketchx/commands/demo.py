@@ -32,25 +32,28 @@ def add_arguments(p):
     p.add_argument("--http", default=None, metavar="HOST:PORT",
                    help="where to serve the studio page (default 127.0.0.1:8765; port 0: a free port; "
                         "--headless serves it only when given)")
+    from .replay import add_paper_option
+    add_paper_option(p)
 
 
-def offline_poses(character, events):
+def offline_poses(character, events, options=None):
     """The poses an in-process PosingSession gives for the events (the reference): the one
     offline replay loop, ``recordings.replay.replay``. Returns ([(J, 3) positions], session)."""
     from core.events import event_from_dict
     from core.posing import PosingSession
     from recordings.replay import replay
-    session = PosingSession(character)
+    session = PosingSession(character, options)
     out = []
     replay(((e["t"], event_from_dict(e)) for e in events), character, session=session,
            on_pose=lambda seq, pose: out.append(pose.positions))
     return out, session
 
 
-def _start_server(bind, character):
+def _start_server(bind, character, session_factory=None):
     from service.server import Endpoints, PosingServer, ServerOptions
     # one frame per event: the subscriber's stream is compared pose by pose with offline replay
-    server = PosingServer(Endpoints.from_base(bind), options=ServerOptions(publish_every_event=True))
+    server = PosingServer(Endpoints.from_base(bind), options=ServerOptions(publish_every_event=True),
+                          session_factory=session_factory)
     server.add_character("default", character, spec="default")
     thread = threading.Thread(target=server.run, name="sketchx-server", daemon=True)
     thread.start()
@@ -136,9 +139,11 @@ def run(args) -> int:
     t_start = time.perf_counter()
     character = load_character("default")
     events = load_demo_events()
-    reference, session = offline_poses(character, events)
+    from .replay import session_options
+    from .serve import paper_session_factory
+    reference, session = offline_poses(character, events, session_options(args))
     http = _http(args)
-    server, thread = _start_server(bind, character)
+    server, thread = _start_server(bind, character, paper_session_factory(args))
     gateway = None
     try:
         if http is not None:  # the studio page, a client of the server like the subscriber below

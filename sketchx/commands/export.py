@@ -24,7 +24,7 @@ from pathlib import Path
 from core.errors import CoreError
 
 from .recording import load
-from .replay import add_session_options, drawn_on_character
+from .replay import add_session_options, drawn_on_character, session_options
 
 NAME = "export"
 HELP = "write a session, an animation or a pose on a character as a skinned glTF (.glb)"
@@ -90,7 +90,7 @@ def run(args) -> int:
         else:
             imp = load(source, args.input_format, character, args)
             drawn_on = drawn_on_character(args, imp, character)
-            take = play(imp.events, character, drawn_on=drawn_on)
+            take = play(imp.events, character, drawn_on=drawn_on, options=session_options(args))
             fps = args.fps or DEFAULT_FPS
             if take.keys:
                 anim = take.animation(fps)

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from .recording import load
-from .replay import add_session_options, drawn_on_character
+from .replay import add_session_options, drawn_on_character, session_options
 
 NAME = "render"
 HELP = "draw a character in a pose (PNG), or redraw the documentation's pictures (--docs)"
@@ -73,12 +73,16 @@ def run(args) -> int:
     elif args.recording:
         from recordings.session import play
         imp = load(args.recording, args.input_format, character, args)
-        take = play(imp.events, character, drawn_on=drawn_on_character(args, imp, character))
+        take = play(imp.events, character, drawn_on=drawn_on_character(args, imp, character),
+                    options=session_options(args))
         last = float(take.times.max() - take.start) if len(take.times) else 0.0
         at = last if args.at is None else args.at
         if not at >= 0:
             raise CliError(f"--at: expected a time >= 0, got {args.at}")
         positions = take.positions_at([at], character.rig.rest_positions)[0]
+        from core.hinge import hinge_rotations       # as the export turns them: from the positions
+        turned = hinge_rotations(character, positions[None])
+        rotations = None if turned is None else turned[0]
         what = f"at {at:.3f} s of {args.recording} ({take.result.poses} poses, {last:.3f} s)"
     colours = None
     if args.character == "default":                  # the built-in head has its own paint

@@ -41,7 +41,21 @@ def add_session_options(p) -> None:
                    help="the character the session was drawn on ('default' or a character file): "
                         "its mesh and billboard strokes are retargeted from it through the pose state "
                         "(default: the character the recording names, when it is known)")
+    add_paper_option(p)
     add_import_options(p)
+
+
+def add_paper_option(p) -> None:
+    """``--paper`` (replay, render, export, serve, demo): the paper's method as written."""
+    p.add_argument("--paper", action="store_true",
+                   help="pose by the paper's method as written: eq. 1 and the map M only (no "
+                        "re-orientation, no reach limits, no hinges; docs/method.md)")
+
+
+def session_options(args):
+    """The :class:`core.posing.SessionOptions` a command's ``--paper`` asks for (None: defaults)."""
+    from core.posing import PAPER
+    return PAPER if getattr(args, "paper", False) else None
 
 
 def drawn_on_character(args, imp, target):
@@ -145,7 +159,7 @@ def run(args) -> int:
     fmt = args.format or ("msgpack" if str(args.out).endswith((".msgpack", ".mpk")) else "jsonl")
     out = sys.stdout.buffer if args.out == "-" else open(args.out, "wb")
     try:
-        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session_for(character, drawn_on))
+        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session_for(character, drawn_on, session_options(args)))
     finally:
         if out is not sys.stdout.buffer:
             out.close()

@@ -14,6 +14,7 @@ import signal
 import sys
 
 from .keys import add_curve_server_options, curve_server
+from .replay import add_paper_option, session_options
 
 NAME = "serve"
 HELP = "run the posing server (ZeroMQ: events in, commands, poses out)"
@@ -69,6 +70,7 @@ def add_arguments(p) -> None:
     p.add_argument("--max-record-bytes", type=int, default=None, metavar="BYTES",
                    help="largest recording a client may start (default 4 GiB; then it stops)")
     add_curve_server_options(p)
+    add_paper_option(p)
     p.add_argument("--log-level", default="INFO", help="logging level on stderr (default INFO)")
 
 
@@ -144,7 +146,8 @@ def run(args) -> int:
     opts.publish_every_event = args.publish_every_event
     curve = curve_server(args, eps)   # refuses a non-loopback bind without keys (or --insecure)
     try:
-        server = PosingServer(eps, options=opts, access=access, curve=curve)
+        server = PosingServer(eps, options=opts, access=access, curve=curve,
+                              session_factory=paper_session_factory(args))
     except OSError:
         if curve is not None:
             curve.close()
@@ -196,3 +199,12 @@ def run(args) -> int:
         if curve is not None:
             curve.close()
     return 0
+
+
+def paper_session_factory(args):
+    """The server's ``session_factory`` for ``--paper`` (None: the default sessions)."""
+    options = session_options(args)
+    if options is None:
+        return None
+    from core.posing import PosingSession
+    return lambda character: PosingSession(character, options)
