@@ -215,6 +215,16 @@ class EventMessage:
 
 
 # ----------------------------------------------------------------------------- poses
+def _limited_map(m) -> dict:
+    """A pose header's ``limited`` ({region: factor}, absent: {}), checked."""
+    if m is None:
+        return {}
+    if not isinstance(m, dict) or not all(isinstance(k, str) and type(v) in (int, float) and 0 < v <= 1
+                                          for k, v in m.items()):
+        raise ProtocolError("header.limited", "expected a map of region name -> factor in (0, 1]")
+    return {k: float(v) for k, v in m.items()}
+
+
 class PoseFrame:
     """A character's pose after one event, server -> subscribers on the pose socket.
 
@@ -222,21 +232,26 @@ class PoseFrame:
 
     0. topic: ``pose/<character>`` (UTF-8)
     1. header: msgpack map ``{v, type: "pose", character, seq, epoch, t, ts, changed,
-       joints, rig, layout, units}`` (``units``: metres per character unit)
+       joints, rig, layout, units[, limited]}`` (``units``: metres per character unit;
+       ``limited``: {region: factor} of the regions whose stroke the reach limits scaled,
+       present only when one was)
     2. joint data: ``joints * 3`` little-endian float32, (x, y, z) per joint in rig order,
        character units (times ``units``: metres), world frame (layout ``p3``, topic ``pose/``); or, with ``trs`` (topic
        ``trs/``, layout ``p3q4t3q4``), ``joints * 14`` float32 per joint: world position,
        world rotation (x y z w), local translation, local rotation (x y z w).
 
-    ``positions`` : (J, 3) float32; ``trs`` : (J, 14) float32 or None.
+    ``positions`` : (J, 3) float32; ``trs`` : (J, 14) float32 or None; ``limited`` : {region:
+    factor in (0, 1)} (empty: every region as drawn).
     """
 
-    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions", "trs", "units")
+    __slots__ = ("character", "seq", "epoch", "t", "ts", "changed", "rig", "positions", "trs", "units",
+                 "limited")
     type = "pose"
 
     def __init__(self, character: str, seq: int, epoch: int, t: float, ts: float,
-                 changed, rig: str, positions, trs=None, units: float = 1.0):
+                 changed, rig: str, positions, trs=None, units: float = 1.0, limited=None):
         self.character, self.seq, self.epoch = character, seq, epoch
+        self.limited = dict(limited) if limited else {}
         self.t, self.ts, self.changed, self.rig = t, ts, tuple(changed), rig
         self.positions = positions if trs is None else trs[:, 0:3]
         self.trs = trs
@@ -263,10 +278,13 @@ class PoseFrame:
         else:
             p, layout, prefix = self.positions, LAYOUT_POSITIONS, TOPIC_PREFIX
             p = p.astype(_F32) if isinstance(p, np.ndarray) else np.asarray(p, dtype=_F32)
-        header = _packb({"v": PROTOCOL_VERSION, "type": "pose", "character": self.character,
-                         "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
-                         "changed": list(self.changed), "joints": p.shape[0], "rig": self.rig,
-                         "layout": layout, "units": self.units})
+        head = {"v": PROTOCOL_VERSION, "type": "pose", "character": self.character,
+                "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
+                "changed": list(self.changed), "joints": p.shape[0], "rig": self.rig,
+                "layout": layout, "units": self.units}
+        if self.limited:
+            head["limited"] = {str(k): float(v) for k, v in self.limited.items()}
+        header = _packb(head)
         return [prefix + self.character.encode(), header, p.tobytes()]
 
     def send(self, socket, flags: int = 0) -> None:
@@ -417,11 +435,13 @@ def decode_update(frames):
                 raise ProtocolError("joint data", f"expected {4 * width} bytes per joint for {n!r:.20} "
                                     f"joints, got {len(data)}")
             units = h.get("units", 1.0)
+            limited = _limited_map(h.get("limited"))
             if local:
                 return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
-                                 None, np.ndarray((n, TRS_WIDTH), _F32, data), units)
+                                 None, np.ndarray((n, TRS_WIDTH), _F32, data), units, limited)
             return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
-                             np.ndarray((n, 3), _F32, data), units=units)  # a read-only view of the frame
+                             np.ndarray((n, 3), _F32, data), units=units,
+                             limited=limited)  # a read-only view of the frame
         if kind == "rig":
             return RigChanged(character, h["seq"], h["epoch"], h["ts"], h["joints"], h["rig"])
         if kind == "hb":

@@ -570,10 +570,12 @@ class PosingServer:
     def _publish(self, slot, t, ts, changed, positions, rotations=None) -> int:
         slot.seq += 1
         units = slot.character.metres_per_unit
-        PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, positions, units=units).send(self.poses)
+        limited = getattr(slot.session, "limited", None)       # {region: factor} the limits scaled
+        PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, positions, units=units,
+                  limited=limited).send(self.poses)
         if self.local_wanted(slot.name):
             PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, None,
-                      P.joint_trs(slot.frames, positions, rotations), units).send(self.poses)
+                      P.joint_trs(slot.frames, positions, rotations), units, limited).send(self.poses)
         self.counters["published"] += 1
         return slot.seq
 
