@@ -29,7 +29,9 @@ The geodesic method: each vertex v gets
     w_j(v)   = raw_j(v) / sum_k raw_k(v)
 
 Either way the rows sum to 1 and weights below ``min_weight`` are dropped (then rows are
-renormalised) to keep the matrix sparse.
+renormalised) to keep the matrix sparse; then each vertex keeps its ``MAX_INFLUENCES`` (4)
+largest weights, renormalised (:func:`limit_influences`): the one set of weights the studio,
+``render``, the benchmarks and the glTF export (whose ``JOINTS_0``/``WEIGHTS_0`` hold 4) all use.
 """
 from __future__ import annotations
 
@@ -45,6 +47,8 @@ RADIUS_SCALE = 0.55
 #: Gaussians are cut at this many radii (exp(-cutoff^2 / 2) ~ 1e-3 at 3.7).
 CUTOFF = 3.7
 MIN_WEIGHT = 1e-4
+#: Joints per vertex: glTF's one JOINTS_0/WEIGHTS_0 set carries 4.
+MAX_INFLUENCES = 4
 METHODS = ("biharmonic", "bbw", "geodesic")
 DEFAULT_METHOD = "biharmonic"
 
@@ -91,7 +95,7 @@ def joint_radii(positions: np.ndarray, parents: np.ndarray, radius_scale: float 
 
 def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict | None = None,
                  radius_scale: float = RADIUS_SCALE, cutoff: float = CUTOFF, min_weight: float = MIN_WEIGHT,
-                 method: str = DEFAULT_METHOD) -> scipy.sparse.csr_matrix:
+                 method: str = DEFAULT_METHOD, max_influences: int | None = MAX_INFLUENCES) -> scipy.sparse.csr_matrix:
     """Skin weights for a mesh and joint positions (methods in the module docstring).
 
     Parameters
@@ -103,6 +107,7 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     names : (J,) str, needed only when ``radii`` names joints
     radii : {joint name: radius} overriding the automatic radius
     method : ``"biharmonic"`` (default), ``"bbw"`` or ``"geodesic"``
+    max_influences : joints kept per vertex (None: all; a caller that prunes itself)
 
     Returns
     -------
@@ -126,8 +131,9 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     if len(roots) == 0:
         roots = np.array([0])
     if method != "geodesic":
-        return _smooth_weights(v, f, graph, near_d, near_i, sigma * cutoff, roots, min_weight,
-                               bounded=method == "bbw")
+        w = _smooth_weights(v, f, graph, near_d, near_i, sigma * cutoff, roots, min_weight,
+                            bounded=method == "bbw")
+        return w if max_influences is None else limit_influences(w, max_influences)
     rows, cols, vals = [], [], []
     log_rest = np.zeros(V)
     is_root = np.zeros(J, dtype=bool)
@@ -156,7 +162,8 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     w = _normalise(raw)
     w.data[w.data < min_weight] = 0.0
     w.eliminate_zeros()
-    return _normalise(w)
+    w = _normalise(w)
+    return w if max_influences is None else limit_influences(w, max_influences)
 
 
 def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bounded):
@@ -197,6 +204,23 @@ def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bound
     empty = sums <= 0
     w[empty, roots[0]] = 1.0                       # cannot happen with a root held far away
     return _normalise(scipy.sparse.csr_matrix(w))
+
+
+def limit_influences(weights, max_influences: int = MAX_INFLUENCES) -> scipy.sparse.csr_matrix:
+    """(V, J) csr: each row's ``max_influences`` largest weights (ties: the lower joint index),
+    renormalised to sum to 1; a row already within the count keeps its values."""
+    w = scipy.sparse.csr_matrix(weights, dtype=np.float64)
+    w.sum_duplicates()
+    w.eliminate_zeros()
+    counts = np.diff(w.indptr)
+    if len(counts) == 0 or counts.max() <= max_influences:
+        return w
+    for r in np.flatnonzero(counts > max_influences):
+        lo, hi = w.indptr[r], w.indptr[r + 1]
+        order = np.lexsort((w.indices[lo:hi], -w.data[lo:hi]))[max_influences:]
+        w.data[lo + order] = 0.0
+    w.eliminate_zeros()
+    return _normalise(w)
 
 
 def _normalise(w: scipy.sparse.csr_matrix) -> scipy.sparse.csr_matrix:

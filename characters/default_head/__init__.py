@@ -26,7 +26,7 @@ from .weights import skin_weights
 
 NAME = "default"
 #: Bump when the generator changes on purpose (the pinned fingerprint in the tests changes too).
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 
 
 def build_default_character() -> Character:

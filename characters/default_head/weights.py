@@ -24,8 +24,8 @@ from ..autoweights import CUTOFF, auto_weights
 from .mesh import FEATURES
 from .rig import JOINT_NAMES
 
-#: Region influences kept per vertex (the root makes one more).
-MAX_REGION_INFLUENCES = 4
+#: Region influences kept per vertex (the root makes one more: 4 in all, what glTF carries).
+MAX_REGION_INFLUENCES = 3
 #: Weights are multiples of this (exact binary fractions).
 WEIGHT_QUANTUM = 2.0 ** -20
 
@@ -117,7 +117,7 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.nd
     # Biharmonic weights on the surface, each joint's support reaching its feature's radius.
     radii = {name: _radius(name) / CUTOFF for name in region_joints}
     smooth = auto_weights(v, faces, jp, parents, names=JOINT_NAMES, radii=radii, min_weight=0.0,
-                          method="biharmonic").toarray()
+                          method="biharmonic", max_influences=None).toarray()
     f = smooth[:, 1:] * np.column_stack([_gate(name, v) for name in region_joints])
 
     _keep_strongest(f)

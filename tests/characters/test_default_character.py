@@ -11,7 +11,7 @@ from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "20474675a6f89207d9ac5710d3dd81bcb85795a1fd4948fa95a7e47911acabd6"
+PINNED_FINGERPRINT = "0d462adc264209072b52412ec3462ca868cf480af1135b735a3a95954f29b870"
 
 REGIONS = {
     "brow_r": ["brow_r_outer", "brow_r_mid", "brow_r_inner"],
