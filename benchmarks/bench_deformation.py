@@ -14,9 +14,13 @@ percentile -- and the number of flipped triangles. Side by side:
 - **after**: the new weights, the reach limits and the hinged jaw (what the project runs).
 - with ``--bbw``: libigl's bounded biharmonic weights on Lee Perry-Smith too (slow, ~20 s).
 
-Targets (default and Lee Perry-Smith): 0 flipped triangles, max stretch <= 4, 99.9th
-percentile <= 1.8. Geometry, not timing: the numbers do not depend on the machine.
-Run: ``python benchmarks/bench_deformation.py [--shared ../shared] [--bbw]``.
+Targets (default, Lee Perry-Smith and MakeHuman): 0 flipped triangles, max stretch <= 4, 99.9th
+percentile <= 1.8. Then the **range** table: each expression drawn to its canvas's edge
+(``characters.expressions.EXPRESSIONS``), how far it moves the face in mm at an adult's size
+(``expression_range``: lips apart, mouth corners up / out / down, brows up, lids down, the jaw's
+angle) beside that pose's stretch and flips, against ``RANGE_TARGETS`` (issue 24). Geometry,
+not timing: the numbers do not depend on the machine.
+Run: ``python benchmarks/bench_deformation.py [--shared ../shared] [--bbw] [--range-only]``.
 """
 from __future__ import annotations
 
@@ -30,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from characters.autoweights import auto_weights  # noqa: E402
-from characters.expressions import EXPRESSIONS, load_heads, pose_expression  # noqa: E402
+from characters.expressions import (EXPRESSIONS, RANGE_TARGETS, expression_range, load_heads,  # noqa: E402
+                                    pose_expression)
 from core.character import Character  # noqa: E402
 from core.deformation import MeshGauge  # noqa: E402
 from core.events import event_from_dict  # noqa: E402
@@ -39,6 +44,7 @@ from core.skinning import skin  # noqa: E402
 
 PAPER = SessionOptions(reach=False, hinges=False)
 TARGET_MAX, TARGET_P999 = 4.0, 1.8
+TARGET_HEADS = ("default", "Lee Perry-Smith", "MakeHuman")
 
 
 def with_weights(ch: Character, weights) -> Character:
@@ -82,21 +88,51 @@ def measure_expression(ch, gauge, options, expression):
     return np.array([m.max_stretch, m.stretch_percentile(99.9), m.flips])
 
 
+def range_table(heads, options=None) -> list:
+    """Print the range table; returns the range targets not met ([(head, expression, what)])."""
+    print("# range: each expression drawn to the canvas's edge, mm at an adult's size (target in brackets)")
+    print("| head | expression | reached (target) | max / p99.9 / flips | limited |")
+    print("|---|---|---|---|---|")
+    missed = []
+    for label, ch, _ in heads:
+        gauge = MeshGauge(ch.vertices, ch.faces)
+        session = PosingSession(ch, options or SessionOptions())
+        for name, want in RANGE_TARGETS.items():
+            pose = pose_expression(session, EXPRESSIONS[name])
+            got = expression_range(ch, pose)
+            m = gauge.measure(skin(ch, pose.positions, pose.rotations))
+            cells = []
+            for what, target in want.items():
+                unit = "deg" if what == "jaw angle" else "mm"
+                ok = got[what] >= target
+                cells.append(f"{what} {got[what]:.1f} ({target:g} {unit}){'' if ok else ' short'}")
+                if not ok:
+                    missed.append((label, name, what))
+            limited = ", ".join(f"{k} {v:.2f}" for k, v in sorted(session.limited.items())) or "-"
+            print(f"| {label} | {name} | {'; '.join(cells)} | {m.max_stretch:5.2f} / "
+                  f"{m.stretch_percentile(99.9):4.2f} / {m.flips:3d} | {limited} |")
+    print()
+    return missed
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--shared", default=str(ROOT.parent / "shared"))
     parser.add_argument("--bbw", action="store_true", help="also bounded biharmonic weights on Lee Perry-Smith")
+    parser.add_argument("--range-only", action="store_true", help="only the range table and the 'after' targets")
     args = parser.parse_args(argv)
+    heads = load_heads(args.shared)
+    missed = range_table(heads)
     events = session_events()
-    configs = ["before", "weights", "after"] + (["bbw"] if args.bbw else [])
+    configs = (["after"] if args.range_only else ["before", "weights", "after"]) + (["bbw"] if args.bbw else [])
     head = "| head | case | " + " | ".join(f"{c}: max / p99.9 / flips" for c in configs) + " |"
     print("# edge stretch max(L/L0, L0/L) (max, 99.9th percentile) and flipped triangles")
     print(head)
     print("|" + "---|" * (2 + len(configs)))
     failures = []
-    for label, ch, _ in load_heads(args.shared):
+    for label, ch, _ in heads:
         gauge = MeshGauge(ch.vertices, ch.faces)
-        chars = {"before": (with_weights(ch, earlier_weights(label, ch)), PAPER),
+        chars = {"before": (None if args.range_only else with_weights(ch, earlier_weights(label, ch)), PAPER),
                  "weights": (ch, PAPER), "after": (ch, SessionOptions())}
         if args.bbw:
             chars["bbw"] = ((with_weights(ch, earlier_weights(label, ch, "bbw")) if label == "Lee Perry-Smith"
@@ -109,13 +145,15 @@ def main(argv=None) -> int:
                 c, o = chars[cfg]
                 mx, p, flips = run(c, o)
                 cells.append(f"{mx:5.2f} / {p:4.2f} / {int(flips):3d}")
-                if cfg == "after" and label in ("default", "Lee Perry-Smith") and (
+                if cfg == "after" and label in TARGET_HEADS and (
                         flips > 0 or mx > TARGET_MAX or p > TARGET_P999):
                     failures.append(f"{label}: {case}")
             print(f"| {label} | {case} | " + " | ".join(cells) + " |")
     print()
-    print(f"targets (default, Lee Perry-Smith; 'after'): 0 flips, max <= {TARGET_MAX}, p99.9 <= {TARGET_P999}: "
+    print(f"targets ({', '.join(TARGET_HEADS)}; 'after'): 0 flips, max <= {TARGET_MAX}, p99.9 <= {TARGET_P999}: "
           + ("met" if not failures else "NOT met for " + "; ".join(failures)))
+    print("range targets: " + ("met" if not missed else
+                               f"{len(missed)} not met: " + "; ".join(f"{h} {e} ({w})" for h, e, w in missed)))
     return 0 if not failures else 1
 
 

@@ -24,33 +24,40 @@ from .canvas_strokes import canvas_stroke
 
 #: name -> {region: per-joint (dx, dy) canvas offsets from rest, in region order}. Region joints
 #: run from the character's right to its left (increasing X: the viewer's left to right).
+#: The gestures the studio teaches, drawn to the canvas's edge (an offset past it is clamped
+#: there): the full range of each expression.
 EXPRESSIONS = {
     "brows up": {
-        "brow_r": [(0.0, 0.30), (0.0, 0.38), (0.0, 0.28)],
-        "brow_l": [(0.0, 0.28), (0.0, 0.38), (0.0, 0.30)],
+        "brow_r": [(0.0, 1.0), (0.0, 1.0), (0.0, 1.0)],
+        "brow_l": [(0.0, 1.0), (0.0, 1.0), (0.0, 1.0)],
     },
     "brows down": {
         "brow_r": [(0.0, -0.10), (0.0, -0.20), (0.05, -0.30)],
         "brow_l": [(-0.05, -0.30), (0.0, -0.20), (0.0, -0.10)],
     },
     "smile": {
-        "mouth_corners": [(-0.06, 0.38), (0.06, 0.38)],
-        "cheek_r": [(0.0, 0.25), (0.0, 0.30)],
-        "cheek_l": [(0.0, 0.30), (0.0, 0.25)],
-        "lip_upper": [(0.0, 0.12), (0.0, 0.08), (0.0, 0.12)],
+        "mouth_corners": [(-1.0, 1.0), (0.0, 0.0), (1.0, 1.0)],
+        "cheek_r": [(0.0, 0.35), (0.0, 0.45)],
+        "cheek_l": [(0.0, 0.45), (0.0, 0.35)],
+        "lip_upper": [(0.0, 0.15), (0.0, 0.1), (0.0, 0.15)],
     },
     "frown": {
-        "mouth_corners": [(0.04, -0.40), (-0.04, -0.40)],
+        "mouth_corners": [(0.1, -1.0), (0.0, 0.0), (-0.1, -1.0)],
         "lip_lower": [(0.0, 0.10), (0.0, 0.20), (0.0, 0.10)],
         "brow_r": [(0.0, 0.0), (0.0, -0.10), (0.05, -0.25)],
         "brow_l": [(-0.05, -0.25), (0.0, -0.10), (0.0, 0.0)],
     },
     "jaw open": {
-        "jaw": [(0.0, -0.45)],
+        "jaw": [(0.0, -1.0)],
+    },
+    "surprise": {
+        "brow_r": [(0.0, 1.0), (0.0, 1.0), (0.0, 1.0)],
+        "brow_l": [(0.0, 1.0), (0.0, 1.0), (0.0, 1.0)],
+        "jaw": [(0.0, -1.0)],
     },
     "lids closed": {
-        "lid_r": [(0.0, -0.40), (0.0, -0.45), (0.0, -0.40)],
-        "lid_l": [(0.0, -0.40), (0.0, -0.45), (0.0, -0.40)],
+        "lid_r": [(0.0, -1.0), (0.0, -1.0), (0.0, -1.0)],
+        "lid_l": [(0.0, -1.0), (0.0, -1.0), (0.0, -1.0)],
     },
     "sneer": {
         "lip_upper": [(0.0, 0.32), (0.0, 0.15), (0.0, 0.04)],
@@ -59,6 +66,18 @@ EXPRESSIONS = {
         "brow_r": [(0.0, -0.05), (0.0, -0.12), (0.04, -0.25)],
     },
 }
+
+#: The range each expression should reach on an adult face (mm; ``expression_range``'s keys).
+RANGE_TARGETS = {
+    "brows up": {"brows up": 10.0},
+    "smile": {"corners up": 10.0, "corners out": 5.0},
+    "frown": {"corners down": 4.0},
+    "jaw open": {"lips apart": 15.0, "jaw angle": 20.0},
+    "surprise": {"brows up": 10.0, "lips apart": 15.0},
+    "lids closed": {"lids down": 8.0},
+}
+#: An adult's distance between the eyes' centres (mm): the ruler of :func:`mm_per_unit`.
+EYE_TO_EYE_MM = 63.0
 
 
 def rest_canvas_points(session, region: str, canvas: str | None = None) -> np.ndarray:
@@ -111,6 +130,67 @@ def pose_expression(session, expression: dict):
         p = session.apply(sample)
         pose = p if p is not None else pose
     return session.pose() if pose is None else pose
+
+
+def mm_per_unit(character) -> float:
+    """Millimetres per unit of a face at an adult's size: the lids' centres are
+    :data:`EYE_TO_EYE_MM` apart (the same ruler on every head, whatever its file's scale)."""
+    rest = character.rig.rest_positions
+    r = rest[character.region_joint_indices("lid_r")].mean(axis=0)
+    left = rest[character.region_joint_indices("lid_l")].mean(axis=0)
+    return EYE_TO_EYE_MM / float(np.linalg.norm(left - r))
+
+
+def _landmarks(character, k: int = 6) -> dict:
+    """{landmark: (k,) vertex indices}: the skin nearest the joints an expression moves."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(character.vertices)
+    rest = character.rig.rest_positions
+
+    def near(region, which=None):
+        idx = character.region_joint_indices(region)
+        idx = idx if which is None else idx[[which]]
+        return np.concatenate([tree.query(rest[j], k=k)[1] for j in idx])
+
+    lip_u, lip_l = character.region_joint_indices("lip_upper"), character.region_joint_indices("lip_lower")
+    return {"lip upper": near("lip_upper", len(lip_u) // 2), "lip lower": near("lip_lower", len(lip_l) // 2),
+            "corner r": near("mouth_corners", 0), "corner l": near("mouth_corners", -1),
+            "brows": np.concatenate([near("brow_r"), near("brow_l")]),
+            "lids": np.concatenate([near("lid_r"), near("lid_l")])}
+
+
+def expression_range(character, pose) -> dict:
+    """How far a pose moves the face, in mm at an adult's size (:func:`mm_per_unit`), read off
+    the skinned mesh near the joints: ``lips apart`` (growth of the gap between the middle
+    upper- and lower-lip skin), ``corners up`` / ``corners down`` / ``corners out`` (the mouth
+    corners' mean rise, fall and outward move), ``brows up``, ``lids down``, and ``jaw angle``
+    (degrees the jaw turned)."""
+    from core.skinning import skin
+
+    marks = _landmarks(character)
+    rest = character.vertices
+    moved = skin(character, pose.positions, pose.rotations)
+    s = mm_per_unit(character)
+
+    def mean(name, v):
+        return v[marks[name]].mean(axis=0)
+
+    gap0 = np.linalg.norm(mean("lip upper", rest) - mean("lip lower", rest))
+    gap1 = np.linalg.norm(mean("lip upper", moved) - mean("lip lower", moved))
+    dr = mean("corner r", moved) - mean("corner r", rest)
+    dl = mean("corner l", moved) - mean("corner l", rest)
+    up = 0.5 * (dr[1] + dl[1])
+    out = 0.5 * (dl[0] - dr[0])                          # +X is the character's left
+    jaw = character.region_joint_indices("jaw")[0]
+    angle = 0.0
+    if pose.rotations is not None:
+        angle = float(np.degrees(2.0 * np.arccos(min(1.0, abs(float(pose.rotations[jaw][3]))))))
+    return {"lips apart": float(gap1 - gap0) * s, "corners up": float(up) * s,
+            "corners down": float(-up) * s, "corners out": float(out) * s,
+            "brows up": float((mean("brows", moved) - mean("brows", rest))[1]) * s,
+            "lids down": float(-(mean("lids", moved) - mean("lids", rest))[1]) * s,
+            "jaw angle": angle}
 
 
 def _face_frame(character) -> np.ndarray:

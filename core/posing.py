@@ -128,6 +128,25 @@ def region_limits(character: Character) -> dict:
     return hit
 
 
+#: Per character: each hinge's turn within the deformation targets (load-time data).
+_TURNS = weakref.WeakKeyDictionary()
+
+
+def hinge_turn_limits(character: Character) -> list:
+    """[(lo, hi) radians] per hinge of the setup: its limits, narrowed to the turn the skinned
+    mesh holds within the targets (``core.reach.hinge_reach``; the joint and the joints it
+    carries turned together). Computed once per character."""
+    hit = _TURNS.get(character)
+    if hit is None:
+        hit = []
+        for h in character.setup.hinges:
+            group = [character.rig.index(h.joint)] + [character.rig.index(k) for k in h.carries]
+            hit.append(reach.hinge_reach(character.vertices, character.faces, character.weights, group,
+                                         h.pivot, h.axis, h.limits))
+        _TURNS[character] = hit
+    return hit
+
+
 class PosingSession:
     """A character's posing state.
 
@@ -162,19 +181,32 @@ class PosingSession:
         self._frames = {}
         for c in character.setup.canvases:
             self._frames[c.name] = mapping.CanvasFrame(c.view, c.up)
-        self._limits = region_limits(character) if self.options.reach else {}
+        self._limits = dict(region_limits(character)) if self.options.reach else {}
         #: Hinges: all of them (rig order of declaration) and, per region, (index in region, model).
         self.hinges = []
         self._region_hinges = {}
-        for h in (character.setup.hinges if self.options.hinges else ()):
+        turns = hinge_turn_limits(character) if self.options.hinges and self._limits else ()
+        for i, h in enumerate(character.setup.hinges if self.options.hinges else ()):
             j = character.rig.index(h.joint)
             region = next(r.name for r in character.setup.regions if h.joint in r.joints)
-            lim = self._limits.get(region)
             carried = [character.rig.index(k) for k in h.carries]
-            carried_reach = [self._limits[self.regions[self._region_names[self._region_of_joint[k]]].name].reach
-                             if self._limits and self._region_of_joint[k] >= 0 else np.inf for k in carried]
-            model = HingeModel(j, rest[j], h.pivot, h.axis, h.limits, carried,
-                               lim.reach if lim is not None else np.inf, rest[carried], carried_reach)
+            limits, carried_reach = h.limits, None
+            if self._limits:
+                # the turn is measured on the mesh (the carried joints riding along), so the
+                # region's translation reach does not hold the hinge's target back; a carried
+                # joint may ride as far as the measured turn takes it, less what its own
+                # region's stroke used of that region's reach (one budget for both moves)
+                limits = turns[i]
+                lim = self._limits[region]
+                self._limits[region] = reach.RegionReach(lim.rest, np.inf, joint_reach=lim.joint_reach)
+                axis = np.asarray(h.axis, dtype=np.float64) / np.linalg.norm(h.axis)
+                arm = rest[carried] - np.asarray(h.pivot, dtype=np.float64)
+                radius = np.linalg.norm(arm - np.outer(arm @ axis, axis), axis=1)
+                own = [self._limits[self._region_names[self._region_of_joint[k]]].reach
+                       if self._region_of_joint[k] >= 0 else np.inf for k in carried]
+                carried_reach = np.maximum(own, max(abs(limits[0]), abs(limits[1])) * radius)
+            model = HingeModel(j, rest[j], h.pivot, h.axis, limits, carried,
+                               np.inf, rest[carried], carried_reach)
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))

@@ -59,6 +59,52 @@ def weight_slopes(vertices, faces, weights, groups) -> np.ndarray:
     return out
 
 
+#: The deformation targets a hinge's turn must keep (``docs/method.md``): every edge's stretch
+#: max(L/L0, L0/L) at most ``MAX_STRETCH``; at most ``SHARE`` of the mesh's edges past
+#: ``P_STRETCH`` (the 99.9th percentile's target, shared with the regions moving beside it);
+#: no triangle flipped.
+MAX_STRETCH = 3.5
+P_STRETCH = 1.8
+SHARE = 0.00025
+
+
+def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_stretch: float = MAX_STRETCH,
+                p_stretch: float = P_STRETCH, share: float = SHARE, steps: int = 24) -> tuple:
+    """(lo, hi) radians: how far a hinge may turn its joints ``group`` (summed weights, turned
+    together about ``pivot`` and ``axis``) each way within ``limits`` before the skinned mesh
+    breaks the targets above (bisection on the skinned mesh; the limit itself when it holds).
+    A turn is not a translation, so the weight slopes that bound a region's reach say little
+    about it: the chin swings, the lips part, the cheeks stretch -- the mesh is measured."""
+    from .deformation import MeshGauge
+    from .quaternion import from_axis_angle, to_matrix
+
+    v = np.asarray(vertices, dtype=np.float64)
+    gauge = MeshGauge(v, faces)
+    w = np.asarray(scipy.sparse.csc_matrix(weights)[:, np.asarray(group)].sum(axis=1)).reshape(-1)
+    moving = np.flatnonzero(w > 0)
+    arm = v[moving] - np.asarray(pivot, dtype=np.float64)
+    a = np.asarray(axis, dtype=np.float64)
+    budget = int(share * len(gauge.edges))
+
+    def holds(theta):
+        m = to_matrix(from_axis_angle(a, theta)) - np.eye(3)
+        out = v.copy()
+        out[moving] += w[moving, None] * (arm @ m.T)
+        d = gauge.measure(out)
+        return d.flips == 0 and d.max_stretch <= max_stretch and int((d.stretch > p_stretch).sum()) <= budget
+
+    def furthest(end):
+        if end == 0 or holds(end):
+            return end
+        ok, bad = 0.0, end
+        for _ in range(steps):
+            mid = 0.5 * (ok + bad)
+            ok, bad = (mid, bad) if holds(mid) else (ok, mid)
+        return ok
+
+    return furthest(float(limits[0])), furthest(float(limits[1]))
+
+
 class RegionReach:
     """The spacing and reach limits of one region (see the module docstring).
 
@@ -67,6 +113,7 @@ class RegionReach:
     rest : (t, 3) the region's rest joints, in region order
     reach : float, ρ_R (inf: no reach limit)
     spacing : float, SPACING
+    joint_reach : (t,) each joint's spread limit, or None
     """
 
     def __init__(self, rest, reach: float, spacing: float = SPACING, joint_reach=None):

@@ -5,6 +5,7 @@ import pytest
 from core.deformation import MeshGauge
 from core.events import StrokeSample
 from core.posing import PosingSession, SessionOptions
+from core import reach
 from core.reach import SPACING, RegionReach
 from core.skinning import skin
 
@@ -60,6 +61,30 @@ def test_the_start_of_a_stroke_never_folds_the_default_head(default_character):
 
 def test_reach_comes_from_the_weights(default_character):
     s = PosingSession(default_character)
-    reach = {name: lim.reach for name, lim in s._limits.items()}
+    reach = {name: lim.reach for name, lim in s._limits.items() if name != "jaw"}
     assert all(0 < r < default_character.scale for r in reach.values())
     assert reach["cheek_l"] > reach["lid_l"]      # wide soft cheeks, tight lids
+    assert s._limits["jaw"].reach == np.inf       # the hinge's turn is measured instead
+
+
+def test_a_hinge_turns_as_far_as_the_skinned_mesh_holds(default_character):
+    """The jaw's measured turn keeps the targets; a little further it breaks one (bisection on
+    the mesh: the limit is the mesh's, not a bound)."""
+    ch = default_character
+    h = ch.setup.hinges[0]
+    group = [ch.rig.index(h.joint)] + [ch.rig.index(k) for k in h.carries]
+    lo, hi = reach.hinge_reach(ch.vertices, ch.faces, ch.weights, group, h.pivot, h.axis, h.limits)
+    assert h.limits[0] <= lo <= 0 < hi <= h.limits[1]
+    gauge = MeshGauge(ch.vertices, ch.faces)
+    budget = int(reach.SHARE * len(gauge.edges))
+    from core.hinge import HingeModel
+    model = HingeModel(group[0], ch.rig.rest_positions[group[0]], h.pivot, h.axis, h.limits, group[1:])
+    for theta, ok in ((hi, True), (hi * 1.02 + 1e-4, hi == h.limits[1])):
+        p = ch.rig.rest_positions.copy()
+        p[group] = model.rotate(theta, p[group])
+        q = np.tile([0.0, 0.0, 0.0, 1.0], (len(p), 1))
+        q[group] = model.quaternion(theta)
+        m = gauge.measure(skin(ch, p, q))
+        holds = (m.flips == 0 and m.max_stretch <= reach.MAX_STRETCH
+                 and int((m.stretch > reach.P_STRETCH).sum()) <= budget)
+        assert holds == ok, theta
