@@ -42,7 +42,7 @@ from core.character import Canvas, Character, Region, Rig, Setup
 from core.raycast import RayCaster
 
 from .autoweights import auto_weights
-from .default_head.setup import CANVASES, REGIONS, SETUP_NAME, jaw_hinge
+from .default_head.setup import CANVASES, ENDS, REGIONS, SETUP_NAME, jaw_hinge
 from .errors import RigError
 
 DEPTH_MAP_RES = 200
@@ -191,7 +191,7 @@ def jaw_pivot(box: "FaceBox") -> np.ndarray:
 def face_setup(scale: float, name: str = SETUP_NAME, pivot=None) -> Setup:
     """The default's setup (11 regions, its canvas layout) with d scaled by ``scale``, and
     the jaw hinged about ``pivot`` (no hinge when None)."""
-    regions = tuple(Region(r, joints, round_d(np.asarray(d) * scale)) for r, (joints, d) in REGIONS.items())
+    regions = tuple(Region(r, joints, round_d(np.asarray(d) * scale), r in ENDS) for r, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0))
                      for c, (region, rect, view) in CANVASES.items())
     hinges = () if pivot is None else (jaw_hinge(pivot),)
@@ -293,7 +293,8 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
     the name (``_l``, ``.R``, ``left``) or else from X relative to the roots' mean X (+X is the
     character's left). A base with a centre joint keeps its sides together (``nose_r``,
     ``nose_tip``, ``nose_l`` -> ``nose``); a base with one joint per side becomes one pair region
-    (``mouth_corner_r/l`` -> ``mouth_corners``). Joints in a region are ordered by increasing X.
+    (``mouth_corner_r/l`` -> ``mouth_corners``, whose two joints follow a stroke's two ends:
+    ``Region.ends``). Joints in a region are ordered by increasing X.
     d starts at 0.4 typical spacings plus a tenth of the region's extent per axis; each region
     gets a front canvas at its place in the face (X/Y of the joints mapped into [0, 1]^2).
     """
@@ -330,19 +331,19 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
             rname = base if len(rows) == 1 else f"{base}_{k + 1}"
             by_side = {s: [i for i in row if side_of[i] == s] for s in ("r", "", "l")}
             if by_side[""] or (len(by_side["r"]) <= 1 and len(by_side["l"]) <= 1):
-                plural = not by_side[""] and by_side["r"] and by_side["l"]
-                proposals.append((rname + ("s" if plural else ""), row))
+                plural = bool(not by_side[""] and by_side["r"] and by_side["l"])
+                proposals.append((rname + ("s" if plural else ""), row, plural))
             else:
-                proposals += [(f"{rname}_{s}", by_side[s]) for s in ("r", "l") if by_side[s]]
+                proposals += [(f"{rname}_{s}", by_side[s], False) for s in ("r", "l") if by_side[s]]
     lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
     span = np.where(hi - lo > 0, hi - lo, 1.0)
     regions, canvases = [], []
-    for rname, idx in proposals:
+    for rname, idx, pair in proposals:
         idx = sorted(idx, key=lambda i: positions[i, 0])
         p = positions[idx]
         extent = np.ptp(p, axis=0)
         d = round_d(0.4 * spacing + 0.1 * extent)
-        regions.append(Region(rname, tuple(names[i] for i in idx), d))
+        regions.append(Region(rname, tuple(names[i] for i in idx), d, pair))
         a = 0.06 + 0.88 * (p[:, :2].min(axis=0) - lo) / span
         b = 0.06 + 0.88 * (p[:, :2].max(axis=0) - lo) / span
         pad = 0.04

@@ -12,16 +12,20 @@ from core.events import StrokeSample
 SAMPLES_PER_SEGMENT = 8
 
 
-def canvas_stroke(character: str, canvas: str, driven, stroke_id: int, t0: float = 0.0) -> list:
+def canvas_stroke(character: str, canvas: str, driven, stroke_id: int, t0: float = 0.0,
+                  ends: bool = False) -> list:
     """Stroke samples on ``canvas`` whose eq. 1 edit points put the region's joints at the
     canvas points ``driven`` (t, 2): a polyline through the edit points with the same number
     of samples per segment, so eq. 1's edit points fall exactly on its corners; timestamps
-    10 ms apart from ``t0``."""
+    10 ms apart from ``t0``. ``ends``: a two-joint region that follows the stroke's two ends
+    (``Region.ends``), else the paper's first and middle edit points."""
     t = len(driven)
     eps = np.empty((st.edit_point_count(t), 2))
-    eps[st.joint_edit_points(t)] = driven
+    eps[st.joint_edit_points(t, ends)] = driven
     if t == 1:                              # the joint takes the middle edit point
         eps[0], eps[2] = driven[0] - (0.2, 0.0), driven[0] + (0.2, 0.0)
+    elif t == 2 and ends:                   # the two ends; the middle dips below them (a U)
+        eps[1] = 0.5 * (driven[0] + driven[1]) - (0.0, 0.15)
     elif t == 2:                            # first and middle; the last continues the line
         eps[2] = 2 * driven[1] - driven[0]
     pts = [eps[0]]

@@ -36,10 +36,10 @@ EXPRESSIONS = {
         "brow_l": [(-0.05, -0.30), (0.0, -0.20), (0.0, -0.10)],
     },
     "smile": {
-        "mouth_corners": [(-1.0, 1.0), (0.0, 0.0), (1.0, 1.0)],
-        "cheek_r": [(0.0, 0.35), (0.0, 0.45)],
-        "cheek_l": [(0.0, 0.45), (0.0, 0.35)],
-        "lip_upper": [(0.0, 0.15), (0.0, 0.1), (0.0, 0.15)],
+        "mouth_corners": [(-0.1, 1.0), (0.0, 0.0), (0.1, 1.0)],
+        "cheek_r": [(0.0, 0.25), (0.0, 0.30)],
+        "cheek_l": [(0.0, 0.30), (0.0, 0.25)],
+        "lip_upper": [(0.0, 0.12), (0.0, 0.08), (0.0, 0.12)],
     },
     "frown": {
         "mouth_corners": [(0.1, -1.0), (0.0, 0.0), (-0.1, -1.0)],
@@ -110,7 +110,8 @@ def region_stroke(session, region: str, offsets, stroke_id: int, t0: float = 0.0
     canvas = ch.setup.canvas(region)
     t = len(ch.setup.region(region).joints)
     driven = rest_canvas_points(session, region) + _resample(offsets, t)
-    return canvas_stroke(ch.name, canvas.name, driven, stroke_id, t0)
+    ends = t == 2 and list(session.regions[region].drive) == [0, 2]
+    return canvas_stroke(ch.name, canvas.name, driven, stroke_id, t0, ends)
 
 
 def expression_strokes(session, expression: dict, t0: float = 0.0) -> list:

@@ -119,7 +119,11 @@ def load_setup_file(path, joint_names=None) -> tuple:
         if "displacement" not in r:
             raise CharacterFileError(path, "missing (3 numbers >= 0: the default d)", f + ".displacement")
         d = _vec(path, r["displacement"], f + ".displacement", nonneg=True)
-        regions.append(Region(rname, tuple(joints), d))
+        ends = r.get("ends", False)
+        if not isinstance(ends, bool) or (ends and len(joints) != 2):
+            raise CharacterFileError(path, f"expected true only for a region of two joints, got {ends!r:.20} "
+                                     f"with {len(joints)}", f + ".ends")
+        regions.append(Region(rname, tuple(joints), d, ends))
     rnames = {r.name for r in regions}
     canvases = []
     for k, c in enumerate(_list(path, doc.get("canvases", []), "canvases")):
@@ -372,16 +376,14 @@ GLTF_SUFFIXES = (".glb", ".gltf")
 
 
 def _metres_per_unit(path, doc: dict, mesh_path) -> float:
-    """The manifest's ``metres_per_unit``: glTF meshes are in metres (glTF 2.0: "the units for
-    all linear distances are meters"), so 1; other meshes say it, 1 when left out."""
-    gltf = Path(mesh_path).suffix.lower() in GLTF_SUFFIXES
+    """The manifest's ``metres_per_unit``, 1 when left out (glTF meshes are in metres, glTF 2.0:
+    "the units for all linear distances are meters"; a file made at another scale -- the Lee
+    Perry-Smith scan is about 8.5 units tall -- says so here: ``character init --metres-per-unit``).
+    A glTF character is exported in its file's own units (its document is kept)."""
     value = doc.get("metres_per_unit", 1.0)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise CharacterFileError(path, f"expected a number > 0 (metres per mesh unit), got {value!r}",
                                  "metres_per_unit")
-    if gltf and value != 1:
-        raise CharacterFileError(path, f"a glTF mesh is in metres (glTF 2.0), so 1, not {value!r}; scale "
-                                 "the file itself to change its size", "metres_per_unit")
     return float(value)
 
 
@@ -412,7 +414,8 @@ def setup_to_dict(setup: Setup, layout: dict | None = None) -> dict:
     """The setup file's JSON object."""
     doc = {"format": SETUP_FORMAT, "version": VERSION, "name": setup.name,
            "regions": [{"name": r.name, "joints": list(r.joints),
-                        "displacement": [float(x) for x in r.displacement]} for r in setup.regions],
+                        "displacement": [float(x) for x in r.displacement],
+                        **({"ends": True} if r.ends else {})} for r in setup.regions],
            "canvases": [{"name": c.name, "region": c.region, "rect": [float(x) for x in c.rect],
                          "view": [float(x) for x in c.view], "up": [float(x) for x in c.up]}
                         for c in setup.canvases]}

@@ -159,8 +159,9 @@ def place_bones(base: BaseMesh, rig: dict, path="rig") -> dict:
 def _face_setup(scale: float, jaw_pivot=None) -> Setup:
     """The face setup; the jaw hinged about ``jaw_pivot`` (the jaw bone's head, where MakeHuman
     puts the temporomandibular joint), carrying the lower lip's bones."""
-    from .default_head.setup import REGIONS as DEFAULT_REGIONS, jaw_hinge
-    regions = tuple(Region(r, tuple(b for b, _ in bones), round_d(np.asarray(DEFAULT_REGIONS[r][1]) * scale))
+    from .default_head.setup import ENDS, REGIONS as DEFAULT_REGIONS, jaw_hinge
+    regions = tuple(Region(r, tuple(b for b, _ in bones), round_d(np.asarray(DEFAULT_REGIONS[r][1]) * scale),
+                           r in ENDS and len(bones) == 2)
                     for r, bones in FACE_REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0)) for c, (region, rect, view) in CANVASES.items())
     hinges = ()

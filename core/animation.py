@@ -277,17 +277,20 @@ def session_rest(session):
             q = mapping.normalise_in_box(m.rest, box)
             if like["surface"] == "billboard":
                 out["offset"] = [0.0, 0.0, 0.0]
-        out["edit_points"] = _complete(q, len(like["edit_points"])).tolist()
+        out["edit_points"] = _complete(q, len(like["edit_points"]), ends=list(m.drive) == [0, 2]).tolist()
         return out
 
     return rest
 
 
-def _complete(q: np.ndarray, n: int) -> np.ndarray:
-    """(n, dim) edit points whose driving points (eq. 1's choice) are the t points ``q``."""
+def _complete(q: np.ndarray, n: int, ends: bool = False) -> np.ndarray:
+    """(n, dim) edit points whose driving points (eq. 1's choice; ``ends``: a two-joint region
+    on the first and last, ``core.character.Region.ends``) are the t points ``q``."""
     t = len(q)
     if t == n:
         return q.copy()
+    if t == 2 and ends:
+        return q[0] + np.outer(np.arange(n) / (n - 1), q[1] - q[0])
     if t == 1:
         step = np.zeros(q.shape[1])
         step[0] = 0.25

@@ -104,12 +104,16 @@ class Region:
     """An ordered list of joints driven together by one stroke (paper §3).
 
     ``displacement`` is the default d (per axis, metres) that grows the region's rest box
-    into its deformation space B (§4.2).
+    into its deformation space B (§4.2). ``ends`` (two-joint regions only): the two joints sit
+    at the two ends of a feature (the mouth corners), so they follow a stroke's two ends --
+    the paper's rule gives a two-joint region the first and the middle edit point, which reads
+    a U drawn across the mouth as "left end, bottom" (``docs/method.md``).
     """
 
     name: str
     joints: tuple
     displacement: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ends: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "joints", tuple(str(j) for j in self.joints))
@@ -121,6 +125,9 @@ class Region:
         object.__setattr__(self, "displacement", d)
         if not self.joints:
             raise CharacterError(f"region {self.name!r}: has no joints")
+        if not isinstance(self.ends, bool) or (self.ends and len(self.joints) != 2):
+            raise CharacterError(f"region {self.name!r}.ends: true only for a region of two joints, "
+                                 f"got {self.ends!r} with {len(self.joints)}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -357,7 +364,7 @@ class Character:
         characters with the same setup hash."""
         h = hashlib.sha256()
         for r in self.setup.regions:
-            h.update(f"R{r.name}:{','.join(r.joints)};".encode())
+            h.update(f"R{r.name}:{','.join(r.joints)}{':ends' if r.ends else ''};".encode())
         for c in self.setup.canvases:
             h.update(f"C{c.name}:{c.region}:{c.rect}:{c.view.round(6).tolist()};".encode())
         return h.hexdigest()

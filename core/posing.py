@@ -73,6 +73,8 @@ class SessionOptions:
         (``core/reach.py``), so no stroke can fold or tear the skinned mesh.
     hinges : the setup's hinge joints turn on their arcs (``core/hinge.py``); off, they
         translate like every other joint (the paper's method).
+    region_ends : the setup's ``ends`` regions (two joints at a feature's two ends) follow the
+        stroke's two ends; off, the paper's first and middle edit points.
     """
 
     reorient: bool = True
@@ -84,11 +86,13 @@ class SessionOptions:
     two_joint_ends: bool = False
     reach: bool = True
     hinges: bool = True
+    region_ends: bool = True
 
 
 #: The paper's method as written (``--paper``): eq. 1's edit points followed as drawn (no
-#: re-orientation), the map M, no reach limits, hinge joints translated like any other.
-PAPER = SessionOptions(reorient=False, reach=False, hinges=False)
+#: re-orientation), the map M, no reach limits, hinge joints translated like any other, every
+#: two-joint region on the first and middle edit points.
+PAPER = SessionOptions(reorient=False, reach=False, hinges=False, region_ends=False)
 
 
 #: Per character: the regions' reach limits (load-time data, shared by its sessions).
@@ -166,14 +170,16 @@ class PosingSession:
         self.scale = self.caster.scale
         rest = character.rig.rest_positions
         self._rest = rest.copy()
-        self._near = -self.scale * 2.0
+        # a depth along any canvas's view in front of the whole mesh, wherever the mesh sits
+        reach_out = float(np.sqrt((np.asarray(character.vertices) ** 2).sum(axis=1).max())) if len(character.vertices) else 0.0
+        self._near = min(-self.scale * 2.0, -(reach_out + self.scale))
         self.regions = {}
         for i, r in enumerate(character.setup.regions):
             idx = character.region_joint_indices(r.name)
             self.regions[r.name] = RegionModel(
                 name=r.name, order=i, joints=idx, rest=rest[idx],
                 box=mapping.rest_box(rest[idx]), default_d=np.array(r.displacement, dtype=np.float64),
-                two_joint_ends=self.options.two_joint_ends)
+                two_joint_ends=self.options.two_joint_ends or (r.ends and self.options.region_ends))
         self._region_of_joint = np.full(len(rest), -1, dtype=np.int64)
         self._region_names = list(self.regions)
         for i, m in enumerate(self.regions.values()):

@@ -44,8 +44,8 @@ def stroke_for(session: PosingSession, region: str, targets: dict, stroke_id: in
     idx = ch.region_joint_indices(region)
     wanted = ch.rig.rest_positions[idx] + np.array([targets.get(j, (0, 0, 0)) for j in reg.joints], float)
     driven = (frame.to_frame(wanted)[:, :2] - f) / a              # canvas (x, y) of each joint
-
-    return canvas_stroke(ch.name, canvas.name, driven, stroke_id, t0)
+    ends = len(idx) == 2 and list(session.regions[region].drive) == [0, 2]
+    return canvas_stroke(ch.name, canvas.name, driven, stroke_id, t0, ends)
 
 
 def example_session(character, expression=None, options=None) -> PosingSession:

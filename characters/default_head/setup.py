@@ -72,9 +72,14 @@ def jaw_hinge(pivot, joint: str = "jaw", carries=JAW_CARRIES) -> Hinge:
     return Hinge(joint, pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), tuple(carries))
 
 
+#: Regions whose two joints sit at the two ends of a feature: they follow a stroke's two ends
+#: (``core.character.Region.ends``), so a U drawn across the mouth lifts both corners.
+ENDS = ("mouth_corners",)
+
+
 def default_setup() -> Setup:
     """The setup shared by every character built on the default 29-joint face rig."""
-    regions = tuple(Region(name, joints, d) for name, (joints, d) in REGIONS.items())
+    regions = tuple(Region(name, joints, d, name in ENDS) for name, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(name, region, rect, view, (0.0, 1.0, 0.0))
                      for name, (region, rect, view) in CANVASES.items())
     return Setup(SETUP_NAME, regions, canvases, (jaw_hinge(JAW_PIVOT),))
