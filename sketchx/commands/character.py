@@ -47,8 +47,8 @@ def add_arguments(parser) -> None:
     i.add_argument("--name", "-n", help="character name (default: the mesh file's stem)")
     i.add_argument("--force", "-f", action="store_true", help="overwrite existing files")
     i.add_argument("--metres-per-unit", type=float, default=None, metavar="M",
-                   help="length of one mesh unit in metres (glTF: always 1; OBJ, PLY, ...: guessed "
-                        "from the mesh's height when not given)")
+                   help="length of one mesh unit in metres (glTF: 1 unless given, for a file made at "
+                        "another scale; OBJ, PLY, ...: guessed from the mesh's height when not given)")
 
 
 def run(args) -> int:
@@ -193,12 +193,12 @@ def _units(mesh, vertices, given):
     from sketchx.errors import CliError
     if given is not None and not given > 0:
         raise CliError(f"--metres-per-unit: expected a number > 0, got {given}")
-    if mesh.suffix.lower() in GLTF_SUFFIXES:
-        if given not in (None, 1.0):
-            raise CliError(f"--metres-per-unit {given:g}: a glTF file is in metres (glTF 2.0), so 1")
-        return 1.0, "glTF: metres"
     if given is not None:
+        if mesh.suffix.lower() in GLTF_SUFFIXES and given != 1.0:
+            return float(given), "given: the file's units are not the metres glTF 2.0 says"
         return float(given), "given"
+    if mesh.suffix.lower() in GLTF_SUFFIXES:
+        return 1.0, "glTF: metres"
     mpu, why = guess_metres_per_unit(vertices)
     return mpu, f"guessed: {why}; give --metres-per-unit to set it"
 

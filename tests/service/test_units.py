@@ -31,9 +31,11 @@ def test_gltf_is_metres_and_an_obj_is_given_or_guessed(tmp_path, lee_perry_smith
     doc = json.loads((tmp_path / "g" / "lps.character.json").read_text())
     assert doc["metres_per_unit"] == 1.0
     assert load_character(tmp_path / "g" / "lps.character.json").metres_per_unit == 1.0
-    assert main(["character", "init", str(lee_perry_smith_path), "--out", str(tmp_path / "g2"),
-                 "--metres-per-unit", "0.03"]) == 2
-    assert "a glTF file is in metres" in capsys.readouterr().err
+    # the scan is about 8.5 units tall: its file is not in the metres glTF says, and init is told so
+    assert main(["character", "init", str(lee_perry_smith_path), "--out", str(tmp_path / "g2"), "--name", "lps",
+                 "--metres-per-unit", "0.027"]) == 0
+    assert "0.027 m per unit (given: the file's units are not the metres glTF 2.0 says)" in capsys.readouterr().out
+    assert load_character(tmp_path / "g2" / "lps.character.json").metres_per_unit == 0.027
 
     assert main(["character", "init", str(lps_obj), "--out", str(tmp_path / "o"), "--name", "lps"]) == 0
     out = capsys.readouterr().out
