@@ -454,6 +454,12 @@ class PosingSession:
             return p
         p = np.array(p, dtype=np.float64)
         for i, h in hinges:
+            if self._limits:                 # a turn held back by the measured limits is noted
+                theta = h.angle_of(p[i])
+                lo, hi = h.limits
+                held = hi / theta if theta > hi else lo / theta if theta < lo else 1.0
+                if held < 1.0:
+                    self.limited[m.name] = min(held, self.limited.get(m.name, 1.0))
             h.place_row(p, i)
         return p
 
