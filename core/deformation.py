@@ -19,8 +19,10 @@ import numpy as np
 def mesh_edges(faces) -> np.ndarray:
     """(E, 2) int64: the unique undirected edges of a triangle list, each (low, high)."""
     f = np.asarray(faces, dtype=np.int64)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    n = int(e.max()) + 1 if len(e) else 1
+    key = np.unique(e[:, 0] * n + e[:, 1])          # (low, high) in lexicographic order
+    e = np.column_stack([key // n, key % n])
     return e[e[:, 0] != e[:, 1]]
 
 

@@ -28,9 +28,11 @@ def reach_limit(pos, rest, joint_reach, allowed, reach, out):
     limit is broken, the limited positions go to ``out`` (t, 3). Returns the factor by which
     the displacement was scaled (1.0: within the limits, ``out`` untouched).
 
-    ``joint_reach`` (t,) or empty (no spread limit); ``allowed`` (t - 1,) or empty (no
-    spacing limit); ``reach`` ρ_R (inf: none)."""
+    ``joint_reach`` (t,) or empty (no spread limit), or (t + 14,): then followed by the region's
+    directional reach (``core.reach.directional_reach``: radii +x +y +z -x -y -z, one factor per
+    octant); ``allowed`` (t - 1,) or empty (no spacing limit); ``reach`` ρ_R (inf: none)."""
     t = pos.shape[0]
+    directional = joint_reach.shape[0] == t + 14
     d = np.empty((t, 3))
     sx = 0.0
     sy = 0.0
@@ -85,6 +87,18 @@ def reach_limit(pos, rest, joint_reach, allowed, reach, out):
         if v > far:
             far = v
     far /= reach
+    if directional:
+        for k in range(t):
+            x = d[k, 0]
+            y = d[k, 1]
+            z = d[k, 2]
+            rx = joint_reach[t] if x > 0 else joint_reach[t + 3]
+            ry = joint_reach[t + 1] if y > 0 else joint_reach[t + 4]
+            rz = joint_reach[t + 2] if z > 0 else joint_reach[t + 5]
+            o = (4 if x > 0 else 0) + (2 if y > 0 else 0) + (1 if z > 0 else 0)
+            q = math.sqrt((x / rx) ** 2 + (y / ry) ** 2 + (z / rz) ** 2) / joint_reach[t + 6 + o]
+            if q > far:
+                far = q
     if far > 1.0:
         for k in range(t):
             d[k, 0] = d[k, 0] / far

@@ -124,10 +124,14 @@ def region_limits(character: Character) -> dict:
                                   [[j] for j in range(len(rest))])
         with np.errstate(divide="ignore"):
             joint_reach = np.where(own > 0, reach.REACH / own, np.inf)
-        for r, g, c in zip(character.setup.regions, groups, slopes):
+        measured = reach.measured_reach(character.vertices, character.faces, character.weights, groups)
+        for r, g, c, m in zip(character.setup.regions, groups, slopes, measured):
             g = character.region_joint_indices(r.name)
-            hit[r.name] = reach.RegionReach(rest[g], reach.REACH / c if c > 0 else np.inf,
-                                            joint_reach=joint_reach[g])
+            # the rigid reach: the slope bound in every direction, or further where the mesh,
+            # measured, holds the targets further in that direction (``reach.measured_reach``)
+            bound = reach.REACH / c if c > 0 else np.inf
+            hit[r.name] = reach.RegionReach(rest[g], np.inf, joint_reach=joint_reach[g],
+                                            directional=reach.directional_reach(np.maximum(m, bound)))
         _REACH[character] = hit
     return hit
 
@@ -208,8 +212,10 @@ class PosingSession:
                 axis = np.asarray(h.axis, dtype=np.float64) / np.linalg.norm(h.axis)
                 arm = rest[carried] - np.asarray(h.pivot, dtype=np.float64)
                 radius = np.linalg.norm(arm - np.outer(arm @ axis, axis), axis=1)
-                own = [self._limits[self._region_names[self._region_of_joint[k]]].reach
-                       if self._region_of_joint[k] >= 0 else np.inf for k in carried]
+                # each carried joint's own region's reach along the way the turn takes it
+                tangent = np.cross(axis, arm)
+                own = [self._limits[self._region_names[self._region_of_joint[k]]].radius_along(u)
+                       if self._region_of_joint[k] >= 0 else np.inf for k, u in zip(carried, tangent)]
                 carried_reach = np.maximum(own, max(abs(limits[0]), abs(limits[1])) * radius)
             model = HingeModel(j, rest[j], h.pivot, h.axis, limits, carried,
                                np.inf, rest[carried], carried_reach)

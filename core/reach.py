@@ -68,6 +68,98 @@ P_STRETCH = 1.8
 SHARE = 0.00025
 
 
+#: The directions a region's rigid move is measured along: the axes, then the cube's diagonals.
+DIRECTIONS = np.concatenate([np.vstack([np.eye(3), -np.eye(3)]),
+                             np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)],
+                                      dtype=np.float64) / np.sqrt(3.0)])
+#: Numbers of a directional reach: 6 radii (+x, +y, +z, −x, −y, −z), then one factor per
+#: octant (index 4·(x > 0) + 2·(y > 0) + (z > 0), the order of ``DIRECTIONS[6:]``).
+DIRECTIONAL = 14
+
+
+def _edge_limits(v, a, u, k):
+    """(E,) the first distance s > 0 at which an edge (rest vectors ``v`` (E, 3)) whose ends'
+    weights differ by ``a`` (E,) stretches to ``k`` or shrinks to ``1/k`` when the weight moves
+    by s along the unit ``u`` (inf: never): |v + s a u| = k |v| or |v| / k, solved exactly."""
+    L2 = np.einsum("ij,ij->i", v, v)
+    b = a * (v @ u)
+    a2 = a * a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        grow = (-b + np.sqrt(b * b + a2 * L2 * (k * k - 1.0))) / a2
+        disc = b * b - a2 * L2 * (1.0 - 1.0 / (k * k))
+        shrink = np.where((b < 0) & (disc >= 0), (-b - np.sqrt(np.maximum(disc, 0.0))) / a2, np.inf)
+    return np.where(a2 > 0, np.minimum(grow, shrink), np.inf)
+
+
+def measured_reach(vertices, faces, weights, groups, *, max_stretch: float = MAX_STRETCH,
+                   p_stretch: float = P_STRETCH, share: float = SHARE) -> np.ndarray:
+    """(G, 14) how far each group of joints (summed weights) may move rigidly along each of
+    :data:`DIRECTIONS` before the skinned mesh breaks the targets above: an edge past
+    ``max_stretch``, more than ``share`` of the edges past ``p_stretch``, a triangle flipped.
+    Exact for a rigid move: an edge's vector is ``v + s·Δw·u`` and a triangle's normal changes
+    linearly in s, so every threshold is a root in closed form. Parameters as
+    :func:`weight_slopes`."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    e = mesh_edges(f)
+    ev = v[e[:, 1]] - v[e[:, 0]]
+    keep = np.einsum("ij,ij->i", ev, ev) > 0
+    e, ev = e[keep], ev[keep]
+    e1, e2 = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+    n0 = np.cross(e1, e2)
+    n2 = np.einsum("ij,ij->i", n0, n0)
+    real = n2 > 1e-12 * max(float(n2.max()), 1e-300) if len(n2) else n2 > 0
+    w = scipy.sparse.csc_matrix(weights)
+    budget = int(share * len(e))
+    out = np.full((len(groups), len(DIRECTIONS)), np.inf)
+    for k, g in enumerate(groups):
+        col = np.asarray(w[:, np.asarray(g)].sum(axis=1)).reshape(-1)
+        a = col[e[:, 1]] - col[e[:, 0]]
+        moving = a != 0
+        ev_m, a_m = ev[moving], a[moving]
+        a1, a2 = col[f[:, 1]] - col[f[:, 0]], col[f[:, 2]] - col[f[:, 0]]
+        turned = real & ((a1 != 0) | (a2 != 0))        # only these triangles can flip
+        fa1, fa2, fe1, fe2, fn0, fn2 = a1[turned], a2[turned], e1[turned], e2[turned], n0[turned], n2[turned]
+        for d, u in enumerate(DIRECTIONS):
+            s_max = _edge_limits(ev_m, a_m, u, max_stretch)
+            s_p = _edge_limits(ev_m, a_m, u, p_stretch)
+            best = float(s_max.min()) if len(s_max) else np.inf
+            if len(s_p) > budget:
+                best = min(best, float(np.partition(s_p, budget)[budget]))
+            # n(s) . n0 = |n0|^2 + s c: a flip at s = -|n0|^2 / c where c < 0
+            c = np.einsum("ij,ij->i", fa2[:, None] * np.cross(fe1, u) + fa1[:, None] * np.cross(u, fe2), fn0)
+            with np.errstate(divide="ignore"):
+                flip = np.where(c < 0, -fn2 / c, np.inf)
+            out[k, d] = min(best, float(flip.min()) if len(flip) else np.inf)
+    return out
+
+
+def directional_reach(per_direction) -> np.ndarray:
+    """(14,) a region's reach in every direction from a row of :func:`measured_reach`: a
+    displacement m is within it when ``sqrt(sum_i (m_i / r_i)^2) <= c_o``, r_i the radius on
+    m's side of axis i and c_o the factor of m's octant -- 1, or less where the octant's
+    diagonal reaches less than the ellipsoid through the six radii."""
+    m = np.asarray(per_direction, dtype=np.float64)
+    r = np.maximum(m[:6], 1e-300)
+    out = np.empty(DIRECTIONAL)
+    out[:6] = r
+    for o, u in enumerate(DIRECTIONS[6:]):
+        radii = np.where(u > 0, r[:3], r[3:6])
+        rho = 1.0 / np.sqrt(np.sum((u / radii) ** 2))
+        out[6 + o] = min(1.0, m[6 + o] / rho) if np.isfinite(rho) and rho > 0 else 1.0
+    return out
+
+
+def radius_along(directional, u) -> float:
+    """How far a :func:`directional_reach` lets a region move rigidly along ``u``."""
+    u = np.asarray(u, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    d = np.asarray(directional, dtype=np.float64)
+    radii = np.where(u > 0, d[:3], d[3:6])
+    o = 4 * int(u[0] > 0) + 2 * int(u[1] > 0) + int(u[2] > 0)
+    return float(d[6 + o] / np.sqrt(np.sum((u / radii) ** 2)))
+
+
 def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_stretch: float = MAX_STRETCH,
                 p_stretch: float = P_STRETCH, share: float = SHARE, steps: int = 24) -> tuple:
     """(lo, hi) radians: how far a hinge may turn its joints ``group`` (summed weights, turned
@@ -79,18 +171,19 @@ def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_str
     from .quaternion import from_axis_angle, to_matrix
 
     v = np.asarray(vertices, dtype=np.float64)
-    gauge = MeshGauge(v, faces)
+    f = np.asarray(faces, dtype=np.int64)
+    budget = int(share * len(MeshGauge(v, f).edges))
     w = np.asarray(scipy.sparse.csc_matrix(weights)[:, np.asarray(group)].sum(axis=1)).reshape(-1)
-    moving = np.flatnonzero(w > 0)
-    arm = v[moving] - np.asarray(pivot, dtype=np.float64)
+    near = f[(w[f] > 0).any(axis=1)]               # the triangles the turn can change
+    used = np.unique(near)
+    gauge = MeshGauge(v[used], np.searchsorted(used, near))
+    vu, wu = v[used], w[used]
+    arm = vu - np.asarray(pivot, dtype=np.float64)
     a = np.asarray(axis, dtype=np.float64)
-    budget = int(share * len(gauge.edges))
 
     def holds(theta):
         m = to_matrix(from_axis_angle(a, theta)) - np.eye(3)
-        out = v.copy()
-        out[moving] += w[moving, None] * (arm @ m.T)
-        d = gauge.measure(out)
+        d = gauge.measure(vu + wu[:, None] * (arm @ m.T))
         return d.flips == 0 and d.max_stretch <= max_stretch and int((d.stretch > p_stretch).sum()) <= budget
 
     def furthest(end):
@@ -114,11 +207,16 @@ class RegionReach:
     reach : float, ρ_R (inf: no reach limit)
     spacing : float, SPACING
     joint_reach : (t,) each joint's spread limit, or None
+    directional : (14,) :func:`directional_reach` or None: the region's rigid reach in each
+        direction (``reach`` then bounds it too)
     """
 
-    def __init__(self, rest, reach: float, spacing: float = SPACING, joint_reach=None):
+    def __init__(self, rest, reach: float, spacing: float = SPACING, joint_reach=None, directional=None):
         self.rest = np.asarray(rest, dtype=np.float64)
         self.reach = float(reach)
+        self.directional = None if directional is None else np.asarray(directional, dtype=np.float64)
+        if joint_reach is None and self.directional is not None:
+            joint_reach = np.full(len(self.rest), np.inf)
         self.joint_reach = None if joint_reach is None else np.asarray(joint_reach, dtype=np.float64)
         gap = np.linalg.norm(np.diff(self.rest, axis=0), axis=1)
         self.allowed = spacing * gap if len(gap) else None      # (t-1,) per neighbour pair
@@ -126,8 +224,11 @@ class RegionReach:
             self.allowed = np.where(self.allowed > 0, self.allowed, np.inf)
         # the same as arrays for the compiled limit (empty: no such limit)
         self.rest = np.ascontiguousarray(self.rest)
+        # the directional reach rides behind the joints' spread limits (``kernels.reach_limit``)
         self.joint_reach_array = np.ascontiguousarray(
-            np.zeros(0) if self.joint_reach is None else self.joint_reach, dtype=np.float64)
+            np.zeros(0) if self.joint_reach is None else
+            self.joint_reach if self.directional is None else
+            np.concatenate([self.joint_reach, self.directional]), dtype=np.float64)
         self.allowed_array = np.ascontiguousarray(
             np.zeros(0) if self.allowed is None else self.allowed, dtype=np.float64)
 
@@ -153,6 +254,12 @@ class RegionReach:
         if factor == 1.0:
             return positions, 1.0
         return np.array(out, dtype=np.float64), factor
+
+    def radius_along(self, u) -> float:
+        """How far the region may move rigidly along ``u``."""
+        if self.directional is None:
+            return self.reach
+        return min(self.reach, radius_along(self.directional, u))
 
 
 def _rows(positions):

@@ -61,10 +61,48 @@ def test_the_start_of_a_stroke_never_folds_the_default_head(default_character):
 
 def test_reach_comes_from_the_weights(default_character):
     s = PosingSession(default_character)
-    reach = {name: lim.reach for name, lim in s._limits.items() if name != "jaw"}
-    assert all(0 < r < default_character.scale for r in reach.values())
-    assert reach["cheek_l"] > reach["lid_l"]      # wide soft cheeks, tight lids
-    assert s._limits["jaw"].reach == np.inf       # the hinge's turn is measured instead
+    down = {name: lim.radius_along([0, -1, 0]) for name, lim in s._limits.items() if name != "jaw"}
+    assert all(0 < r < default_character.scale for r in down.values())
+    assert down["cheek_l"] > down["lid_l"]        # wide soft cheeks, tight lids
+    assert s._limits["jaw"].radius_along([0, -1, 0]) == np.inf   # the hinge's turn is measured instead
+
+
+def test_measured_reach_is_where_the_skin_meets_the_targets(default_character):
+    """A region moved rigidly to its measured reach along a direction keeps the targets; a
+    little further it breaks one (the threshold is exact, not a bound)."""
+    ch = default_character
+    gauge = MeshGauge(ch.vertices, ch.faces)
+    g = ch.region_joint_indices("brow_l")
+    per_dir = reach.measured_reach(ch.vertices, ch.faces, ch.weights, [g])[0]
+    budget = int(reach.SHARE * len(gauge.edges))
+    for d in (1, 4):                                   # up and down
+        u = reach.DIRECTIONS[d]
+        for s, ok in ((0.999 * per_dir[d], True), (1.01 * per_dir[d], False)):
+            p = ch.rig.rest_positions.copy()
+            p[g] += s * u
+            m = gauge.measure(skin(ch, p))
+            holds = (m.flips == 0 and m.max_stretch <= reach.MAX_STRETCH
+                     and int((m.stretch > reach.P_STRETCH).sum()) <= budget)
+            assert holds == ok, (d, s)
+
+
+def test_directional_reach_in_the_kernel():
+    """The compiled limit scales a displacement onto the per-octant ellipsoid of the six radii."""
+    per_dir = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0] + [100.0] * 8)
+    directional = reach.directional_reach(per_dir)
+    assert np.array_equal(directional[6:], np.ones(8))
+    lim = RegionReach(np.zeros((1, 3)), np.inf, directional=directional)
+    for u, r in (([0, 1, 0], 2.0), ([0, -1, 0], 5.0), ([-1, 0, 0], 4.0), ([0, 0, 1], 3.0)):
+        out, factor = lim.limit(10.0 * np.array([u], dtype=np.float64))
+        assert np.allclose(np.linalg.norm(out), r) and np.isclose(factor, r / 10.0)
+        assert np.isclose(lim.radius_along(u), r)
+    inside = np.array([[0.5, 0.9, 0.0]])
+    assert lim.limit(inside)[0] is inside
+    tight = reach.directional_reach(np.array([1.0] * 6 + [0.5] * 8))
+    assert np.allclose(tight[6:], 0.5)            # the diagonals reach half as far as the sphere
+    lim = RegionReach(np.zeros((1, 3)), np.inf, directional=tight)
+    out, _ = lim.limit(np.ones((1, 3)))
+    assert np.isclose(np.linalg.norm(out), 0.5)
 
 
 def test_a_hinge_turns_as_far_as_the_skinned_mesh_holds(default_character):
