@@ -55,3 +55,24 @@ def test_the_papers_rule_reads_the_same_u_as_left_end_bottom(default_character):
     pose, dr, dl = corners(PosingSession(default_character, PAPER), "U")
     assert dr[1] > 0 > dl[1]                 # one corner up, the other down to the U's bottom
     assert dl[0] < 0                         # and pulled in toward the middle
+
+
+def test_ends_round_trips_through_the_setup_file_and_bad_values_name_the_field(tmp_path, default_character):
+    import json
+
+    from characters import CharacterFileError
+    from characters.format import load_setup_file, setup_to_dict
+    doc = setup_to_dict(default_character.setup)
+    assert [r.get("ends", False) for r in doc["regions"]] == [r.name == "mouth_corners" for r in
+                                                              default_character.setup.regions]
+    path = tmp_path / "face.setup.json"
+    path.write_text(json.dumps(doc))
+    setup = load_setup_file(path)[0]
+    assert [r.ends for r in setup.regions] == [r.ends for r in default_character.setup.regions]
+    for k, bad in ((0, True), (9, "yes")):                       # brow_r has 3 joints; a string
+        d = json.loads(json.dumps(doc))
+        d["regions"][k]["ends"] = bad
+        path.write_text(json.dumps(d))
+        with pytest.raises(CharacterFileError) as e:
+            load_setup_file(path)
+        assert e.value.field == f"regions[{k}].ends"
