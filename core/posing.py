@@ -73,6 +73,8 @@ class SessionOptions:
         (``core/reach.py``), so no stroke can fold or tear the skinned mesh.
     hinges : the setup's hinge joints turn on their arcs (``core/hinge.py``); off, they
         translate like every other joint (the paper's method).
+    region_ends : the setup's ``ends`` regions (two joints at a feature's two ends) follow the
+        stroke's two ends; off, the paper's first and middle edit points.
     """
 
     reorient: bool = True
@@ -84,6 +86,13 @@ class SessionOptions:
     two_joint_ends: bool = False
     reach: bool = True
     hinges: bool = True
+    region_ends: bool = True
+
+
+#: The paper's method as written (``--paper``): eq. 1's edit points followed as drawn (no
+#: re-orientation), the map M, no reach limits, hinge joints translated like any other, every
+#: two-joint region on the first and middle edit points.
+PAPER = SessionOptions(reorient=False, reach=False, hinges=False, region_ends=False)
 
 
 #: Per character: the regions' reach limits (load-time data, shared by its sessions).
@@ -115,11 +124,34 @@ def region_limits(character: Character) -> dict:
                                   [[j] for j in range(len(rest))])
         with np.errstate(divide="ignore"):
             joint_reach = np.where(own > 0, reach.REACH / own, np.inf)
-        for r, g, c in zip(character.setup.regions, groups, slopes):
+        measured = reach.measured_reach(character.vertices, character.faces, character.weights, groups)
+        for r, g, c, m in zip(character.setup.regions, groups, slopes, measured):
             g = character.region_joint_indices(r.name)
-            hit[r.name] = reach.RegionReach(rest[g], reach.REACH / c if c > 0 else np.inf,
-                                            joint_reach=joint_reach[g])
+            # the rigid reach: the slope bound in every direction, or further where the mesh,
+            # measured, holds the targets further in that direction (``reach.measured_reach``)
+            bound = reach.REACH / c if c > 0 else np.inf
+            hit[r.name] = reach.RegionReach(rest[g], np.inf, joint_reach=joint_reach[g],
+                                            directional=reach.directional_reach(np.maximum(m, bound)))
         _REACH[character] = hit
+    return hit
+
+
+#: Per character: each hinge's turn within the deformation targets (load-time data).
+_TURNS = weakref.WeakKeyDictionary()
+
+
+def hinge_turn_limits(character: Character) -> list:
+    """[(lo, hi) radians] per hinge of the setup: its limits, narrowed to the turn the skinned
+    mesh holds within the targets (``core.reach.hinge_reach``; the joint and the joints it
+    carries turned together). Computed once per character."""
+    hit = _TURNS.get(character)
+    if hit is None:
+        hit = []
+        for h in character.setup.hinges:
+            group = [character.rig.index(h.joint)] + [character.rig.index(k) for k in h.carries]
+            hit.append(reach.hinge_reach(character.vertices, character.faces, character.weights, group,
+                                         h.pivot, h.axis, h.limits))
+        _TURNS[character] = hit
     return hit
 
 
@@ -142,14 +174,16 @@ class PosingSession:
         self.scale = self.caster.scale
         rest = character.rig.rest_positions
         self._rest = rest.copy()
-        self._near = -self.scale * 2.0
+        # a depth along any canvas's view in front of the whole mesh, wherever the mesh sits
+        reach_out = float(np.sqrt((np.asarray(character.vertices) ** 2).sum(axis=1).max())) if len(character.vertices) else 0.0
+        self._near = min(-self.scale * 2.0, -(reach_out + self.scale))
         self.regions = {}
         for i, r in enumerate(character.setup.regions):
             idx = character.region_joint_indices(r.name)
             self.regions[r.name] = RegionModel(
                 name=r.name, order=i, joints=idx, rest=rest[idx],
                 box=mapping.rest_box(rest[idx]), default_d=np.array(r.displacement, dtype=np.float64),
-                two_joint_ends=self.options.two_joint_ends)
+                two_joint_ends=self.options.two_joint_ends or (r.ends and self.options.region_ends))
         self._region_of_joint = np.full(len(rest), -1, dtype=np.int64)
         self._region_names = list(self.regions)
         for i, m in enumerate(self.regions.values()):
@@ -157,19 +191,34 @@ class PosingSession:
         self._frames = {}
         for c in character.setup.canvases:
             self._frames[c.name] = mapping.CanvasFrame(c.view, c.up)
-        self._limits = region_limits(character) if self.options.reach else {}
+        self._limits = dict(region_limits(character)) if self.options.reach else {}
         #: Hinges: all of them (rig order of declaration) and, per region, (index in region, model).
         self.hinges = []
         self._region_hinges = {}
-        for h in (character.setup.hinges if self.options.hinges else ()):
+        turns = hinge_turn_limits(character) if self.options.hinges and self._limits else ()
+        for i, h in enumerate(character.setup.hinges if self.options.hinges else ()):
             j = character.rig.index(h.joint)
             region = next(r.name for r in character.setup.regions if h.joint in r.joints)
-            lim = self._limits.get(region)
             carried = [character.rig.index(k) for k in h.carries]
-            carried_reach = [self._limits[self.regions[self._region_names[self._region_of_joint[k]]].name].reach
-                             if self._limits and self._region_of_joint[k] >= 0 else np.inf for k in carried]
-            model = HingeModel(j, rest[j], h.pivot, h.axis, h.limits, carried,
-                               lim.reach if lim is not None else np.inf, rest[carried], carried_reach)
+            limits, carried_reach = h.limits, None
+            if self._limits:
+                # the turn is measured on the mesh (the carried joints riding along), so the
+                # region's translation reach does not hold the hinge's target back; a carried
+                # joint may ride as far as the measured turn takes it, less what its own
+                # region's stroke used of that region's reach (one budget for both moves)
+                limits = turns[i]
+                lim = self._limits[region]
+                self._limits[region] = reach.RegionReach(lim.rest, np.inf, joint_reach=lim.joint_reach)
+                axis = np.asarray(h.axis, dtype=np.float64) / np.linalg.norm(h.axis)
+                arm = rest[carried] - np.asarray(h.pivot, dtype=np.float64)
+                radius = np.linalg.norm(arm - np.outer(arm @ axis, axis), axis=1)
+                # each carried joint's own region's reach along the way the turn takes it
+                tangent = np.cross(axis, arm)
+                own = [self._limits[self._region_names[self._region_of_joint[k]]].radius_along(u)
+                       if self._region_of_joint[k] >= 0 else np.inf for k, u in zip(carried, tangent)]
+                carried_reach = np.maximum(own, max(abs(limits[0]), abs(limits[1])) * radius)
+            model = HingeModel(j, rest[j], h.pivot, h.axis, limits, carried,
+                               np.inf, rest[carried], carried_reach)
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
@@ -411,6 +460,12 @@ class PosingSession:
             return p
         p = np.array(p, dtype=np.float64)
         for i, h in hinges:
+            if self._limits:                 # a turn held back by the measured limits is noted
+                theta = h.angle_of(p[i])
+                lo, hi = h.limits
+                held = hi / theta if theta > hi else lo / theta if theta < lo else 1.0
+                if held < 1.0:
+                    self.limited[m.name] = min(held, self.limited.get(m.name, 1.0))
             h.place_row(p, i)
         return p
 
