@@ -61,8 +61,6 @@ ALLOWED = {
     ("core.skinning", "skin_matrices"): "general LBS by world-from-rest matrices: the reference skin() is held "
                                         "to, the form the studio page's skinMatrices computes",
     ("core.skinning", "pose_matrices"): "a pose's world-from-rest matrices, the reference of skin() and the page",
-    ("core.quaternion", "from_axis_angle"): "the readable rotation about an axis (the hinge's compiled copy: "
-                                            "kernels._hinge_quaternion); tests build rotations with it",
     ("core.camera", "look_at"): "the camera a client sends (the page's math3d.js lookAt), the tests' cameras; "
                                 "revisit with item 3 (issue 21 is changing the page)",
     ("core.camera", "perspective"): "the projection a client sends (the page's math3d.js perspective), the "
@@ -70,9 +68,8 @@ ALLOWED = {
     # being changed by another issue: revisit after merge
     ("core.reach", "RegionReach.within"): "revisit after merge: issue 24 is changing the reach limits",
     ("service.bridges.vmc", "from_unity"): "revisit after merge: the bridges are being changed (issue 22)",
-    ("core.deformation", "MeshGauge"): "the deformation gauge of tests/characters/test_deformation.py and "
-                                       "benchmarks/bench_deformation.py; revisit after merge (issue 24)",
-    ("core.deformation", "MeshGauge.measure"): "the deformation gauge's one call; revisit after merge (issue 24)",
+    ("characters.expressions", "expression_range"): "the range gauge (mm per expression at an adult's size) of "
+                                                    "benchmarks/bench_deformation.py and the gesture tests",
     ("characters.default_head.weights", "falloff_weights"): "benchmarks/bench_deformation.py's side-by-side with "
                                                             "version 1's weights; revisit after merge (issue 24)",
 }

@@ -76,7 +76,7 @@ def test_export_and_render_take_paper(tmp_path, default_character):
 
 
 def test_serve_and_demo_take_paper(capsys):
-    parser = build_parser()
+    parser = build_parser("serve")          # the CLI builds only the running command's options
     from sketchx.commands.serve import paper_session_factory
     args = parser.parse_args(["serve", "--paper"])
     factory = paper_session_factory(args)
