@@ -373,29 +373,33 @@ def glb_bytes(gltf: pygltflib.GLTF2) -> bytes:
 
 
 # --------------------------------------------------------------------------- from poses
-def pose_positions(character: Character, states, session=None) -> np.ndarray:
+def pose_positions(character: Character, states, session=None, stop=None) -> np.ndarray:
     """(F, J, 3) joint world positions of pose states applied to ``character`` (retargeting).
 
     Each state is applied from rest, so a region a state leaves out is at rest in that frame.
+    ``stop``: a callable asked before each frame; when it returns True the work ends with
+    :class:`InterruptedError` (a server whose client went away).
     """
     from core.posing import PosingSession
     session = session or PosingSession(character)
     out = []
     for state in states:
+        if stop is not None and stop():
+            raise InterruptedError(f"stopped after {len(out)} frames")
         session.reset()
         out.append(np.array(session.load_state(state).positions, dtype=np.float64))
     return np.stack(out) if out else np.zeros((0, len(character.rig), 3))
 
 
-def animation_positions(character: Character, animation, fps: float | None = None):
+def animation_positions(character: Character, animation, fps: float | None = None, stop=None):
     """``(times (F,), positions (F, J, 3))``: ``animation`` played on ``character`` at ``fps``.
 
     Regions at rest in a key interpolate to and from rest on this character
-    (:func:`core.animation.session_rest`).
+    (:func:`core.animation.session_rest`). ``stop``: as for :func:`pose_positions`.
     """
     from core.animation import session_rest
     from core.posing import PosingSession
     session = PosingSession(character)
     playing = animation.with_rest(session_rest(session))
     times = playing.frame_times(fps)
-    return times, pose_positions(character, [playing.state_at(t) for t in times], session)
+    return times, pose_positions(character, (playing.state_at(t) for t in times), session, stop)

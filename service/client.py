@@ -43,6 +43,13 @@ def _check_size(frames) -> None:
                              f"{HARD_MAX_MESSAGE} bytes (docs/protocol.md, limits)")
 
 
+#: ZMQ_MAXMSGSIZE of this client's DEALER (replies: ``keys`` of many keys, snapshots of big
+#: rigs) and SUB (pose frames) sockets, bytes per frame: a peer sending a larger frame is
+#: disconnected by libzmq before it is read (the next request times out; the SUB reconnects).
+MAX_REPLY = 64 * 1024 * 1024
+MAX_FRAME = 16 * 1024 * 1024
+
+
 def _endpoints(where) -> Endpoints:
     if isinstance(where, Endpoints):
         return where
@@ -83,8 +90,9 @@ class Client:
     counts events lost on the way in (``status.counters.events_lost``, ``docs/protocol.md``)."""
 
     def __init__(self, where=None, *, timeout: float = 2.0, context=None, curve=None,
-                 number_events: bool = True):
+                 number_events: bool = True, max_reply: int = MAX_REPLY, max_frame: int = MAX_FRAME):
         self.endpoints = _endpoints(where)
+        self.max_reply, self.max_frame = max_reply, max_frame
         self.number_events = number_events
         self._numbers = {}        # (character, source) -> the next n to send
         self.timeout = timeout
@@ -100,6 +108,7 @@ class Client:
         if self._dealer is None:
             s = self._socket(zmq.DEALER)
             s.setsockopt(zmq.LINGER, 0)
+            s.setsockopt(zmq.MAXMSGSIZE, self.max_reply)
             if self.curve is not None:
                 from .curve import HandshakeWatch
                 self._watch = HandshakeWatch(s)
@@ -123,6 +132,8 @@ class Client:
     def request(self, op: str, *, timeout: float | None = None, **fields) -> dict:
         """Send one request and wait for its reply (matched by ``id``).
 
+        One request is in flight per socket, so an error reply *without* an id -- the server
+        could not read the request's id: ``too_large``, ``malformed`` -- answers it, at once.
         Raises :class:`ServiceError` on an error reply and :class:`TimeoutError` when no reply
         came in time (the socket is then replaced, so a late reply cannot be mistaken); with
         CURVE, :class:`~service.errors.CurveRefused` (a ``TimeoutError``) as soon as the server
@@ -153,8 +164,11 @@ class Client:
                 self._drop_dealer()
                 raise TimeoutError(f"no reply to {op!r} from {self.endpoints.commands} within "
                                    f"{self.timeout if timeout is None else timeout:g} s")
-            body = Reply.decode(s.recv_multipart())
-            if body.get("id") != rid:
+            try:
+                body = Reply.decode(s.recv_multipart())
+            except ProtocolError:
+                continue  # not a reply of this protocol: wait for ours
+            if body.get("id") != rid and (body.get("id") is not None or body.get("ok")):
                 continue  # a late reply to an earlier request
             if not body["ok"]:
                 e = body.get("error") or {}
@@ -259,7 +273,8 @@ class Subscription:
     Counters: ``gaps`` (frames missed: sequence numbers skipped, e.g. dropped at the
     server's high-water mark), ``resyncs`` (snapshots taken after the first), ``conflated``
     (frames skipped on purpose in ``latest_only`` mode), ``stale`` (frames not newer than
-    the snapshot, dropped).
+    the snapshot, dropped), ``malformed`` (messages that failed ``decode_update``: a bad
+    header, ``units`` not a finite number > 0, joint data of the wrong size; dropped).
 
     With ``echoes=True`` it also subscribes to the characters' event echoes (topic
     ``event/``): :meth:`recv` returns each :class:`EventEcho` in arrival order, never
@@ -275,12 +290,13 @@ class Subscription:
         self.characters = set(characters) if characters else None
         self.latest_only = latest_only
         self.tracks: dict[str, _Track] = {}
-        self.gaps = self.resyncs = self.conflated = self.stale = 0
+        self.gaps = self.resyncs = self.conflated = self.stale = self.malformed = 0
         self._pending = collections.OrderedDict()
         self._echo_ids = itertools.count()
         s = client._socket(zmq.SUB)
         s.setsockopt(zmq.LINGER, 0)
         s.setsockopt(zmq.RCVHWM, rcvhwm)
+        s.setsockopt(zmq.MAXMSGSIZE, client.max_frame)
         for k, v in (sockopts or {}).items():
             s.setsockopt(k, v)
         everything = TOPIC_LOCAL_PREFIX if local else TOPIC_PREFIX
@@ -381,6 +397,7 @@ class Subscription:
         try:
             msg = decode_update(self.socket.recv_multipart(flags))
         except ProtocolError:
+            self.malformed += 1   # (counted, dropped: the stream goes on)
             return
         msg = self._accept(msg)
         if msg is None:

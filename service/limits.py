@@ -8,6 +8,9 @@
   (least recently seen peers are forgotten first), so extra envelope frames neither make a
   new bucket nor grow the table.
 - :class:`Cap` is a small bounded "most recently used" map (per-source tables of a character).
+- :func:`key_time_problem` / :func:`pose_name_problem`: values the server refuses where they
+  enter (a key off the timeline, a pose name no library file can hold); the studio's gateway
+  checks pages' commands with the same two.
 
 ``docs/protocol.md`` (*Limits and protection*) lists every limit and its rejection code.
 """
@@ -78,3 +81,32 @@ class Cap(collections.OrderedDict):
         self.move_to_end(key)
         while len(self) > self.limit:
             self.popitem(last=False)
+
+
+# ----------------------------------------------------------------------------- values
+#: The timeline: a key is set at a time in [0, MAX_KEY_TIME] seconds (``set_key``).
+MAX_KEY_TIME = 600.0
+#: Longest file name (bytes) a saved pose may need: NAME_MAX of Linux, macOS and Windows.
+MAX_FILE_NAME = 255
+
+
+def key_time_problem(t) -> str | None:
+    """Why ``t`` is not a key time on the timeline, or None (a finite number, 0..MAX_KEY_TIME)."""
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0.0 <= t <= MAX_KEY_TIME:
+        return f"a key time is in 0..{MAX_KEY_TIME:g} s (the timeline), got {t!r:.40}"
+    return None
+
+
+def pose_name_problem(name) -> str | None:
+    """Why a saved pose could not be kept under ``name`` in a pose library (its file name,
+    ``characters.library.file_stem`` + ``.pose.json``, longer than :data:`MAX_FILE_NAME`
+    bytes), or None. Checked whether or not the server keeps a library, so that a pose saved
+    now is one a library can keep."""
+    from characters.library import POSE_SUFFIX, file_stem
+    if not isinstance(name, str) or not name:
+        return "expected a pose name"
+    n = len((file_stem(name) + POSE_SUFFIX).encode())
+    if n > MAX_FILE_NAME:
+        return (f"the name {name[:40]!r}... makes a file name of {n} bytes (at most {MAX_FILE_NAME}: "
+                "use a shorter name, or fewer characters outside A-Z a-z 0-9 _ - .)")
+    return None

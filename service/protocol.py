@@ -23,6 +23,7 @@ Every message class owns its framing: ``encode() -> frames`` / ``decode(frames)`
 """
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -106,6 +107,13 @@ def unpack(data, what: str = "message"):
     if (t is dict or t is list) and not _depth_ok(obj, MAX_DEPTH - 1):
         raise ProtocolError(what, f"nested deeper than {MAX_DEPTH} levels")
     return obj
+
+
+def within_depth(obj, depth: int = MAX_DEPTH) -> bool:
+    """Whether maps/arrays (dicts/lists) nest at most ``depth`` levels in ``obj`` (``obj``
+    itself level 1): the rule of :func:`unpack`, for messages decoded elsewhere (JSON)."""
+    t = type(obj)
+    return not (t is dict or t is list) or _depth_ok(obj, depth - 1)
 
 
 def _depth_ok(obj, left: int) -> bool:
@@ -416,7 +424,7 @@ def decode_update(frames):
             if type(n) is not int or len(data) != n * 4 * width:
                 raise ProtocolError("joint data", f"expected {4 * width} bytes per joint for {n!r:.20} "
                                     f"joints, got {len(data)}")
-            units = h.get("units", 1.0)
+            units = units_of(h, "header.units")
             if local:
                 return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
                                  None, np.ndarray((n, TRS_WIDTH), _F32, data), units)
@@ -430,6 +438,15 @@ def decode_update(frames):
         raise ProtocolError(f"header.{e.args[0] if isinstance(e, KeyError) else _bad_header_field(h)}",
                             "missing or wrong type") from None
     raise ProtocolError("header.type", f"unknown update type {kind!r:.40}")
+
+
+def units_of(m: dict, field: str) -> float:
+    """A header's or snapshot's ``units`` (metres per character unit; 1.0 when absent): a
+    finite number > 0, else :class:`ProtocolError` -- a subscriber scales every length by it."""
+    u = m.get("units", 1.0)
+    if (type(u) is float or type(u) is int) and math.isfinite(u) and u > 0:   # (a bool is not an int here)
+        return float(u)
+    raise ProtocolError(field, f"expected metres per character unit, a finite number > 0, got {u!r:.40}")
 
 
 #: The type of each field of a pose-socket header (what :func:`decode_update` builds from).
@@ -569,7 +586,7 @@ class Snapshot:
             if trs is not None:
                 trs = _f32_array(trs, (len(rig.joint_names), TRS_WIDTH), "snapshot.trs")
             return cls(m["character"], m["seq"], m["epoch"], rig, m["t"], pos, m.get("ts", 0.0), trs,
-                       m.get("units", 1.0))
+                       units_of(m, "snapshot.units"))
         except KeyError as e:
             raise ProtocolError(f"snapshot.{e.args[0]}", "missing") from None
 

@@ -42,7 +42,7 @@ from recordings.errors import RecordingError
 from . import protocol as P
 from .errors import ServiceError
 from .files import BoundedRecorder, FileAccess, Forbidden
-from .limits import Cap, RateLimiter, recv_bounded
+from .limits import Cap, RateLimiter, key_time_problem, pose_name_problem, recv_bounded
 from .losses import LossCount
 from .protocol import (DEFAULT_BASE, Endpoints, EventMessage, EventEcho, Heartbeat, PoseFrame, ProtocolError,  # noqa: F401
                        Reply, Request, RigChanged, RigDescription, Snapshot)
@@ -490,8 +490,13 @@ class PosingServer:
         return seq
 
     def _check_caps(self, slot, event) -> None:
-        """Per-character tables that commands grow are bounded (``limit``)."""
+        """Per-character tables that commands grow are bounded (``limit``); a key is on the
+        timeline and a pose name makes a file name (``invalid``, ``service.limits``)."""
         o, sess = self.options, slot.session
+        why = (key_time_problem(event.args["time"]) if event.command == "set_key" else
+               pose_name_problem(event.args["name"]) if event.command == "save_pose" else None)
+        if why is not None:
+            raise _Rejected("invalid", why, "time" if event.command != "save_pose" else "name")
         if event.command == "save_pose" and event.args["name"] not in sess.saved_poses \
                 and len(sess.saved_poses) >= o.max_poses:
             raise _Rejected("limit", f"{slot.name!r} has {o.max_poses} saved poses (the most); "

@@ -38,7 +38,6 @@ import logging
 import math
 import secrets
 import threading
-import urllib.parse
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
@@ -50,6 +49,10 @@ from devices.errors import BrowserEventError
 
 from ..client import Client, ServiceError
 from ..protocol import EventEcho, Heartbeat, PoseFrame, RigChanged
+from . import page_protocol
+from .guard import (CLOSE_TOO_SLOW, ConnectionGuard, GatewayLimits, GuardedSite, Outbox, origin_middleware,
+                    trusted_names)
+from .page_protocol import Refused as _Refused
 
 log = logging.getLogger("sketchx.studio")
 
@@ -58,20 +61,11 @@ DEFAULT_HTTP_PORT = 8765
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 #: Server requests the page may make through ``{"type": "request"}`` (read-only or session
 #: configuration). Pose changes are commands, which go through the events path.
-REQUEST_OPS = ("status", "snapshot", "state", "list_poses", "keys", "follow", "load_character")
+REQUEST_OPS = tuple(page_protocol.REQUEST_FIELDS)
 #: At most this many ``state`` messages per second per character.
 STATE_RATE = 30.0
-#: Messages queued per page before the oldest are dropped (poses are latest-only anyway).
+#: Events of a page awaiting their echo (the oldest are forgotten beyond it).
 MAX_QUEUED = 4096
-MAX_WS_MESSAGE = 1 << 20
-
-
-class _Refused(Exception):
-    """A page message the gateway refuses: becomes ``{"type": "error", field, message}``."""
-
-    def __init__(self, field, message, code="bad_request"):
-        self.field, self.message, self.code = field, message, code
-        super().__init__(message)
 
 
 def _jsonable(v):
@@ -98,11 +92,12 @@ def _event_key(d: dict) -> tuple:
 class _Page:
     """One WebSocket connection: its own source id (its clock, its stroke ids), its outbox."""
 
-    def __init__(self, ws, source: str):
-        self.ws, self.source = ws, source
+    def __init__(self, ws, source: str, limits: GatewayLimits = GatewayLimits(), transport=None):
+        self.ws, self.source, self.transport = ws, source, transport
         self.converter = PointerConverter(source)
+        self.contract = page_protocol.PageState()
         self.t = 0.0                                     # latest source time sent, seconds
-        self.out = collections.deque(maxlen=MAX_QUEUED)  # JSON texts, in order
+        self.out = Outbox(limits.max_queued_bytes)       # JSON texts, in order, bounded in bytes
         self.poses = {}                                  # character -> latest pose JSON text
         self.wake = asyncio.Event()
         self.expect = collections.deque(maxlen=MAX_QUEUED)  # (event key, id, last of its message)
@@ -110,8 +105,37 @@ class _Page:
         self.closed = False
 
     def send(self, msg) -> None:
-        self.out.append(msg if isinstance(msg, str) else _dumps(msg))
+        if self.closed:
+            return
+        if not self.out.append(msg if isinstance(msg, str) else _dumps(msg)):
+            self.too_slow()
         self.wake.set()
+
+    def too_slow(self) -> None:
+        """The page does not read what it is sent: close it (``CLOSE_TOO_SLOW``), at once."""
+        log.warning("studio gateway: page %s reads too slowly (%d bytes queued); closing it",
+                    self.source, self.out.bytes)
+        self.closed = True
+        self.out.clear()
+        self.poses.clear()
+        asyncio.ensure_future(self._close(CLOSE_TOO_SLOW, b"too slow: the page did not read its messages"))
+
+    async def _close(self, code: int, why: bytes) -> None:
+        try:
+            await asyncio.wait_for(self.ws.close(code=code, message=why), 2.0)
+        except (asyncio.TimeoutError, ConnectionError, RuntimeError):
+            pass
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.abort()      # a page that never reads never reads the close frame either
+
+    def release(self) -> None:
+        """Drop what a closed page holds (nothing of it waits for a garbage collection)."""
+        self.closed = True
+        self.out.clear()
+        self.poses.clear()
+        self.expect.clear()
+        self.failed.clear()
+        self.converter = self.ws = self.transport = None
 
     def send_pose(self, character: str, text: str) -> None:
         self.poses[character] = text
@@ -129,19 +153,28 @@ class Gateway:
         (``sketchx studio`` passes the server's); others are loaded from the spec the server's
         ``status`` reports, on first use.
     static_dir : the page's files (default: ``service/web/static``)
-    timeout : seconds to wait for the server's reply to a request
+    timeout : seconds to wait for the server's reply to a request (the gateway's own: a page
+        never sets it)
     curve : ``service.curve.ClientKeys`` for a server that uses CURVE (the same keys as
         ``Client``'s), used on every ZeroMQ socket the gateway opens (DEALER, PUSH, SUB)
+    limits : ``service.web.guard.GatewayLimits`` (bytes, connections, idle time, frames)
+    allowed_hosts : host names the ``Host`` header may name besides IP literals, ``localhost``,
+        this machine's names and ``host`` (e.g. a reverse proxy's)
     """
 
     def __init__(self, endpoints, host: str = "127.0.0.1", port: int = 0, *, characters=None,
-                 static_dir=None, timeout: float = 5.0, curve=None):
+                 static_dir=None, timeout: float = 5.0, curve=None, limits=None, allowed_hosts=()):
         self.endpoints = Client(endpoints).endpoints
         self.curve = curve
         self.host, self.port = host, int(port)
         self.static_dir = Path(static_dir) if static_dir else STATIC_DIR
         self.url = None
         self.token = secrets.token_hex(3)
+        self.limits = limits or GatewayLimits()
+        self.guard = ConnectionGuard(self.limits.max_connections)
+        self._names = trusted_names(host, allowed_hosts)
+        self._page_characters = set()     # characters pages loaded (load_character), capped
+        self._busy = None                 # asyncio.Semaphore of /api/animation and export work
         self._given = dict(characters or {})
         self._characters = {}             # name -> (rig hash, Character)
         self._described = {}              # (name, rig hash) -> /api/character JSON text
@@ -220,7 +253,9 @@ class Gateway:
         self.stop()
 
     async def _serve(self):
-        app = web.Application(client_max_size=MAX_WS_MESSAGE)
+        self._busy = asyncio.Semaphore(self.limits.max_busy)
+        app = web.Application(client_max_size=self.limits.max_ws_message,
+                              middlewares=[origin_middleware(lambda: self.port, self._names, self.guard)])
         r = app.router
         r.add_get("/", self.index)
         r.add_get("/static/{path:.+}", self.static)
@@ -231,9 +266,10 @@ class Gateway:
         r.add_get("/api/animation/{name}", self.api_animation)
         r.add_get("/api/export.glb", self.api_export)
         r.add_get("/ws", self.ws)
-        self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False, handler_cancellation=True,
+                                     keepalive_timeout=self.limits.idle_timeout)
         await self._runner.setup()
-        site = web.TCPSite(self._runner, self.host, self.port)
+        site = GuardedSite(self._runner, self.host, self.port, self.guard)
         await site.start()
         port = self._runner.addresses[0][1]
         host = self.host if ":" not in self.host else f"[{self.host}]"
@@ -259,7 +295,8 @@ class Gateway:
     # ------------------------------------------------------------------ server access
     async def request(self, op: str, **fields) -> dict:
         """A request to the server from the ZeroMQ thread (raises ServiceError, TimeoutError)."""
-        return await self._loop.run_in_executor(self._zmq, functools.partial(self._client.request, op, **fields))
+        call = functools.partial(self._client.request, op, timeout=self.timeout, **fields)
+        return await self._loop.run_in_executor(self._zmq, call)
 
     async def _push(self, events) -> None:
         def push():
@@ -300,9 +337,13 @@ class Gateway:
     async def static(self, request):
         rel = request.match_info["path"]
         root = self.static_dir.resolve()
-        path = (root / rel).resolve()
-        if root not in path.parents or not path.is_file():
-            raise web.HTTPNotFound(text=f"no such file: /static/{rel}")
+        try:
+            path = (root / rel).resolve()
+            found = root in path.parents and path.is_file()
+        except (ValueError, OSError):     # a NUL byte, a name too long for the file system
+            found = False
+        if not found:
+            raise web.HTTPNotFound(text=f"no such file: /static/{rel[:200]}")
         return web.FileResponse(path, headers={"Cache-Control": "no-cache"})
 
     async def _session(self) -> dict:
@@ -374,16 +415,50 @@ class Gateway:
         if not keys:
             raise web.HTTPConflict(text=_dumps({"error": f"character {name!r} has no keys (set_key first)"}),
                                    content_type="application/json")
-        anim = Animation(tuple((k["time"], k["pose"]) for k in keys), fps=fps)
-        times, positions = await self._loop.run_in_executor(self._work, animation_positions, ch, anim, fps)
+        try:
+            anim = Animation(tuple((k["time"], k["pose"]) for k in keys), fps=fps)
+        except CoreError as e:     # keys the server holds that no animation plays (an old library)
+            raise web.HTTPConflict(text=_dumps({"error": f"the keys of {name!r} do not play: {e}"}),
+                                   content_type="application/json") from None
+        frames = anim.duration * fps + 2
+        if not frames <= self.limits.max_frames:
+            raise web.HTTPRequestEntityTooLarge(
+                self.limits.max_frames, int(min(frames, 1e18)),
+                text=_dumps({"error": f"{anim.duration:g} s of keys at {fps:g} fps is {int(min(frames, 1e18))} "
+                                      f"frames; at most {self.limits.max_frames} per request (ask a lower fps)",
+                             "field": "fps", "code": "limit"}), content_type="application/json")
+        times, positions = await self._busy_work(animation_positions, ch, anim, fps)
         return ch, keys, times, positions
+
+    async def _busy_work(self, fn, *args):
+        """``fn(*args, stop=...)`` in a worker thread, at most ``limits.max_busy`` at once (more:
+        503); stopped between frames when the client goes away (the handler is cancelled)."""
+        if self._busy.locked():
+            raise web.HTTPServiceUnavailable(text=_dumps({"error": "the studio is busy with other exports; "
+                                                                  "try again", "code": "busy"}),
+                                             content_type="application/json")
+        stop = threading.Event()
+        async with self._busy:
+            fut = self._loop.run_in_executor(self._work, functools.partial(fn, *args, stop=stop.is_set))
+            try:
+                return await asyncio.shield(fut)
+            except asyncio.CancelledError:
+                stop.set()
+                await asyncio.wait([fut])        # the slot is free once the work has stopped
+                if not fut.cancelled():
+                    fut.exception()              # (InterruptedError: retrieved, not logged)
+                raise
 
     async def api_animation(self, request):
         name, fps = request.match_info["name"], self._fps(request)
         _, keys, times, positions = await self._animation(name, fps)
-        return web.json_response({"character": name, "fps": fps, "times": [float(t) for t in times],
-                                  "positions": positions.reshape(len(times), -1).tolist(),
-                                  "keys": [k["time"] for k in keys]})
+
+        def body():
+            return _dumps({"character": name, "fps": fps, "times": [float(t) for t in times],
+                           "positions": positions.reshape(len(times), -1).tolist(),
+                           "keys": [k["time"] for k in keys]})
+        text = await self._loop.run_in_executor(self._work, body)
+        return web.Response(text=text, content_type="application/json")
 
     async def api_export(self, request):
         from characters.gltf_export import glb_bytes
@@ -397,14 +472,13 @@ class Gateway:
 
     # ------------------------------------------------------------------ WebSocket
     async def ws(self, request):
-        origin = request.headers.get("Origin")
-        if origin is not None and urllib.parse.urlsplit(origin).netloc != request.host:
-            # another web site open in the same browser must not pose (or load files) through us
-            raise web.HTTPForbidden(text=f"WebSocket from origin {origin!r:.80}: only the studio page "
-                                         f"({request.host}) may connect")
-        ws = web.WebSocketResponse(max_msg_size=MAX_WS_MESSAGE, heartbeat=30.0)
+        # Host and Origin: checked for every request (guard.origin_middleware): another web site
+        # open in the same browser must not pose (or load files) through us
+        if len(self._pages) >= self.limits.max_pages:
+            raise web.HTTPServiceUnavailable(text=f"{len(self._pages)} pages are connected (the most)")
+        ws = web.WebSocketResponse(max_msg_size=self.limits.max_ws_message, heartbeat=30.0)
         await ws.prepare(request)
-        page = _Page(ws, f"browser:{self.token}:{next(self._page_ids)}")
+        page = _Page(ws, f"browser:{self.token}:{next(self._page_ids)}", self.limits, request.transport)
         self._pages[page.source] = page
         writer = asyncio.ensure_future(self._writer(page))
         try:
@@ -428,6 +502,7 @@ class Gateway:
             page.wake.set()
             self._pages.pop(page.source, None)
             await writer
+            page.release()
         return ws
 
     async def _writer(self, page: _Page):
@@ -442,21 +517,16 @@ class Gateway:
                     text = page.poses.pop(c)
                 try:
                     await page.ws.send_str(text)
-                except (ConnectionError, RuntimeError):
+                except (ConnectionError, RuntimeError, AttributeError):  # (released meanwhile)
                     page.closed = True
                     return
 
     async def _on_text(self, page: _Page, text: str):
         mid = None
         try:
-            try:
-                msg = json.loads(text)
-            except ValueError as e:
-                raise _Refused("message", f"not JSON ({e})") from None
-            if not isinstance(msg, dict):
-                raise _Refused("message", f"expected a JSON object, got {type(msg).__name__}")
-            mid = msg.get("id")
-            kind = msg.get("type")
+            msg = page_protocol.parse(text)
+            mid = page_protocol.id_of(msg)
+            kind = page_protocol.check(msg, page.contract)
             if kind == "pointer":
                 await self._on_pointer(page, msg, mid)
             elif kind == "command":
@@ -465,8 +535,6 @@ class Gateway:
                 await self._on_request(page, msg, mid)
             elif kind == "ping":
                 page.send({"type": "pong", "id": mid, "t": msg.get("t")})
-            else:
-                raise _Refused("type", f"{kind!r:.40} is not one of ['command', 'ping', 'pointer', 'request']")
         except _Refused as r:
             page.send({"type": "error", "id": mid, "field": r.field, "code": r.code, "message": r.message})
         except (TimeoutError, ServiceError) as e:
@@ -525,11 +593,10 @@ class Gateway:
         await self._push([ev_d])
 
     async def _on_request(self, page: _Page, msg: dict, mid):
-        op = msg.get("op")
-        if op not in REQUEST_OPS:
-            hint = " (pose changes are commands: {\"type\": \"command\"})" if op in COMMANDS or op == "load_state" else ""
-            raise _Refused("op", f"{op!r:.40} is not one of {list(REQUEST_OPS)}{hint}")
-        fields = {k: v for k, v in msg.items() if k not in ("type", "id", "op", "v")}
+        op = msg["op"]
+        fields = page_protocol.request_fields(msg)
+        if op == "load_character":
+            self._page_slot(fields.get("name"))
         try:
             body = await self.request(op, **fields)
         except ServiceError as e:
@@ -538,8 +605,18 @@ class Gateway:
             return
         if op == "follow":
             self._leaders[body["character"]] = body["leader"]
+        elif op == "load_character":
+            self._page_characters.add(body["character"])
         out = {k: v for k, v in body.items() if k not in ("v", "id")}
         page.send(_jsonable({"type": "reply", "id": mid, **out}))
+
+    def _page_slot(self, name) -> None:
+        """Pages load at most ``limits.max_page_characters`` characters (the operator's own,
+        loaded on the command line or by other clients, are not counted)."""
+        if name in self._page_characters or len(self._page_characters) < self.limits.max_page_characters:
+            return
+        raise _Refused("name", f"pages have loaded {len(self._page_characters)} characters (the most); "
+                       f"reload one of {sorted(self._page_characters)[:8]} by name", "limit")
 
     # ------------------------------------------------------------------ from the server
     def _sub_main(self):
