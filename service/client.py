@@ -273,7 +273,8 @@ class Subscription:
     Counters: ``gaps`` (frames missed: sequence numbers skipped, e.g. dropped at the
     server's high-water mark), ``resyncs`` (snapshots taken after the first), ``conflated``
     (frames skipped on purpose in ``latest_only`` mode), ``stale`` (frames not newer than
-    the snapshot, dropped), ``malformed`` (messages that failed ``decode_update``: a bad
+    the snapshot, dropped); ``heard``: ``time.monotonic()`` of the last message read (a server
+    heartbeats every second, so a ``heard`` seconds old means it has gone quiet); ``malformed`` (messages that failed ``decode_update``: a bad
     header, ``units`` not a finite number > 0, joint data of the wrong size; dropped).
 
     With ``echoes=True`` it also subscribes to the characters' event echoes (topic
@@ -291,6 +292,7 @@ class Subscription:
         self.latest_only = latest_only
         self.tracks: dict[str, _Track] = {}
         self.gaps = self.resyncs = self.conflated = self.stale = self.malformed = 0
+        self.heard = time.monotonic()   # when the last message (any: heartbeats too) was read
         self._pending = collections.OrderedDict()
         self._echo_ids = itertools.count()
         s = client._socket(zmq.SUB)
@@ -315,8 +317,12 @@ class Subscription:
             self.connected = bool(monitor.poll(int(wait_connected * 1000)))
             s.disable_monitor()
             monitor.close(0)
-        for c in sorted(self.characters or ()):
-            self.resync(c)
+        try:
+            for c in sorted(self.characters or ()):
+                self.resync(c)
+        except BaseException:
+            s.close(0)          # no snapshot (a server gone): no socket left behind either
+            raise
 
     def resync(self, character: str) -> Snapshot:
         """Take a snapshot of ``character`` and continue from the sequence number it reflects."""
@@ -394,8 +400,10 @@ class Subscription:
                 return None
 
     def _read(self, flags):
+        frames = self.socket.recv_multipart(flags)
+        self.heard = time.monotonic()
         try:
-            msg = decode_update(self.socket.recv_multipart(flags))
+            msg = decode_update(frames)
         except ProtocolError:
             self.malformed += 1   # (counted, dropped: the stream goes on)
             return

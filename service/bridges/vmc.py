@@ -31,6 +31,8 @@ receiver's bone names (e.g. Unity's ``HumanBodyBones``: ``jaw=Jaw``).
 from __future__ import annotations
 
 import socket
+import sys
+import time
 
 import numpy as np
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
@@ -157,9 +159,14 @@ class VmcBridge:
     rename : {joint: bone}, optional
     """
 
-    def __init__(self, client, character: str, target, rename=None, sock=None):
+    def __init__(self, client, character: str, target, rename=None, sock=None, quiet_after: float = 3.0,
+                 say=None):
         self.client, self.character, self.target = client, character, tuple(target)
         self.rename = rename
+        self.quiet_after, self.say = quiet_after, say or _say
+        self.quiet = False                   # the server has said nothing for quiet_after s
+        self.reconnects = self.refused = 0   # resubscriptions; frames not sent (non-finite data)
+        self._tried = 0.0
         self.sub = client.subscribe(character, local=True)
         snap = self.sub.snapshot(character)
         self.encoder = VmcEncoder(snap.rig.joint_names, rename)
@@ -181,22 +188,64 @@ class VmcBridge:
         seconds = frame.ts - self.ts0 if self.ts0 is not None else 0.0
         # VMC (Unity) lengths are metres; the wire's are character units (``units`` m each)
         metres = np.asarray(frame.local_translations, dtype=np.float64) * frame.units
+        if not (np.isfinite(metres).all() and np.isfinite(frame.local_rotations).all()):
+            self.refused += 1            # a receiver would pose NaN bones: keep the last good pose
+            return
         for d in self.encoder.bundles(metres, frame.local_rotations, seconds):
             self.sock.sendto(d, self.target)
             self.datagrams += 1
         self.frames += 1
 
     def step(self, timeout: float = 0.1) -> bool:
-        """Send the next frame (or a resynced snapshot's pose); False when none came in time."""
-        msg = self.sub.recv(timeout)
+        """Send the next frame (or a resynced snapshot's pose); False when none came in time.
+
+        A server that says nothing for ``quiet_after`` s (it heartbeats every second) is told
+        (``say``) and subscribed to again, every ``quiet_after`` s, until it answers."""
+        try:
+            msg = self.sub.recv(timeout)
+        except (TimeoutError, ServiceError) as e:   # a resync's snapshot got no answer
+            msg = None
+            self.sub.heard = min(self.sub.heard, time.monotonic() - self.quiet_after)
+            self.say(f"the server does not answer ({e})")
         if msg is None:
+            self._check_quiet()
             return False
+        if self.quiet:
+            self.quiet = False
+            self.say(f"the server at {self.client.endpoints.poses} answers again")
         if msg.type == "pose":
             self.send_frame(msg)
         elif msg.type == "rig":
             self.send_frame(self.sub.snapshot(self.character).as_frame(local=True))
         return True
 
+    def _check_quiet(self) -> None:
+        now = time.monotonic()
+        if now - self.sub.heard < self.quiet_after:
+            return
+        if not self.quiet:
+            self.quiet = True
+            self.say(f"the server at {self.client.endpoints.poses} has said nothing for "
+                     f"{now - self.sub.heard:.0f} s; reconnecting")
+        if now - self._tried < self.quiet_after:
+            return
+        self._tried = now
+        try:
+            sub = self.client.subscribe(self.character, local=True)
+        except (TimeoutError, ServiceError) as e:
+            self.say(f"reconnect: no snapshot ({e}); trying again in {self.quiet_after:g} s")
+            return
+        self.sub.close()
+        self.sub = sub
+        self.reconnects += 1
+        self.quiet = False
+        self.say(f"reconnected to {self.client.endpoints.poses}")
+        self.send_frame(sub.snapshot(self.character).as_frame(local=True))
+
     def close(self) -> None:
         self.sub.close()
         self.sock.close()
+
+
+def _say(message: str) -> None:
+    print(f"sketchx bridge vmc: {message}", file=sys.stderr, flush=True)

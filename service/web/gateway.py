@@ -38,6 +38,7 @@ import logging
 import math
 import secrets
 import threading
+import time
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
@@ -64,6 +65,9 @@ STATIC_DIR = Path(__file__).resolve().parent / "static"
 REQUEST_OPS = tuple(page_protocol.REQUEST_FIELDS)
 #: At most this many ``state`` messages per second per character.
 STATE_RATE = 30.0
+#: Seconds without a message on the SUB socket (the server heartbeats every second) after
+#: which the gateway subscribes again.
+QUIET_AFTER = 5.0
 #: Events of a page awaiting their echo (the oldest are forgotten beyond it).
 MAX_QUEUED = 4096
 
@@ -633,6 +637,14 @@ class Gateway:
                             self._post(sub.resync(name).as_frame())
                             self._loop.call_soon_threadsafe(self._warm, name)
                     msg = sub.recv(timeout=0.1)
+                    if msg is None and time.monotonic() - sub.heard > QUIET_AFTER:
+                        # no heartbeat for seconds: a server gone, or a frame over MAXMSGSIZE
+                        # made libzmq drop the connection for good -- subscribe again
+                        log.warning("studio gateway: the posing server said nothing for %.0f s; "
+                                    "subscribing again", time.monotonic() - sub.heard)
+                        sub.close()
+                        sub = None
+                        continue
                 except (TimeoutError, ServiceError) as e:
                     log.warning("studio gateway: the posing server does not answer (%s); retrying", e)
                     self._stopping.wait(1.0)
