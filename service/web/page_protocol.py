@@ -83,10 +83,17 @@ def _finite(text):
     return v
 
 
+def _int64(text):
+    if len(text) > 20 or not -2 ** 63 <= (v := int(text)) < 2 ** 63:
+        raise ValueError(f"{text[:40]} is out of range for an integer (64 bits)")
+    return v
+
+
 def parse(text: str) -> dict:
-    """One text frame -> its JSON object; :class:`Refused` (``field: message``) otherwise."""
+    """One text frame -> its JSON object; :class:`Refused` (``field: message``) otherwise.
+    Numbers are finite doubles or 64-bit integers, as everywhere on the server's wire."""
     try:
-        msg = json.loads(text, parse_constant=_no_constant, parse_float=_finite)
+        msg = json.loads(text, parse_constant=_no_constant, parse_float=_finite, parse_int=_int64)
     except RecursionError:
         raise Refused("message", f"nested deeper than {MAX_DEPTH} levels") from None
     except ValueError as e:          # JSONDecodeError, a bad number, an int of too many digits
@@ -175,14 +182,15 @@ def check(msg: dict, state: PageState) -> str:
     fields = MESSAGES[kind]
     if kind == "command":
         name = msg.get("command")
-        if name not in COMMANDS:
+        if type(name) is not str or name not in COMMANDS:
             raise Refused("command", f"unknown command {str(name)[:40]!r} (known: {sorted(COMMANDS)})")
         fields = {**fields, **{a: _ARG_KINDS[k.rstrip("?")] + ("?" if k.endswith("?") else "")
                                for a, k in COMMANDS[name].items()}}
     elif kind == "request":
         op = msg.get("op")
-        if op not in REQUEST_FIELDS:
-            hint = " (pose changes are commands: {\"type\": \"command\"})" if op in COMMANDS or op == "load_state" else ""
+        if type(op) is not str or op not in REQUEST_FIELDS:
+            hint = (" (pose changes are commands: {\"type\": \"command\"})"
+                    if type(op) is str and (op in COMMANDS or op == "load_state") else "")
             raise Refused("op", f"{str(op)[:40]!r} is not one of {list(REQUEST_FIELDS)}{hint}")
         fields = {**fields, **REQUEST_FIELDS[op]}
     _check_fields(msg, fields)
@@ -197,7 +205,7 @@ def _check_pointer(msg: dict, state: PageState) -> None:
     event = msg.get("event")
     if event is None:
         raise Refused("event", "missing (pointerdown | pointermove | pointerup | pointercancel)")
-    if event not in POINTER_EVENTS:
+    if event not in POINTER_EVENTS:    # (a str: the contract's kind of "event")
         raise Refused("event", f"{event[:40]!r} is not one of {list(POINTER_EVENTS)}")
     for i, s in enumerate(msg.get("coalesced") or ()):
         if type(s) is not dict:
