@@ -6,6 +6,7 @@ Counts and sizes are checked, never elapsed time (waits are bounded by timeouts 
 """
 from __future__ import annotations
 
+import json
 import math
 import socket
 import threading
@@ -193,3 +194,49 @@ def test_vmc_bridge_survives_hostile_frames_and_says_when_the_server_goes_quiet(
         assert bridge.frames > before
         bridge.close()
     udp.close()
+
+
+def _blender_link():
+    """The add-on's ``link.py`` (no ``bpy`` in it), loaded by path: the package needs Blender."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "service" / "bridges" / "blender" / "sketchx_live" / "link.py"
+    spec = importlib.util.spec_from_file_location("sketchx_live_link", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_blender_link_refuses_hostile_frames_and_reconnects(fake, tmp_path):
+    link_mod = _blender_link()
+    ready = tmp_path / "ready.json"
+    ready.write_text(json.dumps({"endpoints": fake.endpoints.to_map()}) + "\n")
+    link = link_mod.LiveLink(str(ready), "default", timeout=1.0, quiet_after=0.5)
+    fake.publish(units="x")
+    fake.publish(units=float("nan"))
+    fake.publish(data=np.full(fake.trs().shape, np.nan, np.float32).tobytes())
+    fake.publish(seq="1")
+    fake.publish()
+    got = []
+    for _ in range(100):
+        got += link.receive()
+        if got:
+            break
+    assert len(got) == 1 and link.refused == 4 and all(math.isfinite(v) for v in got[0]["trs"][0])
+    fake.serve = False
+    for _ in range(200):
+        link.receive()
+        if link.quiet_for() >= link.quiet_after:
+            break
+    with pytest.raises(link_mod.LinkError):
+        link.reconnect()
+    assert link.receive() == []                    # no sockets until a reconnect succeeds
+    fake.serve = True
+    frame = link.reconnect()
+    assert frame["snapshot"] and link.reconnects == 1
+    for _ in range(100):
+        fake.publish()
+        if link.receive():
+            break
+    assert link.frames == 2
+    link.close()

@@ -94,6 +94,7 @@ def receive_step(max_frames=None) -> int:
         return 0
     frames = link.receive(max_frames)
     if not frames:
+        _when_quiet(link)
         return 0
     if any(f["snapshot"] for f in frames) and link.snapshot.joint_names != bonemap.joint_names:
         from .rigmap import BoneMap            # the rig changed: match the bones again
@@ -104,6 +105,25 @@ def receive_step(max_frames=None) -> int:
     state["applied"] += len(frames)
     state["status"] = f"live: {link.frames} frames, {link.gaps} missed, seq {link.seq}"
     return len(frames)
+
+
+def _when_quiet(link) -> None:
+    """A server that said nothing (not even its 1 s heartbeat) for ``link.quiet_after`` s: say so
+    in the panel, and reconnect every ``quiet_after`` s until it answers (its pose applied at once)."""
+    from .link import LinkError
+    quiet = link.quiet_for()
+    if quiet < link.quiet_after:
+        return
+    try:
+        frame = link.reconnect()      # (each attempt restarts the quiet clock: one per QUIET_AFTER s)
+    except LinkError as e:
+        state["status"] = f"the server at {link.server} has said nothing for {quiet:.0f} s; reconnecting ({e})"
+        return
+    if link.snapshot.joint_names != state["map"].joint_names:
+        from .rigmap import BoneMap
+        state["map"] = BoneMap(state["armature"], link.snapshot)
+    state["map"].apply(frame["trs"])
+    state["status"] = f"reconnected to {link.server}"
 
 
 def _timer():

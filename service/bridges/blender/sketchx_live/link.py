@@ -13,6 +13,7 @@ and each frame's (and the snapshot's) ``units`` -- metres per unit -- is applied
 glTF files, and so the armatures Blender imports from them, are in metres.
 """
 import json
+import math
 import os
 import re
 import struct
@@ -24,6 +25,13 @@ import zmq
 VERSION = 1
 LAYOUT = "p3q4t3q4"
 WIDTH = 14
+#: ZMQ_MAXMSGSIZE of the link's sockets (bytes per frame; ``service.client``'s): a larger
+#: frame makes libzmq drop the connection unread -- the link then goes quiet and reconnects.
+MAX_FRAME = 16 * 1024 * 1024
+MAX_REPLY = 64 * 1024 * 1024
+#: Seconds without any message (the server heartbeats every second) after which the link
+#: counts the server as gone quiet (:meth:`LiveLink.quiet_for`).
+QUIET_AFTER = 3.0
 
 
 class LinkError(Exception):
@@ -53,6 +61,8 @@ def _floats(data, count: int, what: str) -> list:
     if not isinstance(data, (bytes, bytearray)) or len(data) != 4 * WIDTH * count:
         raise LinkError(f"{what}: expected {4 * WIDTH * count} bytes for {count} joints")
     flat = struct.unpack(f"<{WIDTH * count}f", data)
+    if not all(math.isfinite(v) for v in flat):
+        raise LinkError(f"{what}: not every number is finite")
     return [flat[i * WIDTH:(i + 1) * WIDTH] for i in range(count)]
 
 
@@ -105,17 +115,27 @@ class LiveLink:
     server : ``tcp://HOST:PORT`` or a ready-file path
     character : the character's name on the server
     timeout : seconds to wait for the handshake and for each reply
+    quiet_after : seconds of silence after which the server counts as gone quiet (the add-on
+        then says so and calls :meth:`reconnect`)
     """
 
-    def __init__(self, server: str, character: str = "default", timeout: float = 2.0, context=None):
+    def __init__(self, server: str, character: str = "default", timeout: float = 2.0, context=None,
+                 quiet_after: float = QUIET_AFTER):
         self.server, self.character, self.timeout = server, character, timeout
+        self.quiet_after = quiet_after
         self.eps = endpoints(server)
         self.ctx = context or zmq.Context.instance()
         self.topic = b"trs/" + character.encode()
-        self.frames = self.gaps = self.resyncs = 0
+        self.frames = self.gaps = self.resyncs = self.reconnects = self.refused = 0
         self._id = 0
+        self._open()
+
+    def _open(self) -> None:
+        """The SUB socket (its handshake awaited) and the first snapshot; raises LinkError."""
+        timeout = self.timeout
         self.sub = self.ctx.socket(zmq.SUB)
         self.sub.setsockopt(zmq.LINGER, 0)
+        self.sub.setsockopt(zmq.MAXMSGSIZE, MAX_FRAME)
         self.sub.setsockopt(zmq.SUBSCRIBE, self.topic)
         monitor = self.sub.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED)
         self.sub.connect(self.eps["poses"])
@@ -123,6 +143,7 @@ class LiveLink:
         self.sub.disable_monitor()
         monitor.close(0)
         self.dealer = None
+        self.heard = time.monotonic()
         if not connected:
             self.close()
             raise LinkError(f"no pose socket at {self.eps['poses']} (is the server running?)")
@@ -133,11 +154,25 @@ class LiveLink:
             raise
         self.seq = self.snapshot.seq
 
+    def quiet_for(self) -> float:
+        """Seconds since the last message of any kind (frames, heartbeats) arrived."""
+        return time.monotonic() - self.heard
+
+    def reconnect(self) -> dict:
+        """New sockets and a new snapshot (a server restarted, or gone quiet); returns the
+        snapshot's pose as a frame. Raises LinkError while the server does not answer (and
+        restarts :meth:`quiet_for`'s clock, so a caller retries once per ``QUIET_AFTER``)."""
+        self.close()
+        self._open()
+        self.reconnects += 1
+        return self.snapshot.frame()
+
     # ------------------------------------------------------------------ commands
     def request(self, op: str, **fields) -> dict:
         if self.dealer is None:
             self.dealer = self.ctx.socket(zmq.DEALER)
             self.dealer.setsockopt(zmq.LINGER, 0)
+            self.dealer.setsockopt(zmq.MAXMSGSIZE, MAX_REPLY)
             self.dealer.connect(self.eps["commands"])
         self._id += 1
         self.dealer.send(msgpack.packb({"v": VERSION, "op": op, "id": self._id, **fields}, use_bin_type=True))
@@ -148,8 +183,13 @@ class LiveLink:
                 self.dealer.close(0)
                 self.dealer = None
                 raise LinkError(f"no reply to {op!r} from {self.eps['commands']} within {self.timeout:g} s")
-            body = msgpack.unpackb(self.dealer.recv_multipart()[-1], raw=False)
-            if not isinstance(body, dict) or body.get("id") != self._id:
+            try:
+                body = msgpack.unpackb(self.dealer.recv_multipart()[-1], raw=False)
+            except ValueError:
+                continue
+            # one request in flight: an error without an id (too_large, malformed) is its answer
+            if not isinstance(body, dict) or (body.get("id") != self._id and
+                                              (body.get("id") is not None or body.get("ok"))):
                 continue
             if not body.get("ok"):
                 e = body.get("error") or {}
@@ -173,20 +213,26 @@ class LiveLink:
         """New frames waiting on the socket, oldest first (non-blocking; at most ``max_frames``).
         A resync puts the new snapshot's pose in the list, marked ``"snapshot": True``."""
         out = []
+        if self.sub is None:             # a reconnect that has not succeeded yet
+            return out
         while max_frames is None or len(out) < max_frames:
             try:
                 topic, header, payload = self.sub.recv_multipart(zmq.NOBLOCK)
             except zmq.Again:
                 break
             except ValueError:           # not three frames
+                self.heard = time.monotonic()
                 continue
+            self.heard = time.monotonic()
             if topic != self.topic:
                 continue
             try:
                 h = msgpack.unpackb(header, raw=False)
             except ValueError:
                 continue
-            if not isinstance(h, dict) or h.get("v") != VERSION:
+            if not isinstance(h, dict) or h.get("v") != VERSION or not all(
+                    type(h.get(k)) is int for k in ("seq", "epoch")):
+                self.refused += 1
                 continue
             kind = h.get("type")
             if (h.get("epoch") != self.snapshot.epoch or kind == "rig" or (kind == "hb" and h.get("seq", 0) > self.seq)
@@ -204,10 +250,11 @@ class LiveLink:
             self.seq = h["seq"]
             try:
                 trs = _metres(_floats(payload, h["joints"], "pose frame"), _units(h))
-            except LinkError:
+            except (LinkError, KeyError, TypeError):
+                self.refused += 1        # bad units, NaN, wrong size: the armature keeps its pose
                 continue
             self.frames += 1
-            out.append({"seq": h["seq"], "t": h["t"], "ts": h["ts"], "trs": trs, "snapshot": False})
+            out.append({"seq": h["seq"], "t": h.get("t", 0.0), "ts": h.get("ts", 0.0), "trs": trs, "snapshot": False})
         return out
 
     def close(self) -> None:
