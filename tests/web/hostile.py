@@ -106,3 +106,36 @@ def _mask(payload: bytes, mask: bytes) -> bytes:
     a = np.frombuffer(payload, np.uint8)
     m = np.resize(np.frombuffer(mask, np.uint8), len(a))
     return (a ^ m).tobytes()
+
+
+def read_close_code(sock, limit: int = 64 * 1024 * 1024):
+    """Read server frames until a close frame (its code) or the end of the stream (None)."""
+    buf = b""
+
+    def need(n):
+        nonlocal buf
+        while len(buf) < n:
+            chunk = sock.recv(1 << 20)
+            if not chunk:
+                raise EOFError
+            buf += chunk
+    read = 0
+    try:
+        while read < limit:
+            need(2)
+            op, n = buf[0] & 0x0F, buf[1] & 0x7F
+            head = 2
+            if n == 126:
+                need(4)
+                n, head = struct.unpack(">H", buf[2:4])[0], 4
+            elif n == 127:
+                need(10)
+                n, head = struct.unpack(">Q", buf[2:10])[0], 10
+            need(head + n)
+            payload, buf = buf[head:head + n], buf[head + n:]
+            read += head + n
+            if op == 0x8:
+                return struct.unpack(">H", payload[:2])[0] if len(payload) >= 2 else None
+    except (EOFError, OSError):
+        return None
+    return None

@@ -18,11 +18,11 @@ import pytest
 
 from service.client import LocalServer
 from service.limits import MAX_KEY_TIME
-from service.web.guard import GatewayLimits
+from service.web.guard import CLOSE_TOO_SLOW, GatewayLimits
 from service.web.gateway import Gateway
 
 from .gateway_helpers import Page
-from .hostile import RawWebSocket, address, http_get
+from .hostile import RawWebSocket, address, http_get, read_close_code
 
 LIMITS = GatewayLimits(max_queued_bytes=64 * 1024, max_connections=24, max_pages=6, idle_timeout=1.0,
                        max_frames=400, max_page_characters=1)
@@ -146,6 +146,30 @@ def test_a_page_that_never_reads_is_closed_with_a_bounded_queue(studio, no_trace
     assert source not in gw._pages, f"still open after {sent} messages"
     assert longest <= LIMITS.max_queued_bytes
     assert any("reads too slowly" in r.getMessage() for r in no_tracebacks.records)
+    no_tracebacks.clear()
+    page_served(url)
+
+
+def test_a_page_that_reads_late_gets_the_close_code(studio, no_tracebacks):
+    """A page that stops reading, then reads again: what was queued before the limit, then a
+    close frame with CLOSE_TOO_SLOW (1013)."""
+    _, gw, url = studio
+    before = set(gw._pages)
+    ws = RawWebSocket(url, rcvbuf=4096)
+    deadline = time.monotonic() + 60
+    while set(gw._pages) == before and time.monotonic() < deadline:
+        time.sleep(0.01)
+    (source,) = set(gw._pages) - before
+    page = gw._pages[source]
+    bad = json.dumps({"type": "pointer", "event": "pointerdown", "unknown": 1})
+    sent = 0
+    while not page.closed and sent < 200_000:
+        ws.send_text(bad)
+        sent += 1
+    assert page.closed
+    ws.sock.settimeout(30)
+    assert read_close_code(ws.sock) == CLOSE_TOO_SLOW
+    ws.close()
     no_tracebacks.clear()
     page_served(url)
 
