@@ -179,6 +179,7 @@ class Gateway:
         self._names = trusted_names(host, allowed_hosts)
         self._page_characters = set()     # characters pages loaded (load_character), capped
         self._busy = None                 # asyncio.Semaphore of /api/animation and export work
+        self.exports_stopped = 0          # exports stopped because their client went away
         self._given = dict(characters or {})
         self._characters = {}             # name -> (rig hash, Character)
         self._described = {}              # (name, rig hash) -> /api/character JSON text
@@ -197,7 +198,8 @@ class Gateway:
         self.timeout = timeout
         self._client = Client(self.endpoints, timeout=timeout, curve=curve)
         self._zmq = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sketchx-gw-zmq")
-        self._work = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="sketchx-gw-work")
+        # exports take at most max_busy workers: one is left for /api/character and loading characters
+        self._work = concurrent.futures.ThreadPoolExecutor(self.limits.max_busy + 1, thread_name_prefix="sketchx-gw-work")
         self._runner = None
 
     # ------------------------------------------------------------------ life cycle
@@ -409,9 +411,10 @@ class Gateway:
                                                   "field": "fps"}), content_type="application/json")
         return fps
 
-    async def _animation(self, name: str, fps: float):
-        """(character, keys, times, positions) of the session's keys sampled at ``fps``, or a
-        409 when there are no keys."""
+    async def _animation(self, name: str, fps: float, finish):
+        """``finish(character, keys, times, positions)`` of the session's keys sampled at
+        ``fps`` (computed and finished in one worker: the busy slot covers both), or a 409 when
+        there are no keys, a 413 when they make too many frames."""
         from core.animation import Animation
         from characters.gltf_export import animation_positions
         ch = await self.character(name)
@@ -431,8 +434,9 @@ class Gateway:
                 text=_dumps({"error": f"{anim.duration:g} s of keys at {fps:g} fps is {int(min(frames, 1e18))} "
                                       f"frames; at most {self.limits.max_frames} per request (ask a lower fps)",
                              "field": "fps", "code": "limit"}), content_type="application/json")
-        times, positions = await self._busy_work(animation_positions, ch, anim, fps)
-        return ch, keys, times, positions
+        def work(stop):
+            return finish(ch, keys, *animation_positions(ch, anim, fps, stop=stop))
+        return await self._busy_work(work)
 
     async def _busy_work(self, fn, *args):
         """``fn(*args, stop=...)`` in a worker thread, at most ``limits.max_busy`` at once (more:
@@ -449,28 +453,26 @@ class Gateway:
             except asyncio.CancelledError:
                 stop.set()
                 await asyncio.wait([fut])        # the slot is free once the work has stopped
-                if not fut.cancelled():
-                    fut.exception()              # (InterruptedError: retrieved, not logged)
+                if not fut.cancelled() and isinstance(fut.exception(), InterruptedError):
+                    self.exports_stopped += 1
                 raise
 
     async def api_animation(self, request):
         name, fps = request.match_info["name"], self._fps(request)
-        _, keys, times, positions = await self._animation(name, fps)
 
-        def body():
+        def body(ch, keys, times, positions):
             return _dumps({"character": name, "fps": fps, "times": [float(t) for t in times],
                            "positions": positions.reshape(len(times), -1).tolist(),
                            "keys": [k["time"] for k in keys]})
-        text = await self._loop.run_in_executor(self._work, body)
+        text = await self._animation(name, fps, body)
         return web.Response(text=text, content_type="application/json")
 
     async def api_export(self, request):
         from characters.gltf_export import glb_bytes
         from characters.gltf_write import build          # (metres, from the source glTF if any)
         name, fps = request.query.get("character", "default"), self._fps(request)
-        ch, _, times, positions = await self._animation(name, fps)
-        data = await self._loop.run_in_executor(
-            self._work, lambda: glb_bytes(build(ch, times, positions, animation_name="sketchx-studio")))
+        data = await self._animation(name, fps, lambda ch, keys, times, positions: glb_bytes(
+            build(ch, times, positions, animation_name="sketchx-studio")))
         return web.Response(body=data, content_type="model/gltf-binary",
                             headers={"Content-Disposition": f'attachment; filename="{name}.glb"'})
 

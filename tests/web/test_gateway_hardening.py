@@ -373,3 +373,32 @@ def test_many_pointers_down_are_refused(studio, no_tracebacks):
     got = run(answers(studio[2], msgs))
     assert [a["type"] for a in got[:16]] == ["ack"] * 16
     assert all(a["type"] == "error" and a["code"] == "limit" for a in got[16:])
+
+
+def test_an_export_stops_when_its_client_goes(studio, no_tracebacks):
+    """600 s of keys at 1000 fps (600,001 frames: minutes of work) asked for and abandoned:
+    the work stops between frames and the slot is free again; /api/character meanwhile."""
+    server, _, _ = studio
+    with server.client(timeout=30) as c:
+        c.load_character("default", name="long")
+        c.command("set_key", character="long", time=0.0)
+        c.command("set_key", character="long", time=MAX_KEY_TIME)
+    gw = Gateway(server.endpoints, port=0, limits=GatewayLimits(max_frames=10 ** 6, max_busy=1))
+    url = gw.start()
+    try:
+        host, port = address(url)
+        s = socket.create_connection((host, port), timeout=10)
+        s.sendall(f"GET /api/animation/long?fps=1000 HTTP/1.1\r\nHost: {host}:{port}\r\n\r\n".encode())
+        deadline = time.monotonic() + 60
+        while not gw._busy.locked() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert gw._busy.locked()                                   # the work has started
+        status, _, body = http_get(url, "/api/animation/long?fps=1000")
+        assert status == 503 and json.loads(body)["code"] == "busy"
+        assert http_get(url, "/api/character/default")[0] == 200  # not starved
+        s.close()                                                  # the client goes away
+        while (gw._busy.locked() or not gw.exports_stopped) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert gw.exports_stopped == 1 and not gw._busy.locked()
+    finally:
+        gw.stop()
