@@ -49,6 +49,7 @@ from devices.browser import PointerConverter
 from devices.errors import BrowserEventError
 
 from ..client import Client, ServiceError
+from ..limits import Cap
 from ..protocol import EventEcho, Heartbeat, PoseFrame, RigChanged
 from . import page_protocol
 from .guard import (CLOSE_TOO_SLOW, ConnectionGuard, GatewayLimits, GuardedSite, Outbox, origin_middleware,
@@ -105,7 +106,7 @@ class _Page:
         self.poses = {}                                  # character -> latest pose JSON text
         self.wake = asyncio.Event()
         self.expect = collections.deque(maxlen=MAX_QUEUED)  # (event key, id, last of its message)
-        self.failed = set()                              # ids already answered with an error
+        self.failed = Cap(MAX_QUEUED)                    # ids already answered with an error
         self.closed = False
 
     def send(self, msg) -> None:
@@ -186,7 +187,7 @@ class Gateway:
         self._pages = {}                  # source -> _Page
         self._page_ids = itertools.count(1)
         self._latest = {}                 # character -> latest pose JSON text
-        self._strokes = {}                # (character, source, stroke) -> canvas of a layout stroke
+        self._strokes = Cap(MAX_QUEUED)   # (character, source, stroke) -> canvas of a layout stroke
         self._state_tasks = {}
         self._warming = set()
         self._leaders = {}                # character -> the character it follows (last status)
@@ -721,12 +722,12 @@ class Gateway:
         if not echo.accepted:
             err = echo.error or {}
             if mid is not None:
-                page.failed.add(mid)
+                page.failed.touch(mid, True)
             page.send({"type": "error", "id": mid, "code": err.get("code"), "field": err.get("field"),
                        "message": err.get("message"), "event": echo.event})
         elif mid is not None and last:
             if mid in page.failed:
-                page.failed.discard(mid)
+                page.failed.pop(mid, None)
             else:
                 page.send({"type": "ack", "id": mid, "seq": echo.seq})
 
@@ -750,7 +751,7 @@ class Gateway:
             out["layout_x"], out["layout_y"] = x, y
             if e.get("phase") == "down" and setup is not None:
                 c = setup.canvas_at((x, y))
-                self._strokes[key] = c
+                self._strokes.touch(key, c)
             c = self._strokes.get(key)
             if c is not None:
                 canvas = c.name

@@ -100,7 +100,8 @@ def trusted_names(http_host: str, extra=()) -> frozenset:
     this machine's names, the ``--http`` host and ``extra``."""
     names = {"localhost", "localhost.", (http_host or "").lower().strip("[]")}
     try:
-        names.update({socket.gethostname().lower(), socket.getfqdn().lower()})
+        host = socket.gethostname().lower()
+        names.update({host, host + ".local", socket.getfqdn().lower()})     # (.local: mDNS)
     except OSError:
         pass
     names.update(n.lower() for n in extra)

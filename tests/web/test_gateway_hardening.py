@@ -402,3 +402,29 @@ def test_an_export_stops_when_its_client_goes(studio, no_tracebacks):
         assert gw.exports_stopped == 1 and not gw._busy.locked()
     finally:
         gw.stop()
+
+
+def test_a_burst_of_pings_is_answered_in_full_or_closed_never_thinned(studio, no_tracebacks):
+    """5,000 pings at once from a page that reads: every pong, in order -- or, if the page
+    falls more than ``max_queued_bytes`` behind, the close code after an unbroken prefix."""
+    _, _, url = studio
+    n = 5000
+
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(url + "ws") as ws:
+                await ws.receive_json(timeout=20)
+                await asyncio.gather(*(ws.send_str(json.dumps({"type": "ping", "id": i, "t": i})) for i in range(n)))
+                ids = []
+                while len(ids) < n:
+                    m = await ws.receive(timeout=30)
+                    if m.type != aiohttp.WSMsgType.TEXT:
+                        return ids, ws.close_code
+                    msg = json.loads(m.data)
+                    if msg["type"] == "pong":
+                        ids.append(msg["id"])
+                return ids, None
+    ids, code = run(go())
+    assert ids == list(range(len(ids)))
+    assert len(ids) == n or code == 1013, (len(ids), code)
+    no_tracebacks.clear()
