@@ -159,14 +159,16 @@ class VmcBridge:
     rename : {joint: bone}, optional
     """
 
-    def __init__(self, client, character: str, target, rename=None, sock=None, quiet_after: float = 3.0,
-                 say=None):
+    #: Seconds of silence (a server heartbeats every second) after which the bridge says so
+    #: (:meth:`say`) and subscribes again, every ``quiet_after`` s until the server answers.
+    quiet_after = 3.0
+    quiet = False              # the server has said nothing for quiet_after s
+    reconnects = refused = 0   # resubscriptions; frames not sent (non-finite numbers)
+    _tried = 0.0
+
+    def __init__(self, client, character: str, target, rename=None, sock=None):
         self.client, self.character, self.target = client, character, tuple(target)
         self.rename = rename
-        self.quiet_after, self.say = quiet_after, say or _say
-        self.quiet = False                   # the server has said nothing for quiet_after s
-        self.reconnects = self.refused = 0   # resubscriptions; frames not sent (non-finite data)
-        self._tried = 0.0
         self.sub = client.subscribe(character, local=True)
         snap = self.sub.snapshot(character)
         self.encoder = VmcEncoder(snap.rig.joint_names, rename)
@@ -197,10 +199,23 @@ class VmcBridge:
         self.frames += 1
 
     def step(self, timeout: float = 0.1) -> bool:
-        """Send the next frame (or a resynced snapshot's pose); False when none came in time.
+        """Send the next frame (or a resynced snapshot's pose); False when none came in time."""
+        msg = self._recv(timeout)
+        if msg is None:
+            return False
+        if msg.type == "pose":
+            self.send_frame(msg)
+        elif msg.type == "rig":
+            self.send_frame(self.sub.snapshot(self.character).as_frame(local=True))
+        return True
 
-        A server that says nothing for ``quiet_after`` s (it heartbeats every second) is told
-        (``say``) and subscribed to again, every ``quiet_after`` s, until it answers."""
+    def say(self, message: str) -> None:
+        """Tell the user (stderr; replace it to log elsewhere)."""
+        print(f"sketchx bridge vmc: {message}", file=sys.stderr, flush=True)
+
+    def _recv(self, timeout: float):
+        """The subscription's next message, or None; a server gone quiet for ``quiet_after`` s
+        is told and subscribed to again (:meth:`_check_quiet`)."""
         try:
             msg = self.sub.recv(timeout)
         except (TimeoutError, ServiceError) as e:   # a resync's snapshot got no answer
@@ -209,15 +224,10 @@ class VmcBridge:
             self.say(f"the server does not answer ({e})")
         if msg is None:
             self._check_quiet()
-            return False
-        if self.quiet:
+        elif self.quiet:
             self.quiet = False
             self.say(f"the server at {self.client.endpoints.poses} answers again")
-        if msg.type == "pose":
-            self.send_frame(msg)
-        elif msg.type == "rig":
-            self.send_frame(self.sub.snapshot(self.character).as_frame(local=True))
-        return True
+        return msg
 
     def _check_quiet(self) -> None:
         now = time.monotonic()
@@ -245,7 +255,3 @@ class VmcBridge:
     def close(self) -> None:
         self.sub.close()
         self.sock.close()
-
-
-def _say(message: str) -> None:
-    print(f"sketchx bridge vmc: {message}", file=sys.stderr, flush=True)

@@ -325,8 +325,5 @@ class Outbox:
         self._q.clear()
         self.bytes = 0
 
-    def __len__(self) -> int:
-        return len(self._q)
-
     def __bool__(self) -> bool:
         return bool(self._q)

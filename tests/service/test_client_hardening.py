@@ -156,7 +156,8 @@ def test_vmc_bridge_survives_hostile_frames_and_says_when_the_server_goes_quiet(
     udp.bind(("127.0.0.1", 0))
     udp.settimeout(10)
     with Client(fake.endpoints, timeout=1.0) as c:
-        bridge = VmcBridge(c, "default", udp.getsockname(), quiet_after=0.5, say=said.append)
+        bridge = VmcBridge(c, "default", udp.getsockname())
+        bridge.quiet_after, bridge.say = 0.5, said.append
         assert bridge.frames == 1                            # the snapshot's pose
         fake.publish(units="x")
         fake.publish(units=float("nan"))
