@@ -406,6 +406,8 @@ def decode_update(frames):
         raise ProtocolError("header", "expected a map")
     if h.get("v") != PROTOCOL_VERSION:
         raise ProtocolError("header.v", f"unsupported protocol version {h.get('v')!r:.20}", "version")
+    if h.get("type") == "pose":
+        units_of(h, "header.units")     # every length is scaled by it: a finite number > 0
     try:
         character = h["character"]
         if h.get("type") == "event":
@@ -424,7 +426,7 @@ def decode_update(frames):
             if type(n) is not int or len(data) != n * 4 * width:
                 raise ProtocolError("joint data", f"expected {4 * width} bytes per joint for {n!r:.20} "
                                     f"joints, got {len(data)}")
-            units = units_of(h, "header.units")
+            units = h.get("units", 1.0)
             if local:
                 return PoseFrame(character, h["seq"], h["epoch"], h["t"], h["ts"], h["changed"], h["rig"],
                                  None, np.ndarray((n, TRS_WIDTH), _F32, data), units)

@@ -159,13 +159,6 @@ class VmcBridge:
     rename : {joint: bone}, optional
     """
 
-    #: Seconds of silence (a server heartbeats every second) after which the bridge says so
-    #: (:meth:`say`) and subscribes again, every ``quiet_after`` s until the server answers.
-    quiet_after = 3.0
-    quiet = False              # the server has said nothing for quiet_after s
-    reconnects = refused = 0   # resubscriptions; frames not sent (non-finite numbers)
-    _tried = 0.0
-
     def __init__(self, client, character: str, target, rename=None, sock=None):
         self.client, self.character, self.target = client, character, tuple(target)
         self.rename = rename
@@ -255,3 +248,11 @@ class VmcBridge:
     def close(self) -> None:
         self.sub.close()
         self.sock.close()
+
+    # (class defaults, set per bridge when they change)
+    #: Seconds of silence (a server heartbeats every second) after which the bridge says so
+    #: (:meth:`say`) and subscribes again, every ``quiet_after`` s until the server answers.
+    quiet_after = 3.0
+    quiet = False              # the server has said nothing for quiet_after s
+    reconnects = refused = 0   # resubscriptions; frames not sent (non-finite numbers)
+    _tried = 0.0

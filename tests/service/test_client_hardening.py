@@ -235,9 +235,11 @@ def test_blender_link_refuses_hostile_frames_and_reconnects(fake, tmp_path):
     fake.serve = True
     frame = link.reconnect()
     assert frame["snapshot"] and link.reconnects == 1
+    before, new = link.frames, []
     for _ in range(100):
         fake.publish()
-        if link.receive():
+        new = link.receive()
+        if new:
             break
-    assert link.frames == 2
+    assert new and link.frames == before + len(new) and not new[-1]["snapshot"]
     link.close()
