@@ -14,80 +14,12 @@ import threading
 import msgpack
 import numpy as np
 import pytest
-import zmq
 
-from core.transforms import JointFrames
 from service.bridges.vmc import VmcBridge
 from service.client import MAX_FRAME, Client, LocalServer, ServiceError
-from service.protocol import (PROTOCOL_VERSION, Endpoints, Heartbeat, PoseFrame, ProtocolError, Reply,
-                              RigDescription, Snapshot, decode_update, joint_trs)
+from service.protocol import PoseFrame, ProtocolError, decode_update
 
-
-class FakeServer:
-    """A ROUTER answering ``snapshot`` / ``status`` for the default character, a PUB to publish
-    anything on. ``serve`` False: requests are read and never answered (a server gone)."""
-
-    def __init__(self, character, commands="tcp://127.0.0.1:*", poses="tcp://127.0.0.1:*"):
-        self.ctx = zmq.Context.instance()
-        self.character = character
-        self.frames = JointFrames.of_rig(character.rig)
-        self.rig = RigDescription.of_character(character, self.frames)
-        self.router = self.ctx.socket(zmq.ROUTER)
-        self.router.linger = 0
-        self.router.bind(commands)
-        self.pub = self.ctx.socket(zmq.PUB)
-        self.pub.linger = 0
-        self.pub.bind(poses)
-        self.endpoints = Endpoints(["tcp://127.0.0.1:1"], [self.router.last_endpoint.decode()],
-                                   [self.pub.last_endpoint.decode()])
-        self.seq, self.epoch, self.serve = 0, 7, True
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._main, daemon=True)
-        self._thread.start()
-
-    def trs(self):
-        rest = self.character.rig.rest_positions
-        return joint_trs(self.frames, rest)
-
-    def snapshot(self) -> Snapshot:
-        return Snapshot("default", self.seq, self.epoch, self.rig, 0.0, self.character.rig.rest_positions,
-                        0.0, self.trs(), self.character.metres_per_unit)
-
-    def _main(self):
-        poller = zmq.Poller()
-        poller.register(self.router, zmq.POLLIN)
-        while not self._stop.is_set():
-            if not poller.poll(50):
-                continue
-            frames = self.router.recv_multipart()
-            if not self.serve:
-                continue
-            body = msgpack.unpackb(frames[-1], raw=False)
-            if body.get("op") == "snapshot":
-                reply = Reply.ok(frames[:-1], body.get("id"), snapshot=self.snapshot().to_map())
-            else:
-                reply = Reply.ok(frames[:-1], body.get("id"), characters={"default": {}})
-            self.router.send_multipart(reply)
-
-    def publish(self, units=None, data=None, **header):
-        self.seq += 1
-        frame = PoseFrame("default", self.seq, self.epoch, 0.1 * self.seq, 0.1 * self.seq, (), self.rig.rig,
-                          None, self.trs(), self.character.metres_per_unit)
-        topic, h, d = frame.encode()
-        h = msgpack.unpackb(h, raw=False)
-        if units is not None:
-            h["units"] = units
-        h.update(header)
-        self.pub.send_multipart([topic, msgpack.packb(h), d if data is None else data])
-
-    def heartbeat(self):
-        self.pub.send_multipart(Heartbeat("default", self.seq, self.epoch, 0.0, self.rig.rig).encode(local=True))
-
-    def close(self):
-        self._stop.set()
-        self._thread.join(5)
-        self.router.close(0)
-        self.pub.close(0)
+from .fake_server import FakeServer
 
 
 @pytest.fixture
@@ -243,3 +175,54 @@ def test_blender_link_refuses_hostile_frames_and_reconnects(fake, tmp_path):
             break
     assert new and link.frames == before + len(new) and not new[-1]["snapshot"]
     link.close()
+
+
+def test_the_gateway_subscribes_again_when_the_server_goes_quiet(fake, monkeypatch, caplog):
+    """A frame over the client's MAXMSGSIZE is never read; a server that says nothing (not even
+    a heartbeat) for QUIET_AFTER s is subscribed to again: poses reach pages again."""
+    import logging
+
+    from service.web import gateway as gateway_module
+    caplog.set_level(logging.WARNING, "sketchx.studio")
+    monkeypatch.setattr(gateway_module, "QUIET_AFTER", 0.5)
+    gw = gateway_module.Gateway(fake.endpoints, port=0, timeout=2.0)
+    gw.start()
+    try:
+        def latest():
+            text = gw._latest.get("default")
+            return json.loads(text) if text else {}
+
+        def published():      # the newest frame came as published (t = 0.1 seq), not from a snapshot
+            return latest().get("seq") == fake.seq and latest().get("t") == pytest.approx(0.1 * fake.seq)
+        for _ in range(300):
+            fake.publish(local=False)
+            if published():
+                break
+            threading.Event().wait(0.02)
+        assert published()
+        # a frame over MAXMSGSIZE: libzmq drops the SUB unread (then the silence below, or
+        # libzmq's own reconnect, brings the stream back)
+        fake.publish(data=b"\0" * (MAX_FRAME + 8), local=False)
+        for _ in range(1000):
+            fake.heartbeat(local=False)
+            fake.publish(local=False)
+            threading.Event().wait(0.02)
+            if published():
+                break
+        assert published()
+        # the server goes quiet (no frames, no heartbeats), then speaks again
+        said = lambda: [r for r in caplog.records if "subscribing again" in r.getMessage()]  # noqa: E731
+        before = len(said())
+        for _ in range(500):
+            threading.Event().wait(0.02)
+            if len(said()) > before:
+                break
+        assert len(said()) > before
+        for _ in range(300):
+            fake.publish(local=False)
+            threading.Event().wait(0.02)
+            if published():
+                break
+        assert published()
+    finally:
+        gw.stop()

@@ -428,3 +428,30 @@ def test_a_burst_of_pings_is_answered_in_full_or_closed_never_thinned(studio, no
     assert ids == list(range(len(ids)))
     assert len(ids) == n or code == 1013, (len(ids), code)
     no_tracebacks.clear()
+
+
+def test_when_every_connection_is_busy_a_new_one_gets_503(studio, no_tracebacks):
+    """Connections with a request in progress (here: WebSockets) are never closed to make room;
+    beyond the cap a new connection is answered 503 and closed."""
+    server, _, _ = studio
+    gw = Gateway(server.endpoints, port=0, limits=GatewayLimits(max_connections=3, max_pages=8))
+    url = gw.start()
+    socks = []
+    try:
+        for _ in range(3):
+            socks.append(RawWebSocket(url))
+            assert socks[-1].status == 101
+        status, _, body = http_get(url, "/")
+        assert status == 503 and b"too many connections" in body
+        assert gw.guard.refused == 1 and gw.guard.evicted == 0
+        socks.pop().close()
+        deadline = time.monotonic() + 30
+        while len(gw.guard.open) >= 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert http_get(url, "/")[0] == 200
+    finally:
+        for s in socks:
+            s.close()
+        gw.stop()
+    assert any("every connection is busy" in r.getMessage() for r in no_tracebacks.records)
+    no_tracebacks.clear()
