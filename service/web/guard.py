@@ -71,7 +71,7 @@ class GatewayLimits:
     max_connections: int = min(512, _fd_limit() // 4)
     max_pages: int = 64
     idle_timeout: float = 15.0
-    max_frames: int = 36_000
+    max_frames: int = 40_000              # the whole timeline (600 s) at 60 fps, with room
     max_busy: int = 2
     max_page_characters: int = 8
     request_timeout: float = 5.0

@@ -126,3 +126,18 @@ def test_pose_positions_stop_between_frames(default_character):
     with pytest.raises(InterruptedError, match="after 3 frames"):
         pose_positions(default_character, [{"regions": {}}] * 100, stop=stop)
     assert len(calls) == 4
+
+
+def test_docs_state_the_gateways_default_limits():
+    from service.web.guard import GatewayLimits
+    lim = GatewayLimits()
+    text = DOCS.read_text()
+    table = text[text.index("## Limits and what the gateway trusts"):]
+    table = table[:table.index("\n## ")]
+    assert f"{lim.max_queued_bytes // (1024 * 1024)} MiB of JSON (`max_queued_bytes`" in table
+    assert f"{lim.max_pages} (`max_pages`)" in table
+    assert f"{lim.idle_timeout:g} s (`idle_timeout`" in table
+    assert f"{lim.max_frames:,} (`max_frames`" in table and lim.max_frames >= MAX_KEY_TIME * 60 + 2
+    assert f"{lim.max_busy} (`max_busy`)" in table
+    assert f"{lim.max_page_characters} (`max_page_characters`" in table
+    assert lim.max_ws_message == 64 * 1024 and "64 KiB (the server's `--max-message`)" in table
