@@ -69,7 +69,7 @@ class GatewayLimits:
     max_ws_message: int = MAX_MESSAGE
     max_queued_bytes: int = 8 * 1024 * 1024
     max_connections: int = min(512, _fd_limit() // 4)
-    max_pages: int = 64
+    max_pages: int = min(64, _fd_limit() // 8)   # (half of max_connections at most)
     idle_timeout: float = 15.0
     max_frames: int = 40_000              # the whole timeline (600 s) at 60 fps, with room
     max_busy: int = 2

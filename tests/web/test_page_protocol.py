@@ -135,7 +135,7 @@ def test_docs_state_the_gateways_default_limits():
     table = text[text.index("## Limits and what the gateway trusts"):]
     table = table[:table.index("\n## ")]
     assert f"{lim.max_queued_bytes // (1024 * 1024)} MiB of JSON (`max_queued_bytes`" in table
-    assert f"{lim.max_pages} (`max_pages`)" in table
+    assert "64 (`max_pages`; at most an eighth of the fd limit)" in table and lim.max_pages <= 64
     assert f"{lim.idle_timeout:g} s (`idle_timeout`" in table
     assert f"{lim.max_frames:,} (`max_frames`" in table and lim.max_frames >= MAX_KEY_TIME * 60 + 2
     assert f"{lim.max_busy} (`max_busy`)" in table
