@@ -248,7 +248,7 @@ class Gateway:
             self._thread.join(10)
         if self._sub_thread is not None:
             self._sub_thread.join(5)
-        self._zmq.submit(self._client.close).result(5)
+        self._zmq.submit(self._client.close).result(self.timeout + 5)   # (after a request in flight)
         self._zmq.shutdown(wait=True)
         self._work.shutdown(wait=False, cancel_futures=True)
 
