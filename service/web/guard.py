@@ -299,8 +299,9 @@ class GuardedSite(web.TCPSite):
 # ----------------------------------------------------------------------------- send queues
 class Outbox:
     """A page's queue of JSON texts, in order, bounded in bytes: :meth:`append` returns False
-    (and queues nothing) once ``limit`` bytes are waiting -- the page is then closed as too
-    slow, so nothing is ever dropped silently from the middle of its stream."""
+    (and queues nothing) when the text would take the queue past ``limit`` bytes -- the page is
+    then closed as too slow, so nothing is ever dropped silently from the middle of its
+    stream. One text larger than ``limit`` (a big reply) is queued when nothing else waits."""
 
     __slots__ = ("_q", "bytes", "limit")
 
@@ -310,7 +311,7 @@ class Outbox:
 
     def append(self, text: str) -> bool:
         n = len(text)
-        if self.bytes + n > self.limit:
+        if self.bytes and self.bytes + n > self.limit:
             return False
         self._q.append(text)
         self.bytes += n

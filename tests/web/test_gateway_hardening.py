@@ -144,7 +144,7 @@ def test_a_page_that_never_reads_is_closed_with_a_bounded_queue(studio, no_trace
         time.sleep(0.01)
     ws.close()
     assert source not in gw._pages, f"still open after {sent} messages"
-    assert longest <= LIMITS.max_queued_bytes
+    assert longest <= LIMITS.max_queued_bytes            # (each answer is far smaller than it)
     assert any("reads too slowly" in r.getMessage() for r in no_tracebacks.records)
     no_tracebacks.clear()
     page_served(url)
