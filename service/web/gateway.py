@@ -69,6 +69,8 @@ STATE_RATE = 30.0
 #: Seconds without a message on the SUB socket (the server heartbeats every second) after
 #: which the gateway subscribes again.
 QUIET_AFTER = 5.0
+#: Seconds a page closed as too slow has to read what was sent and the close frame.
+CLOSE_WAIT = 10.0
 #: Events of a page awaiting their echo (the oldest are forgotten beyond it).
 MAX_QUEUED = 4096
 
@@ -127,7 +129,7 @@ class _Page:
 
     async def _close(self, code: int, why: bytes) -> None:
         try:
-            await asyncio.wait_for(self.ws.close(code=code, message=why), 2.0)
+            await asyncio.wait_for(self.ws.close(code=code, message=why), CLOSE_WAIT)
         except (asyncio.TimeoutError, ConnectionError, RuntimeError):
             pass
         if self.transport is not None and not self.transport.is_closing():
@@ -638,7 +640,7 @@ class Gateway:
                                                wait_connected=min(2.0, self.timeout))
                         for name in client.status()["characters"]:
                             self._post(sub.resync(name).as_frame())
-                            self._loop.call_soon_threadsafe(self._warm, name)
+                            self._call_soon(self._warm, name)
                     msg = sub.recv(timeout=0.1)
                     if msg is None and time.monotonic() - sub.heard > QUIET_AFTER:
                         # no heartbeat for seconds: a server gone, or a frame over MAXMSGSIZE
@@ -663,10 +665,13 @@ class Gateway:
             client.close()
 
     def _post(self, msg) -> None:
+        self._call_soon(self._on_update, msg)
+
+    def _call_soon(self, fn, *args) -> None:
         loop = self._loop
         if loop is not None and not loop.is_closed():
             try:
-                loop.call_soon_threadsafe(self._on_update, msg)
+                loop.call_soon_threadsafe(fn, *args)
             except RuntimeError:  # the loop closed meanwhile
                 pass
 

@@ -201,6 +201,7 @@ class ConnectionGuard:
         self.limit = limit
         self.open = collections.OrderedDict()    # transport -> _Conn, least recently used first
         self.refused = self.evicted = 0
+        self.lingering = 0                       # refused connections read for a moment (503)
         self._said = 0.0
         self._unsaid = 0
 
@@ -240,6 +241,11 @@ _BUSY = (b"HTTP/1.1 503 Service Unavailable\r\nConnection: close\r\nContent-Type
          b"Content-Length: %d\r\n\r\n" % len(_BUSY_BODY)) + _BUSY_BODY
 
 
+#: A refused connection is read (and dropped) for this long before it is closed, at most
+#: this many at once.
+_LINGER, _LINGER_MAX = 1.0, 16
+
+
 class _Guarded(asyncio.Protocol):
     """The aiohttp request handler of one connection, counted by a :class:`ConnectionGuard`."""
 
@@ -252,10 +258,23 @@ class _Guarded(asyncio.Protocol):
         if not self.guard.admit(transport):
             self.inner = None
             transport.write(_BUSY)
-            transport.close()
+            if self.guard.lingering < _LINGER_MAX:
+                # read (and drop) the request for a moment, so that closing does not reset the
+                # connection before the client has read the 503; under a flood, close at once
+                self.guard.lingering += 1
+                self.transport = transport
+                transport.write_eof()
+                asyncio.get_running_loop().call_later(_LINGER, self._drop)
+            else:
+                transport.abort()
             return
         self.transport = transport
         self.inner.connection_made(transport)
+
+    def _drop(self):
+        self.guard.lingering -= 1
+        self.transport.abort()
+        self.transport = None
 
     def connection_lost(self, exc):
         if self.inner is not None:

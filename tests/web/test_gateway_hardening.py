@@ -117,9 +117,12 @@ def test_pong_echoes_only_a_number(studio, no_tracebacks):
     assert got[2] == {"type": "pong", "id": 2, "t": 12.25} and got[3]["t"] is None
 
 
-def test_a_page_that_never_reads_is_closed_with_a_bounded_queue(studio, no_tracebacks):
+def test_a_page_that_never_reads_is_closed_with_a_bounded_queue(studio, no_tracebacks, monkeypatch):
     """Messages that make long answers, sent by a socket that never reads: its queue stays
-    within ``max_queued_bytes`` and the page is closed with CLOSE_TOO_SLOW (1013)."""
+    within ``max_queued_bytes``, the page is closed (CLOSE_TOO_SLOW) and, as it does not read
+    the close frame either, its connection dropped ``CLOSE_WAIT`` s later."""
+    from service.web import gateway as gateway_module
+    monkeypatch.setattr(gateway_module, "CLOSE_WAIT", 1.0)
     _, gw, url = studio
     before = set(gw._pages)
     ws = RawWebSocket(url, rcvbuf=4096)
@@ -163,9 +166,12 @@ def test_a_page_that_reads_late_gets_the_close_code(studio, no_tracebacks):
     page = gw._pages[source]
     bad = json.dumps({"type": "pointer", "event": "pointerdown", "unknown": 1})
     sent = 0
-    while not page.closed and sent < 200_000:
-        ws.send_text(bad)
-        sent += 1
+    try:
+        while not page.closed and sent < 200_000:
+            ws.send_text(bad)
+            sent += 1
+    except OSError:       # the gateway stopped reading us while a frame was on its way
+        pass
     assert page.closed
     ws.sock.settimeout(30)
     assert read_close_code(ws.sock) == CLOSE_TOO_SLOW
@@ -414,7 +420,11 @@ def test_a_burst_of_pings_is_answered_in_full_or_closed_never_thinned(studio, no
         async with aiohttp.ClientSession() as s:
             async with s.ws_connect(url + "ws") as ws:
                 await ws.receive_json(timeout=20)
-                await asyncio.gather(*(ws.send_str(json.dumps({"type": "ping", "id": i, "t": i})) for i in range(n)))
+                try:
+                    for i in range(n):
+                        await ws.send_str(json.dumps({"type": "ping", "id": i, "t": i}))
+                except ConnectionError:      # closed meanwhile (1013): read what came before it
+                    pass
                 ids = []
                 while len(ids) < n:
                     m = await ws.receive(timeout=30)
@@ -439,7 +449,11 @@ def test_when_every_connection_is_busy_a_new_one_gets_503(studio, no_tracebacks)
     socks = []
     try:
         for _ in range(3):
-            socks.append(RawWebSocket(url))
+            try:
+                socks.append(RawWebSocket(url))
+            except OSError:
+                raise AssertionError((len(gw.guard.open), gw.guard.refused, gw.guard.evicted,
+                                      [c.busy for c in gw.guard.open.values()]))
             assert socks[-1].status == 101
         status, _, body = http_get(url, "/")
         assert status == 503 and b"too many connections" in body
