@@ -128,7 +128,7 @@ def test_a_page_that_never_reads_is_closed_with_a_bounded_queue(studio, no_trace
     ws = RawWebSocket(url, rcvbuf=4096)
     assert ws.status == 101
     deadline = time.monotonic() + 60
-    while set(gw._pages) == before and time.monotonic() < deadline:
+    while not set(gw._pages) - before and time.monotonic() < deadline:
         time.sleep(0.01)
     (source,) = set(gw._pages) - before
     page = gw._pages[source]
@@ -160,7 +160,7 @@ def test_a_page_that_reads_late_gets_the_close_code(studio, no_tracebacks):
     before = set(gw._pages)
     ws = RawWebSocket(url, rcvbuf=4096)
     deadline = time.monotonic() + 60
-    while set(gw._pages) == before and time.monotonic() < deadline:
+    while not set(gw._pages) - before and time.monotonic() < deadline:
         time.sleep(0.01)
     (source,) = set(gw._pages) - before
     page = gw._pages[source]
