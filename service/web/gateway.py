@@ -598,6 +598,7 @@ class Gateway:
             raise _Refused(e.field, e.problem, "invalid") from None
         await self._check_character(ev.character)
         ev_d = ev.to_dict()
+        page_protocol.check_size(ev_d)
         self._expect(page, [ev_d], mid)
         await self._push([ev_d])
 

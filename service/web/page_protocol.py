@@ -22,7 +22,7 @@ import math
 from core.events import COMMANDS, MAX_ID_LEN
 
 from ..limits import key_time_problem, pose_name_problem
-from ..protocol import MAX_DEPTH, within_depth
+from ..protocol import MAX_DEPTH, MAX_MESSAGE, pack, within_depth
 
 #: Fields every message may carry: its ``type`` and the page's own ``id`` (echoed on replies).
 ENVELOPE = ("type", "id")
@@ -234,9 +234,18 @@ def _check_values(msg: dict) -> None:
             raise Refused("name", why, "invalid")
 
 
+def check_size(event: dict) -> None:
+    """An event too large for the server's ``MAX_MESSAGE`` (msgpack can be larger than its
+    JSON: ``0.5`` takes 9 bytes) is refused here, at once: the server could not read whose it
+    was, so no echo would ever answer it."""
+    n = len(pack(event))
+    if n > MAX_MESSAGE:
+        raise Refused("message", f"{n} bytes as msgpack, more than the server takes ({MAX_MESSAGE})", "too_large")
+
+
 def request_fields(msg: dict) -> dict:
     """The fields of a checked ``request`` the server's op reads (nothing of the envelope)."""
     return {k: v for k, v in msg.items() if k not in ENVELOPE and k != "op"}
 
 
-__all__ = ["MESSAGES", "PageState", "Refused", "check", "id_of", "parse", "request_fields"]
+__all__ = ["MESSAGES", "PageState", "Refused", "check", "check_size", "id_of", "parse", "request_fields"]

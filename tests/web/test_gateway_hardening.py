@@ -469,3 +469,17 @@ def test_when_every_connection_is_busy_a_new_one_gets_503(studio, no_tracebacks)
         gw.stop()
     assert any("every connection is busy" in r.getMessage() for r in no_tracebacks.records)
     no_tracebacks.clear()
+
+
+def test_a_command_too_large_for_the_server_is_refused_at_once(studio, no_tracebacks):
+    """A frame under 64 KiB of JSON can be more as msgpack (0.5: 4 bytes of JSON, 9 of msgpack):
+    the gateway refuses it ``too_large`` at once instead of pushing what the server could not
+    even attribute (no echo would ever answer it)."""
+    regions = {f"r{i}": {"surface": "canvas", "canvas": "brow_l", "d": [0.5, 0.5, 0.5],
+                         "edit_points": [[0.5, 0.5]] * 1000} for i in range(5)}
+    msg = {"type": "command", "command": "apply_state", "character": "default",
+           "state": {"version": 1, "regions": regions}}
+    assert len(json.dumps(msg)) < LIMITS.max_ws_message
+    got = run(answers(studio[2], [msg, {"type": "ping", "t": 1}]))
+    assert got[0]["type"] == "error" and got[0]["code"] == "too_large", got[0]
+    assert got[1]["type"] == "pong"
