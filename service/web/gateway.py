@@ -182,7 +182,7 @@ class Gateway:
         self._names = trusted_names(host, allowed_hosts)
         self._page_characters = set()     # characters pages loaded (load_character), capped
         self._busy = None                 # asyncio.Semaphore of /api/animation and export work
-        self.exports_stopped = 0          # exports stopped because their client went away
+        self.exports = self.exports_stopped = 0   # exports begun; stopped (their client went away)
         self._given = dict(characters or {})
         self._characters = {}             # name -> (rig hash, Character)
         self._described = {}              # (name, rig hash) -> /api/character JSON text
@@ -450,6 +450,7 @@ class Gateway:
                                              content_type="application/json")
         stop = threading.Event()
         async with self._busy:
+            self.exports += 1
             fut = self._loop.run_in_executor(self._work, functools.partial(fn, *args, stop=stop.is_set))
             try:
                 return await asyncio.shield(fut)
