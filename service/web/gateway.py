@@ -110,6 +110,7 @@ class _Page:
         self.expect = collections.deque(maxlen=MAX_QUEUED)  # (event key, id, last of its message)
         self.failed = Cap(MAX_QUEUED)                    # ids already answered with an error
         self.closed = False
+        self.closing = None                              # the task closing a page that is too slow
 
     def send(self, msg) -> None:
         if self.closed:
@@ -125,7 +126,7 @@ class _Page:
         self.closed = True
         self.out.clear()
         self.poses.clear()
-        asyncio.ensure_future(self._close(CLOSE_TOO_SLOW, b"too slow: the page did not read its messages"))
+        self.closing = asyncio.ensure_future(self._close(CLOSE_TOO_SLOW, b"too slow: the page did not read its messages"))
 
     async def _close(self, code: int, why: bytes) -> None:
         try:
@@ -503,6 +504,8 @@ class Gateway:
             async for m in ws:
                 if m.type == WSMsgType.TEXT:
                     await self._on_text(page, m.data)
+                    if page.out:            # let the writer send the answers (a burst of
+                        await asyncio.sleep(0)  # requests must not fill the queue of a page that reads)
                 elif m.type == WSMsgType.BINARY:
                     page.send({"type": "error", "field": "message", "message": "expected JSON text frames"})
                 elif m.type == WSMsgType.ERROR:
@@ -512,6 +515,8 @@ class Gateway:
             page.wake.set()
             self._pages.pop(page.source, None)
             await writer
+            if page.closing is not None:   # the connection stays until the close frame is sent
+                await page.closing
             page.release()
         return ws
 

@@ -109,33 +109,31 @@ def _mask(payload: bytes, mask: bytes) -> bytes:
 
 
 def read_close_code(sock, limit: int = 64 * 1024 * 1024):
-    """Read server frames until a close frame (its code) or the end of the stream (None)."""
-    buf = b""
-
-    def need(n):
-        nonlocal buf
-        while len(buf) < n:
+    """Read server frames until a close frame (its code) or the end of the stream (None).
+    Reads as fast as the socket gives (the gateway waits only so long for a slow page)."""
+    buf = bytearray()
+    i = 0                                   # start of the next unparsed frame
+    while len(buf) < limit:
+        try:
             chunk = sock.recv(1 << 20)
-            if not chunk:
-                raise EOFError
-            buf += chunk
-    read = 0
-    try:
-        while read < limit:
-            need(2)
-            op, n = buf[0] & 0x0F, buf[1] & 0x7F
-            head = 2
+        except OSError:
+            chunk = b""
+        if not chunk:
+            return None
+        buf += chunk
+        while i + 2 <= len(buf):
+            op, n, head = buf[i] & 0x0F, buf[i + 1] & 0x7F, 2
             if n == 126:
-                need(4)
-                n, head = struct.unpack(">H", buf[2:4])[0], 4
+                if i + 4 > len(buf):
+                    break
+                n, head = struct.unpack(">H", buf[i + 2:i + 4])[0], 4
             elif n == 127:
-                need(10)
-                n, head = struct.unpack(">Q", buf[2:10])[0], 10
-            need(head + n)
-            payload, buf = buf[head:head + n], buf[head + n:]
-            read += head + n
+                if i + 10 > len(buf):
+                    break
+                n, head = struct.unpack(">Q", buf[i + 2:i + 10])[0], 10
+            if i + head + n > len(buf):
+                break
             if op == 0x8:
-                return struct.unpack(">H", payload[:2])[0] if len(payload) >= 2 else None
-    except (EOFError, OSError):
-        return None
+                return struct.unpack(">H", buf[i + head:i + head + 2])[0] if n >= 2 else None
+            i += head + n
     return None
