@@ -37,6 +37,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--deps", default="")
     p.add_argument("--timeout", type=float, default=60.0)
+    p.add_argument("--quiet", default="", help="write this file, then wait for the panel to say the server went quiet")
     args = p.parse_args(argv)
 
     import bpy
@@ -109,6 +110,16 @@ def main(argv=None) -> int:
     report["reconnected"] = sketchx_live.state["status"]
     report["reconnect_heads"] = heads(bpy, arm, names)
     report["reconnect_seq"] = sketchx_live.state["link"].seq
+    if args.quiet:
+        # the test stops the server now: the panel says so, and the add-on tries to reconnect
+        sketchx_live.state["link"].quiet_after = 0.5
+        with open(args.quiet, "w") as f:
+            f.write("connected\n")
+        deadline = time.monotonic() + args.timeout
+        while "has said nothing" not in sketchx_live.state["status"] and time.monotonic() < deadline:
+            sketchx_live.receive_step()
+            time.sleep(0.05)
+        report["quiet_status"] = sketchx_live.state["status"]
     bpy.ops.sketchx_live.disconnect()
     with open(args.out, "w") as f:
         json.dump(report, f)

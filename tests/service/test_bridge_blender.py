@@ -79,12 +79,15 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
         ready_blender = tmp_path / "blender.ready"
         proc = subprocess.Popen([blender_python, str(SCRIPT), "--addon", str(zip_path), "--glb", str(glb),
                                  "--server", str(ready), "--frames", str(len(expected)), "--ready", str(ready_blender),
-                                 "--out", str(tmp_path / "report.json"), "--deps", str(DEPS)],
+                                 "--out", str(tmp_path / "report.json"), "--deps", str(DEPS),
+                                 "--quiet", str(tmp_path / "blender.quiet")],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env)
         try:
             wait_until(lambda: ready_blender.exists() or proc.poll() is not None, timeout=300)
             assert proc.poll() is None, proc.communicate()[1][-4000:]
             assert push(server.endpoints, session, rate=500) == len(events)
+            wait_until(lambda: (tmp_path / "blender.quiet").exists() or proc.poll() is not None, timeout=120)
+            server.stop()                                  # the server goes away: the add-on says so
             out, err = proc.communicate(timeout=120)
         finally:
             if proc.poll() is None:
@@ -126,3 +129,4 @@ def test_blender_addon_follows_the_stream_and_bakes(blender_python, default_char
     assert np.abs(np.array(report["rest_heads"]) - to_blender(rest)).max() <= 1e-5
     assert np.abs(np.array(report["reconnect_heads"]) - to_blender(expected[-1][1])).max() <= 1e-5
     assert report["reconnect_seq"] == report["seqs"][-1]
+    assert "has said nothing" in report["quiet_status"] and "reconnecting" in report["quiet_status"]
