@@ -47,6 +47,8 @@ REQUEST_FIELDS = {
     "keys": {"character": "name"},
     "follow": {"character": "name", "leader": "name?"},
     "load_character": {"spec": "spec", "name": "name?", "leader": "name?"},
+    "take_start": {"name": "name", "replace": "bool"},     # (a server that keeps takes)
+    "take_stop": {},
 }
 
 #: The contract: ``type`` -> {field: kind} (besides :data:`ENVELOPE`). ``command`` and
