@@ -38,7 +38,7 @@ import logging
 import math
 import secrets
 import threading
-import urllib.parse
+import time
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
@@ -49,7 +49,12 @@ from devices.browser import PointerConverter
 from devices.errors import BrowserEventError
 
 from ..client import Client, ServiceError
+from ..limits import Cap
 from ..protocol import EventEcho, Heartbeat, PoseFrame, RigChanged
+from . import page_protocol
+from .guard import (CLOSE_TOO_SLOW, ConnectionGuard, GatewayLimits, GuardedSite, Outbox, origin_middleware,
+                    trusted_names)
+from .page_protocol import Refused as _Refused
 
 log = logging.getLogger("sketchx.studio")
 
@@ -58,20 +63,16 @@ DEFAULT_HTTP_PORT = 8765
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 #: Server requests the page may make through ``{"type": "request"}`` (read-only or session
 #: configuration). Pose changes are commands, which go through the events path.
-REQUEST_OPS = ("status", "snapshot", "state", "list_poses", "keys", "follow", "load_character")
+REQUEST_OPS = tuple(page_protocol.REQUEST_FIELDS)
 #: At most this many ``state`` messages per second per character.
 STATE_RATE = 30.0
-#: Messages queued per page before the oldest are dropped (poses are latest-only anyway).
+#: Seconds without a message on the SUB socket (the server heartbeats every second) after
+#: which the gateway subscribes again.
+QUIET_AFTER = 5.0
+#: Seconds a page closed as too slow has to read what was sent and the close frame.
+CLOSE_WAIT = 10.0
+#: Events of a page awaiting their echo (the oldest are forgotten beyond it).
 MAX_QUEUED = 4096
-MAX_WS_MESSAGE = 1 << 20
-
-
-class _Refused(Exception):
-    """A page message the gateway refuses: becomes ``{"type": "error", field, message}``."""
-
-    def __init__(self, field, message, code="bad_request"):
-        self.field, self.message, self.code = field, message, code
-        super().__init__(message)
 
 
 def _jsonable(v):
@@ -98,20 +99,51 @@ def _event_key(d: dict) -> tuple:
 class _Page:
     """One WebSocket connection: its own source id (its clock, its stroke ids), its outbox."""
 
-    def __init__(self, ws, source: str):
-        self.ws, self.source = ws, source
+    def __init__(self, ws, source: str, limits: GatewayLimits = GatewayLimits(), transport=None):
+        self.ws, self.source, self.transport = ws, source, transport
         self.converter = PointerConverter(source)
+        self.contract = page_protocol.PageState()
         self.t = 0.0                                     # latest source time sent, seconds
-        self.out = collections.deque(maxlen=MAX_QUEUED)  # JSON texts, in order
+        self.out = Outbox(limits.max_queued_bytes)       # JSON texts, in order, bounded in bytes
         self.poses = {}                                  # character -> latest pose JSON text
         self.wake = asyncio.Event()
         self.expect = collections.deque(maxlen=MAX_QUEUED)  # (event key, id, last of its message)
-        self.failed = set()                              # ids already answered with an error
+        self.failed = Cap(MAX_QUEUED)                    # ids already answered with an error
         self.closed = False
+        self.closing = None                              # the task closing a page that is too slow
 
     def send(self, msg) -> None:
-        self.out.append(msg if isinstance(msg, str) else _dumps(msg))
+        if self.closed:
+            return
+        if not self.out.append(msg if isinstance(msg, str) else _dumps(msg)):
+            self.too_slow()
         self.wake.set()
+
+    def too_slow(self) -> None:
+        """The page does not read what it is sent: close it (``CLOSE_TOO_SLOW``), at once."""
+        log.warning("studio gateway: page %s reads too slowly (%d bytes queued); closing it",
+                    self.source, self.out.bytes)
+        self.closed = True
+        self.out.clear()
+        self.poses.clear()
+        self.closing = asyncio.ensure_future(self._close(CLOSE_TOO_SLOW, b"too slow: the page did not read its messages"))
+
+    async def _close(self, code: int, why: bytes) -> None:
+        try:
+            await asyncio.wait_for(self.ws.close(code=code, message=why), CLOSE_WAIT)
+        except (asyncio.TimeoutError, ConnectionError, RuntimeError):
+            pass
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.abort()      # a page that never reads never reads the close frame either
+
+    def release(self) -> None:
+        """Drop what a closed page holds (nothing of it waits for a garbage collection)."""
+        self.closed = True
+        self.out.clear()
+        self.poses.clear()
+        self.expect.clear()
+        self.failed.clear()
+        self.converter = self.ws = self.transport = None
 
     def send_pose(self, character: str, text: str) -> None:
         self.poses[character] = text
@@ -129,26 +161,36 @@ class Gateway:
         (``sketchx studio`` passes the server's); others are loaded from the spec the server's
         ``status`` reports, on first use.
     static_dir : the page's files (default: ``service/web/static``)
-    timeout : seconds to wait for the server's reply to a request
+    timeout : seconds to wait for the server's reply to a request (the gateway's own: a page
+        never sets it)
     curve : ``service.curve.ClientKeys`` for a server that uses CURVE (the same keys as
         ``Client``'s), used on every ZeroMQ socket the gateway opens (DEALER, PUSH, SUB)
+    limits : ``service.web.guard.GatewayLimits`` (bytes, connections, idle time, frames)
+    allowed_hosts : host names the ``Host`` header may name besides IP literals, ``localhost``,
+        this machine's names and ``host`` (e.g. a reverse proxy's)
     """
 
     def __init__(self, endpoints, host: str = "127.0.0.1", port: int = 0, *, characters=None,
-                 static_dir=None, timeout: float = 5.0, curve=None):
+                 static_dir=None, timeout: float = 5.0, curve=None, limits=None, allowed_hosts=()):
         self.endpoints = Client(endpoints).endpoints
         self.curve = curve
         self.host, self.port = host, int(port)
         self.static_dir = Path(static_dir) if static_dir else STATIC_DIR
         self.url = None
         self.token = secrets.token_hex(3)
+        self.limits = limits or GatewayLimits()
+        self.guard = ConnectionGuard(self.limits.max_connections)
+        self._names = trusted_names(host, allowed_hosts)
+        self._page_characters = set()     # characters pages loaded (load_character), capped
+        self._busy = None                 # asyncio.Semaphore of /api/animation and export work
+        self.exports = self.exports_stopped = 0   # exports begun; stopped (their client went away)
         self._given = dict(characters or {})
         self._characters = {}             # name -> (rig hash, Character)
         self._described = {}              # (name, rig hash) -> /api/character JSON text
         self._pages = {}                  # source -> _Page
         self._page_ids = itertools.count(1)
         self._latest = {}                 # character -> latest pose JSON text
-        self._strokes = {}                # (character, source, stroke) -> canvas of a layout stroke
+        self._strokes = Cap(MAX_QUEUED)   # (character, source, stroke) -> canvas of a layout stroke
         self._state_tasks = {}
         self._warming = set()
         self._leaders = {}                # character -> the character it follows (last status)
@@ -160,7 +202,8 @@ class Gateway:
         self.timeout = timeout
         self._client = Client(self.endpoints, timeout=timeout, curve=curve)
         self._zmq = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sketchx-gw-zmq")
-        self._work = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="sketchx-gw-work")
+        # exports take at most max_busy workers: one is left for /api/character and loading characters
+        self._work = concurrent.futures.ThreadPoolExecutor(self.limits.max_busy + 1, thread_name_prefix="sketchx-gw-work")
         self._runner = None
 
     # ------------------------------------------------------------------ life cycle
@@ -208,7 +251,7 @@ class Gateway:
             self._thread.join(10)
         if self._sub_thread is not None:
             self._sub_thread.join(5)
-        self._zmq.submit(self._client.close).result(5)
+        self._zmq.submit(self._client.close).result(self.timeout + 5)   # (after a request in flight)
         self._zmq.shutdown(wait=True)
         self._work.shutdown(wait=False, cancel_futures=True)
 
@@ -220,7 +263,9 @@ class Gateway:
         self.stop()
 
     async def _serve(self):
-        app = web.Application(client_max_size=MAX_WS_MESSAGE)
+        self._busy = asyncio.Semaphore(self.limits.max_busy)
+        app = web.Application(client_max_size=self.limits.max_ws_message,
+                              middlewares=[origin_middleware(lambda: self.port, self._names, self.guard)])
         r = app.router
         r.add_get("/", self.index)
         r.add_get("/static/{path:.+}", self.static)
@@ -231,9 +276,10 @@ class Gateway:
         r.add_get("/api/animation/{name}", self.api_animation)
         r.add_get("/api/export.glb", self.api_export)
         r.add_get("/ws", self.ws)
-        self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False, handler_cancellation=True,
+                                     keepalive_timeout=self.limits.idle_timeout)
         await self._runner.setup()
-        site = web.TCPSite(self._runner, self.host, self.port)
+        site = GuardedSite(self._runner, self.host, self.port, self.guard)
         await site.start()
         port = self._runner.addresses[0][1]
         host = self.host if ":" not in self.host else f"[{self.host}]"
@@ -259,7 +305,8 @@ class Gateway:
     # ------------------------------------------------------------------ server access
     async def request(self, op: str, **fields) -> dict:
         """A request to the server from the ZeroMQ thread (raises ServiceError, TimeoutError)."""
-        return await self._loop.run_in_executor(self._zmq, functools.partial(self._client.request, op, **fields))
+        call = functools.partial(self._client.request, op, timeout=self.timeout, **fields)
+        return await self._loop.run_in_executor(self._zmq, call)
 
     async def _push(self, events) -> None:
         def push():
@@ -300,9 +347,13 @@ class Gateway:
     async def static(self, request):
         rel = request.match_info["path"]
         root = self.static_dir.resolve()
-        path = (root / rel).resolve()
-        if root not in path.parents or not path.is_file():
-            raise web.HTTPNotFound(text=f"no such file: /static/{rel}")
+        try:
+            path = (root / rel).resolve()
+            found = root in path.parents and path.is_file()
+        except (ValueError, OSError):     # a NUL byte, a name too long for the file system
+            found = False
+        if not found:
+            raise web.HTTPNotFound(text=f"no such file: /static/{rel[:200]}")
         return web.FileResponse(path, headers={"Cache-Control": "no-cache"})
 
     async def _session(self) -> dict:
@@ -364,9 +415,10 @@ class Gateway:
                                                   "field": "fps"}), content_type="application/json")
         return fps
 
-    async def _animation(self, name: str, fps: float):
-        """(character, keys, times, positions) of the session's keys sampled at ``fps``, or a
-        409 when there are no keys."""
+    async def _animation(self, name: str, fps: float, finish):
+        """``finish(character, keys, times, positions)`` of the session's keys sampled at
+        ``fps`` (computed and finished in one worker: the busy slot covers both), or a 409 when
+        there are no keys, a 413 when they make too many frames."""
         from core.animation import Animation
         from characters.gltf_export import animation_positions
         ch = await self.character(name)
@@ -374,37 +426,70 @@ class Gateway:
         if not keys:
             raise web.HTTPConflict(text=_dumps({"error": f"character {name!r} has no keys (set_key first)"}),
                                    content_type="application/json")
-        anim = Animation(tuple((k["time"], k["pose"]) for k in keys), fps=fps)
-        times, positions = await self._loop.run_in_executor(self._work, animation_positions, ch, anim, fps)
-        return ch, keys, times, positions
+        try:
+            anim = Animation(tuple((k["time"], k["pose"]) for k in keys), fps=fps)
+        except CoreError as e:     # keys the server holds that no animation plays (an old library)
+            raise web.HTTPConflict(text=_dumps({"error": f"the keys of {name!r} do not play: {e}"}),
+                                   content_type="application/json") from None
+        frames = anim.duration * fps + 2
+        if not frames <= self.limits.max_frames:
+            raise web.HTTPRequestEntityTooLarge(
+                self.limits.max_frames, int(min(frames, 1e18)),
+                text=_dumps({"error": f"{anim.duration:g} s of keys at {fps:g} fps is {int(min(frames, 1e18))} "
+                                      f"frames; at most {self.limits.max_frames} per request (ask a lower fps)",
+                             "field": "fps", "code": "limit"}), content_type="application/json")
+        def work(stop):
+            return finish(ch, keys, *animation_positions(ch, anim, fps, stop=stop))
+        return await self._busy_work(work)
+
+    async def _busy_work(self, fn, *args):
+        """``fn(*args, stop=...)`` in a worker thread, at most ``limits.max_busy`` at once (more:
+        503); stopped between frames when the client goes away (the handler is cancelled)."""
+        if self._busy.locked():
+            raise web.HTTPServiceUnavailable(text=_dumps({"error": "the studio is busy with other exports; "
+                                                                  "try again", "code": "busy"}),
+                                             content_type="application/json")
+        stop = threading.Event()
+        async with self._busy:
+            self.exports += 1
+            fut = self._loop.run_in_executor(self._work, functools.partial(fn, *args, stop=stop.is_set))
+            try:
+                return await asyncio.shield(fut)
+            except asyncio.CancelledError:
+                stop.set()
+                await asyncio.wait([fut])        # the slot is free once the work has stopped
+                if not fut.cancelled() and isinstance(fut.exception(), InterruptedError):
+                    self.exports_stopped += 1
+                raise
 
     async def api_animation(self, request):
         name, fps = request.match_info["name"], self._fps(request)
-        _, keys, times, positions = await self._animation(name, fps)
-        return web.json_response({"character": name, "fps": fps, "times": [float(t) for t in times],
-                                  "positions": positions.reshape(len(times), -1).tolist(),
-                                  "keys": [k["time"] for k in keys]})
+
+        def body(ch, keys, times, positions):
+            return _dumps({"character": name, "fps": fps, "times": [float(t) for t in times],
+                           "positions": positions.reshape(len(times), -1).tolist(),
+                           "keys": [k["time"] for k in keys]})
+        text = await self._animation(name, fps, body)
+        return web.Response(text=text, content_type="application/json")
 
     async def api_export(self, request):
         from characters.gltf_export import glb_bytes
         from characters.gltf_write import build          # (metres, from the source glTF if any)
         name, fps = request.query.get("character", "default"), self._fps(request)
-        ch, _, times, positions = await self._animation(name, fps)
-        data = await self._loop.run_in_executor(
-            self._work, lambda: glb_bytes(build(ch, times, positions, animation_name="sketchx-studio")))
+        data = await self._animation(name, fps, lambda ch, keys, times, positions: glb_bytes(
+            build(ch, times, positions, animation_name="sketchx-studio")))
         return web.Response(body=data, content_type="model/gltf-binary",
                             headers={"Content-Disposition": f'attachment; filename="{name}.glb"'})
 
     # ------------------------------------------------------------------ WebSocket
     async def ws(self, request):
-        origin = request.headers.get("Origin")
-        if origin is not None and urllib.parse.urlsplit(origin).netloc != request.host:
-            # another web site open in the same browser must not pose (or load files) through us
-            raise web.HTTPForbidden(text=f"WebSocket from origin {origin!r:.80}: only the studio page "
-                                         f"({request.host}) may connect")
-        ws = web.WebSocketResponse(max_msg_size=MAX_WS_MESSAGE, heartbeat=30.0)
+        # Host and Origin: checked for every request (guard.origin_middleware): another web site
+        # open in the same browser must not pose (or load files) through us
+        if len(self._pages) >= self.limits.max_pages:
+            raise web.HTTPServiceUnavailable(text=f"{len(self._pages)} pages are connected (the most)")
+        ws = web.WebSocketResponse(max_msg_size=self.limits.max_ws_message, heartbeat=30.0)
         await ws.prepare(request)
-        page = _Page(ws, f"browser:{self.token}:{next(self._page_ids)}")
+        page = _Page(ws, f"browser:{self.token}:{next(self._page_ids)}", self.limits, request.transport)
         self._pages[page.source] = page
         writer = asyncio.ensure_future(self._writer(page))
         try:
@@ -419,6 +504,8 @@ class Gateway:
             async for m in ws:
                 if m.type == WSMsgType.TEXT:
                     await self._on_text(page, m.data)
+                    if page.out:            # let the writer send the answers (a burst of
+                        await asyncio.sleep(0)  # requests must not fill the queue of a page that reads)
                 elif m.type == WSMsgType.BINARY:
                     page.send({"type": "error", "field": "message", "message": "expected JSON text frames"})
                 elif m.type == WSMsgType.ERROR:
@@ -428,6 +515,9 @@ class Gateway:
             page.wake.set()
             self._pages.pop(page.source, None)
             await writer
+            if page.closing is not None:   # the connection stays until the close frame is sent
+                await page.closing
+            page.release()
         return ws
 
     async def _writer(self, page: _Page):
@@ -442,21 +532,16 @@ class Gateway:
                     text = page.poses.pop(c)
                 try:
                     await page.ws.send_str(text)
-                except (ConnectionError, RuntimeError):
+                except (ConnectionError, RuntimeError, AttributeError):  # (released meanwhile)
                     page.closed = True
                     return
 
     async def _on_text(self, page: _Page, text: str):
         mid = None
         try:
-            try:
-                msg = json.loads(text)
-            except ValueError as e:
-                raise _Refused("message", f"not JSON ({e})") from None
-            if not isinstance(msg, dict):
-                raise _Refused("message", f"expected a JSON object, got {type(msg).__name__}")
-            mid = msg.get("id")
-            kind = msg.get("type")
+            msg = page_protocol.parse(text)
+            mid = page_protocol.id_of(msg)
+            kind = page_protocol.check(msg, page.contract)
             if kind == "pointer":
                 await self._on_pointer(page, msg, mid)
             elif kind == "command":
@@ -465,8 +550,6 @@ class Gateway:
                 await self._on_request(page, msg, mid)
             elif kind == "ping":
                 page.send({"type": "pong", "id": mid, "t": msg.get("t")})
-            else:
-                raise _Refused("type", f"{kind!r:.40} is not one of ['command', 'ping', 'pointer', 'request']")
         except _Refused as r:
             page.send({"type": "error", "id": mid, "field": r.field, "code": r.code, "message": r.message})
         except (TimeoutError, ServiceError) as e:
@@ -521,15 +604,15 @@ class Gateway:
             raise _Refused(e.field, e.problem, "invalid") from None
         await self._check_character(ev.character)
         ev_d = ev.to_dict()
+        page_protocol.check_size(ev_d)
         self._expect(page, [ev_d], mid)
         await self._push([ev_d])
 
     async def _on_request(self, page: _Page, msg: dict, mid):
-        op = msg.get("op")
-        if op not in REQUEST_OPS:
-            hint = " (pose changes are commands: {\"type\": \"command\"})" if op in COMMANDS or op == "load_state" else ""
-            raise _Refused("op", f"{op!r:.40} is not one of {list(REQUEST_OPS)}{hint}")
-        fields = {k: v for k, v in msg.items() if k not in ("type", "id", "op", "v")}
+        op = msg["op"]
+        fields = page_protocol.request_fields(msg)
+        if op == "load_character":
+            self._page_slot(fields.get("name"))
         try:
             body = await self.request(op, **fields)
         except ServiceError as e:
@@ -538,8 +621,18 @@ class Gateway:
             return
         if op == "follow":
             self._leaders[body["character"]] = body["leader"]
+        elif op == "load_character":
+            self._page_characters.add(body["character"])
         out = {k: v for k, v in body.items() if k not in ("v", "id")}
         page.send(_jsonable({"type": "reply", "id": mid, **out}))
+
+    def _page_slot(self, name) -> None:
+        """Pages load at most ``limits.max_page_characters`` characters (the operator's own,
+        loaded on the command line or by other clients, are not counted)."""
+        if name in self._page_characters or len(self._page_characters) < self.limits.max_page_characters:
+            return
+        raise _Refused("name", f"pages have loaded {len(self._page_characters)} characters (the most); "
+                       f"reload one of {sorted(self._page_characters)[:8]} by name", "limit")
 
     # ------------------------------------------------------------------ from the server
     def _sub_main(self):
@@ -554,8 +647,16 @@ class Gateway:
                                                wait_connected=min(2.0, self.timeout))
                         for name in client.status()["characters"]:
                             self._post(sub.resync(name).as_frame())
-                            self._loop.call_soon_threadsafe(self._warm, name)
+                            self._call_soon(self._warm, name)
                     msg = sub.recv(timeout=0.1)
+                    if msg is None and time.monotonic() - sub.heard > QUIET_AFTER:
+                        # no heartbeat for seconds: a server gone, or a frame over MAXMSGSIZE
+                        # made libzmq drop the connection for good -- subscribe again
+                        log.warning("studio gateway: the posing server said nothing for %.0f s; "
+                                    "subscribing again", time.monotonic() - sub.heard)
+                        sub.close()
+                        sub = None
+                        continue
                 except (TimeoutError, ServiceError) as e:
                     log.warning("studio gateway: the posing server does not answer (%s); retrying", e)
                     self._stopping.wait(1.0)
@@ -571,10 +672,13 @@ class Gateway:
             client.close()
 
     def _post(self, msg) -> None:
+        self._call_soon(self._on_update, msg)
+
+    def _call_soon(self, fn, *args) -> None:
         loop = self._loop
         if loop is not None and not loop.is_closed():
             try:
-                loop.call_soon_threadsafe(self._on_update, msg)
+                loop.call_soon_threadsafe(fn, *args)
             except RuntimeError:  # the loop closed meanwhile
                 pass
 
@@ -630,12 +734,12 @@ class Gateway:
         if not echo.accepted:
             err = echo.error or {}
             if mid is not None:
-                page.failed.add(mid)
+                page.failed.touch(mid, True)
             page.send({"type": "error", "id": mid, "code": err.get("code"), "field": err.get("field"),
                        "message": err.get("message"), "event": echo.event})
         elif mid is not None and last:
             if mid in page.failed:
-                page.failed.discard(mid)
+                page.failed.pop(mid, None)
             else:
                 page.send({"type": "ack", "id": mid, "seq": echo.seq})
 
@@ -659,7 +763,7 @@ class Gateway:
             out["layout_x"], out["layout_y"] = x, y
             if e.get("phase") == "down" and setup is not None:
                 c = setup.canvas_at((x, y))
-                self._strokes[key] = c
+                self._strokes.touch(key, c)
             c = self._strokes.get(key)
             if c is not None:
                 canvas = c.name
