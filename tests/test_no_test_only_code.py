@@ -46,6 +46,12 @@ ALLOWED = {
     ("service.bridges.blender.sketchx_live", "SKETCHX_OT_install_dependencies.execute"):
         "Blender runs an operator's execute",
     ("service.bridges.blender.sketchx_live", "SKETCHX_PT_live.draw"): "Blender draws a panel with it",
+    ("service.web.guard", "_Guarded.connection_made"): "asyncio calls a protocol's callbacks",
+    ("service.web.guard", "_Guarded.connection_lost"): "asyncio calls a protocol's callbacks",
+    ("service.web.guard", "_Guarded.data_received"): "asyncio calls a protocol's callbacks",
+    ("service.web.guard", "_Guarded.eof_received"): "asyncio calls a protocol's callbacks",
+    ("service.web.guard", "_Guarded.pause_writing"): "asyncio calls a protocol's callbacks",
+    ("service.web.guard", "_Guarded.resume_writing"): "asyncio calls a protocol's callbacks",
     # public, for users' scripts (the tests use them as a user would)
     ("service.client", "LocalServer"): "a `sketchx serve` child process on free ports, for scripts; the tests "
                                         "and benchmarks start their servers with it",
