@@ -198,7 +198,8 @@ def face_setup(scale: float, name: str = SETUP_NAME, pivot=None) -> Setup:
     return Setup(name, regions, canvases, hinges)
 
 
-def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = None) -> Character:
+def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = None,
+                  method: str | None = None) -> Character:
     """Rig a head mesh facing +Z with the default character's 29-joint face rig.
 
     Parameters
@@ -233,7 +234,7 @@ def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = Non
     parents = np.array([-1] + [0] * len(order))
     rig = Rig.from_positions(names, parents, positions)
     weights = auto_weights(v, f, positions, parents, names=names,
-                           radii={"jaw": JAW_RADIUS * box.height})
+                           radii={"jaw": JAW_RADIUS * box.height}, **({"method": method} if method else {}))
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
     return Character(name, v, f, rig, weights, face_setup(scale, f"{name}-face", jaw_pivot(box)),
                      {"face_box": box.to_dict(), "rigged_by": "auto_face_rig"})

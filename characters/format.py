@@ -340,6 +340,9 @@ def load_character_file(path) -> Character:
         s = read_gltf_skin(mesh_path, skin=skin)
         vertices, faces, skin_weights = s.vertices, s.faces, s.weights
         rig = Rig(s.joint_names, s.parents, s.rest_world)
+        if "face" in rig_spec:             # a face added to a body's skin (characters/bodyrig.py)
+            from .bodyrig import add_face_joints
+            rig = add_face_joints(path, rig, rig_spec["face"])
     elif "from" in rig_spec:
         raise CharacterFileError(path, f"unknown rig source {rig_spec['from']!r} (only \"skin\")", "rig.from")
     else:
@@ -362,6 +365,8 @@ def load_character_file(path) -> Character:
         meta["rig_from"] = "skin"          # the glTF export keeps the source's skin joints
         if rig_spec.get("skin") is not None:
             meta["skin"] = rig_spec["skin"]
+        if len(rig) > len(s.joint_names):   # the export adds these as nodes under the head
+            meta["added_joints"] = list(rig.joint_names[len(s.joint_names):])
     if layout:
         meta["layout"] = layout
     return _character(path, name, vertices, faces, rig, weights, setup, meta,
@@ -481,7 +486,7 @@ def _json_bytes(doc: dict) -> bytes:
 def _jsonable(meta: dict) -> dict:
     out = {}
     for k, v in meta.items():
-        if k in ("files", "layout", "rig_from", "skin"):
+        if k in ("files", "layout", "rig_from", "skin", "added_joints"):
             continue
         try:
             json.dumps(v)

@@ -651,7 +651,7 @@ class PosingSession:
         return self._pose(0.0, changed)
 
 
-def retarget(driver: PosingSession, follower: PosingSession, changed) -> Pose | None:
+def retarget(driver: PosingSession, follower: PosingSession, changed, names=None) -> Pose | None:
     """Copy the regions ``changed`` of the driver's pose onto a follower ("sketch once, use
     many", §5.1). The one retargeting rule: the server's followers and the tests use it.
 
@@ -661,10 +661,20 @@ def retarget(driver: PosingSession, follower: PosingSession, changed) -> Pose | 
     (same names). A follower that has none of the changed regions is left as it was and
     gets no pose: the result is then None (nothing moved, nothing to publish).
 
+    ``names`` ({driver region: follower region}, :func:`core.regionnames.match_regions`)
+    copies regions whose names differ (aliases, ``--map``); without it, same names only.
+
     Returns the follower's new pose (``changed``: the copied regions), or None. Raises
     :class:`~core.errors.CoreError` when the follower cannot take the state.
     """
-    shared = [r for r in changed if r in follower.regions and r in driver.regions]
+    if names is None:
+        shared = [r for r in changed if r in follower.regions and r in driver.regions]
+        if not shared:
+            return None
+        return follower.load_state(driver.state(shared))
+    shared = [r for r in changed if r in driver.regions and names.get(r) in follower.regions]
     if not shared:
         return None
-    return follower.load_state(driver.state(shared))
+    state = driver.state(shared)
+    state["regions"] = {names[r]: entry for r, entry in state["regions"].items()}
+    return follower.load_state(state)

@@ -38,9 +38,16 @@ class RetargetedSession:
     ``target``'s through the pose state. ``apply(event)`` returns the target's pose (or None);
     ``keys`` and ``saved_poses`` are the driving session's (pose states retarget anywhere)."""
 
-    def __init__(self, drawn_on, target):
+    def __init__(self, drawn_on, target, region_map=None):
+        from core.regionnames import check_shared, match_regions
         self.driver = PosingSession(drawn_on)
         self.target = PosingSession(target)
+        #: {drawn-on region: target region}: same names, the alias table, ``region_map`` (--map)
+        self.names = match_regions(self.driver.regions, self.target.regions, region_map)
+        check_shared(self.driver.regions, self.target.regions, self.names,
+                     f"the session (drawn on {drawn_on.name!r})")
+        #: regions the session moved that the target has no region for (in order of first move)
+        self.dropped = {}
 
     @property
     def keys(self) -> dict:
@@ -54,7 +61,10 @@ class RetargetedSession:
         pose = self.driver.apply(event)
         if pose is None:
             return None
-        moved = retarget(self.driver, self.target, pose.changed)
+        for r in pose.changed:
+            if r not in self.names:
+                self.dropped[r] = self.dropped.get(r, 0) + 1
+        moved = retarget(self.driver, self.target, pose.changed, self.names)
         return None if moved is None else replace(moved, t=pose.t)
 
 
@@ -83,14 +93,25 @@ def check_world_strokes(events, drawn_on: str, target_name: str) -> None:
         f"the pose state")
 
 
-def session_for(target, drawn_on=None):
+def session_for(target, drawn_on=None, region_map=None):
     """The session to replay onto ``target``: its own, or a :class:`RetargetedSession` when the
-    events were drawn on another character ``drawn_on`` (a Character)."""
+    events were drawn on another character ``drawn_on`` (a Character); ``region_map``
+    ({drawn-on region: target region}, ``--map``) adds to the alias table
+    (:mod:`core.regionnames`). A session sharing no region with ``target`` is a CoreError."""
     if drawn_on is None or (drawn_on.rig_hash() == target.rig_hash()
                             and drawn_on.setup_hash() == target.setup_hash()
                             and np.array_equal(drawn_on.vertices, target.vertices)):
         return PosingSession(target)
-    return RetargetedSession(drawn_on, target)
+    return RetargetedSession(drawn_on, target, region_map)
+
+
+def dropped_note(session) -> str | None:
+    """A line naming the regions a replayed session moved that the target did not get, or None."""
+    dropped = getattr(session, "dropped", None)
+    if not dropped:
+        return None
+    return (f"{len(dropped)} region(s) of the session have no region on {session.target.character.name!r} "
+            f"and were dropped: {', '.join(dropped)} (names meet by the alias table; give --map A=B)")
 
 
 @dataclass
@@ -104,6 +125,7 @@ class Take:
     result: ReplayResult
     start: float = 0.0                      # source time of the first event
     saved_poses: dict = field(default_factory=dict)
+    note: str | None = None                 # the regions dropped on the way (dropped_note)
 
     def sampled(self, fps: float, rest) -> tuple:
         """``(frame times (F,), positions (F, J, 3))``: the pose stream held between poses and
@@ -140,10 +162,11 @@ class Take:
         return Animation.from_session_keys(self.keys, fps=fps, interpolation=interpolation)
 
 
-def play(events, target, *, drawn_on=None, session=None) -> Take:
+def play(events, target, *, drawn_on=None, session=None, region_map=None) -> Take:
     """Replay ``(rt, event)`` pairs onto ``target`` (retargeted from ``drawn_on`` when given and
-    different) and keep the keys and the pose stream."""
-    session = session or session_for(target, drawn_on)
+    different, regions matched by :mod:`core.regionnames` and ``region_map``) and keep the keys
+    and the pose stream."""
+    session = session or session_for(target, drawn_on, region_map)
     events = list(events)
     times, positions = [], []
 
@@ -153,10 +176,12 @@ def play(events, target, *, drawn_on=None, session=None) -> Take:
 
     result = replay(events, target, session=session, on_pose=keep)
     start = min((ev.t for _, ev in events), default=0.0)
-    return Take(dict(session.keys), np.asarray(times, dtype=np.float64),
+    take = Take(dict(session.keys), np.asarray(times, dtype=np.float64),
                 np.stack(positions) if positions else np.zeros((0, len(target.rig), 3)),
                 result, start, dict(session.saved_poses))
+    take.note = dropped_note(session)
+    return take
 
 
 __all__ = ["SessionError", "RetargetedSession", "world_strokes", "check_world_strokes", "session_for",
-           "Take", "play"]
+           "dropped_note", "Take", "play"]

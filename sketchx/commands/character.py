@@ -4,7 +4,7 @@
 
     sketchx character check FILE
     sketchx character show FILE [--json]
-    sketchx character init MESH [--out DIR] [--joints JOINTS.json] [--name NAME] [--force]
+    sketchx character init MESH [--out DIR] [--joints JOINTS.json] [--name NAME] [--force] [--bones]
 
 ``FILE`` is a character manifest (``*.character.json``), a skinned glTF, or ``default``.
 ``check`` validates and prints a summary (joints, regions, canvases, triangles, bounding box).
@@ -14,7 +14,10 @@
 ``rest_box``, ``deformation_space``}], ``canvases`` [{``name``, ``region``, ``rect``, ``view``}].
 ``init`` writes a manifest and a setup to edit: with ``--joints`` it proposes regions from the
 joints' names and positions; without, it places the default's 29-joint face rig on the mesh
-(a head facing +Z). See ``docs/setup-walkthrough.md``.
+(a head facing +Z). A skinned body gets a face on its head or a refusal naming what was looked
+for, and a standing body without a skeleton gets the face rig on its head
+(``characters/bodyrig.py``); ``--bones`` proposes regions from all of a skin's bones instead
+(a rig that is not a face). See ``docs/setup-walkthrough.md``.
 """
 from __future__ import annotations
 
@@ -46,6 +49,9 @@ def add_arguments(parser) -> None:
                    help="joints {\"joints\": [{name, parent, position}]}; default: the auto face rig")
     i.add_argument("--name", "-n", help="character name (default: the mesh file's stem)")
     i.add_argument("--force", "-f", action="store_true", help="overwrite existing files")
+    i.add_argument("--bones", action="store_true",
+                   help="a skinned glTF that is not a face (a rope, a tail): propose regions from all "
+                        "its bones instead of finding its face")
     i.add_argument("--metres-per-unit", type=float, default=None, metavar="M",
                    help="length of one mesh unit in metres (glTF: always 1; OBJ, PLY, ...: guessed "
                         "from the mesh's height when not given)")
@@ -220,6 +226,8 @@ def _own_skin(mesh):
 def _init(args) -> int:
     from characters.atomicfile import write_all
     from characters.autorig import JAW_RADIUS, auto_face_rig, propose_setup
+    from characters.bodyrig import face_on_body_mesh, is_standing_body
+    from core.regionnames import canonical_setup
     from characters.format import (CHARACTER_FORMAT, VERSION, _read_rig, dumps,
                                            read_json, rig_to_dict, save_character, setup_to_dict)
     from characters.makehuman import makehuman_face_character
@@ -234,13 +242,25 @@ def _init(args) -> int:
         vertices, faces = read_mesh(mesh)
         mpu, units = _units(mesh, vertices, args.metres_per_unit)     # the whole mesh's height
         skin = None if args.joints else _own_skin(mesh)
-        if skin is not None:
+        body_weights = None
+        if skin is not None and args.bones:
             from core.character import Rig
             rig = Rig(skin.joint_names, skin.parents, skin.rest_world)
             setup = propose_setup(rig.joint_names, rig.parents, rig.rest_positions, name=f"{name}-setup")
             vertices, faces = skin.vertices, skin.faces
             rig_doc, weights = {"from": "skin"}, {"from": "skin"}
             how = f"the file's own skin kept ({len(rig)} joints, its weights); regions proposed from its bones"
+        elif skin is not None:
+            from characters.bodyrig import face_on_skin, face_to_dict
+            body = face_on_skin(skin, name, "the body")     # a face on the body, or RigError
+            rig, setup = body.rig, body.setup
+            vertices, faces = skin.vertices, skin.faces
+            rig_doc, weights = {"from": "skin"}, {"from": "skin"}
+            if body.added:
+                rig_doc["face"] = face_to_dict(body)
+                weights = {"path": f"{name}.weights.npz"}
+                body_weights = body.weights
+            how = body.how
         elif args.joints:
             doc = read_json(args.joints)
             if _is_makehuman_rig(doc):
@@ -253,9 +273,15 @@ def _init(args) -> int:
             else:
                 spec, field = (doc["rig"], "rig") if isinstance(doc.get("rig"), dict) else (doc, "")
                 rig = _read_rig(args.joints, spec, field=field)
-                setup = propose_setup(rig.joint_names, rig.parents, rig.rest_positions, name=f"{name}-setup")
+                setup = canonical_setup(propose_setup(rig.joint_names, rig.parents, rig.rest_positions,
+                                                      name=f"{name}-setup"))
                 weights = "auto"
                 how = f"regions proposed from the {len(rig)} joints in {args.joints}"
+        elif is_standing_body(vertices):
+            built = face_on_body_mesh(vertices, faces, name, "the body")
+            rig, setup = built.rig, built.setup
+            how = (f"a standing body: the default's 29-joint face rig placed on its head (the top "
+                   f"eighth, {built.metadata['head_vertices']} vertices), the rest of the body on 'head'")
         else:
             c = auto_face_rig(vertices, faces, name)
             rig, setup = c.rig, c.setup
@@ -276,11 +302,18 @@ def _init(args) -> int:
         # the cut head mesh and its weights are new data: written beside the manifest
         save_character(built, manifest)
     else:
+        extra = []
+        if body_weights is not None:                # the body's weights with the face's split in
+            from characters.format import _write_npz
+            wpath = out / weights["path"]
+            if wpath.exists() and not args.force:
+                raise CliError(f"{wpath} exists (use --force to overwrite)")
+            extra = [(wpath, lambda p: _write_npz(p, body_weights, rig.joint_names))]
         doc = {"format": CHARACTER_FORMAT, "version": VERSION, "name": name,
                "mesh": {"path": os.path.relpath(os.path.abspath(mesh), os.path.abspath(out))},
                "metres_per_unit": mpu,
                "rig": rig_doc or rig_to_dict(rig), "weights": weights, "setup": setup_path.name}
-        write_all([(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
+        write_all(extra + [(setup_path, lambda p: p.write_text(dumps(setup_to_dict(setup)) + "\n", encoding="utf-8")),
                    (manifest, lambda p: p.write_text(dumps(doc) + "\n", encoding="utf-8"))])
     print(f"{name}: {len(vertices)} vertices, {len(faces)} triangles; {how}")
     print(f"  units      {mpu:g} m per unit ({units})")

@@ -24,7 +24,7 @@ from pathlib import Path
 from core.errors import CoreError
 
 from .recording import load
-from .replay import add_session_options, drawn_on_character
+from .replay import add_session_options, drawn_on_character, region_map
 
 NAME = "export"
 HELP = "write a session, an animation or a pose on a character as a skinned glTF (.glb)"
@@ -90,7 +90,7 @@ def run(args) -> int:
         else:
             imp = load(source, args.input_format, character, args)
             drawn_on = drawn_on_character(args, imp, character)
-            take = play(imp.events, character, drawn_on=drawn_on)
+            take = play(imp.events, character, drawn_on=drawn_on, region_map=region_map(args))
             fps = args.fps or DEFAULT_FPS
             if take.keys:
                 anim = take.animation(fps)
@@ -105,6 +105,8 @@ def run(args) -> int:
                         f"({times[-1]:.3f} s)")
             if drawn_on is not None:
                 what += f", retargeted from {drawn_on.name!r}"
+            if take.note:
+                print(f"export: note: {take.note}", file=sys.stderr)
             if take.result.rejected:
                 what += f"; {take.result.rejected} events rejected by the core"
             export_positions(args.out, character, times, positions, animation_name=Path(source).stem)

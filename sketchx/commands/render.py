@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from .recording import load
-from .replay import add_session_options, drawn_on_character
+from .replay import add_session_options, drawn_on_character, region_map
 
 NAME = "render"
 HELP = "draw a character in a pose (PNG), or redraw the documentation's pictures (--docs)"
@@ -73,7 +73,10 @@ def run(args) -> int:
     elif args.recording:
         from recordings.session import play
         imp = load(args.recording, args.input_format, character, args)
-        take = play(imp.events, character, drawn_on=drawn_on_character(args, imp, character))
+        take = play(imp.events, character, drawn_on=drawn_on_character(args, imp, character),
+                    region_map=region_map(args))
+        if take.note:
+            print(f"render: note: {take.note}", file=sys.stderr)
         last = float(take.times.max() - take.start) if len(take.times) else 0.0
         at = last if args.at is None else args.at
         if not at >= 0:

@@ -41,7 +41,21 @@ def add_session_options(p) -> None:
                    help="the character the session was drawn on ('default' or a character file): "
                         "its mesh and billboard strokes are retargeted from it through the pose state "
                         "(default: the character the recording names, when it is known)")
+    p.add_argument("--map", action="append", default=[], metavar="A=B",
+                   help="the session's region A is the character's region B (repeatable; adds to "
+                        "the alias table of region names, docs/character-format.md)")
     add_import_options(p)
+
+
+def region_map(args) -> dict:
+    """``--map A=B ...`` as {A: B} (CliError on a malformed item)."""
+    from core.errors import CoreError
+    from core.regionnames import parse_map
+    from ..errors import CliError
+    try:
+        return parse_map(getattr(args, "map", None))
+    except CoreError as e:
+        raise CliError(str(e)) from None
 
 
 def drawn_on_character(args, imp, target):
@@ -115,8 +129,9 @@ def identity_note(recorded: dict, character) -> str | None:
 
 
 def run(args) -> int:
+    from core.errors import CoreError
     from recordings.replay import Pacer, replay
-    from recordings.session import session_for
+    from recordings.session import dropped_note, session_for
 
     from characters import load_character
     from ..errors import CliError
@@ -145,13 +160,24 @@ def run(args) -> int:
     fmt = args.format or ("msgpack" if str(args.out).endswith((".msgpack", ".mpk")) else "jsonl")
     out = sys.stdout.buffer if args.out == "-" else open(args.out, "wb")
     try:
-        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session_for(character, drawn_on))
+        session = session_for(character, drawn_on, region_map(args))
+    except CoreError as e:
+        out.close() if out is not sys.stdout.buffer else None
+        raise CliError(f"{args.rec}: {e}") from None
+    try:
+        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session)
     finally:
         if out is not sys.stdout.buffer:
             out.close()
         else:
             out.flush()
     print(f"replay: {res.summary()}", file=sys.stderr)
+    note = dropped_note(session)
+    if note:
+        print(f"replay: note: {note}", file=sys.stderr)
+    if args.strict and res.poses == 0 and imp.events:
+        print(f"replay: error: {len(imp.events)} events gave no pose on {character.name!r}", file=sys.stderr)
+        return 1
     for i, rt, msg in res.rejections:
         print(f"  rejected event {i} (rt {rt:.3f}): {msg}", file=sys.stderr)
     if res.rejected > len(res.rejections):

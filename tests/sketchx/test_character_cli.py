@@ -159,11 +159,12 @@ def test_init_makehuman_face(capsys, tmp_path, shared_assets):
 
 def test_init_on_a_skinned_gltf_keeps_its_skin_and_proposes_regions_from_its_bones(tmp_path, shared_assets, capsys):
     """Every Khronos sample skin (CesiumMan, Fox, RiggedSimple: CC-BY 4.0; SimpleSkin: CC0):
-    ``character init`` writes ``"rig": {"from": "skin"}`` and the skin's weights, and regions
-    proposed from the bones' names and positions; the character loads with the file's own rig."""
+    ``character init --bones`` writes ``"rig": {"from": "skin"}`` and the skin's weights, and
+    regions proposed from the bones' names and positions; the character loads with the file's
+    own rig. (Without ``--bones`` a body gets a face or a refusal: tests/characters/test_bodyrig.py.)"""
     for path in sorted((shared_assets / "gltf-skins").glob("*.gl*")):
         out = tmp_path / path.stem
-        assert main(["character", "init", str(path), "--out", str(out)]) == 0
+        assert main(["character", "init", str(path), "--out", str(out), "--bones"]) == 0
         said = capsys.readouterr().out
         assert "the file's own skin kept" in said
         manifest = out / f"{path.stem}.character.json"
