@@ -28,7 +28,7 @@ import numpy as np
 import zmq
 
 from .errors import CurveRefused, EndpointError, ServiceError  # noqa: F401  (raised by Client.request)
-from .protocol import (DEFAULT_BASE, ECHO_PREFIX, HARD_MAX_MESSAGE, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
+from .protocol import (BLEND_PREFIX, DEFAULT_BASE, ECHO_PREFIX, BlendFrame, blend_topic_for, HARD_MAX_MESSAGE, Endpoints, EventEcho, EventMessage, Heartbeat, PoseFrame,
                        ProtocolError, Reply, Request, RigChanged, Snapshot, TOPIC_LOCAL_PREFIX, TOPIC_PREFIX,
                        decode_update, echo_topic_for, topic_for)
 
@@ -221,14 +221,16 @@ class Client:
     # ------------------------------------------------------------ poses
     def subscribe(self, characters=None, *, latest_only: bool = False, rcvhwm: int = 1000,
                   wait_connected: float = 2.0, sockopts=None, local: bool = False,
-                  echoes: bool = False) -> "Subscription":
+                  echoes: bool = False, blend: bool = False) -> "Subscription":
         """A :class:`Subscription` to one character, several, or all (``None``).
         ``sockopts``: extra ZeroMQ options of the SUB socket, e.g. ``{zmq.RCVBUF: 4096}``.
         ``local``: frames with local transforms (``trs/`` topics: ``frame.local_translations``,
         ``frame.local_rotations``, ``frame.rotations``).
-        ``echoes``: also receive :class:`EventEcho` s (every event applied or refused)."""
+        ``echoes``: also receive :class:`EventEcho` s (every event applied or refused).
+        ``blend``: also receive :class:`BlendFrame` s (ARKit's 52 curves of every pose)."""
         return Subscription(self, characters, latest_only=latest_only, rcvhwm=rcvhwm,
-                            wait_connected=wait_connected, sockopts=sockopts, local=local, echoes=echoes)
+                            wait_connected=wait_connected, sockopts=sockopts, local=local, echoes=echoes,
+                            blend=blend)
 
     def close(self) -> None:
         if self._watch is not None:
@@ -267,7 +269,8 @@ class Subscription:
     """
 
     def __init__(self, client: Client, characters=None, *, latest_only=False, rcvhwm=1000,
-                 wait_connected: float = 2.0, sockopts=None, local: bool = False, echoes: bool = False):
+                 wait_connected: float = 2.0, sockopts=None, local: bool = False, echoes: bool = False,
+                 blend: bool = False):
         self.client = client
         self.local = local
         if isinstance(characters, str):
@@ -287,6 +290,8 @@ class Subscription:
         topics = [topic_for(c, local) for c in self.characters] if self.characters else [everything]
         if echoes:
             topics += [echo_topic_for(c) for c in self.characters] if self.characters else [ECHO_PREFIX]
+        if blend:
+            topics += [blend_topic_for(c) for c in self.characters] if self.characters else [BLEND_PREFIX]
         for topic in topics:
             s.setsockopt(zmq.SUBSCRIBE, topic)
         monitor = s.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED) if wait_connected else None
@@ -325,7 +330,7 @@ class Subscription:
         c = msg.character
         if self.characters is not None and c not in self.characters:
             return None  # prefix match of another name (pose/bob vs pose/bobby)
-        if isinstance(msg, EventEcho):
+        if isinstance(msg, (EventEcho, BlendFrame)):
             return msg
         tr = self.tracks.get(c)
         resynced = None

@@ -371,6 +371,68 @@ class EventEcho:
                 f"accepted={self.accepted})")
 
 
+#: Topic prefix of blendshape curve frames: ``blend/<character>`` (:class:`BlendFrame`, opt-in).
+BLEND_PREFIX = b"blend/"
+#: Curve data layout of a blend frame: ARKit's 52 names in ``core.blendshapes.ARKIT_NAMES``
+#: order, one little-endian float32 in [0, 1] each.
+LAYOUT_BLEND = "arkit52"
+
+
+def blend_topic_for(character: str) -> bytes:
+    """The blendshape topic of a character: ``b"blend/" + name`` (UTF-8)."""
+    return BLEND_PREFIX + character.encode()
+
+
+class BlendFrame:
+    """ARKit's 52 blendshape curves of a pose (``core.blendshapes``), published after the
+    pose frame they were computed from, for subscribers of ``blend/<character>`` only.
+
+    Frames: ``[topic, header, curves]``, topic ``blend/<character>``, header ``{v, type:
+    "blend", character, seq (the pose frame's), epoch, t (source time of the last event), ts,
+    layout: "arkit52", count: 52}``, curves: ``count`` little-endian float32 in
+    ``core.blendshapes.ARKIT_NAMES`` order.
+    """
+
+    __slots__ = ("character", "seq", "epoch", "t", "ts", "curves")
+    type = "blend"
+
+    def __init__(self, character: str, seq: int, epoch: int, t: float, ts: float, curves):
+        self.character, self.seq, self.epoch, self.t, self.ts = character, seq, epoch, t, ts
+        self.curves = curves
+
+    @property
+    def named(self) -> dict:
+        """{ARKit name: weight}."""
+        from core.blendshapes import ARKIT_NAMES
+        return dict(zip(ARKIT_NAMES, (float(v) for v in self.curves)))
+
+    def encode(self) -> list:
+        c = np.asarray(self.curves, dtype=_F32).reshape(-1)
+        header = _packb({"v": PROTOCOL_VERSION, "type": "blend", "character": self.character,
+                         "seq": self.seq, "epoch": self.epoch, "t": self.t, "ts": self.ts,
+                         "layout": LAYOUT_BLEND, "count": int(c.size)})
+        return [blend_topic_for(self.character), header, c.tobytes()]
+
+    def send(self, socket, flags: int = 0) -> None:
+        send_frames(socket, self.encode(), flags)
+
+    def __repr__(self):
+        return f"BlendFrame({self.character!r}, seq={self.seq}, t={self.t})"
+
+
+def _decode_blend(topic, h, data) -> BlendFrame:
+    from core.blendshapes import ARKIT_NAMES
+    character = h["character"]
+    if bytes(topic) != blend_topic_for(character):
+        raise ProtocolError("topic", f"{bytes(topic)!r:.60} does not match character {character!r}")
+    if h.get("layout") != LAYOUT_BLEND or h.get("count") != len(ARKIT_NAMES):
+        raise ProtocolError("header.layout", f"expected layout {LAYOUT_BLEND!r} with {len(ARKIT_NAMES)} curves")
+    if len(data) != 4 * len(ARKIT_NAMES):
+        raise ProtocolError("curves", f"expected {4 * len(ARKIT_NAMES)} bytes, got {len(data)}")
+    return BlendFrame(character, h["seq"], h["epoch"], h["t"], h["ts"],
+                      np.ndarray((len(ARKIT_NAMES),), _F32, data))
+
+
 def _decode_echo(topic, h) -> EventEcho:
     character = h["character"]
     if bytes(topic) != echo_topic_for(character):
@@ -383,7 +445,8 @@ def _decode_echo(topic, h) -> EventEcho:
 
 def decode_update(frames):
     """Decode one message from the pose socket: :class:`PoseFrame`, :class:`RigChanged`,
-    :class:`Heartbeat` or (topic ``event/``) :class:`EventEcho`.
+    :class:`Heartbeat`, (topic ``event/``) :class:`EventEcho` or (topic ``blend/``)
+    :class:`BlendFrame`.
 
     Raises :class:`ProtocolError` naming the frame or header field that is wrong.
     """
@@ -402,6 +465,8 @@ def decode_update(frames):
         character = h["character"]
         if h.get("type") == "event":
             return _decode_echo(topic, h)
+        if h.get("type") == "blend":
+            return _decode_blend(topic, h, data)
         local = topic[:4] == TOPIC_LOCAL_PREFIX
         cut = 4 if local else 5
         if topic[cut:] != character.encode() or not (local or topic[:5] == TOPIC_PREFIX):

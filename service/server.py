@@ -99,6 +99,13 @@ class _Slot:
         self.open = collections.OrderedDict()  # (source, stroke) -> (receive time, last sample)
         self.open_per_source = collections.Counter()  # source -> strokes open
         self.leader = None        # name of the character this one follows, or None
+        self._blend = None        # core.blendshapes.BlendRig, made when first wanted
+
+    def blend_rig(self):
+        if self._blend is None:
+            from core.blendshapes import BlendRig
+            self._blend = BlendRig(self.character)
+        return self._blend
 
 
 class _Batched:
@@ -313,11 +320,12 @@ class PosingServer:
             wanted = self._local_wanted[name] = any(topic.startswith(p) for p in self._subscriptions)
         return wanted
 
-    def echo_wanted(self, name: str) -> bool:
-        """Whether a subscriber's prefix covers ``event/<name>`` (event echoes are sent only then)."""
+    def echo_wanted(self, name: str, topic: bytes | None = None) -> bool:
+        """Whether a subscriber's prefix covers ``event/<name>`` (event echoes are sent only then),
+        or ``topic`` when given (``blend/<name>``)."""
         if self.poses.getsockopt(_EVENTS) & _POLLIN:
             self.read_subscriptions()
-        topic = P.echo_topic_for(name)
+        topic = topic or P.echo_topic_for(name)
         wanted = self._local_wanted.get(topic)      # the same cache, keyed by the topic's bytes
         if wanted is None:
             wanted = self._local_wanted[topic] = any(topic.startswith(p) for p in self._subscriptions)
@@ -574,6 +582,9 @@ class PosingServer:
         if self.local_wanted(slot.name):
             PoseFrame(slot.name, slot.seq, self.epoch, t, ts, changed, slot.rig, None,
                       P.joint_trs(slot.frames, positions, rotations), units).send(self.poses)
+        if self.echo_wanted(slot.name, P.blend_topic_for(slot.name)):    # ARKit curves, opt-in
+            P.BlendFrame(slot.name, slot.seq, self.epoch, t, ts,
+                         slot.blend_rig().curves(positions)).send(self.poses)
         self.counters["published"] += 1
         return slot.seq
 

@@ -9,10 +9,15 @@ Warudo, the project's Godot example):
 - ``/VMC/Ext/Bone/Pos`` ``(s name, f px py pz, f qx qy qz qw)`` per joint: the joint's
   transform **relative to its parent** (the VMC spec's bone "local" pose) -- the ``trs/`` frame's
   local translation and rotation, in the receiver's axes (below);
-- ``/VMC/Ext/T`` ``(f seconds)``: time, seconds since the first pose the bridge sent, by the
-  server's receive stamps of the events (``ts``), so every bridge on a stream sends the same
-  times (0 until the first event); OSC floats are float32;
-- ``/VMC/Ext/OK`` ``(i 1)``: the frame is complete ("model loaded"), the frame boundary.
+- ``/VMC/Ext/T`` ``(f seconds)``: time, seconds of **source time** (the frames' ``t``: the
+  source time of the last event, as the pen or the recording stamped it) since the first pose
+  the bridge sent, so a replayed take keeps its recorded timing and every bridge on a stream
+  sends the same times (0 until the first event); OSC floats are float32;
+- ``/VMC/Ext/OK`` ``(i 1)``: the frame is complete ("model loaded"), the frame boundary;
+- per pose, from the ``blend/<character>`` frames (``docs/protocol.md``): ``/VMC/Ext/Blend/Val``
+  ``(s name, f weight)`` for each of ARKit's 52 curves (``core.blendshapes``: ``jawOpen``,
+  ``mouthSmileLeft``, ...; the names VSeeFace's "perfect sync" and Warudo take), then
+  ``/VMC/Ext/Blend/Apply`` ``()``: apply them (the VMC spec's blendshape frame).
 
 **Axes.** The server speaks glTF: right-handed, Y up, the face looking along +Z, metres. VMC
 receivers speak Unity: **left-handed, Y up, +Z forward, metres**. The conversion is UniVRM's
@@ -47,6 +52,8 @@ ROOT_POS = "/VMC/Ext/Root/Pos"
 BONE_POS = "/VMC/Ext/Bone/Pos"
 TIME = "/VMC/Ext/T"
 OK = "/VMC/Ext/OK"
+BLEND_VAL = "/VMC/Ext/Blend/Val"
+BLEND_APPLY = "/VMC/Ext/Blend/Apply"
 
 _BUNDLE_HEADER = 16          # "#bundle\0" + 8-byte timetag
 _ELEMENT_SIZE = 4            # each bundle element is prefixed by its size (int32)
@@ -117,18 +124,31 @@ class VmcEncoder:
             msgs.append(_message(BONE_POS, name, px, py, pz, qx, qy, qz, qw))
         msgs.append(_message(TIME, float(np.float32(seconds))))
         msgs.append(_message(OK, 1))
-        out, group, size = [], [], _BUNDLE_HEADER
-        for m in msgs:
-            n = _ELEMENT_SIZE + m.size
-            if _BUNDLE_HEADER + n > MAX_DATAGRAM:
-                raise BridgeError(f"an OSC message of {m.size} bytes does not fit a {MAX_DATAGRAM}-byte datagram")
-            if size + n > MAX_DATAGRAM:
-                out.append(_bundle(group))
-                group, size = [], _BUNDLE_HEADER
-            group.append(m)
-            size += n
-        out.append(_bundle(group))
-        return out
+        return _pack(msgs)
+
+    @staticmethod
+    def blend_bundles(named) -> list:
+        """``[bytes]``: datagrams of one blendshape frame: ``Blend/Val`` per ``{name: weight}``
+        item, then ``Blend/Apply``."""
+        msgs = [_message(BLEND_VAL, str(k), float(np.float32(v))) for k, v in named.items()]
+        msgs.append(_message(BLEND_APPLY))
+        return _pack(msgs)
+
+
+def _pack(msgs) -> list:
+    """OSC messages -> bundles of at most :data:`MAX_DATAGRAM` bytes, in order."""
+    out, group, size = [], [], _BUNDLE_HEADER
+    for m in msgs:
+        n = _ELEMENT_SIZE + m.size
+        if _BUNDLE_HEADER + n > MAX_DATAGRAM:
+            raise BridgeError(f"an OSC message of {m.size} bytes does not fit a {MAX_DATAGRAM}-byte datagram")
+        if size + n > MAX_DATAGRAM:
+            out.append(_bundle(group))
+            group, size = [], _BUNDLE_HEADER
+        group.append(m)
+        size += n
+    out.append(_bundle(group))
+    return out
 
 
 def _bundle(messages) -> bytes:
@@ -157,17 +177,17 @@ class VmcBridge:
     rename : {joint: bone}, optional
     """
 
-    def __init__(self, client, character: str, target, rename=None, sock=None):
+    def __init__(self, client, character: str, target, rename=None, sock=None, blend: bool = True):
         self.client, self.character, self.target = client, character, tuple(target)
         self.rename = rename
-        self.sub = client.subscribe(character, local=True)
+        self.sub = client.subscribe(character, local=True, blend=blend)
         snap = self.sub.snapshot(character)
         self.encoder = VmcEncoder(snap.rig.joint_names, rename)
         self.rig = snap.rig.rig
         self.sock = sock or socket.socket(socket.AF_INET6 if ":" in self.target[0] else socket.AF_INET,
                                           socket.SOCK_DGRAM)
-        self.ts0 = None
-        self.frames = self.datagrams = 0
+        self.t0 = None
+        self.frames = self.datagrams = self.blend_frames = 0
         self.send_frame(snap.as_frame(local=True))     # the current pose, straight away
 
     def send_frame(self, frame) -> None:
@@ -176,9 +196,9 @@ class VmcBridge:
         if frame.rig != self.rig:            # a new rig: new joint names
             snap = self.sub.snapshot(self.character)
             self.encoder, self.rig = VmcEncoder(snap.rig.joint_names, self.rename), snap.rig.rig
-        if self.ts0 is None and frame.ts > 0:
-            self.ts0 = frame.ts      # the first event's server receive stamp: T = 0
-        seconds = frame.ts - self.ts0 if self.ts0 is not None else 0.0
+        if self.t0 is None and frame.ts > 0:
+            self.t0 = frame.t        # the first event's source time: T = 0
+        seconds = frame.t - self.t0 if self.t0 is not None else 0.0
         # VMC (Unity) lengths are metres; the wire's are character units (``units`` m each)
         metres = np.asarray(frame.local_translations, dtype=np.float64) * frame.units
         for d in self.encoder.bundles(metres, frame.local_rotations, seconds):
@@ -193,6 +213,11 @@ class VmcBridge:
             return False
         if msg.type == "pose":
             self.send_frame(msg)
+        elif msg.type == "blend":
+            for d in self.encoder.blend_bundles(msg.named):
+                self.sock.sendto(d, self.target)
+                self.datagrams += 1
+            self.blend_frames += 1
         elif msg.type == "rig":
             self.send_frame(self.sub.snapshot(self.character).as_frame(local=True))
         return True

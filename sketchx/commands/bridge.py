@@ -29,6 +29,8 @@ def add_arguments(p) -> None:
                    help="send JOINT under the receiver's bone name BONE (repeatable)")
     v.add_argument("--count", type=int, default=None, help="stop after this many pose frames")
     v.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    v.add_argument("--no-blend", action="store_true",
+                   help="send no /VMC/Ext/Blend/Val + Apply (ARKit's 52 curves of each pose)")
     v.add_argument("--ready-file", metavar="FILE",
                    help="write one JSON line here once subscribed (the snapshot's pose is sent)")
     v.add_argument("--timeout", type=float, default=2.0, help="snapshot request timeout, seconds")
@@ -64,7 +66,7 @@ def _vmc(args) -> int:
     client = Client(eps, timeout=args.timeout)
     try:
         try:
-            bridge = VmcBridge(client, args.character, target, rename)
+            bridge = VmcBridge(client, args.character, target, rename, blend=not args.no_blend)
         except (TimeoutError, ServiceError) as e:
             raise CliError(f"snapshot of {args.character!r} from {eps.commands}: {e}") from None
         except BridgeError as e:
@@ -79,10 +81,12 @@ def _vmc(args) -> int:
         while not stop:
             if args.duration is not None and time.monotonic() - start >= args.duration:
                 break
-            if args.count is not None and bridge.frames - 1 >= args.count:   # the snapshot's is frame 0
+            if args.count is not None and bridge.frames - 1 >= args.count and (  # the snapshot's is frame 0
+                    args.no_blend or bridge.blend_frames >= args.count):   # and each pose's curves
                 break
             bridge.step(timeout=0.2)
-        print(json.dumps({"frames": bridge.frames, "datagrams": bridge.datagrams, "gaps": bridge.sub.gaps}),
+        print(json.dumps({"frames": bridge.frames, "blend_frames": bridge.blend_frames,
+                          "datagrams": bridge.datagrams, "gaps": bridge.sub.gaps}),
               flush=True)
         bridge.close()
     except TimeoutError as e:

@@ -83,7 +83,10 @@ class Frames:
 
     def __init__(self):
         self.frames, self.times, self.bones, self.roots = [], [], {}, 0
+        self.blends, self.blend = [], {}
         d = Dispatcher()
+        d.map("/VMC/Ext/Blend/Val", lambda a, name, v: self.blend.__setitem__(name, v))
+        d.map("/VMC/Ext/Blend/Apply", self._apply)
         d.map("/VMC/Ext/Bone/Pos", lambda a, name, *v: self.bones.__setitem__(name, v))
         d.map("/VMC/Ext/Root/Pos", lambda a, *v: setattr(self, "roots", self.roots + 1))
         d.map("/VMC/Ext/T", lambda a, t: self.times.append(t))
@@ -93,6 +96,11 @@ class Frames:
         self.port = self.server.server_address[1]
         self.thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
         self.thread.start()
+
+    def _apply(self, address, *args):
+        assert args == ()
+        self.blends.append(self.blend)
+        self.blend = {}
 
     def _ok(self, address, loaded):
         assert loaded == 1
@@ -105,11 +113,13 @@ class Frames:
 
 
 def _parse_oscdump(text):
-    """oscdump lines -> frames [{name: (px, py, pz, qx, qy, qz, qw)}] and T values."""
+    """oscdump lines -> frames [{name: (px, py, pz, qx, qy, qz, qw)}], T values and blend
+    frames [{name: weight}] (``Blend/Val`` until ``Blend/Apply``)."""
     frames, times, bones = [], [], {}
+    blends, blend = [], {}
     for line in text.splitlines():
         parts = line.split()
-        if len(parts) < 3:
+        if len(parts) < 2:                       # (Blend/Apply has no arguments, no type tag)
             continue
         address, args = parts[1], parts[3:]
         if address == "/VMC/Ext/Bone/Pos":
@@ -119,7 +129,12 @@ def _parse_oscdump(text):
         elif address == "/VMC/Ext/OK":
             frames.append(bones)
             bones = {}
-    return frames, times
+        elif address == "/VMC/Ext/Blend/Val":
+            blend[args[0].strip('"')] = float(args[1])
+        elif address == "/VMC/Ext/Blend/Apply":
+            blends.append(blend)
+            blend = {}
+    return frames, times, blends
 
 
 def _expected_local(character, positions, rotations=None):
@@ -160,14 +175,16 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
         while time.monotonic() < deadline:
             dump.out_file.seek(0)
             dump_text = dump.out_file.read()
-            if len(receiver.frames) > len(expected) and dump_text.count("/VMC/Ext/OK") > len(expected):
+            if (len(receiver.frames) > len(expected) and dump_text.count("/VMC/Ext/OK") > len(expected)
+                    and len(receiver.blends) >= len(expected)
+                    and dump_text.count("/VMC/Ext/Blend/Apply") >= len(expected)):
                 break
             time.sleep(0.05)
     finally:
         receiver.close()
         dump.terminate()
         dump.wait(timeout=10)
-    dump_frames, dump_times = _parse_oscdump(dump_text)
+    dump_frames, dump_times, dump_blends = _parse_oscdump(dump_text)
 
     rest = default_character.rig.rest_positions
     want = [rest] + [p for _, p, _ in expected]                # the snapshot's pose, then each frame
@@ -183,6 +200,26 @@ def test_vmc_bridge_reaches_oscdump_and_python_osc(default_character, tmp_path):
     assert receiver.roots == len(want)
     assert receiver.times[0] == 0.0 and np.all(np.diff(receiver.times) >= 0) and receiver.times[-1] > 0
     assert np.allclose(dump_times, receiver.times, atol=1e-6)
+    # T is source time: the events' own t, from the first pose's (not the server's receive clock)
+    from core.events import event_from_dict
+    from recordings.replay import replay
+    pose_t = []
+    replay(((d["t"], event_from_dict(d)) for d in events), default_character,
+           on_pose=lambda seq, pose: pose_t.append(pose.t))
+    want_t = (np.array(pose_t) - pose_t[0]).astype(np.float32)
+    assert np.abs(np.array(receiver.times[1:]) - want_t).max() <= 1e-6
+    # ARKit's 52 curves after each pose, the same at both receivers as core.blendshapes gives
+    from core.blendshapes import ARKIT_NAMES, BlendRig
+    blend = BlendRig(default_character)
+    # (the server computes them from float64 positions, these from the float32 wire; oscdump
+    # prints 6 decimals)
+    for label, got, tol in (("python-osc", receiver.blends, 1e-6), ("oscdump", dump_blends, 2e-6)):
+        assert len(got) == len(expected), label
+        for frame, (_, positions, _) in zip(got, expected):
+            assert list(frame) == list(ARKIT_NAMES), label
+            want_c = blend.curves(np.asarray(positions, dtype=np.float32).astype(np.float64))
+            assert np.abs(np.array([frame[n] for n in ARKIT_NAMES]) - want_c).max() <= tol, label
+    assert max(max(f.values()) for f in receiver.blends) > 0.05      # the strokes moved curves
     (tmp_path / "oscdump.txt").write_text(dump_text)
 
 

@@ -1,0 +1,62 @@
+"""ARKit's 52 curves from a pose (core/blendshapes.py): the documented rules on the default head,
+and the ``blend/`` frame that carries them (service/protocol.py)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.blendshapes import ARKIT_NAMES, BlendRig
+
+
+def _moved(c, joint_moves):
+    p = c.rig.rest_positions.copy()
+    for joint, (axis, fraction) in joint_moves.items():
+        region = next(r for r in c.setup.regions if joint in r.joints)
+        p[c.rig.index(joint), axis] += fraction * region.displacement[axis]
+    return p
+
+
+def test_52_names_zero_at_rest(default_character):
+    assert len(ARKIT_NAMES) == 52 == len(set(ARKIT_NAMES))
+    b = BlendRig(default_character)
+    assert np.array_equal(b.curves(default_character.rig.rest_positions), np.zeros(52))
+    assert "jawOpen" in b.driven and "tongueOut" not in b.driven
+
+
+@pytest.mark.parametrize("moves, curve, value", [
+    ({"jaw": (1, -0.5)}, "jawOpen", 0.5),
+    ({"jaw": (0, 0.25)}, "jawLeft", 0.25),
+    ({"mouth_corner_l": (1, 0.8)}, "mouthSmileLeft", 0.8),
+    ({"mouth_corner_r": (1, -0.3)}, "mouthFrownRight", 0.3),
+    ({"mouth_corner_l": (0, 0.4)}, "mouthStretchLeft", 0.4),
+    ({"brow_l_inner": (1, 0.6), "brow_r_inner": (1, 0.2)}, "browInnerUp", 0.4),
+    ({"brow_r_outer": (1, 0.7)}, "browOuterUpRight", 0.7),
+    ({"lid_l_inner": (1, -0.9), "lid_l_mid": (1, -0.9), "lid_l_outer": (1, -0.9)}, "eyeBlinkLeft", 0.9),
+    ({"cheek_r_inner": (1, 0.5), "cheek_r_outer": (1, 0.5)}, "cheekSquintRight", 0.5),
+    ({"jaw": (1, -3.0)}, "jawOpen", 1.0),                      # clipped
+])
+def test_each_rule_reads_its_joints(default_character, moves, curve, value):
+    named = BlendRig(default_character).named(_moved(default_character, moves))
+    assert named[curve] == pytest.approx(value, abs=1e-9)
+    assert all(0.0 <= v <= 1.0 for v in named.values())
+
+
+def test_left_and_right_swap_under_the_mirror(default_character):
+    c = default_character
+    left = BlendRig(c).named(_moved(c, {"mouth_corner_l": (1, 0.6), "brow_l_outer": (1, 0.3)}))
+    right = BlendRig(c).named(_moved(c, {"mouth_corner_r": (1, 0.6), "brow_r_outer": (1, 0.3)}))
+    for name, v in left.items():
+        twin = name.replace("Left", "#").replace("Right", "Left").replace("#", "Right")
+        assert right[twin] == pytest.approx(v, abs=1e-9), name
+
+
+def test_the_blend_frame_round_trips(default_character):
+    from service.protocol import BlendFrame, ProtocolError, decode_update
+    curves = BlendRig(default_character).curves(_moved(default_character, {"jaw": (1, -0.5)}))
+    frames = BlendFrame("default", 7, 3, 1.25, 99.0, curves).encode()
+    assert frames[0] == b"blend/default" and len(frames[2]) == 52 * 4
+    got = decode_update(frames)
+    assert (got.type, got.seq, got.epoch, got.t) == ("blend", 7, 3, 1.25)
+    assert got.named["jawOpen"] == pytest.approx(0.5, abs=1e-7)
+    with pytest.raises(ProtocolError, match="curves"):
+        decode_update(frames[:2] + [frames[2][:-4]])
