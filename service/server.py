@@ -178,6 +178,8 @@ class PosingServer:
         self.recorder = None
         self.recording_path = None
         self.library = None           # a characters.library.PoseLibrary: saved poses and keys on disk
+        self.takes_dir = None         # where take_start writes takes (recordings/takes.py); None: no takes
+        self.take = None              # (name, path, writer, started) of the take being recorded
         self._limiter = RateLimiter(self.options.command_rate, self.options.command_burst,
                                     self.options.max_peers)
         self._pending = None      # during a batch of events: name -> _Batched (what to publish)
@@ -335,8 +337,9 @@ class PosingServer:
         self._running = False
 
     def close(self) -> None:
-        """Close the recording (flushed, complete) and the sockets."""
+        """Close the recording and the take (flushed, complete) and the sockets."""
         self._stop_recording()
+        self._stop_take()
         for s in (self.events, self.commands, self.poses):
             s.close()
 
@@ -509,6 +512,8 @@ class PosingServer:
             raise _Rejected("limit", f"{slot.name!r} has {o.max_keys} keys (the most)", "time")
 
     def _record(self, event, ts) -> None:
+        if self.take is not None:
+            self._take_write(event, ts)
         if self.recorder is None:
             return
         try:
@@ -768,6 +773,52 @@ class PosingServer:
             self._stop_recording()
         return {"recording": self.recording_path}
 
+    # ------------------------------------------------------------------ takes
+    def op_take_start(self, body, ts) -> dict:
+        """Start take ``name``: a recording of its own in the takes folder (recordings/takes.py)."""
+        from recordings import format as rformat
+        from recordings.takes import take_path
+        if self.takes_dir is None:
+            raise _Rejected("rejected", "this server keeps no takes (sketchx serve --takes DIR)", "name")
+        try:
+            path = take_path(self.takes_dir, body.get("name"))
+        except RecordingError as e:
+            raise _Rejected("bad_request", str(e), "name") from None
+        if path.exists() and not body.get("replace"):
+            raise _Rejected("rejected", f"take {body['name']!r} exists (give 'replace': true)", "name")
+        self._stop_take()
+        started = time.time()
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            writer = rformat.open_writer(
+                str(path), characters={n: rformat.character_identity(sl.character) for n, sl in self.slots.items()},
+                meta={"writer": "sketchx serve", "take": body["name"], "started": started, "epoch": self.epoch})
+        except (OSError, SketchxError) as e:
+            raise _Rejected("rejected", f"cannot record take to {str(path)!r}: {e}", "name") from None
+        self.take = (body["name"], path, writer, started)
+        log.info("take %s started: %s", body["name"], path)
+        return {"take": body["name"], "path": str(path), "started": started}
+
+    def op_take_stop(self, body, ts) -> dict:
+        """Stop the take being recorded (``take``: None when there was none)."""
+        name, path = (self.take[0], str(self.take[1])) if self.take else (None, None)
+        self._stop_take()
+        return {"take": name, "path": path}
+
+    def _take_write(self, event, ts) -> None:
+        try:
+            self.take[2].write(event.to_dict(), ts)
+        except Exception as e:  # a take that cannot be written stops; serving goes on
+            log.error("take %s failed, stopped: %s", self.take[0], e)
+            self.counters["recording_errors"] += 1
+            self.take = None
+
+    def _stop_take(self) -> None:
+        if self.take is not None:
+            name, take, self.take = self.take[0], self.take, None
+            take[2].close()
+            log.info("take %s closed: %s", name, take[1])
+
     # ------------------------------------------------------------------ recording
     def start_recording(self, path: str, max_bytes: int | None = None) -> None:
         """Record every accepted event to ``path`` (at most ``max_bytes``: then it stops)."""
@@ -793,7 +844,8 @@ _OPS = {"status": PosingServer.op_status, "snapshot": PosingServer.op_snapshot,
         "follow": PosingServer.op_follow, "state": PosingServer.op_state,
         "load_state": PosingServer.op_load_state, "list_poses": PosingServer.op_list_poses,
         "keys": PosingServer.op_keys,
-        "record": PosingServer.op_record}
+        "record": PosingServer.op_record,
+        "take_start": PosingServer.op_take_start, "take_stop": PosingServer.op_take_stop}
 
 
 def _rotations(pose):

@@ -24,7 +24,7 @@ from pathlib import Path
 from core.errors import CoreError
 
 from .recording import load
-from .replay import add_session_options, drawn_on_character, region_map
+from .replay import add_session_options, add_take_options, drawn_on_character, region_map, take_file
 
 NAME = "export"
 HELP = "write a session, an animation or a pose on a character as a skinned glTF (.glb)"
@@ -44,6 +44,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--keys-only", action="store_true",
                         help="export the session's keys only; fail when it set none")
     add_session_options(parser)
+    add_take_options(parser)
 
 
 def animation_file(path) -> bool:
@@ -67,6 +68,10 @@ def run(args) -> int:
     from characters.posefile import check_animation_fits, check_pose_fits, read_animation, read_pose
     from recordings.session import play
     from sketchx.errors import CliError
+    if args.take:
+        if args.source is not None:
+            raise CliError("give either a SOURCE or --take NAME, not both")
+        args.source = take_file(args)
     if (args.source is None) == (args.pose is None):
         raise CliError("give either a SOURCE (session or animation file) or --pose POSE (exactly one)")
     if args.fps is not None and not args.fps > 0:

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from .recording import load
-from .replay import add_session_options, drawn_on_character, region_map
+from .replay import add_session_options, add_take_options, drawn_on_character, region_map, take_file
 
 NAME = "render"
 HELP = "draw a character in a pose (PNG), or redraw the documentation's pictures (--docs)"
@@ -44,6 +44,7 @@ def add_arguments(p) -> None:
     p.add_argument("--assets", metavar="DIR",
                    help="with --docs: the shared test assets (Lee Perry-Smith, MakeHuman pictures)")
     add_session_options(p)
+    add_take_options(p)
 
 
 def run(args) -> int:
@@ -61,6 +62,10 @@ def run(args) -> int:
         raise CliError("give a CHARACTER (a character file or 'default'), or --docs")
     if not args.out or not str(args.out).lower().endswith(".png"):
         raise CliError(f"--out: expected a .png path, got {args.out!r}")
+    if args.take:
+        if args.recording or args.pose:
+            raise CliError("give --take NAME or --recording / --pose, not both")
+        args.recording = take_file(args)
     if args.at is not None and args.recording is None:
         raise CliError("--at needs --recording")
     character = load_character(args.character)

@@ -6,7 +6,8 @@ default, paced by the recorded times with ``--realtime`` (``--speed X``: X times
 The pose stream (``--format jsonl|msgpack``, default from the ``--out`` suffix) is
 byte-identical for the same recording and character on any machine speed. Events the core
 rejects are counted and reported, not fatal (``--strict`` makes them exit 1).
-``--publish ENDPOINT`` pushes the events to a running server's events socket instead.
+``--publish ENDPOINT`` pushes the events to a running server's events socket instead, each
+addressed to ``--character``'s name (the name ``sketchx serve`` gives it: its manifest's).
 """
 from __future__ import annotations
 
@@ -45,6 +46,27 @@ def add_session_options(p) -> None:
                    help="the session's region A is the character's region B (repeatable; adds to "
                         "the alias table of region names, docs/character-format.md)")
     add_import_options(p)
+
+
+def add_take_options(p) -> None:
+    """``--take NAME`` (a take a server recorded, recordings/takes.py) and ``--takes DIR``."""
+    p.add_argument("--take", metavar="NAME", default=None,
+                   help="a take recorded by sketchx serve (take_start / take_stop), by name")
+    p.add_argument("--takes", metavar="DIR", default=None,
+                   help="the takes folder (default $SKETCHX_TAKES_DIR or ~/.local/share/sketchx/takes)")
+
+
+def take_file(args) -> str | None:
+    """The recording of ``--take NAME``, or None without ``--take`` (CliError when missing)."""
+    from recordings.errors import RecordingError
+    from recordings.takes import default_takes_dir, find_take
+    from ..errors import CliError
+    if not getattr(args, "take", None):
+        return None
+    try:
+        return str(find_take(args.takes or default_takes_dir(), args.take))
+    except RecordingError as e:
+        raise CliError(f"--take: {e}") from None
 
 
 def region_map(args) -> dict:
@@ -94,15 +116,19 @@ def drawn_on_character(args, imp, target):
     return None
 
 
-def _publish(events, endpoint, pacer) -> int:
+def _publish(events, endpoint, pacer, character: str | None = None) -> int:
     """Push the events to a running server's events socket, numbered anew (``n``: this is a
-    new sender; numbers a recording holds are its original sender's)."""
+    new sender; numbers a recording holds are its original sender's), each addressed to
+    ``character`` (the server's name for it) when given."""
+    import dataclasses
     from service.client import Client, Endpoints
     client = Client(Endpoints(events=[endpoint]), timeout=10.0)
     n = 0
     try:
         for rt, ev in events:
             pacer.wait(rt)
+            if character is not None and ev.character != character:
+                ev = dataclasses.replace(ev, character=character)
             client.send_event(ev)
             n += 1
     except TimeoutError:
@@ -152,8 +178,8 @@ def run(args) -> int:
         print(f"replay: note: {args.rec}: {imp.stats['torn_tail']} (a cut file: replaying every "
               "complete record before it)", file=sys.stderr)
     if args.publish:
-        n = _publish(imp.events, args.publish, pacer)
-        print(f"published {n} events to {args.publish}", file=sys.stderr)
+        n = _publish(imp.events, args.publish, pacer, character.name)
+        print(f"published {n} events to {args.publish} as character {character.name!r}", file=sys.stderr)
         return 0
     if args.out is None:
         raise CliError("--out is required (or --publish)")

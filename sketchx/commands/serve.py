@@ -38,6 +38,9 @@ def add_arguments(p) -> None:
                    help="pose library: every save_pose and set_key is written here and loaded at start "
                         "(default: REC.library/ beside --record REC, else $XDG_DATA_HOME/sketchx/library)")
     p.add_argument("--no-library", action="store_true", help="keep saved poses and keys in memory only")
+    p.add_argument("--takes", metavar="DIR", default=None,
+                   help="where take_start / take_stop record named takes (default $SKETCHX_TAKES_DIR "
+                        "or ~/.local/share/sketchx/takes; recordings/takes.py)")
     p.add_argument("--ready-file", metavar="FILE", help="write the ready JSON (endpoints) here")
     p.add_argument("--max-message", type=int, default=None, metavar="BYTES",
                    help="largest accepted event/request (default 65536)")
@@ -150,6 +153,8 @@ def run(args) -> int:
             curve.close()
         raise
     gateway = None
+    from recordings.takes import default_takes_dir
+    server.takes_dir = args.takes or default_takes_dir()
     if not args.no_library:
         from characters.library import default_library, open_library
         server.library = open_library(args.library or default_library(args.record))
