@@ -64,9 +64,10 @@ MIN_FACE_BONES = 4
 MIN_FACE_TO_HEAD = 0.35
 #: The nose tip must lie within this fraction of the head's half width of its midline.
 MAX_NOSE_OFF_MIDLINE = 0.15
-#: A standing body: the top eighth of its height is the head (the eight-heads canon), and a
+#: A standing body: the top seventh of its height holds the head down to the chin (adults are
+#: 7.5 to 8 heads tall; a seventh keeps the chin with a margin), and a
 #: body is taller than this many times its depth.
-BODY_HEAD_FRACTION = 1.0 / 8.0
+BODY_HEAD_FRACTION = 1.0 / 7.0
 BODY_ASPECT = 3.0
 
 

@@ -47,6 +47,7 @@ from .gltf_export import (_FLOAT, _UBYTE, _USHORT, GENERATOR, ExportError, _Blob
                           glb_bytes, joint_local_frames, local_translations, pose_positions,
                           skin_influences)
 from .gltf_import import GltfDocument, mesh_primitives
+from .gltf_prune import prune_unused
 
 GLTF_SUFFIXES = (".glb", ".gltf")
 
@@ -153,20 +154,29 @@ def build_from_source(character: Character, source, times, positions, *, node_po
     gltf = doc.gltf
     blob = _Blob(gltf)
     _embed_buffers(doc, blob)
-    gltf.animations = []
+    added = list(character.metadata.get("added_joints") or []) if from_skin else []
+    if not added:              # a face added to a body: the body's own animations are kept
+        gltf.animations = []
     gltf.asset.generator = f"{GENERATOR} (from {gltf.asset.generator or Path(source).name})"
 
     rig = character.rig
+    animated = None
     if from_skin:
         skin = gltf.nodes[parts[0][0]].skin
         joint_nodes = list(gltf.skins[skin].joints)
         for n in joint_nodes:
             _trs(gltf.nodes[n])
         skins = {n: skin for n, _, _ in parts}
-        frames, turns = node_translations(doc, joint_nodes, positions), None
+        body = len(joint_nodes)
+        frames, turns = node_translations(doc, joint_nodes, positions[:, :body]), None
         if node_positions is not None:
-            for n, t in zip(joint_nodes, node_translations(doc, joint_nodes, np.asarray(node_positions)[None])[0]):
+            for n, t in zip(joint_nodes, node_translations(doc, joint_nodes, np.asarray(node_positions)[None, :body])[0]):
                 gltf.nodes[n].translation = [float(x) for x in t]
+        if added:
+            new_nodes, new_frames = _add_face_nodes(doc, blob, skin, joint_nodes, rig, positions, node_positions)
+            joint_nodes = joint_nodes + new_nodes
+            frames = new_frames
+            animated = new_nodes
     else:
         rig = file_rig(rig)
         joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions, character)
@@ -211,9 +221,52 @@ def build_from_source(character: Character, source, times, positions, *, node_po
             base += size
         node.skin = skins[n]
 
-    add_translation_animation(gltf, blob, joint_nodes, times, frames, animation_name, turns)
+    add_translation_animation(gltf, blob, animated or joint_nodes, times, frames, animation_name, turns)
     gltf.set_binary_blob(blob.finish())
+    prune_unused(gltf)                # the replaced weights, bind matrices and animations
     return gltf
+
+
+def _add_face_nodes(doc: GltfDocument, blob: _Blob, skin: int, joint_nodes, rig: Rig, positions,
+                    node_positions=None):
+    """Nodes for the joints a face added to a body's skin (``characters/bodyrig.py``): each a
+    child of its parent joint's node at its rest position, appended to the skin with the inverse
+    bind matrix that makes it skin like its parent at rest (``IBM = G^-1 G_parent IBM_parent``).
+    Returns (the new node indices, their local translations (F, K, 3) per frame)."""
+    gltf = doc.gltf
+    body = len(joint_nodes)
+    sk = gltf.skins[skin]
+    if sk.inverseBindMatrices is None:
+        ibm = np.tile(np.eye(4), (body, 1, 1))
+    else:
+        ibm = doc.accessor(sk.inverseBindMatrices).astype(np.float64).reshape(body, 4, 4).transpose(0, 2, 1)
+    new_nodes, new_ibm, frames = [], [], []
+    positions = np.asarray(positions, dtype=np.float64)
+    for k in range(body, len(rig)):
+        p = int(rig.parents[k])
+        if not 0 <= p < body:
+            raise ExportError(f"joint {rig.joint_names[k]!r}: an added joint must hang on a joint of the skin")
+        pn = joint_nodes[p]
+        parent_world = doc.world[pn]
+        rest = rig.rest_world[k, :3, 3]
+        local = np.linalg.inv(parent_world) @ np.append(rest, 1.0)
+        node = pygltflib.Node(name=rig.joint_names[k], translation=[float(x) for x in local[:3]])
+        gltf.nodes.append(node)
+        n = len(gltf.nodes) - 1
+        gltf.nodes[pn].children = list(gltf.nodes[pn].children or []) + [n]
+        world = parent_world.copy()
+        world[:3, 3] = rest
+        new_ibm.append(np.linalg.inv(world) @ parent_world @ ibm[p])
+        inv_linear = np.linalg.inv(parent_world[:3, :3])
+        frames.append((positions[:, k] - positions[:, p]) @ inv_linear.T)
+        if node_positions is not None:
+            npos = np.asarray(node_positions, dtype=np.float64)
+            node.translation = [float(x) for x in inv_linear @ (npos[k] - npos[p])]
+        new_nodes.append(n)
+    all_ibm = np.concatenate([ibm, np.stack(new_ibm)])
+    sk.joints = list(joint_nodes) + new_nodes
+    sk.inverseBindMatrices = blob.add(all_ibm.transpose(0, 2, 1).reshape(len(all_ibm), 16), _FLOAT, "MAT4")
+    return new_nodes, np.stack(frames, axis=1)
 
 
 # --------------------------------------------------------------------------- writing files

@@ -281,7 +281,7 @@ def _init(args) -> int:
             built = face_on_body_mesh(vertices, faces, name, "the body")
             rig, setup = built.rig, built.setup
             how = (f"a standing body: the default's 29-joint face rig placed on its head (the top "
-                   f"eighth, {built.metadata['head_vertices']} vertices), the rest of the body on 'head'")
+                   f"seventh, {built.metadata['head_vertices']} vertices), the rest of the body on 'head'")
         else:
             c = auto_face_rig(vertices, faces, name)
             rig, setup = c.rig, c.setup

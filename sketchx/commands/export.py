@@ -14,6 +14,10 @@ that). Mesh and billboard strokes drawn on another character are retargeted from
 pose state (``--drawn-on``, else the character the recording names when it can be loaded), or
 refused with the strokes named. The file is built from the character's source glTF when it has
 one (materials, textures, UVs, node names kept); see ``docs/poses-and-animation.md``.
+``--take NAME`` exports a take a server recorded (``recordings/takes.py``). ARKit's 52
+blendshape curves of every frame (``core.blendshapes``) go into the file as morph-target
+weights when its mesh has ARKit-named morph targets, else beside it as ``OUT.curves.csv``
+(``characters/gltf_curves.py``).
 """
 from __future__ import annotations
 
@@ -63,8 +67,9 @@ def animation_file(path) -> bool:
 
 def run(args) -> int:
     from characters import ExportError, load_character
-    from characters.gltf_export import animation_positions
-    from characters.gltf_write import export_animation, export_positions, export_pose, source_gltf
+    from characters.gltf_curves import export_with_curves
+    from characters.gltf_export import animation_positions, pose_positions
+    from characters.gltf_write import source_gltf
     from characters.posefile import check_animation_fits, check_pose_fits, read_animation, read_pose
     from recordings.session import play
     from sketchx.errors import CliError
@@ -84,13 +89,16 @@ def run(args) -> int:
         if args.pose:
             pose = read_pose(source)
             check_pose_fits(source, pose.state, character)
-            export_pose(args.out, character, pose.state)
+            positions = pose_positions(character, [pose.state])
+            written = export_with_curves(args.out, character, [0.0], positions, node_positions=positions[0],
+                                         animation_name="sketchx-pose")
             what = "1 pose"
         elif animation_file(source):
             anim = read_animation(source).animation
             check_animation_fits(source, anim, character)
             fps = args.fps or anim.fps
-            export_animation(args.out, character, anim, fps)
+            times, positions = animation_positions(character, anim, fps)
+            written = export_with_curves(args.out, character, times, positions, animation_name="sketchx-animation")
             what = f"{len(anim.frame_times(fps))} frames at {fps:g} fps ({anim.duration:g} s, {len(anim.keys)} keys, {anim.interpolation})"
         else:
             imp = load(source, args.input_format, character, args)
@@ -114,9 +122,16 @@ def run(args) -> int:
                 print(f"export: note: {take.note}", file=sys.stderr)
             if take.result.rejected:
                 what += f"; {take.result.rejected} events rejected by the core"
-            export_positions(args.out, character, times, positions, animation_name=Path(source).stem)
+            written = export_with_curves(args.out, character, times, positions, animation_name=Path(source).stem)
     except (CoreError, ExportError) as e:            # name the source; file errors name their file
         raise CliError(f"{source}: {e}") from None
     kept = f", built from {source_gltf(character).name}" if source_gltf(character) else ""
     print(f"wrote {args.out}: {character.name!r}, {len(character.rig)} joints, {what}{kept}", file=sys.stderr)
+    _, driven, csv = written
+    if driven:
+        print(f"  blendshape curves: {len(driven)} morph targets driven ({', '.join(driven[:6])}"
+              f"{', ...' if len(driven) > 6 else ''})", file=sys.stderr)
+    else:
+        print(f"  blendshape curves: wrote {csv} (ARKit's 52 per frame; the mesh has no ARKit-named "
+              "morph targets)", file=sys.stderr)
     return 0

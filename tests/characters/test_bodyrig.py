@@ -78,11 +78,11 @@ def test_the_makehuman_body_gets_a_face_the_demo_session_moves(makehuman_body):
     moved = np.linalg.norm(take.positions[-1] - c.rig.rest_positions, axis=1) > 1e-9
     assert moved.sum() >= 20                                      # face joints, not the root
     assert not moved[c.rig.index("head")]
-    # the face sits on the head: every face joint in the top eighth of the body
+    # the face sits on the head: every face joint in the top seventh of the body
     y = c.vertices[:, 1]
-    assert np.all(c.rig.rest_positions[1:, 1] > y.max() - np.ptp(y) / 8)
+    assert np.all(c.rig.rest_positions[1:, 1] > y.max() - np.ptp(y) / 7)
     # below the head nothing moves: those vertices hang on the root alone
-    low = np.flatnonzero(y < y.max() - np.ptp(y) / 8)
+    low = np.flatnonzero(y < y.max() - np.ptp(y) / 7)
     w = c.weights[low]
     assert np.allclose(w[:, 0].toarray(), 1.0)
 
