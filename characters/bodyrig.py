@@ -173,7 +173,8 @@ def _refuse_no_head(names, what) -> RigError:
     return RigError(
         f"{what}: no head found on this body: no joint is named 'head' (looked for "
         f"{'; '.join(CONVENTIONS)}) and none ends a neck chain; its joints are {shown}. "
-        "Give the face joints with --joints, or rename the head joint")
+        "Give the face joints with --joints, or rename the head joint; a rig that is not a face "
+        "(a rope, a tail): --bones proposes regions from all its bones")
 
 
 @dataclass(frozen=True)
