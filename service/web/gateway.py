@@ -58,7 +58,8 @@ DEFAULT_HTTP_PORT = 8765
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 #: Server requests the page may make through ``{"type": "request"}`` (read-only or session
 #: configuration). Pose changes are commands, which go through the events path.
-REQUEST_OPS = ("status", "snapshot", "state", "list_poses", "keys", "follow", "load_character")
+REQUEST_OPS = ("status", "snapshot", "state", "list_poses", "keys", "follow", "load_character",
+               "take_start", "take_stop")
 #: At most this many ``state`` messages per second per character.
 STATE_RATE = 30.0
 #: Messages queued per page before the oldest are dropped (poses are latest-only anyway).

@@ -201,9 +201,11 @@ def run(args) -> int:
     note = dropped_note(session)
     if note:
         print(f"replay: note: {note}", file=sys.stderr)
-    if args.strict and res.poses == 0 and imp.events:
-        print(f"replay: error: {len(imp.events)} events gave no pose on {character.name!r}", file=sys.stderr)
-        return 1
+    if res.poses == 0 and imp.events:
+        print(f"replay: {'error' if args.strict else 'warning'}: {len(imp.events)} events gave no pose "
+              f"on {character.name!r}", file=sys.stderr)
+        if args.strict:
+            return 1
     for i, rt, msg in res.rejections:
         print(f"  rejected event {i} (rt {rt:.3f}): {msg}", file=sys.stderr)
     if res.rejected > len(res.rejections):

@@ -67,3 +67,36 @@ def test_replay_publish_addresses_the_events_to_the_character(tmp_path, default_
         status = wait_until(lambda: (lambda s: s if s["counters"].get("accepted", 0) == n else None)(client.status()))
         assert status["rejected"] == {}
         client.close()
+
+
+def test_a_take_recorded_in_the_studio_exports_by_name(tmp_path):
+    """The studio's gateway passes take_start / take_stop on (its page's request messages,
+    docs/studio.md); strokes drawn through it go into the take, which exports by name."""
+    import asyncio
+    from service.web.gateway import Gateway
+    from tests.web.gateway_helpers import Page, stroke_messages
+    takes = tmp_path / "takes"
+    with LocalServer("--character", "default", "--takes", takes) as server:
+        gw = Gateway(server.endpoints, port=0)
+        url = gw.start()
+
+        async def go():
+            async with Page(url) as page:
+                await page.send({"type": "request", "op": "take_start", "name": "studio-1", "id": "ts"})
+                started = await page.reply("ts")
+                for m in stroke_messages("jaw"):
+                    await page.send(m)
+                assert (await page.reply("p1-15"))["type"] == "ack"
+                await page.send({"type": "request", "op": "take_stop", "id": "te"})
+                return started, await page.reply("te")
+        try:
+            started, stopped = asyncio.run(go())
+        finally:
+            gw.stop()
+    assert started["ok"] and started["take"] == "studio-1"
+    assert stopped["ok"] and stopped["path"] == str(takes / "studio-1.sxrec")
+    out = tmp_path / "studio-1.glb"
+    assert main(["export", "--take", "studio-1", "--takes", str(takes), "--out", str(out)]) == 0
+    tracks = read_joint_tracks(out)
+    jaw = list(tracks.joint_names).index("jaw")
+    assert np.linalg.norm(tracks.positions[-1, jaw] - tracks.positions[0, jaw]) > 1e-3
