@@ -331,7 +331,7 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
             rname = base if len(rows) == 1 else f"{base}_{k + 1}"
             by_side = {s: [i for i in row if side_of[i] == s] for s in ("r", "", "l")}
             if by_side[""] or (len(by_side["r"]) <= 1 and len(by_side["l"]) <= 1):
-                plural = not by_side[""] and by_side["r"] and by_side["l"]
+                plural = not by_side[""] and by_side["r"] and by_side["l"] and not rname.endswith("s")
                 proposals.append((rname + ("s" if plural else ""), row))
             else:
                 proposals += [(f"{rname}_{s}", by_side[s]) for s in ("r", "l") if by_side[s]]

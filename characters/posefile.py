@@ -149,6 +149,24 @@ def check_pose_fits(path, state: dict, character, field: str = "regions") -> Non
         raise PoseFileError(path, e.problem, f"{field}.{name}") from None
 
 
+def fit_pose(path, state: dict, character, region_map=None) -> dict:
+    """``state`` with its regions renamed onto ``character``'s where the names differ but meet
+    (the alias table and ``region_map``, {pose region: character region}: :mod:`core.regionnames`),
+    then checked (:func:`check_pose_fits`: a region that meets none is an error)."""
+    from core.errors import CoreError
+    from core.regionnames import match_regions
+    names = [r.name for r in character.setup.regions]
+    regions = state.get("regions", {}) if isinstance(state, dict) else {}
+    try:
+        mapping = match_regions(list(regions), names, region_map)
+    except CoreError as e:
+        raise PoseFileError(path, str(e), "regions") from None
+    if any(mapping.get(k, k) != k for k in regions):
+        state = dict(state, regions={mapping.get(k, k): v for k, v in regions.items()})
+    check_pose_fits(path, state, character)
+    return state
+
+
 # --------------------------------------------------------------------------- animations
 def read_animation(path) -> AnimationFile:
     """Read and validate an animation file."""
@@ -189,4 +207,4 @@ def check_animation_fits(path, animation: Animation, character) -> None:
 
 
 __all__ = ["PoseFileError", "PoseFile", "AnimationFile", "read_pose", "write_pose", "read_animation",
-           "write_animation", "check_pose_fits", "check_animation_fits", "write_bytes_atomic"]
+           "write_animation", "check_pose_fits", "fit_pose", "check_animation_fits", "write_bytes_atomic"]

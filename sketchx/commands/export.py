@@ -70,7 +70,7 @@ def run(args) -> int:
     from characters.gltf_curves import export_with_curves
     from characters.gltf_export import animation_positions, pose_positions
     from characters.gltf_write import source_gltf
-    from characters.posefile import check_animation_fits, check_pose_fits, read_animation, read_pose
+    from characters.posefile import check_animation_fits, fit_pose, read_animation, read_pose
     from recordings.session import play
     from sketchx.errors import CliError
     if args.take:
@@ -88,8 +88,8 @@ def run(args) -> int:
     try:
         if args.pose:
             pose = read_pose(source)
-            check_pose_fits(source, pose.state, character)
-            positions = pose_positions(character, [pose.state])
+            state = fit_pose(source, pose.state, character, region_map(args))
+            positions = pose_positions(character, [state])
             written = export_with_curves(args.out, character, [0.0], positions, node_positions=positions[0],
                                          animation_name="sketchx-pose")
             what = "1 pose"

@@ -68,14 +68,14 @@ def apply_pose_file(path, character):
     """(J, 3) joint world positions of the pose file ``path`` applied to ``character``."""
     from core.posing import PosingSession
     from sketchx.errors import CliError
-    from characters.posefile import check_pose_fits
+    from characters.posefile import fit_pose
     pose = _read(path)
     if pose.setup_hash and pose.setup_hash != character.setup_hash():
         print(f"note: {path} was made on setup {pose.setup!r}; retargeting onto {character.name!r} "
-              "by region names", file=sys.stderr)
-    check_pose_fits(path, pose.state, character)
+              "by region names (and the alias table)", file=sys.stderr)
+    state = fit_pose(path, pose.state, character)
     try:
-        return PosingSession(character).load_state(pose.state).positions
+        return PosingSession(character).load_state(state).positions
     except CoreError as e:
         raise CliError(f"{path}: {e}") from None
 

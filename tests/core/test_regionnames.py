@@ -75,3 +75,42 @@ def test_a_rig_calling_the_lips_upper_lip_gets_the_lip_strokes(default_character
     assert take.note is None
     assert moved.sum() == moved_own.sum()
     assert np.allclose(take.positions[-1], own.positions[-1], atol=1e-9)
+
+
+def test_init_does_not_double_a_plural(tmp_path, capsys):
+    """``mouth_corners_r`` / ``mouth_corners_l`` once gave a region ``mouth_cornerss``."""
+    import json
+    from sketchx.cli import main
+    joints = {"joints": [{"name": "skull", "parent": None, "position": [0, 0, -2]},
+                         {"name": "mouth_corners_r", "parent": "skull", "position": [-2.5, -4.3, 4.3]},
+                         {"name": "mouth_corners_l", "parent": "skull", "position": [2.5, -4.3, 4.3]},
+                         {"name": "eyes_r", "parent": "skull", "position": [-3, 3, 4]},
+                         {"name": "eyes_l", "parent": "skull", "position": [3, 3, 4]}]}
+    (tmp_path / "j.json").write_text(json.dumps(joints))
+    from characters.autorig import propose_setup
+    import numpy as np
+    names = [j["name"] for j in joints["joints"]]
+    setup = propose_setup(names, np.array([-1, 0, 0, 0, 0]), np.array([j["position"] for j in joints["joints"]], float))
+    assert sorted(r.name for r in setup.regions) == ["eyes", "mouth_corners"]
+
+
+def test_a_pose_file_meets_a_rig_by_the_alias_table(tmp_path, default_character):
+    """A pose made on the default (lip_upper) applies to a rig calling it upper_lip."""
+    from characters.posefile import PoseFileError, fit_pose
+    from core.posing import PosingSession
+    rename = {"lip_upper": "upper_lip"}
+    c = default_character
+    setup = dataclasses.replace(c.setup, regions=tuple(
+        dataclasses.replace(r, name=rename.get(r.name, r.name)) for r in c.setup.regions),
+        canvases=tuple(dataclasses.replace(cv, region=rename.get(cv.region, cv.region)) for cv in c.setup.canvases))
+    other = dataclasses.replace(c, name="renamed", setup=setup)
+    s = PosingSession(c)
+    s.load_state({"regions": {"lip_upper": {"surface": "canvas", "canvas": "lip_upper", "d": [0.005, 0.006, 0.004],
+                                            "edit_points": [[0.1, 0.7], [0.5, 0.9], [0.9, 0.7]]}}})
+    state = s.state(["lip_upper"])
+    fitted = fit_pose("p.json", state, other)
+    assert list(fitted["regions"]) == ["upper_lip"]
+    moved = PosingSession(other).load_state(fitted).positions
+    assert np.allclose(moved, s.pose().positions)
+    with pytest.raises(PoseFileError, match="tail"):
+        fit_pose("p.json", {**state, "regions": {"tail": state["regions"]["lip_upper"]}}, other)
