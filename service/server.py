@@ -490,7 +490,7 @@ class PosingServer:
         seq = self._publish(slot, t, ts, pose.changed, pose.positions, _rotations(pose))
         for f in self.followers(slot.name):
             try:
-                fpose = retarget(slot.session, f.session, pose.changed)
+                fpose = retarget(slot.session, f.session, pose.changed, _region_names(slot, f))
             except CoreError as e:
                 self._reject(_Rejected("rejected", f"retarget onto {f.name!r}: {e}", None))
                 continue
@@ -846,6 +846,17 @@ _OPS = {"status": PosingServer.op_status, "snapshot": PosingServer.op_snapshot,
         "keys": PosingServer.op_keys,
         "record": PosingServer.op_record,
         "take_start": PosingServer.op_take_start, "take_stop": PosingServer.op_take_stop}
+
+
+def _region_names(leader, follower) -> dict:
+    """{leader region: follower region} by the region alias table (``core.regionnames``),
+    made once per pair of sessions."""
+    cached = getattr(follower, "_region_names", None)
+    if cached is None or cached[0] is not leader.session or cached[1] is not follower.session:
+        from core.regionnames import match_regions
+        cached = follower._region_names = (leader.session, follower.session,
+                                           match_regions(leader.session.regions, follower.session.regions))
+    return cached[2]
 
 
 def _rotations(pose):
