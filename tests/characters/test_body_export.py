@@ -186,3 +186,22 @@ def test_without_morph_targets_the_curves_go_to_a_csv(tmp_path):
     want = frame_curves(load_character("default"), tracks.positions)
     assert curves.shape == (len(times), 52) and np.abs(curves - want).max() < 1e-5
     assert curves.max() > 0.05
+
+
+def test_a_body_export_drops_the_data_it_replaced(tmp_path, shared_assets, gltf_validator):
+    """CesiumMan (CC-BY 4.0, Cesium) set up by its bones: the export replaces its weights and
+    animation; the old accessors and bufferViews are not left in the file."""
+    src = shared_assets / "gltf-skins" / "CesiumMan.glb"
+    assert main(["character", "init", str(src), "--bones", "--out", str(tmp_path / "cm")]) == 0
+    out = tmp_path / "cm.glb"
+    from characters.gltf_write import export_positions
+    c = load_character(tmp_path / "cm" / "CesiumMan.character.json")
+    export_positions(out, c, [0.0, 1.0], np.stack([c.rig.rest_positions] * 2))
+    report = gltf_validator(out)
+    assert_valid(report)
+    codes = [m["code"] for m in report["issues"]["messages"]]
+    assert "UNUSED_OBJECT" not in codes, codes
+    g = pygltflib.GLTF2().load(str(out))
+    src_g = pygltflib.GLTF2().load(str(src))
+    assert len(g.images) == len(src_g.images) and len(g.materials) == len(src_g.materials)
+    assert out.stat().st_size < src.stat().st_size
