@@ -17,7 +17,7 @@ from ..errors import MalformedInput
 from ..format import SIGNATURE, RecordingReader
 from .evemu import import_evemu
 from .hid_recorder import import_hid_recorder
-from .jsonl import read_jsonl
+from .jsonl import read_jsonl, unnamed_lines
 
 FORMATS = ("sxrec", "jsonl", "evemu", "hid-recorder")
 _EVEMU_E = re.compile(r"^E:\s+\d+\.\d+\s+[0-9a-fA-F]{4}\s+[0-9a-fA-F]{4}\s+-?\d+")
@@ -75,6 +75,7 @@ def import_file(path, fmt: str | None = None, *, character=None, area=None, keep
                        dict(r.header.characters))
     elif fmt == "jsonl":
         imp = Imported(read_jsonl(path), [{"kind": "jsonl", "id": "jsonl", "file": Path(path).name}])
+        imp.stats["unnamed_character"] = unnamed_lines(path)    # events taken as drawn on 'default'
     else:
         kw = dict(area=area, keep_aspect=keep_aspect, character=cname)
         if fmt == "evemu":

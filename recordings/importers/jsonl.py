@@ -54,6 +54,17 @@ def read_jsonl(path) -> list:
     return list(iter_jsonl(path))
 
 
+def unnamed_lines(path) -> int:
+    """How many event lines of a JSON-lines file name no ``character`` (taken as ``default``)."""
+    n = 0
+    with open(path, "rb") as f:
+        for raw in f:
+            s = raw.strip()
+            if s and not s.startswith(b"#") and b'"character"' not in s:
+                n += 1
+    return n
+
+
 def write_jsonl(events, path) -> int:
     """Write ``(rt, event)`` pairs as JSON lines (with ``rt``); returns the count."""
     n = 0

@@ -109,6 +109,10 @@ def drawn_on_character(args, imp, target):
     if same:
         return None
     if name == "default":
+        if imp.stats.get("unnamed_character") and not args.drawn_on:
+            print(f"note: {imp.stats['unnamed_character']} events name no character: taken as drawn on "
+                  f"'default' and retargeted onto {target.name!r} (give --drawn-on C0 if they were drawn "
+                  "on another)", file=sys.stderr)
         default = load_character("default")
         if not ident or all(ident.get(k) in (None, v) for k, v in character_identity(default).items()):
             return default

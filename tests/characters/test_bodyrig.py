@@ -106,3 +106,13 @@ def test_strict_replay_of_a_session_with_no_shared_region_fails(capsys, tmp_path
     err = capsys.readouterr().err
     assert rc != 0
     assert "shares no region" in err and "--map" in err
+
+
+def test_a_session_naming_no_character_says_it_is_taken_as_drawn_on_default(capsys, makehuman_body, tmp_path):
+    """The bundled demo session's events name no character: played onto another character the
+    command says it takes them as drawn on 'default' (and how to say otherwise)."""
+    rc = main(["replay", str(DEMO_SESSION), "--character", str(makehuman_body.metadata["files"]["manifest"]),
+               "--out", str(tmp_path / "p.jsonl"), "--strict"])
+    err = capsys.readouterr().err
+    assert rc == 0
+    assert "468 events name no character: taken as drawn on 'default'" in err and "--drawn-on" in err
