@@ -176,6 +176,28 @@ def test_curves_drive_arkit_named_morph_targets(tmp_path, default_character, glt
     assert np.all(got[:, 3] == 0) and got[:, :3].max() > 0.01
 
 
+def test_threejs_plays_the_curves_on_the_morph_targets(tmp_path, default_character):
+    """three.js's GLTFLoader + AnimationMixer (tests/gltf/three_load.mjs) drive the head's
+    morph targets by the exported curves: at the clip's end each ARKit-named target's influence
+    is its curve's last value."""
+    import subprocess
+    from .test_gltf_export import GLTF_DIR, gltf_node
+    node = gltf_node("three", "three.js loads the glTF files (tests/gltf)")
+    glb, manifest = _morph_head(tmp_path, default_character)
+    out = tmp_path / "anim.glb"
+    assert main(["export", str(DEMO_SESSION), "--character", str(manifest), "--out", str(out)]) == 0
+    r = subprocess.run([node, str(GLTF_DIR / "three_load.mjs"), str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    seen = json.loads(r.stdout)
+    assert any(n.endswith(".morphTargetInfluences") for n in seen["trackNames"])
+    (mesh, influences), = seen["morphAtEnd"].items()
+    from characters.gltf_import import read_joint_tracks
+    last = frame_curves(load_character(manifest), read_joint_tracks(out).positions[-1:])[0]
+    for name in ("jawOpen", "mouthSmileLeft", "browInnerUp"):
+        assert influences[name] == pytest.approx(last[ARKIT_NAMES.index(name)], abs=1e-6), name
+    assert influences["custom"] == 0
+
+
 def test_without_morph_targets_the_curves_go_to_a_csv(tmp_path):
     out = tmp_path / "default.glb"
     assert main(["export", str(DEMO_SESSION), "--out", str(out)]) == 0

@@ -12,6 +12,9 @@
 //                        the clip to its last time (three.js's own animation evaluation)
 //   skinnedVerticesAtEnd [[x, y, z], ...]: SkinnedMesh.getVertexPosition (three.js's CPU skinning)
 //                        of the vertex indices given by --vertices at that time
+//   morphAtEnd           {"<mesh>": {"<target name>": influence}} of every mesh with morph targets
+//                        after the mixer played the clip to its last time (three.js's own morph
+//                        weight animation; names from the mesh's extras.targetNames)
 // Usage: node three_load.mjs FILE.glb [--vertices 0,10,20]
 // Exits 1 (message on stderr) when the file cannot be read or GLTFLoader reports an error.
 import { readFile } from "node:fs/promises";
@@ -55,6 +58,21 @@ for (const track of clip ? clip.tracks : []) {
   };
 }
 
+const morphAtEnd = {};
+if (clip) {
+  const mixer = new THREE.AnimationMixer(gltf.scene);
+  const action = mixer.clipAction(clip);
+  action.setLoop(THREE.LoopOnce, 1);
+  action.clampWhenFinished = true;
+  action.play();
+  mixer.setTime(clip.duration);
+  gltf.scene.traverse((o) => {
+    if (!o.isMesh || !o.morphTargetDictionary) return;
+    const out = (morphAtEnd[o.name] = {});
+    for (const [name, k] of Object.entries(o.morphTargetDictionary)) out[name] = o.morphTargetInfluences[k];
+  });
+}
+
 const boneWorldAtEnd = {};
 const skinnedVerticesAtEnd = [];
 if (clip && skeleton) {
@@ -88,5 +106,6 @@ process.stdout.write(
     positionTracks,
     boneWorldAtEnd,
     skinnedVerticesAtEnd,
+    morphAtEnd,
   }) + "\n",
 );
