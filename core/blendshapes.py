@@ -23,7 +23,7 @@ whose region the character lacks is 0.
 | ``eyeSquintLeft`` / ``Right``, ``cheekSquintLeft`` / ``Right`` | +u_y of that cheek's joints |
 | ``cheekPuff`` | +(outward u_x) of both cheeks' joints |
 | ``noseSneerLeft`` / ``Right`` | +u_y of the nose joints on that side |
-| ``jawOpen`` | +(-u_y) of the jaw joint |
+| ``jawOpen`` | a hinged jaw (a setup hinge on the jaw joint): its turn about the hinge over the hinge's opening limit (the limit on the side that lowers the jaw); else +(-u_y) of the jaw joint |
 | ``jawLeft`` / ``jawRight`` | +u_x / +(-u_x) of the jaw joint |
 | ``jawForward`` | +u_z of the jaw joint |
 | ``mouthSmileLeft`` / ``Right`` | +u_y of that mouth corner |
@@ -85,8 +85,38 @@ class BlendRig:
         face = np.concatenate([idx for idx, _ in groups.values()]) if groups else np.zeros(0, np.int64)
         self.mid_x = float(rest[face, 0].mean()) if len(face) else 0.0
         self.rest = np.asarray(rest, dtype=np.float64)
+        self.hinge = self._jaw_hinge(character)
         #: which of the 52 curves this character has a region for (the others are always 0)
         self.driven = tuple(n for n in ARKIT_NAMES if self._drives(n))
+
+    def _jaw_hinge(self, character):
+        """(joint, pivot, axis, rest offset, opening sign, opening limit) of a hinge on the jaw
+        group's joint, or None."""
+        if "jaw" not in self.groups:
+            return None
+        jaw = set(int(j) for j in self.groups["jaw"][0])
+        for h in getattr(character.setup, "hinges", ()):
+            j = character.rig.index(h.joint)
+            if j not in jaw:
+                continue
+            axis = np.asarray(h.axis, dtype=np.float64)
+            r0 = self.rest[j] - h.pivot
+            r0 = r0 - axis * (axis @ r0)
+            if not np.linalg.norm(r0) > 1e-12:
+                return None
+            lowers = (np.cross(axis, r0))[1] < 0          # a small positive turn moves it down
+            sign, limit = (1.0, h.limits[1]) if lowers else (-1.0, -h.limits[0])
+            if not limit > 0:
+                return None
+            return j, np.asarray(h.pivot, dtype=np.float64), axis, r0, sign, float(limit)
+        return None
+
+    def _hinge_open(self, positions) -> float:
+        j, pivot, axis, r0, sign, limit = self.hinge
+        r = positions[j] - pivot
+        r = r - axis * (axis @ r)
+        angle = np.arctan2(axis @ np.cross(r0, r), r0 @ r)
+        return sign * float(angle) / limit
 
     def _drives(self, name: str) -> bool:
         need = {"brow": ("brow_l", "brow_r"), "eyeBlink": ("lid_l", "lid_r"), "eyeWide": ("lid_l", "lid_r"),
@@ -153,8 +183,9 @@ class BlendRig:
         jaw_open = 0.0
         if j is not None:
             u = j[0].mean(axis=0)
-            jaw_open = max(0.0, -u[_Y])
-            put("jawOpen", -u[_Y])
+            jaw_open = self._hinge_open(p) if self.hinge is not None else -u[_Y]
+            jaw_open = min(max(0.0, jaw_open), 1.0)
+            put("jawOpen", jaw_open)
             put("jawLeft", u[_X])
             put("jawRight", -u[_X])
             put("jawForward", u[_Z])

@@ -23,8 +23,30 @@ def test_52_names_zero_at_rest(default_character):
     assert "jawOpen" in b.driven and "tongueOut" not in b.driven
 
 
+def _jaw_turned(c, degrees):
+    """Rest positions with the jaw joint turned about its hinge (positive: opening)."""
+    from scipy.spatial.transform import Rotation
+    h = c.setup.hinges[0]
+    p = c.rig.rest_positions.copy()
+    j = c.rig.index(h.joint)
+    p[j] = h.pivot + Rotation.from_rotvec(np.radians(degrees) * h.axis).apply(p[j] - h.pivot)
+    return p
+
+
+@pytest.mark.parametrize("degrees, value", [(14.0, 0.5), (28.0, 1.0), (40.0, 1.0), (-4.0, 0.0)])
+def test_a_hinged_jaw_opens_by_its_turn(default_character, degrees, value):
+    """The default's jaw turns about its hinge (opening limit 28°): jawOpen is the turn over it."""
+    named = BlendRig(default_character).named(_jaw_turned(default_character, degrees))
+    assert named["jawOpen"] == pytest.approx(value, abs=1e-9)
+
+
+def test_an_unhinged_jaw_opens_by_its_drop(default_character):
+    import dataclasses
+    c = dataclasses.replace(default_character, setup=dataclasses.replace(default_character.setup, hinges=()))
+    assert BlendRig(c).named(_moved(c, {"jaw": (1, -0.5)}))["jawOpen"] == pytest.approx(0.5, abs=1e-9)
+
+
 @pytest.mark.parametrize("moves, curve, value", [
-    ({"jaw": (1, -0.5)}, "jawOpen", 0.5),
     ({"jaw": (0, 0.25)}, "jawLeft", 0.25),
     ({"mouth_corner_l": (1, 0.8)}, "mouthSmileLeft", 0.8),
     ({"mouth_corner_r": (1, -0.3)}, "mouthFrownRight", 0.3),
@@ -33,7 +55,7 @@ def test_52_names_zero_at_rest(default_character):
     ({"brow_r_outer": (1, 0.7)}, "browOuterUpRight", 0.7),
     ({"lid_l_inner": (1, -0.9), "lid_l_mid": (1, -0.9), "lid_l_outer": (1, -0.9)}, "eyeBlinkLeft", 0.9),
     ({"cheek_r_inner": (1, 0.5), "cheek_r_outer": (1, 0.5)}, "cheekSquintRight", 0.5),
-    ({"jaw": (1, -3.0)}, "jawOpen", 1.0),                      # clipped
+    ({"mouth_corner_l": (1, 3.0)}, "mouthSmileLeft", 1.0),       # clipped
 ])
 def test_each_rule_reads_its_joints(default_character, moves, curve, value):
     named = BlendRig(default_character).named(_moved(default_character, moves))
@@ -52,7 +74,7 @@ def test_left_and_right_swap_under_the_mirror(default_character):
 
 def test_the_blend_frame_round_trips(default_character):
     from service.protocol import BlendFrame, ProtocolError, decode_update
-    curves = BlendRig(default_character).curves(_moved(default_character, {"jaw": (1, -0.5)}))
+    curves = BlendRig(default_character).curves(_jaw_turned(default_character, 14.0))
     frames = BlendFrame("default", 7, 3, 1.25, 99.0, curves).encode()
     assert frames[0] == b"blend/default" and len(frames[2]) == 52 * 4
     got = decode_update(frames)
