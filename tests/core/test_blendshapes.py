@@ -82,3 +82,16 @@ def test_the_blend_frame_round_trips(default_character):
     assert got.named["jawOpen"] == pytest.approx(0.5, abs=1e-7)
     with pytest.raises(ProtocolError, match="curves"):
         decode_update(frames[:2] + [frames[2][:-4]])
+
+
+def test_the_compiled_curves_are_the_numpy_rules(default_character, lee_perry_smith_path):
+    from characters.autorig import lee_perry_smith_character
+    rng = np.random.default_rng(7)
+    for c in (default_character, lee_perry_smith_character(lee_perry_smith_path)):
+        b = BlendRig(c)
+        scale = float(np.ptp(c.rig.rest_positions, axis=0).max()) * 0.05
+        for _ in range(300):
+            p = c.rig.rest_positions + rng.normal(0, scale, c.rig.rest_positions.shape)
+            assert np.abs(b.curves(p) - b.curves_numpy(p)).max() <= 1e-12
+        assert np.array_equal(b.curves(c.rig.rest_positions), np.zeros(52))
+        assert not np.signbit(b.curves(c.rig.rest_positions)).any()
