@@ -116,3 +116,18 @@ def test_a_session_naming_no_character_says_it_is_taken_as_drawn_on_default(caps
     err = capsys.readouterr().err
     assert rc == 0
     assert "468 events name no character: taken as drawn on 'default'" in err and "--drawn-on" in err
+
+
+def test_a_skin_with_face_bones_gets_regions_from_them(tmp_path, capsys, default_character):
+    """A skinned glTF whose head already has face bones (the default head as the project's
+    export writes it): the regions come from those bones, named as the default's, and the
+    demo session poses it."""
+    from characters.gltf_write import export_positions
+    glb = export_positions(tmp_path / "head.glb", default_character, [0.0], default_character.rig.rest_positions[None])
+    rc, text = _init(capsys, glb, tmp_path / "out")
+    assert rc == 0 and "the 28 face bones under 'head' kept" in text
+    c = load_character(tmp_path / "out" / "head.character.json")
+    assert [r.name for r in c.setup.regions] == [r.name for r in default_character.setup.regions]
+    assert [r.joints for r in c.setup.regions] == [r.joints for r in default_character.setup.regions]
+    take = play([(e["t"], event_from_dict(e)) for e in load_demo_events()], c, drawn_on=default_character)
+    assert take.result.poses > 100 and take.note is None
