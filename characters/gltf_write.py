@@ -175,7 +175,7 @@ def build_from_source(character: Character, source, times, positions, *, node_po
         if added:
             new_nodes, new_frames = _add_face_nodes(doc, blob, skin, joint_nodes, rig, positions, node_positions)
             joint_nodes = joint_nodes + new_nodes
-            frames = new_frames
+            frames, turns = new_frames, _face_turns(doc, joint_nodes, rig, character, positions, body)
             animated = new_nodes
     else:
         rig = file_rig(rig)
@@ -267,6 +267,25 @@ def _add_face_nodes(doc: GltfDocument, blob: _Blob, skin: int, joint_nodes, rig:
     sk.joints = list(joint_nodes) + new_nodes
     sk.inverseBindMatrices = blob.add(all_ibm.transpose(0, 2, 1).reshape(len(all_ibm), 16), _FLOAT, "MAT4")
     return new_nodes, np.stack(frames, axis=1)
+
+
+def _face_turns(doc: GltfDocument, joint_nodes, rig: Rig, character: Character, positions, body: int):
+    """Local rotations (F, K, 4) of the added face nodes that the face's hinges turn (the jaw),
+    or None: a node whose rest world rotation is its parent's, turned in the world by Q, has
+    the local rotation ``R_parent^-1 Q R_parent``."""
+    from core.hinge import hinge_rotations
+    q = hinge_rotations(character, positions)
+    if q is None:
+        return None
+    q = q[:, body:]
+    if np.allclose(q[..., :3], 0.0, atol=1e-15):
+        return None
+    out = np.empty_like(q)
+    for k in range(body, len(rig)):
+        parent = doc.world[joint_nodes[int(rig.parents[k])]][:3, :3]
+        r = Rotation.from_matrix(parent / np.linalg.norm(parent, axis=0))
+        out[:, k - body] = (r.inv() * Rotation.from_quat(q[:, k - body]) * r).as_quat()
+    return out
 
 
 # --------------------------------------------------------------------------- writing files

@@ -101,6 +101,8 @@ def test_the_body_export_keeps_its_animation_and_no_unused_data(body_face, tmp_p
     body_nodes = {names.index(j) for j in JOINTS}
     assert {ch.target.node for ch in sway.channels} == body_nodes            # the body's tracks kept
     assert {names[ch.target.node] for ch in face.channels} <= set(load_character(body_face).rig.joint_names[4:])
+    turned = {names[ch.target.node] for ch in face.channels if ch.target.path == "rotation"}
+    assert "jaw" in turned                                                   # the hinged jaw turns
     head = g.nodes[names.index("head")]
     assert len(head.children) == 28 and len(g.skins[0].joints) == 32
     # at rest the new file skins exactly like the character (the face nodes' bind matrices)
