@@ -66,7 +66,7 @@ def test_godot_skeleton_follows_the_vmc_stream(default_character, tmp_path, caps
         ready = tmp_path / "server.ready"
         ready.write_text(json.dumps(server.ready) + "\n")
         bridge = start([sys.executable, "-m", "sketchx", "bridge", "vmc", "--server", ready,
-                        "--target", f"127.0.0.1:{port}", "--count", len(expected),
+                        "--target", f"127.0.0.1:{port}", "--count", len(expected), "--no-blend",
                         "--ready-file", tmp_path / "bridge.ready"])
         wait_file(tmp_path / "bridge.ready", bridge)
         replay = start([sys.executable, "-m", "sketchx", "replay", DEMO, "--character", "default",

@@ -187,8 +187,8 @@ def test_every_example_in_integrations_md_runs_as_written(tmp_path, blender_pyth
         vmc_bridge.send_signal(signal.SIGTERM)
         summary = json.loads(sh.finish(vmc_bridge).splitlines()[-1])
         # (sketchx serve publishes one frame per batch of events read together: the count
-        # depends on timing; each pose frame sent has its blendshape frame)
-        assert summary["frames"] > 100 and summary["blend_frames"] == summary["frames"] - 1, summary
+        # depends on timing)
+        assert summary["frames"] > 100 and summary["blend_frames"] == 0, summary      # --no-blend
         assert summary["gaps"] == 0, summary
         # (UDP: a loaded machine drops some datagrams while Blender and Godot run side by side;
         # completeness is tests/service/test_bridge_godot.py's, here the example must work)
