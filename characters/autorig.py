@@ -198,7 +198,8 @@ def face_setup(scale: float, name: str = SETUP_NAME, pivot=None) -> Setup:
     return Setup(name, regions, canvases, hinges)
 
 
-def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = None) -> Character:
+def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = None,
+                  method: str | None = None) -> Character:
     """Rig a head mesh facing +Z with the default character's 29-joint face rig.
 
     Parameters
@@ -233,7 +234,7 @@ def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = Non
     parents = np.array([-1] + [0] * len(order))
     rig = Rig.from_positions(names, parents, positions)
     weights = auto_weights(v, f, positions, parents, names=names,
-                           radii={"jaw": JAW_RADIUS * box.height})
+                           radii={"jaw": JAW_RADIUS * box.height}, **({"method": method} if method else {}))
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
     return Character(name, v, f, rig, weights, face_setup(scale, f"{name}-face", jaw_pivot(box)),
                      {"face_box": box.to_dict(), "rigged_by": "auto_face_rig"})
@@ -331,8 +332,8 @@ def propose_setup(names, parents, positions, name: str = "proposed") -> Setup:
             rname = base if len(rows) == 1 else f"{base}_{k + 1}"
             by_side = {s: [i for i in row if side_of[i] == s] for s in ("r", "", "l")}
             if by_side[""] or (len(by_side["r"]) <= 1 and len(by_side["l"]) <= 1):
-                plural = bool(not by_side[""] and by_side["r"] and by_side["l"])
-                proposals.append((rname + ("s" if plural else ""), row, plural))
+                pair = bool(not by_side[""] and by_side["r"] and by_side["l"])
+                proposals.append((rname + ("s" if pair and not rname.endswith("s") else ""), row, pair))
             else:
                 proposals += [(f"{rname}_{s}", by_side[s], False) for s in ("r", "l") if by_side[s]]
     lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)

@@ -24,7 +24,7 @@ from ..errors import MalformedInput
 from ..format import SIGNATURE, RecordingReader
 from .evemu import import_evemu
 from .hid_recorder import check_time, import_hid_recorder
-from .jsonl import read_jsonl
+from .jsonl import read_jsonl, unnamed_lines
 from .usbhid_dump import HEADER as _USBHID_HEADER
 from .usbhid_dump import import_usbhid_dump
 
@@ -97,6 +97,7 @@ def import_file(path, fmt: str | None = None, *, character=None, area=None, keep
                        dict(r.header.characters))
     elif fmt == "jsonl":
         imp = Imported(read_jsonl(path), [{"kind": "jsonl", "id": "jsonl", "file": Path(path).name}])
+        imp.stats["unnamed_character"] = unnamed_lines(path)    # events taken as drawn on 'default'
     else:
         kw = dict(area=area, keep_aspect=keep_aspect, character=cname)
         if fmt == "evemu":

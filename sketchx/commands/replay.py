@@ -6,7 +6,8 @@ default, paced by the recorded times with ``--realtime`` (``--speed X``: X times
 The pose stream (``--format jsonl|msgpack``, default from the ``--out`` suffix) is
 byte-identical for the same recording and character on any machine speed. Events the core
 rejects are counted and reported, not fatal (``--strict`` makes them exit 1).
-``--publish ENDPOINT`` pushes the events to a running server's events socket instead.
+``--publish ENDPOINT`` pushes the events to a running server's events socket instead, each
+addressed to ``--character``'s name (the name ``sketchx serve`` gives it: its manifest's).
 """
 from __future__ import annotations
 
@@ -41,6 +42,9 @@ def add_session_options(p) -> None:
                    help="the character the session was drawn on ('default' or a character file): "
                         "its mesh and billboard strokes are retargeted from it through the pose state "
                         "(default: the character the recording names, when it is known)")
+    p.add_argument("--map", action="append", default=[], metavar="A=B",
+                   help="the session's region A is the character's region B (repeatable; adds to "
+                        "the alias table of region names, docs/character-format.md)")
     add_paper_option(p)
     add_import_options(p)
 
@@ -56,6 +60,38 @@ def session_options(args):
     """The :class:`core.posing.SessionOptions` a command's ``--paper`` asks for (None: defaults)."""
     from core.posing import PAPER
     return PAPER if getattr(args, "paper", False) else None
+
+
+def add_take_options(p) -> None:
+    """``--take NAME`` (a take a server recorded, recordings/takes.py) and ``--takes DIR``."""
+    p.add_argument("--take", metavar="NAME", default=None,
+                   help="a take recorded by sketchx serve (take_start / take_stop), by name")
+    p.add_argument("--takes", metavar="DIR", default=None,
+                   help="the takes folder (default $SKETCHX_TAKES_DIR or ~/.local/share/sketchx/takes)")
+
+
+def take_file(args) -> str | None:
+    """The recording of ``--take NAME``, or None without ``--take`` (CliError when missing)."""
+    from recordings.errors import RecordingError
+    from recordings.takes import default_takes_dir, find_take
+    from ..errors import CliError
+    if not getattr(args, "take", None):
+        return None
+    try:
+        return str(find_take(args.takes or default_takes_dir(), args.take))
+    except RecordingError as e:
+        raise CliError(f"--take: {e}") from None
+
+
+def region_map(args) -> dict:
+    """``--map A=B ...`` as {A: B} (CliError on a malformed item)."""
+    from core.errors import CoreError
+    from core.regionnames import parse_map
+    from ..errors import CliError
+    try:
+        return parse_map(getattr(args, "map", None))
+    except CoreError as e:
+        raise CliError(str(e)) from None
 
 
 def drawn_on_character(args, imp, target):
@@ -87,6 +123,10 @@ def drawn_on_character(args, imp, target):
     if same:
         return None
     if name == "default":
+        if imp.stats.get("unnamed_character") and not args.drawn_on:
+            print(f"note: {imp.stats['unnamed_character']} events name no character: taken as drawn on "
+                  f"'default' and retargeted onto {target.name!r} (give --drawn-on C0 if they were drawn "
+                  "on another)", file=sys.stderr)
         default = load_character("default")
         if not ident or all(ident.get(k) in (None, v) for k, v in character_identity(default).items()):
             return default
@@ -94,15 +134,19 @@ def drawn_on_character(args, imp, target):
     return None
 
 
-def _publish(events, endpoint, pacer) -> int:
+def _publish(events, endpoint, pacer, character: str | None = None) -> int:
     """Push the events to a running server's events socket, numbered anew (``n``: this is a
-    new sender; numbers a recording holds are its original sender's)."""
+    new sender; numbers a recording holds are its original sender's), each addressed to
+    ``character`` (the server's name for it) when given."""
+    import dataclasses
     from service.client import Client, Endpoints
     client = Client(Endpoints(events=[endpoint]), timeout=10.0)
     n = 0
     try:
         for rt, ev in events:
             pacer.wait(rt)
+            if character is not None and ev.character != character:
+                ev = dataclasses.replace(ev, character=character)
             client.send_event(ev)
             n += 1
     except TimeoutError:
@@ -129,8 +173,9 @@ def identity_note(recorded: dict, character) -> str | None:
 
 
 def run(args) -> int:
+    from core.errors import CoreError
     from recordings.replay import Pacer, replay
-    from recordings.session import session_for
+    from recordings.session import dropped_note, session_for
 
     from characters import load_character
     from ..errors import CliError
@@ -151,21 +196,34 @@ def run(args) -> int:
         print(f"replay: note: {args.rec}: {imp.stats['torn_tail']} (a cut file: replaying every "
               "complete record before it)", file=sys.stderr)
     if args.publish:
-        n = _publish(imp.events, args.publish, pacer)
-        print(f"published {n} events to {args.publish}", file=sys.stderr)
+        n = _publish(imp.events, args.publish, pacer, character.name)
+        print(f"published {n} events to {args.publish} as character {character.name!r}", file=sys.stderr)
         return 0
     if args.out is None:
         raise CliError("--out is required (or --publish)")
     fmt = args.format or ("msgpack" if str(args.out).endswith((".msgpack", ".mpk")) else "jsonl")
     out = sys.stdout.buffer if args.out == "-" else open(args.out, "wb")
     try:
-        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session_for(character, drawn_on, session_options(args)))
+        session = session_for(character, drawn_on, session_options(args), region_map(args))
+    except CoreError as e:
+        out.close() if out is not sys.stdout.buffer else None
+        raise CliError(f"{args.rec}: {e}") from None
+    try:
+        res = replay(imp.events, character, out, fmt=fmt, pacer=pacer, session=session)
     finally:
         if out is not sys.stdout.buffer:
             out.close()
         else:
             out.flush()
     print(f"replay: {res.summary()}", file=sys.stderr)
+    note = dropped_note(session)
+    if note:
+        print(f"replay: note: {note}", file=sys.stderr)
+    if res.poses == 0 and imp.events:
+        print(f"replay: {'error' if args.strict else 'warning'}: {len(imp.events)} events gave no pose "
+              f"on {character.name!r}", file=sys.stderr)
+        if args.strict:
+            return 1
     for i, rt, msg in res.rejections:
         print(f"  rejected event {i} (rt {rt:.3f}): {msg}", file=sys.stderr)
     if res.rejected > len(res.rejections):
