@@ -1,6 +1,6 @@
 """Writing skinned ``.glb`` files of poses and animations, keeping the source glTF document.
 
-:func:`export_animation`, :func:`export_pose` and :func:`export_positions` write a character's
+:func:`export_positions` writes a character's
 poses; a character made from a glTF file is written from that file's document
 (:func:`build_from_source`), any other one as a new document
 (:func:`characters.gltf_export.build_gltf`).
@@ -313,19 +313,4 @@ def export_positions(path, character: Character, times, positions, **kwargs) -> 
     return write_bytes_atomic(path, glb_bytes(build(character, times, positions, **kwargs)))
 
 
-def export_animation(path, character: Character, animation, fps: float | None = None) -> Path:
-    """Sample ``animation`` (a :class:`core.animation.Animation`) at ``fps`` and write it."""
-    times, positions = animation_positions(character, animation, fps)
-    return export_positions(path, character, times, positions, animation_name="sketchx-animation")
-
-
-def export_pose(path, character: Character, state: dict) -> Path:
-    """One pose: the joint nodes hold it (viewers without animation show it) and a one-frame
-    animation holds it too."""
-    positions = pose_positions(character, [state])
-    return export_positions(path, character, [0.0], positions, node_positions=positions[0],
-                            animation_name="sketchx-pose")
-
-
-__all__ = ["source_gltf", "build_from_source", "node_translations", "build", "export_positions",
-           "export_animation", "export_pose"]
+__all__ = ["source_gltf", "build_from_source", "node_translations", "build", "export_positions"]

@@ -74,6 +74,12 @@ ALLOWED = {
     # being changed by another issue: revisit after merge
     ("core.reach", "RegionReach.within"): "revisit after merge: issue 24 is changing the reach limits",
     ("service.bridges.vmc", "from_unity"): "revisit after merge: the bridges are being changed (issue 22)",
+    ("characters.gltf_write", "export_positions"): "a skinned glb of joint positions without curves (build + "
+                                                   "atomic write), for scripts; sketchx export adds the curves "
+                                                   "(gltf_curves.export_with_curves)",
+    ("characters.gltf_curves", "read_curves_csv"): "the reader of the curves CSV the export writes, beside its "
+                                                  "writer (house rule 6: round-trip tested)",
+    ("core.blendshapes", "BlendRig.curves_numpy"): "the readable numpy reference the compiled curves are held to",
     ("characters.expressions", "expression_range"): "the range gauge (mm per expression at an adult's size) of "
                                                     "benchmarks/bench_deformation.py and the gesture tests",
     ("characters.default_head.weights", "falloff_weights"): "benchmarks/bench_deformation.py's side-by-side with "

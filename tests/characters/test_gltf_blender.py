@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 from core.character import Character, Rig
-from characters.gltf_write import export_animation, export_positions
+from characters.gltf_export import animation_positions
+from characters.gltf_write import export_positions
 from characters.gltf_export import animation_positions, skin_influences
 from characters.gltf_import import read_joint_tracks
 from tests.characters.test_gltf_export import (GLTF_DIR, assert_valid, gltf_data, gltf_validator,  # noqa: F401
@@ -115,7 +116,8 @@ def blender_import(tmp_path_factory, blender_python):
     character = load_character("default")
     anim, _ = three_key_animation(character)
     folder = tmp_path_factory.mktemp("blender")
-    path = export_animation(folder / "anim.glb", character, anim, fps=FPS)
+    path = export_positions(folder / "anim.glb", character, *animation_positions(character, anim, FPS),
+                            animation_name="sketchx-animation")
     times, positions = animation_positions(character, anim, FPS)
     report, vertices = blender_load(blender_python, path, folder / "vertices.npz")
     return character, times, positions, report, vertices

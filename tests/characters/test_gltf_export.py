@@ -308,12 +308,14 @@ def three_key_animation(character, interpolation="linear"):
 
 @pytest.mark.parametrize("interpolation", ["linear", "smooth"])
 def test_three_key_animation_exports_validates_and_reads_back(tmp_path, default_head, gltf_validator, interpolation):
-    from characters.gltf_write import export_animation
+    from characters.gltf_export import animation_positions
+    from characters.gltf_write import export_positions
     from characters.posefile import read_animation, write_animation
     anim, at_key = three_key_animation(default_head, interpolation)
     anim_path = write_animation(tmp_path / "three.anim.json", anim, character=default_head)
     anim = read_animation(anim_path).animation
-    path = export_animation(tmp_path / "three.glb", default_head, anim, fps=24)
+    path = export_positions(tmp_path / "three.glb", default_head, *animation_positions(default_head, anim, 24),
+                            animation_name="sketchx-animation")
     assert_valid(gltf_validator(path))
 
     tracks = read_joint_tracks(path)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from characters.gltf_export import animation_positions, file_rig, joint_local_frames
-from characters.gltf_write import export_animation
+from characters.gltf_export import animation_positions
+from characters.gltf_write import export_positions
 from tests.characters.test_gltf_export import GLTF_DIR, gltf_node, three_key_animation
 
 FPS = 24
@@ -38,7 +39,8 @@ def exported(tmp_path_factory):
     from characters import load_character
     character = load_character("default")
     anim, at_key = three_key_animation(character)
-    path = export_animation(tmp_path_factory.mktemp("three") / "anim.glb", character, anim, fps=FPS)
+    path = export_positions(tmp_path_factory.mktemp("three") / "anim.glb", character,
+                            *animation_positions(character, anim, FPS), animation_name="sketchx-animation")
     times, positions = animation_positions(character, anim, FPS)
     return character, path, times, positions, at_key
 

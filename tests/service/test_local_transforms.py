@@ -13,7 +13,8 @@ import pytest
 
 from characters.default_head.demo_pose import EXPRESSION, stroke_for
 from characters.gltf_import import GltfDocument
-from characters.gltf_write import export_pose, export_positions
+from characters.gltf_export import pose_positions
+from characters.gltf_write import export_positions
 from core.events import StrokeSample
 from core.posing import PosingSession
 from core.quaternion import canonical
@@ -95,7 +96,7 @@ def test_local_transforms_equal_the_gltf_joint_nodes(posed, tmp_path):
     character, pose, state = posed
     moved = np.linalg.norm(pose.positions - character.rig.rest_positions, axis=1)
     assert moved.max() > 1e-3 * np.ptp(character.vertices, axis=0).max()   # a real pose, not rest
-    path = export_pose(tmp_path / "pose.glb", character, state)
+    path = _export_pose(tmp_path / "pose.glb", character, state)
     _, t, q = node_trs(path, len(character.rig))
     frame = wire_frame(character, pose)
     scale = max(1.0, float(np.abs(t).max()))
@@ -108,7 +109,7 @@ def test_world_rotations_compose_the_exported_rest(posed, tmp_path):
     """The frame's world rotations are the file's joint world rotations (rest, for translation-only
     poses): composing the nodes' rotations down the hierarchy gives them."""
     character, pose, state = posed
-    path = export_pose(tmp_path / "pose.glb", character, state)
+    path = _export_pose(tmp_path / "pose.glb", character, state)
     _, _, q = node_trs(path, len(character.rig))
     from core.quaternion import multiply
     world = q.copy()
@@ -230,3 +231,11 @@ def test_turning_joints_travel_in_the_frames():
     plain = wire_frame(c, pose)
     assert np.abs(canonical(frame.local_rotations[chin]) - canonical(plain.local_rotations[chin])).max() < 1e-6
     assert np.abs(frame.local_translations[chin] - plain.local_translations[chin]).max() > 1e-4
+
+
+def _export_pose(path, character, state):
+    """One pose as ``sketchx export POSE`` writes it: the joint nodes hold it, a one-frame
+    animation too."""
+    positions = pose_positions(character, [state])
+    return export_positions(path, character, [0.0], positions, node_positions=positions[0],
+                            animation_name="sketchx-pose")
