@@ -10,6 +10,7 @@ import json
 import math
 import socket
 import threading
+import time
 
 import msgpack
 import numpy as np
@@ -145,16 +146,25 @@ def test_blender_link_refuses_hostile_frames_and_reconnects(fake, tmp_path):
     ready = tmp_path / "ready.json"
     ready.write_text(json.dumps({"endpoints": fake.endpoints.to_map()}) + "\n")
     link = link_mod.LiveLink(str(ready), "default", timeout=1.0, quiet_after=0.5)
+    for _ in range(200):                  # until the subscription has reached the publisher
+        fake.publish()
+        time.sleep(0.01)
+        if link.receive():
+            break
+    else:
+        raise AssertionError("the link never received a frame")
+    link.receive()                        # what was still queued of the warm-up
     fake.publish(units="x")
     fake.publish(units=float("nan"))
     fake.publish(data=np.full(fake.trs().shape, np.nan, np.float32).tobytes())
     fake.publish(seq="1")
     fake.publish()
     got = []
-    for _ in range(100):
+    for _ in range(200):
         got += link.receive()
         if got:
             break
+        time.sleep(0.01)
     assert len(got) == 1 and link.refused == 4 and all(math.isfinite(v) for v in got[0]["trs"][0])
     fake.serve = False
     for _ in range(200):
