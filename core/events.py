@@ -36,9 +36,9 @@ SURFACES = ("canvas", "mesh", "billboard")
 
 #: Each command with its required argument names (and their kinds).
 COMMANDS = {
-    "set_displacement": {"region": "str", "d": "vec3"},
-    "move_edit_point": {"region": "str", "index": "int", "x": "float", "y": "float"},
-    "move_edit_point_world": {"region": "str", "index": "int", "position": "vec3"},
+    "set_displacement": {"region": "str", "d": "vec3", "group": "str?"},
+    "move_edit_point": {"region": "str", "index": "int", "x": "float", "y": "float", "group": "str?"},
+    "move_edit_point_world": {"region": "str", "index": "int", "position": "vec3", "group": "str?"},
     "clear_region": {"region": "str"},
     "reset": {},
     "set_billboard": {"region": "str", "point": "vec3", "normal": "vec3"},
@@ -53,6 +53,9 @@ COMMANDS = {
     "mirror_pose": {},
 }
 #: An argument kind ending in ``?`` is optional (left out of ``args`` when absent).
+#: ``group`` (the live edits: d, edit points) names the gesture a command belongs to: the
+#: commands of one drag or slider move from one source share it and are one undo step
+#: (``core/history.py``).
 #: ``load_pose``'s ``from`` names another character whose saved pose to load: the server
 #: resolves it into ``apply_state`` with that pose's state (what it records and applies).
 

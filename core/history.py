@@ -9,6 +9,11 @@ maps derived from d), so ``undo`` puts back exactly what was there -- bit-equal 
 positions -- and ``redo`` re-applies exactly what was undone. A new action after an undo drops the redo steps, as
 editors do. At most ``limit`` steps are kept (the oldest go first).
 
+A *gesture* is one step too: consecutive commands of one source with the same ``group``
+argument (the page's edit point drags and slider moves, a command per frame) share the step of
+the first, so one Undo takes back the whole drag. Any other step, or an undo / redo, ends the
+group.
+
 A stroke's step is taken at its pen-down, from the committed state: regions with other live
 strokes count as they were before those strokes. A stroke that is cancelled or refused takes
 no step. ``save_pose``, ``set_key`` and ``delete_key`` change no pose and take no step; the
@@ -86,6 +91,7 @@ class History:
         self._undo = collections.deque(maxlen=limit)
         self._redo = collections.deque(maxlen=limit)
         self._strokes = collections.OrderedDict()   # (source, stroke) -> snapshot at its pen-down
+        self._group = None                          # (source, group) of the latest step, if any
 
     @property
     def can_undo(self) -> int:
@@ -113,7 +119,13 @@ class History:
         """Called after ``event`` was applied without error."""
         if event.kind == "command":
             if mark is not None:
+                group = event.args.get("group")
+                key = None if group is None else (event.source, group)
+                if key is not None and key == self._group and self._undo:
+                    self._redo.clear()                # a later command of the same gesture
+                    return
                 self._push(mark)
+                self._group = key
             return
         if event.phase in ("up", "cancel"):
             snap = self._strokes.pop((event.source, event.stroke), None)
@@ -121,6 +133,7 @@ class History:
                 self._push(snap)
 
     def _push(self, snap: _Snapshot) -> None:
+        self._group = None
         self._undo.append(snap)
         self._redo.clear()
 
@@ -136,6 +149,7 @@ class History:
         if not source:
             raise HistoryError(empty)
         snap = source.pop()
+        self._group = None
         target.append(_snapshot(session))
         self._strokes.clear()
         return _restore(session, snap)
