@@ -1,30 +1,43 @@
-"""Studio page: pointer event -> the frame that draws the new pose, and the page's frame rate.
+"""Studio page: pointer -> pose -> frame, stage by stage, beside an empty WebGL2 page (the floor).
 
-Measured *in the page* with ``performance.now()`` (``service/web/static/latency.js``): a pointer
-event's ``timeStamp`` -> the pose message it produced arrives -> the animation frame that draws
-it has issued its WebGL calls. The path: Chromium input -> page JS (pointer message) ->
-WebSocket -> gateway (aiohttp) -> ZeroMQ PUSH -> posing server (validate, record, apply) -> PUB
--> gateway SUB -> WebSocket -> page (joint matrices to the GPU) -> next rAF draws. Each move is
-isolated (the next is sent after the previous pose was drawn), so every mark meets its own pose.
+Measured *in the page* by its own latency meter (``service/web/static/latency.js``): every pose
+is paired with the sample that made it (the pose's ``t`` is that pointer event's
+``timeStamp``), and each pose gives the stages
 
-The floor, from the same run and the same page: a WebSocket ping round trip to the gateway plus
-one ``requestAnimationFrame`` (what any page that answers input from a server pays).
+- pointer -> send: the event's ``timeStamp`` -> its message left on the WebSocket (the
+  browser's input delay; the page reads ``pointerrawupdate``, not the frame-aligned
+  ``pointermove``)
+- send -> pose received: the WebSocket, the gateway (aiohttp), ZeroMQ, the posing server
+  (validate, record, apply) and back
+- pose received -> frame drawn: the wait for the next animation frame and its WebGL calls
+- pointer -> frame drawn: the whole path
 
-FPS: the page redrawing every frame (``sketchx.continuous = true``) with the Lee Perry-Smith
-head (auto-rigged with the project's 29-joint face rig; the default character when the asset is
-missing), idle and while a stroke is drawn. Playwright drives Debian's chromium; WebGL2 runs on
-whatever the browser has (here SwiftShader, a CPU rasteriser: on a GPU the frame is far cheaper).
+and the frames drawn per second while a stroke is drawn. Strokes are real browser input (CDP
+``Input.dispatchMouseEvent``, through the browser's own input pipeline) at ``--rate`` moves per
+second, as a mouse sends them (not waiting for the page), back and forth across a canvas box and
+across the face in the 3D view, each stroke from rest.
 
-Run: ``python benchmarks/bench_studio_latency.py [--moves 120] [--seconds 4]``
+The floor, in the same browser, same run, same size (1280x800), same driving: an empty page
+whose one WebGL2 canvas fills the window and is cleared in the first animation frame after each
+pointer event (read the same way, ``pointerrawupdate`` + coalesced events): its pointer -> frame
+and its frame rate while drawing. The targets (issue 21): pointer -> pose received p50 <= 20 ms;
+pointer -> frame drawn p50 <= 2x the floor's; frames while drawing >= 0.5x the floor's.
+
+Run: ``python benchmarks/bench_studio_latency.py [--seconds 3] [--rate 120] [--heads default,lps]``
+Playwright drives Debian's chromium; WebGL2 runs on whatever the browser has (in CI and here:
+SwiftShader, a CPU rasteriser, ``--use-angle=swiftshader``). The Lee Perry-Smith head is
+auto-rigged from ``../shared/assets`` (skipped with a note when absent).
 """
 from __future__ import annotations
 
 import argparse
+import asyncio
 import math
 import os
 import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -33,164 +46,245 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_latency import character_spec, find_shared  # noqa: E402
+from bench_latency import find_shared  # noqa: E402
 
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
-FRAME_60HZ_MS = 1000.0 / 60.0
+VIEWPORT = {"width": 1280, "height": 800}
+
+#: The empty page: one WebGL2 canvas filling the window, cleared in the first frame after each
+#: pointer event; its meter records pointer -> frame and the intervals between frames drawn.
+FLOOR_HTML = """<!doctype html><html><head><meta charset="utf-8"><title>floor</title></head>
+<body style="margin:0;overflow:hidden;background:#222">
+<canvas id="c" style="position:fixed;inset:0;width:100vw;height:100vh;display:block;touch-action:none"></canvas>
+<script>
+const c = document.getElementById("c");
+c.width = innerWidth * devicePixelRatio; c.height = innerHeight * devicePixelRatio;
+const gl = c.getContext("webgl2", { antialias: false, preserveDrawingBuffer: false });
+const m = window.floor = { frame: [], gaps: [], pending: [], down: false, lastFrame: null, last: -Infinity, renderer: "" };
+const d = gl.getExtension("WEBGL_debug_renderer_info");
+m.renderer = gl.getParameter(d ? d.UNMASKED_RENDERER_WEBGL : gl.RENDERER);
+const move = (e) => {
+  if (!m.down) return;
+  const list = e.getCoalescedEvents ? e.getCoalescedEvents() : [];
+  for (const s of list.length ? list : [e]) if (s.timeStamp > m.last) { m.pending.push(s.timeStamp); m.last = s.timeStamp; }
+};
+if ("onpointerrawupdate" in window) c.addEventListener("pointerrawupdate", move);
+c.addEventListener("pointermove", move);
+c.addEventListener("pointerdown", (e) => { m.down = true; m.last = e.timeStamp; c.setPointerCapture(e.pointerId); });
+c.addEventListener("pointerup", () => { m.down = false; m.lastFrame = null; });
+let k = 0;
+function frame() {
+  if (m.pending.length) {
+    k = (k + 1) % 2;
+    gl.clearColor(0.13 + 0.02 * k, 0.14, 0.16, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT);
+    const now = performance.now();
+    for (const t0 of m.pending) m.frame.push(now - t0);
+    m.pending.length = 0;
+    if (m.down && m.lastFrame !== null && now - m.lastFrame < 500) m.gaps.push(now - m.lastFrame);
+    m.lastFrame = m.down ? now : null;
+  }
+  requestAnimationFrame(frame);
+}
+requestAnimationFrame(frame);
+</script></body></html>"""
 
 
 def stats(xs):
     a = np.asarray(xs, dtype=float)
-    return {"n": len(a), "p50": float(np.percentile(a, 50)), "p90": float(np.percentile(a, 90)),
-            "p99": float(np.percentile(a, 99))}
+    if not len(a):
+        return {"n": 0, "p50": math.nan, "p90": math.nan}
+    return {"n": len(a), "p50": float(np.percentile(a, 50)), "p90": float(np.percentile(a, 90))}
 
 
-def floor_samples(page, n):
-    return page.evaluate("""async (n) => {
-        const out = [];
-        for (let i = 0; i < n; i++) {
-            const t0 = performance.now();
-            await window.sketchx.studio.conn.ping();
-            await new Promise((r) => requestAnimationFrame(() => r()));
-            out.push(performance.now() - t0);
-        }
-        return out;
-    }""", n)
+def fps_of(gaps):
+    return 1000.0 / float(np.mean(gaps)) if len(gaps) else math.nan
 
 
-def isolated_moves(page, points):
-    """Press at points[0], then move to each further point after the previous pose was drawn.
-    Returns (pointer -> drawn, pointer -> pose received, pointer -> handler ran) in ms."""
-    lat = "window.sketchx.studio.latency"
-    page.evaluate(f"() => {{ {lat}.samples.length = 0; {lat}.arrivals.length = 0; {lat}.handled.length = 0; }}")
-    page.mouse.move(*points[0])
-    page.mouse.down()
-    got = 0
-    for p in points[1:]:
-        page.mouse.move(*p)
-        try:
-            page.wait_for_function(f"(n) => {lat}.samples.length > n", arg=got, timeout=5000)
-        except Exception:  # noqa: BLE001 -- a move that produced no pose (off the surface)
-            continue
-        got = page.evaluate(f"() => {lat}.samples.length")
-    page.mouse.up()
-    page.wait_for_timeout(300)
-    return page.evaluate(f"() => [{lat}.samples.slice(), {lat}.arrivals.slice(), {lat}.handled.slice()]")
+def back_and_forth(x0, x1, y, amp, n):
+    """n points sweeping x0 -> x1 -> x0 ... with a vertical wiggle of amp (px)."""
+    out = []
+    for i in range(n):
+        u = (i / 60.0) % 2.0
+        u = u if u <= 1 else 2 - u
+        out.append((x0 + (x1 - x0) * u, y + amp * math.sin(i * 0.35)))
+    return out
 
 
-def wiggle(x0, y0, x1, y1, n, amp):
-    return [(x0 + (x1 - x0) * i / (n - 1), y0 + (y1 - y0) * i / (n - 1) + amp * math.sin(i * 0.9)) for i in range(n)]
+async def drive(cdp, points, rate):
+    """One stroke, as a mouse sends it: press at points[0], then a move every 1/rate s whether
+    or not the page has handled the last one (CDP Input.dispatchMouseEvent, not awaited one by
+    one: Playwright's page.mouse.move waits for the page's frame, which would tie the input rate
+    to the frame rate being measured), lift."""
+    async def ev(kind, x, y, buttons=1):
+        await cdp.send("Input.dispatchMouseEvent", {"type": kind, "x": x, "y": y, "button": "left",
+                                                    "buttons": buttons, "clickCount": 1})
+    await ev("mouseMoved", *points[0], 0)
+    await ev("mousePressed", *points[0])
+    t0, pending = time.perf_counter(), []
+    for i, p in enumerate(points[1:], 1):
+        pending.append(asyncio.ensure_future(ev("mouseMoved", *p)))
+        wait = t0 + i / rate - time.perf_counter()
+        if wait > 0:
+            await asyncio.sleep(wait)
+    await asyncio.gather(*pending)
+    await ev("mouseReleased", *points[-1], 0)
 
 
-def fps(page, seconds, draw_points=None):
-    page.evaluate("() => { window.sketchx.continuous = true; }")
-    page.wait_for_timeout(500)
-    f0 = page.evaluate("() => [window.sketchx.frames, performance.now()]")
-    if draw_points:
-        page.mouse.move(*draw_points[0])
-        page.mouse.down()
-        per = seconds * 1000 / len(draw_points)
-        for p in draw_points[1:]:
-            page.mouse.move(*p)
-            page.wait_for_timeout(per)
-        page.mouse.up()
-    else:
-        page.wait_for_timeout(seconds * 1000)
-    f1 = page.evaluate("() => [window.sketchx.frames, performance.now()]")
-    page.evaluate("() => { window.sketchx.continuous = false; }")
-    return (f1[0] - f0[0]) * 1000.0 / (f1[1] - f0[1])
+async def strokes(page, cdp, points, rate, count=3, before=None):
+    for _ in range(count):
+        if before:
+            await before()
+        await drive(cdp, points, rate)
+        await page.wait_for_timeout(300)
 
 
-def across_canvas(page, character, index, n, amplitude):
-    """(canvas name, its bounding box, ``n`` pointer points wiggling left to right across the
-    middle of the character's canvas ``index`` by ``amplitude`` of its height)."""
-    canvas = page.evaluate(f"(n) => window.sketchx.studio.characters.get(n).canvases[{int(index)}].name", character)
-    box = page.locator(f'[data-canvas="{canvas}"]').bounding_box()
-    pts = wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
-                 box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5, n, box["height"] * amplitude)
-    return canvas, box, pts
+async def floor_run(browser, url, seconds, rate):
+    page = await browser.new_page(viewport=VIEWPORT)
+    cdp = await page.context.new_cdp_session(page)
+    await page.route(url + "bench-floor", lambda route: route.fulfill(status=200, content_type="text/html", body=FLOOR_HTML))
+    await page.goto(url + "bench-floor")
+    await page.wait_for_function("() => window.floor")
+    await page.wait_for_timeout(300)
+    await strokes(page, cdp, back_and_forth(300, 980, 400, 20, int(seconds * rate)), rate)
+    out = await page.evaluate("() => ({frame: window.floor.frame, gaps: window.floor.gaps, renderer: window.floor.renderer})")
+    await page.close()
+    return out
+
+
+async def studio_run(browser, url, character, seconds, rate):
+    """The stages and frame gaps on a canvas box and on the face (each stroke from rest)."""
+    page = await browser.new_page(viewport=VIEWPORT)
+    cdp = await page.context.new_cdp_session(page)
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    await page.goto(url)
+    await page.wait_for_selector("html[data-ready=true]", timeout=120000)
+    await page.wait_for_timeout(500)
+    quality = await page.evaluate("() => window.sketchx.quality")
+    n = int(seconds * rate)
+    results = {}
+    read = "() => ({stages: window.sketchx.studio.latency.stages, gaps: window.sketchx.studio.latency.frameGaps})"
+
+    async def from_rest():
+        await page.evaluate("() => window.sketchx.studio.command('reset')")
+        await page.wait_for_timeout(200)
+    canvas = await page.evaluate("(c) => { const cs = window.sketchx.studio.characters.get(c).canvases.map((k) => k.name);"
+                                 " return cs.includes('jaw') ? 'jaw' : cs[0]; }", character)
+    box = await page.locator(f'[data-canvas="{canvas}"]').bounding_box()
+    await from_rest()
+    await page.evaluate("() => window.sketchx.studio.latency.reset()")
+    await strokes(page, cdp, back_and_forth(box["x"] + box["width"] * 0.1, box["x"] + box["width"] * 0.9,
+                                            box["y"] + box["height"] * 0.5, box["height"] * 0.2, n), rate, before=from_rest)
+    results[f"canvas '{canvas}'"] = await page.evaluate(read)
+    # The face: across the nose, front view, where the mesh is under the pointer.
+    view = await page.locator('[data-view="face"]').bounding_box()
+    nose = await page.evaluate("(c) => { const ch = window.sketchx.studio.characters.get(c);"
+                               " const r = Object.keys(ch.regions).find((k) => k.includes('nose')) || Object.keys(ch.regions)[0];"
+                               " return window.sketchx.screenOf(c, ch.regionCentre(r)); }", character)
+    half = view["width"] * 0.08
+    await page.evaluate("() => window.sketchx.studio.latency.reset()")
+    await strokes(page, cdp, back_and_forth(nose[0] - half, nose[0] + half, nose[1], 4, n), rate, before=from_rest)
+    results["face (mesh)"] = await page.evaluate(read)
+    await page.close()
+    if errors:
+        raise RuntimeError(f"page errors: {errors}")
+    return results, quality
+
+
+def heads(shared, work, wanted):
+    from characters import load_character
+    out = []
+    if "default" in wanted:
+        ch = load_character("default")
+        out.append(("default", "default", ch, f"default head ({len(ch.faces):,} triangles)"))
+    path = shared / "assets" / "lee-perry-smith" / "LeePerrySmith.glb" if shared else None
+    if "lps" in wanted:
+        if path is not None and path.exists():
+            from characters.autorig import lee_perry_smith_character
+            from characters.format import save_character
+            ch = lee_perry_smith_character(path)
+            manifest = save_character(ch, work)
+            out.append(("lps", f"lps={manifest}", ch, f"Lee Perry-Smith head ({len(ch.faces):,} triangles)"))
+        else:
+            print(f"note: {path or 'shared/assets'} not found; the Lee Perry-Smith head is not measured\n")
+    return out
+
+
+async def measure(chromium, head_list, args):
+    from playwright.async_api import async_playwright
+
+    from service.client import LocalServer
+    from service.web.gateway import Gateway
+    measured = []
+    async with async_playwright() as p:
+        browser = await p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        for name, spec, character, described in head_list:
+            with LocalServer("--character", spec, cwd=str(ROOT)) as srv:
+                gw = Gateway(srv.endpoints, port=0, characters={name: character})
+                url = gw.start()
+                try:
+                    floor = await floor_run(browser, url, args.seconds, args.rate)
+                    results, quality = await studio_run(browser, url, name, args.seconds, args.rate)
+                    floor_after = await floor_run(browser, url, args.seconds, args.rate)
+                finally:
+                    gw.stop()
+            measured.append((described, floor, floor_after, results, quality))
+        await browser.close()
+    return measured
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--moves", type=int, default=120, help="isolated pointer moves per surface")
-    ap.add_argument("--seconds", type=float, default=4.0, help="seconds per fps measurement")
+    ap.add_argument("--seconds", type=float, default=3.0, help="seconds per stroke (3 strokes per surface)")
+    ap.add_argument("--rate", type=float, default=120.0, help="pointer moves per second while drawing")
+    ap.add_argument("--heads", default="default,lps", help="comma-separated: default, lps")
     ap.add_argument("--shared", default=None, help="the shared/ folder (default ../shared)")
     args = ap.parse_args(argv)
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         print("chromium is not installed (apt-get install -y chromium)", file=sys.stderr)
         return 2
-    from playwright.sync_api import sync_playwright
-
-    from service.client import LocalServer
-    from service.web.gateway import Gateway
-
     work = Path(tempfile.mkdtemp(prefix="sketchx-bench-studio-"))
-    spec, character, described = character_spec(find_shared(args.shared), work)
-    name = spec.split("=")[0]
-    rows = []
-    with LocalServer("--character", spec, cwd=str(ROOT)) as srv:
-        gw = Gateway(srv.endpoints, port=0, characters={name: character})
-        url = gw.start()
-        try:
-            with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
-                page = browser.new_page(viewport={"width": 1280, "height": 800})
-                page.goto(url)
-                page.wait_for_selector("html[data-ready=true]", timeout=60000)
-                renderer = page.evaluate("""() => { const gl = document.querySelector('[data-view=face]').getContext('webgl2');
-                    const d = gl.getExtension('WEBGL_debug_renderer_info');
-                    return gl.getParameter(d ? d.UNMASKED_RENDERER_WEBGL : gl.RENDERER); }""")
-                floor = stats(floor_samples(page, args.moves))
-                rows.append(("floor: ws ping round trip + one rAF", floor, None))
-                canvas, box, pts = across_canvas(page, name, 0, args.moves + 1, 0.25)
-                drawn, arrived, handled = isolated_moves(page, pts)
-                rows.append((f"canvas '{canvas}': pointer -> page handler (browser input delay)", stats(handled), floor))
-                rows.append((f"canvas '{canvas}': pointer -> pose received", stats(arrived), floor))
-                rows.append((f"canvas '{canvas}': pointer -> pose drawn", stats(drawn), floor))
-                # The face: across the middle of the 3D view, front camera.
-                view = page.locator('[data-view="face"]').bounding_box()
-                cx, cy = view["x"] + view["width"] * 0.5, view["y"] + view["height"] * 0.45
-                pts = wiggle(cx - view["width"] * 0.12, cy, cx + view["width"] * 0.12, cy, args.moves + 1, 6)
-                drawn, arrived, handled = isolated_moves(page, pts)
-                rows.append(("mesh (3D view): pointer -> page handler (browser input delay)", stats(handled), floor))
-                rows.append(("mesh (3D view): pointer -> pose received", stats(arrived), floor))
-                rows.append(("mesh (3D view): pointer -> pose drawn", stats(drawn), floor))
-                # The same moves with the 3D view not rasterised (sketchx.skip3d): the path
-                # pointer -> gateway -> server -> page without the cost of drawing a frame.
-                page.evaluate("() => { window.sketchx.skip3d = true; }")
-                canvas, box, pts = across_canvas(page, name, 1, args.moves + 1, 0.2)
-                drawn, arrived, handled = isolated_moves(page, pts)
-                rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> page handler", stats(handled), floor))
-                rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> pose received", stats(arrived), floor))
-                rows.append((f"canvas '{canvas}', 3D drawing off: pointer -> pose taken in a frame", stats(drawn), floor))
-                page.evaluate("() => { window.sketchx.skip3d = false; }")
-                scale = page.evaluate("() => [window.sketchx.scale, window.sketchx.frameMs]")
-                idle = fps(page, args.seconds)
-                drawing = fps(page, args.seconds, wiggle(box["x"] + box["width"] * 0.1, box["y"] + box["height"] * 0.5,
-                                                         box["x"] + box["width"] * 0.9, box["y"] + box["height"] * 0.5,
-                                                         int(args.seconds * 30), box["height"] * 0.25))
-                browser.close()
-        finally:
-            gw.stop()
-    print(f"character: {described}; browser: {os.path.basename(chromium)} ({renderer}); "
-          f"viewport 1280x800; {args.moves} isolated moves per surface; 3D render scale {scale[0]:.2f} "
-          f"(a full-size frame took {scale[1]:.0f} ms at start); load average {os.getloadavg()[0]:.1f} "
+    load0 = os.getloadavg()[0]
+    measured = asyncio.run(measure(chromium, heads(find_shared(args.shared), work, args.heads.split(",")), args))
+
+    print(f"browser: {os.path.basename(chromium)} ({measured[0][1]['renderer'] if measured else '?'}); "
+          f"viewport {VIEWPORT['width']}x{VIEWPORT['height']}; 3 strokes of {args.seconds:g} s per surface at "
+          f"{args.rate:g} moves/s; load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after, "
           f"on {os.cpu_count()} CPUs\n")
-    print("| measure | n | p50 (ms) | p90 (ms) | p99 (ms) | p50 / floor | target |")
-    print("|:---|---:|---:|---:|---:|---:|:---|")
-    for label, s, fl in rows:
-        ratio = f"{s['p50'] / fl['p50']:.2f}" if fl else "1.00"
-        target = "-"
-        if "drawn" in label:
-            target = f"p50 <= one 60 Hz frame ({FRAME_60HZ_MS:.1f} ms): {'met' if s['p50'] <= FRAME_60HZ_MS else 'NOT met'}"
-        print(f"| {label} | {s['n']} | {s['p50']:.1f} | {s['p90']:.1f} | {s['p99']:.1f} | {ratio} | {target} |")
-    print()
-    print("| page frame rate (continuous redraw) | fps | target |")
-    print("|:---|---:|:---|")
-    for label, v in (("idle", idle), ("while drawing a canvas stroke", drawing)):
-        print(f"| {label} | {v:.1f} | 60 fps: {'met' if v >= 59 else 'NOT met'} |")
+    for described, floor, floor_after, results, quality in measured:
+        fl_frame = stats(floor["frame"] + floor_after["frame"])
+        fl_fps = fps_of(floor["gaps"] + floor_after["gaps"])
+        q = quality or {}
+        print(f"**{described}**: 3D quality while drawing: render scale {q.get('scale', 1):.2f}, level of detail "
+              f"{q.get('lod', 0)} ({100 * q.get('triangles', 1):.0f} % of the triangles; a full frame took "
+              f"{q.get('frameMs', 0):.0f} ms at start, this one {q.get('ms', 0):.0f} ms); frames at rest: full quality\n")
+        print("| surface | stage | n | p50 (ms) | p90 (ms) | p50 / floor | target |")
+        print("|:---|:---|---:|---:|---:|---:|:---|")
+        print(f"| floor: empty WebGL2 page | pointer -> frame drawn | {fl_frame['n']} | {fl_frame['p50']:.1f} | "
+              f"{fl_frame['p90']:.1f} | 1.00 | - |")
+        for surface, r in results.items():
+            st = r["stages"]
+            for key, label in (("send", "pointer -> send"), ("receive", "send -> pose received"),
+                               ("arrive", "pointer -> pose received"), ("draw", "pose received -> frame drawn"),
+                               ("frame", "pointer -> frame drawn")):
+                s = stats(st[key])
+                ratio, target = "", "-"
+                if key == "arrive":
+                    target = f"p50 <= 20 ms: {'met' if s['p50'] <= 20 else 'NOT met'}"
+                if key == "frame":
+                    ratio = f"{s['p50'] / fl_frame['p50']:.2f}"
+                    target = f"<= 2x floor: {'met' if s['p50'] <= 2 * fl_frame['p50'] else 'NOT met'}"
+                print(f"| {surface} | {label} | {s['n']} | {s['p50']:.1f} | {s['p90']:.1f} | {ratio} | {target} |")
+        print()
+        print("| frames drawn while drawing | fps | / floor | target |")
+        print("|:---|---:|---:|:---|")
+        print(f"| floor: empty WebGL2 page | {fl_fps:.1f} | 1.00 | - |")
+        for surface, r in results.items():
+            f = fps_of(r["gaps"])
+            print(f"| {surface} | {f:.1f} | {f / fl_fps:.2f} | >= 0.5x floor: {'met' if f >= 0.5 * fl_fps else 'NOT met'} |")
+        print()
     return 0
 
 

@@ -118,9 +118,13 @@ def box_point(box, u, v):
     return box["x"] + u * box["width"], box["y"] + (1 - v) * box["height"]
 
 
-def drag(page, points, steps_between=1):
+def drag(page, points, steps_between=1, hold=0):
+    """Press at points[0] (resting ``hold`` ms: a rest on an edit point grabs it), move through
+    the others, lift."""
     page.mouse.move(*points[0])
     page.mouse.down()
+    if hold:
+        page.wait_for_timeout(hold)
     for p in points[1:]:
         page.mouse.move(*p, steps=steps_between)
     page.mouse.up()
@@ -181,8 +185,7 @@ def test_page_contract_and_webgl(page, rest):
     # The head is drawn: the middle of the first viewport is shaded skin, the corner background.
     px = page.evaluate("""() => {
         const c = document.querySelector('[data-view=face]');
-        const g = document.createElement('canvas'); g.width = c.width; g.height = c.height;
-        const x = g.getContext('2d'); x.drawImage(c, 0, 0);
+        const g = window.sketchx.snapshot(), x = g.getContext('2d');
         const [vx, vy, vw, vh] = window.sketchx.studio.view.viewport('default').map((v) => v * c.width / c.clientWidth);
         const at = (u, v) => Array.from(x.getImageData(Math.floor(vx + u * vw), Math.floor(vy + v * vh), 1, 1).data);
         return {centre: at(0.5, 0.45), corner: at(0.02, 0.02)};
@@ -302,30 +305,48 @@ def test_billboard_pulls_the_nose(page, rest, sub):
     shot(page, "05-billboard-nose")
 
 
-def test_drag_edit_points_canvas_and_3d(page, rest, sub):
-    """Drag an edit point of a canvas curve (move_edit_point), then one in the 3D view
-    (move_edit_point_world): the joint follows."""
+def test_drag_edit_points_canvas_and_3d_one_drag_one_undo(page, rest, sub):
+    """Rest on an edit point of a canvas curve and drag it (move_edit_point), then one in the
+    3D view (move_edit_point_world): the joint follows. Each drag, many commands, is one undo
+    step; a stroke that starts on a dot and moves on at once draws (no grab)."""
     r0 = rest["default"]
     box = page.locator('[data-canvas="brow_l"]').bounding_box()
     drag(page, arc(box, 0.1, 0.9, 0.5, 0.0))
-    latest(sub, "default")
+    after_stroke, _ = latest(sub, "default")
     wait_for(page, "() => window.sketchx.state()?.regions?.brow_l?.edit_points?.length === 3")
     eps = page.evaluate("() => window.sketchx.state().regions.brow_l.edit_points")
     u, v = eps[1]
     mid = joint_index(page, "brow_l_mid")
     before = latest_positions(page)[mid]
-    drag(page, [box_point(box, u, v), box_point(box, u, v + 0.15), box_point(box, u, v + 0.35)], steps_between=3)
+    acks = page.evaluate("() => window.sketchx.acks")
+    drag(page, [box_point(box, u, v), box_point(box, u, v + 0.15), box_point(box, u, v + 0.35)], steps_between=3, hold=250)
     pos, _ = latest(sub, "default", until=lambda p: p[mid, 1] > before[1] + 0.002)
     wait_for(page, "() => window.sketchx.state().regions.brow_l.edit_points[1][1] > 0.75")
+    assert page.evaluate("() => window.sketchx.acks") - acks >= 2       # a drag is many commands
+    after_canvas_drag, _ = latest(sub, "default")
     shot(page, "06-edit-point-canvas")
     # In 3D: the world edit point of the outer brow joint, dragged 30 px up.
     outer = joint_index(page, "brow_l_outer")
     wait_for(page, "() => (window.sketchx.state().world_edit_points?.brow_l || []).length === 3")
     p3 = page.evaluate("() => window.sketchx.screenOf('default', window.sketchx.state().world_edit_points.brow_l[2])")
-    y_before = pos[outer, 1]
-    drag(page, [tuple(p3), (p3[0], p3[1] - 15), (p3[0], p3[1] - 30)], steps_between=3)
+    y_before = after_canvas_drag[outer, 1]
+    drag(page, [tuple(p3), (p3[0], p3[1] - 15), (p3[0], p3[1] - 30)], steps_between=3, hold=250)
     latest(sub, "default", until=lambda p: p[outer, 1] > y_before + 0.001)
+    latest(sub, "default")
     shot(page, "07-edit-point-3d")
+    # One Undo per drag: back to after the canvas drag, then to after the stroke, exactly.
+    page.click('[data-action="undo"]')
+    latest(sub, "default", until=lambda p: np.array_equal(p, after_canvas_drag))
+    page.click('[data-action="undo"]')
+    latest(sub, "default", until=lambda p: np.array_equal(p, after_stroke))
+    # A stroke from the curve's end dot, moving on at once, draws (its samples come back).
+    eps = page.evaluate("() => window.sketchx.state().regions.brow_l.edit_points")
+    u, v = eps[0]
+    echoes = page.evaluate("() => window.sketchx.echoes")
+    drag(page, [box_point(box, u, v)] + arc(box, u + 0.02, 0.9, v, 0.2)[1:])
+    wait_for(page, "(n) => window.sketchx.echoes > n + 5 && window.sketchx.lastEcho.phase === 'up'", echoes)
+    assert page.evaluate("() => window.sketchx.lastEcho.source === window.sketchx.studio.source")
+    assert moved(latest(sub, "default")[0], r0).size > 0
 
 
 def latest_positions(page, character="default"):

@@ -4,10 +4,14 @@
 // through the state's edit points), the edit points, live strokes from every source (the
 // page's own and `sample` echoes of tablets) and pen cursors.
 import { epCurve } from "./math3d.js";
-import { capture, isPrimaryDraw, pickRadius, pointerMessage } from "./pointer.js";
+import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 
 const REGION_COLORS = ["#ffb74d", "#4fc3f7", "#aed581", "#f06292", "#ba68c8", "#4db6ac",
   "#fff176", "#ff8a65", "#90caf9", "#e57373", "#81c784", "#ce93d8"];
+
+/** The 2D overlays (curves, dots, strokes) are drawn on the CPU: a few hundred line segments
+ *  cost less there than a GPU canvas flush, and much less on a software rasteriser. */
+export const OVERLAY_2D = { willReadFrequently: true };
 
 export function regionColor(character, region) {
   const names = Object.keys(character.regions);
@@ -21,7 +25,7 @@ export class LayoutView {
     this.character = null;
     this.boxes = new Map();         // canvas name -> element
     this.local = new Map();         // pointerId -> {canvas, points: [[lx, ly]], live}
-    this.drags = new Map();         // pointerId -> {region, index, canvas}
+    this.presses = new Map();       // pointerId -> {press: Press, region, index, group} (on an edit point)
     this.echoes = new Map();        // source -> {points, down, last, pressure, until}
     this.overlay = document.createElement("canvas");
     this.overlay.className = "layout-overlay";
@@ -108,45 +112,59 @@ export class LayoutView {
     const app = this.app;
     const fields = () => ({ character: this.character.name, surface: "canvas", canvas: canvas.name });
     const where = (ev) => this.canvasXY(box, ev);
+    const startStroke = (down) => {
+      const { x, y } = where(down);
+      this.local.set(down.pointerId, { canvas: canvas.name, points: [this.toLayout(canvas.name, x, y)], live: true });
+      app.latency.sent([down.timeStamp], this.character.name);
+      app.conn.send(pointerMessage(down, "down", where, fields()));
+      this.dirty = true;
+    };
     box.addEventListener("pointerdown", (e) => {
       if (!isPrimaryDraw(e) && e.pointerType === "mouse") return;
       capture(box, e);
       app.selectRegion(canvas.region);
       const index = this.pick(box, canvas, e);
       if (index >= 0) {
-        this.drags.set(e.pointerId, { region: canvas.region, index, canvas: canvas.name, pending: null });
-        box.classList.add("dragging");
+        // On a dot: resting on it grabs it (a drag = one undo step); moving on at once draws.
+        const press = new Press(e, () => { box.classList.add("dragging"); this.dirty = true; });
+        this.presses.set(e.pointerId, { press, region: canvas.region, index, group: app.newGroup() });
         return;
       }
-      const { x, y } = where(e);
-      this.local.set(e.pointerId, { canvas: canvas.name, points: [this.toLayout(canvas.name, x, y)], live: true });
-      app.latency.mark(e, this.character.name);
-      app.conn.send(pointerMessage(e, "down", where, fields()));
-      this.dirty = true;
+      startStroke(e);
     });
-    box.addEventListener("pointermove", (e) => {
-      const drag = this.drags.get(e.pointerId);
-      if (drag) {
-        const { x, y } = where(e);
-        app.throttledCommand(`ep:${drag.region}`, this.character.name, "move_edit_point",
-          { region: drag.region, index: drag.index, x, y });
-        return;
+    onPointerMoves(box, (e, samples) => {
+      const p = this.presses.get(e.pointerId);
+      if (p) {
+        if (!p.press.decided && !p.press.movedOn(e, samples) && !p.press.grabbed) return;
+        if (p.press.grabbed) {
+          const { x, y } = where(samples.at(-1));
+          app.liveCommand(`ep:${p.region}`, this.character.name, "move_edit_point",
+            { region: p.region, index: p.index, x, y, group: p.group });
+          return;
+        }
+        this.presses.delete(e.pointerId);
+        startStroke(p.press.down);
       }
       const s = this.local.get(e.pointerId);
-      if (!s) return;
-      const samples = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
-      for (const c of samples.length ? samples : [e]) {
+      if (!s || !s.live) return;
+      for (const c of samples) {
         const { x, y } = where(c);
         s.points.push(this.toLayout(canvas.name, x, y));
       }
-      app.latency.mark(e, this.character.name);
-      app.conn.send(pointerMessage(e, "move", where, fields()));
+      app.latency.sent(samples.map((c) => c.timeStamp), this.character.name);
+      app.conn.send(pointerMessage(e, "move", where, fields(), samples));
       this.dirty = true;
     });
     const end = (phase) => (e) => {
-      if (this.drags.delete(e.pointerId)) { box.classList.remove("dragging"); app.flushCommands(); return; }
+      const p = this.presses.get(e.pointerId);
+      if (p) {
+        p.press.cancel();
+        this.presses.delete(e.pointerId);
+        box.classList.remove("dragging");
+        return;
+      }
       const s = this.local.get(e.pointerId);
-      if (!s) return;
+      if (!s || !s.live) return;
       s.live = false;
       s.ended = performance.now();
       app.conn.send(pointerMessage(e, phase, where, fields()));
@@ -155,6 +173,9 @@ export class LayoutView {
     box.addEventListener("pointerup", end("up"));
     box.addEventListener("pointercancel", end("cancel"));
   }
+
+  /** Whether one of the page's own strokes is being drawn on the layout. */
+  get drawing() { return [...this.local.values()].some((s) => s.live); }
 
   /** A `sample` echo from any source: the live stroke and the pen cursor. */
   echo(msg) {
@@ -186,7 +207,7 @@ export class LayoutView {
       || [...this.local.values()].some((s) => !s.live);
     if (!this.dirty && !fading) return;
     this.dirty = false;
-    const cv = this.overlay, g = cv.getContext("2d");
+    const cv = this.overlay, g = cv.getContext("2d", OVERLAY_2D);
     const W = cv.width, H = cv.height, dpr = window.devicePixelRatio || 1;
     const L = (p) => [p[0] * W, (1 - p[1]) * H];
     g.clearRect(0, 0, W, H);

@@ -12,6 +12,28 @@ import { project } from "./camera.js";
 
 const $ = (sel) => document.querySelector(sel);
 
+// Messages of the server and gateway -> what a person should do (docs/studio.md, "Errors").
+const HUMAN_ERRORS = [
+  [/zero length|under 2 samples/, "That was a tap: press, draw a line, then lift (a box's bottom means down, its top up)."],
+  [/wholly off the mesh|off the mesh/, "That stroke missed the head: start it on the face, or turn Billboard on to draw beside it."],
+  [/wholly off the (canvas|billboard)/, "That stroke left the box at once: draw inside the box."],
+  [/is on no canvas/, "That stroke started between the boxes: start it inside a box."],
+  [/nothing to undo/, "Nothing to undo yet."],
+  [/nothing to redo/, "Nothing to redo."],
+  [/has no curve to edit/, "That region has no curve yet: draw one first."],
+  [/billboard sample without a billboard/, "Pick a region first: Billboard draws on a plane through the selected region."],
+  [/no keys|no key at time/, "No key there: Set key at two times, then Play."],
+  [/refused this client's CURVE key|does not answer/, "The posing server does not answer: is it still running?"],
+];
+
+/** A refused message worded for a person: what to do, not which exception was raised. */
+export function humanError(m) {
+  const message = String(m.message ?? "");
+  for (const [re, text] of HUMAN_ERRORS) if (re.test(message)) return text;
+  const plain = message.replace(/^[A-Za-z]+Error: /, "").replace(/^stroke \S+ rejected: /, "");
+  return m.field && !plain.includes(m.field) ? `${plain} (${m.field})` : plain || "That did not work.";
+}
+
 class Studio {
   constructor() {
     this.characters = new Map();
@@ -19,7 +41,8 @@ class Studio {
     this.selected = null;
     this.selectedRegion = null;
     this.leaders = {};
-    this.pending = new Map();           // throttled commands, sent once per frame
+    this.live = new Map();              // key -> {inFlight, next}: live commands (drags, sliders)
+    this.groups = 0;
     this.latency = new Latency();
     this.diag = { ready: false, seq: {}, poses: {}, states: {}, errors: [], acks: 0, frames: 0, echoes: 0 };
     this.conn = new Connection(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`);
@@ -39,7 +62,7 @@ class Studio {
     this.conn.on("hello", (m) => { this.source = m.source; this.leaders = m.leaders || this.leaders; for (const c of m.characters || []) this.ensure(c); });
     this.conn.on("error", (m) => this.error(m));
     this.conn.on("rig", (m) => this.reload(m.character));
-    this.conn.on("ack", () => { this.diag.acks++; });
+    this.conn.on("ack", () => { this.diag.acks++; this.succeeded(); });
     this.conn.on("close", () => this.status("disconnected: reload the page", true));
     for (const name of session.characters) await this.ensure(name);
     await this.conn.open();
@@ -128,7 +151,11 @@ class Studio {
     this.view.poseChanged(ch);
     this.diag.seq[m.character] = m.seq;
     this.diag.poses[m.character] = (this.diag.poses[m.character] || 0) + 1;
-    this.latency.pose(m.character);
+    if (this.latency.pose(m)) {
+      // One of this page's strokes made this pose: the region panel follows it (any surface).
+      this.succeeded();
+      if (m.character === this.selected && m.changed?.length && !m.changed.includes(this.selectedRegion)) this.selectRegion(m.changed[0]);
+    }
   }
 
   onState(name, state) {
@@ -146,19 +173,46 @@ class Studio {
     return reply;
   }
 
-  /** Commands sent at most once per animation frame per key (edit point drags, sliders). */
-  throttledCommand(key, character, command, args) { this.pending.set(key, { character, command, args }); }
+  /** A new gesture id: the commands of one drag or slider move carry it (`group`), and the
+   *  server's history makes them one undo step. */
+  newGroup() { return `${this.source || "page"}:${++this.groups}`; }
 
-  flushCommands() {
-    for (const { character, command, args } of this.pending.values()) this.conn.command(character, command, args);
-    this.pending.clear();
+  /** A command of a live gesture (edit point drag, slider), sent at once; while one is in
+   *  flight for the same key only the newest waits, sent when the reply comes. */
+  liveCommand(key, character, command, args) {
+    let slot = this.live.get(key);
+    if (!slot) { slot = { inFlight: false, next: null }; this.live.set(key, slot); }
+    slot.next = { character, command, args };
+    if (slot.inFlight) return;
+    const pump = async () => {
+      while (slot.next) {
+        const { character: c, command: name, args: a } = slot.next;
+        slot.next = null;
+        slot.inFlight = true;
+        const reply = await this.conn.command(c, name, a);
+        if (reply.type === "error" && !reply.code) this.error(reply);   // a timeout (server errors come as messages)
+      }
+      slot.inFlight = false;
+    };
+    pump();
   }
 
+  /** A refused message: worded for a person in the status line until the next success. */
   error(m) {
-    const text = m.field ? `${m.field}: ${m.message}` : m.message;
+    const text = humanError(m);
     this.diag.errors.push(text);
+    this.diag.lastError = { text, message: m.message, field: m.field, code: m.code };
     if (this.diag.errors.length > 50) this.diag.errors.shift();
     this.status(text, true);
+    this.showingError = true;
+  }
+
+  /** Something the page sent was applied: an error on the status line is old news. */
+  succeeded() {
+    if (!this.showingError) return;
+    this.showingError = false;
+    this.diag.lastError = null;
+    this.readyStatus();
   }
 
   status(text, bad = false) {
@@ -183,14 +237,13 @@ class Studio {
   }
 
   frame(t) {
-    this.flushCommands();
     this.panels.tick(t);
     // `skip3d` (benchmark only): poses are taken in but the 3D view is not rasterised, which
     // separates the input -> server -> page path from the cost of drawing a frame.
     const drew = this.diag.skip3d ? this.latency.toDraw.length > 0 : this.view.draw(this.diag.continuous);
     this.layout.draw(t);
     const now = performance.now();
-    if (drew) this.latency.drawn(now);
+    if (drew) this.latency.drawn(now, this.layout.drawing || this.view.drawing);
     this.diag.frames++;
     this.fpsFrames.push(t);
     while (this.fpsFrames.length && this.fpsFrames[0] < t - 2000) this.fpsFrames.shift();
@@ -208,7 +261,10 @@ const studio = new Studio();
 window.sketchx = Object.assign(studio.diag, {
   studio,
   latency: studio.latency.samples,
+  meter: () => studio.latency.summary(),
   fps: () => studio.fps(),
+  /** The 3D view as drawn (at full quality), as a 2D canvas: read its pixels. */
+  snapshot: () => studio.view.snapshot(),
   selected: () => ({ character: studio.selected, region: studio.selectedRegion }),
   camera: (name = studio.selected) => studio.view.cameraForm(name),
   /** Page (client) coordinates of a world point in a character's viewport, or null. */

@@ -40,9 +40,10 @@ export class Panels {
     $('[data-field="region"]').addEventListener("change", (e) => app.selectRegion(e.target.value));
     for (const axis of AXES) {
       const el = $(`[data-slider="${axis}"]`);
-      el.addEventListener("pointerdown", () => { this.sliding = true; });
+      // One slider move (press, slide, release; or one key press) is one gesture: one undo step.
+      el.addEventListener("pointerdown", () => { this.sliding = true; this.slideGroup = null; });
       el.addEventListener("pointerup", () => { this.sliding = false; });
-      el.addEventListener("change", () => { this.sliding = false; app.flushCommands(); });
+      el.addEventListener("change", () => { this.sliding = false; this.slideGroup = null; });
       el.addEventListener("input", () => this.slide());
     }
     const time = $('[data-field="time"]');
@@ -130,7 +131,8 @@ export class Panels {
     if (!region) return;
     const d = AXES.map((a) => parseFloat($(`[data-slider="${a}"]`).value));
     AXES.forEach((a, i) => { $(`[data-out="${a}"]`).textContent = this.length(d[i]); });
-    this.app.throttledCommand("d", this.app.selected, "set_displacement", { region, d });
+    this.slideGroup ||= this.app.newGroup();
+    this.app.liveCommand("d", this.app.selected, "set_displacement", { region, d, group: this.slideGroup });
   }
 
   toggleBillboard() {

@@ -85,9 +85,57 @@ function compile(gl, vs, fs) {
   return { prog, uniforms };
 }
 
+/** A coarser copy of a triangle list by vertex clustering on a grid of `cells` along the
+ *  longest side: every vertex maps to its cell's first vertex (which keeps its own normal and
+ *  skin weights), degenerate and repeated triangles go. */
+function clustered(positions, indices, cells) {
+  const n = positions.length / 3;
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  for (let i = 0; i < n; i++) for (let k = 0; k < 3; k++) {
+    const v = positions[3 * i + k];
+    if (v < lo[k]) lo[k] = v;
+    if (v > hi[k]) hi[k] = v;
+  }
+  const size = Math.max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / cells || 1;
+  const dims = [0, 1, 2].map((k) => Math.floor((hi[k] - lo[k]) / size) + 1);
+  const rep = new Map(), map = new Uint32Array(n);
+  for (let i = 0; i < n; i++) {
+    const c = [0, 1, 2].map((k) => Math.min(dims[k] - 1, Math.floor((positions[3 * i + k] - lo[k]) / size)));
+    const key = c[0] + dims[0] * (c[1] + dims[1] * c[2]);
+    if (!rep.has(key)) rep.set(key, i);
+    map[i] = rep.get(key);
+  }
+  const out = [], seen = new Set();
+  for (let t = 0; t < indices.length; t += 3) {
+    const a = map[indices[t]], b = map[indices[t + 1]], c = map[indices[t + 2]];
+    if (a === b || b === c || a === c) continue;
+    const s = [a, b, c].sort((x, y) => x - y).join(",");
+    if (seen.has(s)) continue;
+    seen.add(s);
+    out.push(a, b, c);
+  }
+  return new Uint32Array(out);
+}
+
+/** Levels of detail of a mesh: the full index list, then about 1/2, 1/4, 1/8, 1/16 of its
+ *  triangles (the grid size found by bisection). */
+export function levelsOfDetail(positions, indices) {
+  const levels = [indices], full = indices.length;
+  for (const want of [0.5, 0.25, 0.125, 0.0625]) {
+    let lo = 4, hi = 512, best = null;
+    for (let it = 0; it < 9 && hi - lo > 1; it++) {
+      const mid = Math.round((lo + hi) / 2), ix = clustered(positions, indices, mid);
+      if (ix.length > want * full) hi = mid; else { lo = mid; best = ix; }
+    }
+    if (!best || best.length < 300) break;
+    levels.push(best);
+  }
+  return levels;
+}
+
 export class Renderer {
   constructor(canvas) {
-    const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: true });
+    const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: false });
     if (!gl) throw new Error("this browser has no WebGL2");
     this.gl = gl;
     this.canvas = canvas;
@@ -102,22 +150,56 @@ export class Renderer {
     gl.bindVertexArray(null);
     this.meshes = new Map();
     this.scale = 1;          // render resolution / CSS pixels x devicePixelRatio (adaptive)
+    this.lod = 0;            // mesh level of detail while things move (0: the whole mesh)
   }
 
-  /** Pick the render resolution so one frame costs about `budgetMs` (software rasterisers
-   *  such as SwiftShader pay per pixel): draw a few frames at full size with `drawFrame`,
-   *  time them to completion, and scale the pixel count down (to 1/4 at most). */
-  calibrate(drawFrame, budgetMs = 10) {
-    const gl = this.gl;
-    this.scale = 1;
-    drawFrame();
-    gl.finish();
-    const t0 = performance.now();
-    for (let i = 0; i < 3; i++) drawFrame();
-    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
-    const ms = (performance.now() - t0) / 3;
-    this.scale = ms > budgetMs ? Math.max(0.5, Math.sqrt(budgetMs / ms)) : 1;
-    this.frameMs = ms;
+  /** The quality fallback, from timings: a whole frame (`drawFrame`, waited for to completion)
+   *  at full size and mesh; if it costs more than `budgetMs`, one frame with fewer pixels and
+   *  one with the next level of detail show which cut saves more, and that cut is taken step by
+   *  step (then the other) until a frame fits. A software rasteriser (SwiftShader) pays mostly
+   *  per triangle; a GPU hardly at all (no cut). Frames at rest are drawn at full quality
+   *  (FaceView.draw). */
+  calibrate(drawFrame, budgetMs = 8) {
+    const gl = this.gl, px = new Uint8Array(4);
+    const time = (scale, lod) => {
+      [this.scale, this.lod] = [scale, lod];
+      drawFrame();
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const ms = [];
+      for (let i = 0; i < 3; i++) {
+        const t0 = performance.now();
+        drawFrame();
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+        ms.push(performance.now() - t0);
+      }
+      const t = ms.sort((x, y) => x - y)[1];
+      tried.push({ scale, lod, ms: t });
+      return t;
+    };
+    const tried = [];
+    const levels = Math.max(1, ...[...this.meshes.values()].map((m) => m.lods.length));
+    const scales = [1, 0.85, 0.7, 0.6, 0.5];
+    time(1, 0);                                     // compiles the shaders, fills the caches
+    tried.length = 0;
+    const full = time(1, 0);
+    let at = { scale: 0, lod: 0, ms: full };
+    if (full > budgetMs) {
+      const fewerPixels = time(scales[2], 0);
+      const fewerTriangles = levels > 1 ? time(1, 1) : Infinity;
+      const axes = fewerTriangles <= fewerPixels ? ["lod", "scale"] : ["scale", "lod"];
+      for (const axis of axes) {
+        while (at.ms > budgetMs) {
+          const next = axis === "lod" ? { ...at, lod: at.lod + 1 } : { ...at, scale: at.scale + 1 };
+          if (next.lod >= levels || next.scale >= scales.length) break;
+          at = { ...next, ms: time(scales[next.scale], next.lod) };
+        }
+      }
+    }
+    [this.scale, this.lod] = [scales[at.scale], at.lod];
+    const fractions = [...this.meshes.values()][0]?.lods.map((l) => l.fraction) || [1];
+    this.quality = { frameMs: full, budgetMs, scale: this.scale, lod: this.lod, triangles: fractions[this.lod] ?? 1,
+      ms: at.ms, tried };
+    this.frameMs = full;
     return this.scale;
   }
 
@@ -138,16 +220,19 @@ export class Renderer {
     attrib(1, normals, 3, gl.FLOAT, false);
     attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
     attrib(3, weights4, 4, gl.FLOAT, false);
-    const ib = gl.createBuffer();
-    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
-    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, indices, gl.STATIC_DRAW);
+    const lods = levelsOfDetail(positions, indices).map((ix) => {
+      const ib = gl.createBuffer();
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
+      gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ix, gl.STATIC_DRAW);
+      return { ib, count: ix.length, fraction: ix.length / indices.length };
+    });
     gl.bindVertexArray(null);
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, tex);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { vao, count: indices.length, tex, jointCount });
+    this.meshes.set(name, { vao, lods, tex, jointCount });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -158,8 +243,9 @@ export class Renderer {
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, m.jointCount * 4, 1, gl.RGBA, gl.FLOAT, matrices);
   }
 
-  resize() {
-    const dpr = (window.devicePixelRatio || 1) * this.scale;
+  /** The drawing buffer at the render scale (`full`: at full size). */
+  resize(full = false) {
+    const dpr = (window.devicePixelRatio || 1) * (full ? 1 : this.scale);
     const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
     const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
     if (this.canvas.width !== w || this.canvas.height !== h) {
@@ -177,8 +263,9 @@ export class Renderer {
   }
 
   /** Draw one character into a viewport [x, y, w, h] in CSS pixels (y from the top).
-   *  `quads`: [{corners: [[x,y,z] x4], color: [r,g,b,a]}] drawn translucent after the mesh. */
-  draw(name, viewport, view, proj, eye, quads = [], color = [0.86, 0.7, 0.6]) {
+   *  `quads`: [{corners: [[x,y,z] x4], color: [r,g,b,a]}] drawn translucent after the mesh;
+   *  `full`: the whole mesh whatever the level of detail chosen (a frame at rest). */
+  draw(name, viewport, view, proj, eye, quads = [], color = [0.86, 0.7, 0.6], full = false) {
     const gl = this.gl;
     const dpr = this.canvas.width / Math.max(1, this.canvas.clientWidth);
     const [x, y, w, h] = viewport;
@@ -199,7 +286,9 @@ export class Renderer {
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
     gl.uniform1i(uniforms.uJoints, 0);
     gl.bindVertexArray(m.vao);
-    gl.drawElements(gl.TRIANGLES, m.count, gl.UNSIGNED_INT, 0);
+    const lod = m.lods[Math.min(full ? 0 : this.lod, m.lods.length - 1)];
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, lod.ib);
+    gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
     gl.bindVertexArray(null);
     if (!quads.length) return;
     gl.disable(gl.CULL_FACE);

@@ -5,9 +5,12 @@
 // points (drag one to move its joint: move_edit_point_world) and the stroke being drawn.
 import { OrbitCamera, project, unproject } from "./camera.js";
 import { add, epCurve, scale, sub } from "./math3d.js";
-import { regionColor } from "./layout.js";
-import { capture, isPrimaryDraw, pickRadius, pointerMessage } from "./pointer.js";
+import { OVERLAY_2D, regionColor } from "./layout.js";
+import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 import { Renderer } from "./renderer.js";
+
+/** After this long without a change, one frame at full quality (ms). */
+const REFINE_MS = 300;
 
 export class FaceView {
   constructor(app, canvas, overlay) {
@@ -23,6 +26,9 @@ export class FaceView {
     this.gesture = null;
     this.billboardMode = false;
     this.dirty = true;
+    this.meshDirty = false;
+    this.posed = new Set();          // characters whose joints changed since the last frame
+    this.refineAt = null;
     this.bind();
     new ResizeObserver(() => { this.dirty = true; }).observe(canvas);
   }
@@ -45,9 +51,11 @@ export class FaceView {
     this.dirty = true;
   }
 
+  /** A new pose: only the mesh is redrawn (the overlay's curves come with states; the joint
+   *  dots of the selected region catch up with the next full redraw). */
   poseChanged(character) {
-    this.renderer.setJoints(character.name, character.skinMatrices());
-    this.dirty = true;
+    this.posed.add(character.name);      // uploaded once, in the next frame (no GL work per message)
+    this.meshDirty = true;
   }
 
   /** The grid of viewports: as many columns as keeps each cell the largest square. */
@@ -154,40 +162,32 @@ export class FaceView {
       app.selectCharacter(name);
       const hit = this.pick(name, px, py, pickRadius(e));
       if (hit) {
+        // On a dot: resting on it grabs it (a drag = one undo step); moving on at once draws.
         app.selectRegion(hit.region);
-        this.drags.set(e.pointerId, { kind: "edit", character: name, ...hit });
+        const press = new Press(e, () => { el.style.cursor = "grabbing"; this.dirty = true; });
+        this.drags.set(e.pointerId, { kind: "edit", character: name, press, group: app.newGroup(), ...hit });
         return;
       }
-      const camera = this.cameraForm(name);
-      const fields = { character: name, camera };
-      if (this.billboardMode) {
-        const ch = app.characters.get(name);
-        const point = ch.regionCentre(app.selectedRegion);
-        const normal = scale(this.cameras.get(name).forward(), -1);
-        Object.assign(fields, { surface: "billboard", billboard: { point, normal }, region: app.selectedRegion });
-      } else {
-        fields.surface = "mesh";
-      }
-      const where = (ev) => { const [x, y] = this.offset(ev); return { px: x, py: y }; };
-      this.strokes.set(e.pointerId, { character: name, points: [[px, py]], fields, where });
-      app.latency.mark(e, name);
-      app.conn.send(pointerMessage(e, "down", where, fields));
-      this.dirty = true;
+      this.startStroke(e, name);
     });
-    el.addEventListener("pointermove", (e) => {
+    onPointerMoves(el, (e, samples) => {
       const [px, py] = this.offset(e);
       if (this.touches.has(e.pointerId)) {
         this.touches.set(e.pointerId, [px, py]);
         if (this.gesture) { this.moveGesture(); return; }
       }
       const drag = this.drags.get(e.pointerId);
-      if (drag) { this.moveDrag(drag, px, py, e); return; }
+      if (drag) {
+        if (drag.kind === "edit" && !drag.press.decided && !drag.press.movedOn(e, samples) && !drag.press.grabbed) return;
+        if (drag.kind !== "edit" || drag.press.grabbed) { this.moveDrag(drag, px, py, e); return; }
+        this.drags.delete(e.pointerId);
+        this.startStroke(drag.press.down, drag.character);
+      }
       const s = this.strokes.get(e.pointerId);
       if (!s) return;
-      const list = e.getCoalescedEvents ? e.getCoalescedEvents() : [];
-      for (const c of list.length ? list : [e]) s.points.push(this.offset(c));
-      app.latency.mark(e, s.character);
-      app.conn.send(pointerMessage(e, "move", s.where, s.fields));
+      for (const c of samples) s.points.push(this.offset(c));
+      app.latency.sent(samples.map((c) => c.timeStamp), s.character);
+      app.conn.send(pointerMessage(e, "move", s.where, s.fields, samples));
       this.dirty = true;
     });
     const end = (phase) => (e) => {
@@ -196,7 +196,7 @@ export class FaceView {
       if (this.drags.has(e.pointerId)) {
         const d = this.drags.get(e.pointerId);
         this.drags.delete(e.pointerId);
-        if (d.kind === "edit") app.flushCommands();
+        if (d.kind === "edit") { d.press.cancel(); el.style.cursor = ""; }
         return;
       }
       const s = this.strokes.get(e.pointerId);
@@ -209,13 +209,37 @@ export class FaceView {
     el.addEventListener("pointercancel", end("cancel"));
   }
 
+  /** A stroke on the 3D view from the press `down` (a mesh or, with Billboard on, a billboard stroke). */
+  startStroke(down, name) {
+    const app = this.app;
+    const [px, py] = this.offset(down);
+    const camera = this.cameraForm(name);
+    const fields = { character: name, camera };
+    if (this.billboardMode) {
+      const ch = app.characters.get(name);
+      const point = ch.regionCentre(app.selectedRegion);
+      const normal = scale(this.cameras.get(name).forward(), -1);
+      Object.assign(fields, { surface: "billboard", billboard: { point, normal }, region: app.selectedRegion });
+    } else {
+      fields.surface = "mesh";
+    }
+    const where = (ev) => { const [x, y] = this.offset(ev); return { px: x, py: y }; };
+    this.strokes.set(down.pointerId, { character: name, points: [[px, py]], fields, where });
+    app.latency.sent([down.timeStamp], name);
+    app.conn.send(pointerMessage(down, "down", where, fields));
+    this.dirty = true;
+  }
+
+  /** Whether one of the page's own strokes is being drawn on the 3D view. */
+  get drawing() { return this.strokes.size > 0; }
+
   moveDrag(drag, px, py, e) {
     if (drag.kind === "edit") {
       // Keep the edit point at its depth: unproject the pointer at that NDC depth.
       const { vp, view, proj } = this.matrices(drag.character);
       const position = unproject(view, proj, vp, px, py, drag.depth);
-      this.app.throttledCommand(`epw:${drag.region}`, drag.character, "move_edit_point_world",
-        { region: drag.region, index: drag.index, position });
+      this.app.liveCommand(`epw:${drag.region}`, drag.character, "move_edit_point_world",
+        { region: drag.region, index: drag.index, position, group: drag.group });
       return;
     }
     const [dx, dy] = [px - drag.last[0], py - drag.last[1]];
@@ -256,15 +280,39 @@ export class FaceView {
   calibrate() {
     const scale = this.renderer.calibrate(() => this.draw(true));
     this.dirty = true;
-    return { scale, frameMs: this.renderer.frameMs };
+    return { scale, frameMs: this.renderer.frameMs, quality: this.renderer.quality };
   }
 
-  /** Draw every character and its overlay; returns true when something was drawn. */
-  draw(force) {
-    if (!this.dirty && !force) return false;
-    this.dirty = false;
-    this.renderer.resize();
-    this.renderer.clear();
+  /** A copy of the 3D view as drawn now (the WebGL canvas keeps no drawing buffer between
+   *  frames: preserveDrawingBuffer is off), in a 2D canvas at the 3D view's resolution. */
+  snapshot(full = true) {
+    this.draw(true, full);
+    const c = document.createElement("canvas");
+    [c.width, c.height] = [this.canvas.width, this.canvas.height];
+    c.getContext("2d").drawImage(this.canvas, 0, 0);
+    return c;
+  }
+
+  /** Draw every character and its overlay; returns true when something was drawn. Frames
+   *  use the fallback quality (Renderer.calibrate); once nothing has changed for REFINE_MS one
+   *  frame is drawn at full quality (full size, whole mesh), and then nothing until a change. */
+  draw(force, full = false) {
+    const R = this.renderer, now = performance.now();
+    if (!this.dirty && !this.meshDirty && !force) {
+      if (this.refineAt === null || now < this.refineAt) return false;
+      full = true;
+    }
+    const overlay = this.dirty || force || full || !this.drawnOnce;
+    this.dirty = this.meshDirty = false;
+    this.drawnOnce = true;
+    this.refineAt = full || (R.scale === 1 && R.lod === 0) ? null : now + REFINE_MS;
+    for (const name of this.posed) {
+      const ch = this.app.characters.get(name);
+      if (ch && R.meshes.has(name)) R.setJoints(name, ch.skinMatrices());
+    }
+    this.posed.clear();
+    R.resize(full);
+    R.clear();
     // The overlay's lines stay sharp at the full device resolution whatever the 3D scale.
     const ov = this.overlay, dpr = window.devicePixelRatio || 1;
     const ow = Math.max(1, Math.round(this.canvas.clientWidth * dpr)), oh = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
@@ -272,10 +320,12 @@ export class FaceView {
       ov.width = ow;
       ov.height = oh;
     }
-    const g = ov.getContext("2d");
-    g.setTransform(1, 0, 0, 1, 0, 0);
-    g.clearRect(0, 0, ov.width, ov.height);
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    const g = ov.getContext("2d", OVERLAY_2D);
+    if (overlay) {
+      g.setTransform(1, 0, 0, 1, 0, 0);
+      g.clearRect(0, 0, ov.width, ov.height);
+      g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    }
     for (const name of this.order) {
       const ch = this.app.characters.get(name);
       const { cam, vp, view, proj } = this.matrices(name);
@@ -288,8 +338,8 @@ export class FaceView {
         const rgb = [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16) / 255);
         quads.push({ corners, color: [...rgb, region === this.app.selectedRegion ? 0.28 : 0.14], region });
       }
-      this.renderer.draw(name, vp, view, proj, cam.eye(), quads);
-      this.drawOverlay(g, ch, vp, view, proj, quads);
+      R.draw(name, vp, view, proj, cam.eye(), quads, undefined, full);
+      if (overlay) this.drawOverlay(g, ch, vp, view, proj, quads);
     }
     return true;
   }
