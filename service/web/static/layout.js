@@ -4,14 +4,37 @@
 // through the state's edit points), the edit points, live strokes from every source (the
 // page's own and `sample` echoes of tablets) and pen cursors.
 import { epCurve } from "./math3d.js";
+import { extentRecorder, placeOverlay } from "./overlay.js";
 import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 
 const REGION_COLORS = ["#ffb74d", "#4fc3f7", "#aed581", "#f06292", "#ba68c8", "#4db6ac",
   "#fff176", "#ff8a65", "#90caf9", "#e57373", "#81c784", "#ce93d8"];
 
-/** The 2D overlays (curves, dots, strokes) are drawn on the CPU: a few hundred line segments
- *  cost less there than a GPU canvas flush, and much less on a software rasteriser. */
-export const OVERLAY_2D = { willReadFrequently: true };
+/** The gesture that works in each region, by its name (the README's and docs/studio.md's):
+ *  shown in its box and under the region menu. */
+const HINTS = [
+  [/brow/, "arch ⌒ = brow up · low line = brow down"],
+  [/lid/, "stroke low (downward) = close · high = wide"],
+  [/mouth_corners|corner/, "U = smile · ∩ = frown"],
+  [/jaw/, "low stroke = open the mouth"],
+  [/lip_upper/, "high = lip up (sneer) · low = down"],
+  [/lip_lower/, "low = lip down · high = up"],
+  [/lip/, "high = up · low = down"],
+  [/cheek/, "high = cheek up (smile) · low = down"],
+  [/nose/, "up = sneer · sideways = twist"],
+];
+
+/** The hint for a region: the gesture that poses it. */
+export function regionHint(region) {
+  for (const [re, text] of HINTS) if (re.test(region)) return text;
+  return "draw left to right: the box's top is up, its bottom down";
+}
+
+/** `hex` (#rrggbb) mixed with `base` by `f` (0: base, 1: hex), as rgb(). */
+function mix(hex, base, f) {
+  const c = (h, i) => parseInt(h.slice(i, i + 2), 16);
+  return `rgb(${[1, 3, 5].map((i) => Math.round(c(base, i) + (c(hex, i) - c(base, i)) * f)).join(",")})`;
+}
 
 export function regionColor(character, region) {
   const names = Object.keys(character.regions);
@@ -27,8 +50,11 @@ export class LayoutView {
     this.local = new Map();         // pointerId -> {canvas, points: [[lx, ly]], live}
     this.presses = new Map();       // pointerId -> {press: Press, region, index, group} (on an edit point)
     this.echoes = new Map();        // source -> {points, down, last, pressure, until}
-    this.overlay = document.createElement("canvas");
+    this.overlay = document.createElement("canvas");   // opaque: boxes, labels, hints, curves
     this.overlay.className = "layout-overlay";
+    this.trail = document.createElement("canvas");     // transparent, sized to the live strokes
+    this.trail.className = "layout-trail";
+    this.trailDirty = false;
     this.dirty = true;
     root.addEventListener("contextmenu", (e) => e.preventDefault());   // no long-press menu on touch
     new ResizeObserver(() => this.fit()).observe(root.parentElement);
@@ -54,12 +80,13 @@ export class LayoutView {
       label.className = "canvas-label";
       label.textContent = c.name === c.region ? c.name : `${c.name} → ${c.region}`;
       box.append(label);
-      box.title = `canvas ${c.name} (region ${c.region}): draw a stroke; drag a dot to edit`;
+      box.title = `${c.name === c.region ? c.region : `${c.name} → ${c.region}`}: ${regionHint(c.region)} · rest on a dot, then drag, to edit it`;
+      box.dataset.hint = regionHint(c.region);
       this.bind(box, c);
       this.root.append(box);
       this.boxes.set(c.name, box);
     }
-    this.root.append(this.overlay);
+    this.root.append(this.overlay, this.trail);
     this.fit();
   }
 
@@ -117,7 +144,7 @@ export class LayoutView {
       this.local.set(down.pointerId, { canvas: canvas.name, points: [this.toLayout(canvas.name, x, y)], live: true });
       app.latency.sent([down.timeStamp], this.character.name);
       app.conn.send(pointerMessage(down, "down", where, fields()));
-      this.dirty = true;
+      this.trailDirty = true;
     };
     box.addEventListener("pointerdown", (e) => {
       if (!isPrimaryDraw(e) && e.pointerType === "mouse") return;
@@ -153,7 +180,7 @@ export class LayoutView {
       }
       app.latency.sent(samples.map((c) => c.timeStamp), this.character.name);
       app.conn.send(pointerMessage(e, "move", where, fields(), samples));
-      this.dirty = true;
+      this.trailDirty = true;
     });
     const end = (phase) => (e) => {
       const p = this.presses.get(e.pointerId);
@@ -168,7 +195,7 @@ export class LayoutView {
       s.live = false;
       s.ended = performance.now();
       app.conn.send(pointerMessage(e, phase, where, fields()));
-      this.dirty = true;
+      this.trailDirty = true;
     };
     box.addEventListener("pointerup", end("up"));
     box.addEventListener("pointercancel", end("cancel"));
@@ -197,21 +224,52 @@ export class LayoutView {
     e.seen = performance.now();
     this.app.diag.echoes = (this.app.diag.echoes || 0) + 1;
     this.app.diag.lastEcho = { source: msg.source, x: p[0], y: p[1], phase: msg.phase };
-    this.dirty = true;
+    this.trailDirty = true;
   }
 
-  /** Redraw the overlay when something changed (called once per animation frame). */
+  /** Redraw what changed (called once per animation frame): the boxes and curves when a state
+   *  or the selection changed, the live strokes while drawing or fading. */
   draw(now) {
     if (!this.character) return;
-    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000)
+    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100)
       || [...this.local.values()].some((s) => !s.live);
-    if (!this.dirty && !fading) return;
+    if (this.trailDirty || fading || this.dirty) { this.trailDirty = false; this.drawTrails(now); }
+    if (!this.dirty) return;
     this.dirty = false;
-    const cv = this.overlay, g = cv.getContext("2d", OVERLAY_2D);
+    // The canvas is opaque and draws the boxes too (the DOM boxes under it take the input):
+    // one opaque layer to composite, not a transparent one over the page.
+    const cv = this.overlay, g = cv.getContext("2d", { alpha: false });
     const W = cv.width, H = cv.height, dpr = window.devicePixelRatio || 1;
     const L = (p) => [p[0] * W, (1 - p[1]) * H];
-    g.clearRect(0, 0, W, H);
-    g.lineCap = g.lineJoin = "round";
+    g.fillStyle = "#202329";
+    g.fillRect(0, 0, W, H);
+    for (const c of this.character.canvases) {
+      const [x0, y0, x1, y1] = c.box;
+      const color = regionColor(this.character, c.region);
+      const selected = c.region === this.app.selectedRegion;
+      const [bx, by, bw, bh] = [x0 * W, (1 - y1) * H, (x1 - x0) * W, (y1 - y0) * H];
+      g.fillStyle = mix(color, "#23262c", selected ? 0.18 : 0.09);
+      g.strokeStyle = selected ? color : mix(color, "#202329", 0.7);
+      g.lineWidth = 1.5 * dpr;
+      g.beginPath();
+      g.roundRect(bx + dpr, by + dpr, bw - 2 * dpr, bh - 2 * dpr, 4 * dpr);
+      g.fill();
+      g.stroke();
+      g.fillStyle = color;
+      g.globalAlpha = 0.85;
+      g.font = `${11 * dpr}px system-ui, sans-serif`;
+      g.textBaseline = "top";
+      g.fillText(c.name === c.region ? c.name : `${c.name} → ${c.region}`, bx + 5 * dpr, by + 4 * dpr, bw - 8 * dpr);
+      if (bh > 34 * dpr) {                  // the gesture that works here, when there is room
+        g.globalAlpha = selected ? 0.75 : 0.45;
+        g.fillStyle = "#c8ccd2";
+        g.font = `${10 * dpr}px system-ui, sans-serif`;
+        g.textBaseline = "bottom";
+        g.fillText(regionHint(c.region), bx + 5 * dpr, by + bh - 4 * dpr, bw - 10 * dpr);
+      }
+      g.globalAlpha = 1;
+    }
+    g.textBaseline = "alphabetic";
     // Curves and edit points of every canvas curve.
     for (const c of this.character.canvases) {
       const eps = this.editPoints(c);
@@ -231,13 +289,29 @@ export class LayoutView {
         g.beginPath(); g.arc(x, y, 3.5 * dpr, 0, 2 * Math.PI); g.fill();
       }
     }
+  }
+
+  /** The live strokes (the page's own, fading after the pen lifts; other sources' with a pen
+   *  cursor) on their own transparent layer, sized to them (overlay.js): redrawn every frame
+   *  while drawing, while the boxes and curves under them are not. */
+  drawTrails(now) {
+    const root = this.root, W = root.clientWidth, H = root.clientHeight;
+    const L = (p) => [p[0] * W, (1 - p[1]) * H];
+    const rec = extentRecorder();
+    this.trails(rec.g, now, L);
+    const g = placeOverlay(this.trail, rec.box, W, H);
+    if (g) this.trails(g, now, L);
+  }
+
+  trails(g, now, L) {
+    g.lineCap = g.lineJoin = "round";
     // The page's own strokes while drawing (and fading out after the pen lifts).
     for (const [id, s] of this.local) {
       const age = s.live ? 0 : now - s.ended;
       if (age > 600) { this.local.delete(id); continue; }
       g.globalAlpha = s.live ? 0.9 : 0.9 * (1 - age / 600);
       g.strokeStyle = "#ffffff";
-      g.lineWidth = 2 * dpr;
+      g.lineWidth = 2;
       g.beginPath();
       s.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
       g.stroke();
@@ -251,19 +325,19 @@ export class LayoutView {
       const alpha = e.down ? 1 : 1 - age / 2000;
       g.globalAlpha = 0.85 * alpha;
       g.strokeStyle = "#80deea";
-      g.lineWidth = 2.5 * dpr;
+      g.lineWidth = 2.5 ;
       g.beginPath();
       e.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
       g.stroke();
       const [x, y] = L(e.last);
       g.globalAlpha = alpha;
       g.strokeStyle = "#80deea";
-      g.lineWidth = 2 * dpr;
-      g.beginPath(); g.arc(x, y, (5 + 9 * e.pressure) * dpr, 0, 2 * Math.PI); g.stroke();
-      g.beginPath(); g.moveTo(x - 14 * dpr, y); g.lineTo(x + 14 * dpr, y); g.moveTo(x, y - 14 * dpr); g.lineTo(x, y + 14 * dpr); g.stroke();
-      g.font = `${11 * dpr}px system-ui, sans-serif`;
+      g.lineWidth = 2;
+      g.beginPath(); g.arc(x, y, (5 + 9 * e.pressure) , 0, 2 * Math.PI); g.stroke();
+      g.beginPath(); g.moveTo(x - 14 , y); g.lineTo(x + 14 , y); g.moveTo(x, y - 14 ); g.lineTo(x, y + 14 ); g.stroke();
+      g.font = `${11 }px system-ui, sans-serif`;
       g.fillStyle = "#80deea";
-      g.fillText(src, x + 12 * dpr, y - 12 * dpr);
+      g.fillText(src, x + 12 , y - 12 );
       g.globalAlpha = 1;
     }
   }

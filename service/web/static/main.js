@@ -139,6 +139,7 @@ class Studio {
     if (!region) return;
     this.selectedRegion = region;
     for (const box of document.querySelectorAll("[data-canvas]")) box.classList.toggle("selected", box.dataset.region === region);
+    this.layout.dirty = true;
     this.panels.regionSelected(region);
     this.view.dirty = true;
   }

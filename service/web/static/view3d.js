@@ -5,7 +5,8 @@
 // points (drag one to move its joint: move_edit_point_world) and the stroke being drawn.
 import { OrbitCamera, project, unproject } from "./camera.js";
 import { add, epCurve, scale, sub } from "./math3d.js";
-import { OVERLAY_2D, regionColor } from "./layout.js";
+import { regionColor } from "./layout.js";
+import { extentRecorder, placeOverlay } from "./overlay.js";
 import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 import { Renderer } from "./renderer.js";
 
@@ -51,8 +52,7 @@ export class FaceView {
     this.dirty = true;
   }
 
-  /** A new pose: only the mesh is redrawn (the overlay's curves come with states; the joint
-   *  dots of the selected region catch up with the next full redraw). */
+  /** A new pose: drawn in the next frame. */
   poseChanged(character) {
     this.posed.add(character.name);      // uploaded once, in the next frame (no GL work per message)
     this.meshDirty = true;
@@ -293,6 +293,8 @@ export class FaceView {
     return c;
   }
 
+
+
   /** Draw every character and its overlay; returns true when something was drawn. Frames
    *  use the fallback quality (Renderer.calibrate); once nothing has changed for REFINE_MS one
    *  frame is drawn at full quality (full size, whole mesh), and then nothing until a change. */
@@ -302,9 +304,7 @@ export class FaceView {
       if (this.refineAt === null || now < this.refineAt) return false;
       full = true;
     }
-    const overlay = this.dirty || force || full || !this.drawnOnce;
     this.dirty = this.meshDirty = false;
-    this.drawnOnce = true;
     this.refineAt = full || (R.scale === 1 && R.lod === 0) ? null : now + REFINE_MS;
     for (const name of this.posed) {
       const ch = this.app.characters.get(name);
@@ -313,19 +313,7 @@ export class FaceView {
     this.posed.clear();
     R.resize(full);
     R.clear();
-    // The overlay's lines stay sharp at the full device resolution whatever the 3D scale.
-    const ov = this.overlay, dpr = window.devicePixelRatio || 1;
-    const ow = Math.max(1, Math.round(this.canvas.clientWidth * dpr)), oh = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
-    if (ov.width !== ow || ov.height !== oh) {
-      ov.width = ow;
-      ov.height = oh;
-    }
-    const g = ov.getContext("2d", OVERLAY_2D);
-    if (overlay) {
-      g.setTransform(1, 0, 0, 1, 0, 0);
-      g.clearRect(0, 0, ov.width, ov.height);
-      g.setTransform(dpr, 0, 0, dpr, 0, 0);
-    }
+    const drawn = [];
     for (const name of this.order) {
       const ch = this.app.characters.get(name);
       const { cam, vp, view, proj } = this.matrices(name);
@@ -339,9 +327,22 @@ export class FaceView {
         quads.push({ corners, color: [...rgb, region === this.app.selectedRegion ? 0.28 : 0.14], region });
       }
       R.draw(name, vp, view, proj, cam.eye(), quads, undefined, full);
-      if (overlay) this.drawOverlay(g, ch, vp, view, proj, quads);
+      drawn.push([ch, vp, view, proj, quads]);
     }
+    // The overlay (curves, dots, strokes) is a transparent canvas over the WebGL one, sized to
+    // what it draws and hidden when it draws nothing: every composited frame blends it, and on
+    // a software rasteriser that costs per pixel. Its lines are drawn at the full device
+    // resolution whatever the 3D render scale.
+    const rec = extentRecorder();
+    for (const args of drawn) this.drawOverlay(rec.g, ...args);
+    this.placeOverlay(rec.box, drawn);
     return true;
+  }
+
+  /** Size and place the overlay canvas over `box` and draw. */
+  placeOverlay(box, drawn) {
+    const g = placeOverlay(this.overlay, box, this.canvas.clientWidth, this.canvas.clientHeight);
+    if (g) for (const args of drawn) this.drawOverlay(g, ...args);
   }
 
   drawOverlay(g, ch, vp, view, proj, quads) {
