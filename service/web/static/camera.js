@@ -9,9 +9,11 @@ export class OrbitCamera {
   }
 
   frame(center, radius) {
+    this.home = { center: center.slice(), radius };
     this.target = center.slice();
     this.radius = radius;
     this.distance = (0.8 * radius) / Math.sin((this.fov * Math.PI) / 360);  // the bounding sphere is loose around a head
+    this.home.distance = this.distance;
     this.yaw = 0;       // 0: looking at the face (+Z) from the front
     this.pitch = 0;
   }
@@ -32,8 +34,9 @@ export class OrbitCamera {
 
   projection(aspect) {
     this.aspect = aspect;
-    const near = Math.max(this.distance - this.radius * 3, this.distance * 0.02);
-    return perspective(this.fovY(aspect), aspect, near, this.distance + this.radius * 3);
+    const depth = this.extent || this.radius * 3;       // the whole mesh, behind the face too
+    const near = Math.max(this.distance - depth, this.distance * 0.02);
+    return perspective(this.fovY(aspect), aspect, near, this.distance + depth);
   }
 
   /** The viewer's direction into the scene (unit, world). */
@@ -42,6 +45,7 @@ export class OrbitCamera {
   orbit(dx, dy) {       // pixels of drag
     this.yaw -= dx * 0.008;
     this.pitch = Math.max(-1.45, Math.min(1.45, this.pitch + dy * 0.008));
+    this.distance = Math.max(this.distance, this.minDistance());
   }
 
   pan(dx, dy, heightPx) {
@@ -52,12 +56,22 @@ export class OrbitCamera {
     this.target = add(this.target, add(scale(right, -dx * perPx), scale(up, dy * perPx)));
   }
 
+  /** Zoom by `factor`, within limits: never nearer than `minDistance()` (outside the skin),
+   *  never farther than 6 times the framing's distance. */
   zoom(factor) {
-    this.distance = Math.max(this.radius * 0.3, Math.min(this.radius * 30, this.distance * factor));
+    this.distance = Math.max(this.minDistance(), Math.min(6 * this.home.distance, this.distance * factor));
   }
 
-  /** Set yaw/pitch to a named view: front, left (the character's left, +X), right, top. */
+  /** The nearest the camera may come: in front of every point of the skin along the view
+   *  axis (`reach`, set by the view: the skin's extent towards the eye), plus a margin. */
+  minDistance() {
+    const reach = this.reach ? this.reach(this.target, normalize(sub(this.eye(), this.target))) : this.radius * 0.3;
+    return Math.max(reach + this.radius * 0.15, this.radius * 0.2);
+  }
+
+  /** A named view of the framing (`frame`): front, left (the character's left, +X), right, top. */
   setView(name) {
+    this.frame(this.home.center, this.home.radius);
     const views = { front: [0, 0], left: [Math.PI / 2, 0], right: [-Math.PI / 2, 0], top: [0, 1.4] };
     [this.yaw, this.pitch] = views[name] || views.front;
   }

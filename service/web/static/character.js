@@ -29,6 +29,7 @@ export class Character {
     };
     this.center = m.center;
     this.radius = m.radius;
+    this.face = this.faceFrame();
     this.positions = new Float32Array(this.rest.flat());   // J * 3, the latest pose
     this.rotations = null;                                   // J * 4 xyzw world-from-rest, or null
     this.playback = null;                                    // J * 3 of the timeline, or null
@@ -75,6 +76,34 @@ export class Character {
       }
     }
     return out;
+  }
+
+  /** The face, not the bust: {center, radius} of the box around the rest joints of every
+   *  region (brows to jaw), with a margin for what a pose moves; the mesh's bounds when the
+   *  rig has no regions. */
+  faceFrame() {
+    const js = [...new Set(Object.values(this.regions).flatMap((r) => r.joints))];
+    if (!js.length) return { center: this.center.slice(), radius: this.radius };
+    const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+    for (const j of js) for (let k = 0; k < 3; k++) {
+      lo[k] = Math.min(lo[k], this.rest[j][k]);
+      hi[k] = Math.max(hi[k], this.rest[j][k]);
+    }
+    const center = lo.map((v, k) => (v + hi[k]) / 2);
+    const half = Math.hypot(hi[0] - lo[0], hi[1] - lo[1]) / 2;     // across the face, as seen from the front
+    return { center, radius: Math.min(this.radius, Math.max(half * 1.5, this.radius * 0.25)) };
+  }
+
+  /** How far the skin reaches towards a viewer looking along -`dir` from `target`: the
+   *  largest (v - target) . dir over the rest mesh (a camera nearer than that is inside it). */
+  reach(target, dir) {
+    const P = this.mesh.positions;
+    let best = -Infinity;
+    for (let i = 0; i < P.length; i += 3) {
+      const d = (P[i] - target[0]) * dir[0] + (P[i + 1] - target[1]) * dir[1] + (P[i + 2] - target[2]) * dir[2];
+      if (d > best) best = d;
+    }
+    return best;
   }
 
   /** The region's current joints' centroid (world). */

@@ -93,13 +93,17 @@ export class LayoutView {
   fit() {
     if (!this.character) return;
     const pane = this.root.parentElement;
-    const aspect = this.character.layoutAspect;
-    const w = Math.max(10, Math.min(pane.clientWidth - 8, (pane.clientHeight - 8) * aspect));
+    // The boxes use the space the pane has: the layout stretches to fill it, up to twice its
+    // own aspect either way (canvas coordinates are each box's own [0, 1]^2, so a stretched box
+    // means the same strokes, drawn bigger).
+    const aspect = this.character.layoutAspect, W = Math.max(10, pane.clientWidth - 8), H = Math.max(10, pane.clientHeight - 8);
+    const a = Math.max(aspect / 2, Math.min(aspect * 2, W / H));
+    const w = Math.min(W, H * a), h = w / a;
     this.root.style.width = `${w}px`;
-    this.root.style.height = `${w / aspect}px`;
+    this.root.style.height = `${h}px`;
     const dpr = window.devicePixelRatio || 1;
     this.overlay.width = Math.round(w * dpr);
-    this.overlay.height = Math.round((w / aspect) * dpr);
+    this.overlay.height = Math.round(h * dpr);
     this.dirty = true;
   }
 

@@ -230,6 +230,7 @@ class Studio {
       if ((e.ctrlKey || e.metaKey) && key === "z") { e.preventDefault(); this.command(e.shiftKey ? "redo" : "undo"); }
       else if ((e.ctrlKey || e.metaKey) && key === "y") { e.preventDefault(); this.command("redo"); }
       else if (key === "b" && !e.ctrlKey) this.panels.toggleBillboard();
+      else if (key === "f" && !e.ctrlKey && !e.metaKey) this.view.frameAll();
       else if (key === " ") { e.preventDefault(); this.panels.togglePlay(); }
     });
     // No page zoom while drawing (pinch on trackpads, Ctrl+wheel, iOS gestures).

@@ -28,6 +28,7 @@ export class Panels {
     on("reset", () => app.command("reset"));
     on("billboard", () => this.toggleBillboard());
     for (const v of ["front", "left", "right"]) on(`view-${v}`, () => app.view.setView(v));
+    on("frame-face", () => app.view.frameAll());
     on("save-pose", () => this.savePose());
     on("mirror-region", () => app.selectedRegion && this.reply(app.command("mirror_region", { region: app.selectedRegion })));
     on("mirror-lr", () => this.mirrorSide("_l"));

@@ -37,7 +37,9 @@ export class FaceView {
   add(character) {
     this.renderer.addMesh(character.name, character.mesh);
     this.renderer.setJoints(character.name, character.skinMatrices());
-    const cam = new OrbitCamera(character.center, character.radius);
+    const cam = new OrbitCamera(character.face.center, character.face.radius);
+    cam.reach = (target, dir) => character.reach(target, dir);
+    cam.extent = 2.2 * character.radius;
     const first = this.cameras.values().next().value;
     if (first) { cam.yaw = first.yaw; cam.pitch = first.pitch; }
     this.cameras.set(character.name, cam);
@@ -99,11 +101,12 @@ export class FaceView {
     this.dirty = true;
   }
 
+  /** Frame every character's face, keeping the direction of view. */
   frameAll() {
     for (const name of this.order) {
       const ch = this.app.characters.get(name), cam = this.cameras.get(name);
       const [yaw, pitch] = [cam.yaw, cam.pitch];
-      cam.frame(ch.center, ch.radius);
+      cam.frame(ch.face.center, ch.face.radius);
       [cam.yaw, cam.pitch] = [yaw, pitch];
     }
     this.dirty = true;
