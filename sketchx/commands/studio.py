@@ -5,6 +5,11 @@ on ``--http`` (default ``127.0.0.1:8765``): open the printed URL in a browser an
 gateway is a client of the server's own ZeroMQ sockets, so every stroke made on the page is
 recorded and published like any other source's (``docs/studio.md``).
 
+Two studios at once: without ``--bind`` (or ``--events-bind``, ...), the studio binds the
+server's default ports (``tcp://127.0.0.1:5570``..5572) when they are free and free ports
+(``tcp://127.0.0.1:*``) when another server holds them, saying so on stderr; the ports it
+bound are in its ready line (``endpoints``), as ever.
+
 ``--server ENDPOINT_OR_READY_FILE`` runs the gateway alone, as a client of a server that is
 already running (another process or host); ``--server-key`` / ``--client-key`` are its CURVE
 keys when that server uses CURVE (the same options as ``sketchx watch``).
@@ -41,12 +46,39 @@ def run(args) -> int:
         if args.server_key or args.client_key:
             raise CliError("--server-key/--client-key go with --server (the studio's own server "
                            "authorises its gateway itself)")
+        _free_ports_when_taken(args)
         return serve.run(args)
     given = [f"--{k.replace('_', '-')}" for k in _SERVER_ONLY if getattr(args, k, None)]
     if given:
         raise CliError(f"{given[0]} is an option of the server; with --server the studio is a client "
                        "of a server that is already running")
     return _gateway_only(args)
+
+
+def _free_ports_when_taken(args) -> None:
+    """No bind option given and a default port held by another process (another studio or
+    server): bind free ports instead (``tcp://127.0.0.1:*``)."""
+    import socket
+    import sys
+    from urllib.parse import urlsplit
+
+    from service.server import DEFAULT_BASE, Endpoints
+    if args.bind or args.events_bind or args.commands_bind or args.poses_bind:
+        return
+    defaults = Endpoints.from_base(DEFAULT_BASE)
+    taken = []
+    for ep in [*defaults.events, *defaults.commands, *defaults.poses]:
+        u = urlsplit(ep)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # as ZeroMQ binds
+            try:
+                s.bind((u.hostname, u.port))
+            except OSError:
+                taken.append(ep)
+    if taken:
+        args.bind = ["tcp://127.0.0.1:*"]
+        print(f"sketchx studio: {', '.join(taken)} {'is' if len(taken) == 1 else 'are'} taken (another studio "
+              "or server?): binding free ports instead (the ready line names them)", file=sys.stderr, flush=True)
 
 
 def _gateway_only(args) -> int:

@@ -299,7 +299,7 @@ def test_billboard_pulls_the_nose(page, rest, sub):
     wait_for(page, "() => window.sketchx.state()?.regions?.nose?.surface === 'billboard'"
                    " && Object.keys(window.sketchx.state().billboards || {}).includes('nose')")
     # From the character's left, screen left is world +Z (forward): draw 40 px further left.
-    drag(page, [(x - 12, y - 30 + 60 * i / 15) for i in range(16)])
+    drag(page, [(x - 25, y - 30 + 60 * i / 15) for i in range(16)])
     pos, _ = latest(sub, "default", until=lambda p: p[tip, 2] > r0[tip, 2] + 0.004)
     assert set(moved(pos, r0)) <= set(region_joints(page, "nose"))
     shot(page, "05-billboard-nose")
@@ -366,6 +366,115 @@ def test_d_slider_is_live(page, rest, sub):
     pos, changed = latest(sub, "default", until=lambda p: p[mid, 1] > pos0[mid, 1] + 0.003)
     wait_for(page, "() => window.sketchx.state().regions.brow_l.d[1] > 0.012")
     shot(page, "08-d-slider")
+    # One slider move (press, slide through many values, release) is one undo step.
+    x, y = slider["x"], slider["y"] + slider["height"] / 2
+    acks = page.evaluate("() => window.sketchx.acks")
+    drag(page, [(x + slider["width"] * 0.95, y)] + [(x + slider["width"] * (0.9 - 0.05 * i), y) for i in range(8)],
+         steps_between=2)
+    moved_d, _ = latest(sub, "default")
+    assert page.evaluate("() => window.sketchx.acks") - acks >= 2
+    assert not np.array_equal(moved_d, pos)
+    page.click('[data-action="undo"]')
+    latest(sub, "default", until=lambda p: np.array_equal(p, pos))
+
+
+def test_errors_are_worded_for_people_and_cleared_by_the_next_success(page, rest, sub):
+    """A tap in a box is refused by the server (zero length): the status line says what to do,
+    in words (not the exception), until the next stroke succeeds."""
+    box = page.locator('[data-canvas="mouth_corners"]').bounding_box()
+    page.mouse.click(*box_point(box, 0.5, 0.5))
+    wait_for(page, "() => document.querySelector('[data-status]').classList.contains('error')")
+    text = page.locator("[data-status]").text_content()
+    assert "tap" in text and "Error" not in text and "rejected" not in text, text
+    assert page.evaluate("() => window.sketchx.lastError.message").startswith("StrokeError")
+    shot(page, "09-error-worded")
+    drag(page, arc(box, 0.1, 0.9, 0.6, -0.3))            # a smile: a U
+    latest(sub, "default")
+    wait_for(page, "() => !document.querySelector('[data-status]').classList.contains('error')")
+    assert "tap" not in page.locator("[data-status]").text_content()
+    # The region panel follows the last stroke, on any surface: a mesh stroke on the nose.
+    assert page.evaluate("() => window.sketchx.selected().region") == "mouth_corners"
+    nose = screen_of(page, "default", "nose_tip")
+    drag(page, [(nose[0] - 6, nose[1]), (nose[0], nose[1] - 3), (nose[0] + 6, nose[1] - 6)], steps_between=3)
+    latest(sub, "default")
+    wait_for(page, "() => window.sketchx.selected().region === 'nose'")
+    assert page.locator('[data-field="region"]').input_value() == "nose"
+
+
+def test_the_view_frames_the_face_and_zoom_stays_outside_the_skin(page, rest):
+    """The first view, Front/Left/Right and Frame face frame the face (the regions' joints fill
+    most of the viewport, all inside it); zooming in as far as it goes keeps the camera in
+    front of the skin; Front after zooming frames the face again."""
+    def joints_on_screen():
+        return page.evaluate("""() => { const s = window.sketchx.studio, ch = s.character;
+            const js = [...new Set(Object.values(ch.regions).flatMap((r) => r.joints))];
+            const r = s.view.canvas.getBoundingClientRect(), vp = s.view.viewport(ch.name);
+            const pts = js.map((j) => window.sketchx.screenOf(ch.name, ch.rest[j]));
+            return {pts, vp: [r.left + vp[0], r.top + vp[1], vp[2], vp[3]]}; }""")
+    def check_framed():
+        f = joints_on_screen()
+        xs, ys = [p[0] for p in f["pts"]], [p[1] for p in f["pts"]]
+        x, y, w, h = f["vp"]
+        assert x <= min(xs) and max(xs) <= x + w and y <= min(ys) and max(ys) <= y + h, f
+        assert (max(ys) - min(ys)) > 0.45 * h, (max(ys) - min(ys), h)      # the face, not the bust
+    check_framed()
+    view = page.locator('[data-view="face"]').bounding_box()
+    centre = (view["x"] + view["width"] / 2, view["y"] + view["height"] / 2)
+    for side in ("left", "right", "front"):
+        page.click(f'[data-action="view-{side}"]')
+        page.mouse.move(*centre)
+        for _ in range(30):
+            page.mouse.wheel(0, -400)                     # zoom in as far as it goes
+        outside = page.evaluate("""() => { const s = window.sketchx.studio, ch = s.character, cam = s.view.cameras.get(ch.name);
+            const eye = cam.eye(), f = cam.forward(), P = ch.mesh.positions; let worst = Infinity;
+            for (let i = 0; i < P.length; i += 3) worst = Math.min(worst, (P[i] - eye[0]) * f[0] + (P[i + 1] - eye[1]) * f[1] + (P[i + 2] - eye[2]) * f[2]);
+            return worst; }""")
+        assert outside > 0, (side, outside)             # every vertex is in front of the camera
+    shot(page, "10-zoomed-in")
+    page.click('[data-action="view-front"]')
+    check_framed()
+    page.mouse.move(*centre)
+    for _ in range(5):
+        page.mouse.wheel(0, 400)
+    page.click('[data-action="frame-face"]')
+    check_framed()
+
+
+def test_two_studios_at_once(browser, tmp_path):
+    """Two ``sketchx studio --http 127.0.0.1:0``: the second finds the default ZeroMQ ports
+    taken (or both do, when something else holds them) and binds free ones; both pages work."""
+    procs, ready = [], []
+    try:
+        for i in range(2):
+            rf = tmp_path / f"ready{i}.json"
+            procs.append(subprocess.Popen([sys.executable, "-m", "sketchx", "studio", "--http", "127.0.0.1:0",
+                                           "--no-library", "--ready-file", str(rf)], cwd=str(ROOT),
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+            deadline = time.monotonic() + 60
+            while not rf.exists() and procs[-1].poll() is None and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert rf.exists(), procs[-1].stderr.read() if procs[-1].poll() is not None else "no ready line"
+            ready.append(json.loads(rf.read_text()))
+        eps = [r["endpoints"] for r in ready]
+        assert eps[0] != eps[1] and ready[0]["http"] != ready[1]["http"], ready
+        pages = [open_page(browser, r["http"]) for r in ready]
+        for p in pages:
+            box = p.locator('[data-canvas="brow_l"]').bounding_box()
+            drag(p, arc(box, 0.1, 0.9, 0.5, 0.3))
+            wait_for(p, "() => (window.sketchx.poses.default || 0) > 2")
+            assert not p.errors, p.errors
+            p.context.close()
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    if len(procs) == 2 and procs[1].stderr is not None:
+        err = procs[1].stderr.read()
+        assert "taken" in err or eps[0]["events"] != ["tcp://127.0.0.1:5570"], err
 
 
 def save_smile(page, sub):
