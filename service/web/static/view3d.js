@@ -54,7 +54,7 @@ export class FaceView {
     this.dirty = true;
   }
 
-  /** A new pose: drawn in the next frame. */
+  /** A new pose: drawn in the next frame (the mesh only). */
   poseChanged(character) {
     this.posed.add(character.name);      // uploaded once, in the next frame (no GL work per message)
     this.meshDirty = true;
@@ -307,6 +307,10 @@ export class FaceView {
       if (this.refineAt === null || now < this.refineAt) return false;
       full = true;
     }
+    // A new pose alone redraws the mesh, not the overlay (its curves come with states; the
+    // joint dots of the selected region catch up at the next full redraw).
+    const overlay = this.dirty || force || full || !this.overlayDrawn;
+    this.overlayDrawn = true;
     this.dirty = this.meshDirty = false;
     this.refineAt = full || (R.scale === 1 && R.lod === 0) ? null : now + REFINE_MS;
     for (const name of this.posed) {
@@ -336,9 +340,11 @@ export class FaceView {
     // what it draws and hidden when it draws nothing: every composited frame blends it, and on
     // a software rasteriser that costs per pixel. Its lines are drawn at the full device
     // resolution whatever the 3D render scale.
-    const rec = extentRecorder();
-    for (const args of drawn) this.drawOverlay(rec.g, ...args);
-    this.placeOverlay(rec.box, drawn);
+    if (overlay) {
+      const rec = extentRecorder();
+      for (const args of drawn) this.drawOverlay(rec.g, ...args);
+      this.placeOverlay(rec.box, drawn);
+    }
     return true;
   }
 
