@@ -54,7 +54,9 @@ export class LayoutView {
     this.overlay.className = "layout-overlay";
     this.trail = document.createElement("canvas");     // transparent, sized to the live strokes
     this.trail.className = "layout-trail";
-    this.trailDirty = false;
+    this.trailDirty = false;   // the page's own live strokes changed (drawn in the WebGL frame)
+    this.echoDirty = false;    // other sources' strokes changed (the trail layer)
+    this.imageDirty = true;    // the boxes and curves changed (upload them)
     this.dirty = true;
     root.addEventListener("contextmenu", (e) => e.preventDefault());   // no long-press menu on touch
     new ResizeObserver(() => this.fit()).observe(root.parentElement);
@@ -228,18 +230,20 @@ export class LayoutView {
     e.seen = performance.now();
     this.app.diag.echoes = (this.app.diag.echoes || 0) + 1;
     this.app.diag.lastEcho = { source: msg.source, x: p[0], y: p[1], phase: msg.phase };
-    this.trailDirty = true;
+    this.echoDirty = true;
   }
 
   /** Redraw what changed (called once per animation frame): the boxes and curves when a state
    *  or the selection changed, the live strokes while drawing or fading. */
   draw(now) {
     if (!this.character) return;
-    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100)
-      || [...this.local.values()].some((s) => !s.live);
-    if (this.trailDirty || fading || this.dirty) { this.trailDirty = false; this.drawTrails(now); }
+    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100);
+    if (this.echoDirty || fading || this.dirty) { this.echoDirty = false; this.drawTrails(now); }
+    if (this.trailDirty || [...this.local.values()].some((s) => !s.live)) { this.trailDirty = false; this.app.view.meshDirty = true; }
     if (!this.dirty) return;
     this.dirty = false;
+    this.imageDirty = true;
+    this.app.view.meshDirty = true;
     // The canvas is opaque and draws the boxes too (the DOM boxes under it take the input):
     // one opaque layer to composite, not a transparent one over the page.
     const cv = this.overlay, g = cv.getContext("2d", { alpha: false });
@@ -295,9 +299,25 @@ export class LayoutView {
     }
   }
 
-  /** The live strokes (the page's own, fading after the pen lifts; other sources' with a pen
-   *  cursor) on their own transparent layer, sized to them (overlay.js): redrawn every frame
-   *  while drawing, while the boxes and curves under them are not. */
+  /** The layout in the 3D view's WebGL frame (FaceView.draw): the boxes and curves (this
+   *  canvas, uploaded when it changed) and the page's own live strokes (fading after the pen
+   *  lifts). A stroke then updates one canvas per frame, the one the pose redraws anyway: on
+   *  a software rasteriser each 2D canvas updated per frame costs more than the whole frame. */
+  drawGL(R, now) {
+    if (!this.character) return;
+    const cr = R.canvas.getBoundingClientRect(), lr = this.root.getBoundingClientRect();
+    const [x, y, w, h] = [lr.left - cr.left, lr.top - cr.top, lr.width, lr.height];
+    if (this.imageDirty) { R.setImage("layout", this.overlay); this.imageDirty = false; }
+    R.image("layout", [x, y, w, h]);
+    for (const [id, s] of this.local) {
+      const age = s.live ? 0 : now - s.ended;
+      if (age > 600) { this.local.delete(id); continue; }
+      R.polyline(s.points.map((p) => [x + p[0] * w, y + (1 - p[1]) * h]), [1, 1, 1, s.live ? 0.9 : 0.9 * (1 - age / 600)], 2);
+    }
+  }
+
+  /** Other sources' live strokes (pen tablets, replays, other pages) with a pen cursor, on
+   *  their own transparent layer sized to them (overlay.js). */
   drawTrails(now) {
     const root = this.root, W = root.clientWidth, H = root.clientHeight;
     const L = (p) => [p[0] * W, (1 - p[1]) * H];
@@ -309,18 +329,6 @@ export class LayoutView {
 
   trails(g, now, L) {
     g.lineCap = g.lineJoin = "round";
-    // The page's own strokes while drawing (and fading out after the pen lifts).
-    for (const [id, s] of this.local) {
-      const age = s.live ? 0 : now - s.ended;
-      if (age > 600) { this.local.delete(id); continue; }
-      g.globalAlpha = s.live ? 0.9 : 0.9 * (1 - age / 600);
-      g.strokeStyle = "#ffffff";
-      g.lineWidth = 2;
-      g.beginPath();
-      s.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
-      g.stroke();
-      g.globalAlpha = 1;
-    }
     // Other sources (pen tablets, replays, other pages): live stroke + pen cursor.
     for (const [src, e] of this.echoes) {
       const age = e.down ? 0 : now - e.seen;

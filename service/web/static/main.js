@@ -242,8 +242,8 @@ class Studio {
     this.panels.tick(t);
     // `skip3d` (benchmark only): poses are taken in but the 3D view is not rasterised, which
     // separates the input -> server -> page path from the cost of drawing a frame.
+    this.layout.draw(t);                // first: what it changed is drawn in the 3D view's frame
     const drew = this.diag.skip3d ? this.latency.toDraw.length > 0 : this.view.draw(this.diag.continuous);
-    this.layout.draw(t);
     const now = performance.now();
     if (drew) this.latency.drawn(now, this.layout.drawing || this.view.drawing);
     this.diag.frames++;

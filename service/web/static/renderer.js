@@ -65,6 +65,25 @@ uniform vec4 uColor;
 out vec4 outColor;
 void main() { outColor = uColor; }`;
 
+// Screen-space pieces drawn in the same WebGL frame (no second canvas to update per frame):
+// a textured quad (the canvas layout's boxes and curves, uploaded when they change) and thick
+// polylines (the live stroke), in CSS pixels of the canvas.
+const FLAT_VS = `#version 300 es
+layout(location = 0) in vec2 aXY;          // CSS px, y down
+layout(location = 1) in vec2 aUV;
+uniform vec2 uSize;                         // the canvas in CSS px
+out vec2 vUV;
+void main() { vUV = aUV; gl_Position = vec4(aXY.x / uSize.x * 2.0 - 1.0, 1.0 - aXY.y / uSize.y * 2.0, 0.0, 1.0); }`;
+
+const FLAT_FS = `#version 300 es
+precision mediump float;
+in vec2 vUV;
+uniform vec4 uColor;
+uniform sampler2D uImage;
+uniform bool uTextured;
+out vec4 outColor;
+void main() { outColor = uTextured ? texture(uImage, vUV) : uColor; }`;
+
 function compile(gl, vs, fs) {
   const prog = gl.createProgram();
   for (const [type, src] of [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]]) {
@@ -148,6 +167,17 @@ export class Renderer {
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
     gl.bindVertexArray(null);
+    this.flat = compile(gl, FLAT_VS, FLAT_FS);
+    this.flatBuffer = gl.createBuffer();
+    this.flatVao = gl.createVertexArray();
+    gl.bindVertexArray(this.flatVao);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 16, 0);
+    gl.enableVertexAttribArray(1);
+    gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 16, 8);
+    gl.bindVertexArray(null);
+    this.images = new Map();                 // name -> {tex, width, height}
     this.meshes = new Map();
     this.scale = 1;          // render resolution / CSS pixels x devicePixelRatio (adaptive)
     this.lod = 0;            // mesh level of detail while things move (0: the whole mesh)
@@ -253,6 +283,74 @@ export class Renderer {
       this.canvas.height = h;
     }
     return dpr;
+  }
+
+  /** Upload a 2D canvas as the texture `name` (when what it shows changed). */
+  setImage(name, source) {
+    const gl = this.gl;
+    let im = this.images.get(name);
+    if (!im) {
+      im = { tex: gl.createTexture() };
+      this.images.set(name, im);
+      gl.bindTexture(gl.TEXTURE_2D, im.tex);
+      for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR],
+        [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
+    }
+    gl.bindTexture(gl.TEXTURE_2D, im.tex);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA, gl.RGBA, gl.UNSIGNED_BYTE, source);
+  }
+
+  /** Screen-space drawing in CSS px of the canvas: `image(name, [x, y, w, h])` and
+   *  `polyline(points, color, width)`. */
+  flatBegin() {
+    const gl = this.gl;
+    gl.viewport(0, 0, this.canvas.width, this.canvas.height);
+    gl.disable(gl.DEPTH_TEST);
+    gl.disable(gl.CULL_FACE);
+    gl.enable(gl.BLEND);
+    gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
+    gl.useProgram(this.flat.prog);
+    gl.uniform2f(this.flat.uniforms.uSize, this.canvas.clientWidth, this.canvas.clientHeight);
+    gl.bindVertexArray(this.flatVao);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
+  }
+
+  image(name, [x, y, w, h]) {
+    const gl = this.gl, im = this.images.get(name);
+    if (!im) return;
+    gl.disable(gl.BLEND);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, im.tex);
+    gl.uniform1i(this.flat.uniforms.uImage, 0);
+    gl.uniform1i(this.flat.uniforms.uTextured, 1);
+    gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([x, y, 0, 0, x + w, y, 1, 0, x, y + h, 0, 1, x + w, y + h, 1, 1]), gl.STREAM_DRAW);
+    gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
+    gl.enable(gl.BLEND);
+  }
+
+  polyline(points, color, width) {
+    if (points.length < 2) return;
+    const gl = this.gl, h = width / 2, out = new Float32Array((points.length - 1) * 24);
+    let n = 0;
+    for (let i = 1; i < points.length; i++) {              // one quad per segment
+      const [x0, y0] = points[i - 1], [x1, y1] = points[i];
+      const len = Math.hypot(x1 - x0, y1 - y0) || 1, nx = (-(y1 - y0) / len) * h, ny = ((x1 - x0) / len) * h;
+      const ex = ((x1 - x0) / len) * h * 0.5, ey = ((y1 - y0) / len) * h * 0.5;   // a little overlap at the joins
+      out.set([x0 - ex + nx, y0 - ey + ny, 0, 0, x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0,
+        x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex - nx, y1 + ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0], n);
+      n += 24;
+    }
+    gl.uniform1i(this.flat.uniforms.uTextured, 0);
+    gl.uniform4fv(this.flat.uniforms.uColor, color);
+    gl.bufferData(gl.ARRAY_BUFFER, out.subarray(0, n), gl.STREAM_DRAW);
+    gl.drawArrays(gl.TRIANGLES, 0, n / 4);
+  }
+
+  flatEnd() {
+    const gl = this.gl;
+    gl.bindVertexArray(null);
+    gl.disable(gl.BLEND);
   }
 
   clear() {

@@ -31,7 +31,18 @@ export class FaceView {
     this.posed = new Set();          // characters whose joints changed since the last frame
     this.refineAt = null;
     this.bind();
-    new ResizeObserver(() => { this.dirty = true; }).observe(canvas);
+    // The WebGL canvas spans the 3D view's pane and the canvas layout's (drawn in the same
+    // frame, FaceView.draw); the layout pane lies over it and takes the input there.
+    this.pane = canvas.parentElement;
+    const fit = () => {
+      const next = this.pane.nextElementSibling;
+      const right = next ? next.getBoundingClientRect().right : this.pane.getBoundingClientRect().right;
+      canvas.style.width = `${Math.max(1, right - this.pane.getBoundingClientRect().left)}px`;
+      this.dirty = true;
+    };
+    const ro = new ResizeObserver(fit);
+    ro.observe(this.pane);
+    if (this.pane.nextElementSibling) ro.observe(this.pane.nextElementSibling);
   }
 
   add(character) {
@@ -62,7 +73,7 @@ export class FaceView {
 
   /** The grid of viewports: as many columns as keeps each cell the largest square. */
   grid() {
-    const n = this.order.length || 1, W = this.canvas.clientWidth, H = this.canvas.clientHeight;
+    const n = this.order.length || 1, W = this.pane.clientWidth, H = this.pane.clientHeight;
     let best = { cols: 1, rows: n, size: 0 };
     for (let cols = 1; cols <= n; cols++) {
       const rows = Math.ceil(n / cols), size = Math.min(W / cols, H / rows);
@@ -191,7 +202,7 @@ export class FaceView {
       for (const c of samples) s.points.push(this.offset(c));
       app.latency.sent(samples.map((c) => c.timeStamp), s.character);
       app.conn.send(pointerMessage(e, "move", s.where, s.fields, samples));
-      this.dirty = true;
+      this.meshDirty = true;             // the stroke is drawn in the WebGL frame
     });
     const end = (phase) => (e) => {
       this.touches.delete(e.pointerId);
@@ -249,7 +260,7 @@ export class FaceView {
     drag.last = [px, py];
     for (const c of this.cameras.values()) {
       if (drag.kind === "orbit") c.orbit(dx, dy);
-      else c.pan(dx, dy, this.canvas.clientHeight);
+      else c.pan(dx, dy, this.pane.clientHeight);
     }
     this.dirty = true;
   }
@@ -336,6 +347,10 @@ export class FaceView {
       R.draw(name, vp, view, proj, cam.eye(), quads, undefined, full);
       drawn.push([ch, vp, view, proj, quads]);
     }
+    R.flatBegin();
+    this.app.layout.drawGL(R, now);
+    for (const s of this.strokes.values()) R.polyline(s.points, this.billboardMode ? [0.5, 0.87, 0.92, 1] : [1, 1, 1, 1], 2);
+    R.flatEnd();
     // The overlay (curves, dots, strokes) is a transparent canvas over the WebGL one, sized to
     // what it draws and hidden when it draws nothing: every composited frame blends it, and on
     // a software rasteriser that costs per pixel. Its lines are drawn at the full device
@@ -350,7 +365,7 @@ export class FaceView {
 
   /** Size and place the overlay canvas over `box` and draw. */
   placeOverlay(box, drawn) {
-    const g = placeOverlay(this.overlay, box, this.canvas.clientWidth, this.canvas.clientHeight);
+    const g = placeOverlay(this.overlay, box, this.pane.clientWidth, this.pane.clientHeight);
     if (g) for (const args of drawn) this.drawOverlay(g, ...args);
   }
 
@@ -408,15 +423,6 @@ export class FaceView {
         g.beginPath(); g.arc(s[0], s[1], r - 1.8, 0, 2 * Math.PI); g.fill();
       }
       g.globalAlpha = 1;
-    }
-    // The stroke being drawn.
-    for (const s of this.strokes.values()) {
-      if (s.character !== ch.name) continue;
-      g.strokeStyle = this.billboardMode ? "#80deea" : "#ffffff";
-      g.lineWidth = 2;
-      g.beginPath();
-      s.points.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
-      g.stroke();
     }
     if (this.order.length > 1 || app.leaders?.[ch.name]) {
       g.fillStyle = ch.name === app.selected ? "#fff" : "rgba(255,255,255,0.6)";
