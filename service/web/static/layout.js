@@ -1,8 +1,10 @@
 // 2D canvas mode (paper §4.2.1): the selected character's canvas layout, one labelled box per
 // canvas ([data-canvas=NAME]); drawing in a box sends canvas samples in that canvas's own
-// [0, 1]^2 (y up). One overlay <canvas> over the layout draws the canvas curves (the EP curve
-// through the state's edit points), the edit points, live strokes from every source (the
-// page's own and `sample` echoes of tablets) and pen cursors.
+// [0, 1]^2 (y up). The boxes (labels, per-region gesture hints), the canvas curves (the EP
+// curve through the state's edit points) and the edit points are drawn on a 2D canvas that is
+// uploaded into the 3D view's WebGL frame, with the page's own live strokes (`drawGL`); other
+// sources' strokes (`sample` echoes of tablets, replays, other pages) and their pen cursors on
+// a small transparent canvas over the layout.
 import { epCurve } from "./math3d.js";
 import { extentRecorder, placeOverlay } from "./overlay.js";
 import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
