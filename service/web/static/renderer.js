@@ -184,11 +184,10 @@ export class Renderer {
   }
 
   /** The quality fallback, from timings: a whole frame (`drawFrame`, waited for to completion)
-   *  at full size and mesh; if it costs more than `budgetMs`, one frame with fewer pixels in the
-   *  3D view and one with the next level of detail show which cut saves more, and that cut is
-   *  taken step by step (then the other), each timed, until a frame fits. The canvas layout and
-   *  the strokes stay at full size (the 3D view is drawn offscreen at the scale, `present3d`). A software rasteriser (SwiftShader) pays mostly per triangle; a GPU hardly at
-   *  all (no cut). Frames at rest are drawn at full quality
+   *  at full size and mesh; if it costs more than `budgetMs`, one frame with fewer pixels and
+   *  one with the next level of detail show which cut saves more, and that cut is taken step by
+   *  step (then the other) until a frame fits. A software rasteriser (SwiftShader) pays mostly
+   *  per triangle; a GPU hardly at all (no cut). Frames at rest are drawn at full quality
    *  (FaceView.draw). */
   calibrate(drawFrame, budgetMs = 8) {
     const gl = this.gl, px = new Uint8Array(4);
@@ -215,11 +214,10 @@ export class Renderer {
     const full = time(1, 0);
     let at = { scale: 0, lod: 0, ms: full };
     if (full > budgetMs) {
-      // Which cut saves more: about half the 3D view's pixels (scale 0.7), or the next
-      // level of detail (the canvas layout is drawn at full size either way).
       const fewerPixels = time(scales[2], 0);
       const fewerTriangles = levels > 1 ? time(1, 1) : Infinity;
-      for (const axis of fewerTriangles <= fewerPixels ? ["lod", "scale"] : ["scale", "lod"]) {
+      const axes = fewerTriangles <= fewerPixels ? ["lod", "scale"] : ["scale", "lod"];
+      for (const axis of axes) {
         while (at.ms > budgetMs) {
           const next = axis === "lod" ? { ...at, lod: at.lod + 1 } : { ...at, scale: at.scale + 1 };
           if (next.lod >= levels || next.scale >= scales.length) break;
@@ -275,49 +273,16 @@ export class Renderer {
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, m.jointCount * 4, 1, gl.RGBA, gl.FLOAT, matrices);
   }
 
-  /** The canvas at full size (the canvas layout and the strokes are drawn on it sharp); the
-   *  3D view (a `paneW` x `paneH` CSS px part at its left) at the render scale: into an
-   *  offscreen framebuffer, scaled up onto the canvas by `present3d` (`full`: straight on the
-   *  canvas at full size). */
-  resize(paneW, paneH, full = false) {
-    const gl = this.gl, dpr = window.devicePixelRatio || 1;
+  /** The drawing buffer at the render scale (`full`: at full size). */
+  resize(full = false) {
+    const dpr = (window.devicePixelRatio || 1) * (full ? 1 : this.scale);
     const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
     const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
     if (this.canvas.width !== w || this.canvas.height !== h) {
       this.canvas.width = w;
       this.canvas.height = h;
     }
-    const s = full ? 1 : this.scale;
-    this.pane = [paneW, paneH, dpr];
-    if (s >= 1) { this.target = { fb: null, dpr, height: h }; return dpr; }
-    const fw = Math.max(1, Math.round(paneW * dpr * s)), fh = Math.max(1, Math.round(paneH * dpr * s));
-    if (!this.fbo || this.fbo.w !== fw || this.fbo.h !== fh) {
-      const f = this.fbo || { fb: gl.createFramebuffer(), color: gl.createRenderbuffer(), depth: gl.createRenderbuffer() };
-      gl.bindRenderbuffer(gl.RENDERBUFFER, f.color);
-      gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA8, fw, fh);
-      gl.bindRenderbuffer(gl.RENDERBUFFER, f.depth);
-      gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, fw, fh);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, f.fb);
-      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.RENDERBUFFER, f.color);
-      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, f.depth);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-      Object.assign(f, { w: fw, h: fh });
-      this.fbo = f;
-    }
-    this.target = { fb: this.fbo.fb, dpr: dpr * s, height: fh };
     return dpr;
-  }
-
-  /** The 3D view drawn at the render scale onto the canvas (a no-op at full size). */
-  present3d() {
-    const gl = this.gl, t = this.target;
-    if (!t || !t.fb) return;
-    const [paneW, paneH, dpr] = this.pane, H = this.canvas.height;
-    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, t.fb);
-    gl.bindFramebuffer(gl.DRAW_FRAMEBUFFER, null);
-    gl.blitFramebuffer(0, 0, this.fbo.w, this.fbo.h, 0, H - Math.round(paneH * dpr), Math.round(paneW * dpr), H,
-      gl.COLOR_BUFFER_BIT, gl.LINEAR);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
   }
 
   /** Upload a 2D canvas as the texture `name` (when what it shows changed). */
@@ -340,7 +305,6 @@ export class Renderer {
    *  `polyline(points, color, width)`. */
   flatBegin() {
     const gl = this.gl;
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     gl.viewport(0, 0, this.canvas.width, this.canvas.height);
     gl.disable(gl.DEPTH_TEST);
     gl.disable(gl.CULL_FACE);
@@ -391,16 +355,9 @@ export class Renderer {
 
   clear() {
     const gl = this.gl;
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     gl.viewport(0, 0, this.canvas.width, this.canvas.height);
     gl.clearColor(0.13, 0.14, 0.16, 1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-    if (this.target?.fb) {
-      gl.bindFramebuffer(gl.FRAMEBUFFER, this.target.fb);
-      gl.viewport(0, 0, this.fbo.w, this.fbo.h);
-      gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    }
   }
 
   /** Draw one character into a viewport [x, y, w, h] in CSS pixels (y from the top).
@@ -408,10 +365,9 @@ export class Renderer {
    *  `full`: the whole mesh whatever the level of detail chosen (a frame at rest). */
   draw(name, viewport, view, proj, eye, quads = [], color = [0.86, 0.7, 0.6], full = false) {
     const gl = this.gl;
-    const t = this.target || { fb: null, dpr: this.canvas.width / Math.max(1, this.canvas.clientWidth), height: this.canvas.height };
-    gl.bindFramebuffer(gl.FRAMEBUFFER, t.fb);
-    const dpr = t.dpr, [x, y, w, h] = viewport;
-    gl.viewport(Math.round(x * dpr), Math.round(t.height - (y + h) * dpr), Math.round(w * dpr), Math.round(h * dpr));
+    const dpr = this.canvas.width / Math.max(1, this.canvas.clientWidth);
+    const [x, y, w, h] = viewport;
+    gl.viewport(Math.round(x * dpr), Math.round(this.canvas.height - (y + h) * dpr), Math.round(w * dpr), Math.round(h * dpr));
     gl.enable(gl.DEPTH_TEST);
     gl.depthMask(true);
     gl.disable(gl.BLEND);

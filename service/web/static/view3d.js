@@ -329,7 +329,7 @@ export class FaceView {
       if (ch && R.meshes.has(name)) R.setJoints(name, ch.skinMatrices());
     }
     this.posed.clear();
-    R.resize(this.pane.clientWidth, this.pane.clientHeight, full);
+    R.resize(full);
     R.clear();
     const drawn = [];
     for (const name of this.order) {
@@ -347,7 +347,6 @@ export class FaceView {
       R.draw(name, vp, view, proj, cam.eye(), quads, undefined, full);
       drawn.push([ch, vp, view, proj, quads]);
     }
-    R.present3d();
     R.flatBegin();
     this.app.layout.drawGL(R, now);
     for (const s of this.strokes.values()) R.polyline(s.points, this.billboardMode ? [0.5, 0.87, 0.92, 1] : [1, 1, 1, 1], 2);
