@@ -247,7 +247,10 @@ def main(argv=None) -> int:
         return 2
     work = Path(tempfile.mkdtemp(prefix="sketchx-bench-studio-"))
     load0 = os.getloadavg()[0]
-    measured = asyncio.run(measure(chromium, heads(find_shared(args.shared), work, args.heads.split(",")), args))
+    try:
+        measured = asyncio.run(measure(chromium, heads(find_shared(args.shared), work, args.heads.split(",")), args))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
 
     print(f"browser: {os.path.basename(chromium)} ({measured[0][1]['renderer'] if measured else '?'}); "
           f"viewport {VIEWPORT['width']}x{VIEWPORT['height']}; 3 strokes of {args.seconds:g} s per surface at "
