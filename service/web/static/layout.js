@@ -1,13 +1,42 @@
 // 2D canvas mode (paper §4.2.1): the selected character's canvas layout, one labelled box per
 // canvas ([data-canvas=NAME]); drawing in a box sends canvas samples in that canvas's own
-// [0, 1]^2 (y up). One overlay <canvas> over the layout draws the canvas curves (the EP curve
-// through the state's edit points), the edit points, live strokes from every source (the
-// page's own and `sample` echoes of tablets) and pen cursors.
+// [0, 1]^2 (y up). The boxes (labels, per-region gesture hints), the canvas curves (the EP
+// curve through the state's edit points) and the edit points are drawn on a 2D canvas that is
+// uploaded into the 3D view's WebGL frame, with the page's own live strokes (`drawGL`); other
+// sources' strokes (`sample` echoes of tablets, replays, other pages) and their pen cursors on
+// a small transparent canvas over the layout.
 import { epCurve } from "./math3d.js";
-import { capture, isPrimaryDraw, pickRadius, pointerMessage } from "./pointer.js";
+import { extentRecorder, placeOverlay } from "./overlay.js";
+import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 
 const REGION_COLORS = ["#ffb74d", "#4fc3f7", "#aed581", "#f06292", "#ba68c8", "#4db6ac",
   "#fff176", "#ff8a65", "#90caf9", "#e57373", "#81c784", "#ce93d8"];
+
+/** The gesture that works in each region, by its name (the README's and docs/studio.md's):
+ *  shown in its box and under the region menu. */
+const HINTS = [
+  [/brow/, "arch ⌒ = brow up · low line = brow down"],
+  [/lid/, "stroke low (downward) = close · high = wide"],
+  [/mouth_corners|corner/, "U = smile · ∩ = frown"],
+  [/jaw/, "low stroke = open the mouth"],
+  [/lip_upper/, "high = lip up (sneer) · low = down"],
+  [/lip_lower/, "low = lip down · high = up"],
+  [/lip/, "high = up · low = down"],
+  [/cheek/, "high = cheek up (smile) · low = down"],
+  [/nose/, "up = sneer · sideways = twist"],
+];
+
+/** The hint for a region: the gesture that poses it. */
+export function regionHint(region) {
+  for (const [re, text] of HINTS) if (re.test(region)) return text;
+  return "draw left to right: the box's top is up, its bottom down";
+}
+
+/** `hex` (#rrggbb) mixed with `base` by `f` (0: base, 1: hex), as rgb(). */
+function mix(hex, base, f) {
+  const c = (h, i) => parseInt(h.slice(i, i + 2), 16);
+  return `rgb(${[1, 3, 5].map((i) => Math.round(c(base, i) + (c(hex, i) - c(base, i)) * f)).join(",")})`;
+}
 
 export function regionColor(character, region) {
   const names = Object.keys(character.regions);
@@ -21,10 +50,15 @@ export class LayoutView {
     this.character = null;
     this.boxes = new Map();         // canvas name -> element
     this.local = new Map();         // pointerId -> {canvas, points: [[lx, ly]], live}
-    this.drags = new Map();         // pointerId -> {region, index, canvas}
+    this.presses = new Map();       // pointerId -> {press: Press, region, index, group} (on an edit point)
     this.echoes = new Map();        // source -> {points, down, last, pressure, until}
-    this.overlay = document.createElement("canvas");
+    this.overlay = document.createElement("canvas");   // opaque: boxes, labels, hints, curves
     this.overlay.className = "layout-overlay";
+    this.trail = document.createElement("canvas");     // transparent, sized to the live strokes
+    this.trail.className = "layout-trail";
+    this.trailDirty = false;   // the page's own live strokes changed (drawn in the WebGL frame)
+    this.echoDirty = false;    // other sources' strokes changed (the trail layer)
+    this.imageDirty = true;    // the boxes and curves changed (upload them)
     this.dirty = true;
     root.addEventListener("contextmenu", (e) => e.preventDefault());   // no long-press menu on touch
     new ResizeObserver(() => this.fit()).observe(root.parentElement);
@@ -50,25 +84,30 @@ export class LayoutView {
       label.className = "canvas-label";
       label.textContent = c.name === c.region ? c.name : `${c.name} → ${c.region}`;
       box.append(label);
-      box.title = `canvas ${c.name} (region ${c.region}): draw a stroke; drag a dot to edit`;
+      box.title = `${c.name === c.region ? c.region : `${c.name} → ${c.region}`}: ${regionHint(c.region)} · rest on a dot, then drag, to edit it`;
+      box.dataset.hint = regionHint(c.region);
       this.bind(box, c);
       this.root.append(box);
       this.boxes.set(c.name, box);
     }
-    this.root.append(this.overlay);
+    this.root.append(this.overlay, this.trail);
     this.fit();
   }
 
   fit() {
     if (!this.character) return;
     const pane = this.root.parentElement;
-    const aspect = this.character.layoutAspect;
-    const w = Math.max(10, Math.min(pane.clientWidth - 8, (pane.clientHeight - 8) * aspect));
+    // The boxes use the space the pane has: the layout stretches to fill it, up to twice its
+    // own aspect either way (canvas coordinates are each box's own [0, 1]^2, so a stretched box
+    // means the same strokes, drawn bigger).
+    const aspect = this.character.layoutAspect, W = Math.max(10, pane.clientWidth - 8), H = Math.max(10, pane.clientHeight - 8);
+    const a = Math.max(aspect / 2, Math.min(aspect * 2, W / H));
+    const w = Math.min(W, H * a), h = w / a;
     this.root.style.width = `${w}px`;
-    this.root.style.height = `${w / aspect}px`;
+    this.root.style.height = `${h}px`;
     const dpr = window.devicePixelRatio || 1;
     this.overlay.width = Math.round(w * dpr);
-    this.overlay.height = Math.round((w / aspect) * dpr);
+    this.overlay.height = Math.round(h * dpr);
     this.dirty = true;
   }
 
@@ -108,53 +147,70 @@ export class LayoutView {
     const app = this.app;
     const fields = () => ({ character: this.character.name, surface: "canvas", canvas: canvas.name });
     const where = (ev) => this.canvasXY(box, ev);
+    const startStroke = (down) => {
+      const { x, y } = where(down);
+      this.local.set(down.pointerId, { canvas: canvas.name, points: [this.toLayout(canvas.name, x, y)], live: true });
+      app.latency.sent([down.timeStamp], this.character.name);
+      app.conn.send(pointerMessage(down, "down", where, fields()));
+      this.trailDirty = true;
+    };
     box.addEventListener("pointerdown", (e) => {
       if (!isPrimaryDraw(e) && e.pointerType === "mouse") return;
       capture(box, e);
       app.selectRegion(canvas.region);
       const index = this.pick(box, canvas, e);
       if (index >= 0) {
-        this.drags.set(e.pointerId, { region: canvas.region, index, canvas: canvas.name, pending: null });
-        box.classList.add("dragging");
+        // On a dot: resting on it grabs it (a drag = one undo step); moving on at once draws.
+        const press = new Press(e, () => { box.classList.add("dragging"); this.dirty = true; });
+        this.presses.set(e.pointerId, { press, region: canvas.region, index, group: app.newGroup() });
         return;
       }
-      const { x, y } = where(e);
-      this.local.set(e.pointerId, { canvas: canvas.name, points: [this.toLayout(canvas.name, x, y)], live: true });
-      app.latency.mark(e, this.character.name);
-      app.conn.send(pointerMessage(e, "down", where, fields()));
-      this.dirty = true;
+      startStroke(e);
     });
-    box.addEventListener("pointermove", (e) => {
-      const drag = this.drags.get(e.pointerId);
-      if (drag) {
-        const { x, y } = where(e);
-        app.throttledCommand(`ep:${drag.region}`, this.character.name, "move_edit_point",
-          { region: drag.region, index: drag.index, x, y });
-        return;
+    onPointerMoves(box, (e, samples) => {
+      const p = this.presses.get(e.pointerId);
+      if (p) {
+        if (!p.press.decided && !p.press.movedOn(e, samples) && !p.press.grabbed) return;
+        if (p.press.grabbed) {
+          const { x, y } = where(samples.at(-1));
+          app.liveCommand(`ep:${p.region}`, this.character.name, "move_edit_point",
+            { region: p.region, index: p.index, x, y, group: p.group });
+          return;
+        }
+        this.presses.delete(e.pointerId);
+        startStroke(p.press.down);
       }
       const s = this.local.get(e.pointerId);
-      if (!s) return;
-      const samples = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
-      for (const c of samples.length ? samples : [e]) {
+      if (!s || !s.live) return;
+      for (const c of samples) {
         const { x, y } = where(c);
         s.points.push(this.toLayout(canvas.name, x, y));
       }
-      app.latency.mark(e, this.character.name);
-      app.conn.send(pointerMessage(e, "move", where, fields()));
-      this.dirty = true;
+      app.latency.sent(samples.map((c) => c.timeStamp), this.character.name);
+      app.conn.send(pointerMessage(e, "move", where, fields(), samples));
+      this.trailDirty = true;
     });
     const end = (phase) => (e) => {
-      if (this.drags.delete(e.pointerId)) { box.classList.remove("dragging"); app.flushCommands(); return; }
+      const p = this.presses.get(e.pointerId);
+      if (p) {
+        p.press.cancel();
+        this.presses.delete(e.pointerId);
+        box.classList.remove("dragging");
+        return;
+      }
       const s = this.local.get(e.pointerId);
-      if (!s) return;
+      if (!s || !s.live) return;
       s.live = false;
       s.ended = performance.now();
       app.conn.send(pointerMessage(e, phase, where, fields()));
-      this.dirty = true;
+      this.trailDirty = true;
     };
     box.addEventListener("pointerup", end("up"));
     box.addEventListener("pointercancel", end("cancel"));
   }
+
+  /** Whether one of the page's own strokes is being drawn on the layout. */
+  get drawing() { return [...this.local.values()].some((s) => s.live); }
 
   /** A `sample` echo from any source: the live stroke and the pen cursor. */
   echo(msg) {
@@ -176,21 +232,54 @@ export class LayoutView {
     e.seen = performance.now();
     this.app.diag.echoes = (this.app.diag.echoes || 0) + 1;
     this.app.diag.lastEcho = { source: msg.source, x: p[0], y: p[1], phase: msg.phase };
-    this.dirty = true;
+    this.echoDirty = true;
   }
 
-  /** Redraw the overlay when something changed (called once per animation frame). */
+  /** Redraw what changed (called once per animation frame): the boxes and curves when a state
+   *  or the selection changed, the live strokes while drawing or fading. */
   draw(now) {
     if (!this.character) return;
-    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000)
-      || [...this.local.values()].some((s) => !s.live);
-    if (!this.dirty && !fading) return;
+    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100);
+    if (this.echoDirty || fading || this.dirty) { this.echoDirty = false; this.drawTrails(now); }
+    if (this.trailDirty || [...this.local.values()].some((s) => !s.live)) { this.trailDirty = false; this.app.view.meshDirty = true; }
+    if (!this.dirty) return;
     this.dirty = false;
-    const cv = this.overlay, g = cv.getContext("2d");
+    this.imageDirty = true;
+    this.app.view.meshDirty = true;
+    // The canvas is opaque and draws the boxes too (the DOM boxes under it take the input):
+    // one opaque layer to composite, not a transparent one over the page.
+    const cv = this.overlay, g = cv.getContext("2d", { alpha: false });
     const W = cv.width, H = cv.height, dpr = window.devicePixelRatio || 1;
     const L = (p) => [p[0] * W, (1 - p[1]) * H];
-    g.clearRect(0, 0, W, H);
-    g.lineCap = g.lineJoin = "round";
+    g.fillStyle = "#202329";
+    g.fillRect(0, 0, W, H);
+    for (const c of this.character.canvases) {
+      const [x0, y0, x1, y1] = c.box;
+      const color = regionColor(this.character, c.region);
+      const selected = c.region === this.app.selectedRegion;
+      const [bx, by, bw, bh] = [x0 * W, (1 - y1) * H, (x1 - x0) * W, (y1 - y0) * H];
+      g.fillStyle = mix(color, "#23262c", selected ? 0.18 : 0.09);
+      g.strokeStyle = selected ? color : mix(color, "#202329", 0.7);
+      g.lineWidth = 1.5 * dpr;
+      g.beginPath();
+      g.roundRect(bx + dpr, by + dpr, bw - 2 * dpr, bh - 2 * dpr, 4 * dpr);
+      g.fill();
+      g.stroke();
+      g.fillStyle = color;
+      g.globalAlpha = 0.85;
+      g.font = `${11 * dpr}px system-ui, sans-serif`;
+      g.textBaseline = "top";
+      g.fillText(c.name === c.region ? c.name : `${c.name} → ${c.region}`, bx + 5 * dpr, by + 4 * dpr, bw - 8 * dpr);
+      if (bh > 34 * dpr) {                  // the gesture that works here, when there is room
+        g.globalAlpha = selected ? 0.75 : 0.45;
+        g.fillStyle = "#c8ccd2";
+        g.font = `${10 * dpr}px system-ui, sans-serif`;
+        g.textBaseline = "bottom";
+        g.fillText(regionHint(c.region), bx + 5 * dpr, by + bh - 4 * dpr, bw - 10 * dpr);
+      }
+      g.globalAlpha = 1;
+    }
+    g.textBaseline = "alphabetic";
     // Curves and edit points of every canvas curve.
     for (const c of this.character.canvases) {
       const eps = this.editPoints(c);
@@ -210,18 +299,38 @@ export class LayoutView {
         g.beginPath(); g.arc(x, y, 3.5 * dpr, 0, 2 * Math.PI); g.fill();
       }
     }
-    // The page's own strokes while drawing (and fading out after the pen lifts).
+  }
+
+  /** The layout in the 3D view's WebGL frame (FaceView.draw): the boxes and curves (this
+   *  canvas, uploaded when it changed) and the page's own live strokes (fading after the pen
+   *  lifts). A stroke then updates one canvas per frame, the one the pose redraws anyway: on
+   *  a software rasteriser each 2D canvas updated per frame costs more than the whole frame. */
+  drawGL(R, now) {
+    if (!this.character) return;
+    const cr = R.canvas.getBoundingClientRect(), lr = this.root.getBoundingClientRect();
+    const [x, y, w, h] = [lr.left - cr.left, lr.top - cr.top, lr.width, lr.height];
+    if (this.imageDirty) { R.setImage("layout", this.overlay); this.imageDirty = false; }
+    R.image("layout", [x, y, w, h]);
     for (const [id, s] of this.local) {
       const age = s.live ? 0 : now - s.ended;
       if (age > 600) { this.local.delete(id); continue; }
-      g.globalAlpha = s.live ? 0.9 : 0.9 * (1 - age / 600);
-      g.strokeStyle = "#ffffff";
-      g.lineWidth = 2 * dpr;
-      g.beginPath();
-      s.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
-      g.stroke();
-      g.globalAlpha = 1;
+      R.polyline(s.points.map((p) => [x + p[0] * w, y + (1 - p[1]) * h]), [1, 1, 1, s.live ? 0.9 : 0.9 * (1 - age / 600)], 2);
     }
+  }
+
+  /** Other sources' live strokes (pen tablets, replays, other pages) with a pen cursor, on
+   *  their own transparent layer sized to them (overlay.js). */
+  drawTrails(now) {
+    const root = this.root, W = root.clientWidth, H = root.clientHeight;
+    const L = (p) => [p[0] * W, (1 - p[1]) * H];
+    const rec = extentRecorder();
+    this.trails(rec.g, now, L);
+    const g = placeOverlay(this.trail, rec.box, W, H);
+    if (g) this.trails(g, now, L);
+  }
+
+  trails(g, now, L) {
+    g.lineCap = g.lineJoin = "round";
     // Other sources (pen tablets, replays, other pages): live stroke + pen cursor.
     for (const [src, e] of this.echoes) {
       const age = e.down ? 0 : now - e.seen;
@@ -230,19 +339,19 @@ export class LayoutView {
       const alpha = e.down ? 1 : 1 - age / 2000;
       g.globalAlpha = 0.85 * alpha;
       g.strokeStyle = "#80deea";
-      g.lineWidth = 2.5 * dpr;
+      g.lineWidth = 2.5 ;
       g.beginPath();
       e.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
       g.stroke();
       const [x, y] = L(e.last);
       g.globalAlpha = alpha;
       g.strokeStyle = "#80deea";
-      g.lineWidth = 2 * dpr;
-      g.beginPath(); g.arc(x, y, (5 + 9 * e.pressure) * dpr, 0, 2 * Math.PI); g.stroke();
-      g.beginPath(); g.moveTo(x - 14 * dpr, y); g.lineTo(x + 14 * dpr, y); g.moveTo(x, y - 14 * dpr); g.lineTo(x, y + 14 * dpr); g.stroke();
-      g.font = `${11 * dpr}px system-ui, sans-serif`;
+      g.lineWidth = 2;
+      g.beginPath(); g.arc(x, y, (5 + 9 * e.pressure) , 0, 2 * Math.PI); g.stroke();
+      g.beginPath(); g.moveTo(x - 14 , y); g.lineTo(x + 14 , y); g.moveTo(x, y - 14 ); g.lineTo(x, y + 14 ); g.stroke();
+      g.font = `${11 }px system-ui, sans-serif`;
       g.fillStyle = "#80deea";
-      g.fillText(src, x + 12 * dpr, y - 12 * dpr);
+      g.fillText(src, x + 12 , y - 12 );
       g.globalAlpha = 1;
     }
   }

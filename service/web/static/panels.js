@@ -28,6 +28,7 @@ export class Panels {
     on("reset", () => app.command("reset"));
     on("billboard", () => this.toggleBillboard());
     for (const v of ["front", "left", "right"]) on(`view-${v}`, () => app.view.setView(v));
+    on("frame-face", () => app.view.frameAll());
     on("save-pose", () => this.savePose());
     on("mirror-region", () => app.selectedRegion && this.reply(app.command("mirror_region", { region: app.selectedRegion })));
     on("mirror-lr", () => this.mirrorSide("_l"));
@@ -40,9 +41,10 @@ export class Panels {
     $('[data-field="region"]').addEventListener("change", (e) => app.selectRegion(e.target.value));
     for (const axis of AXES) {
       const el = $(`[data-slider="${axis}"]`);
-      el.addEventListener("pointerdown", () => { this.sliding = true; });
+      // One slider move (press, slide, release; or one key press) is one gesture: one undo step.
+      el.addEventListener("pointerdown", () => { this.sliding = true; this.slideGroup = null; });
       el.addEventListener("pointerup", () => { this.sliding = false; });
-      el.addEventListener("change", () => { this.sliding = false; app.flushCommands(); });
+      el.addEventListener("change", () => { this.sliding = false; this.slideGroup = null; });
       el.addEventListener("input", () => this.slide());
     }
     const time = $('[data-field="time"]');
@@ -130,7 +132,8 @@ export class Panels {
     if (!region) return;
     const d = AXES.map((a) => parseFloat($(`[data-slider="${a}"]`).value));
     AXES.forEach((a, i) => { $(`[data-out="${a}"]`).textContent = this.length(d[i]); });
-    this.app.throttledCommand("d", this.app.selected, "set_displacement", { region, d });
+    this.slideGroup ||= this.app.newGroup();
+    this.app.liveCommand("d", this.app.selected, "set_displacement", { region, d, group: this.slideGroup });
   }
 
   toggleBillboard() {

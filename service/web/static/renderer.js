@@ -65,6 +65,25 @@ uniform vec4 uColor;
 out vec4 outColor;
 void main() { outColor = uColor; }`;
 
+// Screen-space pieces drawn in the same WebGL frame (no second canvas to update per frame):
+// a textured quad (the canvas layout's boxes and curves, uploaded when they change) and thick
+// polylines (the live stroke), in CSS pixels of the canvas.
+const FLAT_VS = `#version 300 es
+layout(location = 0) in vec2 aXY;          // CSS px, y down
+layout(location = 1) in vec2 aUV;
+uniform vec2 uSize;                         // the canvas in CSS px
+out vec2 vUV;
+void main() { vUV = aUV; gl_Position = vec4(aXY.x / uSize.x * 2.0 - 1.0, 1.0 - aXY.y / uSize.y * 2.0, 0.0, 1.0); }`;
+
+const FLAT_FS = `#version 300 es
+precision mediump float;
+in vec2 vUV;
+uniform vec4 uColor;
+uniform sampler2D uImage;
+uniform bool uTextured;
+out vec4 outColor;
+void main() { outColor = uTextured ? texture(uImage, vUV) : uColor; }`;
+
 function compile(gl, vs, fs) {
   const prog = gl.createProgram();
   for (const [type, src] of [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]]) {
@@ -85,9 +104,57 @@ function compile(gl, vs, fs) {
   return { prog, uniforms };
 }
 
+/** A coarser copy of a triangle list by vertex clustering on a grid of `cells` along the
+ *  longest side: every vertex maps to its cell's first vertex (which keeps its own normal and
+ *  skin weights), degenerate and repeated triangles go. */
+function clustered(positions, indices, cells) {
+  const n = positions.length / 3;
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  for (let i = 0; i < n; i++) for (let k = 0; k < 3; k++) {
+    const v = positions[3 * i + k];
+    if (v < lo[k]) lo[k] = v;
+    if (v > hi[k]) hi[k] = v;
+  }
+  const size = Math.max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / cells || 1;
+  const dims = [0, 1, 2].map((k) => Math.floor((hi[k] - lo[k]) / size) + 1);
+  const rep = new Map(), map = new Uint32Array(n);
+  for (let i = 0; i < n; i++) {
+    const c = [0, 1, 2].map((k) => Math.min(dims[k] - 1, Math.floor((positions[3 * i + k] - lo[k]) / size)));
+    const key = c[0] + dims[0] * (c[1] + dims[1] * c[2]);
+    if (!rep.has(key)) rep.set(key, i);
+    map[i] = rep.get(key);
+  }
+  const out = [], seen = new Set();
+  for (let t = 0; t < indices.length; t += 3) {
+    const a = map[indices[t]], b = map[indices[t + 1]], c = map[indices[t + 2]];
+    if (a === b || b === c || a === c) continue;
+    const s = [a, b, c].sort((x, y) => x - y).join(",");
+    if (seen.has(s)) continue;
+    seen.add(s);
+    out.push(a, b, c);
+  }
+  return new Uint32Array(out);
+}
+
+/** Levels of detail of a mesh: the full index list, then about 1/2, 1/4, 1/8, 1/16 of its
+ *  triangles (the grid size found by bisection). */
+export function levelsOfDetail(positions, indices) {
+  const levels = [indices], full = indices.length;
+  for (const want of [0.5, 0.25, 0.125, 0.0625]) {
+    let lo = 4, hi = 512, best = null;
+    for (let it = 0; it < 9 && hi - lo > 1; it++) {
+      const mid = Math.round((lo + hi) / 2), ix = clustered(positions, indices, mid);
+      if (ix.length > want * full) hi = mid; else { lo = mid; best = ix; }
+    }
+    if (!best || best.length < 300) break;
+    levels.push(best);
+  }
+  return levels;
+}
+
 export class Renderer {
   constructor(canvas) {
-    const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: true });
+    const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: false, alpha: false });
     if (!gl) throw new Error("this browser has no WebGL2");
     this.gl = gl;
     this.canvas = canvas;
@@ -100,24 +167,69 @@ export class Renderer {
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
     gl.bindVertexArray(null);
+    this.flat = compile(gl, FLAT_VS, FLAT_FS);
+    this.flatBuffer = gl.createBuffer();
+    this.flatVao = gl.createVertexArray();
+    gl.bindVertexArray(this.flatVao);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 16, 0);
+    gl.enableVertexAttribArray(1);
+    gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 16, 8);
+    gl.bindVertexArray(null);
+    this.images = new Map();                 // name -> {tex, width, height}
     this.meshes = new Map();
     this.scale = 1;          // render resolution / CSS pixels x devicePixelRatio (adaptive)
+    this.lod = 0;            // mesh level of detail while things move (0: the whole mesh)
   }
 
-  /** Pick the render resolution so one frame costs about `budgetMs` (software rasterisers
-   *  such as SwiftShader pay per pixel): draw a few frames at full size with `drawFrame`,
-   *  time them to completion, and scale the pixel count down (to 1/4 at most). */
-  calibrate(drawFrame, budgetMs = 10) {
-    const gl = this.gl;
-    this.scale = 1;
-    drawFrame();
-    gl.finish();
-    const t0 = performance.now();
-    for (let i = 0; i < 3; i++) drawFrame();
-    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
-    const ms = (performance.now() - t0) / 3;
-    this.scale = ms > budgetMs ? Math.max(0.5, Math.sqrt(budgetMs / ms)) : 1;
-    this.frameMs = ms;
+  /** The quality fallback, from timings: a whole frame (`drawFrame`, waited for to completion)
+   *  at full size and mesh; if it costs more than `budgetMs`, one frame with fewer pixels and
+   *  one with the next level of detail show which cut saves more, and that cut is taken step by
+   *  step (then the other) until a frame fits. A software rasteriser (SwiftShader) pays mostly
+   *  per triangle; a GPU hardly at all (no cut). Frames at rest are drawn at full quality
+   *  (FaceView.draw). */
+  calibrate(drawFrame, budgetMs = 8) {
+    const gl = this.gl, px = new Uint8Array(4);
+    const time = (scale, lod) => {
+      [this.scale, this.lod] = [scale, lod];
+      drawFrame();
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const ms = [];
+      for (let i = 0; i < 3; i++) {
+        const t0 = performance.now();
+        drawFrame();
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+        ms.push(performance.now() - t0);
+      }
+      const t = ms.sort((x, y) => x - y)[1];
+      tried.push({ scale, lod, ms: t });
+      return t;
+    };
+    const tried = [];
+    const levels = Math.max(1, ...[...this.meshes.values()].map((m) => m.lods.length));
+    const scales = [1, 0.85, 0.7, 0.6, 0.5];
+    time(1, 0);                                     // compiles the shaders, fills the caches
+    tried.length = 0;
+    const full = time(1, 0);
+    let at = { scale: 0, lod: 0, ms: full };
+    if (full > budgetMs) {
+      const fewerPixels = time(scales[2], 0);
+      const fewerTriangles = levels > 1 ? time(1, 1) : Infinity;
+      const axes = fewerTriangles <= fewerPixels ? ["lod", "scale"] : ["scale", "lod"];
+      for (const axis of axes) {
+        while (at.ms > budgetMs) {
+          const next = axis === "lod" ? { ...at, lod: at.lod + 1 } : { ...at, scale: at.scale + 1 };
+          if (next.lod >= levels || next.scale >= scales.length) break;
+          at = { ...next, ms: time(scales[next.scale], next.lod) };
+        }
+      }
+    }
+    [this.scale, this.lod] = [scales[at.scale], at.lod];
+    const fractions = [...this.meshes.values()][0]?.lods.map((l) => l.fraction) || [1];
+    this.quality = { frameMs: full, budgetMs, scale: this.scale, lod: this.lod, triangles: fractions[this.lod] ?? 1,
+      ms: at.ms, tried };
+    this.frameMs = full;
     return this.scale;
   }
 
@@ -138,16 +250,19 @@ export class Renderer {
     attrib(1, normals, 3, gl.FLOAT, false);
     attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
     attrib(3, weights4, 4, gl.FLOAT, false);
-    const ib = gl.createBuffer();
-    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
-    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, indices, gl.STATIC_DRAW);
+    const lods = levelsOfDetail(positions, indices).map((ix) => {
+      const ib = gl.createBuffer();
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
+      gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ix, gl.STATIC_DRAW);
+      return { ib, count: ix.length, fraction: ix.length / indices.length };
+    });
     gl.bindVertexArray(null);
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, tex);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { vao, count: indices.length, tex, jointCount });
+    this.meshes.set(name, { vao, lods, tex, jointCount });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -158,8 +273,9 @@ export class Renderer {
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, m.jointCount * 4, 1, gl.RGBA, gl.FLOAT, matrices);
   }
 
-  resize() {
-    const dpr = (window.devicePixelRatio || 1) * this.scale;
+  /** The drawing buffer at the render scale (`full`: at full size). */
+  resize(full = false) {
+    const dpr = (window.devicePixelRatio || 1) * (full ? 1 : this.scale);
     const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
     const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
     if (this.canvas.width !== w || this.canvas.height !== h) {
@@ -167,6 +283,74 @@ export class Renderer {
       this.canvas.height = h;
     }
     return dpr;
+  }
+
+  /** Upload a 2D canvas as the texture `name` (when what it shows changed). */
+  setImage(name, source) {
+    const gl = this.gl;
+    let im = this.images.get(name);
+    if (!im) {
+      im = { tex: gl.createTexture() };
+      this.images.set(name, im);
+      gl.bindTexture(gl.TEXTURE_2D, im.tex);
+      for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR],
+        [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
+    }
+    gl.bindTexture(gl.TEXTURE_2D, im.tex);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA, gl.RGBA, gl.UNSIGNED_BYTE, source);
+  }
+
+  /** Screen-space drawing in CSS px of the canvas: `image(name, [x, y, w, h])` and
+   *  `polyline(points, color, width)`. */
+  flatBegin() {
+    const gl = this.gl;
+    gl.viewport(0, 0, this.canvas.width, this.canvas.height);
+    gl.disable(gl.DEPTH_TEST);
+    gl.disable(gl.CULL_FACE);
+    gl.enable(gl.BLEND);
+    gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
+    gl.useProgram(this.flat.prog);
+    gl.uniform2f(this.flat.uniforms.uSize, this.canvas.clientWidth, this.canvas.clientHeight);
+    gl.bindVertexArray(this.flatVao);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
+  }
+
+  image(name, [x, y, w, h]) {
+    const gl = this.gl, im = this.images.get(name);
+    if (!im) return;
+    gl.disable(gl.BLEND);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, im.tex);
+    gl.uniform1i(this.flat.uniforms.uImage, 0);
+    gl.uniform1i(this.flat.uniforms.uTextured, 1);
+    gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([x, y, 0, 0, x + w, y, 1, 0, x, y + h, 0, 1, x + w, y + h, 1, 1]), gl.STREAM_DRAW);
+    gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
+    gl.enable(gl.BLEND);
+  }
+
+  polyline(points, color, width) {
+    if (points.length < 2) return;
+    const gl = this.gl, h = width / 2, out = new Float32Array((points.length - 1) * 24);
+    let n = 0;
+    for (let i = 1; i < points.length; i++) {              // one quad per segment
+      const [x0, y0] = points[i - 1], [x1, y1] = points[i];
+      const len = Math.hypot(x1 - x0, y1 - y0) || 1, nx = (-(y1 - y0) / len) * h, ny = ((x1 - x0) / len) * h;
+      const ex = ((x1 - x0) / len) * h * 0.5, ey = ((y1 - y0) / len) * h * 0.5;   // a little overlap at the joins
+      out.set([x0 - ex + nx, y0 - ey + ny, 0, 0, x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0,
+        x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex - nx, y1 + ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0], n);
+      n += 24;
+    }
+    gl.uniform1i(this.flat.uniforms.uTextured, 0);
+    gl.uniform4fv(this.flat.uniforms.uColor, color);
+    gl.bufferData(gl.ARRAY_BUFFER, out.subarray(0, n), gl.STREAM_DRAW);
+    gl.drawArrays(gl.TRIANGLES, 0, n / 4);
+  }
+
+  flatEnd() {
+    const gl = this.gl;
+    gl.bindVertexArray(null);
+    gl.disable(gl.BLEND);
   }
 
   clear() {
@@ -177,8 +361,9 @@ export class Renderer {
   }
 
   /** Draw one character into a viewport [x, y, w, h] in CSS pixels (y from the top).
-   *  `quads`: [{corners: [[x,y,z] x4], color: [r,g,b,a]}] drawn translucent after the mesh. */
-  draw(name, viewport, view, proj, eye, quads = [], color = [0.86, 0.7, 0.6]) {
+   *  `quads`: [{corners: [[x,y,z] x4], color: [r,g,b,a]}] drawn translucent after the mesh;
+   *  `full`: the whole mesh whatever the level of detail chosen (a frame at rest). */
+  draw(name, viewport, view, proj, eye, quads = [], color = [0.86, 0.7, 0.6], full = false) {
     const gl = this.gl;
     const dpr = this.canvas.width / Math.max(1, this.canvas.clientWidth);
     const [x, y, w, h] = viewport;
@@ -199,7 +384,9 @@ export class Renderer {
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
     gl.uniform1i(uniforms.uJoints, 0);
     gl.bindVertexArray(m.vao);
-    gl.drawElements(gl.TRIANGLES, m.count, gl.UNSIGNED_INT, 0);
+    const lod = m.lods[Math.min(full ? 0 : this.lod, m.lods.length - 1)];
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, lod.ib);
+    gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
     gl.bindVertexArray(null);
     if (!quads.length) return;
     gl.disable(gl.CULL_FACE);

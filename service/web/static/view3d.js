@@ -6,8 +6,12 @@
 import { OrbitCamera, project, unproject } from "./camera.js";
 import { add, epCurve, scale, sub } from "./math3d.js";
 import { regionColor } from "./layout.js";
-import { capture, isPrimaryDraw, pickRadius, pointerMessage } from "./pointer.js";
+import { extentRecorder, placeOverlay } from "./overlay.js";
+import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 import { Renderer } from "./renderer.js";
+
+/** After this long without a change, one frame at full quality (ms). */
+const REFINE_MS = 300;
 
 export class FaceView {
   constructor(app, canvas, overlay) {
@@ -23,14 +27,30 @@ export class FaceView {
     this.gesture = null;
     this.billboardMode = false;
     this.dirty = true;
+    this.meshDirty = false;
+    this.posed = new Set();          // characters whose joints changed since the last frame
+    this.refineAt = null;
     this.bind();
-    new ResizeObserver(() => { this.dirty = true; }).observe(canvas);
+    // The WebGL canvas spans the 3D view's pane and the canvas layout's (drawn in the same
+    // frame, FaceView.draw); the layout pane lies over it and takes the input there.
+    this.pane = canvas.parentElement;
+    const fit = () => {
+      const next = this.pane.nextElementSibling;
+      const right = next ? next.getBoundingClientRect().right : this.pane.getBoundingClientRect().right;
+      canvas.style.width = `${Math.max(1, right - this.pane.getBoundingClientRect().left)}px`;
+      this.dirty = true;
+    };
+    const ro = new ResizeObserver(fit);
+    ro.observe(this.pane);
+    if (this.pane.nextElementSibling) ro.observe(this.pane.nextElementSibling);
   }
 
   add(character) {
     this.renderer.addMesh(character.name, character.mesh);
     this.renderer.setJoints(character.name, character.skinMatrices());
-    const cam = new OrbitCamera(character.center, character.radius);
+    const cam = new OrbitCamera(character.face.center, character.face.radius);
+    cam.reach = (target, dir) => character.reach(target, dir);
+    cam.extent = 2.2 * character.radius;
     const first = this.cameras.values().next().value;
     if (first) { cam.yaw = first.yaw; cam.pitch = first.pitch; }
     this.cameras.set(character.name, cam);
@@ -45,14 +65,15 @@ export class FaceView {
     this.dirty = true;
   }
 
+  /** A new pose: drawn in the next frame (the mesh only). */
   poseChanged(character) {
-    this.renderer.setJoints(character.name, character.skinMatrices());
-    this.dirty = true;
+    this.posed.add(character.name);      // uploaded once, in the next frame (no GL work per message)
+    this.meshDirty = true;
   }
 
   /** The grid of viewports: as many columns as keeps each cell the largest square. */
   grid() {
-    const n = this.order.length || 1, W = this.canvas.clientWidth, H = this.canvas.clientHeight;
+    const n = this.order.length || 1, W = this.pane.clientWidth, H = this.pane.clientHeight;
     let best = { cols: 1, rows: n, size: 0 };
     for (let cols = 1; cols <= n; cols++) {
       const rows = Math.ceil(n / cols), size = Math.min(W / cols, H / rows);
@@ -91,11 +112,12 @@ export class FaceView {
     this.dirty = true;
   }
 
+  /** Frame every character's face, keeping the direction of view. */
   frameAll() {
     for (const name of this.order) {
       const ch = this.app.characters.get(name), cam = this.cameras.get(name);
       const [yaw, pitch] = [cam.yaw, cam.pitch];
-      cam.frame(ch.center, ch.radius);
+      cam.frame(ch.face.center, ch.face.radius);
       [cam.yaw, cam.pitch] = [yaw, pitch];
     }
     this.dirty = true;
@@ -154,41 +176,33 @@ export class FaceView {
       app.selectCharacter(name);
       const hit = this.pick(name, px, py, pickRadius(e));
       if (hit) {
+        // On a dot: resting on it grabs it (a drag = one undo step); moving on at once draws.
         app.selectRegion(hit.region);
-        this.drags.set(e.pointerId, { kind: "edit", character: name, ...hit });
+        const press = new Press(e, () => { el.style.cursor = "grabbing"; this.dirty = true; });
+        this.drags.set(e.pointerId, { kind: "edit", character: name, press, group: app.newGroup(), ...hit });
         return;
       }
-      const camera = this.cameraForm(name);
-      const fields = { character: name, camera };
-      if (this.billboardMode) {
-        const ch = app.characters.get(name);
-        const point = ch.regionCentre(app.selectedRegion);
-        const normal = scale(this.cameras.get(name).forward(), -1);
-        Object.assign(fields, { surface: "billboard", billboard: { point, normal }, region: app.selectedRegion });
-      } else {
-        fields.surface = "mesh";
-      }
-      const where = (ev) => { const [x, y] = this.offset(ev); return { px: x, py: y }; };
-      this.strokes.set(e.pointerId, { character: name, points: [[px, py]], fields, where });
-      app.latency.mark(e, name);
-      app.conn.send(pointerMessage(e, "down", where, fields));
-      this.dirty = true;
+      this.startStroke(e, name);
     });
-    el.addEventListener("pointermove", (e) => {
+    onPointerMoves(el, (e, samples) => {
       const [px, py] = this.offset(e);
       if (this.touches.has(e.pointerId)) {
         this.touches.set(e.pointerId, [px, py]);
         if (this.gesture) { this.moveGesture(); return; }
       }
       const drag = this.drags.get(e.pointerId);
-      if (drag) { this.moveDrag(drag, px, py, e); return; }
+      if (drag) {
+        if (drag.kind === "edit" && !drag.press.decided && !drag.press.movedOn(e, samples) && !drag.press.grabbed) return;
+        if (drag.kind !== "edit" || drag.press.grabbed) { this.moveDrag(drag, px, py, e); return; }
+        this.drags.delete(e.pointerId);
+        this.startStroke(drag.press.down, drag.character);
+      }
       const s = this.strokes.get(e.pointerId);
       if (!s) return;
-      const list = e.getCoalescedEvents ? e.getCoalescedEvents() : [];
-      for (const c of list.length ? list : [e]) s.points.push(this.offset(c));
-      app.latency.mark(e, s.character);
-      app.conn.send(pointerMessage(e, "move", s.where, s.fields));
-      this.dirty = true;
+      for (const c of samples) s.points.push(this.offset(c));
+      app.latency.sent(samples.map((c) => c.timeStamp), s.character);
+      app.conn.send(pointerMessage(e, "move", s.where, s.fields, samples));
+      this.meshDirty = true;             // the stroke is drawn in the WebGL frame
     });
     const end = (phase) => (e) => {
       this.touches.delete(e.pointerId);
@@ -196,7 +210,7 @@ export class FaceView {
       if (this.drags.has(e.pointerId)) {
         const d = this.drags.get(e.pointerId);
         this.drags.delete(e.pointerId);
-        if (d.kind === "edit") app.flushCommands();
+        if (d.kind === "edit") { d.press.cancel(); el.style.cursor = ""; }
         return;
       }
       const s = this.strokes.get(e.pointerId);
@@ -209,20 +223,44 @@ export class FaceView {
     el.addEventListener("pointercancel", end("cancel"));
   }
 
+  /** A stroke on the 3D view from the press `down` (a mesh or, with Billboard on, a billboard stroke). */
+  startStroke(down, name) {
+    const app = this.app;
+    const [px, py] = this.offset(down);
+    const camera = this.cameraForm(name);
+    const fields = { character: name, camera };
+    if (this.billboardMode) {
+      const ch = app.characters.get(name);
+      const point = ch.regionCentre(app.selectedRegion);
+      const normal = scale(this.cameras.get(name).forward(), -1);
+      Object.assign(fields, { surface: "billboard", billboard: { point, normal }, region: app.selectedRegion });
+    } else {
+      fields.surface = "mesh";
+    }
+    const where = (ev) => { const [x, y] = this.offset(ev); return { px: x, py: y }; };
+    this.strokes.set(down.pointerId, { character: name, points: [[px, py]], fields, where });
+    app.latency.sent([down.timeStamp], name);
+    app.conn.send(pointerMessage(down, "down", where, fields));
+    this.dirty = true;
+  }
+
+  /** Whether one of the page's own strokes is being drawn on the 3D view. */
+  get drawing() { return this.strokes.size > 0; }
+
   moveDrag(drag, px, py, e) {
     if (drag.kind === "edit") {
       // Keep the edit point at its depth: unproject the pointer at that NDC depth.
       const { vp, view, proj } = this.matrices(drag.character);
       const position = unproject(view, proj, vp, px, py, drag.depth);
-      this.app.throttledCommand(`epw:${drag.region}`, drag.character, "move_edit_point_world",
-        { region: drag.region, index: drag.index, position });
+      this.app.liveCommand(`epw:${drag.region}`, drag.character, "move_edit_point_world",
+        { region: drag.region, index: drag.index, position, group: drag.group });
       return;
     }
     const [dx, dy] = [px - drag.last[0], py - drag.last[1]];
     drag.last = [px, py];
     for (const c of this.cameras.values()) {
       if (drag.kind === "orbit") c.orbit(dx, dy);
-      else c.pan(dx, dy, this.canvas.clientHeight);
+      else c.pan(dx, dy, this.pane.clientHeight);
     }
     this.dirty = true;
   }
@@ -256,26 +294,44 @@ export class FaceView {
   calibrate() {
     const scale = this.renderer.calibrate(() => this.draw(true));
     this.dirty = true;
-    return { scale, frameMs: this.renderer.frameMs };
+    return { scale, frameMs: this.renderer.frameMs, quality: this.renderer.quality };
   }
 
-  /** Draw every character and its overlay; returns true when something was drawn. */
-  draw(force) {
-    if (!this.dirty && !force) return false;
-    this.dirty = false;
-    this.renderer.resize();
-    this.renderer.clear();
-    // The overlay's lines stay sharp at the full device resolution whatever the 3D scale.
-    const ov = this.overlay, dpr = window.devicePixelRatio || 1;
-    const ow = Math.max(1, Math.round(this.canvas.clientWidth * dpr)), oh = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
-    if (ov.width !== ow || ov.height !== oh) {
-      ov.width = ow;
-      ov.height = oh;
+  /** A copy of the 3D view as drawn now (the WebGL canvas keeps no drawing buffer between
+   *  frames: preserveDrawingBuffer is off), in a 2D canvas at the 3D view's resolution. */
+  snapshot(full = true) {
+    this.draw(true, full);
+    const c = document.createElement("canvas");
+    [c.width, c.height] = [this.canvas.width, this.canvas.height];
+    c.getContext("2d").drawImage(this.canvas, 0, 0);
+    return c;
+  }
+
+
+
+  /** Draw every character and its overlay; returns true when something was drawn. Frames
+   *  use the fallback quality (Renderer.calibrate); once nothing has changed for REFINE_MS one
+   *  frame is drawn at full quality (full size, whole mesh), and then nothing until a change. */
+  draw(force, full = false) {
+    const R = this.renderer, now = performance.now();
+    if (!this.dirty && !this.meshDirty && !force) {
+      if (this.refineAt === null || now < this.refineAt) return false;
+      full = true;
     }
-    const g = ov.getContext("2d");
-    g.setTransform(1, 0, 0, 1, 0, 0);
-    g.clearRect(0, 0, ov.width, ov.height);
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    // A new pose alone redraws the mesh, not the overlay (its curves come with states; the
+    // joint dots of the selected region catch up at the next full redraw).
+    const overlay = this.dirty || force || full || !this.overlayDrawn;
+    this.overlayDrawn = true;
+    this.dirty = this.meshDirty = false;
+    this.refineAt = full || (R.scale === 1 && R.lod === 0) ? null : now + REFINE_MS;
+    for (const name of this.posed) {
+      const ch = this.app.characters.get(name);
+      if (ch && R.meshes.has(name)) R.setJoints(name, ch.skinMatrices());
+    }
+    this.posed.clear();
+    R.resize(full);
+    R.clear();
+    const drawn = [];
     for (const name of this.order) {
       const ch = this.app.characters.get(name);
       const { cam, vp, view, proj } = this.matrices(name);
@@ -288,10 +344,29 @@ export class FaceView {
         const rgb = [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16) / 255);
         quads.push({ corners, color: [...rgb, region === this.app.selectedRegion ? 0.28 : 0.14], region });
       }
-      this.renderer.draw(name, vp, view, proj, cam.eye(), quads);
-      this.drawOverlay(g, ch, vp, view, proj, quads);
+      R.draw(name, vp, view, proj, cam.eye(), quads, undefined, full);
+      drawn.push([ch, vp, view, proj, quads]);
+    }
+    R.flatBegin();
+    this.app.layout.drawGL(R, now);
+    for (const s of this.strokes.values()) R.polyline(s.points, this.billboardMode ? [0.5, 0.87, 0.92, 1] : [1, 1, 1, 1], 2);
+    R.flatEnd();
+    // The overlay (curves, dots, strokes) is a transparent canvas over the WebGL one, sized to
+    // what it draws and hidden when it draws nothing: every composited frame blends it, and on
+    // a software rasteriser that costs per pixel. Its lines are drawn at the full device
+    // resolution whatever the 3D render scale.
+    if (overlay) {
+      const rec = extentRecorder();
+      for (const args of drawn) this.drawOverlay(rec.g, ...args);
+      this.placeOverlay(rec.box, drawn);
     }
     return true;
+  }
+
+  /** Size and place the overlay canvas over `box` and draw. */
+  placeOverlay(box, drawn) {
+    const g = placeOverlay(this.overlay, box, this.pane.clientWidth, this.pane.clientHeight);
+    if (g) for (const args of drawn) this.drawOverlay(g, ...args);
   }
 
   drawOverlay(g, ch, vp, view, proj, quads) {
@@ -348,15 +423,6 @@ export class FaceView {
         g.beginPath(); g.arc(s[0], s[1], r - 1.8, 0, 2 * Math.PI); g.fill();
       }
       g.globalAlpha = 1;
-    }
-    // The stroke being drawn.
-    for (const s of this.strokes.values()) {
-      if (s.character !== ch.name) continue;
-      g.strokeStyle = this.billboardMode ? "#80deea" : "#ffffff";
-      g.lineWidth = 2;
-      g.beginPath();
-      s.points.forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
-      g.stroke();
     }
     if (this.order.length > 1 || app.leaders?.[ch.name]) {
       g.fillStyle = ch.name === app.selected ? "#fff" : "rgba(255,255,255,0.6)";
