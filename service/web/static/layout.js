@@ -15,7 +15,7 @@ const REGION_COLORS = ["#ffb74d", "#4fc3f7", "#aed581", "#f06292", "#ba68c8", "#
 /** The gesture that works in each region, by its name (the README's and docs/studio.md's):
  *  shown in its box and under the region menu. */
 const HINTS = [
-  [/brow/, "arch ⌒ = brow up · low line = brow down"],
+  [/brow/, "high line = brow up · low = down · ⌒ lifts the middle"],
   [/lid/, "stroke low (downward) = close · high = wide"],
   [/mouth_corners|corner/, "U = smile · ∩ = frown"],
   [/jaw/, "low stroke = open the mouth"],
