@@ -148,6 +148,8 @@ class CanvasPlacement:
             self._cols = (np.array([r for r, _ in cols], dtype=np.int64),
                           np.array([b for _, b in cols], dtype=np.float64))
         self._along = caster.along(frame.view)
+        if limit is not None:      # how far the region may move along +view and -view
+            self._depth_reach = (limit.radius_along(self._view), limit.radius_along(-self._view))
         if limit is None:
             lim = (False, np.zeros((0, 3)), np.zeros(0), np.zeros(0), math.inf)
         else:
@@ -176,7 +178,7 @@ class CanvasPlacement:
             factor, exact = kernels.canvas_origins(ep, drive, self._pf, self._pi, inplane, origins)
             out = self._depths(inplane, origins, exact)
             if out is not None:
-                return out, factor
+                return self._depth_within_reach(out, factor)
         return self._general(ep[drive])
 
     def joints_of_sample(self, curve: tuple, near_start: bool, p_start: float, tol: float, samples, n: int,
@@ -197,7 +199,7 @@ class CanvasPlacement:
                 return None
             out = self._depths(inplane, origins, exact)
             if out is not None:
-                return ep, out, factor
+                return (ep, *self._depth_within_reach(out, factor))
         elif not kernels.stroke_points_2d(*curve, near_start, p_start, tol, samples, n, cum, expected, eq1, ep):
             return None
         return (ep, *self._general(ep[drive]))
@@ -225,7 +227,7 @@ class CanvasPlacement:
         if self.limit is not None:
             held, factor = self._limited(inplane)
             inplane = held or inplane
-        return self._on_mesh(inplane), factor
+        return self._depth_within_reach(self._on_mesh(inplane), factor)
 
     def _limited(self, inplane):
         """(the in-plane joints after the limit, or None when it left them as they are; its
@@ -253,6 +255,25 @@ class CanvasPlacement:
             depth = r if t != t else near + t                          # NaN: the ray missed
             out.append((x + depth * vx, y + depth * vy, z + depth * vz))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+    def _depth_within_reach(self, joints, factor: float) -> tuple:
+        """(joints, factor): ``joints`` (t, 3) at the depth rays' hits and the limit's
+        ``factor`` so far, unchanged (the same array) when they are within the region's reach
+        or there is no limit. Else: a joint whose ray went further
+        from its rest depth than the region may move along the view (a ray fallen into a hole
+        of the mesh: an eye socket, the mouth) is put at its rest depth, as where the ray
+        misses; then the joints are scaled back towards rest until they are within reach
+        (``RegionReach.limit``: continuous in the stroke). The limit first held them at their
+        rest depth; without this the depth could carry them past it."""
+        if self.limit is None or self.limit.within(joints):
+            return joints, factor
+        depth = joints @ self._view
+        change = depth - self._rest
+        far = np.where(change > 0, change > self._depth_reach[0], -change > self._depth_reach[1])
+        if far.any():
+            joints = joints + np.where(far, -change, 0.0)[:, None] * self._view
+        held, more = self.limit.limit(joints)
+        return held, factor * more
 
 
 class MeshPlacement:

@@ -66,7 +66,6 @@ ALLOWED = {
     ("core.camera", "perspective"): "the projection a client sends (the page's math3d.js perspective), the "
                                     "tests' cameras; revisit with item 3 (issue 21 is changing the page)",
     # being changed by another issue: revisit after merge
-    ("core.reach", "RegionReach.within"): "revisit after merge: issue 24 is changing the reach limits",
     ("service.bridges.vmc", "from_unity"): "revisit after merge: the bridges are being changed (issue 22)",
     ("characters.expressions", "expression_range"): "the range gauge (mm per expression at an adult's size) of "
                                                     "benchmarks/bench_deformation.py and the gesture tests",

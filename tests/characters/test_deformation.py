@@ -77,3 +77,25 @@ def test_jaw_open_parts_the_lips_of_lee_perry_smith(lee):
     assert after > 1.3 * before
     gauge = MeshGauge(ch.vertices, ch.faces)
     check(gauge, ch, pose, "jaw open")
+
+
+def test_makehuman_lids_close_over_the_eye_holes_and_the_demo_strokes_stay_within_the_targets(shared_assets):
+    """The MakeHuman face's eyes are holes: a lid stroke's depth ray falls through them to the
+    back of the socket. The canvas joints' depth is held within the region's reach too (it
+    folded 94 triangles; the demo's brow stroke, cast past the brow's end, reached p99.9 2.02)."""
+    from characters.expressions import expression_range
+    from characters.makehuman import makehuman_face
+    from sketchx.demo_session import load_demo_events
+    ch = makehuman_face(shared_assets / "makehuman")
+    gauge = MeshGauge(ch.vertices, ch.faces)
+    session = PosingSession(ch)
+    pose = pose_expression(session, EXPRESSIONS["lids closed"])
+    check(gauge, ch, pose, "lids closed")
+    assert expression_range(ch, pose)["lids down"] > 5.0          # the lids still come down
+    session.reset()
+    for d in load_demo_events():
+        if d["kind"] == "sample" and d["surface"] != "canvas":
+            continue
+        pose = session.apply(event_from_dict(dict(d, character=ch.name)))
+        if pose is not None:
+            check(gauge, ch, pose, d["t"])
