@@ -2,7 +2,7 @@
 
 ``build_default_character()`` assembles it from four small modules, one concern each:
 
-- :mod:`.mesh` -- the closed head mesh (icosphere + analytic radial relief),
+- :mod:`.mesh` -- the head mesh (icosphere + analytic radial relief, a lip seam),
 - :mod:`.rig` -- 29 joints: ``head`` at the centre, 28 ray-cast onto the features,
 - :mod:`.weights` -- smooth compact skin weights, rows summing to exactly 1,
 - :mod:`.setup` -- 11 regions with their displacement d and the canvas layout.
@@ -23,7 +23,7 @@ from .weights import skin_weights
 
 NAME = "default"
 #: Bump when the generator changes on purpose (the pinned fingerprint in the tests changes too).
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 
 
 def build_default_character() -> Character:
@@ -32,7 +32,7 @@ def build_default_character() -> Character:
     Returns
     -------
     Character
-        10,242 vertices, 20,480 triangles, 29 joints, 11 regions, 12 canvases.
+        10,272 vertices, 20,480 triangles, 29 joints, 11 regions, 12 canvases.
     """
     vertices, faces = build_head_mesh()
     positions = joint_positions(vertices, faces)

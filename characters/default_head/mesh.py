@@ -13,8 +13,16 @@ How it is made (deterministic: plain IEEE arithmetic, quantised at the end):
    muzzle, lips with a mouth line, chin, ears. ``vertex = radius(u) * u``.
 
 Because each vertex only moves along its own direction and radii stay positive, the surface is a
-star-shaped image of the sphere: closed, manifold, watertight, consistently wound outwards, with
-Euler number 2 -- whatever the relief.
+star-shaped image of the sphere: closed, manifold, consistently wound outwards, with Euler
+number 2 -- whatever the relief.
+
+4. :func:`cut_mouth` -- the **lip seam**: the mesh is cut along the mouth line between the
+   corners (``MOUTH_SLIT`` of the mouth's half width each side), an edge path found on the
+   mesh (:func:`mouth_path`). Each of the path's interior vertices is copied (the copies come
+   after the sphere's vertices, in path order) and the faces below the path take the copies,
+   so the lips are one surface apart: the jaw opens the mouth instead of stretching a band of
+   skin across it. The finished mesh is manifold with one boundary loop (the slit; Euler
+   number 1), outward-wound.
 
 Units are metres; Y up; the face looks along +Z; ``_l`` features are at +X (the character's
 left). The head is about 0.16 m wide and 0.24 m tall, centred on the origin.
@@ -25,7 +33,7 @@ import numpy as np
 
 from ..errors import RigError
 
-#: Icosahedron subdivisions: 20 * 4**5 = 20,480 triangles, 10,242 vertices.
+#: Icosahedron subdivisions: 20 * 4**5 = 20,480 triangles, 10,242 vertices (and the lip seam's copies).
 SUBDIVISIONS = 5
 #: Strength of the slide of directions towards +Z (0 = uniform sphere; must be < 1).
 FRONT_WARP = 0.72
@@ -242,6 +250,105 @@ def head_radius(u: np.ndarray) -> np.ndarray:
     return r
 
 
+#: The lip seam runs along the mouth line to this fraction of the mouth's half width each side.
+MOUTH_SLIT = 0.97
+#: Vertices of the sphere (10 * 4**SUBDIVISIONS + 2); the lip seam's copies come after them.
+SPHERE_VERTICES = 10 * 4 ** SUBDIVISIONS + 2
+
+
+def _mouth_line(x):
+    return FEATURES["mouth_y"] + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
+
+
+def mouth_path(vertices: np.ndarray, faces: np.ndarray, slit: float = MOUTH_SLIT) -> np.ndarray:
+    """(n,) vertex indices of an edge path along the mouth line, corner to corner: the cheapest
+    path on the front (edge length times ``1 + (distance from the line / 0.4 mm)**2``) between
+    the front vertices nearest the line's ends at ``+-slit`` of the mouth's half width."""
+    import scipy.sparse
+    import scipy.sparse.csgraph
+
+    v = vertices
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    mid = 0.5 * (v[e[:, 0]] + v[e[:, 1]])
+    length = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    cost = length * (1.0 + ((mid[:, 1] - _mouth_line(mid[:, 0])) / 0.0004) ** 2)
+    cost[(v[e[:, 0], 2] <= 0) | (v[e[:, 1], 2] <= 0)] = 1e3       # never round the back
+    n = len(v)
+    g = scipy.sparse.coo_matrix((cost, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    g = g + g.T
+    front = np.flatnonzero(v[:, 2] > 0)
+    ends = []
+    for x in (-slit * FEATURES["mouth_half_width"], slit * FEATURES["mouth_half_width"]):
+        d = np.linalg.norm(v[front, :2] - np.array([x, _mouth_line(x)]), axis=1)
+        ends.append(int(front[np.argmin(d)]))
+    _, pred = scipy.sparse.csgraph.dijkstra(g, indices=ends[0], return_predecessors=True)
+    path = [ends[1]]
+    while path[-1] != ends[0]:
+        if pred[path[-1]] < 0:
+            raise RigError("default head: no edge path along the mouth line")
+        path.append(int(pred[path[-1]]))
+    return np.array(path[::-1], dtype=np.int64)
+
+
+def cut_mouth(vertices: np.ndarray, faces: np.ndarray, path: np.ndarray):
+    """(vertices, faces) cut along ``path`` (:func:`mouth_path`): its interior vertices copied
+    (appended in path order), the faces below the path moved onto the copies. The faces
+    around the path's interior fall into two fans joined across non-path edges; the fan
+    whose centres lie below the mouth line on average is the lower lip's."""
+    interior = path[1:-1]
+    on_path = {tuple(sorted(ab)) for ab in zip(path[:-1].tolist(), path[1:].tolist())}
+    touching = np.flatnonzero(np.isin(faces, interior).any(axis=1))
+    root = {int(t): int(t) for t in touching}
+
+    def find(x):
+        while root[x] != x:
+            root[x] = root[root[x]]
+            x = root[x]
+        return x
+
+    by_edge = {}
+    for t in touching.tolist():
+        a, b, c = faces[t].tolist()
+        for ab in ((a, b), (b, c), (c, a)):
+            ab = tuple(sorted(ab))
+            if ab not in on_path:
+                by_edge.setdefault(ab, []).append(t)
+    for ts in by_edge.values():
+        if len(ts) == 2:
+            ra, rb = find(ts[0]), find(ts[1])
+            if ra != rb:
+                root[ra] = rb
+    centres = vertices[faces[touching]].mean(axis=1)
+    below_line = centres[:, 1] - _mouth_line(centres[:, 0])
+    fans = {}
+    for t, d in zip(touching.tolist(), below_line.tolist()):
+        fans.setdefault(find(t), []).append(d)
+    if len(fans) != 2:
+        raise RigError(f"default head: the mouth path splits its faces into {len(fans)} fans, not 2")
+    lower = min(fans, key=lambda k: float(np.mean(fans[k])))
+    copy = np.full(len(vertices), -1, dtype=np.int64)
+    copy[interior] = len(vertices) + np.arange(len(interior))
+    out = faces.copy()
+    for t in touching.tolist():
+        if find(t) == lower:
+            row = out[t]
+            out[t] = np.where(copy[row] >= 0, copy[row], row)
+    return np.concatenate([vertices, vertices[interior]]), out
+
+
+def lip_sides(vertices: np.ndarray) -> np.ndarray:
+    """(V,) +1 on the upper rim of the lip seam, -1 on its lower rim (the copies), 0 elsewhere."""
+    side = np.zeros(len(vertices))
+    copies = vertices[SPHERE_VERTICES:]
+    side[SPHERE_VERTICES:] = -1.0
+    if len(copies):
+        from scipy.spatial import cKDTree
+        d, i = cKDTree(vertices[:SPHERE_VERTICES]).query(copies)
+        side[i[d == 0]] = 1.0
+    return side
+
+
 def build_head_mesh():
     """The default head mesh.
 
@@ -256,4 +363,4 @@ def build_head_mesh():
     if not np.all(r > 0):  # cannot happen with the constants above; guards edits to them
         raise RigError("default head: a radius is not positive; the surface would fold")
     vertices = np.rint(u * r[:, None] / QUANTUM) * QUANTUM
-    return vertices, faces
+    return cut_mouth(vertices, faces, mouth_path(vertices, faces))

@@ -6,11 +6,13 @@
    ``head``, and the weights in between minimise the surface's Laplacian energy -- smooth, with
    no crease where two joints' pulls meet (the benchmark in ``docs/method.md`` compares them
    with the earlier distance falloffs).
-2. **Cuts** where the face has a slit the closed mesh does not: the lips' and the jaw's weights
-   are multiplied by smooth (quintic) steps across the mouth line -- the upper lip pulls only
+2. **Cuts** across the mouth and the eyes: the mesh has a lip seam (``mesh.cut_mouth``), whose
+   upper rim pulls only with the upper lip and lower rim only with the lower lip and the jaw;
+   around it (past the corners, and the skin either side) the lips' and the jaw's weights are
+   multiplied by smooth (quintic) steps across the mouth line -- the upper lip pulls only
    above it, the lower lip and the jaw only below it, handing over within ``MOUTH_BAND`` of
-   the line, so an opening mouth stretches that band instead of tearing one row of edges; the
-   lids pull only on the upper half of the eye (below the brow) and the brows only above the lids.
+   the line; the lids pull only on the upper half of the eye (below the brow) and the brows
+   only above the lids.
 3. Per vertex the ``MAX_REGION_INFLUENCES`` strongest region weights are kept, rounded down to
    multiples of 2**-20, and the root ``head`` takes the remainder ``1 - sum``, so every row
    sums to exactly 1.0 in floating point.
@@ -21,7 +23,7 @@ import numpy as np
 import scipy.sparse
 
 from ..autoweights import CUTOFF, auto_weights
-from .mesh import FEATURES
+from .mesh import FEATURES, lip_sides
 from .rig import JOINT_NAMES
 
 #: Region influences kept per vertex (the root makes one more: 4 in all, what glTF carries).
@@ -30,9 +32,9 @@ MAX_REGION_INFLUENCES = 3
 WEIGHT_QUANTUM = 2.0 ** -20
 
 #: Half-height (metres) of the band across the mouth line where the lips' and the jaw's pulls
-#: hand over: an opening mouth stretches this band, so it is wide enough to part the lips
-#: without tearing.
-MOUTH_BAND = 0.0035
+#: hand over beside the lip seam (measured, ``benchmarks/bench_deformation.py``: 2 mm and the
+#: earlier 3.5 mm part the lips alike, 14.2 mm; 2 mm keeps the jaw-open pose's p99.9 lower).
+MOUTH_BAND = 0.002
 _MOUTH_Y = FEATURES["mouth_y"]
 _EYE_Y = FEATURES["eye"][1]
 _BROW_Y = FEATURES["brow_y"]
@@ -70,6 +72,8 @@ def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> n
     mouth_line = _MOUTH_Y + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
     band = MOUTH_BAND if mouth_band is None else mouth_band
     above_mouth = _step(mouth_line - band, mouth_line + band, y)
+    side = lip_sides(vertices)                 # the lip seam's rims: wholly upper or lower lip
+    above_mouth = np.where(side > 0, 1.0, np.where(side < 0, 0.0, above_mouth))
     if name.startswith("lip_upper"):
         return above_mouth
     if name.startswith("lip_lower") or name == "jaw":

@@ -13,7 +13,7 @@ from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "0d462adc264209072b52412ec3462ca868cf480af1135b735a3a95954f29b870"
+PINNED_FINGERPRINT = "9ccfeaf15ab9d07d05f67ed4db7553a9bde74dcf17455d26c70e221383335657"
 
 
 def fingerprint(character) -> str:
@@ -62,15 +62,26 @@ def test_name_and_load_character_returns_it(ch, default_character):
     assert fingerprint(default_character) == fingerprint(ch)
 
 
-def test_mesh_is_closed_manifold_and_outward(mesh):
-    assert mesh.is_watertight
+def test_mesh_is_manifold_outward_and_open_only_at_the_lip_seam(mesh):
+    from characters.default_head.mesh import SPHERE_VERTICES, lip_sides
     assert mesh.is_winding_consistent
-    assert mesh.euler_number == 2
+    assert mesh.euler_number == 1                     # a sphere cut along one slit
     assert mesh.volume > 0
-    # every edge is shared by exactly two faces
+    # every edge is shared by two faces, except the lip seam's: once on each rim
     edges = np.sort(mesh.edges, axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    assert np.all(counts == 2)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    assert set(counts.tolist()) == {1, 2}
+    rim = unique[counts == 1]
+    side = lip_sides(mesh.vertices)
+    ends = np.unique(rim[side[rim] == 0])
+    assert len(ends) == 2                             # the seam's rims meet at the two corners
+    assert np.all(np.isin(rim, ends) | (side[rim] != 0))
+    upper, lower = (side[rim] > 0).any(axis=1), (side[rim] < 0).any(axis=1)
+    assert not np.any(upper & lower) and upper.sum() == lower.sum() == len(rim) // 2 > 20
+    copies = mesh.vertices[SPHERE_VERTICES:]          # the rims coincide at rest, on the mouth line
+    assert len(copies) == int((side > 0).sum()) == int((side < 0).sum())
+    x = np.abs(copies[:, 0])
+    assert x.max() < 0.025 and np.all(np.abs(copies[:, 1] + 0.062) < 0.003)
     # no degenerate triangle
     assert mesh.area_faces.min() > 1e-9
 
