@@ -19,6 +19,8 @@ from .errors import RigError
 
 BACKGROUND = (0.93, 0.94, 0.96)
 SKIN = (0.86, 0.68, 0.58)
+#: The inside of the surface, where a slit shows it (an open mouth): back faces, drawn flat.
+INSIDE = (0.22, 0.07, 0.07)
 JOINT_COLOUR = (0.85, 0.12, 0.10)
 ROOT_COLOUR = (0.15, 0.35, 0.85)
 LIGHTS = (  # (direction towards the light in camera axes: right, up, towards the camera; intensity)
@@ -175,13 +177,32 @@ def _vertex_colours(v, f, basis, colours) -> np.ndarray:
 
 
 def _rasterise(image, xy, depth, f, vertex_rgb) -> None:
-    """Draw the front-facing triangles into ``image`` with a z-buffer, colours interpolated."""
+    """Draw the triangles into ``image`` with a z-buffer: front faces with their colours
+    interpolated; on a mesh with a boundary (a slit: an open mouth) the back faces too, flat
+    ``INSIDE`` (a closed mesh hides every back face behind a front one, so they are skipped)."""
     height, width = image.shape[:2]
     zbuf = np.full((height, width), np.inf)
     tri = xy[f]                                      # (F, 3, 2)
     area = ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
             - (tri[:, 1, 1] - tri[:, 0, 1]) * (tri[:, 2, 0] - tri[:, 0, 0]))
     visible = np.flatnonzero(area < 0)               # screen y points down: front faces are < 0
+    if _has_boundary(f):
+        inside = np.asarray(INSIDE, dtype=np.float64)
+        back = f[area > 0]
+        _fill(image, zbuf, tri[area > 0], area[area > 0], depth, back,
+              np.broadcast_to(inside, (len(vertex_rgb), 3)), np.arange(len(back)))
+    _fill(image, zbuf, tri, area, depth, f, vertex_rgb, visible)
+
+
+def _has_boundary(f) -> bool:
+    """Whether some edge of ``f`` belongs to one triangle only."""
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return bool(np.any(counts == 1))
+
+
+def _fill(image, zbuf, tri, area, depth, f, vertex_rgb, visible) -> None:
+    height, width = image.shape[:2]
     lo = np.floor(tri.min(axis=1)).astype(np.int64)
     hi = np.ceil(tri.max(axis=1)).astype(np.int64)
     for i in visible:

@@ -331,3 +331,20 @@ def test_every_front_canvas_lands_on_the_face_everywhere(ch):
         corners = np.array([[x, y, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
         hits = raycast_first_hit(ch.vertices, ch.faces, corners, (0.0, 0.0, -1.0))
         assert np.all(hits[:, 2] > 0.0), c.name        # on the front of the head
+
+
+def test_an_open_mouth_shows_the_inside_dark_a_closed_one_does_not(ch):
+    """The lip seam opens onto the inside of the head: ``render`` draws back faces seen through a
+    mesh's boundary flat ``INSIDE`` (a closed mesh, or the seam shut at rest, shows none)."""
+    from characters.expressions import EXPRESSIONS, pose_expression
+    from characters.render import INSIDE, render_rgb
+    from core.posing import PosingSession
+    from core.skinning import skin
+
+    def inside_pixels(vertices):
+        rgb = render_rgb(vertices, ch.faces, size=(96, 96), supersample=1).astype(np.float64) / 255.0
+        return int((np.abs(rgb - np.asarray(INSIDE)).max(axis=2) < 0.02).sum())
+
+    assert inside_pixels(ch.vertices) == 0
+    pose = pose_expression(PosingSession(ch), EXPRESSIONS["jaw open"])
+    assert inside_pixels(skin(ch, pose.positions, pose.rotations)) > 5
