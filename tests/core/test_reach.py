@@ -114,7 +114,7 @@ def test_a_hinge_turns_as_far_as_the_skinned_mesh_holds(default_character):
     lo, hi = reach.hinge_reach(ch.vertices, ch.faces, ch.weights, group, h.pivot, h.axis, h.limits)
     assert h.limits[0] <= lo <= 0 < hi <= h.limits[1]
     gauge = MeshGauge(ch.vertices, ch.faces)
-    budget = int(reach.SHARE * len(gauge.edges))
+    budget = int(reach.HINGE_SHARE * len(gauge.edges))
     from core.hinge import HingeModel
     model = HingeModel(group[0], ch.rig.rest_positions[group[0]], h.pivot, h.axis, h.limits, group[1:])
     for theta, ok in ((hi, True), (hi * 1.02 + 1e-4, hi == h.limits[1])):
