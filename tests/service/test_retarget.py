@@ -17,7 +17,7 @@ import trimesh
 
 from core import mapping
 from core.events import Billboard
-from core.posing import PosingSession, SessionOptions
+from core.posing import PosingSession, SessionOptions, region_limits
 from characters.posefile import check_pose_fits, read_pose, write_pose
 from tests.characters.test_gltf_export import gltf_validator  # noqa: F401  (fixture)
 from tests.characters.test_posefile import canvas_stroke, mesh_stroke, run
@@ -95,6 +95,11 @@ def test_default_pose_lands_in_every_region_of_the_target(default_pose_file, tar
                 lo, hi = mapping.box_extent(box, axis)
                 along = joints @ axis
                 assert np.all(along >= lo - tol) and np.all(along <= hi + tol), (name, along, lo, hi)
+            if name in session.limited:
+                # the limits scaled the stroke: after the depth cast too, so the joints may lie
+                # between rest and the hit (docs/method.md); they are within the region's reach
+                assert region_limits(target)[name].limit(joints)[1] > 1 - 1e-9, name
+                continue
             depth = trimesh.proximity.closest_point(mesh, joints)[1]
             rows = (joints - canvas.view * target.scale).tolist()
             hit = ~np.isnan(session.caster.along(canvas.view).distances(rows))
