@@ -72,7 +72,6 @@ ALLOWED = {
     ("core.camera", "perspective"): "the projection a client sends (the page's math3d.js perspective), the "
                                     "tests' cameras; revisit with item 3 (issue 21 is changing the page)",
     # being changed by another issue: revisit after merge
-    ("core.reach", "RegionReach.within"): "revisit after merge: issue 24 is changing the reach limits",
     ("service.bridges.vmc", "from_unity"): "revisit after merge: the bridges are being changed (issue 22)",
     ("characters.gltf_write", "export_positions"): "a skinned glb of joint positions without curves (build + "
                                                    "atomic write), for scripts; sketchx export adds the curves "

@@ -13,7 +13,7 @@ from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "0d462adc264209072b52412ec3462ca868cf480af1135b735a3a95954f29b870"
+PINNED_FINGERPRINT = "9ccfeaf15ab9d07d05f67ed4db7553a9bde74dcf17455d26c70e221383335657"
 
 
 def fingerprint(character) -> str:
@@ -62,15 +62,26 @@ def test_name_and_load_character_returns_it(ch, default_character):
     assert fingerprint(default_character) == fingerprint(ch)
 
 
-def test_mesh_is_closed_manifold_and_outward(mesh):
-    assert mesh.is_watertight
+def test_mesh_is_manifold_outward_and_open_only_at_the_lip_seam(mesh):
+    from characters.default_head.mesh import SPHERE_VERTICES, lip_sides
     assert mesh.is_winding_consistent
-    assert mesh.euler_number == 2
+    assert mesh.euler_number == 1                     # a sphere cut along one slit
     assert mesh.volume > 0
-    # every edge is shared by exactly two faces
+    # every edge is shared by two faces, except the lip seam's: once on each rim
     edges = np.sort(mesh.edges, axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    assert np.all(counts == 2)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    assert set(counts.tolist()) == {1, 2}
+    rim = unique[counts == 1]
+    side = lip_sides(mesh.vertices)
+    ends = np.unique(rim[side[rim] == 0])
+    assert len(ends) == 2                             # the seam's rims meet at the two corners
+    assert np.all(np.isin(rim, ends) | (side[rim] != 0))
+    upper, lower = (side[rim] > 0).any(axis=1), (side[rim] < 0).any(axis=1)
+    assert not np.any(upper & lower) and upper.sum() == lower.sum() == len(rim) // 2 > 20
+    copies = mesh.vertices[SPHERE_VERTICES:]          # the rims coincide at rest, on the mouth line
+    assert len(copies) == int((side > 0).sum()) == int((side < 0).sum())
+    x = np.abs(copies[:, 0])
+    assert x.max() < 0.025 and np.all(np.abs(copies[:, 1] + 0.062) < 0.003)
     # no degenerate triangle
     assert mesh.area_faces.min() > 1e-9
 
@@ -320,3 +331,20 @@ def test_every_front_canvas_lands_on_the_face_everywhere(ch):
         corners = np.array([[x, y, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
         hits = raycast_first_hit(ch.vertices, ch.faces, corners, (0.0, 0.0, -1.0))
         assert np.all(hits[:, 2] > 0.0), c.name        # on the front of the head
+
+
+def test_an_open_mouth_shows_the_inside_dark_a_closed_one_does_not(ch):
+    """The lip seam opens onto the inside of the head: ``render`` draws back faces seen through a
+    mesh's boundary flat ``INSIDE`` (a closed mesh, or the seam shut at rest, shows none)."""
+    from characters.expressions import EXPRESSIONS, pose_expression
+    from characters.render import INSIDE, render_rgb
+    from core.posing import PosingSession
+    from core.skinning import skin
+
+    def inside_pixels(vertices):
+        rgb = render_rgb(vertices, ch.faces, size=(96, 96), supersample=1).astype(np.float64) / 255.0
+        return int((np.abs(rgb - np.asarray(INSIDE)).max(axis=2) < 0.02).sum())
+
+    assert inside_pixels(ch.vertices) == 0
+    pose = pose_expression(PosingSession(ch), EXPRESSIONS["jaw open"])
+    assert inside_pixels(skin(ch, pose.positions, pose.rotations)) > 5
