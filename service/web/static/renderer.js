@@ -35,6 +35,9 @@ uniform vec3 uEye;
 uniform vec3 uColor;
 out vec4 outColor;
 void main() {
+  // The inside of an open mesh (the mouth of a head with a lip seam) is flat and dark, as
+  // characters/render.py's INSIDE draws it; a closed mesh is drawn with back faces culled.
+  if (!gl_FrontFacing) { outColor = vec4(0.22, 0.07, 0.07, 1.0); return; }
   // The face normal of the *deformed* surface (screen derivatives) blended with the skinned
   // vertex normal: joints only translate, so the vertex normal alone would not show a raised
   // brow; the face normal alone would show facets.
@@ -52,6 +55,20 @@ void main() {
   vec3 c = uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim;
   outColor = vec4(pow(c, vec3(1.0 / 1.15)), 1.0);
 }`;
+
+/** True when some edge of the triangles belongs to one triangle only (an open mesh). */
+function hasBoundary(indices) {
+  const count = new Map();
+  for (let t = 0; t < indices.length; t += 3) {
+    for (let k = 0; k < 3; k++) {
+      const a = indices[t + k], b = indices[t + (k + 1) % 3];
+      const key = a < b ? a * 4294967296 + b : b * 4294967296 + a;
+      count.set(key, (count.get(key) || 0) + 1);
+    }
+  }
+  for (const c of count.values()) if (c === 1) return true;
+  return false;
+}
 
 const QUAD_VS = `#version 300 es
 layout(location = 0) in vec3 aPosition;
@@ -262,7 +279,7 @@ export class Renderer {
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { vao, lods, tex, jointCount });
+    this.meshes.set(name, { vao, lods, tex, jointCount, open: hasBoundary(indices) });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -371,9 +388,9 @@ export class Renderer {
     gl.enable(gl.DEPTH_TEST);
     gl.depthMask(true);
     gl.disable(gl.BLEND);
-    gl.enable(gl.CULL_FACE);
-    gl.cullFace(gl.BACK);
     const m = this.meshes.get(name);
+    if (m.open) gl.disable(gl.CULL_FACE);      // its inside shows through the opening
+    else { gl.enable(gl.CULL_FACE); gl.cullFace(gl.BACK); }
     const { prog, uniforms } = this.mesh;
     gl.useProgram(prog);
     gl.uniformMatrix4fv(uniforms.uView, false, view);
