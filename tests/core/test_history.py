@@ -145,18 +145,18 @@ def test_a_gesture_is_one_step(session):
     drag = [_cmd("move_edit_point", t=1.0 + 0.01 * i, region="brow_l", index=1, x=0.5, y=0.5 + 0.03 * i,
                  group="g1") for i in range(10)]
     after_drag = _apply(session, drag)
-    assert session.history.can_undo == 2                          # the stroke, the whole drag
+    assert len(session.history._undo) == 2                          # the stroke, the whole drag
     slide = [_cmd("set_displacement", t=2.0 + 0.01 * i, region="brow_l", d=[0.01 * (i + 1)] * 3, group="g2")
              for i in range(5)]
     _apply(session, slide)
-    assert session.history.can_undo == 3
+    assert len(session.history._undo) == 3
     session.apply(event_from_dict(_cmd("undo", t=3.0)))
     assert np.array_equal(session.positions, after_drag)
     session.apply(event_from_dict(_cmd("undo", t=3.1)))
     assert np.array_equal(session.positions, after_stroke)
     # The same group from another source, or after an undo, is a step of its own.
     _apply(session, [dict(drag[0], t=4.0), dict(drag[1], t=4.1, source="other")])
-    assert session.history.can_undo == 3
+    assert len(session.history._undo) == 3
     assert event_from_dict(drag[0]).args["group"] == "g1"
     with pytest.raises(EventError, match="group"):
         event_from_dict(_cmd("move_edit_point", region="brow_l", index=1, x=0.5, y=0.5, group=7))
