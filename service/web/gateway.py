@@ -685,8 +685,11 @@ class Gateway:
     def _on_update(self, msg) -> None:
         try:
             if isinstance(msg, PoseFrame):
-                text = _dumps({"type": "pose", "character": msg.character, "seq": msg.seq, "t": msg.t,
-                               "positions": msg.positions.reshape(-1).tolist(), "changed": list(msg.changed)})
+                out = {"type": "pose", "character": msg.character, "seq": msg.seq, "t": msg.t,
+                       "positions": msg.positions.reshape(-1).tolist(), "changed": list(msg.changed)}
+                if msg.limited:         # the regions the reach limits held back, and by how much
+                    out["limited"] = {str(k): float(v) for k, v in msg.limited.items()}
+                text = _dumps(out)
                 self._latest[msg.character] = text
                 for page in list(self._pages.values()):
                     page.send_pose(msg.character, text)

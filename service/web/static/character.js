@@ -34,6 +34,7 @@ export class Character {
     this.rotations = null;                                   // J * 4 xyzw world-from-rest, or null
     this.playback = null;                                    // J * 3 of the timeline, or null
     this.seq = -1;
+    this.limited = {};                                        // region -> factor (pose `limited`)
     this.state = null;                                        // the latest pose state
     this.jointRegion = new Array(this.joints.length).fill(null);
     for (const [region, r] of Object.entries(this.regions)) for (const j of r.joints) this.jointRegion[j] = region;
@@ -43,6 +44,11 @@ export class Character {
     this.positions = Float32Array.from(msg.positions);
     this.rotations = msg.rotations ? Float32Array.from(msg.rotations) : null;
     this.seq = msg.seq;
+    // {region: factor} of the regions the reach limits held back (docs/protocol.md `limited`):
+    // the pose's whole set, so a region left out of a later pose is no longer held.
+    const before = JSON.stringify(this.limited || {});
+    this.limited = msg.limited && typeof msg.limited === "object" ? msg.limited : {};
+    return JSON.stringify(this.limited) !== before;
   }
 
   /** Joint j's current world position. */

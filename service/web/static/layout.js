@@ -38,6 +38,11 @@ function mix(hex, base, f) {
   return `rgb(${[1, 3, 5].map((i) => Math.round(c(base, i) + (c(hex, i) - c(base, i)) * f)).join(",")})`;
 }
 
+/** The mark of a region the reach limits held back to `factor` of its stroke. */
+export function heldText(factor) {
+  return `held at ${Math.round(100 * factor)} %`;
+}
+
 export function regionColor(character, region) {
   const names = Object.keys(character.regions);
   return REGION_COLORS[Math.max(0, names.indexOf(region)) % REGION_COLORS.length];
@@ -86,12 +91,31 @@ export class LayoutView {
       box.append(label);
       box.title = `${c.name === c.region ? c.region : `${c.name} → ${c.region}`}: ${regionHint(c.region)} · rest on a dot, then drag, to edit it`;
       box.dataset.hint = regionHint(c.region);
+      box.dataset.title = box.title;
       this.bind(box, c);
       this.root.append(box);
       this.boxes.set(c.name, box);
     }
     this.root.append(this.overlay, this.trail);
+    this.limitedChanged();
     this.fit();
+  }
+
+  /** The selected character's latest pose held some regions back (reach limits): their boxes
+   *  say so ("held at 60 %", `data-limited` = the factor), until a pose no longer holds them. */
+  limitedChanged() {
+    const limited = this.character?.limited || {};
+    for (const [name, box] of this.boxes) {
+      const f = limited[this.character.canvasOf(name)?.region];
+      if (typeof f === "number") {
+        box.dataset.limited = String(f);
+        box.title = `${heldText(f)} by its reach limits (the stroke went further than this face moves) · ${box.dataset.hint}`;
+      } else if (box.dataset.limited !== undefined) {
+        delete box.dataset.limited;
+        box.title = box.dataset.title;
+      }
+    }
+    this.dirty = true;
   }
 
   fit() {
@@ -270,12 +294,27 @@ export class LayoutView {
       g.font = `${11 * dpr}px system-ui, sans-serif`;
       g.textBaseline = "top";
       g.fillText(c.name === c.region ? c.name : `${c.name} → ${c.region}`, bx + 5 * dpr, by + 4 * dpr, bw - 8 * dpr);
-      if (bh > 34 * dpr) {                  // the gesture that works here, when there is room
+      const held = this.character.limited?.[c.region];
+      if (bh > 34 * dpr && typeof held !== "number") {   // the gesture that works here, when there is room
         g.globalAlpha = selected ? 0.75 : 0.45;
         g.fillStyle = "#c8ccd2";
         g.font = `${10 * dpr}px system-ui, sans-serif`;
         g.textBaseline = "bottom";
         g.fillText(regionHint(c.region), bx + 5 * dpr, by + bh - 4 * dpr, bw - 10 * dpr);
+      }
+      if (typeof held === "number") {       // the reach limits held this region back: its mark in place of the hint
+        g.globalAlpha = 1;
+        g.strokeStyle = "#ff8a65";
+        g.lineWidth = 2.5 * dpr;
+        g.setLineDash([6 * dpr, 4 * dpr]);
+        g.beginPath();
+        g.roundRect(bx + 2.5 * dpr, by + 2.5 * dpr, bw - 5 * dpr, bh - 5 * dpr, 4 * dpr);
+        g.stroke();
+        g.setLineDash([]);
+        g.fillStyle = "#ff8a65";
+        g.font = `600 ${11 * dpr}px system-ui, sans-serif`;
+        g.textBaseline = "bottom";
+        g.fillText(heldText(held), bx + 6 * dpr, by + bh - 5 * dpr, bw - 12 * dpr);
       }
       g.globalAlpha = 1;
     }

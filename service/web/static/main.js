@@ -147,7 +147,7 @@ class Studio {
   onPose(m) {
     const ch = this.characters.get(m.character);
     if (!ch) { this.ensure(m.character); return; }
-    ch.setPose(m);
+    if (ch.setPose(m) && ch === this.character) this.layout.limitedChanged();
     this.panels.live(ch);
     this.view.poseChanged(ch);
     this.diag.seq[m.character] = m.seq;
