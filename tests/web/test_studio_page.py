@@ -32,17 +32,19 @@ playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwri
 
 # ---------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def studio():
+def studio(tmp_path_factory):
     """A posing server with the default character (a second one, ``second``, is loaded by the
-    test that needs it, late in the module) and the gateway in front of it."""
+    test that needs it, late in the module) and the gateway in front of it; its takes go to a
+    folder of the module's own."""
     from service.client import Client, LocalServer
     from service.web.gateway import Gateway
-    with LocalServer("--character", "default", cwd=str(ROOT)) as srv:
+    takes = tmp_path_factory.mktemp("takes")
+    with LocalServer("--character", "default", "--takes", takes, cwd=str(ROOT)) as srv:
         gw = Gateway(srv.endpoints, host="127.0.0.1", port=0, static_dir=STATIC)
         url = gw.start()
         client = Client(srv.endpoints, timeout=10.0)
         try:
-            yield {"url": url, "server": srv, "client": client, "endpoints": srv.endpoints}
+            yield {"url": url, "server": srv, "client": client, "endpoints": srv.endpoints, "takes": takes}
         finally:
             client.close()
             gw.stop()
@@ -581,6 +583,73 @@ def test_a_region_held_by_its_reach_limits_says_so(page, rest, sub):
     latest_frame(sub, "default", lambda f: "jaw" in f.changed and "jaw" not in f.limited)
     wait_for(page, "() => document.querySelector('[data-canvas=jaw]').dataset.limited === undefined")
     assert "held at" not in page.locator('[data-canvas="jaw"]').get_attribute("title")
+
+
+def test_record_a_take_from_the_page_and_export_it_by_name(page, studio, rest, sub, tmp_path, capsys):
+    """The toolbar's Take control: name a take, Record (take_start), draw, Stop (take_stop):
+    the take is a recording in the server's takes folder that ``sketchx export --take NAME``
+    exports by name, with the stroke in it. A second take of the same name is refused in words."""
+    from characters.gltf_import import read_joint_tracks
+    from sketchx.cli import main
+    page.fill('[data-field="take-name"]', "studio-1")
+    page.click('[data-action="take"]')
+    wait_for(page, "() => window.sketchx.take?.running === true")
+    assert page.locator('[data-action="take"]').get_attribute("aria-pressed") == "true"
+    assert page.locator('[data-action="take"]').text_content().startswith("■ Stop")
+    assert page.locator('[data-field="take-name"]').is_disabled()
+    assert page.locator('[data-field="take-name"]').input_value() == "studio-1"
+    assert page.evaluate("() => document.querySelector('[data-take]').classList.contains('recording')")
+    box = page.locator('[data-canvas="jaw"]').bounding_box()
+    drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.25) for i in range(12)], steps_between=2)
+    latest(sub, "default")
+    shot(page, "10c-take-recording")
+    page.click('[data-action="take"]')
+    wait_for(page, "() => window.sketchx.take?.running === false")
+    path = page.evaluate("() => window.sketchx.take.path")
+    assert path == str(studio["takes"] / "studio-1.sxrec")
+    assert "take studio-1 saved" in page.locator("[data-status]").text_content()
+    assert page.locator('[data-field="take-name"]').input_value() == "studio-2"    # the next take's name
+    assert page.locator('[data-action="take"]').text_content() == "● Record"
+    out = tmp_path / "studio-1.glb"
+    assert main(["export", "--take", "studio-1", "--takes", str(studio["takes"]), "--out", str(out)]) == 0
+    capsys.readouterr()
+    tracks = read_joint_tracks(out)
+    jaw = list(tracks.joint_names).index("jaw")
+    assert np.linalg.norm(tracks.positions[-1, jaw] - tracks.positions[0, jaw]) > 1e-3
+    # The same name again: refused by the server, worded on the status line; nothing runs.
+    page.fill('[data-field="take-name"]', "studio-1")
+    page.click('[data-action="take"]')
+    wait_for(page, "() => document.querySelector('[data-status]').classList.contains('error')")
+    assert "exists already" in page.locator("[data-status]").text_content()
+    assert page.evaluate("() => window.sketchx.take.running") is False
+    page.fill('[data-field="take-name"]', "take-1")
+
+
+def test_a_server_that_keeps_no_takes_says_so_on_the_page(browser):
+    """``sketchx demo``'s server keeps no takes: Record says so in words (and how to get
+    takes), and the control stays ready to record."""
+    from characters import load_character
+    from service.web.gateway import Gateway
+    from sketchx.commands.demo import _start_server
+    server, thread = _start_server("tcp://127.0.0.1:*", load_character("default"))
+    gw = Gateway(server.bound, host="127.0.0.1", port=0, static_dir=STATIC)
+    try:
+        p = open_page(browser, gw.start())
+        try:
+            p.click('[data-action="take"]')
+            wait_for(p, "() => document.querySelector('[data-status]').classList.contains('error')")
+            text = p.locator("[data-status]").text_content()
+            assert "keeps no takes" in text and "--takes DIR" in text, text
+            assert p.locator('[data-action="take"]').get_attribute("aria-pressed") == "false"
+            assert not p.locator('[data-field="take-name"]').is_disabled()
+            assert not p.errors, p.errors
+        finally:
+            p.context.close()
+    finally:
+        gw.stop()
+        server.stop()
+        thread.join(timeout=5)
+        server.close()
 
 
 def studio_cmd(page, command, **args):

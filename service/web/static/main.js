@@ -7,6 +7,7 @@ import { Connection } from "./connection.js";
 import { LayoutView } from "./layout.js";
 import { Latency } from "./latency.js";
 import { Panels } from "./panels.js";
+import { TakeControl } from "./takes.js";
 import { FaceView } from "./view3d.js";
 import { project } from "./camera.js";
 
@@ -23,6 +24,9 @@ const HUMAN_ERRORS = [
   [/has no curve to edit/, "That region has no curve yet: draw one first."],
   [/billboard sample without a billboard/, "Pick a region first: Billboard draws on a plane through the selected region."],
   [/no keys|no key at time/, "No key there: Set key at two times, then Play."],
+  [/keeps no takes/, "This server keeps no takes: start it with --takes DIR (sketchx serve or sketchx studio)."],
+  [/take .* exists/, "A take of that name exists already: give the take another name."],
+  [/take name .*expected/, "A take name is 1-64 letters, digits, _ - or . (no spaces or slashes)."],
   [/refused this client's CURVE key|does not answer/, "The posing server does not answer: is it still running?"],
 ];
 
@@ -49,6 +53,7 @@ class Studio {
     this.view = new FaceView(this, $('[data-view="face"]'), $(".view-overlay"));
     this.layout = new LayoutView(this, $("[data-layout]"));
     this.panels = new Panels(this);
+    this.takes = new TakeControl(this);
     this.fpsFrames = [];
   }
 
