@@ -686,7 +686,8 @@ class Gateway:
         try:
             if isinstance(msg, PoseFrame):
                 out = {"type": "pose", "character": msg.character, "seq": msg.seq, "t": msg.t,
-                       "positions": msg.positions.reshape(-1).tolist(), "changed": list(msg.changed)}
+                       "positions": msg.positions.reshape(-1).tolist(), "changed": list(msg.changed),
+                       "units": msg.units}      # metres per character unit: lengths shown in mm
                 if msg.limited:         # the regions the reach limits held back, and by how much
                     out["limited"] = {str(k): float(v) for k, v in msg.limited.items()}
                 text = _dumps(out)

@@ -625,31 +625,83 @@ def test_record_a_take_from_the_page_and_export_it_by_name(page, studio, rest, s
     page.fill('[data-field="take-name"]', "take-1")
 
 
-def test_a_server_that_keeps_no_takes_says_so_on_the_page(browser):
-    """``sketchx demo``'s server keeps no takes: Record says so in words (and how to get
-    takes), and the control stays ready to record."""
+LPS_METRES_PER_UNIT = 0.23 / 8.5     # the scan is 8.5 units chin to crown; an adult's is ~23 cm
+
+
+@pytest.fixture(scope="module")
+def other_studio(browser, tmp_path_factory):
+    """A second studio: a server in this process as ``sketchx demo`` runs one (it keeps no
+    takes), posing the default head and, when ``../shared/assets`` holds it, the Lee Perry-Smith
+    head as ``character init --metres-per-unit 0.23/8.5`` rigs it (docs/setup-walkthrough.md: a
+    glTF file made at about 2.7 cm per unit); and a page on it."""
+    import threading
+
     from characters import load_character
+    from service.server import Endpoints, PosingServer
     from service.web.gateway import Gateway
-    from sketchx.commands.demo import _start_server
-    server, thread = _start_server("tcp://127.0.0.1:*", load_character("default"))
+    from sketchx.cli import main
+    from tests.conftest import SHARED
+    server = PosingServer(Endpoints.from_base("tcp://127.0.0.1:*"))
+    server.add_character("default", load_character("default"), spec="default")
+    lps = SHARED / "assets" / "lee-perry-smith" / "LeePerrySmith.glb" if SHARED else None
+    if lps is not None and lps.is_file():
+        out = tmp_path_factory.mktemp("lps")
+        assert main(["character", "init", str(lps), "--out", str(out), "--name", "lps",
+                     "--metres-per-unit", repr(LPS_METRES_PER_UNIT)]) == 0
+        manifest = out / "lps.character.json"
+        server.add_character("lps", load_character(manifest), spec=str(manifest))
+    thread = threading.Thread(target=server.run, name="other-studio-server", daemon=True)
+    thread.start()
     gw = Gateway(server.bound, host="127.0.0.1", port=0, static_dir=STATIC)
     try:
         p = open_page(browser, gw.start())
-        try:
-            p.click('[data-action="take"]')
-            wait_for(p, "() => document.querySelector('[data-status]').classList.contains('error')")
-            text = p.locator("[data-status]").text_content()
-            assert "keeps no takes" in text and "--takes DIR" in text, text
-            assert p.locator('[data-action="take"]').get_attribute("aria-pressed") == "false"
-            assert not p.locator('[data-field="take-name"]').is_disabled()
-            assert not p.errors, p.errors
-        finally:
-            p.context.close()
+        yield p
+        assert not p.errors, p.errors
+        p.context.close()
     finally:
         gw.stop()
         server.stop()
         thread.join(timeout=5)
         server.close()
+
+
+def test_lengths_read_in_true_millimetres(other_studio):
+    """The Lee Perry-Smith head at 0.23/8.5 m per unit: its d sliders read d x 27 mm per unit
+    (about 2-11 mm, the default head's range), not d x 1000 ("223.0 mm" of a giant head); the
+    default head (metres) reads d x 1000."""
+    p = other_studio
+    if "lps" not in p.evaluate("() => [...window.sketchx.studio.characters.keys()]"):
+        pytest.skip("../shared/assets/lee-perry-smith/LeePerrySmith.glb missing")
+
+    def shown(character, region):
+        p.select_option('[data-field="character"]', character)
+        p.select_option('[data-field="region"]', region)
+        wait_for(p, "([c, r]) => window.sketchx.state(c)?.regions?.[r]?.d", [character, region])
+        d = p.evaluate("([c, r]) => window.sketchx.state(c).regions[r].d", [character, region])
+        texts = [p.locator(f'[data-out="{a}"]').text_content() for a in ("d-x", "d-y", "d-z")]
+        assert all(t.endswith(" mm") for t in texts), texts
+        return np.array(d), np.array([float(t[:-3]) for t in texts])
+
+    assert p.evaluate("() => window.sketchx.studio.characters.get('lps').units") == pytest.approx(LPS_METRES_PER_UNIT)
+    for region in ("brow_l", "jaw", "mouth_corners"):
+        d, mm = shown("lps", region)
+        assert np.allclose(mm, d * LPS_METRES_PER_UNIT * 1000, atol=0.051), (region, mm, d)
+        assert 1.0 <= mm.min() and mm.max() <= 15.0, (region, mm)        # a face's range, in mm
+    d, mm = shown("default", "brow_l")
+    assert np.allclose(mm, d * 1000, atol=0.051), (mm, d)
+    p.select_option('[data-field="character"]', "default")
+
+
+def test_a_server_that_keeps_no_takes_says_so_on_the_page(other_studio):
+    """A server that keeps no takes (``sketchx demo``'s): Record says so in words (and how to
+    get takes), and the control stays ready to record."""
+    p = other_studio
+    p.click('[data-action="take"]')
+    wait_for(p, "() => document.querySelector('[data-status]').classList.contains('error')")
+    text = p.locator("[data-status]").text_content()
+    assert "keeps no takes" in text and "--takes DIR" in text, text
+    assert p.locator('[data-action="take"]').get_attribute("aria-pressed") == "false"
+    assert not p.locator('[data-field="take-name"]').is_disabled()
 
 
 def studio_cmd(page, command, **args):

@@ -34,6 +34,7 @@ export class Character {
     this.rotations = null;                                   // J * 4 xyzw world-from-rest, or null
     this.playback = null;                                    // J * 3 of the timeline, or null
     this.seq = -1;
+    this.units = 1 / (info.units_per_metre || 1);             // metres per unit (the poses' `units`)
     this.limited = {};                                        // region -> factor (pose `limited`)
     this.state = null;                                        // the latest pose state
     this.jointRegion = new Array(this.joints.length).fill(null);
@@ -44,6 +45,7 @@ export class Character {
     this.positions = Float32Array.from(msg.positions);
     this.rotations = msg.rotations ? Float32Array.from(msg.rotations) : null;
     this.seq = msg.seq;
+    if (typeof msg.units === "number" && msg.units > 0) this.units = msg.units;
     // {region: factor} of the regions the reach limits held back (docs/protocol.md `limited`):
     // the pose's whole set, so a region left out of a later pose is no longer held.
     const before = JSON.stringify(this.limited || {});
@@ -122,6 +124,9 @@ export class Character {
 
   /** Regions of the pose state ({} before the first state arrives). */
   stateRegions() { return this.state?.regions || {}; }
+
+  /** A length in character units as a person reads it: true millimetres. */
+  mm(v) { return `${(v * this.units * 1000).toFixed(1)} mm`; }
 
   canvasOf(name) { return this.canvases.find((c) => c.name === name); }
 }

@@ -122,9 +122,10 @@ export class Panels {
     });
   }
 
+  /** A length of the selected character (character units) in true millimetres. */
   length(v) {
-    const upm = this.app.character?.info.units_per_metre || 1;
-    return `${((v / upm) * 1000).toFixed(1)} mm`;
+    const ch = this.app.character;
+    return ch ? ch.mm(v) : `${(v * 1000).toFixed(1)} mm`;
   }
 
   slide() {
