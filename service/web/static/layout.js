@@ -97,6 +97,7 @@ export class LayoutView {
       this.boxes.set(c.name, box);
     }
     this.root.append(this.overlay, this.trail);
+    this.heldKey = null;
     this.limitedChanged();
     this.fit();
   }
@@ -105,6 +106,10 @@ export class LayoutView {
    *  say so ("held at 60 %", `data-limited` = the factor), until a pose no longer holds them. */
   limitedChanged() {
     const limited = this.character?.limited || {};
+    // Redraw the layout (a texture upload) only when a mark's text changes, not for every
+    // pose of a stroke held a little more or less.
+    const key = Object.entries(limited).map(([r, f]) => `${r}:${heldText(f)}`).sort().join();
+    if (key !== this.heldKey) { this.heldKey = key; this.dirty = true; }
     for (const [name, box] of this.boxes) {
       const f = limited[this.character.canvasOf(name)?.region];
       if (typeof f === "number") {
@@ -115,7 +120,6 @@ export class LayoutView {
         box.title = box.dataset.title;
       }
     }
-    this.dirty = true;
   }
 
   fit() {
