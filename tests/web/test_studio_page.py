@@ -559,24 +559,27 @@ def test_a_region_held_by_its_reach_limits_says_so(page, rest, sub):
     box = page.locator('[data-canvas="jaw"]').bounding_box()
     drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.4 - 0.9 * i / 11) for i in range(12)], steps_between=2)
     f = latest_frame(sub, "default", lambda f: "jaw" in f.limited)
-    while (g := sub.recv(timeout=0.5)) is not None:          # the stroke's last pose
-        if getattr(g, "type", None) == "pose" and g.character == "default":
-            f = g
+    while True:                                              # the stroke's last pose, on the page too
+        while (g := sub.recv(timeout=1.0)) is not None:
+            if getattr(g, "type", None) == "pose" and g.character == "default":
+                f = g
+        wait_for(page, "(s) => window.sketchx.seq.default >= s", f.seq)
+        if page.evaluate("() => window.sketchx.seq.default") == f.seq:
+            break
     factor = f.limited["jaw"]
     assert 0 < factor < 1, f.limited
-    wait_for(page, "(s) => window.sketchx.seq.default >= s", f.seq)
     shown = float(page.locator('[data-canvas="jaw"]').get_attribute("data-limited"))
     assert shown == pytest.approx(factor, rel=1e-6)
     assert f"held at {round(100 * factor)} %" in page.locator('[data-canvas="jaw"]').get_attribute("title")
     held = page.evaluate("() => [...document.querySelectorAll('[data-canvas][data-limited]')].map((b) => b.dataset.region)")
     assert held and set(held) == {"jaw"}, held           # the jaw's boxes only (jaw, jaw_side)
     # The mark is drawn on the layout (the dashed outline in the jaw box's corner).
-    marked = page.evaluate("""() => { const L = window.sketchx.studio.layout, c = L.overlay.getContext('2d');
+    # (polled: the layout is redrawn in the animation frame after the pose)
+    wait_for(page, """() => { const L = window.sketchx.studio.layout, c = L.overlay.getContext('2d');
         const b = L.character.canvasOf('jaw').box, W = L.overlay.width, H = L.overlay.height;
         const x = Math.floor(b[0] * W + 3 * (window.devicePixelRatio || 1)), y0 = Math.floor((1 - b[3]) * H), y1 = Math.floor((1 - b[1]) * H);
         let n = 0; for (let y = y0; y < y1; y++) { const [r, g, bb] = c.getImageData(x, y, 1, 1).data; if (r > 200 && g > 100 && g < 170 && bb < 130) n++; }
-        return n; }""")
-    assert marked > 5, marked
+        return n > 5; }""")
     shot(page, "10b-held-by-limits")
     # A small jaw stroke well inside the range: not held, the mark is gone.
     drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.55) for i in range(12)], steps_between=2)
