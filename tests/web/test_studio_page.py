@@ -32,17 +32,19 @@ playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwri
 
 # ---------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def studio():
+def studio(tmp_path_factory):
     """A posing server with the default character (a second one, ``second``, is loaded by the
-    test that needs it, late in the module) and the gateway in front of it."""
+    test that needs it, late in the module) and the gateway in front of it; its takes go to a
+    folder of the module's own."""
     from service.client import Client, LocalServer
     from service.web.gateway import Gateway
-    with LocalServer("--character", "default", cwd=str(ROOT)) as srv:
+    takes = tmp_path_factory.mktemp("takes")
+    with LocalServer("--character", "default", "--takes", takes, cwd=str(ROOT)) as srv:
         gw = Gateway(srv.endpoints, host="127.0.0.1", port=0, static_dir=STATIC)
         url = gw.start()
         client = Client(srv.endpoints, timeout=10.0)
         try:
-            yield {"url": url, "server": srv, "client": client, "endpoints": srv.endpoints}
+            yield {"url": url, "server": srv, "client": client, "endpoints": srv.endpoints, "takes": takes}
         finally:
             client.close()
             gw.stop()
@@ -538,6 +540,171 @@ def test_keys_play_and_export(page, rest, sub):
     assert data[:4] == b"glTF"
     for t in (0.0, 1.0):
         studio_cmd(page, "delete_key", time=t)
+
+
+def latest_frame(sub, character, until, timeout=10.0):
+    """The first pose frame of ``character`` for which ``until(frame)`` holds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        f = sub.recv(timeout=1.0)
+        if f is not None and getattr(f, "type", None) == "pose" and f.character == character and until(f):
+            return f
+    raise AssertionError(f"no pose frame of {character} met the condition within {timeout} s")
+
+
+def test_a_region_held_by_its_reach_limits_says_so(page, rest, sub):
+    """A jaw stroke drawn past the bottom of its box goes further than the jaw moves: the
+    reach limits hold it back, the pose frame says by how much (``limited``), and the jaw's
+    box shows "held at N %" until a later jaw stroke inside the range is not held."""
+    box = page.locator('[data-canvas="jaw"]').bounding_box()
+    drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.4 - 0.9 * i / 11) for i in range(12)], steps_between=2)
+    f = latest_frame(sub, "default", lambda f: "jaw" in f.limited)
+    while True:                                              # the stroke's last pose, on the page too
+        while (g := sub.recv(timeout=1.0)) is not None:
+            if getattr(g, "type", None) == "pose" and g.character == "default":
+                f = g
+        wait_for(page, "(s) => window.sketchx.seq.default >= s", f.seq)
+        if page.evaluate("() => window.sketchx.seq.default") == f.seq:
+            break
+    factor = f.limited["jaw"]
+    assert 0 < factor < 1, f.limited
+    shown = float(page.locator('[data-canvas="jaw"]').get_attribute("data-limited"))
+    assert shown == pytest.approx(factor, rel=1e-6)
+    assert f"held at {round(100 * factor)} %" in page.locator('[data-canvas="jaw"]').get_attribute("title")
+    held = page.evaluate("() => [...document.querySelectorAll('[data-canvas][data-limited]')].map((b) => b.dataset.region)")
+    assert held and set(held) == {"jaw"}, held           # the jaw's boxes only (jaw, jaw_side)
+    # The mark is drawn on the layout (the dashed outline in the jaw box's corner).
+    # (polled: the layout is redrawn in the animation frame after the pose)
+    wait_for(page, """() => { const L = window.sketchx.studio.layout, c = L.overlay.getContext('2d');
+        const b = L.character.canvasOf('jaw').box, W = L.overlay.width, H = L.overlay.height;
+        const x = Math.floor(b[0] * W + 3 * (window.devicePixelRatio || 1)), y0 = Math.floor((1 - b[3]) * H), y1 = Math.floor((1 - b[1]) * H);
+        let n = 0; for (let y = y0; y < y1; y++) { const [r, g, bb] = c.getImageData(x, y, 1, 1).data; if (r > 200 && g > 100 && g < 170 && bb < 130) n++; }
+        return n > 5; }""")
+    shot(page, "10b-held-by-limits")
+    # A small jaw stroke well inside the range: not held, the mark is gone.
+    drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.55) for i in range(12)], steps_between=2)
+    latest_frame(sub, "default", lambda f: "jaw" in f.changed and "jaw" not in f.limited)
+    wait_for(page, "() => document.querySelector('[data-canvas=jaw]').dataset.limited === undefined")
+    assert "held at" not in page.locator('[data-canvas="jaw"]').get_attribute("title")
+
+
+def test_record_a_take_from_the_page_and_export_it_by_name(page, studio, rest, sub, tmp_path, capsys):
+    """The toolbar's Take control: name a take, Record (take_start), draw, Stop (take_stop):
+    the take is a recording in the server's takes folder that ``sketchx export --take NAME``
+    exports by name, with the stroke in it. A second take of the same name is refused in words."""
+    from characters.gltf_import import read_joint_tracks
+    from sketchx.cli import main
+    page.fill('[data-field="take-name"]', "studio-1")
+    page.click('[data-action="take"]')
+    wait_for(page, "() => window.sketchx.take?.running === true")
+    assert page.locator('[data-action="take"]').get_attribute("aria-pressed") == "true"
+    assert page.locator('[data-action="take"]').text_content().startswith("■ Stop")
+    assert page.locator('[data-field="take-name"]').is_disabled()
+    assert page.locator('[data-field="take-name"]').input_value() == "studio-1"
+    assert page.evaluate("() => document.querySelector('[data-take]').classList.contains('recording')")
+    box = page.locator('[data-canvas="jaw"]').bounding_box()
+    drag(page, [box_point(box, 0.2 + 0.6 * i / 11, 0.25) for i in range(12)], steps_between=2)
+    latest(sub, "default")
+    shot(page, "10c-take-recording")
+    page.click('[data-action="take"]')
+    wait_for(page, "() => window.sketchx.take?.running === false")
+    path = page.evaluate("() => window.sketchx.take.path")
+    assert path == str(studio["takes"] / "studio-1.sxrec")
+    assert "take studio-1 saved" in page.locator("[data-status]").text_content()
+    assert page.locator('[data-field="take-name"]').input_value() == "studio-2"    # the next take's name
+    assert page.locator('[data-action="take"]').text_content() == "● Record"
+    out = tmp_path / "studio-1.glb"
+    assert main(["export", "--take", "studio-1", "--takes", str(studio["takes"]), "--out", str(out)]) == 0
+    capsys.readouterr()
+    tracks = read_joint_tracks(out)
+    jaw = list(tracks.joint_names).index("jaw")
+    assert np.linalg.norm(tracks.positions[-1, jaw] - tracks.positions[0, jaw]) > 1e-3
+    # The same name again: refused by the server, worded on the status line; nothing runs.
+    page.fill('[data-field="take-name"]', "studio-1")
+    page.click('[data-action="take"]')
+    wait_for(page, "() => document.querySelector('[data-status]').classList.contains('error')")
+    assert "exists already" in page.locator("[data-status]").text_content()
+    assert page.evaluate("() => window.sketchx.take.running") is False
+    page.fill('[data-field="take-name"]', "take-1")
+
+
+LPS_METRES_PER_UNIT = 0.23 / 8.5     # the scan is 8.5 units chin to crown; an adult's is ~23 cm
+
+
+@pytest.fixture(scope="module")
+def other_studio(browser, tmp_path_factory):
+    """A second studio: a server in this process as ``sketchx demo`` runs one (it keeps no
+    takes), posing the default head and, when ``../shared/assets`` holds it, the Lee Perry-Smith
+    head as ``character init --metres-per-unit 0.23/8.5`` rigs it (docs/setup-walkthrough.md: a
+    glTF file made at about 2.7 cm per unit); and a page on it."""
+    import threading
+
+    from characters import load_character
+    from service.server import Endpoints, PosingServer
+    from service.web.gateway import Gateway
+    from sketchx.cli import main
+    from tests.conftest import SHARED
+    server = PosingServer(Endpoints.from_base("tcp://127.0.0.1:*"))
+    server.add_character("default", load_character("default"), spec="default")
+    lps = SHARED / "assets" / "lee-perry-smith" / "LeePerrySmith.glb" if SHARED else None
+    if lps is not None and lps.is_file():
+        out = tmp_path_factory.mktemp("lps")
+        assert main(["character", "init", str(lps), "--out", str(out), "--name", "lps",
+                     "--metres-per-unit", repr(LPS_METRES_PER_UNIT)]) == 0
+        manifest = out / "lps.character.json"
+        server.add_character("lps", load_character(manifest), spec=str(manifest))
+    thread = threading.Thread(target=server.run, name="other-studio-server", daemon=True)
+    thread.start()
+    gw = Gateway(server.bound, host="127.0.0.1", port=0, static_dir=STATIC)
+    try:
+        p = open_page(browser, gw.start())
+        yield p
+        assert not p.errors, p.errors
+        p.context.close()
+    finally:
+        gw.stop()
+        server.stop()
+        thread.join(timeout=5)
+        server.close()
+
+
+def test_lengths_read_in_true_millimetres(other_studio):
+    """The Lee Perry-Smith head at 0.23/8.5 m per unit: its d sliders read d x 27 mm per unit
+    (about 2-11 mm, the default head's range), not d x 1000 ("223.0 mm" of a giant head); the
+    default head (metres) reads d x 1000."""
+    p = other_studio
+    if "lps" not in p.evaluate("() => [...window.sketchx.studio.characters.keys()]"):
+        pytest.skip("../shared/assets/lee-perry-smith/LeePerrySmith.glb missing")
+
+    def shown(character, region):
+        p.select_option('[data-field="character"]', character)
+        p.select_option('[data-field="region"]', region)
+        wait_for(p, "([c, r]) => window.sketchx.state(c)?.regions?.[r]?.d", [character, region])
+        d = p.evaluate("([c, r]) => window.sketchx.state(c).regions[r].d", [character, region])
+        texts = [p.locator(f'[data-out="{a}"]').text_content() for a in ("d-x", "d-y", "d-z")]
+        assert all(t.endswith(" mm") for t in texts), texts
+        return np.array(d), np.array([float(t[:-3]) for t in texts])
+
+    assert p.evaluate("() => window.sketchx.studio.characters.get('lps').units") == pytest.approx(LPS_METRES_PER_UNIT)
+    for region in ("brow_l", "jaw", "mouth_corners"):
+        d, mm = shown("lps", region)
+        assert np.allclose(mm, d * LPS_METRES_PER_UNIT * 1000, atol=0.051), (region, mm, d)
+        assert 1.0 <= mm.min() and mm.max() <= 15.0, (region, mm)        # a face's range, in mm
+    d, mm = shown("default", "brow_l")
+    assert np.allclose(mm, d * 1000, atol=0.051), (mm, d)
+    p.select_option('[data-field="character"]', "default")
+
+
+def test_a_server_that_keeps_no_takes_says_so_on_the_page(other_studio):
+    """A server that keeps no takes (``sketchx demo``'s): Record says so in words (and how to
+    get takes), and the control stays ready to record."""
+    p = other_studio
+    p.click('[data-action="take"]')
+    wait_for(p, "() => document.querySelector('[data-status]').classList.contains('error')")
+    text = p.locator("[data-status]").text_content()
+    assert "keeps no takes" in text and "--takes DIR" in text, text
+    assert p.locator('[data-action="take"]').get_attribute("aria-pressed") == "false"
+    assert not p.locator('[data-field="take-name"]').is_disabled()
 
 
 def studio_cmd(page, command, **args):
