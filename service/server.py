@@ -678,6 +678,7 @@ class PosingServer:
                 "request_errors": dict(self.request_errors),
                 "recent_rejections": list(self.recent), "files": self.access.describe(),
                 "curve": self.curve is not None,
+                "take": None if self.take is None else {"name": self.take[0], "started": self.take[3]},
                 "processing_us": self._processing_stats(),
                 "characters": {n: {"seq": s.seq, "joints": len(s.character.rig), "rig": s.rig,
                                    "leader": s.leader, "regions": list(s.description.regions),

@@ -628,6 +628,24 @@ def test_record_a_take_from_the_page_and_export_it_by_name(page, studio, rest, s
     page.fill('[data-field="take-name"]', "take-1")
 
 
+
+def test_a_take_running_on_the_server_shows_on_a_page_opened_later(browser, studio):
+    """A take started elsewhere (another page, a script, before a reload) is shown running on a
+    page that opens while it runs (the server's ``status`` says which), so Record does not end
+    it unawares; Stop there stops it."""
+    studio["client"].request("take_start", name="from-a-script")
+    p = open_page(browser, studio["url"])
+    try:
+        wait_for(p, "() => window.sketchx.take?.running === true")
+        assert p.locator('[data-field="take-name"]').input_value() == "from-a-script"
+        assert p.locator('[data-action="take"]').text_content().startswith("■ Stop")
+        p.click('[data-action="take"]')
+        wait_for(p, "() => window.sketchx.take?.running === false")
+        assert studio["client"].request("status")["take"] is None
+        assert not p.errors, p.errors
+    finally:
+        p.context.close()
+
 LPS_METRES_PER_UNIT = 0.23 / 8.5     # the scan is 8.5 units chin to crown; an adult's is ~23 cm
 
 

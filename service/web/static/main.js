@@ -80,6 +80,7 @@ class Studio {
     this.diag.ready = true;
     document.documentElement.dataset.ready = "true";
     this.readyStatus();
+    this.takes.resume().catch((e) => console.warn("take status:", e));
   }
 
   readyStatus() {

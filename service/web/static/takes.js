@@ -21,6 +21,20 @@ export class TakeControl {
     this.name.addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); this.start(); } });
   }
 
+  /** A take already running on the server (started by another page, or before a reload):
+   *  shown as running, so Record does not end it unawares. */
+  async resume() {
+    const r = await this.app.conn.request("status", {});
+    const t = r && r.type === "reply" ? r.take : null;
+    if (!t || this.running) return;
+    const age = Math.max(0, Date.now() / 1000 - t.started);
+    this.running = { take: t.name, path: "on the server", started: t.started, since: performance.now() - age * 1000 };
+    this.name.value = t.name;
+    this.app.diag.take = { running: true, take: t.name, path: null };
+    this.show();
+    this.timer = setInterval(() => this.show(), 500);
+  }
+
   async start() {
     if (this.busy || this.running) return;
     const name = this.name.value.trim();
