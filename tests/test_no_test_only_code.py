@@ -67,10 +67,10 @@ ALLOWED = {
     ("core.skinning", "skin_matrices"): "general LBS by world-from-rest matrices: the reference skin() is held "
                                         "to, the form the studio page's skinMatrices computes",
     ("core.skinning", "pose_matrices"): "a pose's world-from-rest matrices, the reference of skin() and the page",
-    ("core.camera", "look_at"): "the camera a client sends (the page's math3d.js lookAt), the tests' cameras; "
-                                "revisit with item 3 (issue 21 is changing the page)",
-    ("core.camera", "perspective"): "the projection a client sends (the page's math3d.js perspective), the "
-                                    "tests' cameras; revisit with item 3 (issue 21 is changing the page)",
+    ("core.camera", "look_at"): "the camera a client sends: the page's math3d.js lookAt is held to it "
+                                "(tests/web/test_page_rules.py), the tests' cameras",
+    ("core.camera", "perspective"): "the projection a client sends: the page's math3d.js perspective is held "
+                                    "to it (tests/web/test_page_rules.py), the tests' cameras",
     # being changed by another issue: revisit after merge
     ("service.bridges.vmc", "from_unity"): "revisit after merge: the bridges are being changed (issue 22)",
     ("characters.gltf_write", "export_positions"): "a skinned glb of joint positions without curves (build + "
