@@ -9,9 +9,9 @@ import threading
 
 import pytest
 
-from tests.conftest import require_tools
+from tests.web.browser_helpers import chromium
 
-playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
+pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
 CHROMIUM_ARGS = ["--no-sandbox", "--host-resolver-rules=MAP evil.example 127.0.0.1"]
 
 EVIL = """<!doctype html><html><body><script>
@@ -48,13 +48,8 @@ def studio():
 
 @pytest.fixture(scope="module")
 def browser():
-    chromium, = require_tools("chromium", why="the same-origin tests in a real browser (Debian package chromium)")
-    with playwright_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium("the same-origin tests in a real browser (Debian package chromium)", CHROMIUM_ARGS) as b:
+        yield b
 
 
 def _evil_site(studio_url: str):

@@ -27,9 +27,8 @@ import pytest
 
 from core import camera, quaternion, skinning
 from core.nurbs import EPCurve
-from tests.conftest import ROOT, require_tools
-
-playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
+from tests.conftest import ROOT
+from tests.web.browser_helpers import chromium
 
 STATIC = ROOT / "service" / "web" / "static"
 
@@ -37,21 +36,16 @@ STATIC = ROOT / "service" / "web" / "static"
 @pytest.fixture(scope="module")
 def page():
     """A blank page on the origin that serves the page's modules (no studio behind it)."""
-    chromium, = require_tools("chromium", why="the page's rules run in a real browser (Debian package chromium)")
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(STATIC))
     handler.log_message = lambda *a, **k: None
     httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=httpd.serve_forever, daemon=True)
     thread.start()
     try:
-        with playwright_api.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
-            try:
-                pg = browser.new_page()
-                pg.goto(f"http://127.0.0.1:{httpd.server_address[1]}/math3d.js")
-                yield pg
-            finally:
-                browser.close()
+        with chromium("the page's rules run in a real browser (Debian package chromium)") as browser:
+            pg = browser.new_page()
+            pg.goto(f"http://127.0.0.1:{httpd.server_address[1]}/math3d.js")
+            yield pg
     finally:
         httpd.shutdown()
         httpd.server_close()

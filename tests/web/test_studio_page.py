@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import require_tools
+from tests.web.browser_helpers import chromium
 
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = ROOT / "out" / "screenshots"
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 STATIC = ROOT / "service" / "web" / "static"
 
-playwright_api = pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
+pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
 
 
 # ---------------------------------------------------------------------------- fixtures
@@ -52,13 +52,8 @@ def studio(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser():
-    chromium, = require_tools("chromium", why="the studio page's browser tests (Debian package chromium)")
-    with playwright_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium("the studio page's browser tests (Debian package chromium)", CHROMIUM_ARGS) as b:
+        yield b
 
 
 def open_page(browser, url, **context):
