@@ -66,6 +66,7 @@ class ServerOptions:
     pub_hwm: int = 1000                     # per-subscriber queue (messages) before PUB drops
     pub_sndbuf: int = 0                     # kernel send buffer per subscriber, bytes (0: OS default)
     in_hwm: int = 100                       # inbound queue per connection (messages): then backpressure
+    reply_hwm: int = 10000                  # replies queued per command client (messages) before ROUTER drops
     batch: int = 256                        # messages per socket per loop turn
     poll_ms: int = 100                      # poll timeout: how soon a stop request is seen
     heartbeat: float = 1.0                  # seconds between heartbeats per character (0: none)
@@ -192,7 +193,7 @@ class PosingServer:
         o = self.options
         self.events = self._socket(zmq.PULL, endpoints.events, RCVHWM=o.in_hwm)
         self.commands = self._socket(zmq.ROUTER, endpoints.commands, RCVHWM=o.in_hwm,
-                                     ROUTER_MANDATORY=0)
+                                     SNDHWM=o.reply_hwm, ROUTER_MANDATORY=0)
         # XPUB: a PUB that also tells which topics are subscribed, so that frames with local
         # transforms (``trs/<character>``) are computed only while someone wants them.
         self.poses = self._socket(zmq.XPUB, endpoints.poses, SNDHWM=o.pub_hwm, MAXMSGSIZE=1024,
