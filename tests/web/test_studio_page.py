@@ -384,6 +384,9 @@ def test_errors_are_worded_for_people_and_cleared_by_the_next_success(page, rest
     text = page.locator("[data-status]").text_content()
     assert "tap" in text and "Error" not in text and "rejected" not in text, text
     assert page.evaluate("() => window.sketchx.lastError.message").startswith("StrokeError")
+    # shown whole (not cut to the toolbar's slot): every line of it fits its box
+    assert page.evaluate("() => { const e = document.querySelector('[data-status]');"
+                         " return e.scrollWidth <= e.clientWidth && e.scrollHeight <= e.clientHeight + 1; }")
     shot(page, "09-error-worded")
     drag(page, arc(box, 0.1, 0.9, 0.6, -0.3))            # a smile: a U
     latest(sub, "default")

@@ -389,7 +389,10 @@ export class Renderer {
     gl.depthMask(true);
     gl.disable(gl.BLEND);
     const m = this.meshes.get(name);
-    if (m.open) gl.disable(gl.CULL_FACE);      // its inside shows through the opening
+    const level = Math.min(full ? 0 : this.lod, m.lods.length - 1);
+    // An open mesh's inside shows through its opening, at full detail only: a reduced level
+    // has cracks, which would show the dark inside as specks.
+    if (m.open && level === 0) gl.disable(gl.CULL_FACE);
     else { gl.enable(gl.CULL_FACE); gl.cullFace(gl.BACK); }
     const { prog, uniforms } = this.mesh;
     gl.useProgram(prog);
@@ -401,7 +404,7 @@ export class Renderer {
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
     gl.uniform1i(uniforms.uJoints, 0);
     gl.bindVertexArray(m.vao);
-    const lod = m.lods[Math.min(full ? 0 : this.lod, m.lods.length - 1)];
+    const lod = m.lods[level];
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, lod.ib);
     gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
     gl.bindVertexArray(null);
