@@ -265,14 +265,24 @@ class CanvasPlacement:
         misses; then the joints are scaled back towards rest until they are within reach
         (``RegionReach.limit``: continuous in the stroke). The limit first held them at their
         rest depth; without this the depth could carry them past it."""
-        if self.limit is None or self.limit.within(joints):
+        lim = self.limit
+        if lim is None:
+            return joints, factor
+        # the check and the limit in one kernel call (RegionReach.limit's rule, without its
+        # conversions: this runs on every canvas sample)
+        joints = np.ascontiguousarray(joints, dtype=np.float64)
+        held = np.empty_like(joints)
+        more = kernels.reach_limit(joints, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach, held)
+        if more == 1.0:
             return joints, factor
         depth = joints @ self._view
         change = depth - self._rest
         far = np.where(change > 0, change > self._depth_reach[0], -change > self._depth_reach[1])
         if far.any():
             joints = joints + np.where(far, -change, 0.0)[:, None] * self._view
-        held, more = self.limit.limit(joints)
+            more = kernels.reach_limit(joints, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach, held)
+            if more == 1.0:
+                return joints, factor
         return held, factor * more
 
 

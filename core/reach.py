@@ -237,10 +237,6 @@ class RegionReach:
         self.allowed_array = np.ascontiguousarray(
             np.zeros(0) if self.allowed is None else self.allowed, dtype=np.float64)
 
-    def within(self, positions) -> bool:
-        """Whether ``positions`` (t, 3) keep every limit."""
-        return self.limit_rows(_rows(positions))[1] == 1.0
-
     def limit_rows(self, rows) -> tuple:
         """(rows, factor) for joint positions as rows of 3 floats: the same object and 1.0
         when within the limits, else new rows (``core.kernels.reach_limit``)."""
