@@ -150,7 +150,8 @@ CANVAS_VIEW = 7          # (3,) the canvas's view direction (the depth rays')
 CANVAS_FRONT = 10        # (3,) view * near: a depth ray's origin off its in-plane point
 CANVAS_NEAR = 13         # () near: the depth of the rays' origins
 CANVAS_REACH = 14        # () ρ_R, the region's reach (inf: none)
-CANVAS_VARIABLE = 15     # then, in order: rest_depth (t,), rest (r, 3), joint_reach (j,), allowed (a,)
+CANVAS_DEPTH_REACH = 15  # (2,) how far the region may move rigidly along +view, -view (inf: no limit)
+CANVAS_VARIABLE = 17     # then, in order: rest_depth (t,), rest (r, 3), joint_reach (j,), allowed (a,)
 #: A canvas placement's ints ``pi``.
 CANVAS_LIMITED = 0       # () 1: the reach limits apply
 CANVAS_T = 1             # () t, the joints placed (rest_depth's length)
@@ -168,12 +169,13 @@ CURVE_D = 2              # () d, their dimension
 CURVE_SCRATCH = 3        # (k,) int scratch of partial_indices
 
 
-def pack_canvas(af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed, reach):
+def pack_canvas(af, col_r, col_b, view, front, near, rest_depth, limited, rest, joint_reach, allowed, reach,
+                depth_reach=(math.inf, math.inf)):
     """A canvas placement's constants (``core.mapping.CanvasPlacement``) as (pf, pi), laid out
     as ``CANVAS_*`` says: ``af`` (a0, a1, f0, f1), ``col_r`` (3,) int / ``col_b`` (3,) (see
-    :func:`_canvas_origins`), ``view``, ``front`` (3,), ``near``, ``rest_depth`` (t,), and the
+    :func:`_canvas_origins`), ``view``, ``front`` (3,), ``near``, ``rest_depth`` (t,), the
     reach limits (``limited``, ``rest`` (t, 3) or (0, 3), ``joint_reach``, ``allowed``,
-    ``reach``: :func:`reach_limit`)."""
+    ``reach``: :func:`reach_limit`) and ``depth_reach`` (+view, -view: :func:`depth_within_reach`)."""
     rest = np.ravel(rest)
     pi = np.zeros(CANVAS_INTS, dtype=np.int64)
     pi[CANVAS_LIMITED] = int(limited)
@@ -186,6 +188,7 @@ def pack_canvas(af, col_r, col_b, view, front, near, rest_depth, limited, rest, 
     pf[CANVAS_VIEW:CANVAS_VIEW + 3] = view
     pf[CANVAS_FRONT:CANVAS_FRONT + 3] = front
     pf[CANVAS_NEAR], pf[CANVAS_REACH] = near, reach
+    pf[CANVAS_DEPTH_REACH:CANVAS_DEPTH_REACH + 2] = depth_reach
     pf[CANVAS_VARIABLE:] = np.concatenate([rest_depth, rest, joint_reach, allowed])
     return pf, pi
 
@@ -376,6 +379,50 @@ def canvas_depths(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
         out[k, 1] = py
         out[k, 2] = pz
     return True
+
+
+@njit(**_CACHE)
+def depth_within_reach(joints, held, pf, pi):
+    """The canvas joints ``joints`` (t, 3) at their depth rays' hits held within the region's
+    reach (``core.reference.canvas.depth_within_reach``, the rule in words): 1.0 when they
+    are within it or the region is not limited (``joints`` then holds them: possibly with a
+    joint put back at its rest depth); else the factor of the limit, the limited joints in
+    ``held`` (t, 3)."""
+    _, _, _, view, _, _, rest_depth, limited, rest, joint_reach, allowed, reach = unpack_canvas(pf, pi)
+    if not limited:
+        return 1.0
+    more = reach_limit(joints, rest, joint_reach, allowed, reach, held)
+    if more == 1.0:
+        return 1.0
+    up = pf[CANVAS_DEPTH_REACH]
+    down = pf[CANVAS_DEPTH_REACH + 1]
+    vx, vy, vz = view[0], view[1], view[2]
+    t = joints.shape[0]
+    back = np.empty(t)
+    far = False
+    for k in range(t):
+        change = (joints[k, 0] * vx + joints[k, 1] * vy + joints[k, 2] * vz) - rest_depth[k]
+        out = change > up if change > 0 else -change > down
+        back[k] = -change if out else 0.0
+        far = far or out
+    if not far:
+        return more
+    for k in range(t):
+        w = back[k]
+        joints[k, 0] = joints[k, 0] + w * vx
+        joints[k, 1] = joints[k, 1] + w * vy
+        joints[k, 2] = joints[k, 2] + w * vz
+    return reach_limit(joints, rest, joint_reach, allowed, reach, held)
+
+
+@njit(**_CACHE)
+def canvas_joints(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out, held):
+    """:func:`canvas_depths` then :func:`depth_within_reach`: a canvas sample's second half in
+    one call. Returns (ok, factor): ok False as :func:`canvas_depths` declines; factor 1.0:
+    the joints are ``out``, else ``held``."""
+    if not canvas_depths(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
+        return False, 1.0
+    return True, depth_within_reach(out, held, pf, pi)
 
 
 @njit(**_CACHE)
@@ -785,8 +832,8 @@ def warm() -> None:
                              one if limited else np.zeros((0, 3)), np.ones(1) if limited else np.zeros(0), np.zeros(0),
                              1.0 if limited else math.inf)
         canvas_origins(ep, drive, pf, pi, inplane, o32)
-        canvas_depths(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
-                      np.empty((1, 3)))
+        canvas_joints(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
+                      np.empty((1, 3)), np.empty((1, 3)))
     cf, ci = pack_curve(np.zeros((3, 2)), np.linspace(0.0, 1.0, 3), np.linspace(0.0, 1.0, 3), np.zeros((3, 2)))
     canvas_stroke_origins(cf, ci, True, 0.0, 1.0, samples, 2, np.zeros(2), np.zeros(2), True, ep, drive, pf, pi,
                           inplane, o32)

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from . import kernels
+from .reference import canvas as canvas_reference
 from .errors import CoreError
 from .raycast import RayCaster
 
@@ -148,16 +149,20 @@ class CanvasPlacement:
             self._cols = (np.array([r for r, _ in cols], dtype=np.int64),
                           np.array([b for _, b in cols], dtype=np.float64))
         self._along = caster.along(frame.view)
-        if limit is not None:      # how far the region may move along +view and -view
-            self._depth_reach = (limit.radius_along(self._view), limit.radius_along(-self._view))
+        #: how far the region may move along +view and -view (``depth_within_reach``)
+        self._depth_reach = (math.inf, math.inf)
         if limit is None:
             lim = (False, np.zeros((0, 3)), np.zeros(0), np.zeros(0), math.inf)
         else:
+            self._depth_reach = (limit.radius_along(self._view), limit.radius_along(-self._view))
             lim = (True, limit.rest, limit.joint_reach_array, limit.allowed_array, limit.reach)
         col_r, col_b = self._cols or (np.zeros(3, dtype=np.int64), np.zeros(3))
         #: the kernels' packed constants (``core.kernels.pack_canvas``)
         self._pf, self._pi = kernels.pack_canvas(self._af, col_r, col_b, self._view, self._front, self.near,
-                                                 self._rest, *lim)
+                                                 self._rest, *lim, self._depth_reach)
+        #: limit(joints) -> (held, factor): the region's reach limit (the numpy path's)
+        self._limit = None if limit is None else canvas_reference.limit_of(
+            limit.rest, limit.joint_reach_array, limit.allowed_array, limit.reach, kernels.reach_limit)
         self._all = {}               # edit point count -> arange (every edit point drives)
         self._scratch = {}           # joint count -> (in-plane points, ray origins): reused
 
@@ -176,9 +181,9 @@ class CanvasPlacement:
         if self._cols is not None:
             inplane, origins = self._scratch_for(len(drive))
             factor, exact = kernels.canvas_origins(ep, drive, self._pf, self._pi, inplane, origins)
-            out = self._depths(inplane, origins, exact)
+            out = self._depths(inplane, origins, exact, factor)
             if out is not None:
-                return self._depth_within_reach(out, factor)
+                return out
         return self._general(ep[drive])
 
     def joints_of_sample(self, curve: tuple, near_start: bool, p_start: float, tol: float, samples, n: int,
@@ -197,9 +202,9 @@ class CanvasPlacement:
                 inplane, origins)
             if not how:
                 return None
-            out = self._depths(inplane, origins, exact)
+            out = self._depths(inplane, origins, exact, factor)
             if out is not None:
-                return (ep, *self._depth_within_reach(out, factor))
+                return (ep, *out)
         elif not kernels.stroke_points_2d(*curve, near_start, p_start, tol, samples, n, cum, expected, eq1, ep):
             return None
         return (ep, *self._general(ep[drive]))
@@ -210,12 +215,15 @@ class CanvasPlacement:
             scratch = self._scratch[t] = (np.empty((t, 3)), np.empty((t, 3), dtype=np.float32))
         return scratch
 
-    def _depths(self, inplane, origins, exact):
-        """The joints at the depth rays' hits (None: an exact zero, see ``canvas_depths``)."""
-        out = np.empty((len(inplane), 3))
-        ok = kernels.canvas_depths(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
-                                   inplane, self._pf, self._pi, exact, out)
-        return out if ok else None
+    def _depths(self, inplane, origins, exact, factor: float):
+        """(joints, factor): the joints at the depth rays' hits, held within the region's
+        reach (``kernels.canvas_joints``); None: an exact zero, see ``canvas_depths``."""
+        out, held = np.empty((len(inplane), 3)), np.empty((len(inplane), 3))
+        ok, more = kernels.canvas_joints(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
+                                         inplane, self._pf, self._pi, exact, out, held)
+        if not ok:
+            return None
+        return (out, factor) if more == 1.0 else (held, factor * more)
 
     def _general(self, ep) -> tuple:
         """(joints, factor) by numpy's matrix product: the general frame, or a coordinate
@@ -227,7 +235,9 @@ class CanvasPlacement:
         if self.limit is not None:
             held, factor = self._limited(inplane)
             inplane = held or inplane
-        return self._depth_within_reach(self._on_mesh(inplane), factor)
+        joints, more = canvas_reference.depth_within_reach(self._on_mesh(inplane), self._view, self._rest,
+                                                           self._depth_reach, self._limit)
+        return joints, factor * more
 
     def _limited(self, inplane):
         """(the in-plane joints after the limit, or None when it left them as they are; its
@@ -255,35 +265,6 @@ class CanvasPlacement:
             depth = r if t != t else near + t                          # NaN: the ray missed
             out.append((x + depth * vx, y + depth * vy, z + depth * vz))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
-
-    def _depth_within_reach(self, joints, factor: float) -> tuple:
-        """(joints, factor): ``joints`` (t, 3) at the depth rays' hits and the limit's
-        ``factor`` so far, unchanged (the same array) when they are within the region's reach
-        or there is no limit. Else: a joint whose ray went further
-        from its rest depth than the region may move along the view (a ray fallen into a hole
-        of the mesh: an eye socket, the mouth) is put at its rest depth, as where the ray
-        misses; then the joints are scaled back towards rest until they are within reach
-        (``RegionReach.limit``: continuous in the stroke). The limit first held them at their
-        rest depth; without this the depth could carry them past it."""
-        lim = self.limit
-        if lim is None:
-            return joints, factor
-        # the check and the limit in one kernel call (RegionReach.limit's rule, without its
-        # conversions: this runs on every canvas sample)
-        joints = np.ascontiguousarray(joints, dtype=np.float64)
-        held = np.empty_like(joints)
-        more = kernels.reach_limit(joints, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach, held)
-        if more == 1.0:
-            return joints, factor
-        depth = joints @ self._view
-        change = depth - self._rest
-        far = np.where(change > 0, change > self._depth_reach[0], -change > self._depth_reach[1])
-        if far.any():
-            joints = joints + np.where(far, -change, 0.0)[:, None] * self._view
-            more = kernels.reach_limit(joints, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach, held)
-            if more == 1.0:
-                return joints, factor
-        return held, factor * more
 
 
 class MeshPlacement:

@@ -59,6 +59,8 @@ ALLOWED = {
                                                  "(docs/protocol.md); revisit after merge (issue 23)",
     ("characters.gltf_import", "read_joint_tracks"): "the reader of the animation tracks characters.gltf_write "
                                                      "writes, beside it (house rule 6: round-trip tested)",
+    # every rule of core.reference: the readable numpy form the compiled kernels are held to
+    ("core.reference.*", "*"): "the readable reference each kernel branch is held to (tests/core/test_*_kernels.py)",
     ("core.nurbs", "EPCurve.control_points"): "the curve's NURBS form (docs/method.md), what another tool needs",
     ("core.nurbs", "EPCurve.knots"): "the curve's NURBS form (docs/method.md), Maya's knot convention",
     ("core.nurbs", "EPCurve.full_knots"): "the curve's NURBS form (docs/method.md), glTF/OpenNURBS's knot vector",
@@ -168,7 +170,7 @@ def _scan():
 
 
 def _allowed(module: str, name: str) -> bool:
-    return any(name == n and (module == m or m.endswith(".*") and module.startswith(m[:-1]))
+    return any((name == n or n == "*") and (module == m or m.endswith(".*") and module.startswith(m[:-1]))
                for m, n in ALLOWED)
 
 
@@ -205,6 +207,6 @@ def test_every_allowance_is_still_needed():
     """An allowance for a name that is gone, or that now has a production caller, is stale."""
     unused = _without_caller()
     stale = [f"{m}.{n}" for m, n in ALLOWED
-             if not any(name == n and (mod == m or m.endswith(".*") and mod.startswith(m[:-1]))
+             if not any((name == n or n == "*") and (mod == m or m.endswith(".*") and mod.startswith(m[:-1]))
                         for mod, name in unused)]
     assert not stale, "ALLOWED names code that is gone or now has a caller: " + ", ".join(stale)

@@ -1,11 +1,9 @@
 """The canvas kernels (``core.kernels``: a canvas sample's edit points, its in-plane points and
 depth rays, its joints) held to readable numpy references, branch by branch, bit for bit.
 
-Each reference below is the paper's rule written out in numpy, the same IEEE operations in the
-same order as the kernel (a dot product of three is written ``x*a + y*b + z*c``, as the
-kernel sums it). The reach limit itself is the kernel's (``kernels.reach_limit``, held to its
-own rules in ``tests/core/test_reach.py``); what the canvas adds around it -- the limited
-joints put back on the canvas plane -- is referenced here.
+The references are ``core.reference.canvas`` (the paper's rule written out in numpy, the same
+IEEE operations in the same order as the kernel), with the readable reach limit
+(``core.reference.reach``, itself held to the kernel in ``test_reach_kernels.py``).
 """
 from __future__ import annotations
 
@@ -15,6 +13,7 @@ import numpy as np
 import pytest
 
 from core import kernels, stroke
+from core.reference import canvas as ref
 
 from .test_per_sample_paths import _reference_partial
 
@@ -22,36 +21,12 @@ from .test_per_sample_paths import _reference_partial
 # ------------------------------------------------------------------ references
 def reference_origins(ep, drive, af, col_r, col_b, view, front, rest_depth, limited, rest, joint_reach, allowed,
                       reach):
-    """§4.2.1's map M and the depth rays' origins: (in-plane points (t, 3), origins (t, 3)
-    float32, reach factor, exact)."""
-    mapped = np.stack([ep[drive, 0] * af[0] + af[2], ep[drive, 1] * af[1] + af[3]], axis=1)   # canvas -> frame
-    inplane = mapped[:, col_r] * col_b                                                        # frame -> world
-    factor, exact = 1.0, False
-    if limited:
-        at_rest = inplane + rest_depth[:, None] * view               # the joints at their rest depth
-        held = np.empty_like(at_rest)
-        factor = kernels.reach_limit(at_rest, rest, joint_reach, allowed, reach, held)
-        if factor != 1.0:                                            # limited: back onto the canvas plane
-            exact = True
-            along = held[:, 0] * view[0] + held[:, 1] * view[1] + held[:, 2] * view[2]
-            inplane = held - along[:, None] * view
-    return inplane, (inplane + front).astype(np.float32), factor, exact
+    """``core.reference.canvas.canvas_origins`` with the readable reach limit."""
+    limit = ref.limit_of(rest, joint_reach, allowed, reach) if limited else None
+    return ref.canvas_origins(ep, drive, af, col_r, col_b, view, front, rest_depth, limit)
 
 
-def reference_depths(prim, coeff_a, coeff_b, inplane, view, front, near, rest_depth, exact):
-    """Each depth ray's hit refined on its face's plane, t = B_f - A_f . o; the joint at that
-    depth (its rest depth on a miss or a face seen edge-on). None where the kernel declines
-    (not ``exact`` and a coordinate of an origin or a joint is exactly 0)."""
-    o = inplane + front
-    hit = prim >= 0
-    f = prim[hit]
-    t = np.full(len(prim), np.nan)
-    t[hit] = coeff_b[f] - (coeff_a[f, 0] * o[hit, 0] + coeff_a[f, 1] * o[hit, 1] + coeff_a[f, 2] * o[hit, 2])
-    depth = np.where(np.isnan(t), rest_depth, near + t)
-    joints = inplane + depth[:, None] * view
-    if not exact and ((o == 0.0).any() or (joints == 0.0).any()):
-        return None
-    return joints
+reference_depths = ref.canvas_depths
 
 
 def reference_points_2d(old, near_start, p_start, tol, samples, n, cum, expected, eq1, count):
@@ -246,4 +221,5 @@ def test_the_canvas_layout_is_named_once():
                kernels.CANVAS_A]].tolist() == [1, 2, 2, 2, 1]
     assert pi[kernels.CANVAS_COL_R:kernels.CANVAS_COL_R + 3].tolist() == col_r.tolist()
     assert len(pi) == kernels.CANVAS_INTS
-    assert kernels.CANVAS_VARIABLE == kernels.CANVAS_REACH + 1 and kernels.CANVAS_INTS == kernels.CANVAS_COL_R + 3
+    assert pf[kernels.CANVAS_DEPTH_REACH:kernels.CANVAS_DEPTH_REACH + 2].tolist() == [math.inf, math.inf]
+    assert kernels.CANVAS_VARIABLE == kernels.CANVAS_DEPTH_REACH + 2 and kernels.CANVAS_INTS == kernels.CANVAS_COL_R + 3
