@@ -14,8 +14,7 @@ import pytest
 
 from core import kernels, stroke
 from core.reference import canvas as ref
-
-from .test_per_sample_paths import _reference_partial
+from core.reference import partial as partial_reference
 
 
 # ------------------------------------------------------------------ references
@@ -29,21 +28,7 @@ def reference_origins(ep, drive, af, col_r, col_b, view, front, rest_depth, limi
 reference_depths = ref.canvas_depths
 
 
-def reference_points_2d(old, near_start, p_start, tol, samples, n, cum, expected, eq1, count):
-    """A canvas stroke's edit points: (1, partial redraw) when it starts near the old curve and
-    ends near it too; else (2, eq. 1, read from the end when against the joint order) with
-    ``eq1``; else (0, None)."""
-    if near_start:
-        ep = _reference_partial(*old, samples, n, cum, p_start, tol)
-        if ep is not None:
-            return 1, ep
-    if not eq1:
-        return 0, None
-    s = samples[:n]
-    idx = stroke.eq1_indices(n, count)
-    if len(expected) == 2 and stroke.against_order(s, expected):
-        idx = (n - 1) - idx
-    return 2, stroke.lerp(s, idx)
+reference_points_2d = partial_reference.stroke_points_2d
 
 
 # ------------------------------------------------------------------ cases

@@ -9,6 +9,7 @@ import pytest
 from core import mapping
 from core.events import StrokeSample
 from core.mapping import CanvasFrame
+from core.reference import partial as partial_reference
 from core.posing import PosingSession
 from core.stroke import lerp
 
@@ -153,17 +154,7 @@ def test_cumulative_length_is_the_numpy_formula_bit_for_bit():
         assert got.tobytes() == want.tobytes()
 
 
-def _bisect_arc_length_index(cum, n, f):
-    """The arc-length index by the standard library's bisection (the reference)."""
-    import bisect
-    cum = cum[:n].tolist()
-    if cum[-1] <= 0:
-        return f * (n - 1)
-    x = f * cum[-1]
-    j = bisect.bisect_right(cum, x) - 1
-    if j >= n - 1:
-        return float(n - 1)
-    return 0.0 if j < 0 else j + (x - cum[j]) / (cum[j + 1] - cum[j])
+_bisect_arc_length_index = partial_reference.arc_length_index
 
 
 def test_arc_length_index_is_the_bisection_bit_for_bit():
@@ -179,28 +170,8 @@ def test_arc_length_index_is_the_bisection_bit_for_bit():
 
 
 def _reference_partial(dense, frac, ep_frac, old_ep, samples, n, cum, p_start, tol):
-    """A partial redraw's edit points on Python floats and numpy, step by step as
-    ``core.kernels.partial_points`` documents them (None: a full redraw)."""
-    d2 = ((dense - samples[n - 1]) ** 2).sum(axis=1)
-    at = int(np.argmin(d2))
-    if np.sqrt(d2[at]) > tol:
-        return None
-    p_b = float(frac[at])
-    forward = p_b >= p_start
-    lo_f, hi_f = (p_start, p_b) if forward else (p_b, p_start)
-    ep_frac = ep_frac.tolist()
-    span = 1.0 / (len(ep_frac) - 1) / 2
-    if hi_f - lo_f <= 1e-9 or (lo_f <= span and hi_f >= 1 - span):
-        return None
-    ep = old_ep.copy()
-    for i, f in enumerate(ep_frac):
-        if lo_f <= f <= hi_f:
-            g = (f - lo_f) / (hi_f - lo_f)
-            g = g if forward else 1.0 - g
-            v = _bisect_arc_length_index(cum, n, g)
-            lo = min(int(v), n - 2)
-            ep[i] = [a + (b - a) * (v - lo) for a, b in zip(samples[lo].tolist(), samples[lo + 1].tolist())]
-    return ep
+    """``core.reference.partial.partial_points`` (None: a full redraw)."""
+    return partial_reference.partial_points(dense, frac, ep_frac, old_ep, samples, n, cum, p_start, tol)
 
 
 def test_partial_points_are_the_reference_bit_for_bit():
@@ -286,3 +257,37 @@ def test_plain_canvas_samples_are_built_as_the_full_rules_build_them():
         for f in events._SAMPLE_FIELDS:      # every field, ``n`` too (left out of ==)
             assert getattr(fast, f) == getattr(full, f) and type(getattr(fast, f)) is type(getattr(full, f)), (f, d)
     assert fast_taken > 50
+
+
+def test_partial_indices_are_the_reference():
+    """Which edit points a partial redraw moves and where (``core.kernels.partial_indices``):
+    the reference's numbers and indices, bit for bit, on strokes forward and backward, ending
+    near and far, spanning part of the old curve, none of it, and all of it."""
+    from core import kernels
+    from core.surfaces import _OldCurve
+    rng = np.random.default_rng(19)
+    seen = {"partial": 0, "full": 0, "none moved": 0}
+    for trial in range(600):
+        d, k = (2, 3)[trial % 2], int(rng.integers(3, 8))
+        old = _OldCurve(np.cumsum(rng.normal(size=(k, d)), axis=0))
+        n = int(rng.integers(2, 40))
+        a, b = sorted(rng.integers(0, len(old.dense), 2))
+        if trial % 9 == 0:
+            a, b = 0, len(old.dense) - 1                          # all of it: a full redraw
+        path = old.dense[np.linspace(a, b, n).astype(int)][:: 1 if trial % 3 else -1]
+        samples = np.zeros((64, d))
+        samples[:n] = path + rng.normal(scale=0.02, size=path.shape)
+        cum = np.zeros(64)
+        cum[1:n] = np.cumsum(np.sqrt(((samples[1:n] - samples[:n - 1]) ** 2).sum(axis=1)))
+        p_start = float(old.frac[int(np.argmin(((old.dense - samples[0]) ** 2).sum(axis=1)))])
+        tol = float(rng.choice([0.01, 0.2, 1.0]))
+        inside, idx = np.empty(k, dtype=np.int64), np.empty(k)
+        c = kernels.partial_indices(old.dense, old.frac, old.ep_frac, inside, idx, samples, n, cum, p_start, tol)
+        want = partial_reference.partial_indices(old.dense, old.frac, old.ep_frac, samples, n, cum, p_start, tol)
+        assert (c < 0) == (want is None), trial
+        if want is None:
+            seen["full"] += 1
+            continue
+        assert inside[:c].tolist() == want[0].tolist() and idx[:c].tobytes() == want[1].tobytes(), trial
+        seen["partial" if c else "none moved"] += 1
+    assert min(seen.values()) > 5, seen

@@ -1,33 +1,15 @@
 """The pose kernels (``core.kernels.changed_rows``: the pose writer's moved joints;
-``cached_turn``: a hinge's kept turn) held to readable numpy references, branch by branch."""
+``cached_turn``: a hinge's kept turn) held to their readable numpy references (``core.reference.pose``), branch by branch."""
 from __future__ import annotations
 
 import numpy as np
 
 from core import kernels
+from core.reference import pose as pose_reference
 
 
-def reference_changed_rows(a, last):
-    """(moved row indices, their rows of ``a``, ``last`` afterwards): rows that differ as
-    floats (-0.0 == 0.0; a NaN always differs), copied into ``last``."""
-    moved = np.flatnonzero((a != last).any(axis=1))
-    after = last.copy()
-    after[moved] = a[moved]
-    return moved, a[moved], after
-
-
-def reference_cached_turn(p, idx, key, rows):
-    """(hit, ``p`` afterwards): a hit when rows ``idx`` of ``p`` are ``key`` -- equal, with the
-    same signs of zero -- and then ``rows`` (none: the hinge does not turn) written over them."""
-    if len(key) != len(idx):
-        return False, p
-    here = p[idx]
-    if not ((here == key).all() and (np.signbit(here) == np.signbit(key)).all()):
-        return False, p
-    out = p.copy()
-    if len(rows):
-        out[idx] = rows
-    return True, out
+reference_changed_rows = pose_reference.changed_rows
+reference_cached_turn = pose_reference.cached_turn
 
 
 def test_changed_rows_is_the_reference():
