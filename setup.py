@@ -19,12 +19,13 @@ from setuptools.command.build_py import build_py
 
 class build_py_with_kernels(build_py):
     """``build_py``, then the kernels compiled into the build's package (skipped, with a
-    note, where numba is not importable: they then compile at first use)."""
+    note, where numba is not importable, and for an editable install or with
+    ``SKETCHX_NO_KERNEL_CACHE`` set: they then compile at first use)."""
 
     def run(self):
         super().run()
-        if os.environ.get("SKETCHX_NO_KERNEL_CACHE"):
-            return
+        if getattr(self, "editable_mode", False) or os.environ.get("SKETCHX_NO_KERNEL_CACHE"):
+            return               # an editable install: the kernels cache beside the source at first use
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
         env["PYTHONPATH"] = os.path.abspath(self.build_lib)
         env["NUMBA_DISABLE_JIT"] = "0"

@@ -9,7 +9,7 @@ are these loops compiled.
 
 - :mod:`core.reference.reach` -- the reach limits (spacing, spread, reach, directional reach);
 - :mod:`core.reference.canvas` -- a canvas sample: map M, the depth rays, the depth within reach;
-- :mod:`core.reference.partial` -- eq. 1 and a partial redraw of the old curve;
+- :mod:`core.reference.edit_points` -- eq. 1 and a partial redraw of the old curve;
 - :mod:`core.reference.hinge` -- a hinge: its angle, its turn, its quaternion and matrix;
 - :mod:`core.reference.pose` -- the pose writer's changed rows and a hinge's cached turn.
 """

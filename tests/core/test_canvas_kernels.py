@@ -14,7 +14,7 @@ import pytest
 
 from core import kernels, stroke
 from core.reference import canvas as ref
-from core.reference import partial as partial_reference
+from core.reference import edit_points as partial_reference
 
 
 # ------------------------------------------------------------------ references

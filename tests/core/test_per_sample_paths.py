@@ -9,7 +9,7 @@ import pytest
 from core import mapping
 from core.events import StrokeSample
 from core.mapping import CanvasFrame
-from core.reference import partial as partial_reference
+from core.reference import edit_points as partial_reference
 from core.posing import PosingSession
 from core.stroke import lerp
 
@@ -170,7 +170,7 @@ def test_arc_length_index_is_the_bisection_bit_for_bit():
 
 
 def _reference_partial(dense, frac, ep_frac, old_ep, samples, n, cum, p_start, tol):
-    """``core.reference.partial.partial_points`` (None: a full redraw)."""
+    """``core.reference.edit_points.partial_points`` (None: a full redraw)."""
     return partial_reference.partial_points(dense, frac, ep_frac, old_ep, samples, n, cum, p_start, tol)
 
 

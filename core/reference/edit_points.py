@@ -1,6 +1,6 @@
 """A canvas stroke's edit points in numpy (paper §3.2's eq. 1 and the partial redraw): the
-reference of ``core.kernels.partial`` (``arc_length_index``, ``partial_indices``,
-``partial_points``, ``stroke_points_2d``), the same bits (``tests/core/test_partial_kernels.py``,
+reference of ``core.kernels.edit_points`` (``arc_length_index``, ``partial_indices``,
+``partial_points``, ``stroke_points_2d``), the same bits (``tests/core/test_per_sample_paths.py``,
 ``test_canvas_kernels.py``). Eq. 1 itself is ``core.stroke``'s (``eq1_indices``, ``lerp``)."""
 from __future__ import annotations
 
