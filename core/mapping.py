@@ -149,6 +149,7 @@ class CanvasPlacement:
             self._cols = (np.array([r for r, _ in cols], dtype=np.int64),
                           np.array([b for _, b in cols], dtype=np.float64))
         self._along = caster.along(frame.view)
+        self._coeff_a, self._coeff_b = self._along.coeff_a, self._along.coeff_b
         #: how far the region may move along +view and -view (``depth_within_reach``)
         self._depth_reach = (math.inf, math.inf)
         if limit is None:
@@ -218,12 +219,10 @@ class CanvasPlacement:
     def _depths(self, inplane, origins, exact, factor: float):
         """(joints, factor): the joints at the depth rays' hits, held within the region's
         reach (``kernels.canvas_joints``); None: an exact zero, see ``canvas_depths``."""
-        out, held = np.empty((len(inplane), 3)), np.empty((len(inplane), 3))
-        ok, more = kernels.canvas_joints(self._along.faces(origins), self._along.coeff_a, self._along.coeff_b,
-                                         inplane, self._pf, self._pi, exact, out, held)
-        if not ok:
-            return None
-        return (out, factor) if more == 1.0 else (held, factor * more)
+        out = np.empty((len(inplane), 3))
+        ok, more = kernels.canvas_joints(self._along.faces(origins), self._coeff_a, self._coeff_b, inplane,
+                                         self._pf, self._pi, exact, out)
+        return (out, factor * more) if ok else None
 
     def _general(self, ep) -> tuple:
         """(joints, factor) by numpy's matrix product: the general frame, or a coordinate

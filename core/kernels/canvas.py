@@ -259,10 +259,14 @@ def depth_within_reach(joints, held, pf, pi):
 
 
 @kernel
-def canvas_joints(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out, held):
+def canvas_joints(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
     """:func:`canvas_depths` then :func:`depth_within_reach`: a canvas sample's second half in
-    one call. Returns (ok, factor): ok False as :func:`canvas_depths` declines; factor 1.0:
-    the joints are ``out``, else ``held``."""
+    one call, the joints into ``out`` (t, 3). Returns (ok, factor): ok False as
+    :func:`canvas_depths` declines; the factor of the depth's limit (1.0: none)."""
     if not canvas_depths(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
         return False, 1.0
-    return True, depth_within_reach(out, held, pf, pi)
+    held = np.empty_like(out)
+    more = depth_within_reach(out, held, pf, pi)
+    if more != 1.0:
+        out[:] = held
+    return True, more

@@ -36,7 +36,7 @@ def warm() -> None:
                              1.0 if limited else math.inf)
         canvas_origins(ep, drive, pf, pi, inplane, o32)
         canvas_joints(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
-                      np.empty((1, 3)), np.empty((1, 3)))
+                      np.empty((1, 3)))
     cf, ci = pack_curve(np.zeros((3, 2)), np.linspace(0.0, 1.0, 3), np.linspace(0.0, 1.0, 3), np.zeros((3, 2)))
     canvas_stroke_origins(cf, ci, True, 0.0, 1.0, samples, 2, np.zeros(2), np.zeros(2), True, ep, drive, pf, pi,
                           inplane, o32)
