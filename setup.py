@@ -27,16 +27,19 @@ class build_py_with_kernels(build_py):
         if getattr(self, "editable_mode", False) or os.environ.get("SKETCHX_NO_KERNEL_CACHE"):
             return               # an editable install: the kernels cache beside the source at first use
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-        env["PYTHONPATH"] = os.path.abspath(self.build_lib)
+        # the build's package first; then pip's build environment (numba, numpy), which pip
+        # hands the build through PYTHONPATH
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [os.path.abspath(self.build_lib),
+                                                          os.environ.get("PYTHONPATH")]))
         env["NUMBA_DISABLE_JIT"] = "0"
         code = "from core import kernels; kernels.warm()"
         r = subprocess.run([sys.executable, "-c", code], cwd=self.build_lib, env=env,
                            capture_output=True, text=True)
         if r.returncode != 0:
-            self.announce(f"kernels not compiled ahead (they compile at first use): {r.stderr.strip()[-300:]}",
-                          level=3)
+            print(f"sketch-express: kernels not compiled ahead (they compile at first use): "
+                  f"{r.stderr.strip()[-300:]}", file=sys.stderr)
         else:
-            self.announce("kernels compiled into the package (core/kernels/__pycache__)", level=3)
+            print("sketch-express: kernels compiled into the package (core/kernels/__pycache__)", file=sys.stderr)
 
 
 setup(cmdclass={"build_py": build_py_with_kernels})
