@@ -268,5 +268,8 @@ def canvas_joints(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
     held = np.empty_like(out)
     more = depth_within_reach(out, held, pf, pi)
     if more != 1.0:
-        out[:] = held
+        for k in range(out.shape[0]):          # (a loop: a slice assignment compiles numba's
+            out[k, 0] = held[k, 0]             # shape-error formatting, seconds of compile)
+            out[k, 1] = held[k, 1]
+            out[k, 2] = held[k, 2]
     return True, more
