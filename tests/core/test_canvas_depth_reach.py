@@ -19,7 +19,7 @@ from core.reference import canvas as ref
 from .test_canvas_kernels import AXES
 
 
-def _region(rng, t, view):
+def _region(rng, t):
     rest = rng.normal(0, 0.1, (t, 3))
     directional = None
     if rng.random() < 0.5:
@@ -37,7 +37,7 @@ def test_depth_within_reach_is_the_reference_bit_for_bit():
         view = np.zeros(3)
         view[int(np.flatnonzero(col_b == 0)[0])] = rng.choice([-1.0, 1.0])
         limited = trial % 10 != 0
-        lim = _region(rng, t, view) if limited else None
+        lim = _region(rng, t) if limited else None
         rest_depth = (lim.rest @ view) if limited else rng.uniform(-0.2, 0.2, t)
         depth_reach = (float(rng.uniform(0.005, 0.05)), float(rng.uniform(0.005, 0.05)))
         constants = (True, lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach) if limited else \
@@ -57,7 +57,7 @@ def test_depth_within_reach_is_the_reference_bit_for_bit():
         if lim is None:
             seen["no limit"] += 1
             continue
-        first, _ = ref.limit_of(lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach)(joints)[1], None
+        first = ref.limit_of(lim.rest, lim.joint_reach_array, lim.allowed_array, lim.reach)(joints)[1]
         change = joints @ view - rest_depth
         far = np.where(change > 0, change > depth_reach[0], -change > depth_reach[1])
         if first == 1.0:
