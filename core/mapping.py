@@ -121,12 +121,14 @@ class CanvasPlacement:
     rest_depth : (t,) the joints' rest depth along ``view`` (used where the ray misses)
     near : float, a depth in front of the whole mesh along ``view``
     limit : optional ``core.reach.RegionReach``, the region's reach limits, applied to the
-        mapped joints at their rest depth before the ray cast.
+        mapped joints at their rest depth before the ray cast, and to the joints at their
+        depth after it (``core.reference.canvas.depth_within_reach``: a ray fallen into a hole
+        of the mesh is put back at its rest depth).
 
     :meth:`joints` returns (t, 3) world positions -- x, y (along right/up) exactly as mapped
     unless the limits moved them -- and the limits' factor (1.0: nothing limited). On a frame
     whose right and up are coordinate axes (every front or side canvas) the arithmetic is
-    compiled (``core.kernels.canvas_stroke_origins`` / ``canvas_depths``): each world coordinate of
+    compiled (``core.kernels.canvas_stroke_origins`` / ``canvas_joints``): each world coordinate of
     an in-plane point is then one product, which any matrix product rounds the same way. Other
     frames, and an in-plane coordinate of exactly 0 (whose sign the matrix product decides),
     take numpy's matrix product. Either way the result is the numpy formula's, bit for bit
