@@ -3,9 +3,16 @@
 Two methods, compared side by side by ``benchmarks/bench_deformation.py`` (docs/method.md):
 
 - ``"biharmonic"`` (the default) -- the weights minimise the Laplacian energy of the surface
-  (libigl's ``harmonic`` with k = 2, cotangent Laplacian): w_j = 1 at the vertex nearest
-  joint j and 0 at the other joints' vertices, and every vertex *outside* the joints'
-  supports (below) is held by the root(s). The result is clamped to [0, 1], small weights
+  (libigl's ``harmonic`` with k = 2, cotangent Laplacian): w_j = 1 on joint j's **handle
+  patch** -- the vertex nearest the joint and the surface within ``HANDLE_SCALE`` (0.14) of the
+  median joint spacing of it, the skin that moves with the joint -- and 0 on the other joints'
+  patches, and every vertex *outside* the joints' supports (below) is held by the root(s).
+  The patch makes the weights depend on distances, not on the tessellation: where the mesh
+  near a joint is finer than the patch (Lee Perry-Smith's mouth corners, lip line, nostrils
+  and inner lid corners: 2-21 vertices within its 2.6 mm), a one-vertex constraint spikes the
+  weight over edges a fraction of a millimetre long -- the edges that bound a region's reach
+  -- while the patch moves them together (measured, ``docs/method.md``: every range of the
+  Lee Perry-Smith head grows, 0.1-0.9 mm); on a coarser mesh it is the joint's vertex alone. The result is clamped to [0, 1], small weights
   dropped and rows normalised. Being intrinsic to the surface, the weights follow it: across
   an open mouth slit or between the lids of an open eye they meet only around the corners,
   and separate pieces (eyeballs, teeth) are out of every support, so they stay with the root.
@@ -47,6 +54,11 @@ RADIUS_SCALE = 0.55
 #: Gaussians are cut at this many radii (exp(-cutoff^2 / 2) ~ 1e-3 at 3.7).
 CUTOFF = 3.7
 MIN_WEIGHT = 1e-4
+#: Radius of each joint's handle patch (the skin around the joint that moves with it: weight 1),
+#: as a fraction of the median distance between neighbouring joints (biharmonic and bbw
+#: methods; ``benchmarks/bench_deformation.py``, docs/method.md: 0.14 of Lee Perry-Smith's
+#: 18 mm, 2.6 mm, lifts its brows 8.9 -> 9.5 mm and parts its lips 14.3 -> 15.1 mm).
+HANDLE_SCALE = 0.14
 #: Joints per vertex: glTF's one JOINTS_0/WEIGHTS_0 set carries 4.
 MAX_INFLUENCES = 4
 METHODS = ("biharmonic", "bbw", "geodesic")
@@ -95,7 +107,8 @@ def joint_radii(positions: np.ndarray, parents: np.ndarray, radius_scale: float 
 
 def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict | None = None,
                  radius_scale: float = RADIUS_SCALE, cutoff: float = CUTOFF, min_weight: float = MIN_WEIGHT,
-                 method: str = DEFAULT_METHOD, max_influences: int | None = MAX_INFLUENCES) -> scipy.sparse.csr_matrix:
+                 method: str = DEFAULT_METHOD, max_influences: int | None = MAX_INFLUENCES,
+                 handle_scale: float = HANDLE_SCALE) -> scipy.sparse.csr_matrix:
     """Skin weights for a mesh and joint positions (methods in the module docstring).
 
     Parameters
@@ -108,6 +121,9 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     radii : {joint name: radius} overriding the automatic radius
     method : ``"biharmonic"`` (default), ``"bbw"`` or ``"geodesic"``
     max_influences : joints kept per vertex (None: all; a caller that prunes itself)
+    handle_scale : radius of each joint's handle patch (weight 1 on the surface around the
+        joint), a fraction of the median distance between neighbouring non-root joints
+        (biharmonic and bbw; 0: the joint's nearest vertex alone)
 
     Returns
     -------
@@ -132,7 +148,7 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
         roots = np.array([0])
     if method != "geodesic":
         w = _smooth_weights(v, f, graph, near_d, near_i, sigma * cutoff, roots, min_weight,
-                            bounded=method == "bbw")
+                            bounded=method == "bbw", patch=handle_scale * joint_spacing(p, parents))
         return w if max_influences is None else limit_influences(w, max_influences)
     rows, cols, vals = [], [], []
     log_rest = np.zeros(V)
@@ -166,8 +182,18 @@ def auto_weights(vertices, faces, positions, parents, *, names=None, radii: dict
     return w if max_influences is None else limit_influences(w, max_influences)
 
 
-def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bounded):
-    """Biharmonic (or bounded biharmonic) weights: each joint's vertex holds 1 for it, every
+def joint_spacing(positions, parents) -> float:
+    """The median distance from a non-root joint to its nearest other non-root joint."""
+    leaf = np.asarray(positions, dtype=np.float64)[np.asarray(parents) >= 0]
+    if len(leaf) < 2:
+        return 0.0
+    d, _ = cKDTree(leaf).query(leaf, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bounded, patch=0.0):
+    """Biharmonic (or bounded biharmonic) weights: each joint's handle patch (its nearest
+    vertex and the surface within ``patch`` of it along the edges) holds 1 for it, every
     vertex outside all supports holds the root(s); libigl solves for the rest."""
     import igl
 
@@ -186,11 +212,20 @@ def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bound
     if len(np.unique(hv)) != len(hv):
         raise RigError("auto_weights: two joints share their nearest vertex; move them apart "
                          "or use method 'geodesic'")
-    far = np.setdiff1d(far, hv)
-    b = np.concatenate([hv, far]).astype(np.int64)
+    held, owner = [hv], [np.asarray(handles, dtype=np.int64)]
+    if patch > 0:
+        for j in handles:
+            g = scipy.sparse.csgraph.dijkstra(graph, indices=int(near_i[j]), limit=patch)
+            around = np.setdiff1d(np.flatnonzero(g <= patch), hv)
+            held.append(around), owner.append(np.full(len(around), j))
+    held, owner = np.concatenate(held), np.concatenate(owner)
+    held, first = np.unique(held, return_index=True)    # a vertex in two patches: the first
+    owner = owner[first]
+    far = np.setdiff1d(far, held)
+    b = np.concatenate([held, far]).astype(np.int64)
     bc = np.zeros((len(b), J))
-    bc[np.arange(len(hv)), handles] = 1.0
-    bc[len(hv):, roots] = 1.0 / len(roots)
+    bc[np.arange(len(held)), owner] = 1.0
+    bc[len(held):, roots] = 1.0 / len(roots)
     if bounded:
         w = igl.bbw(v, f, b, bc, partition_unity=False, max_iter=20)
     else:

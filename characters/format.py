@@ -262,7 +262,7 @@ def _read_weights(path, spec, rig: Rig, vertices, faces, skin_weights):
         opts = {} if spec == "auto" else spec["auto"]
         if not isinstance(opts, dict):
             raise CharacterFileError(path, "expected an object of options", "weights.auto")
-        allowed = {"radius_scale", "radii", "cutoff", "method"}
+        allowed = {"radius_scale", "radii", "cutoff", "method", "handle_scale"}
         extra = sorted(set(opts) - allowed)
         if extra:
             raise CharacterFileError(path, f"unknown options {extra} (allowed: {sorted(allowed)})", "weights.auto")

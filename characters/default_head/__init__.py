@@ -23,7 +23,7 @@ from .weights import skin_weights
 
 NAME = "default"
 #: Bump when the generator changes on purpose (the pinned fingerprint in the tests changes too).
-GENERATOR_VERSION = 4
+GENERATOR_VERSION = 5
 
 
 def build_default_character() -> Character:

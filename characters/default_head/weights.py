@@ -36,6 +36,10 @@ WEIGHT_QUANTUM = 2.0 ** -20
 #: earlier 3.5 mm part the lips alike, 14.2 mm; 2 mm keeps the jaw-open pose's p99.9 lower).
 MOUTH_BAND = 0.002
 _MOUTH_Y = FEATURES["mouth_y"]
+#: The brows pull only above the upper lid: their weights fade in between these heights (m)
+#: above the eye's centre (measured: 4-22 mm with the brows' 34 mm radius lifts the brows 7.3 ->
+#: 8.1 mm, where 8-18 mm and 28 mm did; ``benchmarks/bench_deformation.py``).
+BROW_GATE = (0.004, 0.022)
 _EYE_Y = FEATURES["eye"][1]
 _BROW_Y = FEATURES["brow_y"]
 
@@ -43,7 +47,7 @@ _BROW_Y = FEATURES["brow_y"]
 #: Joints of one region overlap (radius ~1.5x their spacing) so that moving all of them together
 #: moves the feature as a whole, not as separate lumps.
 RADII = (
-    ("brow_", 0.028),
+    ("brow_", 0.034),
     ("lid_", 0.015),
     ("nose_tip", 0.016),
     ("nose_", 0.012),
@@ -81,7 +85,7 @@ def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> n
     if name.startswith("lid_"):       # the upper half of the eye, below the brow
         return _step(_EYE_Y - 0.004, _EYE_Y + 0.003, y) * _step(_BROW_Y - 0.004, _BROW_Y - 0.012, y)
     if name.startswith("brow_"):      # above the upper lid
-        return _step(_EYE_Y + 0.008, _EYE_Y + 0.018, y)
+        return _step(_EYE_Y + BROW_GATE[0], _EYE_Y + BROW_GATE[1], y)
     return np.ones(len(vertices))
 
 
@@ -120,8 +124,10 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.nd
     parents = np.array([-1] + [0] * len(region_joints))
     # Biharmonic weights on the surface, each joint's support reaching its feature's radius.
     radii = {name: _radius(name) / CUTOFF for name in region_joints}
+    # (no handle patches: measured, they shorten this head's ranges -- brows 8.1 -> 7.5 mm,
+    # smile 5.6 -> 4.7 mm -- and break its demo's p99.9)
     smooth = auto_weights(v, faces, jp, parents, names=JOINT_NAMES, radii=radii, min_weight=0.0,
-                          method="biharmonic", max_influences=None).toarray()
+                          method="biharmonic", max_influences=None, handle_scale=0.0).toarray()
     f = smooth[:, 1:] * np.column_stack([_gate(name, v) for name in region_joints])
 
     _keep_strongest(f)

@@ -46,6 +46,24 @@ def test_weights_are_smooth_along_the_surface(strip):
     assert (w[row, 1] > 0).sum() > 10  # a real falloff, not a hard assignment
 
 
+def test_a_handle_patch_makes_the_weight_flat_at_the_joint(strip):
+    """handle_scale: the surface within that fraction of the joint spacing holds 1 (the skin
+    that moves with the joint), so the steepest slope next to the joint is gone and the
+    falloff beyond stays smooth."""
+    v, f = strip
+    joints = np.array([[0.0, 0.02, 0], [0.4, 0.02, 0], [0.6, 0.02, 0]])
+    row = np.flatnonzero(np.isclose(v[:, 1], 0.02))
+    point = auto_weights(v, f, joints, [-1, 0, 0], handle_scale=0.0).toarray()
+    patch = auto_weights(v, f, joints, [-1, 0, 0], handle_scale=0.15).toarray()
+    near = np.abs(v[row, 0] - 0.4) <= 0.025                    # within 0.15 x the spacing 0.2
+    assert near.sum() == 5
+    np.testing.assert_array_equal(patch[row[near], 1], 1.0)
+    assert point[row[near], 1].min() < 0.95                   # one vertex peaked
+    next_to = np.abs(v[row, 0] - 0.4) <= 0.011                 # the joint's vertex and its neighbours
+    assert np.abs(np.diff(patch[row[next_to], 1])).max() == 0.0
+    assert np.abs(np.diff(patch[row, 1])).max() < 0.1
+
+
 def test_distance_follows_the_surface_not_straight_lines():
     """A hairpin strip whose two arms are 1 mm apart (like closed lips): a joint on the lower arm
     moves the lower arm only; a separate piece (an eyeball) is not moved at all."""

@@ -13,7 +13,7 @@ from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "9ccfeaf15ab9d07d05f67ed4db7553a9bde74dcf17455d26c70e221383335657"
+PINNED_FINGERPRINT = "5abfde16026dc9ef570d327b570e873a9544e152a9efcd5729b5d2b5e118cb31"
 
 
 def fingerprint(character) -> str:

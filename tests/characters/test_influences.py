@@ -35,11 +35,47 @@ def test_limit_influences_keeps_the_largest_renormalised():
     assert np.allclose(got[2], [0.25, 0.25, 0.25, 0.25, 0])       # ties: the lower joint index
 
 
-def test_every_shipped_head_has_at_most_four_influences(default_character, lee):
-    for ch in (default_character, lee):
+@pytest.fixture(scope="module")
+def makehuman(shared_assets):
+    from characters.makehuman import makehuman_face
+    d = shared_assets / "makehuman"
+    if not (d / "base.obj").exists():
+        pytest.skip(f"{d / 'base.obj'} missing")
+    return makehuman_face(d)
+
+
+def test_every_shipped_head_has_at_most_four_influences(default_character, lee, makehuman):
+    for ch in (default_character, lee, makehuman):
         w = ch.weights.tocsr()
         assert np.diff(w.indptr).max() <= MAX_INFLUENCES, ch.name
-        assert np.allclose(np.asarray(w.sum(axis=1)).ravel(), 1.0), ch.name
+        assert w.data.min() > 0, ch.name                                  # non-negative, no stored zeros
+        np.testing.assert_allclose(np.asarray(w.sum(axis=1)).ravel(), 1.0, atol=1e-12, err_msg=ch.name)
+
+
+def test_the_skin_around_each_joint_moves_with_it(lee, makehuman):
+    """The automatic weights' handle patches (``autoweights.HANDLE_SCALE``): every vertex within
+    the patch radius of a joint's vertex, along the surface, follows that joint alone (weight
+    exactly 1 after the 4-influence pruning): where the mesh is finer than the patch (the
+    mouth corners, the lip line) the weight is flat there, not spiked at one vertex."""
+    import scipy.sparse.csgraph
+    from scipy.spatial import cKDTree
+
+    from characters.autoweights import HANDLE_SCALE, edge_graph, joint_spacing
+
+    for ch in (lee, makehuman):
+        p, parents = ch.rig.rest_positions, ch.rig.parents
+        radius = HANDLE_SCALE * joint_spacing(p, parents)
+        graph = edge_graph(ch.vertices, ch.faces)
+        w = ch.weights.tocsc()
+        _, nearest = cKDTree(ch.vertices).query(p)
+        sizes = []
+        for j in np.flatnonzero(parents >= 0):
+            g = scipy.sparse.csgraph.dijkstra(graph, indices=int(nearest[j]), limit=radius)
+            patch = np.flatnonzero(g <= radius)
+            col = w[:, j].toarray().ravel()
+            np.testing.assert_array_equal(col[patch], 1.0, err_msg=f"{ch.name} {ch.rig.joint_names[j]}")
+            sizes.append(len(patch))
+        assert max(sizes) >= 3, ch.name               # somewhere a patch, not one vertex
 
 
 def _accessor(gltf, blob, index):
