@@ -58,8 +58,14 @@ RADII = (
 )
 
 
-def _radius(name: str) -> float:
-    for prefix, r in RADII:
+#: What version 4 used (the brows 28 mm wide, fading in 8-18 mm above the eye): kept for
+#: :func:`falloff_weights`, the benchmark's earlier weights.
+EARLIER_RADII = tuple((p, 0.028 if p == "brow_" else r) for p, r in RADII)
+EARLIER_BROW_GATE = (0.008, 0.018)
+
+
+def _radius(name: str, radii=RADII) -> float:
+    for prefix, r in radii:
         if name.startswith(prefix):
             return r
     raise ValueError(f"no falloff radius for joint {name!r}")
@@ -70,7 +76,7 @@ def _step(e0, e1, x):
     return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 
 
-def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> np.ndarray:
+def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None, brow_gate=BROW_GATE) -> np.ndarray:
     """(V,) in [0, 1]: where joint ``name`` may pull at all."""
     x, y = vertices[:, 0], vertices[:, 1]
     mouth_line = _MOUTH_Y + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
@@ -85,7 +91,7 @@ def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> n
     if name.startswith("lid_"):       # the upper half of the eye, below the brow
         return _step(_EYE_Y - 0.004, _EYE_Y + 0.003, y) * _step(_BROW_Y - 0.004, _BROW_Y - 0.012, y)
     if name.startswith("brow_"):      # above the upper lid
-        return _step(_EYE_Y + BROW_GATE[0], _EYE_Y + BROW_GATE[1], y)
+        return _step(_EYE_Y + brow_gate[0], _EYE_Y + brow_gate[1], y)
     return np.ones(len(vertices))
 
 
@@ -163,8 +169,8 @@ def falloff_weights(vertices: np.ndarray, joint_positions: np.ndarray,
     for k, name in enumerate(region_joints):
         delta = v - jp[k + 1]
         d2 = delta[:, 0] ** 2 + delta[:, 1] ** 2 + delta[:, 2] ** 2
-        s = np.clip(1.0 - d2 / _radius(name) ** 2, 0.0, None)
-        f[:, k] = s * s * s * _gate(name, v, mouth_band)
+        s = np.clip(1.0 - d2 / _radius(name, EARLIER_RADII) ** 2, 0.0, None)
+        f[:, k] = s * s * s * _gate(name, v, mouth_band, EARLIER_BROW_GATE)
 
     _keep_strongest(f)
 
