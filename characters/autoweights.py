@@ -215,8 +215,9 @@ def _smooth_weights(v, f, graph, near_d, near_i, limit, roots, min_weight, bound
     held, owner = [hv], [np.asarray(handles, dtype=np.int64)]
     if patch > 0:
         for j in handles:
-            g = scipy.sparse.csgraph.dijkstra(graph, indices=int(near_i[j]), limit=patch)
-            around = np.setdiff1d(np.flatnonzero(g <= patch), hv)
+            r = min(patch, limit[j] - near_d[j])           # within the joint's support
+            g = scipy.sparse.csgraph.dijkstra(graph, indices=int(near_i[j]), limit=r)
+            around = np.setdiff1d(np.flatnonzero(g <= r), hv)
             held.append(around), owner.append(np.full(len(around), j))
     held, owner = np.concatenate(held), np.concatenate(owner)
     held, first = np.unique(held, return_index=True)    # a vertex in two patches: the first
