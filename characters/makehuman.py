@@ -212,7 +212,9 @@ def makehuman_face_character(base_obj, rig_json, name: str = "makehuman-face") -
         hits, hit_faces = caster.cast(origins, np.tile([0.0, 0.0, -1.0], (int(off.sum()), 1)))
         hits[hit_faces < 0] = closest[off][hit_faces < 0]
         positions[1:][off] = hits
-    weights = auto_weights(vertices, faces, positions, np.asarray(parents), names=names)
+    # no handle patches (autoweights.HANDLE_SCALE): measured, they cost this face's jaw more
+    # than they give its smile (docs/method.md)
+    weights = auto_weights(vertices, faces, positions, np.asarray(parents), names=names, handle_scale=0.0)
     box = find_face_box(caster)
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
     return Character(name, vertices, faces, Rig.from_positions(names, parents, positions), weights,

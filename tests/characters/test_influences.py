@@ -52,7 +52,7 @@ def test_every_shipped_head_has_at_most_four_influences(default_character, lee, 
         np.testing.assert_allclose(np.asarray(w.sum(axis=1)).ravel(), 1.0, atol=1e-12, err_msg=ch.name)
 
 
-def test_the_skin_around_each_joint_moves_with_it(lee, makehuman):
+def test_the_skin_around_each_joint_moves_with_it(lee):
     """The automatic weights' handle patches (``autoweights.HANDLE_SCALE``): every vertex within
     the patch radius of a joint's vertex, along the surface, follows that joint alone (weight
     exactly 1 after the 4-influence pruning): where the mesh is finer than the patch (the
@@ -62,7 +62,7 @@ def test_the_skin_around_each_joint_moves_with_it(lee, makehuman):
 
     from characters.autoweights import HANDLE_SCALE, edge_graph, joint_spacing
 
-    for ch in (lee, makehuman):
+    for ch in (lee,):
         p, parents = ch.rig.rest_positions, ch.rig.parents
         radius = HANDLE_SCALE * joint_spacing(p, parents)
         graph = edge_graph(ch.vertices, ch.faces)
