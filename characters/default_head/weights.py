@@ -37,9 +37,10 @@ WEIGHT_QUANTUM = 2.0 ** -20
 MOUTH_BAND = 0.002
 _MOUTH_Y = FEATURES["mouth_y"]
 #: The brows pull only above the upper lid: their weights fade in between these heights (m)
-#: above the eye's centre (measured: 4-22 mm with the brows' 34 mm radius lifts the brows 7.3 ->
-#: 8.1 mm, where 8-18 mm and 28 mm did; ``benchmarks/bench_deformation.py``).
-BROW_GATE = (0.004, 0.022)
+#: above the eye's centre, just below the brows' joints (measured, ``benchmarks/bench_deformation.py``:
+#: 4-26 mm with the brows' 32 mm radius lifts the brows 7.3 -> 8.1 mm, where 8-18 mm and 28 mm
+#: did; 4-22 mm and 34 mm lift them as far but cost the lids' turn 0.1 mm).
+BROW_GATE = (0.004, 0.026)
 _EYE_Y = FEATURES["eye"][1]
 _BROW_Y = FEATURES["brow_y"]
 
@@ -47,7 +48,7 @@ _BROW_Y = FEATURES["brow_y"]
 #: Joints of one region overlap (radius ~1.5x their spacing) so that moving all of them together
 #: moves the feature as a whole, not as separate lumps.
 RADII = (
-    ("brow_", 0.034),
+    ("brow_", 0.032),
     ("lid_", 0.015),
     ("nose_tip", 0.016),
     ("nose_", 0.012),

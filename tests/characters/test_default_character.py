@@ -13,7 +13,7 @@ from characters.default_head.rig import raycast_first_hit
 
 #: sha256 of the generated mesh, rig and weights. A change here means the default character
 #: changed: if that was on purpose, bump GENERATOR_VERSION and update this value.
-PINNED_FINGERPRINT = "5abfde16026dc9ef570d327b570e873a9544e152a9efcd5729b5d2b5e118cb31"
+PINNED_FINGERPRINT = "44cde03309698cd66f115f9cd97302bab056eb445cf5f03d2537b672d05d8eff"
 
 
 def fingerprint(character) -> str:
