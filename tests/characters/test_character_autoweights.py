@@ -153,3 +153,11 @@ def test_glb_without_skin_plus_manifest_joints_gets_auto_weights(tmp_path, lee_p
     assert w[tip, 1] > 0.5 and w[tip, 1] > 10 * w[tip, 2]
     back = c.vertices[:, 2] < -1.0
     np.testing.assert_allclose(w[back, 0], 1.0)
+    # the manifest's auto options reach auto_weights: handle_scale 0 holds the joint's vertex alone
+    (tmp_path / "lps.character.json").write_text(json.dumps({
+        "format": "sketchx-character", "version": 1, "name": "lps",
+        "mesh": {"path": str(lee_perry_smith_path)}, "rig": {"joints": joints},
+        "weights": {"auto": {"handle_scale": 0.0}}, "setup": "two.setup.json"}))
+    point = load_character(tmp_path / "lps.character.json").weights.toarray()
+    np.testing.assert_array_equal(point, auto_weights(c.vertices, c.faces, c.rig.rest_positions, c.rig.parents,
+                                                      names=c.rig.joint_names, handle_scale=0.0).toarray())
