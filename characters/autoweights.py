@@ -15,8 +15,8 @@ Two methods, compared side by side by ``benchmarks/bench_deformation.py`` (docs/
   Lee Perry-Smith head grows, 0.1-0.9 mm); on a coarser mesh it is the joint's vertex alone.
   The result is clamped to [0, 1], small weights dropped and rows normalised. Being intrinsic
   to the surface, the weights follow it: across an open mouth slit or between the lids of an
-  open eye they meet only around the corners, and separate pieces (eyeballs, teeth) are out of every support, so they stay with the root.
-  Measured: the smoothest weights of the three (fewest stretched edges, no folds), computed
+  open eye they meet only around the corners, and separate pieces (eyeballs, teeth) are out
+  of every support, so they stay with the root. Measured: the smoothest weights of the three (fewest stretched edges, no folds), computed
   in a fraction of a second; ``"bbw"`` (libigl's bounded biharmonic weights, Jacobson et al.
   2011: the same energy with 0 <= w <= 1 as constraints) deforms about the same and takes
   ~100x longer.
