@@ -4,22 +4,22 @@ Two methods, compared side by side by ``benchmarks/bench_deformation.py`` (docs/
 
 - ``"biharmonic"`` (the default) -- the weights minimise the Laplacian energy of the surface
   (libigl's ``harmonic`` with k = 2, cotangent Laplacian): w_j = 1 on joint j's **handle
-  patch** -- the vertex nearest the joint and the surface within ``HANDLE_SCALE`` (0.14) of the
-  median joint spacing of it, the skin that moves with the joint -- and 0 on the other joints'
-  patches, and every vertex *outside* the joints' supports (below) is held by the root(s).
-  The patch makes the weights depend on distances, not on the tessellation: where the mesh
-  near a joint is finer than the patch (Lee Perry-Smith's mouth corners, lip line, nostrils
-  and inner lid corners: 2-21 vertices within its 2.6 mm), a one-vertex constraint spikes the
-  weight over edges a fraction of a millimetre long -- the edges that bound a region's reach
-  -- while the patch moves them together (measured, ``docs/method.md``: every range of the
-  Lee Perry-Smith head grows, 0.1-0.9 mm); on a coarser mesh it is the joint's vertex alone.
-  The result is clamped to [0, 1], small weights dropped and rows normalised. Being intrinsic
-  to the surface, the weights follow it: across an open mouth slit or between the lids of an
-  open eye they meet only around the corners, and separate pieces (eyeballs, teeth) are out
-  of every support, so they stay with the root. Measured: the smoothest weights of the three (fewest stretched edges, no folds), computed
-  in a fraction of a second; ``"bbw"`` (libigl's bounded biharmonic weights, Jacobson et al.
-  2011: the same energy with 0 <= w <= 1 as constraints) deforms about the same and takes
-  ~100x longer.
+  patch** -- the vertex nearest the joint and the surface within ``HANDLE_SCALE`` (0.14) of
+  the median joint spacing of it, the skin that moves with the joint -- and 0 on the other
+  joints' patches, and every vertex *outside* the joints' supports (below) is held by the
+  root(s). The patch makes the weights depend on distances, not on the tessellation: where the
+  mesh near a joint is finer than the patch (Lee Perry-Smith's mouth corners, lip line,
+  nostrils and inner lid corners: 2-21 vertices within its 2.6 mm), a one-vertex constraint
+  spikes the weight over edges a fraction of a millimetre long -- the edges that bound a
+  region's reach -- while the patch moves them together (measured, ``docs/method.md``: every
+  range of the Lee Perry-Smith head grows, 0.1-0.9 mm); on a coarser mesh it is the joint's
+  vertex alone. The result is clamped to [0, 1], small weights dropped and rows normalised.
+  Being intrinsic to the surface, the weights follow it: across an open mouth slit or between
+  the lids of an open eye they meet only around the corners, and separate pieces (eyeballs,
+  teeth) are out of every support, so they stay with the root. Measured: the smoothest weights
+  of the three (fewest stretched edges, no folds), computed in a fraction of a second;
+  ``"bbw"`` (libigl's bounded biharmonic weights, Jacobson et al. 2011: the same energy with 0
+  <= w <= 1 as constraints) deforms about the same and takes ~100x longer.
 - ``"geodesic"`` -- a bounded Gaussian falloff of the geodesic distance (below).
 
 The **support** of joint j: the vertices whose geodesic distance g_j(v) (Dijkstra along mesh
