@@ -36,6 +36,11 @@ WEIGHT_QUANTUM = 2.0 ** -20
 #: earlier 3.5 mm part the lips alike, 14.2 mm; 2 mm keeps the jaw-open pose's p99.9 lower).
 MOUTH_BAND = 0.002
 _MOUTH_Y = FEATURES["mouth_y"]
+#: The brows pull only above the upper lid: their weights fade in between these heights (m)
+#: above the eye's centre, just below the brows' joints (measured, ``benchmarks/bench_deformation.py``:
+#: 4-26 mm with the brows' 32 mm radius lifts the brows 7.3 -> 8.1 mm, where 8-18 mm and 28 mm
+#: did; 4-22 mm and 34 mm lift them as far but cost the lids' turn 0.1 mm).
+BROW_GATE = (0.004, 0.026)
 _EYE_Y = FEATURES["eye"][1]
 _BROW_Y = FEATURES["brow_y"]
 
@@ -43,7 +48,7 @@ _BROW_Y = FEATURES["brow_y"]
 #: Joints of one region overlap (radius ~1.5x their spacing) so that moving all of them together
 #: moves the feature as a whole, not as separate lumps.
 RADII = (
-    ("brow_", 0.028),
+    ("brow_", 0.032),
     ("lid_", 0.015),
     ("nose_tip", 0.016),
     ("nose_", 0.012),
@@ -54,8 +59,14 @@ RADII = (
 )
 
 
-def _radius(name: str) -> float:
-    for prefix, r in RADII:
+#: What version 4 used (the brows 28 mm wide, fading in 8-18 mm above the eye): kept for
+#: :func:`falloff_weights`, the benchmark's earlier weights.
+EARLIER_RADII = tuple((p, 0.028 if p == "brow_" else r) for p, r in RADII)
+EARLIER_BROW_GATE = (0.008, 0.018)
+
+
+def _radius(name: str, radii=RADII) -> float:
+    for prefix, r in radii:
         if name.startswith(prefix):
             return r
     raise ValueError(f"no falloff radius for joint {name!r}")
@@ -66,7 +77,7 @@ def _step(e0, e1, x):
     return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 
 
-def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> np.ndarray:
+def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None, brow_gate=BROW_GATE) -> np.ndarray:
     """(V,) in [0, 1]: where joint ``name`` may pull at all."""
     x, y = vertices[:, 0], vertices[:, 1]
     mouth_line = _MOUTH_Y + 0.0012 * (x / FEATURES["mouth_half_width"]) ** 2
@@ -81,7 +92,7 @@ def _gate(name: str, vertices: np.ndarray, mouth_band: float | None = None) -> n
     if name.startswith("lid_"):       # the upper half of the eye, below the brow
         return _step(_EYE_Y - 0.004, _EYE_Y + 0.003, y) * _step(_BROW_Y - 0.004, _BROW_Y - 0.012, y)
     if name.startswith("brow_"):      # above the upper lid
-        return _step(_EYE_Y + 0.008, _EYE_Y + 0.018, y)
+        return _step(_EYE_Y + brow_gate[0], _EYE_Y + brow_gate[1], y)
     return np.ones(len(vertices))
 
 
@@ -120,8 +131,10 @@ def skin_weights(vertices: np.ndarray, joint_positions: np.ndarray, faces: np.nd
     parents = np.array([-1] + [0] * len(region_joints))
     # Biharmonic weights on the surface, each joint's support reaching its feature's radius.
     radii = {name: _radius(name) / CUTOFF for name in region_joints}
+    # (no handle patches: measured, they shorten this head's ranges -- brows 8.1 -> 7.5 mm,
+    # smile 5.6 -> 4.7 mm -- and break its demo's p99.9)
     smooth = auto_weights(v, faces, jp, parents, names=JOINT_NAMES, radii=radii, min_weight=0.0,
-                          method="biharmonic", max_influences=None).toarray()
+                          method="biharmonic", max_influences=None, handle_scale=0.0).toarray()
     f = smooth[:, 1:] * np.column_stack([_gate(name, v) for name in region_joints])
 
     _keep_strongest(f)
@@ -157,8 +170,8 @@ def falloff_weights(vertices: np.ndarray, joint_positions: np.ndarray,
     for k, name in enumerate(region_joints):
         delta = v - jp[k + 1]
         d2 = delta[:, 0] ** 2 + delta[:, 1] ** 2 + delta[:, 2] ** 2
-        s = np.clip(1.0 - d2 / _radius(name) ** 2, 0.0, None)
-        f[:, k] = s * s * s * _gate(name, v, mouth_band)
+        s = np.clip(1.0 - d2 / _radius(name, EARLIER_RADII) ** 2, 0.0, None)
+        f[:, k] = s * s * s * _gate(name, v, mouth_band, EARLIER_BROW_GATE)
 
     _keep_strongest(f)
 
