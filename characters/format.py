@@ -28,7 +28,7 @@ from core import fields
 from core.errors import CharacterError
 
 from .errors import CharacterFileError
-from .atomicfile import write_all
+from files.atomic import write_all
 from .jsonfile import read_json_object
 
 CHARACTER_FORMAT = "sketchx-character"

@@ -15,8 +15,8 @@ import pygltflib
 
 from core.blendshapes import ARKIT_NAMES
 
-from .atomicfile import write_bytes_atomic
-from .gltf_export import _FLOAT, _Blob
+from files.atomic import write_bytes_atomic
+from .gltf_build import _FLOAT, _Blob
 
 
 def target_names(mesh) -> list:
@@ -101,12 +101,12 @@ def frame_curves(character, positions) -> np.ndarray:
 
 
 def export_with_curves(path, character, times, positions, **kwargs) -> tuple:
-    """Write the .glb of ``positions`` (:func:`characters.gltf_write.build`) with the curves as
+    """Write the .glb of ``positions`` (:func:`characters.gltf_export.build`) with the curves as
     morph-target weights when its meshes have ARKit-named targets, else beside it as
     ``<stem>.curves.csv``. Returns (glb path, targets driven, CSV path or None)."""
     from pathlib import Path
-    from .gltf_export import glb_bytes
-    from .gltf_write import build
+    from .gltf_build import glb_bytes
+    from .gltf_export import build
     gltf = build(character, times, positions, **kwargs)
     curves = frame_curves(character, positions)
     driven = add_weight_channels(gltf, curves)

@@ -1,405 +1,316 @@
-"""Skinned glTF 2.0 export of poses and animations (``.glb``); files are read back with the one
-glTF reader, ``characters.gltf_import`` (``read_joint_tracks``).
+"""Writing skinned ``.glb`` files of poses and animations, keeping the source glTF document.
 
-What a file holds (everything in one binary buffer):
+:func:`export_positions` writes a character's
+poses; a character made from a glTF file is written from that file's document
+(:func:`build_from_source`), any other one as a new document
+(:func:`characters.gltf_build.build_gltf`).
 
-- the character's rest mesh: one primitive with ``POSITION`` (min/max), ``NORMAL`` (unit),
-  ``JOINTS_0`` (``UNSIGNED_BYTE``, or ``UNSIGNED_SHORT`` past 256 joints) and ``WEIGHTS_0``
-  (``FLOAT``): each vertex's 4 largest skin weights, renormalised to sum to 1;
-- one node per joint, in rig order, with the rig's hierarchy and the rest pose as local
-  translation / rotation (``local = parent_rest_world^-1 @ rest_world``), and a skin whose
-  ``inverseBindMatrices`` are the inverse rest world transforms (bind pose = rest pose). The
-  file's rest transforms are the rig's with their linear parts replaced by the nearest rotation
-  (:func:`file_rig`): rest scales (and shears) are left out. The method moves joints by
-  translation only, so the skinned mesh does not depend on them (``joint_world @ inverse_bind``
-  is a pure translation either way), and Blender's glTF importer cannot hold a bind pose with
-  scaled joints: it re-skins the mesh into a scale-free rest and blends vertices shared by a
-  scaled joint and another one wrongly (tests/service/test_gltf_blender.py);
-- one animation with a ``translation`` channel per joint, ``LINEAR``, sampled at the frame
-  times (input accessor with min/max). The method moves joints by translation only, so each
-  joint keeps its rest rotation and the local translation of joint j with parent p is
-  ``A_p^-1 (x_j - x_p)``, A_p the linear part of p's rest world transform.
+Keeping the source: only the skin and the animation are new.
 
-The mesh node is a root with no transform of its own (glTF ignores it for skinned meshes).
+A character whose mesh is a glTF file (``"mesh": "head.glb"`` in its manifest, or a skinned
+``.glb`` given directly) is exported from that file's own document: its materials, textures,
+images, samplers, UVs, normals, tangents, morph targets, cameras, node names and node
+hierarchy are kept as they are. What changes:
+
+- every buffer becomes the one binary chunk of the ``.glb`` (external and ``data:`` buffers
+  and images are embedded; bufferViews keep their contents);
+- **rig from the source's skin** (``"rig": {"from": "skin"}``): the skin's joint nodes are the
+  joints; the skin and its inverse bind matrices are kept; joint nodes written as ``matrix`` are
+  rewritten as translation / rotation / scale (glTF animates TRS only);
+- **rig given in the manifest** (a mesh that had no skin, e.g. the Lee Perry-Smith head): one new
+  node per joint (named as the joints, the rig's hierarchy, roots added to the scene), and a skin
+  per distinct world transform of the mesh nodes, whose inverse bind matrices include that
+  transform (glTF ignores a skinned mesh node's own transform, the positions stay as stored);
+- ``JOINTS_0`` / ``WEIGHTS_0`` of every primitive are the character's weights (4 largest per
+  vertex), the primitives being those the importer read, in its order
+  (:func:`characters.gltf_import.mesh_primitives`);
+- the file's animations are replaced by one ``translation`` channel per joint node.
 """
 from __future__ import annotations
 
+import base64
+import dataclasses
+import mimetypes
+from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 import pygltflib
-import scipy.sparse
 from scipy.spatial.transform import Rotation
 
 from core.character import Character, Rig
-from core.transforms import JointFrames, TransformError, rest_rotations
 
-from .errors import ExportError
+from . import CharacterFileError
+from files.atomic import write_bytes_atomic
+from .gltf_build import (_FLOAT, _UBYTE, _USHORT, GENERATOR, ExportError, _Blob, add_rig_nodes, add_skin,
+                          add_translation_animation, animation_positions, build_gltf, check_frames, file_rig,
+                          glb_bytes, joint_local_frames, local_translations, pose_positions,
+                          skin_influences)
+from .gltf_import import GltfDocument, mesh_primitives
+from .gltf_prune import prune_unused
 
-MAX_INFLUENCES = 4
-GENERATOR = "sketch-express"
-
-_FLOAT, _UBYTE, _USHORT, _UINT = (pygltflib.FLOAT, pygltflib.UNSIGNED_BYTE,
-                                  pygltflib.UNSIGNED_SHORT, pygltflib.UNSIGNED_INT)
-_NUMPY = {_FLOAT: np.float32, _UBYTE: np.uint8, _USHORT: np.uint16, _UINT: np.uint32}
+GLTF_SUFFIXES = (".glb", ".gltf")
 
 
-# --------------------------------------------------------------------------- rig maths
-def rest_local_trs(rig):
-    """Each joint's rest transform relative to its parent, as glTF TRS.
+def source_gltf(character: Character):
+    """The glTF file ``character``'s mesh was read from, or None (an OBJ, PLY, the default...)."""
+    mesh = character.metadata.get("files", {}).get("mesh")
+    if mesh and Path(mesh).suffix.lower() in GLTF_SUFFIXES and Path(mesh).is_file():
+        return Path(mesh)
+    return None
 
-    Returns
-    -------
-    translation : (J, 3) float64
-    rotation : (J, 4) float64 unit quaternions, x y z w (glTF order)
-    scale : (J, 3) float64
-    """
-    world = rig.rest_world
-    parents = rig.parents
-    local = world.copy()
-    has_parent = parents >= 0
-    local[has_parent] = np.linalg.inv(world[parents[has_parent]]) @ world[has_parent]
-    linear = local[:, :3, :3]
-    scale = np.linalg.norm(linear, axis=1)                         # column norms
+
+# --------------------------------------------------------------------------- the document
+def _embed_buffers(doc: GltfDocument, blob: _Blob) -> None:
+    """Every bufferView's bytes into ``blob`` (buffer 0); images with a URI become bufferViews."""
+    gltf = doc.gltf
+    for view in gltf.bufferViews:
+        start = view.byteOffset or 0
+        data = doc.buffers[view.buffer][start:start + view.byteLength]
+        view.buffer, view.byteOffset = 0, blob.add_bytes(data)
+    for i, image in enumerate(gltf.images or []):
+        if image.uri is None:
+            continue
+        if image.uri.startswith("data:"):
+            head, _, payload = image.uri.partition(",")
+            data = base64.b64decode(payload)
+            mime = head[5:].split(";")[0] or image.mimeType
+        else:
+            file = doc.path.parent / unquote(image.uri)
+            if not file.is_file():
+                raise CharacterFileError(doc.path, f"image file {str(file)!r} not found", f"images[{i}].uri")
+            data = file.read_bytes()
+            mime = image.mimeType or mimetypes.guess_type(file.name)[0]
+        if mime not in ("image/png", "image/jpeg"):
+            raise ExportError(f"{doc.path}: images[{i}]: cannot embed an image of type {mime!r}")
+        gltf.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=blob.add_bytes(data),
+                                                     byteLength=len(data)))
+        image.uri, image.bufferView, image.mimeType = None, len(gltf.bufferViews) - 1, mime
+    gltf.buffers = []
+
+
+def _trs(node) -> None:
+    """Rewrite a node's ``matrix`` as translation / rotation / scale (ExportError on shear)."""
+    if node.matrix is None:
+        return
+    m = np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T
+    linear = m[:3, :3]
+    scale = np.linalg.norm(linear, axis=0)
     if np.any(scale < 1e-12):
-        bad = int(np.flatnonzero((scale < 1e-12).any(axis=1))[0])
-        raise ExportError(f"joint {rig.joint_names[bad]!r}: rest transform has a zero scale")
-    rot = linear / scale[:, None, :]
-    flip = np.linalg.det(rot) < 0
-    scale[flip, 0] *= -1
-    rot[flip, :, 0] *= -1
-    err = np.abs(np.einsum("jik,jil->jkl", rot, rot) - np.eye(3)).max(axis=(1, 2))
-    if np.any(err > 1e-5):
-        bad = int(np.flatnonzero(err > 1e-5)[0])
-        raise ExportError(f"joint {rig.joint_names[bad]!r}: rest transform relative to its parent "
-                          "has shear, which glTF's translation/rotation/scale cannot hold")
-    quat = Rotation.from_matrix(rot).as_quat()
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    return local[:, :3, 3].copy(), quat, scale
+        raise ExportError(f"node {node.name!r}: matrix has a zero scale")
+    rot = linear / scale
+    if np.linalg.det(rot) < 0:
+        scale[0], rot[:, 0] = -scale[0], -rot[:, 0]
+    if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-5:
+        raise ExportError(f"node {node.name!r}: matrix has shear, which an animated node cannot hold")
+    node.matrix = None
+    node.translation = [float(x) for x in m[:3, 3]]
+    node.rotation = [float(x) for x in Rotation.from_matrix(rot).as_quat()]
+    node.scale = [float(x) for x in scale]
 
 
-def file_rig(rig: Rig) -> Rig:
-    """The rig as an exported file holds it: each rest transform's position and the rotation
-    nearest to its linear part (polar decomposition); scale, shear and reflection left out.
+def node_translations(doc: GltfDocument, joint_nodes, positions) -> np.ndarray:
+    """Local translations of ``joint_nodes`` that put them at world ``positions`` (F, J, 3),
+    every node keeping its rest rotation and scale (the method moves joints by translation).
 
-    Joint world positions, and the skinning of translation-only poses, are the same on both rigs.
-    """
-    try:
-        rotation = rest_rotations(rig.rest_world)     # the rest rotations of trs/ frames too
-    except TransformError as e:
-        raise ExportError(f"joint {rig.joint_names[e.joint]!r}: rest transform has a zero scale") from None
-    rest = np.tile(np.eye(4), (len(rig), 1, 1))
-    rest[:, :3, :3] = rotation
-    rest[:, :3, 3] = rig.rest_world[:, :3, 3]
-    return Rig(rig.joint_names, rig.parents, rest)
-
-
-def local_translations(rig, positions) -> np.ndarray:
-    """Joint world positions -> glTF local translations (rest rotations kept).
-
-    Parameters
-    ----------
-    positions : (F, J, 3) or (J, 3) float, joint world positions per frame, rig order
-
-    Returns
-    -------
-    (F, J, 3) or (J, 3) float64
+    Non-joint nodes between joints keep their local transforms and follow their parents.
     """
     positions = np.asarray(positions, dtype=np.float64)
-    single = positions.ndim == 2
-    pos = positions[None] if single else positions
-    if pos.ndim != 3 or pos.shape[1:] != (len(rig), 3):
-        raise ExportError(f"positions: expected (F, {len(rig)}, 3), got {positions.shape}")
-    parents = rig.parents
-    out = pos.copy()
-    child = np.flatnonzero(parents >= 0)
-    if len(child):
-        inv = np.linalg.inv(rig.rest_world[parents[child], :3, :3])          # (C, 3, 3)
-        delta = pos[:, child] - pos[:, parents[child]]                       # (F, C, 3)
-        out[:, child] = np.einsum("cij,fcj->fci", inv, delta)
-    return out[0] if single else out
+    index = {int(n): k for k, n in enumerate(joint_nodes)}
+    world_t = {}
+
+    def at(n):                                   # (F, 3) world translation of node n per frame
+        if n not in world_t:
+            if n in index:
+                world_t[n] = positions[:, index[n]]
+            else:
+                p = doc.parent.get(n)
+                local = doc.local(n)[:3, 3]
+                world_t[n] = (np.broadcast_to(doc.world[n][:3, 3], positions[:, 0].shape) if p is None
+                              else at(p) + doc.world[p][:3, :3] @ local)
+        return world_t[n]
+
+    out = np.empty_like(positions)
+    for n, k in index.items():
+        p = doc.parent.get(n)
+        out[:, k] = positions[:, k] if p is None else (at(n) - at(p)) @ np.linalg.inv(doc.world[p][:3, :3]).T
+    return out
 
 
-def joint_local_frames(character: Character, rig: Rig, positions):
-    """Local (parent-relative) translations (F, J, 3) and rotations (F, J, 4) or None of joint
-    world positions (F, J, 3) for the file rig ``rig`` (:func:`file_rig`). Rotations come from
-    the character's hinges (:func:`core.hinge.hinge_rotations`; None without hinges: the
-    joints keep their rest rotations)."""
-    from core.hinge import hinge_rotations
-    positions = np.asarray(positions, dtype=np.float64)
-    turns = hinge_rotations(character, positions)
-    if turns is None:
-        return local_translations(rig, positions), None
-    frames = JointFrames.of_rig(rig)
-    t = np.empty_like(positions)
-    q = np.empty(positions.shape[:-1] + (4,))
-    for f in range(len(positions)):
-        t[f], q[f] = frames.local(positions[f], turns[f])
-    return t, q
-
-
-def skin_influences(weights, max_influences: int = MAX_INFLUENCES):
-    """The largest ``max_influences`` weights per vertex, renormalised.
-
-    Parameters
-    ----------
-    weights : (V, J) sparse or dense float, rows sum to 1
-
-    Returns
-    -------
-    joints : (V, k) int64, padded with joint 0 at weight 0
-    values : (V, k) float32, rows sum to 1 (in float32), sorted descending
-    """
-    w = scipy.sparse.csr_matrix(weights)
-    count, n_joints = w.shape
-    k = max_influences
-    joints = np.zeros((count, k), dtype=np.int64)
-    values = np.zeros((count, k), dtype=np.float64)
-    chunk = max(1, 4_000_000 // max(n_joints, 1))
-    for start in range(0, count, chunk):
-        dense = w[start:start + chunk].toarray()
-        if n_joints < k:
-            dense = np.pad(dense, ((0, 0), (0, k - n_joints)))
-        top = np.argsort(-dense, axis=1, kind="stable")[:, :k]
-        val = np.take_along_axis(dense, top, axis=1)
-        top[val <= 0] = 0
-        joints[start:start + chunk] = top
-        values[start:start + chunk] = np.where(val > 0, val, 0.0)
-    sums = values.sum(axis=1, keepdims=True)
-    if np.any(sums <= 0):
-        raise ExportError(f"weights: vertex {int(np.flatnonzero(sums <= 0)[0])} has no skin weight")
-    out = (values / sums).astype(np.float32)
-    out[:, 0] = np.float32(1.0) - out[:, 1:].sum(axis=1, dtype=np.float32)
-    return joints, out
-
-
-def vertex_normals(vertices, faces) -> np.ndarray:
-    """(V, 3) float32 unit area-weighted vertex normals; (0, 0, 1) where none can be found."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for c in range(3):
-        np.add.at(n, f[:, c], fn)
-    length = np.linalg.norm(n, axis=1)
-    n[length < 1e-20] = (0.0, 0.0, 1.0)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    n32 = n.astype(np.float32)
-    return n32 / np.linalg.norm(n32, axis=1, keepdims=True)
-
-
-# --------------------------------------------------------------------------- writer
-class _Blob:
-    """Appends arrays to one binary buffer, making a bufferView and an accessor for each."""
-
-    def __init__(self, gltf: pygltflib.GLTF2):
-        self.gltf = gltf
-        self.parts = []
-        self.size = 0
-
-    def add_bytes(self, raw: bytes) -> int:
-        """Append raw bytes (4-byte aligned); returns their offset in the buffer."""
-        pad = (-self.size) % 4
-        if pad:
-            self.parts.append(b"\0" * pad)
-            self.size += pad
-        offset = self.size
-        self.parts.append(bytes(raw))
-        self.size += len(raw)
-        return offset
-
-    def add(self, array, component: int, kind: str, target=None, minmax: bool = False) -> int:
-        data = np.ascontiguousarray(array, dtype=_NUMPY[component])
-        count = data.shape[0]
-        raw = data.tobytes()
-        view = pygltflib.BufferView(buffer=0, byteOffset=self.add_bytes(raw), byteLength=len(raw), target=target)
-        self.gltf.bufferViews.append(view)
-        acc = pygltflib.Accessor(bufferView=len(self.gltf.bufferViews) - 1, componentType=component,
-                                 count=count, type=kind)
-        if minmax:
-            flat = data.reshape(count, -1)
-            acc.min = [float(x) for x in flat.min(axis=0)]
-            acc.max = [float(x) for x in flat.max(axis=0)]
-        self.gltf.accessors.append(acc)
-        return len(self.gltf.accessors) - 1
-
-    def finish(self) -> bytes:
-        pad = (-self.size) % 4
-        blob = b"".join(self.parts) + b"\0" * pad
-        self.gltf.buffers.append(pygltflib.Buffer(byteLength=len(blob)))
-        return blob
-
-
-def build_gltf(character: Character, times, positions, *, node_positions=None,
-               animation_name: str = "sketchx") -> pygltflib.GLTF2:
-    """A skinned glTF of ``character`` animated through ``positions``.
-
-    Parameters
-    ----------
-    times : (F,) float, strictly increasing, >= 0 (seconds)
-    positions : (F, J, 3) float, joint world positions per frame, rig order
-    node_positions : (J, 3) float, optional; the joint nodes' own (unanimated) pose.
-        Default: the rest pose.
-    """
-    rig = file_rig(character.rig)
-    times, positions = check_frames(times, positions, len(rig))
-
-    gltf = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator=GENERATOR))
+def build_from_source(character: Character, source, times, positions, *, node_positions=None,
+                      animation_name: str = "sketchx") -> pygltflib.GLTF2:
+    """The source glTF document of ``character`` with its skin and animation (see the module
+    docstring); ``times``, ``positions``, ``node_positions`` as for
+    :func:`characters.gltf_build.build_gltf`."""
+    times, positions = check_frames(times, positions, len(character.rig))
+    from_skin = character.metadata.get("rig_from") == "skin"
+    doc = GltfDocument(source)
+    parts = mesh_primitives(doc, skin=character.metadata.get("skin") if from_skin else None,
+                            skinned=from_skin)
+    count = sum(doc.gltf.accessors[prim.attributes.POSITION].count for _, _, prim in parts)
+    if count != len(character.vertices):
+        raise ExportError(f"{source}: the file's meshes have {count} vertices, the character "
+                          f"{len(character.vertices)}: not the mesh this character was made from")
+    gltf = doc.gltf
     blob = _Blob(gltf)
-    count = len(character.vertices)
-    index_type = _USHORT if count < 65535 else _UINT
-    primitive = pygltflib.Primitive(
-        attributes=pygltflib.Attributes(
-            POSITION=blob.add(character.vertices, _FLOAT, "VEC3", pygltflib.ARRAY_BUFFER, minmax=True),
-            NORMAL=blob.add(vertex_normals(character.vertices, character.faces), _FLOAT, "VEC3",
-                            pygltflib.ARRAY_BUFFER)),
-        indices=blob.add(character.faces.reshape(-1), index_type, "SCALAR", pygltflib.ELEMENT_ARRAY_BUFFER),
-        mode=pygltflib.TRIANGLES)
+    _embed_buffers(doc, blob)
+    added = list(character.metadata.get("added_joints") or []) if from_skin else []
+    if not added:              # a face added to a body: the body's own animations are kept
+        gltf.animations = []
+    gltf.asset.generator = f"{GENERATOR} (from {gltf.asset.generator or Path(source).name})"
+
+    rig = character.rig
+    animated = None
+    if from_skin:
+        skin = gltf.nodes[parts[0][0]].skin
+        joint_nodes = list(gltf.skins[skin].joints)
+        for n in joint_nodes:
+            _trs(gltf.nodes[n])
+        skins = {n: skin for n, _, _ in parts}
+        body = len(joint_nodes)
+        frames, turns = node_translations(doc, joint_nodes, positions[:, :body]), None
+        if node_positions is not None:
+            for n, t in zip(joint_nodes, node_translations(doc, joint_nodes, np.asarray(node_positions)[None, :body])[0]):
+                gltf.nodes[n].translation = [float(x) for x in t]
+        if added:
+            new_nodes, new_frames = _add_face_nodes(doc, blob, skin, joint_nodes, rig, positions, node_positions)
+            joint_nodes = joint_nodes + new_nodes
+            frames, turns = new_frames, _face_turns(doc, joint_nodes, rig, character, positions, body)
+            animated = new_nodes
+    else:
+        rig = file_rig(rig)
+        joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions, character)
+        scene = gltf.scenes[gltf.scene or 0] if gltf.scenes else None
+        if scene is None:
+            gltf.scenes = [pygltflib.Scene(nodes=[r for r in range(len(gltf.nodes)) if r not in doc.parent])]
+            gltf.scene = 0
+        else:
+            scene.nodes = list(scene.nodes or []) + roots
+        skins, by_matrix = {}, {}
+        for n, _, _ in parts:
+            key = np.round(doc.world[n], 12).tobytes()
+            if key not in by_matrix:
+                by_matrix[key] = add_skin(gltf, blob, rig, joint_nodes, roots,
+                                          f"{character.name}-rig" + (f"-{len(by_matrix)}" if by_matrix else ""),
+                                          mesh_world=doc.world[n])
+            skins[n] = by_matrix[key]
+        frames, turns = joint_local_frames(character, rig, positions)
+
     joints, weights = skin_influences(character.weights)
-    primitive.attributes.JOINTS_0 = blob.add(joints, _UBYTE if len(rig) <= 256 else _USHORT, "VEC4",
-                                             pygltflib.ARRAY_BUFFER)
-    primitive.attributes.WEIGHTS_0 = blob.add(weights, _FLOAT, "VEC4", pygltflib.ARRAY_BUFFER)
-    gltf.meshes.append(pygltflib.Mesh(name=character.name, primitives=[primitive]))
+    joint_type = _UBYTE if len(rig) <= 256 else _USHORT
+    base, used = 0, set()
+    for n in dict.fromkeys(n for n, _, _ in parts):          # mesh nodes in the importer's order
+        node = gltf.nodes[n]
+        if node.mesh in used:                     # one mesh used by two nodes: this one gets a copy
+            mesh = gltf.meshes[node.mesh]
+            gltf.meshes.append(pygltflib.Mesh(
+                name=mesh.name, weights=mesh.weights, extras=mesh.extras,
+                primitives=[pygltflib.Primitive(**{**vars(p), "attributes": pygltflib.Attributes(**vars(p.attributes))})
+                            for p in mesh.primitives]))
+            node.mesh = len(gltf.meshes) - 1
+        used.add(node.mesh)
+        for prim in gltf.meshes[node.mesh].primitives:
+            attrs = prim.attributes
+            size = gltf.accessors[attrs.POSITION].count
+            attrs.JOINTS_0 = blob.add(joints[base:base + size], joint_type, "VEC4", pygltflib.ARRAY_BUFFER)
+            attrs.WEIGHTS_0 = blob.add(weights[base:base + size], _FLOAT, "VEC4", pygltflib.ARRAY_BUFFER)
+            for k in range(1, 8):                 # the character's weights replace every set
+                for name in (f"JOINTS_{k}", f"WEIGHTS_{k}"):
+                    if getattr(attrs, name, None) is not None:
+                        setattr(attrs, name, None)
+            base += size
+        node.skin = skins[n]
 
-    joint_nodes, roots = add_rig_nodes(gltf, rig, node_positions, character)
-    add_skin(gltf, blob, rig, joint_nodes, roots, f"{character.name}-rig")
-    gltf.nodes.append(pygltflib.Node(name=character.name, mesh=0, skin=0))
-    gltf.scenes.append(pygltflib.Scene(name=character.name, nodes=roots + [len(gltf.nodes) - 1]))
-    gltf.scene = 0
-
-    translations, rotations = joint_local_frames(character, rig, positions)
-    add_translation_animation(gltf, blob, list(range(len(rig))), times, translations, animation_name,
-                              rotations)
+    add_translation_animation(gltf, blob, animated or joint_nodes, times, frames, animation_name, turns)
     gltf.set_binary_blob(blob.finish())
+    prune_unused(gltf)                # the replaced weights, bind matrices and animations
     return gltf
 
 
-def add_rig_nodes(gltf, rig: Rig, node_positions=None, character=None):
-    """Append one node per joint of ``rig`` (a :func:`file_rig`), in rig order, with its hierarchy
-    and rest local TRS (translations from ``node_positions`` (J, 3) when given, and rotations
-    too where the ``character``'s hinges turn joints at those positions).
-
-    Returns
-    -------
-    joint_nodes : list of J node indices, rig order
-    roots : the node indices of the rig's roots
-    """
-    base = len(gltf.nodes)
-    translation, rotation, scale = rest_local_trs(rig)
-    if node_positions is not None:
-        if character is None:
-            translation = local_translations(rig, node_positions)
-        else:
-            t, q = joint_local_frames(character, rig, np.asarray(node_positions, dtype=np.float64)[None])
-            translation = t[0]
-            if q is not None:
-                rotation = q[0]
-    children = [[] for _ in range(len(rig))]
-    for j, p in enumerate(rig.parents):
-        if p >= 0:
-            children[p].append(base + j)
-    for j, name in enumerate(rig.joint_names):
-        node = pygltflib.Node(name=name, translation=[float(x) for x in translation[j]])
-        if not np.allclose(rotation[j], (0, 0, 0, 1), atol=1e-12):
-            node.rotation = [float(x) for x in rotation[j]]
-        if not np.allclose(scale[j], 1.0, atol=1e-12):
-            node.scale = [float(x) for x in scale[j]]
-        if children[j]:
-            node.children = children[j]
-        gltf.nodes.append(node)
-    return [base + j for j in range(len(rig))], [base + j for j, p in enumerate(rig.parents) if p < 0]
-
-
-def add_skin(gltf, blob: _Blob, rig: Rig, joint_nodes, roots, name: str, mesh_world=None) -> int:
-    """Append a skin over ``joint_nodes`` whose inverse bind matrices are the inverse rest world
-    transforms (times ``mesh_world``, the skinned mesh node's world transform, when its stored
-    positions are not world positions). Returns the skin's index."""
-    inverse = np.linalg.inv(rig.rest_world)
-    if mesh_world is not None:
-        inverse = inverse @ np.asarray(mesh_world, dtype=np.float64)
-    ibm = inverse.transpose(0, 2, 1).reshape(len(rig), 16)           # column-major
-    skin = pygltflib.Skin(name=name, joints=[int(n) for n in joint_nodes],
-                          inverseBindMatrices=blob.add(ibm, _FLOAT, "MAT4"))
-    if len(roots) == 1:
-        skin.skeleton = int(roots[0])
-    gltf.skins.append(skin)
-    return len(gltf.skins) - 1
-
-
-def check_frames(times, positions, joints: int):
-    """Validate frame times (F,) and joint positions (F, J, 3); returns them as float64 arrays."""
-    times = np.asarray(times, dtype=np.float64).reshape(-1)
+def _add_face_nodes(doc: GltfDocument, blob: _Blob, skin: int, joint_nodes, rig: Rig, positions,
+                    node_positions=None):
+    """Nodes for the joints a face added to a body's skin (``characters/bodyrig.py``): each a
+    child of its parent joint's node at its rest position, appended to the skin with the inverse
+    bind matrix that makes it skin like its parent at rest (``IBM = G^-1 G_parent IBM_parent``).
+    Returns (the new node indices, their local translations (F, K, 3) per frame)."""
+    gltf = doc.gltf
+    body = len(joint_nodes)
+    sk = gltf.skins[skin]
+    if sk.inverseBindMatrices is None:
+        ibm = np.tile(np.eye(4), (body, 1, 1))
+    else:
+        ibm = doc.accessor(sk.inverseBindMatrices).astype(np.float64).reshape(body, 4, 4).transpose(0, 2, 1)
+    new_nodes, new_ibm, frames = [], [], []
     positions = np.asarray(positions, dtype=np.float64)
-    if positions.shape != (len(times), joints, 3):
-        raise ExportError(f"positions: expected ({len(times)}, {joints}, 3), got {positions.shape}")
-    if not np.all(np.isfinite(positions)):
-        raise ExportError("positions: not all finite")
-    if len(times) == 0 or not np.all(np.isfinite(times)) or times[0] < 0 or np.any(np.diff(times) <= 0):
-        raise ExportError("times: expected a non-empty, strictly increasing list of times >= 0")
-    if len(np.unique(times.astype(np.float32))) != len(times):
-        raise ExportError("times: frames too close together to tell apart in 32-bit floats")
-    return times, positions
+    for k in range(body, len(rig)):
+        p = int(rig.parents[k])
+        if not 0 <= p < body:
+            raise ExportError(f"joint {rig.joint_names[k]!r}: an added joint must hang on a joint of the skin")
+        pn = joint_nodes[p]
+        parent_world = doc.world[pn]
+        rest = rig.rest_world[k, :3, 3]
+        local = np.linalg.inv(parent_world) @ np.append(rest, 1.0)
+        node = pygltflib.Node(name=rig.joint_names[k], translation=[float(x) for x in local[:3]])
+        gltf.nodes.append(node)
+        n = len(gltf.nodes) - 1
+        gltf.nodes[pn].children = list(gltf.nodes[pn].children or []) + [n]
+        world = parent_world.copy()
+        world[:3, 3] = rest
+        new_ibm.append(np.linalg.inv(world) @ parent_world @ ibm[p])
+        inv_linear = np.linalg.inv(parent_world[:3, :3])
+        frames.append((positions[:, k] - positions[:, p]) @ inv_linear.T)
+        if node_positions is not None:
+            npos = np.asarray(node_positions, dtype=np.float64)
+            node.translation = [float(x) for x in inv_linear @ (npos[k] - npos[p])]
+        new_nodes.append(n)
+    all_ibm = np.concatenate([ibm, np.stack(new_ibm)])
+    sk.joints = list(joint_nodes) + new_nodes
+    sk.inverseBindMatrices = blob.add(all_ibm.transpose(0, 2, 1).reshape(len(all_ibm), 16), _FLOAT, "MAT4")
+    return new_nodes, np.stack(frames, axis=1)
 
 
-def add_translation_animation(gltf, blob: _Blob, nodes, times, translations, name: str,
-                              rotations=None) -> None:
-    """One animation: a ``LINEAR`` translation channel per node of ``nodes`` (J,), sampled at
-    ``times`` (F,) with ``translations`` (F, J, 3) local translations; one shared input. With
-    ``rotations`` (F, J, 4) local quaternions x y z w (hinged joints), a ``LINEAR`` (slerp)
-    rotation channel too for every joint whose rotation changes over the frames."""
-    time_acc = blob.add(times, _FLOAT, "SCALAR", minmax=True)
-    animation = pygltflib.Animation(name=name)
-    for k, node in enumerate(nodes):
-        out = blob.add(translations[:, k], _FLOAT, "VEC3")
-        animation.samplers.append(pygltflib.AnimationSampler(input=time_acc, output=out, interpolation="LINEAR"))
-        animation.channels.append(pygltflib.AnimationChannel(
-            sampler=len(animation.samplers) - 1, target=pygltflib.AnimationChannelTarget(node=int(node), path="translation")))
-    if rotations is not None:
-        for k, node in enumerate(nodes):
-            q = rotations[:, k]
-            if np.abs(q - q[0]).max() <= 1e-12 and len(q) > 1:
-                continue
-            out = blob.add(q, _FLOAT, "VEC4")
-            animation.samplers.append(pygltflib.AnimationSampler(input=time_acc, output=out, interpolation="LINEAR"))
-            animation.channels.append(pygltflib.AnimationChannel(
-                sampler=len(animation.samplers) - 1,
-                target=pygltflib.AnimationChannelTarget(node=int(node), path="rotation")))
-    gltf.animations.append(animation)
+def _face_turns(doc: GltfDocument, joint_nodes, rig: Rig, character: Character, positions, body: int):
+    """Local rotations (F, K, 4) of the added face nodes that the face's hinges turn (the jaw),
+    or None: a node whose rest world rotation is its parent's, turned in the world by Q, has
+    the local rotation ``R_parent^-1 Q R_parent``."""
+    from core.hinge import hinge_rotations
+    q = hinge_rotations(character, positions)
+    if q is None:
+        return None
+    q = q[:, body:]
+    if np.allclose(q[..., :3], 0.0, atol=1e-15):
+        return None
+    out = np.empty_like(q)
+    for k in range(body, len(rig)):
+        parent = doc.world[joint_nodes[int(rig.parents[k])]][:3, :3]
+        r = Rotation.from_matrix(parent / np.linalg.norm(parent, axis=0))
+        out[:, k - body] = (r.inv() * Rotation.from_quat(q[:, k - body]) * r).as_quat()
+    return out
 
 
-def glb_bytes(gltf: pygltflib.GLTF2) -> bytes:
-    """The .glb container bytes of a built glTF."""
-    data = gltf.save_to_bytes()
-    return b"".join(data) if isinstance(data, (list, tuple)) else bytes(data)
+# --------------------------------------------------------------------------- writing files
+def build(character: Character, times, positions, **kwargs) -> pygltflib.GLTF2:
+    """The glTF document of ``character`` animated through ``positions``: from its source glTF
+    when it has one (:func:`build_from_source`), else a new one (:func:`build_gltf`), in metres
+    (a character of ``metres_per_unit`` s is scaled by s: glTF's unit is the metre)."""
+    source = source_gltf(character)
+    if source is not None:                        # glTF characters are metres already
+        return build_from_source(character, source, times, positions, **kwargs)
+    s = character.metres_per_unit
+    if s != 1.0:                                  # glTF is metres: scale the mesh, rig and frames
+        rest = character.rig.rest_world.copy()
+        rest[:, :3, 3] *= s
+        character = dataclasses.replace(character, vertices=character.vertices * s, metres_per_unit=1.0,
+                                        rig=Rig(character.rig.joint_names, character.rig.parents, rest))
+        positions = np.asarray(positions, dtype=np.float64) * s
+        if kwargs.get("node_positions") is not None:
+            kwargs["node_positions"] = np.asarray(kwargs["node_positions"], dtype=np.float64) * s
+    return build_gltf(character, times, positions, **kwargs)
 
 
-# --------------------------------------------------------------------------- from poses
-def pose_positions(character: Character, states, session=None, stop=None) -> np.ndarray:
-    """(F, J, 3) joint world positions of pose states applied to ``character`` (retargeting).
-
-    Each state is applied from rest, so a region a state leaves out is at rest in that frame.
-    ``stop``: a callable asked before each frame; when it returns True the work ends with
-    :class:`InterruptedError` (a server whose client went away).
-    """
-    from core.posing import PosingSession
-    session = session or PosingSession(character)
-    out = []
-    for state in states:
-        if stop is not None and stop():
-            raise InterruptedError(f"stopped after {len(out)} frames")
-        session.reset()
-        out.append(np.array(session.load_state(state).positions, dtype=np.float64))
-    return np.stack(out) if out else np.zeros((0, len(character.rig), 3))
+def export_positions(path, character: Character, times, positions, **kwargs) -> Path:
+    """Build (see :func:`build`) and write a .glb atomically (temp file + rename)."""
+    return write_bytes_atomic(path, glb_bytes(build(character, times, positions, **kwargs)))
 
 
-def animation_positions(character: Character, animation, fps: float | None = None, stop=None):
-    """``(times (F,), positions (F, J, 3))``: ``animation`` played on ``character`` at ``fps``.
-
-    Regions at rest in a key interpolate to and from rest on this character
-    (:func:`core.animation.session_rest`). ``stop``: as for :func:`pose_positions`.
-    """
-    from core.animation import session_rest
-    from core.posing import PosingSession
-    session = PosingSession(character)
-    playing = animation.with_rest(session_rest(session))
-    times = playing.frame_times(fps)
-    return times, pose_positions(character, (playing.state_at(t) for t in times), session, stop)
+__all__ = ["source_gltf", "build_from_source", "node_translations", "build", "export_positions"]

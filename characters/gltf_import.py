@@ -1,6 +1,6 @@
 """glTF 2.0 import: meshes, skins and node hierarchies (``.glb`` and ``.gltf``) via pygltflib.
 
-The one glTF reader of the project (import, and checking what ``gltf_export`` writes):
+The one glTF reader of the project (import, and checking what ``gltf_build`` writes):
 
 - :func:`read_gltf_skin` -- a skinned mesh: joints (the skin's ``joints`` list, in order),
   parents (nearest ancestor node that is also a joint), rest world transforms (the node

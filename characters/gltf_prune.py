@@ -1,6 +1,6 @@
 """Dropping a written glTF's unused accessors and bufferViews (the data an export replaced).
 
-An export from a source file (``characters/gltf_write.py``) keeps the source's bufferViews and
+An export from a source file (``characters/gltf_export.py``) keeps the source's bufferViews and
 replaces its skin weights (``JOINTS_n`` / ``WEIGHTS_n``), often its inverse bind matrices, and its
 animations: the old data would stay in the file, referenced by nothing (the Khronos validator's
 ``UNUSED_OBJECT``; a body glb grew by a fifth). :func:`prune_unused` keeps only the accessors

@@ -9,7 +9,7 @@ Poses are shared by every character the library serves (a pose retargets onto an
 with its regions); keys belong to one character (by its name). Names become file names with
 every character outside ``A-Z a-z 0-9 _ - .`` (and a leading ``.``) percent-encoded, so any
 pose name round-trips and none escapes the folder. Every write is atomic (temporary file,
-rename: :mod:`characters.atomicfile`); a file that cannot be read is reported and skipped.
+rename: :mod:`files.atomic`); a file that cannot be read is reported and skipped.
 
 The posing server calls :meth:`PoseLibrary.restore` when it loads a character and
 :meth:`PoseLibrary.after_command` after each command it applied (``sketchx serve --library``).

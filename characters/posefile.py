@@ -29,7 +29,7 @@ from pathlib import Path
 
 from core.animation import Animation
 from core.poses import PoseError, STATE_VERSION, check_regions, validate_state
-from .atomicfile import write_bytes_atomic
+from files.atomic import write_bytes_atomic
 from .errors import PoseFileError
 from .jsonfile import read_json_object
 

@@ -50,7 +50,7 @@ def write_png(path, rgb: np.ndarray) -> Path:
     """
     from PIL import Image
 
-    from .atomicfile import write_bytes_atomic
+    from files.atomic import write_bytes_atomic
     rgb = np.ascontiguousarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")

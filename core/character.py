@@ -179,6 +179,13 @@ class Canvas:
         x0, y0, x1, y1 = self.rect
         return ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0))
 
+    def to_layout(self, canvas_xy) -> tuple:
+        """This canvas's own normalised coordinates -> layout coordinates (the inverse of
+        :meth:`to_canvas`; the studio page's ``canvasToLayout`` is held to it)."""
+        x, y = canvas_xy
+        x0, y0, x1, y1 = self.rect
+        return (x0 + x * (x1 - x0), y0 + y * (y1 - y0))
+
 
 @dataclass(frozen=True, eq=False)
 class Hinge:

@@ -33,6 +33,11 @@ from .errors import EventError
 
 PHASES = ("down", "move", "up", "cancel")
 SURFACES = ("canvas", "mesh", "billboard")
+#: The canvas coordinates (x and y) a canvas sample may have: a little outside the canvas's own
+#: [0, 1]^2 is allowed (drawing past its edge). The studio page clamps to it (held to it by
+#: tests/web/test_page_rules.py).
+CANVAS_RANGE = (-1.0, 2.0)
+_XY_LO, _XY_HI = CANVAS_RANGE
 
 #: Each command with its required argument names (and their kinds).
 COMMANDS = {
@@ -245,8 +250,8 @@ def _plain_canvas_sample(d):
     :func:`event_from_dict` -- which accept exactly what this accepts, and build the same
     sample (tested). Per event at tablet rates, so no per-field function calls."""
     t, x, y, stroke = d.get("t"), d.get("x"), d.get("y"), d.get("stroke")
-    if not (type(t) is float and 0.0 <= t <= _FMAX and type(x) is float and -1.0 <= x <= 2.0
-            and type(y) is float and -1.0 <= y <= 2.0 and type(stroke) is int
+    if not (type(t) is float and 0.0 <= t <= _FMAX and type(x) is float and _XY_LO <= x <= _XY_HI
+            and type(y) is float and _XY_LO <= y <= _XY_HI and type(stroke) is int
             and _INT_MIN <= stroke <= _INT_MAX):
         return None
     phase, canvas = d.get("phase"), d.get("canvas")
@@ -308,7 +313,7 @@ def _checked_event(d) -> Event:
         if surface == "canvas":
             layout = bool(d.get("layout", False))
             canvas = _str(d, "canvas", required=not layout)
-            lim = dict(lo=-1.0, hi=2.0)  # a little outside the canvas is allowed (drawing past its edge)
+            lim = dict(lo=_XY_LO, hi=_XY_HI)  # CANVAS_RANGE: a little past the canvas's edge
             return StrokeSample(canvas=canvas, layout=layout, x=_float(d, "x", **lim),
                                 y=_float(d, "y", **lim), **common)
         if d.get("origin") is None and d.get("camera") is not None:

@@ -56,3 +56,8 @@ class CurveRefused(ServiceError, TimeoutError):
 
     def __init__(self, message: str):
         super().__init__("curve_refused", message)
+
+
+class Rejected(ServiceError):
+    """An event or request the posing server refuses: the ``code``, ``message`` and ``field``
+    of the error reply (command socket) or of the counted rejection (events socket)."""

@@ -108,7 +108,7 @@ def write_demo_session(path: Path = DEMO_SESSION, character=None) -> Path:
         from characters import load_character
         character = load_character("default")
     path.parent.mkdir(parents=True, exist_ok=True)
-    from characters.atomicfile import write_bytes_atomic
+    from files.atomic import write_bytes_atomic
     lines = [json.dumps(e, sort_keys=True, separators=(",", ":")) for e in build_demo_events(character)]
     write_bytes_atomic(path, ("\n".join(lines) + "\n").encode())
     return path

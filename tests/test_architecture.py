@@ -15,14 +15,16 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: What each part may import, besides itself. ``sketchx`` (the command line) is the top floor.
+#: What each part may import, besides itself. ``sketchx`` (the command line) is the top floor;
+#: ``core`` (no I/O) and ``files`` (the atomic writer) are the lowest.
 MAY_IMPORT = {
     "core": set(),
-    "devices": {"core"},
-    "recordings": {"core", "devices"},
-    "characters": {"core"},
-    "service": {"core", "devices", "recordings", "characters"},
-    "sketchx": {"core", "devices", "recordings", "characters", "service"},
+    "files": set(),
+    "devices": {"core", "files"},
+    "recordings": {"core", "files", "devices"},
+    "characters": {"core", "files"},
+    "service": {"core", "files", "devices", "recordings", "characters"},
+    "sketchx": {"core", "files", "devices", "recordings", "characters", "service"},
 }
 
 

@@ -57,7 +57,7 @@ ALLOWED = {
                                         "and benchmarks start their servers with it",
     ("service.client", "Client.load_character"): "the client call of the server's load_character command "
                                                  "(docs/protocol.md); revisit after merge (issue 23)",
-    ("characters.gltf_import", "read_joint_tracks"): "the reader of the animation tracks characters.gltf_write "
+    ("characters.gltf_import", "read_joint_tracks"): "the reader of the animation tracks characters.gltf_export "
                                                      "writes, beside it (house rule 6: round-trip tested)",
     ("core.nurbs", "EPCurve.control_points"): "the curve's NURBS form (docs/method.md), what another tool needs",
     ("core.nurbs", "EPCurve.knots"): "the curve's NURBS form (docs/method.md), Maya's knot convention",
@@ -73,7 +73,7 @@ ALLOWED = {
                                     "to it (tests/web/test_page_rules.py), the tests' cameras",
     # being changed by another issue: revisit after merge
     ("service.bridges.vmc", "from_unity"): "revisit after merge: the bridges are being changed (issue 22)",
-    ("characters.gltf_write", "export_positions"): "a skinned glb of joint positions without curves (build + "
+    ("characters.gltf_export", "export_positions"): "a skinned glb of joint positions without curves (build + "
                                                    "atomic write), for scripts; sketchx export adds the curves "
                                                    "(gltf_curves.export_with_curves)",
     ("characters.gltf_curves", "read_curves_csv"): "the reader of the curves CSV the export writes, beside its "

@@ -3,7 +3,7 @@
 One JSON document (``docs/studio.md``): the rig (joint names, parents, rest positions), the
 regions with their joints and canvas, the canvas layout (boxes in layout units, y up), and the
 rest mesh as base64 little-endian arrays with the top-4 skin influences per vertex (the same
-reduction the glTF export writes: ``gltf_export.skin_influences``). Built once per character
+reduction the glTF export writes: ``gltf_build.skin_influences``). Built once per character
 (load-time work) and cached by the gateway.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import base64
 
 import numpy as np
 
-from characters.gltf_export import skin_influences, vertex_normals
+from characters.gltf_build import skin_influences, vertex_normals
 
 
 def _b64(a, dtype) -> str:

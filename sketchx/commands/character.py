@@ -121,7 +121,7 @@ def cache_dir() -> Path:
 def rest_mesh_file(character) -> Path:
     """A PLY of the character's rest mesh (vertices in order), named by its content hash so the
     same mesh always gives the same path; written once (temporary file, then rename)."""
-    from characters.atomicfile import write_all
+    from files.atomic import write_all
     from characters.format import write_ply
 
     h = hashlib.sha256()
@@ -224,7 +224,7 @@ def _own_skin(mesh):
 
 
 def _init(args) -> int:
-    from characters.atomicfile import write_all
+    from files.atomic import write_all
     from characters.autorig import JAW_RADIUS, auto_face_rig, propose_setup
     from characters.bodyrig import face_on_body_mesh, is_standing_body
     from core.regionnames import canonical_setup

@@ -68,8 +68,8 @@ def animation_file(path) -> bool:
 def run(args) -> int:
     from characters import ExportError, load_character
     from characters.gltf_curves import export_with_curves
-    from characters.gltf_export import animation_positions, pose_positions
-    from characters.gltf_write import source_gltf
+    from characters.gltf_build import animation_positions, pose_positions
+    from characters.gltf_export import source_gltf
     from characters.posefile import check_animation_fits, fit_pose, read_animation, read_pose
     from recordings.session import play
     from sketchx.errors import CliError

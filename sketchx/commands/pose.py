@@ -96,7 +96,7 @@ def _apply(args) -> int:
     positions = apply_pose_file(args.pose, character)
     doc = positions_document(character, positions, args.pose)
     if args.out:
-        from characters.atomicfile import write_bytes_atomic
+        from files.atomic import write_bytes_atomic
         write_bytes_atomic(Path(args.out), (json.dumps(doc, indent=1) + "\n").encode())
         print(f"wrote {args.out}: {len(doc['joints'])} joints of {character.name!r}", file=sys.stderr)
     if args.json:

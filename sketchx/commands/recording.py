@@ -112,19 +112,11 @@ def _write_recording(path, header, events) -> int:
     return len(events)
 
 
-def write_whole(out, write):
-    """``write(tmp_path)`` into a temporary file beside ``out``, renamed into place only when
-    complete (``characters.atomicfile``): a failed import or export leaves no partial file.
-    Returns what ``write`` returned."""
-    from characters.atomicfile import write_all
-    result = []
-    write_all([(out, lambda tmp: result.append(write(tmp)))])
-    return result[0]
-
-
 def run(args) -> int:
     from recordings.format import Header, RecordingReader, character_identity
     from recordings.importers.jsonl import write_jsonl
+
+    from files.atomic import write_whole
 
     from characters import load_character
     if args.action == "import":

@@ -110,7 +110,8 @@ def http_address(args):
 def run(args) -> int:
     from characters import load_character
     from sketchx.errors import CliError
-    from service.server import DEFAULT_BASE, Endpoints, PosingServer, ServerOptions, _Rejected
+    from service.errors import Rejected
+    from service.server import DEFAULT_BASE, Endpoints, PosingServer, ServerOptions
 
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
                         stream=sys.stderr,
@@ -168,7 +169,7 @@ def run(args) -> int:
                                      spec=specs[i])
             if args.record:
                 server.start_recording(args.record)
-        except _Rejected as r:
+        except Rejected as r:
             raise CliError(r.message) from None
         gc.freeze()  # the loaded characters are permanent: keep them out of GC passes (tail latency)
         ready = {"ready": True, "epoch": server.epoch, "endpoints": server.bound.to_map(),

@@ -1,4 +1,4 @@
-"""Files honour the umask (characters/atomicfile.py: no forced 0600) and manifests keep asset paths
+"""Files honour the umask (files/atomic.py: no forced 0600) and manifests keep asset paths
 as given (a symlinked folder is not replaced by its target). Uses the MediaPipe face (Apache-2.0)."""
 import json
 import os
@@ -7,7 +7,7 @@ import stat
 import pytest
 
 from characters import load_character
-from characters.atomicfile import write_all, write_bytes_atomic
+from files.atomic import write_all, write_bytes_atomic
 from characters.format import save_character
 from sketchx.cli import main
 

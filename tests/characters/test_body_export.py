@@ -1,4 +1,4 @@
-"""A face added to a skinned body, exported (characters/bodyrig.py, characters/gltf_write.py), and
+"""A face added to a skinned body, exported (characters/bodyrig.py, characters/gltf_export.py), and
 blendshape curves driving a glTF's ARKit-named morph targets (characters/gltf_curves.py).
 
 The body is the MakeHuman base mesh (CC0, ``shared/assets/makehuman/base.obj``, its ``body``
@@ -18,7 +18,7 @@ import scipy.sparse
 from characters import load_character
 from characters.format import _write_npz, dumps, rig_to_dict, setup_to_dict
 from characters.gltf_curves import frame_curves, read_curves_csv
-from characters.gltf_export import build_gltf, glb_bytes
+from characters.gltf_build import build_gltf, glb_bytes
 from characters.gltf_import import GltfDocument, read_gltf_skin
 from characters.makehuman import read_base_obj
 from characters.bodyrig import submesh
@@ -218,7 +218,7 @@ def test_a_body_export_drops_the_data_it_replaced(tmp_path, shared_assets, gltf_
     src = shared_assets / "gltf-skins" / "CesiumMan.glb"
     assert main(["character", "init", str(src), "--bones", "--out", str(tmp_path / "cm")]) == 0
     out = tmp_path / "cm.glb"
-    from characters.gltf_write import export_positions
+    from characters.gltf_export import export_positions
     c = load_character(tmp_path / "cm" / "CesiumMan.character.json")
     export_positions(out, c, [0.0, 1.0], np.stack([c.rig.rest_positions] * 2))
     report = gltf_validator(out)

@@ -122,7 +122,7 @@ def test_a_skin_with_face_bones_gets_regions_from_them(tmp_path, capsys, default
     """A skinned glTF whose head already has face bones (the default head as the project's
     export writes it): the regions come from those bones, named as the default's, and the
     demo session poses it."""
-    from characters.gltf_write import export_positions
+    from characters.gltf_export import export_positions
     glb = export_positions(tmp_path / "head.glb", default_character, [0.0], default_character.rig.rest_positions[None])
     rc, text = _init(capsys, glb, tmp_path / "out")
     assert rc == 0 and "the 28 face bones under 'head' kept" in text

@@ -8,7 +8,7 @@ Blender's importer turns glTF's Y-up into Z-up: glTF (x, y, z) is Blender (x, -z
 
 Blender's bones have no scale at rest: its importer re-skins a mesh whose joints are scaled into
 a scale-free rest and then blends vertices shared by a scaled joint and another one wrongly, so
-the exporter leaves rest scales out of the file (``characters.gltf_export.file_rig``); the scaled-rig
+the exporter leaves rest scales out of the file (``characters.gltf_build.file_rig``); the scaled-rig
 tests below are the regression tests for that.
 """
 import json
@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 from core.character import Character, Rig
-from characters.gltf_export import animation_positions
-from characters.gltf_write import export_positions
-from characters.gltf_export import animation_positions, skin_influences
+from characters.gltf_build import animation_positions
+from characters.gltf_export import export_positions
+from characters.gltf_build import animation_positions, skin_influences
 from characters.gltf_import import read_joint_tracks
 from tests.characters.test_gltf_export import (GLTF_DIR, assert_valid, gltf_data, gltf_validator,  # noqa: F401
                                             skinned_vertices, small_character, three_key_animation, wobble)

@@ -15,10 +15,10 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from core.character import Canvas, Character, Region, Rig, Setup
-from characters.gltf_export import (ExportError, build_gltf, local_translations, rest_local_trs,
+from characters.gltf_build import (ExportError, build_gltf, local_translations, rest_local_trs,
                                     skin_influences)
 from characters.gltf_import import GltfDocument, local_matrix, read_joint_tracks
-from characters.gltf_write import export_positions
+from characters.gltf_export import export_positions
 from tests.conftest import require_tools
 
 GLTF_DIR = Path(__file__).resolve().parents[1] / "gltf"
@@ -308,8 +308,8 @@ def three_key_animation(character, interpolation="linear"):
 
 @pytest.mark.parametrize("interpolation", ["linear", "smooth"])
 def test_three_key_animation_exports_validates_and_reads_back(tmp_path, default_head, gltf_validator, interpolation):
-    from characters.gltf_export import animation_positions
-    from characters.gltf_write import export_positions
+    from characters.gltf_build import animation_positions
+    from characters.gltf_export import export_positions
     from characters.posefile import read_animation, write_animation
     anim, at_key = three_key_animation(default_head, interpolation)
     anim_path = write_animation(tmp_path / "three.anim.json", anim, character=default_head)

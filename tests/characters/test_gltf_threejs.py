@@ -9,9 +9,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from characters.gltf_export import animation_positions, file_rig, joint_local_frames
-from characters.gltf_export import animation_positions
-from characters.gltf_write import export_positions
+from characters.gltf_build import animation_positions, file_rig, joint_local_frames
+from characters.gltf_build import animation_positions
+from characters.gltf_export import export_positions
 from tests.characters.test_gltf_export import GLTF_DIR, gltf_node, three_key_animation
 
 FPS = 24

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from characters.autoweights import MAX_INFLUENCES, limit_influences
 from characters.expressions import EXPRESSIONS, pose_expression
-from characters.gltf_write import export_positions
+from characters.gltf_export import export_positions
 from core.posing import PosingSession
 from core.skinning import skin
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from characters.format import save_character
-from characters.gltf_write import export_positions
+from characters.gltf_export import export_positions
 from core.errors import CoreError
 from core.events import event_from_dict
 from core.posing import PosingSession

@@ -192,10 +192,11 @@ def test_the_gateway_subscribes_again_when_the_server_goes_quiet(fake, monkeypat
     a heartbeat) for QUIET_AFTER s is subscribed to again: poses reach pages again."""
     import logging
 
-    from service.web import gateway as gateway_module
+    from service.web import upstream
+    from service.web.gateway import Gateway
     caplog.set_level(logging.WARNING, "sketchx.studio")
-    monkeypatch.setattr(gateway_module, "QUIET_AFTER", 0.5)
-    gw = gateway_module.Gateway(fake.endpoints, port=0, timeout=2.0)
+    monkeypatch.setattr(upstream, "QUIET_AFTER", 0.5)
+    gw = Gateway(fake.endpoints, port=0, timeout=2.0)
     gw.start()
     try:
         def latest():

@@ -13,8 +13,8 @@ import pytest
 
 from characters.default_head.demo_pose import EXPRESSION, stroke_for
 from characters.gltf_import import GltfDocument
-from characters.gltf_export import pose_positions
-from characters.gltf_write import export_positions
+from characters.gltf_build import pose_positions
+from characters.gltf_export import export_positions
 from core.events import StrokeSample
 from core.posing import PosingSession
 from core.quaternion import canonical

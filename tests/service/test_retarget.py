@@ -124,9 +124,9 @@ def test_default_animation_exports_on_the_target(tmp_path, target, gltf_validato
     """An animation keyed on the default head, exported onto each character: the validator finds
     no error and at each key the file holds the target's own retargeted key pose."""
     from characters import load_character
-    from characters.gltf_export import animation_positions, pose_positions
+    from characters.gltf_build import animation_positions, pose_positions
     from characters.gltf_import import read_joint_tracks
-    from characters.gltf_write import export_positions
+    from characters.gltf_export import export_positions
     from tests.characters.test_gltf_export import assert_valid, three_key_animation
     anim, _ = three_key_animation(load_character("default"), "smooth")
     path = export_positions(tmp_path / f"{target.name}.glb", target, *animation_positions(target, anim, 20),

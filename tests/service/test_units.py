@@ -48,7 +48,7 @@ def test_gltf_is_metres_and_an_obj_is_given_or_guessed(tmp_path, lee_perry_smith
     assert c.metres_per_unit == 0.025
     assert load_character(save_character(c, tmp_path / "saved")).metres_per_unit == 0.025
     from characters.gltf_import import read_joint_tracks
-    from characters.gltf_write import export_positions
+    from characters.gltf_export import export_positions
     pos = np.stack([c.rig.rest_positions, c.rig.rest_positions + 0.1])
     tracks = read_joint_tracks(export_positions(tmp_path / "lps.glb", c, [0.0, 1.0], pos))
     assert np.abs(tracks.positions - 0.025 * pos).max() < 1e-6               # glTF is metres

@@ -123,7 +123,7 @@ def test_textured_skin_keeps_its_image(tmp_path, shared_assets, gltf_validator):
     """CesiumMan (a textured skin): exported from its own document, the image bytes, sampler,
     texture, material and UVs come back as they were; its skin's joint nodes are the joints."""
     from characters import load_character
-    from characters.gltf_write import export_positions
+    from characters.gltf_export import export_positions
     path = shared_assets / "gltf-skins" / "CesiumMan.glb"
     c = load_character(path)
     times = np.array([0.0, 0.5])

@@ -121,8 +121,8 @@ def test_a_page_that_never_reads_is_closed_with_a_bounded_queue(studio, no_trace
     """Messages that make long answers, sent by a socket that never reads: its queue stays
     within ``max_queued_bytes``, the page is closed (CLOSE_TOO_SLOW) and, as it does not read
     the close frame either, its connection dropped ``CLOSE_WAIT`` s later."""
-    from service.web import gateway as gateway_module
-    monkeypatch.setattr(gateway_module, "CLOSE_WAIT", 1.0)
+    from service.web import page_session
+    monkeypatch.setattr(page_session, "CLOSE_WAIT", 1.0)
     _, gw, url = studio
     before = set(gw._pages)
     ws = RawWebSocket(url, rcvbuf=4096)

@@ -117,7 +117,7 @@ def test_values_the_server_would_keep():
 
 
 def test_pose_positions_stop_between_frames(default_character):
-    from characters.gltf_export import pose_positions
+    from characters.gltf_build import pose_positions
     calls = []
 
     def stop():

@@ -11,7 +11,12 @@ compared with the core's:
   rotations (the hinged jaw) and pure translations (the paper's joints) both;
 - ``math3d.lookAt`` / ``perspective`` (the cameras the page sends with mesh strokes) with
   ``core.camera.look_at`` / ``perspective``;
-- ``math3d.fromQuaternion`` with ``core.quaternion.to_matrix``.
+- ``math3d.fromQuaternion`` with ``core.quaternion.to_matrix``;
+- ``layout.canvasToLayout`` (where a canvas sample is drawn on the layout) with
+  ``core.character.Canvas.to_layout`` (which the gateway's ``sample`` messages use too), and
+  ``layout.CANVAS_RANGE`` (where the page clamps a pointer) with ``core.events.CANVAS_RANGE``;
+- ``camera.unproject`` / ``project`` (the page's picking and drawing of edit points) with
+  ``core.camera.pixel_ray`` (the ray the server casts for the same pixel).
 
 JavaScript computes in float64 (the matrices are stored in Float32Array, so those compare to
 float32 precision); the tolerances below are stated per rule.
@@ -25,7 +30,8 @@ import threading
 import numpy as np
 import pytest
 
-from core import camera, quaternion, skinning
+from core import camera, events, quaternion, skinning
+from core.character import Canvas
 from core.nurbs import EPCurve
 from tests.conftest import ROOT
 from tests.web.browser_helpers import chromium
@@ -126,6 +132,57 @@ def test_quaternion_matrix_is_the_cores(page):
         assert np.array_equal(m[3], [0, 0, 0, 1]) and np.array_equal(m[:3, 3], [0, 0, 0])
 
 
+def test_layout_is_the_cores(page, default_character):
+    """A canvas sample is drawn where the core puts it on the layout: the default character's
+    canvases and random boxes, points inside and a little past the edge."""
+    rng = np.random.default_rng(21)
+    boxes = [c.rect for c in default_character.setup.canvases]
+    for _ in range(6):
+        x0, y0 = rng.uniform(0, 0.6, size=2)
+        boxes.append((x0, y0, x0 + rng.uniform(0.05, 0.4), y0 + rng.uniform(0.05, 0.4)))
+    points = rng.uniform(*events.CANVAS_RANGE, size=(16, 2)).tolist() + [[0, 0], [1, 1], [0.5, 0.25]]
+    got = run(page, "layout.js", "return arg.boxes.map((b) => arg.points.map(([x, y]) => m.canvasToLayout(b, x, y)));",
+              {"boxes": [list(b) for b in boxes], "points": points})
+    for box, js in zip(boxes, got):
+        c = Canvas("c", "r", box)
+        want = [c.to_layout(p) for p in points]
+        assert np.abs(np.asarray(js) - want).max() < 1e-15, box
+        assert np.allclose([c.to_canvas(q) for q in js], points, atol=1e-12)
+
+
+def test_the_page_clamps_pointers_to_the_cores_canvas_range(page):
+    assert tuple(run(page, "layout.js", "return m.CANVAS_RANGE;", None)) == events.CANVAS_RANGE
+
+
+def test_picking_is_the_cores_pixel_ray(page):
+    """The page finds edit points under the pointer by projecting them (``camera.project``) and
+    drags them by unprojecting (``camera.unproject``); the server casts ``core.camera.pixel_ray``
+    for the same pixel: the page's near and far points lie on that ray, and project back."""
+    rng = np.random.default_rng(5)
+    for _ in range(8):
+        eye, target = rng.uniform(-2, 2, size=3), rng.uniform(-0.2, 0.2, size=3)
+        fov, near, far = rng.uniform(20, 70), 0.05, rng.uniform(5, 50)
+        viewport = [float(rng.integers(0, 200)), float(rng.integers(0, 100)), float(rng.integers(200, 900)),
+                    float(rng.integers(150, 700))]
+        view, proj = camera.look_at(eye, target), camera.perspective(fov, viewport[2] / viewport[3], near, far)
+        px, py = viewport[0] + rng.uniform(0, viewport[2]), viewport[1] + rng.uniform(0, viewport[3])
+        got = run(page, "camera.js", "const d3 = await import('/math3d.js');"
+                  "const v = d3.lookAt(arg.eye, arg.target), p = d3.perspective(arg.fov, arg.vp[2] / arg.vp[3], arg.near, arg.far);"
+                  "const a = m.unproject(v, p, arg.vp, arg.px, arg.py, -1), b = m.unproject(v, p, arg.vp, arg.px, arg.py, 1);"
+                  "return [a, b, m.project(v, p, arg.vp, a), m.project(v, p, arg.vp, b)];",
+                  {"eye": eye.tolist(), "target": target.tolist(), "fov": fov, "near": near, "far": far,
+                   "vp": viewport, "px": px, "py": py})
+        a, b, pa, pb = (np.asarray(g) for g in got)
+        origin, direction = camera.pixel_ray(px, py, view, proj, viewport)
+        scale = np.linalg.norm(b - origin)
+        # float32 matrices on the page: the near point to ~1e-6 of the scene, the far one relative to its distance
+        assert np.abs(a - origin).max() < 1e-4 * max(1.0, np.linalg.norm(origin)), (a, origin)
+        assert np.linalg.norm(np.cross((b - a) / np.linalg.norm(b - a), direction)) < 1e-4 * max(1.0, scale)
+        assert float((b - a) @ direction) > 0
+        assert np.abs(pa[:2] - [px, py]).max() < 1e-2 and np.abs(pb[:2] - [px, py]).max() < 0.5
+
+
 def test_the_modules_load_without_a_studio(page):
     """The modules above import nothing that needs the studio (they load on a bare origin)."""
     assert run(page, "character.js", "return typeof m.Character;", None) == "function"
+    assert run(page, "layout.js", "return typeof m.LayoutView;", None) == "function"

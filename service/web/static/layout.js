@@ -26,6 +26,17 @@ const HINTS = [
   [/nose/, "up = sneer · sideways = twist"],
 ];
 
+/** The canvas coordinates a sample may have (core/events.py's CANVAS_RANGE: a little past the
+ *  canvas's edge); a pointer further out is clamped to it. */
+export const CANVAS_RANGE = [-1, 2];
+
+/** A canvas's own coordinates -> layout coordinates, `box` = [x0, y0, x1, y1] in the layout
+ *  (core/character.py's Canvas.to_layout; tests/web/test_page_rules.py holds the two together). */
+export function canvasToLayout(box, x, y) {
+  const [x0, y0, x1, y1] = box;
+  return [x0 + x * (x1 - x0), y0 + y * (y1 - y0)];
+}
+
 /** The hint for a region: the gesture that poses it. */
 export function regionHint(region) {
   for (const [re, text] of HINTS) if (re.test(region)) return text;
@@ -142,15 +153,13 @@ export class LayoutView {
   /** Canvas coordinates (y up) of a pointer event relative to a box. */
   canvasXY(box, e) {
     const r = box.getBoundingClientRect();
-    const clamp = (v) => Math.max(-1, Math.min(2, v));
+    const clamp = (v) => Math.max(CANVAS_RANGE[0], Math.min(CANVAS_RANGE[1], v));
     return { x: clamp((e.clientX - r.left) / r.width), y: clamp(1 - (e.clientY - r.top) / r.height) };
   }
 
   toLayout(canvas, x, y) {
     const c = this.character.canvasOf(canvas);
-    if (!c) return null;
-    const [x0, y0, x1, y1] = c.box;
-    return [x0 + x * (x1 - x0), y0 + y * (y1 - y0)];
+    return c ? canvasToLayout(c.box, x, y) : null;
   }
 
   /** Edit points of the region's curve when it lies on this canvas. */

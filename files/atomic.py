@@ -1,7 +1,8 @@
 """Atomic file writes: a temporary file beside the target, fsynced, renamed over it.
 
-One writer for every file the character pipeline produces (manifests, setups, meshes, weights,
-pose and animation files, glTF exports, cached rest meshes). A failed write leaves the old file
+One writer for every file the project writes whole: the character pipeline's (manifests, setups,
+meshes, weights, pose and animation files, glTF exports, cached rest meshes) and the recordings
+the CLI imports or exports (:func:`write_whole`). A failed write leaves the old file
 as it was and no temporary file behind. Files get the mode a plain ``open(path, "w")`` would
 give them (``0o666`` less the process umask), not ``mkstemp``'s private ``0o600``.
 """
@@ -66,4 +67,12 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     return path
 
 
-__all__ = ["current_umask", "temporary_beside", "write_all", "write_bytes_atomic"]
+def write_whole(path, write):
+    """``write(tmp_path)`` into a temporary file beside ``path``, renamed into place only when
+    complete: a failed write leaves no partial file. Returns what ``write`` returned."""
+    result = []
+    write_all([(path, lambda tmp: result.append(write(tmp)))])
+    return result[0]
+
+
+__all__ = ["current_umask", "temporary_beside", "write_all", "write_bytes_atomic", "write_whole"]
