@@ -201,31 +201,59 @@ def _has_boundary(f) -> bool:
     return bool(np.any(counts == 1))
 
 
+#: Fragments (pixel, triangle) rasterised at once: bounds the memory of :func:`_fill`.
+_FRAGMENTS = 1 << 20
+
+
 def _fill(image, zbuf, tri, area, depth, f, vertex_rgb, visible) -> None:
+    """Draw the triangles ``visible`` (in that order) into ``image`` with the z-buffer: each
+    pixel takes the nearest fragment, the first drawn of equally near ones (what drawing them
+    one by one with a strict ``z < zbuf`` test gives), in batches of whole triangles."""
     height, width = image.shape[:2]
-    lo = np.floor(tri.min(axis=1)).astype(np.int64)
-    hi = np.ceil(tri.max(axis=1)).astype(np.int64)
-    for i in visible:
-        x0, y0 = max(lo[i, 0], 0), max(lo[i, 1], 0)
-        x1, y1 = min(hi[i, 0], width - 1), min(hi[i, 1], height - 1)
-        if x1 < x0 or y1 < y0:
-            continue
-        gx, gy = np.meshgrid(np.arange(x0, x1 + 1) + 0.5, np.arange(y0, y1 + 1) + 0.5)
-        (ax, ay), (bx, by), (cx, cy) = tri[i]
-        w0 = ((bx - gx) * (cy - gy) - (by - gy) * (cx - gx)) / area[i]
-        w1 = ((cx - gx) * (ay - gy) - (cy - gy) * (ax - gx)) / area[i]
-        w2 = 1.0 - w0 - w1
-        inside = (w0 >= -1e-9) & (w1 >= -1e-9) & (w2 >= -1e-9)
-        if not inside.any():
-            continue
-        a, b, c = f[i]
-        z = w0 * depth[a] + w1 * depth[b] + w2 * depth[c]
-        window = zbuf[y0:y1 + 1, x0:x1 + 1]
-        closer = inside & (z < window)
-        window[closer] = z[closer]
-        rgb = (w0[closer, None] * vertex_rgb[a] + w1[closer, None] * vertex_rgb[b]
-               + w2[closer, None] * vertex_rgb[c])
-        image[y0:y1 + 1, x0:x1 + 1][closer] = rgb
+    visible = np.asarray(visible, dtype=np.int64)
+    lo = np.floor(tri[visible].min(axis=1)).astype(np.int64)
+    hi = np.ceil(tri[visible].max(axis=1)).astype(np.int64)
+    x0, y0 = np.maximum(lo[:, 0], 0), np.maximum(lo[:, 1], 0)
+    x1, y1 = np.minimum(hi[:, 0], width - 1), np.minimum(hi[:, 1], height - 1)
+    keep = (x1 >= x0) & (y1 >= y0)
+    ids, x0, y0 = visible[keep], x0[keep], y0[keep]
+    w, h = x1[keep] - x0 + 1, y1[keep] - y0 + 1
+    ends = np.cumsum(w * h)
+    start = 0
+    while start < len(ids):
+        base = ends[start - 1] if start else 0
+        stop = max(start + 1, int(np.searchsorted(ends, base + _FRAGMENTS, side="right")))
+        _fill_batch(image, zbuf, tri, area, depth, f, vertex_rgb, ids[start:stop], x0[start:stop],
+                    y0[start:stop], w[start:stop], w[start:stop] * h[start:stop])
+        start = stop
+
+
+def _fill_batch(image, zbuf, tri, area, depth, f, vertex_rgb, ids, x0, y0, w, n) -> None:
+    """The fragments of triangles ``ids`` (bounding boxes at ``x0, y0``, ``w`` wide, ``n``
+    pixels) that are inside them and nearer than the z-buffer, written."""
+    width = image.shape[1]
+    k = np.repeat(np.arange(len(ids)), n)                 # fragment -> its triangle (in order)
+    j = np.arange(len(k)) - np.repeat(np.cumsum(n) - n, n)  # its pixel in the triangle's box
+    px, py = x0[k] + j % w[k], y0[k] + j // w[k]
+    gx, gy = px + 0.5, py + 0.5
+    t = ids[k]
+    ax, ay, bx, by, cx, cy = (tri[t, v, d] for v in range(3) for d in range(2))
+    w0 = ((bx - gx) * (cy - gy) - (by - gy) * (cx - gx)) / area[t]
+    w1 = ((cx - gx) * (ay - gy) - (cy - gy) * (ax - gx)) / area[t]
+    w2 = 1.0 - w0 - w1
+    inside = np.flatnonzero((w0 >= -1e-9) & (w1 >= -1e-9) & (w2 >= -1e-9))
+    w0, w1, w2, t = w0[inside], w1[inside], w2[inside], t[inside]
+    pixel = (py * width + px)[inside]
+    a, b, c = f[t, 0], f[t, 1], f[t, 2]
+    z = w0 * depth[a] + w1 * depth[b] + w2 * depth[c]
+    order = np.lexsort((np.arange(len(z)), z, pixel))     # by pixel, nearest first, then drawn first
+    first = order[np.r_[True, pixel[order[1:]] != pixel[order[:-1]]]] if len(order) else order
+    flat = zbuf.reshape(-1)
+    first = first[z[first] < flat[pixel[first]]]
+    flat[pixel[first]] = z[first]
+    s = first[:, None]
+    rgb = w0[s] * vertex_rgb[a[first]] + w1[s] * vertex_rgb[b[first]] + w2[s] * vertex_rgb[c[first]]
+    image.reshape(-1, 3)[pixel[first]] = rgb
 
 
 def _draw_joints(image, jxy, r: float, supersample: int) -> None:

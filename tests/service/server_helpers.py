@@ -181,8 +181,27 @@ def finish_push(proc, timeout: float = 60.0) -> int:
 
 
 def push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> int:
-    """Push a .jsonl session from a separate process and wait for it to finish."""
-    return finish_push(start_push(endpoints, path, rate), timeout)
+    """Push a .jsonl session as one sender (a client of its own, numbering its events from 0,
+    like :data:`PUSHER`) from this process, without the half second a process takes to start;
+    returns the number of events sent. The socket lingers, so every event is delivered in order
+    after this returns (the callers wait for the server's count or the subscribers' frames)."""
+    from service.client import Client
+    c = Client(endpoints, timeout=timeout)
+    n = 0
+    t0 = time.perf_counter()
+    try:
+        with open(path) as f:
+            for line in f:
+                if line.strip():
+                    c.send_event(json.loads(line))
+                    n += 1
+                    if rate > 0:
+                        ahead = t0 + n / rate - time.perf_counter()
+                        if ahead > 0.002:
+                            time.sleep(ahead)
+    finally:
+        c.close()
+    return n
 
 
 def wait_until(predicate, timeout: float = 60.0, interval: float = 0.05):

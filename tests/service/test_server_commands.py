@@ -14,63 +14,70 @@ from service.protocol import RigChanged
 from .server_helpers import offline_replay, push, stroke_events, wait_until, write_jsonl
 
 
-def test_snapshot_describes_the_rig(default_character):
-    with LocalServer("--character", "default") as server:
-        c = server.client(timeout=10.0)
-        st = c.status()
-        assert st["protocol"] == 1 and st["epoch"] == server.epoch and st["pid"] == server.pid
-        assert st["endpoints"] == server.ready["endpoints"]
-        ch = st["characters"]["default"]
-        assert ch["joints"] == 29 and ch["rig"] == default_character.rig_hash()[:16]
-        assert ch["regions"] == [r.name for r in default_character.setup.regions]
-        snap = c.snapshot("default")
-        rig = default_character.rig
-        assert snap.seq == 1 and snap.rig.joint_names == rig.joint_names
-        assert snap.rig.parents == tuple(rig.parents.tolist())
-        np.testing.assert_array_equal(snap.rig.rest_world, rig.rest_world.astype("<f4"))
-        assert snap.rig.regions["brow_l"] == ("brow_l_inner", "brow_l_mid", "brow_l_outer")
-        np.testing.assert_array_equal(snap.positions, rig.rest_positions.astype("<f4"))
-        c.close()
+@pytest.fixture(scope="module")
+def server():
+    """One server for the tests that pose their own character (no signal, no recording)."""
+    with LocalServer("--character", "default") as s:
+        yield s
 
 
-def test_poses_keys_and_reload(default_character, tmp_path):
+def test_snapshot_describes_the_rig(server, default_character):
+    # the first test of the module: "default" is as loaded
+    c = server.client(timeout=10.0)
+    st = c.status()
+    assert st["protocol"] == 1 and st["epoch"] == server.epoch and st["pid"] == server.pid
+    assert st["endpoints"] == server.ready["endpoints"]
+    ch = st["characters"]["default"]
+    assert ch["joints"] == 29 and ch["rig"] == default_character.rig_hash()[:16]
+    assert ch["regions"] == [r.name for r in default_character.setup.regions]
+    snap = c.snapshot("default")
+    rig = default_character.rig
+    assert snap.seq == 1 and snap.rig.joint_names == rig.joint_names
+    assert snap.rig.parents == tuple(rig.parents.tolist())
+    np.testing.assert_array_equal(snap.rig.rest_world, rig.rest_world.astype("<f4"))
+    assert snap.rig.regions["brow_l"] == ("brow_l_inner", "brow_l_mid", "brow_l_outer")
+    np.testing.assert_array_equal(snap.positions, rig.rest_positions.astype("<f4"))
+    c.close()
+
+
+def test_poses_keys_and_reload(server, default_character, tmp_path):
     events = stroke_events(default_character, strokes_per_canvas=1)
-    with LocalServer("--character", "default") as server:
-        c = server.client(timeout=10.0)
-        push(server.endpoints, write_jsonl(tmp_path / "s.jsonl", events))
-        wait_until(lambda: c.status()["counters"].get("accepted", 0) == len(events))
-        posed = c.snapshot("default").positions
-        assert c.command("save_pose", name="smile")["seq"] is None   # saves, moves nothing
-        assert c.command("set_key", time=1.5)["seq"] is None
-        listed = c.request("list_poses")
-        assert (listed["poses"], listed["keys"]) == (["smile"], [1.5])
-        assert c.command("reset")["seq"] > 0
-        np.testing.assert_array_equal(c.snapshot("default").positions,
-                                      default_character.rig.rest_positions.astype("<f4"))
-        c.command("load_pose", name="smile")
-        np.testing.assert_array_equal(c.snapshot("default").positions, posed)
-        with pytest.raises(ServiceError, match="frown") as e:
-            c.command("load_pose", name="frown")
-        assert e.value.code == "rejected"
-        state = c.request("state")["state"]
-        assert set(state["regions"]) == {r.name for r in default_character.setup.regions}
-        c.command("reset")
-        assert c.request("load_state", character="default", state=state)["seq"] > 0
-        np.testing.assert_array_equal(c.snapshot("default").positions, posed)
+    c = server.client(timeout=10.0)
+    before = c.status()["counters"].get("accepted", 0)
+    push(server.endpoints, write_jsonl(tmp_path / "s.jsonl", events))
+    wait_until(lambda: c.status()["counters"].get("accepted", 0) == before + len(events))
+    posed = c.snapshot("default").positions
+    assert c.command("save_pose", name="smile")["seq"] is None   # saves, moves nothing
+    assert c.command("set_key", time=1.5)["seq"] is None
+    listed = c.request("list_poses")
+    assert (listed["poses"], listed["keys"]) == (["smile"], [1.5])
+    assert c.command("reset")["seq"] > 0
+    np.testing.assert_array_equal(c.snapshot("default").positions,
+                                  default_character.rig.rest_positions.astype("<f4"))
+    c.command("load_pose", name="smile")
+    np.testing.assert_array_equal(c.snapshot("default").positions, posed)
+    with pytest.raises(ServiceError, match="frown") as e:
+        c.command("load_pose", name="frown")
+    assert e.value.code == "rejected"
+    state = c.request("state")["state"]
+    assert set(state["regions"]) == {r.name for r in default_character.setup.regions}
+    c.command("reset")
+    assert c.request("load_state", character="default", state=state)["seq"] > 0
+    np.testing.assert_array_equal(c.snapshot("default").positions, posed)
 
-        sub = c.subscribe("default")
-        seq = sub.snapshot("default").seq
-        r = c.load_character("default", name="default")  # reload: the rig may have changed
-        assert r["seq"] == seq + 1
-        msg = sub.recv(timeout=10.0)
-        assert isinstance(msg, RigChanged) and msg.seq == seq + 1
-        assert sub.resyncs == 1 and sub.snapshot("default").seq == seq + 1
-        np.testing.assert_array_equal(sub.positions("default"),
-                                      default_character.rig.rest_positions.astype("<f4"))
-        r2 = c.load_character("default", name="second")
-        assert r2["character"] == "second" and "second" in c.status()["characters"]
-        sub.close()
-        c.close()
+    sub = c.subscribe("default")
+    seq = sub.snapshot("default").seq
+    r = c.load_character("default", name="default")  # reload: the rig may have changed
+    assert r["seq"] == seq + 1
+    msg = sub.recv(timeout=10.0)
+    assert isinstance(msg, RigChanged) and msg.seq == seq + 1
+    assert sub.resyncs == 1 and sub.snapshot("default").seq == seq + 1
+    np.testing.assert_array_equal(sub.positions("default"),
+                                  default_character.rig.rest_positions.astype("<f4"))
+    r2 = c.load_character("default", name="second")
+    assert r2["character"] == "second" and "second" in c.status()["characters"]
+    sub.close()
+    c.close()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
