@@ -1,16 +1,19 @@
-"""Helpers of the server tests: recorded sessions, offline replay, pusher/subscriber processes.
+"""Helpers of the server tests: recorded sessions, offline replay, pushers, subscriber processes.
 
 Every wait here has a timeout; processes are started with ``sys.executable`` so they use the
 same environment as the tests.
 """
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import json
 import math
 import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -20,29 +23,6 @@ from core.events import event_from_dict
 from recordings.replay import replay
 
 ROOT = Path(__file__).resolve().parents[2]
-
-#: A pusher process: reads a .jsonl session and pushes every event to the server.
-PUSHER = r"""
-import json, sys, time
-import zmq
-from service.client import Client
-endpoints, path, rate = json.loads(sys.argv[1]), sys.argv[2], float(sys.argv[3])
-c = Client(endpoints, timeout=10.0)
-n = 0
-t0 = time.perf_counter()
-with open(path) as f:
-    for line in f:
-        if line.strip():
-            c.send_event(json.loads(line))
-            n += 1
-            if rate > 0:
-                ahead = t0 + n / rate - time.perf_counter()
-                if ahead > 0.002:
-                    time.sleep(ahead)
-c.close()
-zmq.Context.instance().term()  # queued events are delivered (linger) before the process exits
-print(n)
-"""
 
 #: A Python subscriber process: snapshot, then one JSON line per new pose frame; with a fifth
 #: argument ``local``: the local-transform topic, one ``{seq, trs}`` line per frame (no snapshot).
@@ -116,6 +96,25 @@ def offline_replay(character, events, rotations: bool = False) -> list:
     return out
 
 
+@contextlib.contextmanager
+def local_servers(*argvs):
+    """``LocalServer(*argv)`` for each of ``argvs``, started at once (a server takes seconds
+    to import and load its characters: the start-ups overlap); yields them in order, stops
+    them all at the end (or when one fails to start)."""
+    from service.client import LocalServer
+    with concurrent.futures.ThreadPoolExecutor(len(argvs)) as pool:
+        futures = [pool.submit(LocalServer, *argv) for argv in argvs]
+    with contextlib.ExitStack() as stack:
+        servers = []
+        for f in futures:          # every start has ended: stop the ones that came up
+            if f.exception() is None:
+                servers.append(stack.enter_context(f.result()))
+        for f in futures:
+            if f.exception() is not None:
+                raise f.exception()
+        yield servers
+
+
 def env() -> dict:
     e = dict(os.environ)
     e["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in e.get("PYTHONPATH", "").split(os.pathsep) if p])
@@ -168,23 +167,42 @@ def finish(proc, timeout: float = 60.0) -> tuple:
     return proc.returncode, lines, err
 
 
-def start_push(endpoints, path, rate: float = 0.0) -> subprocess.Popen:
-    """Start pushing a .jsonl session from a separate process (read poses meanwhile)."""
-    return start_python(PUSHER, json.dumps(endpoints.to_map()), path, rate)
+class _Pusher(threading.Thread):
+    """A sender pushing a .jsonl session (:func:`start_push`); ``result``: the events sent."""
+
+    def __init__(self, endpoints, path, rate: float, timeout: float):
+        super().__init__(name="test-pusher", daemon=True)
+        self.args, self.result, self.error = (endpoints, path, rate, timeout), None, None
+
+    def run(self):
+        try:
+            self.result = push(*self.args)
+        except BaseException as e:  # re-raised by finish_push
+            self.error = e
 
 
-def finish_push(proc, timeout: float = 60.0) -> int:
+def start_push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> _Pusher:
+    """Start pushing a .jsonl session (read poses meanwhile): :func:`push` in a thread of its
+    own -- a sender with its own client and socket, as a tablet's process would be."""
+    pusher = _Pusher(endpoints, path, rate, timeout)
+    pusher.start()
+    return pusher
+
+
+def finish_push(pusher: _Pusher, timeout: float = 60.0) -> int:
     """Wait for a pusher; returns the number of events it sent."""
-    rc, lines, err = finish(proc, timeout)
-    assert rc == 0, err
-    return lines[0]
+    pusher.join(timeout)
+    assert not pusher.is_alive(), f"the pusher did not finish within {timeout} s"
+    if pusher.error is not None:
+        raise pusher.error
+    return pusher.result
 
 
 def push(endpoints, path, rate: float = 0.0, timeout: float = 60.0) -> int:
-    """Push a .jsonl session as one sender (a client of its own, numbering its events from 0,
-    like :data:`PUSHER`) from this process, without the half second a process takes to start;
-    returns the number of events sent. The socket lingers, so every event is delivered in order
-    after this returns (the callers wait for the server's count or the subscribers' frames)."""
+    """Push a .jsonl session as one sender (a client of its own, numbering its events from 0)
+    from this process, without the half second a process takes to start; returns the number
+    of events sent. The socket lingers, so every event is delivered in order after this
+    returns (the callers wait for the server's count or the subscribers' frames)."""
     from service.client import Client
     c = Client(endpoints, timeout=timeout)
     n = 0

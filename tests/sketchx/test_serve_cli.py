@@ -11,8 +11,8 @@ from sketchx.cli import main
 from service.client import Client, LocalServer
 from service.protocol import decode_update
 
-from tests.service.server_helpers import (finish, finish_push, offline_replay, start, start_push, stroke_events, take,
-                             wait_file, wait_output, write_jsonl)
+from tests.service.server_helpers import (finish, finish_push, local_servers, offline_replay, start, start_push,
+                                          stroke_events, take, wait_file, wait_output, write_jsonl)
 
 
 def test_serve_user_errors_are_one_line(capsys, tmp_path):
@@ -49,8 +49,8 @@ def test_watch_prints_rate_latency_and_changed_regions(default_character, tmp_pa
 def test_proxy_forwards_poses_snapshots_and_events(default_character, tmp_path):
     events = stroke_events(default_character, strokes_per_canvas=1)
     expected = offline_replay(default_character, events)
-    with LocalServer("-c", "default", "--heartbeat", "0.1", "--publish-every-event") as a, \
-            LocalServer("-c", "other=default", "--heartbeat", "0.1", "--publish-every-event") as b:
+    with local_servers(("-c", "default", "--heartbeat", "0.1", "--publish-every-event"),
+                       ("-c", "other=default", "--heartbeat", "0.1", "--publish-every-event")) as (a, b):
         proxy = start([sys.executable, "-m", "sketchx.cli", "proxy",
                        "--poses-upstream", a.endpoints.poses[0], "--poses-upstream", b.endpoints.poses[0],
                        "--commands-upstream", a.endpoints.commands[0], "--events-upstream", a.endpoints.events[0],

@@ -9,6 +9,12 @@ import pytest
 from tests.conftest import require_tools
 
 
+#: Chromium's flags for every browser test: no sandbox (containers), WebGL on SwiftShader (no GPU),
+#: and ``evil.example`` resolved to this machine (a second site for the same-origin tests).
+CHROMIUM_ARGS = ("--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--host-resolver-rules=MAP evil.example 127.0.0.1")
+
+
 @contextlib.contextmanager
 def chromium(why: str, args=("--no-sandbox",)):
     """A launched browser (closed on exit); skipped with ``why`` where chromium is missing

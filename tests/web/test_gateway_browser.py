@@ -9,10 +9,8 @@ import threading
 
 import pytest
 
-from tests.web.browser_helpers import chromium
 
 pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
-CHROMIUM_ARGS = ["--no-sandbox", "--host-resolver-rules=MAP evil.example 127.0.0.1"]
 
 EVIL = """<!doctype html><html><body><script>
 window.result = (async () => {
@@ -44,12 +42,6 @@ def studio():
             yield gw, url
         finally:
             gw.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with chromium("the same-origin tests in a real browser (Debian package chromium)", CHROMIUM_ARGS) as b:
-        yield b
 
 
 def _evil_site(studio_url: str):

@@ -34,13 +34,12 @@ from core import camera, events, quaternion, skinning
 from core.character import Canvas
 from core.nurbs import EPCurve
 from tests.conftest import ROOT
-from tests.web.browser_helpers import chromium
 
 STATIC = ROOT / "service" / "web" / "static"
 
 
 @pytest.fixture(scope="module")
-def page():
+def page(browser):
     """A blank page on the origin that serves the page's modules (no studio behind it)."""
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(STATIC))
     handler.log_message = lambda *a, **k: None
@@ -48,10 +47,10 @@ def page():
     thread = threading.Thread(target=httpd.serve_forever, daemon=True)
     thread.start()
     try:
-        with chromium("the page's rules run in a real browser (Debian package chromium)") as browser:
-            pg = browser.new_page()
-            pg.goto(f"http://127.0.0.1:{httpd.server_address[1]}/math3d.js")
-            yield pg
+        pg = browser.new_page()
+        pg.goto(f"http://127.0.0.1:{httpd.server_address[1]}/math3d.js")
+        yield pg
+        pg.close()
     finally:
         httpd.shutdown()
         httpd.server_close()

@@ -20,11 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.web.browser_helpers import chromium
 
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = ROOT / "out" / "screenshots"
-CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 STATIC = ROOT / "service" / "web" / "static"
 
 pytest.importorskip("playwright.sync_api", reason="PyPI playwright missing: pip install -e '.[test]'")
@@ -48,12 +46,6 @@ def studio(tmp_path_factory):
         finally:
             client.close()
             gw.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with chromium("the studio page's browser tests (Debian package chromium)", CHROMIUM_ARGS) as b:
-        yield b
 
 
 def open_page(browser, url, **context):
