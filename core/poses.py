@@ -240,6 +240,16 @@ def twin_name(name: str):
     return None if out == name else out
 
 
+def side_of(name: str):
+    """``"left"`` or ``"right"``: the side a region, joint or canvas name names (its first side
+    token, as :func:`twin_name` reads them), or None. The studio page's Mirror L->R / R->L take
+    the regions of a side by it (``/api/character``'s ``side``)."""
+    for i, p in enumerate(_TOKEN.split(name)):
+        if i % 2 and p in _SIDE_SWAP:
+            return "left" if p.lower() in ("l", "left") else "right"
+    return None
+
+
 def _canvas_flips(source, twin) -> tuple:
     """(flip x, flip y) taking a point on ``source``'s canvas to the X-mirrored point on ``twin``'s.
 

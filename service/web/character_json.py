@@ -13,6 +13,7 @@ import base64
 import numpy as np
 
 from characters.gltf_build import skin_influences, vertex_normals
+from core.poses import side_of
 
 
 def _b64(a, dtype) -> str:
@@ -26,7 +27,7 @@ def describe(name: str, character) -> dict:
     for c in setup.canvases:
         canvas_of.setdefault(c.region, c.name)
     regions = {r.name: {"joints": [int(i) for i in character.region_joint_indices(r.name)],
-                        "canvas": canvas_of.get(r.name)} for r in setup.regions}
+                        "canvas": canvas_of.get(r.name), "side": side_of(r.name)} for r in setup.regions}
     canvases = [{"name": c.name, "region": c.region, "box": list(c.rect)} for c in setup.canvases]
     joints4, weights4 = skin_influences(character.weights, 4)
     v = character.vertices

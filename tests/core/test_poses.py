@@ -7,7 +7,7 @@ import pytest
 from core.character import Canvas, Region, Setup
 from core.errors import CoreError
 from core.poses import (PoseError, check_regions, mirror_region, mirror_region_pose,
-                        mirror_state, twin_name, validate_state)
+                        mirror_state, side_of, twin_name, validate_state)
 
 
 def close(a, b):
@@ -102,6 +102,15 @@ def test_check_regions_names_the_missing_region():
 ])
 def test_twin_name(name, twin):
     assert twin_name(name) == twin
+
+
+@pytest.mark.parametrize("name, side", [
+    ("brow_l", "left"), ("brow_r", "right"), ("lid_l_outer", "left"), ("eye.R", "right"),
+    ("cheek-left", "left"), ("Right.eye", "right"), ("nose", None), ("role", None), ("lip_lower", None),
+])
+def test_side_of_reads_the_side_token_twin_name_swaps(name, side):
+    assert side_of(name) == side
+    assert (side is None) == (twin_name(name) is None)
 
 
 def test_mirror_region_pose_flips_x_and_reverses():

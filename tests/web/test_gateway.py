@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from service.client import Client, LocalServer
+from core.poses import side_of
 from service.web.gateway import Gateway, parse_http
 
 from .gateway_helpers import Page, stroke_messages
@@ -85,6 +86,9 @@ def test_session_character_and_static(studio, default_character):
     assert np.allclose(d["rest"], ch.rig.rest_positions)
     assert {c["name"] for c in d["canvases"]} == {c.name for c in ch.setup.canvases}
     assert d["regions"]["brow_l"]["canvas"] == "brow_l"
+    # the side the page's Mirror L→R / R→L go by is the core's rule (core.poses.side_of)
+    assert {r: e["side"] for r, e in d["regions"].items()} == {r.name: side_of(r.name) for r in ch.setup.regions}
+    assert d["regions"]["brow_l"]["side"] == "left" and d["regions"]["jaw"]["side"] is None
     mesh = d["mesh"]
     pos = np.frombuffer(base64.b64decode(mesh["positions"]), "<f4").reshape(-1, 3)
     idx = np.frombuffer(base64.b64decode(mesh["indices"]), "<u4").reshape(-1, 3)

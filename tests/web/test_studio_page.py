@@ -499,6 +499,17 @@ def test_mirror_a_region_onto_its_twin(page, rest, sub):
     pos, _ = latest(sub, "default", until=lambda p: bool(np.any(p[ro] != rest["default"][ro])))
     assert abs(pos[ro, 0] + posed[lo, 0]) < 1e-3 and abs(pos[ro, 1] - posed[lo, 1]) < 1e-3, (pos[ro], posed[lo])
     shot(page, "09b-mirrored")
+    # "Mirror R→L": every posed region of the right side (the gateway's `side`, core.poses.side_of)
+    box = page.locator('[data-canvas="brow_r"]').bounding_box()
+    drag(page, arc(box, 0.1, 0.9, 0.6, 0.2))
+    posed, _ = latest(sub, "default")
+    wait_for(page, """(x) => { const st = window.sketchx.studio.character.stateRegions().brow_r;
+        return st && st.surface === "canvas" && Math.abs(st.edit_points[0][1] - x) > 1e-9; }""", 0.0)
+    assert page.evaluate("() => window.sketchx.studio.character.regions.brow_r.side") == "right"
+    page.click('[data-action="mirror-rl"]')
+    assert abs(posed[lo, 1] - posed[ro, 1]) > 1e-3                 # the left brow is posed otherwise
+    pos, _ = latest(sub, "default", until=lambda p: abs(p[lo, 1] - posed[ro, 1]) < 1e-3)
+    assert abs(pos[lo, 0] + posed[ro, 0]) < 1e-3 and abs(pos[lo, 1] - posed[ro, 1]) < 1e-3, (pos[lo], posed[ro])
 
 
 def test_keys_play_and_export(page, rest, sub):

@@ -31,8 +31,8 @@ export class Panels {
     on("frame-face", () => app.view.frameAll());
     on("save-pose", () => this.savePose());
     on("mirror-region", () => app.selectedRegion && this.reply(app.command("mirror_region", { region: app.selectedRegion })));
-    on("mirror-lr", () => this.mirrorSide("_l"));
-    on("mirror-rl", () => this.mirrorSide("_r"));
+    on("mirror-lr", () => this.mirrorSide("left"));
+    on("mirror-rl", () => this.mirrorSide("right"));
     on("set-key", () => this.setKey());
     on("delete-key", () => this.reply(app.command("delete_key", { time: this.time }), () => this.refreshLibrary()));
     on("play", () => this.togglePlay());
@@ -158,11 +158,12 @@ export class Panels {
     });
   }
 
-  /** Mirror every posed region of one side (suffix `_l` or `_r`) onto its twin. */
-  async mirrorSide(suffix) {
+  /** Mirror every posed region of one side ("left" or "right": the region's `side`, which the
+   *  gateway reads with core.poses.side_of) onto its twin. */
+  async mirrorSide(side) {
     const ch = this.app.character;
-    const posed = Object.entries(ch.stateRegions()).filter(([r, e]) => r.endsWith(suffix) && e.surface);
-    if (!posed.length) { this.app.error({ message: `no ${suffix === "_l" ? "left" : "right"} region is posed yet` }); return; }
+    const posed = Object.entries(ch.stateRegions()).filter(([r, e]) => ch.regions[r]?.side === side && e.surface);
+    if (!posed.length) { this.app.error({ message: `no ${side} region is posed yet` }); return; }
     for (const [region] of posed) await this.reply(this.app.command("mirror_region", { region }));
   }
 
