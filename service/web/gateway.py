@@ -40,21 +40,17 @@ from aiohttp import web
 from ..client import Client, ServiceError
 from ..limits import Cap
 from ..protocol import EventEcho, Heartbeat, PoseFrame, RigChanged
-from . import page_protocol
 from .echoes import answer, sample_message
 from .guard import ConnectionGuard, GatewayLimits, GuardedSite, origin_middleware, trusted_names
 from .http_api import HttpApi, json_error
 from .page_session import MAX_QUEUED, PageSessions, dumps
-from .static_files import STATIC_DIR, StaticFiles  # noqa: F401  (STATIC_DIR: where the page is)
+from .static_files import StaticFiles
 from .upstream import Upstream
 
 log = logging.getLogger("sketchx.studio")
 
 #: Where ``sketchx studio`` serves the page unless ``--http`` says otherwise.
 DEFAULT_HTTP_PORT = 8765
-#: Server requests the page may make through ``{"type": "request"}`` (read-only or session
-#: configuration). Pose changes are commands, which go through the events path.
-REQUEST_OPS = tuple(page_protocol.REQUEST_FIELDS)
 #: At most this many ``state`` messages per second per character.
 STATE_RATE = 30.0
 
@@ -235,8 +231,7 @@ class Gateway(HttpApi, PageSessions):
         status = await self.request("status")
         chars = status["characters"]
         self._leaders = {n: c.get("leader") for n, c in chars.items()}
-        return {"characters": list(chars), "leaders": {n: c.get("leader") for n, c in chars.items()},
-                "http": self.url}
+        return {"characters": list(chars), "leaders": dict(self._leaders), "http": self.url}
 
     async def _state(self, character: str) -> dict:
         body = await self.request("state", character=character, overlay=True)

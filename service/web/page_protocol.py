@@ -38,7 +38,9 @@ POINTER_EVENTS = ("pointerdown", "pointermove", "pointerup", "pointercancel")
 SAMPLE_FIELDS = {"timeStamp": "number", "x": "number", "y": "number", "pressure": "number",
                  "tiltX": "number", "tiltY": "number", "px": "number", "py": "number",
                  "camera": "map", "origin": "list", "direction": "list", "billboard": "map"}
-#: A request's fields by ``op`` (``REQUEST_OPS`` of the gateway): what the server's op reads.
+#: A request's fields by ``op``: the server requests a page may make (read-only or session
+#: configuration; pose changes are commands, which go through the events path), with what the
+#: server's op reads.
 REQUEST_FIELDS = {
     "status": {},
     "snapshot": {"character": "name"},
