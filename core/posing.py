@@ -486,11 +486,7 @@ class PosingSession:
         return ep, self._placed(m, joints, factor)
 
     def _placed(self, m: RegionModel, joints, factor):
-        if factor < 1.0:
-            self.limited[m.name] = factor
-        elif self.limited:
-            self.limited.pop(m.name, None)
-        return self.hinged(m, joints)
+        return self.hinged(m, self._note_limit(m, joints, factor))
 
     def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
         """(t, 3) joints of a mesh curve's driving edit points (on R_m; an array or rows):
@@ -506,9 +502,11 @@ class PosingSession:
         return ep, self.hinged(m, self._note_limit(m, joints, factor))
 
     def _note_limit(self, m: RegionModel, joints, factor):
+        """``joints``, the region's reach factor noted in :attr:`limited` (< 1: held back by
+        the limits) or its mark cleared -- the one place a placement records it."""
         if factor < 1.0:
             self.limited[m.name] = factor
-        else:
+        elif self.limited:
             self.limited.pop(m.name, None)
         return joints
 
@@ -527,11 +525,7 @@ class PosingSession:
         ep = state.edit_points[m.drive]
         if state.surface == "canvas":
             joints, factor = self._canvas_map(m, state.canvas)[3].joints(state.edit_points, m.drive)
-            if factor < 1.0:
-                self.limited[m.name] = factor
-            else:
-                self.limited.pop(m.name, None)
-            return joints
+            return self._note_limit(m, joints, factor)
         if state.surface == "mesh":
             return self.mesh_joints(m, ep)
         box = mapping.deformation_space(m.box, self._d[m.name])
@@ -545,12 +539,7 @@ class PosingSession:
         lim = self._limits.get(m.name)
         if lim is None:
             return positions
-        out, factor = lim.limit(positions)
-        if factor < 1.0:
-            self.limited[m.name] = factor
-        else:
-            self.limited.pop(m.name, None)
-        return out
+        return self._note_limit(m, *lim.limit(positions))
 
     def _canvas_map(self, m: RegionModel, canvas: str):
         """(a, f, rest depth, its mapping.CanvasPlacement, the region's joint direction in
