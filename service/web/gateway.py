@@ -10,10 +10,10 @@ The gateway is a *client* of the server, like any viewer (``docs/studio.md``)::
 The gateway's rooms, one concern each: ``upstream.py`` (the ZeroMQ link: one thread for
 requests and pushes, one reading the SUB socket), ``page_session.py`` (one page's WebSocket
 session and its messages), ``echoes.py`` (an echo matched to the page's message; the ``sample``
-message every page draws), ``http_api.py`` (``/api/*``), ``static_files.py`` (the page's files);
-this module starts and stops them and fans what the server publishes out to the pages. Nothing
-here calls the posing core on the live session: every change goes through the server's events
-path, so recordings hold it.
+message every page draws), ``fanout.py`` (what the server publishes, to every page),
+``http_api.py`` (``/api/*``), ``static_files.py`` (the page's files); this module starts and
+stops them and keeps the characters the pages see. Nothing here calls the posing core on the
+live session: every change goes through the server's events path, so recordings hold it.
 
 Commands from the page are pushed on the events socket, in order with the page's samples (an
 ``undo`` right after a stroke applies after that stroke); the server's echo of each event
@@ -37,13 +37,12 @@ import threading
 
 from aiohttp import web
 
-from ..client import Client, ServiceError
+from ..client import Client
 from ..limits import Cap
-from ..protocol import EventEcho, Heartbeat, PoseFrame, RigChanged
-from .echoes import answer, sample_message
+from .fanout import Fanout
 from .guard import ConnectionGuard, GatewayLimits, GuardedSite, origin_middleware, trusted_names
 from .http_api import HttpApi, json_error
-from .page_session import MAX_QUEUED, PageSessions, dumps
+from .page_session import MAX_QUEUED, PageSessions
 from .static_files import StaticFiles
 from .upstream import Upstream
 
@@ -51,10 +50,8 @@ log = logging.getLogger("sketchx.studio")
 
 #: Where ``sketchx studio`` serves the page unless ``--http`` says otherwise.
 DEFAULT_HTTP_PORT = 8765
-#: At most this many ``state`` messages per second per character.
-STATE_RATE = 30.0
 
-class Gateway(HttpApi, PageSessions):
+class Gateway(Fanout, HttpApi, PageSessions):
     """The studio's HTTP/WebSocket server, a ZeroMQ client of the posing server at ``endpoints``.
 
     Parameters
@@ -239,104 +236,6 @@ class Gateway(HttpApi, PageSessions):
         state["world_edit_points"] = body.get("world_edit_points", {})
         state["billboards"] = body.get("billboards", {})
         return state
-
-    # ------------------------------------------------------------------ from the server
-    def _post(self, msg) -> None:
-        self._call_soon(self._on_update, msg)
-
-    def _call_soon(self, fn, *args) -> None:
-        loop = self._loop
-        if loop is not None and not loop.is_closed():
-            try:
-                loop.call_soon_threadsafe(fn, *args)
-            except RuntimeError:  # the loop closed meanwhile
-                pass
-
-    def _on_update(self, msg) -> None:
-        try:
-            if isinstance(msg, PoseFrame):
-                out = {"type": "pose", "character": msg.character, "seq": msg.seq, "t": msg.t,
-                       "positions": msg.positions.reshape(-1).tolist(), "changed": list(msg.changed),
-                       "units": msg.units}      # metres per character unit: lengths shown in mm
-                if msg.limited:         # the regions the reach limits held back, and by how much
-                    out["limited"] = {str(k): float(v) for k, v in msg.limited.items()}
-                text = dumps(out)
-                self._latest[msg.character] = text
-                for page in list(self._pages.values()):
-                    page.send_pose(msg.character, text)
-            elif isinstance(msg, EventEcho):
-                self._on_echo(msg)
-            elif isinstance(msg, RigChanged):
-                self._characters.pop(msg.character, None)
-                self._broadcast({"type": "rig", "character": msg.character, "rig": msg.rig})
-            elif isinstance(msg, Heartbeat):
-                pass
-        except Exception:  # never let one message stop the stream
-            log.exception("studio gateway: cannot forward %r", msg)
-
-    def _broadcast(self, msg) -> None:
-        text = dumps(msg)
-        for page in list(self._pages.values()):
-            page.send(text)
-
-    def _on_echo(self, echo: EventEcho) -> None:
-        e = echo.event
-        page = self._pages.get(e.get("source"))
-        if page is not None:
-            answer(page, echo)
-        if not echo.accepted:
-            return
-        if e.get("kind") == "sample":
-            hit = self._characters.get(echo.character)
-            self._broadcast(sample_message(echo, hit[1].setup if hit is not None else None, self._strokes))
-            if hit is None:
-                self._warm(echo.character)      # (the layout of the next echoes needs it)
-            if e.get("phase") in ("up", "cancel"):
-                self._state_changed(echo.character)
-        elif e.get("kind") == "command":
-            self._state_changed(echo.character)
-
-    def _warm(self, name: str) -> None:
-        """Load a character in the background (the sample echoes' canvas layout needs it)."""
-        if name in self._warming or name in self._characters:
-            return
-        self._warming.add(name)
-
-        async def load():
-            try:
-                await self.character(name)
-            except Exception as e:  # noqa: BLE001 -- best effort; the next echo tries again
-                log.debug("cannot load %s for echoes: %s", name, e)
-            finally:
-                self._warming.discard(name)
-        asyncio.ensure_future(load())
-
-    def _state_changed(self, character: str) -> None:
-        if not self._pages:
-            return
-        for follower, leader in self._leaders.items():   # retargeted onto its followers too
-            if leader == character and follower != character:
-                self._state_changed(follower)
-        if character in self._state_tasks:
-            self._state_again.add(character)
-            return
-        self._state_tasks[character] = asyncio.ensure_future(self._state_loop(character))
-
-    async def _state_loop(self, character: str):
-        try:
-            while True:
-                self._state_again.discard(character)
-                try:
-                    state = await self._state(character)
-                except (ServiceError, TimeoutError) as e:
-                    log.warning("studio gateway: state of %s: %s", character, e)
-                else:
-                    self._broadcast({"type": "state", "character": character, "state": state})
-                await asyncio.sleep(1.0 / STATE_RATE)
-                if character not in self._state_again:
-                    return
-        finally:
-            self._state_tasks.pop(character, None)
 
 
 def parse_http(value: str, default_host: str = "127.0.0.1") -> tuple:
