@@ -3,7 +3,7 @@
 One JSON document (``docs/studio.md``): the rig (joint names, parents, rest positions), the
 regions with their joints and canvas, the canvas layout (boxes in layout units, y up), and the
 rest mesh as base64 little-endian arrays with the top-4 skin influences per vertex (the same
-reduction the glTF export writes: ``gltf_export.skin_influences``). Built once per character
+reduction the glTF export writes: ``gltf_build.skin_influences``). Built once per character
 (load-time work) and cached by the gateway.
 """
 from __future__ import annotations
@@ -12,7 +12,8 @@ import base64
 
 import numpy as np
 
-from characters.gltf_export import skin_influences, vertex_normals
+from characters.gltf_build import skin_influences, vertex_normals
+from core.poses import side_of
 
 
 def _b64(a, dtype) -> str:
@@ -26,7 +27,7 @@ def describe(name: str, character) -> dict:
     for c in setup.canvases:
         canvas_of.setdefault(c.region, c.name)
     regions = {r.name: {"joints": [int(i) for i in character.region_joint_indices(r.name)],
-                        "canvas": canvas_of.get(r.name)} for r in setup.regions}
+                        "canvas": canvas_of.get(r.name), "side": side_of(r.name)} for r in setup.regions}
     canvases = [{"name": c.name, "region": c.region, "box": list(c.rect)} for c in setup.canvases]
     joints4, weights4 = skin_influences(character.weights, 4)
     v = character.vertices
