@@ -42,7 +42,7 @@ from core.character import Canvas, Character, Region, Rig, Setup
 from core.raycast import RayCaster
 
 from .autoweights import auto_weights
-from .default_head.setup import CANVASES, ENDS, REGIONS, SETUP_NAME, jaw_hinge
+from .default_head.setup import CANVASES, ENDS, REGIONS, SETUP_NAME, eye_centre, jaw_hinge, lid_hinges
 from .errors import RigError
 
 DEPTH_MAP_RES = 200
@@ -188,13 +188,15 @@ def jaw_pivot(box: "FaceBox") -> np.ndarray:
     return box.nose_tip - np.array([0.0, JAW_PIVOT_BELOW, JAW_PIVOT_BEHIND]) * nose_to_chin
 
 
-def face_setup(scale: float, name: str = SETUP_NAME, pivot=None) -> Setup:
-    """The default's setup (11 regions, its canvas layout) with d scaled by ``scale``, and
-    the jaw hinged about ``pivot`` (no hinge when None)."""
+def face_setup(scale: float, name: str = SETUP_NAME, pivot=None, eyes=None) -> Setup:
+    """The default's setup (11 regions, its canvas layout) with d scaled by ``scale``, the
+    jaw hinged about ``pivot`` (no hinge when None) and each lid of ``eyes`` ({lid region: its
+    eye's centre}) about its eye's centre."""
     regions = tuple(Region(r, joints, round_d(np.asarray(d) * scale), r in ENDS) for r, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(c, region, rect, view, (0.0, 1.0, 0.0))
                      for c, (region, rect, view) in CANVASES.items())
     hinges = () if pivot is None else (jaw_hinge(pivot),)
+    hinges += tuple(h for r, c in (eyes or {}).items() for h in lid_hinges(REGIONS[r][0], c))
     return Setup(name, regions, canvases, hinges)
 
 
@@ -236,7 +238,8 @@ def auto_face_rig(vertices, faces, name: str, *, joint_layout: dict | None = Non
     weights = auto_weights(v, f, positions, parents, names=names,
                            radii={"jaw": JAW_RADIUS * box.height}, **({"method": method} if method else {}))
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
-    return Character(name, v, f, rig, weights, face_setup(scale, f"{name}-face", jaw_pivot(box)),
+    eyes = {r: eye_centre(placed[REGIONS[r][0][1]], scale) for r in ("lid_r", "lid_l")}
+    return Character(name, v, f, rig, weights, face_setup(scale, f"{name}-face", jaw_pivot(box), eyes),
                      {"face_box": box.to_dict(), "rigged_by": "auto_face_rig"})
 
 

@@ -155,7 +155,19 @@ def _landmarks(character, k: int = 6) -> dict:
         return np.concatenate([tree.query(rest[j], k=k)[1] for j in idx])
 
     lip_u, lip_l = character.region_joint_indices("lip_upper"), character.region_joint_indices("lip_lower")
-    return {"lip upper": near("lip_upper", len(lip_u) // 2), "lip lower": near("lip_lower", len(lip_l) // 2),
+    w = character.weights.tocsc()
+    upper = np.asarray(w[:, lip_u].sum(axis=1)).reshape(-1)
+    lower = np.asarray(w[:, np.concatenate([lip_l, character.region_joint_indices("jaw")])].sum(axis=1)).reshape(-1)
+
+    def lip(joint, own, other):
+        # the skin its own lip holds: where the lips meet (the MakeHuman face's lower-lip joint
+        # sits on the line where they touch) the nearest vertices can be the other lip's
+        idx = tree.query(rest[joint], k=4 * k)[1]
+        mine = idx[own[idx] > other[idx]]
+        return mine[:k] if len(mine) >= k else idx[:k]
+
+    return {"lip upper": lip(lip_u[len(lip_u) // 2], upper, lower),
+            "lip lower": lip(lip_l[len(lip_l) // 2], lower, upper),
             "corner r": near("mouth_corners", 0), "corner l": near("mouth_corners", -1),
             "brows": np.concatenate([near("brow_r"), near("brow_l")]),
             "lids": np.concatenate([near("lid_r"), near("lid_l")])}

@@ -156,10 +156,11 @@ def place_bones(base: BaseMesh, rig: dict, path="rig") -> dict:
     return out
 
 
-def _face_setup(scale: float, jaw_pivot=None) -> Setup:
+def _face_setup(scale: float, jaw_pivot=None, eyes=None) -> Setup:
     """The face setup; the jaw hinged about ``jaw_pivot`` (the jaw bone's head, where MakeHuman
-    puts the temporomandibular joint), carrying the lower lip's bones."""
-    from .default_head.setup import ENDS, REGIONS as DEFAULT_REGIONS, jaw_hinge
+    puts the temporomandibular joint), carrying the lower lip's bones; each lid of ``eyes``
+    ({lid region: the eye's centre, where its eyelid bones' heads are}) hinged about it."""
+    from .default_head.setup import ENDS, REGIONS as DEFAULT_REGIONS, jaw_hinge, lid_hinges
     regions = tuple(Region(r, tuple(b for b, _ in bones), round_d(np.asarray(DEFAULT_REGIONS[r][1]) * scale),
                            r in ENDS and len(bones) == 2)
                     for r, bones in FACE_REGIONS.items())
@@ -168,6 +169,8 @@ def _face_setup(scale: float, jaw_pivot=None) -> Setup:
     if jaw_pivot is not None:
         (jaw, _), = FACE_REGIONS["jaw"]
         hinges = (jaw_hinge(jaw_pivot, jaw, [b for b, _ in FACE_REGIONS["lip_lower"]]),)
+    for r, centre in (eyes or {}).items():
+        hinges += lid_hinges([b for b, _ in FACE_REGIONS[r]], centre)
     return Setup(SETUP_NAME, regions, canvases, hinges)
 
 
@@ -216,7 +219,8 @@ def makehuman_face_character(base_obj, rig_json, name: str = "makehuman-face") -
     box = find_face_box(caster)
     scale = (box.height / 2) / HUMAN_NOSE_TO_CHIN
     return Character(name, vertices, faces, Rig.from_positions(names, parents, positions), weights,
-                     _face_setup(scale, bones[FACE_REGIONS["jaw"][0][0]][0]), {"source": "makehuman", "neck_cut_y": float(cut),
+                     _face_setup(scale, bones[FACE_REGIONS["jaw"][0][0]][0],
+                                 {r: bones[FACE_REGIONS[r][0][0]][0] for r in ("lid_r", "lid_l")}), {"source": "makehuman", "neck_cut_y": float(cut),
                                           "snapped_to_skin": [n for n, o in zip(names[1:], off) if o],
                                           "bone_ends": {b: "tail" if where.get(b) == 1 else "head" for b in names}})
 

@@ -140,17 +140,40 @@ def region_limits(character: Character) -> dict:
 _TURNS = weakref.WeakKeyDictionary()
 
 
+def hinge_groups(character: Character) -> list:
+    """Per hinge of the setup, the rig indices of the joints turned together with it: the
+    hinges of its region about the same line (a lid's joints turn over the eyeball as one),
+    then the joints they carry."""
+    setup, rig = character.setup, character.rig
+    region_of = {j: r.name for r in setup.regions for j in r.joints}
+    out = []
+    for h in setup.hinges:
+        mates = [k for k in setup.hinges if region_of.get(k.joint) == region_of.get(h.joint)
+                 and np.array_equal(k.pivot, h.pivot) and np.array_equal(k.axis, h.axis)]
+        group = [rig.index(k.joint) for k in mates]
+        group += [rig.index(j) for k in mates for j in k.carries if rig.index(j) not in group]
+        out.append(group)
+    return out
+
+
 def hinge_turn_limits(character: Character) -> list:
     """[(lo, hi) radians] per hinge of the setup: its limits, narrowed to the turn the skinned
-    mesh holds within the targets (``core.reach.hinge_reach``; the joint and the joints it
-    carries turned together). Computed once per character."""
+    mesh holds within the targets (``core.reach.hinge_reach``; the joints of
+    :func:`hinge_groups` turned together). A hinge that carries joints of other regions (the
+    jaw, the lower lip riding on it) may use ``reach.HINGE_SHARE`` of the edges past the 99.9th
+    percentile's stretch, one that turns only its region's own joints (a lid) the share of any
+    region's move, ``reach.SHARE``. Computed once per character."""
     hit = _TURNS.get(character)
     if hit is None:
         hit = []
-        for h in character.setup.hinges:
-            group = [character.rig.index(h.joint)] + [character.rig.index(k) for k in h.carries]
-            hit.append(reach.hinge_reach(character.vertices, character.faces, character.weights, group,
-                                         h.pivot, h.axis, h.limits))
+        measured = {}
+        for h, group in zip(character.setup.hinges, hinge_groups(character)):
+            key = tuple(group)
+            if key not in measured:
+                share = reach.HINGE_SHARE if h.carries else reach.SHARE
+                measured[key] = reach.hinge_reach(character.vertices, character.faces, character.weights, group,
+                                                  h.pivot, h.axis, h.limits, share=share)
+            hit.append(measured[key])
         _TURNS[character] = hit
     return hit
 
@@ -196,6 +219,8 @@ class PosingSession:
         self.hinges = []
         self._region_hinges = {}
         turns = hinge_turn_limits(character) if self.options.hinges and self._limits else ()
+        arcs_set = set()
+        m_joints = {r.name: r.joints for r in character.setup.regions}
         for i, h in enumerate(character.setup.hinges if self.options.hinges else ()):
             j = character.rig.index(h.joint)
             region = next(r.name for r in character.setup.regions if h.joint in r.joints)
@@ -207,8 +232,14 @@ class PosingSession:
                 # joint may ride as far as the measured turn takes it, less what its own
                 # region's stroke used of that region's reach (one budget for both moves)
                 limits = turns[i]
-                lim = self._limits[region]
-                self._limits[region] = reach.RegionReach(lim.rest, np.inf, joint_reach=lim.joint_reach)
+                if region not in arcs_set:
+                    # the region's joints go where their arcs go (``reach.arc_reach``)
+                    arcs_set.add(region)
+                    lim = self._limits[region]
+                    arcs = [(rest[character.rig.index(k.joint)], k.pivot, k.axis, k.limits)
+                            for k in character.setup.hinges if k.joint in m_joints[region]]
+                    self._limits[region] = reach.RegionReach(lim.rest, np.inf, joint_reach=lim.joint_reach,
+                                                             directional=reach.arc_reach(arcs))
                 axis = np.asarray(h.axis, dtype=np.float64) / np.linalg.norm(h.axis)
                 arm = rest[carried] - np.asarray(h.pivot, dtype=np.float64)
                 radius = np.linalg.norm(arm - np.outer(arm @ axis, axis), axis=1)

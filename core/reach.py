@@ -162,7 +162,29 @@ def radius_along(directional, u) -> float:
     d = np.asarray(directional, dtype=np.float64)
     radii = np.where(u > 0, d[:3], d[3:6])
     o = 4 * int(u[0] > 0) + 2 * int(u[1] > 0) + int(u[2] > 0)
-    return float(d[6 + o] / np.sqrt(np.sum((u / radii) ** 2)))
+    with np.errstate(divide="ignore"):                # along an axis of inf radii: inf
+        return float(d[6 + o] / np.sqrt(np.sum((u / radii) ** 2)))
+
+
+def arc_reach(arcs, steps: int = 64) -> np.ndarray:
+    """(14,) a :func:`directional_reach` for joints that can only go along arcs: ``arcs`` a list
+    of (rest (3,), pivot (3,), axis (3,), (lo, hi) radians), each joint's hinge. Per axis and
+    side, the furthest any joint gets from its rest within its limits, times sqrt(3) (the
+    ellipsoid through the six radii then holds the box of the arcs); inf along an axis no arc
+    moves on; octant factors 1. A hinge region's stroke may aim anywhere its joints' arcs go --
+    the hinge puts them on the arcs -- but a depth ray fallen into a hole of the mesh (an eye
+    socket) lands past them and is put back at the rest depth (``CanvasPlacement``)."""
+    from .quaternion import from_axis_angle, to_matrix
+
+    far = np.zeros(6)
+    for rest, pivot, axis, (lo, hi) in arcs:
+        rest, pivot = np.asarray(rest, dtype=np.float64), np.asarray(pivot, dtype=np.float64)
+        for theta in np.linspace(lo, hi, steps):
+            d = to_matrix(from_axis_angle(np.asarray(axis, dtype=np.float64), theta)) @ (rest - pivot) + pivot - rest
+            far = np.maximum(far, np.concatenate([np.maximum(d, 0.0), np.maximum(-d, 0.0)]))
+    scale = max(float(far.max()), 1e-300)
+    radii = np.where(far > 1e-9 * scale, np.sqrt(3.0) * far, np.inf)
+    return np.concatenate([radii, np.ones(8)])
 
 
 def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_stretch: float = MAX_STRETCH,

@@ -72,6 +72,34 @@ def jaw_hinge(pivot, joint: str = "jaw", carries=JAW_CARRIES) -> Hinge:
     return Hinge(joint, pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), tuple(carries))
 
 
+#: The upper lids are hinges too: each lid joint turns about the line through its eye's centre
+#: along +X (a positive angle brings the lid down), so a lid drawn down closes over the eyeball
+#: on an arc, as the jaw turns about its pivot, instead of sliding down into the eye. Limits in
+#: degrees (the measured turn may allow less: ``core.posing.hinge_turn_limits``).
+LID_AXIS = (1.0, 0.0, 0.0)
+LID_LIMITS = (-10.0, 60.0)
+#: An adult eyeball's radius (metres), and the sine of the angle at which the upper lid's middle
+#: sits above the eye's centre: where a rig does not know the eye's centre
+#: (:func:`eye_centre`), it is this far behind and below the lid's middle joint.
+EYE_RADIUS = 0.012
+LID_ELEVATION = 0.5
+#: The default head's eye centres: :func:`eye_centre` of its lids' middle joints (tested).
+EYE_CENTRES = {"lid_r": (-0.032, 0.0055, 0.0732), "lid_l": (0.032, 0.0055, 0.0732)}
+
+
+def eye_centre(lid_mid, scale: float = 1.0) -> np.ndarray:
+    """(3,) an eye's centre estimated from its upper lid's middle joint (``scale``: the head's
+    size over an adult's), rounded to 0.1 mm at an adult's size."""
+    c = np.asarray(lid_mid, dtype=np.float64) - scale * EYE_RADIUS * np.array(
+        [0.0, LID_ELEVATION, np.sqrt(1.0 - LID_ELEVATION ** 2)])
+    return np.round(c / (1e-4 * scale)) * (1e-4 * scale)
+
+
+def lid_hinges(joints, centre) -> tuple:
+    """A lid's hinges: each of its joints turns about ``centre`` along :data:`LID_AXIS`."""
+    return tuple(Hinge(j, centre, LID_AXIS, tuple(np.radians(LID_LIMITS))) for j in joints)
+
+
 #: Regions whose two joints sit at the two ends of a feature: they follow a stroke's two ends
 #: (``core.character.Region.ends``), so a U drawn across the mouth lifts both corners.
 ENDS = ("mouth_corners",)
@@ -82,4 +110,5 @@ def default_setup() -> Setup:
     regions = tuple(Region(name, joints, d, name in ENDS) for name, (joints, d) in REGIONS.items())
     canvases = tuple(Canvas(name, region, rect, view, (0.0, 1.0, 0.0))
                      for name, (region, rect, view) in CANVASES.items())
-    return Setup(SETUP_NAME, regions, canvases, (jaw_hinge(JAW_PIVOT),))
+    lids = tuple(h for r, c in EYE_CENTRES.items() for h in lid_hinges(REGIONS[r][0], c))
+    return Setup(SETUP_NAME, regions, canvases, (jaw_hinge(JAW_PIVOT),) + lids)

@@ -61,10 +61,33 @@ def test_the_start_of_a_stroke_never_folds_the_default_head(default_character):
 
 def test_reach_comes_from_the_weights(default_character):
     s = PosingSession(default_character)
-    down = {name: lim.radius_along([0, -1, 0]) for name, lim in s._limits.items() if name != "jaw"}
+    hinged = {"jaw", "lid_l", "lid_r"}
+    down = {name: lim.radius_along([0, -1, 0]) for name, lim in s._limits.items() if name not in hinged}
     assert all(0 < r < default_character.scale for r in down.values())
-    assert down["cheek_l"] > down["lid_l"]        # wide soft cheeks, tight lids
-    assert s._limits["jaw"].radius_along([0, -1, 0]) == np.inf   # the hinge's turn is measured instead
+    assert down["cheek_r"] > down["nose"]         # wide soft cheeks, a tight nose
+    # a hinge region's reach is where its joints' arcs go (the turn itself is measured)
+    ch = default_character
+    for name in hinged:
+        arcs = [(ch.rig.rest_positions[ch.rig.index(h.joint)], h.pivot, h.axis, h.limits)
+                for h in ch.setup.hinges if h.joint in ch.setup.region(name).joints]
+        assert np.array_equal(s._limits[name].directional, reach.arc_reach(arcs))
+
+
+def test_arc_reach_holds_the_arcs_and_nothing_along_the_axis():
+    """The six radii hold every point of the arcs within the ellipsoid (sqrt(3) x the furthest
+    reach per axis and side); along the hinge axis nothing is held (inf); octant factors 1."""
+    rest, pivot = np.array([0.0, 0.5, 1.0]), np.zeros(3)
+    limits = np.radians([-10.0, 60.0])
+    d = reach.arc_reach([(rest, pivot, (1.0, 0.0, 0.0), limits)])
+    assert d[0] == d[3] == np.inf and np.all(d[6:] == 1.0)
+    from core.hinge import HingeModel
+    model = HingeModel(0, rest, pivot, (1.0, 0.0, 0.0), limits, [])
+    for theta in np.linspace(*limits, 9):
+        m = model.at(theta) - rest
+        if np.linalg.norm(m) > 0:
+            assert reach.radius_along(d, m) >= np.linalg.norm(m) * (1 - 1e-9)
+    low = model.at(limits[1]) - rest                      # the lid's lowest point sets -y
+    assert np.isclose(d[4], np.sqrt(3.0) * -low[1])
 
 
 def test_measured_reach_is_where_the_skin_meets_the_targets(default_character):
