@@ -167,8 +167,18 @@ def load_setup_file(path, joint_names=None) -> tuple:
             _str(path, j, f"{f}.carries[{i}]")
             if known is not None and j not in known:
                 raise CharacterFileError(path, f"unknown joint {j!r}", f"{f}.carries[{i}]")
+        follows = _list(path, h.get("follows", []), f + ".follows")
+        for i, j in enumerate(follows):
+            _str(path, j, f"{f}.follows[{i}]")
+            if known is not None and j not in known:
+                raise CharacterFileError(path, f"unknown joint {j!r}", f"{f}.follows[{i}]")
+        follow = h.get("follow", 0.0)
+        if isinstance(follow, bool) or not isinstance(follow, (int, float)) or not 0.0 <= follow <= 1.0:
+            raise CharacterFileError(path, f"expected a number in [0, 1] (the share of the turn), got {follow!r}",
+                                     f + ".follow")
         try:
-            hinges.append(Hinge(joint, pivot, axis, tuple(np.radians(limits)), tuple(carries)))
+            hinges.append(Hinge(joint, pivot, axis, tuple(np.radians(limits)), tuple(carries),
+                                tuple(follows), float(follow)))
         except CharacterError as e:
             raise CharacterFileError(path, str(e), f) from None
     layout = doc.get("layout", {})
@@ -428,7 +438,9 @@ def setup_to_dict(setup: Setup, layout: dict | None = None) -> dict:
         doc["hinges"] = [{"joint": h.joint, "pivot": [float(x) for x in h.pivot],
                           "axis": [float(x) for x in h.axis],
                           "limits": [float(x) for x in np.degrees(h.limits)],
-                          "carries": list(h.carries)} for h in setup.hinges]
+                          "carries": list(h.carries),
+                          **({"follows": list(h.follows), "follow": h.follow} if h.follows else {})}
+                         for h in setup.hinges]
     if layout:
         doc["layout"] = layout
     return doc

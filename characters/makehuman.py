@@ -168,7 +168,8 @@ def _face_setup(scale: float, jaw_pivot=None, eyes=None) -> Setup:
     hinges = ()
     if jaw_pivot is not None:
         (jaw, _), = FACE_REGIONS["jaw"]
-        hinges = (jaw_hinge(jaw_pivot, jaw, [b for b, _ in FACE_REGIONS["lip_lower"]]),)
+        hinges = (jaw_hinge(jaw_pivot, jaw, [b for b, _ in FACE_REGIONS["lip_lower"]],
+                            [b for b, _ in FACE_REGIONS["mouth_corners"]]),)
     for r, centre in (eyes or {}).items():
         hinges += lid_hinges([b for b, _ in FACE_REGIONS[r]], centre)
     return Setup(SETUP_NAME, regions, canvases, hinges)

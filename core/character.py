@@ -186,7 +186,9 @@ class Hinge:
 
     ``joint`` turns about the line through ``pivot`` along ``axis`` (unit; the angle is
     positive counter-clockwise looking down the axis), within ``limits`` (lo, hi) in
-    radians; the joints in ``carries`` turn with it (``core/hinge.py``).
+    radians; the joints in ``carries`` turn with it (``core/hinge.py``), the joints in
+    ``follows`` by ``follow`` (0..1) of its angle (the mouth corners, half-way between the
+    upper lip that stays and the lower lip that rides on the jaw).
     """
 
     joint: str
@@ -194,6 +196,8 @@ class Hinge:
     axis: np.ndarray
     limits: tuple = (-np.pi, np.pi)
     carries: tuple = ()
+    follows: tuple = ()
+    follow: float = 0.0
 
     def __post_init__(self):
         pivot = np.asarray(self.pivot, dtype=np.float64).reshape(-1)
@@ -207,12 +211,20 @@ class Hinge:
         carries = tuple(str(j) for j in self.carries)
         if self.joint in carries or len(set(carries)) != len(carries):
             raise CharacterError(f"hinge {self.joint!r}.carries: a joint listed twice or the hinge itself")
+        follows = tuple(str(j) for j in self.follows)
+        if self.joint in follows or len(set(follows + carries)) != len(follows) + len(carries):
+            raise CharacterError(f"hinge {self.joint!r}.follows: a joint listed twice, carried or the hinge itself")
+        follow = float(self.follow)
+        if not 0.0 <= follow <= 1.0:
+            raise CharacterError(f"hinge {self.joint!r}.follow: expected a share of the turn in [0, 1], got {follow}")
         for a in (pivot, axis):
             a.setflags(write=False)
         object.__setattr__(self, "pivot", pivot)
         object.__setattr__(self, "axis", axis)
         object.__setattr__(self, "limits", (lo, hi))
         object.__setattr__(self, "carries", carries)
+        object.__setattr__(self, "follows", follows)
+        object.__setattr__(self, "follow", follow)
 
 
 @dataclass(frozen=True, eq=False)
@@ -255,6 +267,9 @@ class Setup:
             for j in h.carries:
                 if j in hinged:
                     raise CharacterError(f"hinge {h.joint!r}.carries: {j!r} is a hinge itself")
+            for j in h.follows:
+                if j in hinged:
+                    raise CharacterError(f"hinge {h.joint!r}.follows: {j!r} is a hinge itself")
         object.__setattr__(self, "_regions", {r.name: r for r in self.regions})
         object.__setattr__(self, "_canvases", {c.name: c for c in self.canvases})
 
@@ -330,6 +345,9 @@ class Character:
             for j in h.carries:
                 if j not in self.rig._index:
                     raise CharacterError(f"hinge {h.joint!r}.carries: unknown joint {j!r}")
+            for j in h.follows:
+                if j not in self.rig._index:
+                    raise CharacterError(f"hinge {h.joint!r}.follows: unknown joint {j!r}")
         for a in (v, f):
             a.setflags(write=False)
         object.__setattr__(self, "vertices", v)

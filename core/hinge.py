@@ -40,7 +40,7 @@ class HingeModel:
     """
 
     def __init__(self, joint, rest, pivot, axis, limits, carried, reach=math.inf, carried_rest=None,
-                 carried_reach=None):
+                 carried_reach=None, follows=(), follow=0.0):
         self.joint = int(joint)
         self.pivot = np.asarray(pivot, dtype=np.float64)
         a = np.asarray(axis, dtype=np.float64)
@@ -60,8 +60,12 @@ class HingeModel:
             lo, hi = max(lo, -turn), min(hi, turn)
         self.limits = (lo, hi)
         self.carried = np.asarray(carried, dtype=np.int64)
-        #: The joints a turn moves: the hinge joint, then the joints it carries.
-        self.moved = np.concatenate([[self.joint], self.carried]).astype(np.int64)
+        #: The joints that turn by ``follow`` of its angle (``core.character.Hinge.follows``).
+        self.follows = np.asarray(follows, dtype=np.int64).reshape(-1)
+        self.follow = float(follow)
+        #: The joints a turn moves: the hinge joint, the joints it carries, the joints following it.
+        self.moved = np.concatenate([[self.joint], self.carried, self.follows]).astype(np.int64)
+        self._k_turned = 1 + len(self.carried)           # rows of ``moved`` the kernel turns
         k = len(self.carried)
         self.carried_rest = (np.zeros((k, 3)) if carried_rest is None
                              else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))
@@ -117,8 +121,9 @@ class HingeModel:
 
     def turn(self, moved, limited: bool = True):
         """The turn of the joints a hinge moves, from their positions ``moved`` (k, 3): the
-        joint's, then the carried joints'. Returns (θ, their turned positions (k, 3), the
-        quaternion (4,)), or None when θ is 0. ``limited``: the carried joints' reach holds θ
+        joint's, then the carried joints', then the following joints'. Returns (θ, their turned
+        positions (k, 3), the quaternion (4,) -- (k, 4), one a row, when joints follow by a share
+        of θ), or None when θ is 0. ``limited``: the carried joints' reach holds θ
         back -- it moves no carried joint further than the reach its own region has left (its
         reach minus how far its own stroke took it from rest), but always at least a fifth of
         its reach (a lip drawn down does not lock the jaw); to first order in θ a joint at p
@@ -126,9 +131,24 @@ class HingeModel:
         k = self._k
         moved = np.ascontiguousarray(moved, dtype=np.float64)
         out, q = np.empty_like(moved), np.empty(4)
-        theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                                   self._carried_rest, self._carried_reach, limited and self._limited, out, q)
-        return None if theta == 0.0 else (theta, out, q)
+        if not len(self.follows):
+            theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
+                                       self._carried_rest, self._carried_reach, limited and self._limited, out, q)
+            return None if theta == 0.0 else (theta, out, q)
+        # the following joints turn by ``follow`` of the angle, each with its own quaternion
+        n = self._k_turned
+        turned = np.empty((n, 3))
+        theta = kernels.hinge_turn(np.ascontiguousarray(moved[:n]), k["pivot"], k["axis"], k["e1"], k["e2"],
+                                   k["rest"], self._carried_rest, self._carried_reach, limited and self._limited,
+                                   turned, q)
+        if theta == 0.0:
+            return None
+        out[:n] = turned
+        kernels.hinge_rotate(np.ascontiguousarray(moved[n:]), k["pivot"], k["axis"], self.follow * theta, out[n:])
+        quats = np.empty((len(moved), 4))
+        quats[:n] = q
+        quats[n:] = self.quaternion(self.follow * theta)
+        return theta, out, quats
 
 
 def hinge_models(character) -> list:
@@ -138,7 +158,8 @@ def hinge_models(character) -> list:
     for h in character.setup.hinges:
         j = character.rig.index(h.joint)
         out.append(HingeModel(j, rest[j], h.pivot, h.axis, (-math.pi, math.pi),
-                              [character.rig.index(k) for k in h.carries]))
+                              [character.rig.index(k) for k in h.carries],
+                              follows=[character.rig.index(k) for k in h.follows], follow=h.follow))
     return out
 
 
@@ -162,4 +183,6 @@ def hinge_rotations(character, positions):
             theta = h.angle_of(frame[h.joint])
             if abs(theta) > 1e-12:
                 q[f, h.joint] = q[f, h.carried] = h.quaternion(theta)
+                if len(h.follows):
+                    q[f, h.follows] = h.quaternion(h.follow * theta)
     return q.reshape(p.shape[:-1] + (4,))

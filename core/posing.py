@@ -170,9 +170,11 @@ def hinge_turn_limits(character: Character) -> list:
         for h, group in zip(character.setup.hinges, hinge_groups(character)):
             key = tuple(group)
             if key not in measured:
-                share = reach.HINGE_SHARE if h.carries else reach.SHARE
+                share = reach.HINGE_SHARE if h.carries or h.follows else reach.SHARE
                 measured[key] = reach.hinge_reach(character.vertices, character.faces, character.weights, group,
-                                                  h.pivot, h.axis, h.limits, share=share)
+                                                  h.pivot, h.axis, h.limits, share=share,
+                                                  follows=[character.rig.index(j) for j in h.follows],
+                                                  follow=h.follow)
             hit.append(measured[key])
         _TURNS[character] = hit
     return hit
@@ -249,7 +251,8 @@ class PosingSession:
                        if self._region_of_joint[k] >= 0 else np.inf for k, u in zip(carried, tangent)]
                 carried_reach = np.maximum(own, max(abs(limits[0]), abs(limits[1])) * radius)
             model = HingeModel(j, rest[j], h.pivot, h.axis, limits, carried,
-                               np.inf, rest[carried], carried_reach)
+                               np.inf, rest[carried], carried_reach,
+                               [character.rig.index(k) for k in h.follows], h.follow)
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))

@@ -188,29 +188,37 @@ def arc_reach(arcs, steps: int = 64) -> np.ndarray:
 
 
 def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_stretch: float = MAX_STRETCH,
-                p_stretch: float = P_STRETCH, share: float = HINGE_SHARE, steps: int = 24) -> tuple:
+                p_stretch: float = P_STRETCH, share: float = HINGE_SHARE, steps: int = 24,
+                follows=(), follow: float = 0.0) -> tuple:
     """(lo, hi) radians: how far a hinge may turn its joints ``group`` (summed weights, turned
     together about ``pivot`` and ``axis``) each way within ``limits`` before the skinned mesh
     breaks the targets above (bisection on the skinned mesh; the limit itself when it holds).
     A turn is not a translation, so the weight slopes that bound a region's reach say little
-    about it: the chin swings, the lips part, the cheeks stretch -- the mesh is measured."""
+    about it: the chin swings, the lips part, the cheeks stretch -- the mesh is measured.
+    ``follows``: joints turned by ``follow`` of the angle meanwhile (the mouth corners)."""
     from .deformation import MeshGauge
     from .quaternion import from_axis_angle, to_matrix
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     budget = int(share * len(MeshGauge(v, f).edges))
-    w = np.asarray(scipy.sparse.csc_matrix(weights)[:, np.asarray(group)].sum(axis=1)).reshape(-1)
-    near = f[(w[f] > 0).any(axis=1)]               # the triangles the turn can change
+    csc = scipy.sparse.csc_matrix(weights)
+    w = np.asarray(csc[:, np.asarray(group)].sum(axis=1)).reshape(-1)
+    wf = (np.asarray(csc[:, np.asarray(follows, dtype=np.int64)].sum(axis=1)).reshape(-1) if len(follows)
+          else np.zeros(len(v)))
+    near = f[((w[f] > 0) | (wf[f] > 0)).any(axis=1)]   # the triangles the turn can change
     used = np.unique(near)
     gauge = MeshGauge(v[used], np.searchsorted(used, near))
-    vu, wu = v[used], w[used]
+    vu, wu, wfu = v[used], w[used], wf[used]
     arm = vu - np.asarray(pivot, dtype=np.float64)
     a = np.asarray(axis, dtype=np.float64)
 
     def holds(theta):
         m = to_matrix(from_axis_angle(a, theta)) - np.eye(3)
-        d = gauge.measure(vu + wu[:, None] * (arm @ m.T))
+        moved = vu + wu[:, None] * (arm @ m.T)
+        if len(follows):
+            moved += wfu[:, None] * (arm @ (to_matrix(from_axis_angle(a, follow * theta)) - np.eye(3)).T)
+        d = gauge.measure(moved)
         return d.flips == 0 and d.max_stretch <= max_stretch and int((d.stretch > p_stretch).sum()) <= budget
 
     def furthest(end):

@@ -65,11 +65,19 @@ JAW_AXIS = (1.0, 0.0, 0.0)
 JAW_LIMITS = (-4.0, 28.0)
 JAW_CARRIES = ("lip_lower_r", "lip_lower_mid", "lip_lower_l")
 JAW_PIVOT = (0.0, -0.035, 0.005)
+#: The mouth corners follow the jaw by ``JAW_FOLLOW`` of its turn: they sit where the upper lip
+#: (which stays) meets the lower lip (which rides on the jaw), so a corner that stayed put would
+#: take the whole difference within a few millimetres of skin (measured on the jaw's turn:
+#: ``docs/method.md``).
+JAW_FOLLOWS = ("mouth_corner_r", "mouth_corner_l")
+JAW_FOLLOW = 0.3
 
 
-def jaw_hinge(pivot, joint: str = "jaw", carries=JAW_CARRIES) -> Hinge:
-    """The jaw's hinge about ``pivot`` (axis and limits are the same on every face rig)."""
-    return Hinge(joint, pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), tuple(carries))
+def jaw_hinge(pivot, joint: str = "jaw", carries=JAW_CARRIES, follows=JAW_FOLLOWS) -> Hinge:
+    """The jaw's hinge about ``pivot`` (axis, limits and the corners' share of the turn are the
+    same on every face rig)."""
+    return Hinge(joint, pivot, JAW_AXIS, tuple(np.radians(JAW_LIMITS)), tuple(carries), tuple(follows),
+                 JAW_FOLLOW if follows else 0.0)
 
 
 #: The upper lids are hinges too: each lid joint turns about the line through its eye's centre

@@ -53,9 +53,11 @@ def test_three_js_loads_skinned_animation(exported, three_load):
     assert got["bones"] == len(rig) == 29
     assert got["boneNames"] == list(rig.joint_names)
     assert got["clips"] == 1
-    # a position track per joint, and a rotation track per joint the hinged jaw turns
-    turned = [n for n in rig.joint_names if n in ("jaw",) + character.setup.hinges[0].carries]
-    assert got["tracks"] == 29 + len(turned) == 33
+    # a position track per joint, and a rotation track per joint the hinged jaw turns (the
+    # lower lip it carries, the mouth corners that follow it)
+    jaw = character.setup.hinges[0]
+    turned = [n for n in rig.joint_names if n in ("jaw",) + jaw.carries + jaw.follows]
+    assert got["tracks"] == 29 + len(turned) == 35
     assert got["trackNames"] == ([f"{name}.position" for name in rig.joint_names]
                                  + [f"{name}.quaternion" for name in turned])
     assert abs(got["duration"] - times[-1]) < 1e-6

@@ -199,7 +199,9 @@ def test_subscribers_of_a_real_server_get_the_exported_transforms(default_charac
     for f, (_, pos) in enumerate(expected):
         np.testing.assert_array_equal(py_trs[f, :, :3], pos)
         assert np.abs(py_trs[f, :, 7:10] - file_t[f]).max() < 1e-7
-        assert np.abs(canonical(py_trs[f, :, 10:14]) - file_q[f]).max() < 1e-7
+        # the file's rotations are read back from the float32 positions (the angle of a hinge
+        # joint on its arc): on a lid's ~12 mm arm that angle is good to ~4e-7 only
+        assert np.abs(canonical(py_trs[f, :, 10:14]) - file_q[f]).max() < 1e-6
         nf = node_frames[f]
         np.testing.assert_array_equal(np.array(nf["positions"], dtype="<f4"), pos)
         np.testing.assert_array_equal(np.array(nf["local_translations"], dtype="<f4"), py_trs[f, :, 7:10])
