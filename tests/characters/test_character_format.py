@@ -275,8 +275,10 @@ def test_hinges_round_trip_with_the_default_character(tmp_path, default_characte
     manifest = fmt.save_character(default_character, tmp_path / "default.character.json")
     doc = json.loads((tmp_path / f"{default_character.setup.name}.setup.json").read_text())
     assert doc["hinges"][0]["joint"] == "jaw" and doc["hinges"][0]["limits"] == pytest.approx([-4.0, 28.0])
+    assert doc["hinges"][0]["follows"] == ["mouth_corner_r", "mouth_corner_l"] and doc["hinges"][0]["follow"] == 0.3
+    assert "follows" not in doc["hinges"][1]                     # a lid: nothing follows it
     h, again = default_character.setup.hinges[0], load_character(manifest).setup.hinges[0]
-    assert (again.joint, again.carries) == (h.joint, h.carries)
+    assert (again.joint, again.carries, again.follows, again.follow) == (h.joint, h.carries, h.follows, h.follow)
     np.testing.assert_array_equal(again.pivot, h.pivot)
     np.testing.assert_array_equal(again.axis, h.axis)
     np.testing.assert_allclose(again.limits, h.limits, rtol=1e-15)
@@ -288,6 +290,10 @@ def test_hinges_round_trip_with_the_default_character(tmp_path, default_characte
     ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [0, 0, 0]}, "hinges[0]", "zero-length"),
     ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "limits": [5, 30]}, "hinges[0].limits", "lo <= 0"),
     ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "carries": ["nope"]}, "hinges[0].carries[0]", "unknown joint"),
+    ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "follows": ["nope"]}, "hinges[0].follows[0]", "unknown joint"),
+    ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "follow": 1.5}, "hinges[0].follow", "in [0, 1]"),
+    ({"joint": "a_r", "pivot": [0, 0, 0], "axis": [1, 0, 0], "follows": ["a_r"], "follow": 0.5}, "hinges[0]",
+     "listed twice, carried or the hinge itself"),
 ])
 def test_bad_hinges_name_the_field(tmp_path, sphere, hinge, field, words):
     e = _err(write_tiny(tmp_path, sphere, setup=_setup_with(hinges=[hinge])))

@@ -16,7 +16,7 @@ from core.skinning import skin
 #: table, docs/method.md): the issue's targets are 8 mm (lids) and 15 mm (lips) -- where a head
 #: falls short, the floor here is what it reaches now, so a regression shows.
 LIDS_DOWN = {"default": 3.0, "lee-perry-smith": 6.5, "makehuman-face": 7.0}
-LIPS_APART = {"default": 15.0, "lee-perry-smith": 14.0, "makehuman-face": 10.0}
+LIPS_APART = {"default": 20.0, "lee-perry-smith": 15.0, "makehuman-face": 12.0}
 
 
 @pytest.fixture(scope="module")
