@@ -159,22 +159,34 @@ def hinge_groups(character: Character) -> list:
 def hinge_turn_limits(character: Character) -> list:
     """[(lo, hi) radians] per hinge of the setup: its limits, narrowed to the turn the skinned
     mesh holds within the targets (``core.reach.hinge_reach``; the joints of
-    :func:`hinge_groups` turned together). A hinge that carries joints of other regions (the
-    jaw, the lower lip riding on it) may use ``reach.HINGE_SHARE`` of the edges past the 99.9th
-    percentile's stretch, one that turns only its region's own joints (a lid) the share of any
-    region's move, ``reach.SHARE``. Computed once per character."""
+    :func:`hinge_groups` turned together). A hinge that carries or leads joints of other
+    regions (the jaw, the lower lip riding on it, the corners following) may use
+    ``reach.HINGE_SHARE`` of the edges past the 99.9th percentile's stretch. Hinges that turn
+    only their own region's joints about one axis (the two lids) are measured turning together,
+    each about its own pivot by the same angle -- they close together, and the skin between
+    them (the nose's bridge) feels both -- with ``reach.SHARE`` each, like any region's move.
+    Computed once per character."""
     hit = _TURNS.get(character)
     if hit is None:
-        hit = []
-        measured = {}
-        for h, group in zip(character.setup.hinges, hinge_groups(character)):
-            key = tuple(group)
+        hinges = character.setup.hinges
+        groups = hinge_groups(character)
+        hit, measured = [], {}
+        for h, group in zip(hinges, groups):
+            if h.carries or h.follows:
+                share, parts = reach.HINGE_SHARE, [(tuple(group), h.pivot)]
+            else:
+                parts = {}
+                for k, g in zip(hinges, groups):
+                    if not k.carries and not k.follows and np.array_equal(k.axis, h.axis):
+                        parts.setdefault(tuple(g), k.pivot)
+                parts = [(tuple(group), h.pivot)] + [(g, p) for g, p in parts.items() if g != tuple(group)]
+                share = reach.SHARE * len(parts)
+            key = frozenset(g for g, _ in parts)
             if key not in measured:
-                share = reach.HINGE_SHARE if h.carries or h.follows else reach.SHARE
                 measured[key] = reach.hinge_reach(character.vertices, character.faces, character.weights, group,
                                                   h.pivot, h.axis, h.limits, share=share,
                                                   follows=[character.rig.index(j) for j in h.follows],
-                                                  follow=h.follow)
+                                                  follow=h.follow, others=parts[1:])
             hit.append(measured[key])
         _TURNS[character] = hit
     return hit

@@ -189,13 +189,15 @@ def arc_reach(arcs, steps: int = 64) -> np.ndarray:
 
 def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_stretch: float = MAX_STRETCH,
                 p_stretch: float = P_STRETCH, share: float = HINGE_SHARE, steps: int = 24,
-                follows=(), follow: float = 0.0) -> tuple:
+                follows=(), follow: float = 0.0, others=()) -> tuple:
     """(lo, hi) radians: how far a hinge may turn its joints ``group`` (summed weights, turned
     together about ``pivot`` and ``axis``) each way within ``limits`` before the skinned mesh
     breaks the targets above (bisection on the skinned mesh; the limit itself when it holds).
     A turn is not a translation, so the weight slopes that bound a region's reach say little
     about it: the chin swings, the lips part, the cheeks stretch -- the mesh is measured.
-    ``follows``: joints turned by ``follow`` of the angle meanwhile (the mouth corners)."""
+    ``follows``: joints turned by ``follow`` of the angle meanwhile (the mouth corners);
+    ``others``: [(joints, pivot)] turned by the same angle about their own pivots meanwhile
+    (the other lid: both close together, and the skin between them feels both)."""
     from .deformation import MeshGauge
     from .quaternion import from_axis_angle, to_matrix
 
@@ -203,21 +205,29 @@ def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_str
     f = np.asarray(faces, dtype=np.int64)
     budget = int(share * len(MeshGauge(v, f).edges))
     csc = scipy.sparse.csc_matrix(weights)
-    w = np.asarray(csc[:, np.asarray(group)].sum(axis=1)).reshape(-1)
-    wf = (np.asarray(csc[:, np.asarray(follows, dtype=np.int64)].sum(axis=1)).reshape(-1) if len(follows)
-          else np.zeros(len(v)))
-    near = f[((w[f] > 0) | (wf[f] > 0)).any(axis=1)]   # the triangles the turn can change
+
+    def column(joints):
+        return np.asarray(csc[:, np.asarray(joints, dtype=np.int64)].sum(axis=1)).reshape(-1)
+
+    # (summed weights, pivot, share of the angle) of every part the turn moves
+    parts = [(column(group), pivot, 1.0)] + [(column(g), p, 1.0) for g, p in others]
+    if len(follows):
+        parts.append((column(follows), pivot, float(follow)))
+    moving = np.zeros(len(v), dtype=bool)
+    for w, _, _ in parts:
+        moving |= w > 0
+    near = f[moving[f].any(axis=1)]                 # the triangles the turn can change
     used = np.unique(near)
     gauge = MeshGauge(v[used], np.searchsorted(used, near))
-    vu, wu, wfu = v[used], w[used], wf[used]
-    arm = vu - np.asarray(pivot, dtype=np.float64)
+    vu = v[used]
+    parts = [(w[used], vu - np.asarray(p, dtype=np.float64), k) for w, p, k in parts]
     a = np.asarray(axis, dtype=np.float64)
 
     def holds(theta):
-        m = to_matrix(from_axis_angle(a, theta)) - np.eye(3)
-        moved = vu + wu[:, None] * (arm @ m.T)
-        if len(follows):
-            moved += wfu[:, None] * (arm @ (to_matrix(from_axis_angle(a, follow * theta)) - np.eye(3)).T)
+        moved = vu.copy()
+        for w, arm, k in parts:
+            m = to_matrix(from_axis_angle(a, k * theta)) - np.eye(3)
+            moved += w[:, None] * (arm @ m.T)
         d = gauge.measure(moved)
         return d.flips == 0 and d.max_stretch <= max_stretch and int((d.stretch > p_stretch).sum()) <= budget
 

@@ -135,3 +135,29 @@ def test_the_lips_are_read_on_their_own_skin(heads):
         lower = np.asarray(w[:, lower_idx].sum(axis=1)).reshape(-1)
         assert np.all(upper[marks["lip upper"]] > lower[marks["lip upper"]]), ch.name
         assert np.all(lower[marks["lip lower"]] > upper[marks["lip lower"]]), ch.name
+
+
+def test_both_lids_are_measured_closing_together(heads):
+    """The lids close together and the skin between them (the nose's bridge) feels both: their
+    turn is measured with both turned by the same angle about their own eyes' centres, the
+    budget of edges past 1.8 one region's share each (``hinge_turn_limits``); at the measured
+    turn the skinned mesh keeps the targets, a little further it breaks one."""
+    from core import reach
+    from core.hinge import HingeModel
+    for ch in heads:
+        turns = hinge_turn_limits(ch)
+        lids = [(h, t) for h, t in zip(ch.setup.hinges, turns) if not h.carries and not h.follows]
+        assert len({t for _, t in lids}) == 1, ch.name
+        hi = lids[0][1][1]
+        gauge = MeshGauge(ch.vertices, ch.faces)
+        budget = int(2 * reach.SHARE * len(gauge.edges))
+        for theta, ok in ((hi, True), (hi * 1.03 + 1e-4, hi == lids[0][0].limits[1])):
+            p = ch.rig.rest_positions.copy()
+            q = np.tile([0.0, 0.0, 0.0, 1.0], (len(p), 1))
+            for h, _ in lids:
+                j = ch.rig.index(h.joint)
+                model = HingeModel(j, p[j], h.pivot, h.axis, h.limits, [])
+                p[j], q[j] = model.at(theta), model.quaternion(theta)
+            m = gauge.measure(skin(ch, p, q))
+            holds = m.flips == 0 and m.max_stretch <= reach.MAX_STRETCH and int((m.stretch > reach.P_STRETCH).sum()) <= budget
+            assert holds == ok, (ch.name, theta)
