@@ -66,11 +66,13 @@ class HingeModel:
         #: The joints a turn moves: the hinge joint, the joints it carries, the joints following it.
         self.moved = np.concatenate([[self.joint], self.carried, self.follows]).astype(np.int64)
         self._k_turned = 1 + len(self.carried)           # rows of ``moved`` the kernel turns
+        self._alone = len(self.moved) == 1
         k = len(self.carried)
         self.carried_rest = (np.zeros((k, 3)) if carried_rest is None
                              else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))
         self.carried_reach = (np.full(k, np.inf) if carried_reach is None
                               else np.asarray(carried_reach, dtype=np.float64).reshape(k))
+        self._axis_t = tuple(float(x) for x in self.axis)
         self._e1 = tuple(float(x) for x in self.e1)
         self._e2 = tuple(float(x) for x in self.e2)
         self._c = tuple(float(x) for x in self.pivot)
@@ -128,6 +130,14 @@ class HingeModel:
         reach minus how far its own stroke took it from rest), but always at least a fifth of
         its reach (a lip drawn down does not lock the jaw); to first order in θ a joint at p
         moves by θ·|axis × (p − pivot)| (``core.kernels.hinge_turn``)."""
+        if self._alone:
+            # a hinge that moves only its joint (a lid's): the joint is on its arc already
+            # (``place_row``), so the turn is its angle -- what ``kernels.hinge_turn`` computes
+            # for it, in the same operations
+            theta = self.angle_of(moved[0])
+            if abs(theta) <= 1e-12:
+                return None
+            return theta, moved, self.quaternion(theta)
         k = self._k
         moved = np.ascontiguousarray(moved, dtype=np.float64)
         out, q = np.empty_like(moved), np.empty(4)
@@ -137,17 +147,17 @@ class HingeModel:
             return None if theta == 0.0 else (theta, out, q)
         # the following joints turn by ``follow`` of the angle, each with its own quaternion
         n = self._k_turned
-        turned = np.empty((n, 3))
-        theta = kernels.hinge_turn(np.ascontiguousarray(moved[:n]), k["pivot"], k["axis"], k["e1"], k["e2"],
-                                   k["rest"], self._carried_rest, self._carried_reach, limited and self._limited,
-                                   turned, q)
+        theta = kernels.hinge_turn(moved[:n], k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
+                                   self._carried_rest, self._carried_reach, limited and self._limited, out[:n], q)
         if theta == 0.0:
             return None
-        out[:n] = turned
-        kernels.hinge_rotate(np.ascontiguousarray(moved[n:]), k["pivot"], k["axis"], self.follow * theta, out[n:])
+        share = self.follow * theta
+        kernels.hinge_rotate(moved[n:], k["pivot"], k["axis"], share, out[n:])
         quats = np.empty((len(moved), 4))
         quats[:n] = q
-        quats[n:] = self.quaternion(self.follow * theta)
+        h = 0.5 * share
+        s = math.sin(h)
+        quats[n:] = (self._axis_t[0] * s, self._axis_t[1] * s, self._axis_t[2] * s, math.cos(h))
         return theta, out, quats
 
 

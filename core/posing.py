@@ -270,6 +270,11 @@ class PosingSession:
             self._region_hinges.setdefault(region, []).append((idx, model))
         #: per hinge: (its joints' positions, their turned positions, rotations): see _turn
         self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self.hinges)
+        self._rot = None                  # the rotations the turns in _turns compose (_posed)
+        #: every hinge's joints (once each), and their rows before and after the latest turns
+        self._all_moved = np.array(list(dict.fromkeys(int(j) for h in self.hinges for j in h.moved)),
+                                   dtype=np.int64)
+        self._all_key = self._all_rows = _NO_TURN
         self._identity = quaternion.identity(len(rest))
         self._mesh_placements: dict = {}   # region -> mapping.MeshPlacement (made when first used)
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
@@ -307,40 +312,57 @@ class PosingSession:
 
     def _posed(self):
         """(positions, rotations or None): the regions' joints, then each hinge's rotation
-        applied to itself and the joints it carries."""
+        applied to itself and the joints it carries (and those following it). The rotations
+        are composed again only when a hinge's turn changed (read-only, shared by the poses
+        until then)."""
         p = self._positions.copy()
-        rot = None
+        # every hinge's joints at once (one check on most samples, which move other regions):
+        # the turns depend only on these rows, so the same rows give the same turned rows
+        if kernels.cached_turn(p, self._all_moved, self._all_key, self._all_rows):
+            return p, self._rot
+        all_key = p.take(self._all_moved, axis=0)
+        changed = []
         for i, h in enumerate(self.hinges):
-            key, rows, alone = self._turns[i]
+            key, rows, q = self._turns[i]
             if not kernels.cached_turn(p, h.moved, key, rows):
-                key, rows, alone = self._turns[i] = self._turn(h, p)
-                if alone is not None:
+                key, rows, q = self._turns[i] = self._turn(h, p)
+                changed.append(i)
+                if q is not None:
                     p[h.moved] = rows
-            if alone is None:
-                continue
-            if rot is None:
-                rot = alone                  # read-only, shared by the poses of this turn
+        if changed:
+            if self._rot is not None:
+                # the hinges whose turn changed (one region's: most samples) get new rows
+                rot = self._rot.copy()
+                for i in changed:
+                    h, q = self.hinges[i], self._turns[i][2]
+                    rot[h.moved] = self._identity[h.moved] if q is None else q
+                if not any(t[2] is not None for t in self._turns):
+                    rot = None
             else:
-                rot = rot.copy()
-                rot[h.moved] = alone[h.moved]
+                rot = None
+                for h, (_, _, q) in zip(self.hinges, self._turns):
+                    if q is not None:
+                        if rot is None:
+                            rot = self._identity.copy()
+                        rot[h.moved] = q        # (q: an array, which numpy assigns fastest)
+            if rot is not None:
                 rot.setflags(write=False)
-        return p, rot
+            self._rot = rot
+        self._all_key, self._all_rows = all_key, p.take(self._all_moved, axis=0)
+        return p, self._rot
 
     def _turn(self, h, p):
         """Hinge ``h``'s turn of positions ``p``: (the positions of ``h.moved`` -- the joint,
-        then the joints it carries -- it was made from, their turned positions ((0, 3) when
-        the hinge does not turn), the whole rig's rotations with only this hinge turned
-        (read-only; None when it does not turn)). Most samples move other regions, so
-        :meth:`_posed` keeps the turn until those positions change (``kernels.cached_turn``)."""
+        then the joints it carries, then those following it -- it was made from, their turned
+        positions ((0, 3) when the hinge does not turn), their rotations ((4,) or (k, 4); None
+        when it does not turn)). Most samples move other regions, so :meth:`_posed` keeps the
+        turn until those positions change (``kernels.cached_turn``)."""
         key = p.take(h.moved, axis=0)
         turn = h.turn(key, bool(self._limits))
         if turn is None:
             return key, _NO_TURN, None
         _, rows, q = turn
-        alone = self._identity.copy()
-        alone[h.moved] = q                  # (q: an array, which numpy assigns fastest)
-        alone.setflags(write=False)
-        return key, rows, alone
+        return key, rows, q
 
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()
@@ -505,9 +527,10 @@ class PosingSession:
         if not hinges:
             return p
         p = np.array(p, dtype=np.float64)
+        rows = p.tolist() if self._limits else None
         for i, h in hinges:
-            if self._limits:                 # a turn held back by the measured limits is noted
-                theta = h.angle_of(p[i])
+            if rows is not None:             # a turn held back by the measured limits is noted
+                theta = h.angle_of(rows[i])
                 lo, hi = h.limits
                 held = hi / theta if theta > hi else lo / theta if theta < lo else 1.0
                 if held < 1.0:
