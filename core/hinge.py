@@ -161,6 +161,42 @@ class HingeModel:
         return theta, out, quats
 
 
+class HingeSet:
+    """Hinges that each move only their own joint (a lid's three), turned as one unit: the
+    same turns as :meth:`HingeModel.turn` of each (its angle, its quaternion; the identity for
+    a joint not turned), in one call -- a pose checks and makes one turn per unit, not per
+    joint.
+
+    Parameters
+    ----------
+    models : list of :class:`HingeModel` with nothing carried or following
+    """
+
+    def __init__(self, models):
+        self.models = list(models)
+        self.moved = np.array([m.joint for m in self.models], dtype=np.int64)
+
+    def turn(self, moved, limited: bool = True):
+        """(θ of the first joint, the rows ``moved`` (k, 3) -- on their arcs already --, their
+        quaternions (k, 4)), or None when no joint is turned."""
+        rows = moved.tolist() if isinstance(moved, np.ndarray) else moved
+        quats, first, any_turn = [], 0.0, False
+        for m, row in zip(self.models, rows):
+            theta = m.angle_of(row)
+            if abs(theta) <= 1e-12:
+                quats.append((0.0, 0.0, 0.0, 1.0))
+                continue
+            if not any_turn:
+                first, any_turn = theta, True
+            h = 0.5 * theta
+            s = math.sin(h)
+            a = m._axis_t
+            quats.append((a[0] * s, a[1] * s, a[2] * s, math.cos(h)))
+        if not any_turn:
+            return None
+        return first, moved, np.array(quats)
+
+
 def hinge_models(character) -> list:
     """The character's hinges as :class:`HingeModel` (no limits: for reading poses)."""
     rest = character.rig.rest_positions

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import fields, kernels, mapping, poses, quaternion, reach
-from .hinge import HingeModel
+from .hinge import HingeModel, HingeSet
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
@@ -269,10 +269,24 @@ class PosingSession:
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
         #: per hinge: (its joints' positions, their turned positions, rotations): see _turn
-        self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self.hinges)
+        #: what a pose turns: each hinge that carries or leads joints, and per region one
+        #: HingeSet of its hinges that move only their own joints (a lid's three)
+        self._units, sets = [], {}
+        for h in self.hinges:
+            if len(h.moved) > 1:
+                self._units.append(h)
+            else:
+                region = self._region_names[self._region_of_joint[h.joint]]
+                if region not in sets:
+                    sets[region] = []
+                    self._units.append(sets[region])
+                sets[region].append(h)
+        self._units = [u if isinstance(u, HingeModel) else (u[0] if len(u) == 1 else HingeSet(u))
+                       for u in self._units]
+        self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self._units)
         self._rot = None                  # the rotations the turns in _turns compose (_posed)
         #: every hinge's joints (once each), and their rows before and after the latest turns
-        self._all_moved = np.array(list(dict.fromkeys(int(j) for h in self.hinges for j in h.moved)),
+        self._all_moved = np.array(list(dict.fromkeys(int(j) for h in self._units for j in h.moved)),
                                    dtype=np.int64)
         self._all_key = self._all_rows = _NO_TURN
         self._identity = quaternion.identity(len(rest))
@@ -322,7 +336,7 @@ class PosingSession:
             return p, self._rot
         all_key = p.take(self._all_moved, axis=0)
         changed = []
-        for i, h in enumerate(self.hinges):
+        for i, h in enumerate(self._units):
             key, rows, q = self._turns[i]
             if not kernels.cached_turn(p, h.moved, key, rows):
                 key, rows, q = self._turns[i] = self._turn(h, p)
@@ -333,14 +347,19 @@ class PosingSession:
             if self._rot is not None:
                 # the hinges whose turn changed (one region's: most samples) get new rows
                 rot = self._rot.copy()
+                turned = False
                 for i in changed:
-                    h, q = self.hinges[i], self._turns[i][2]
-                    rot[h.moved] = self._identity[h.moved] if q is None else q
-                if not any(t[2] is not None for t in self._turns):
+                    h, q = self._units[i], self._turns[i][2]
+                    if q is None:
+                        rot[h.moved] = self._identity[h.moved]
+                    else:
+                        rot[h.moved] = q
+                        turned = True
+                if not turned and not any(t[2] is not None for t in self._turns):
                     rot = None
             else:
                 rot = None
-                for h, (_, _, q) in zip(self.hinges, self._turns):
+                for h, (_, _, q) in zip(self._units, self._turns):
                     if q is not None:
                         if rot is None:
                             rot = self._identity.copy()

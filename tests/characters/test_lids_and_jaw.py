@@ -15,7 +15,7 @@ from core.skinning import skin
 #: What the gestures reach (mm at an adult's size; benchmarks/bench_deformation.py's range
 #: table, docs/method.md): the issue's targets are 8 mm (lids) and 15 mm (lips) -- where a head
 #: falls short, the floor here is what it reaches now, so a regression shows.
-LIDS_DOWN = {"default": 3.0, "lee-perry-smith": 6.5, "makehuman-face": 7.0}
+LIDS_DOWN = {"default": 3.0, "lee-perry-smith": 7.0, "makehuman-face": 7.0}
 LIPS_APART = {"default": 20.0, "lee-perry-smith": 15.0, "makehuman-face": 12.0}
 
 
