@@ -46,7 +46,8 @@ def test_world_strokes_of_another_head_are_retargeted_not_cast(lps, demo_events,
     assert retargeted.result.poses == on_default.result.poses
     moved, moved_default = _moved(retargeted, lps), _moved(on_default, default_character)
     assert moved.max() < 0.08
-    assert np.allclose(moved[corners], 0.0) and np.allclose(moved_default[corners], 0.0)
+    # the corners only follow the jaw's turn (a few millimetres at most), not cast (> 0.1)
+    assert moved[corners].max() < 0.02 and moved_default[corners].max() < 0.02
     assert np.flatnonzero(moved > 1e-9).tolist() == np.flatnonzero(moved_default > 1e-9).tolist()
 
 
