@@ -12,7 +12,7 @@ from service.client import LocalServer
 
 
 def _jaw_stroke(stroke=1):
-    pts = [(0.5, 0.3), (0.5, 0.05), (0.5, 0.0)]         # low in the jaw box: past the measured turn
+    pts = [(0.5, 0.3), (0.5, 0.0), (0.5, 0.0)]          # at the jaw box's bottom: past the measured turn
     return [dict(kind="sample", t=0.01 * i + stroke, stroke=stroke, phase=ph, surface="canvas",
                  character="default", canvas="jaw", x=x, y=y)
             for i, (ph, (x, y)) in enumerate(zip(("down", "move", "up"), pts))]
