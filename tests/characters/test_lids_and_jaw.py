@@ -161,3 +161,18 @@ def test_both_lids_are_measured_closing_together(heads):
             m = gauge.measure(skin(ch, p, q))
             holds = m.flips == 0 and m.max_stretch <= reach.MAX_STRETCH and int((m.stretch > reach.P_STRETCH).sum()) <= budget
             assert holds == ok, (ch.name, theta)
+
+
+def test_a_high_stroke_on_the_lids_opens_them_wider(heads):
+    """layout.js: "lid: stroke low (downward) = close · high = wide": a line along the top of
+    a lid's canvas turns the lid up, the other way about its eye's centre."""
+    for ch in heads:
+        s = PosingSession(ch)
+        pose = None
+        for e in low_stroke(ch.name, "lid_l"):
+            pose = s.apply(StrokeSample(**{**e.__dict__, "y": 0.98})) or pose
+        for j in ch.region_joint_indices("lid_l"):
+            assert pose.positions[j][1] > ch.rig.rest_positions[j][1], ch.name
+            assert pose.rotations[j][0] < 0
+        assert expression_range(ch, pose)["lids down"] < 0
+        assert within_targets(ch, pose), ch.name
