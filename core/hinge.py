@@ -40,7 +40,7 @@ class HingeModel:
     """
 
     def __init__(self, joint, rest, pivot, axis, limits, carried, reach=math.inf, carried_rest=None,
-                 carried_reach=None):
+                 carried_reach=None, follows=(), follow=0.0):
         self.joint = int(joint)
         self.pivot = np.asarray(pivot, dtype=np.float64)
         a = np.asarray(axis, dtype=np.float64)
@@ -60,13 +60,19 @@ class HingeModel:
             lo, hi = max(lo, -turn), min(hi, turn)
         self.limits = (lo, hi)
         self.carried = np.asarray(carried, dtype=np.int64)
-        #: The joints a turn moves: the hinge joint, then the joints it carries.
-        self.moved = np.concatenate([[self.joint], self.carried]).astype(np.int64)
+        #: The joints that turn by ``follow`` of its angle (``core.character.Hinge.follows``).
+        self.follows = np.asarray(follows, dtype=np.int64).reshape(-1)
+        self.follow = float(follow)
+        #: The joints a turn moves: the hinge joint, the joints it carries, the joints following it.
+        self.moved = np.concatenate([[self.joint], self.carried, self.follows]).astype(np.int64)
+        self._k_turned = 1 + len(self.carried)           # rows of ``moved`` the kernel turns
+        self._alone = len(self.moved) == 1
         k = len(self.carried)
         self.carried_rest = (np.zeros((k, 3)) if carried_rest is None
                              else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))
         self.carried_reach = (np.full(k, np.inf) if carried_reach is None
                               else np.asarray(carried_reach, dtype=np.float64).reshape(k))
+        self._axis_t = tuple(float(x) for x in self.axis)
         self._e1 = tuple(float(x) for x in self.e1)
         self._e2 = tuple(float(x) for x in self.e2)
         self._c = tuple(float(x) for x in self.pivot)
@@ -117,18 +123,78 @@ class HingeModel:
 
     def turn(self, moved, limited: bool = True):
         """The turn of the joints a hinge moves, from their positions ``moved`` (k, 3): the
-        joint's, then the carried joints'. Returns (θ, their turned positions (k, 3), the
-        quaternion (4,)), or None when θ is 0. ``limited``: the carried joints' reach holds θ
+        joint's, then the carried joints', then the following joints'. Returns (θ, their turned
+        positions (k, 3), the quaternion (4,) -- (k, 4), one a row, when joints follow by a share
+        of θ), or None when θ is 0. ``limited``: the carried joints' reach holds θ
         back -- it moves no carried joint further than the reach its own region has left (its
         reach minus how far its own stroke took it from rest), but always at least a fifth of
         its reach (a lip drawn down does not lock the jaw); to first order in θ a joint at p
         moves by θ·|axis × (p − pivot)| (``core.kernels.hinge_turn``)."""
+        if self._alone:
+            # a hinge that moves only its joint (a lid's): the joint is on its arc already
+            # (``place_row``), so the turn is its angle -- what ``kernels.hinge_turn`` computes
+            # for it, in the same operations
+            theta = self.angle_of(moved[0])
+            if abs(theta) <= 1e-12:
+                return None
+            return theta, moved, self.quaternion(theta)
         k = self._k
         moved = np.ascontiguousarray(moved, dtype=np.float64)
         out, q = np.empty_like(moved), np.empty(4)
-        theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                                   self._carried_rest, self._carried_reach, limited and self._limited, out, q)
-        return None if theta == 0.0 else (theta, out, q)
+        if not len(self.follows):
+            theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
+                                       self._carried_rest, self._carried_reach, limited and self._limited, out, q)
+            return None if theta == 0.0 else (theta, out, q)
+        # the following joints turn by ``follow`` of the angle, each with its own quaternion
+        n = self._k_turned
+        theta = kernels.hinge_turn(moved[:n], k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
+                                   self._carried_rest, self._carried_reach, limited and self._limited, out[:n], q)
+        if theta == 0.0:
+            return None
+        share = self.follow * theta
+        kernels.hinge_rotate(moved[n:], k["pivot"], k["axis"], share, out[n:])
+        quats = np.empty((len(moved), 4))
+        quats[:n] = q
+        h = 0.5 * share
+        s = math.sin(h)
+        quats[n:] = (self._axis_t[0] * s, self._axis_t[1] * s, self._axis_t[2] * s, math.cos(h))
+        return theta, out, quats
+
+
+class HingeSet:
+    """Hinges that each move only their own joint (a lid's three), turned as one unit: the
+    same turns as :meth:`HingeModel.turn` of each (its angle, its quaternion; the identity for
+    a joint not turned), in one call -- a pose checks and makes one turn per unit, not per
+    joint.
+
+    Parameters
+    ----------
+    models : list of :class:`HingeModel` with nothing carried or following
+    """
+
+    def __init__(self, models):
+        self.models = list(models)
+        self.moved = np.array([m.joint for m in self.models], dtype=np.int64)
+
+    def turn(self, moved, limited: bool = True):
+        """(θ of the first joint, the rows ``moved`` (k, 3) -- on their arcs already --, their
+        quaternions (k, 4)), or None when no joint is turned."""
+        rows = moved.tolist() if isinstance(moved, np.ndarray) else moved
+        quats, first, any_turn = [], 0.0, False
+        for m, row in zip(self.models, rows):
+            theta = m.angle_of(row)
+            if abs(theta) <= 1e-12:
+                quats.append((0.0, 0.0, 0.0, 1.0))
+                continue
+            if not any_turn:
+                first, any_turn = theta, True
+            h = 0.5 * theta
+            s = math.sin(h)
+            a = m._axis_t
+            quats.append((a[0] * s, a[1] * s, a[2] * s, math.cos(h)))
+        if not any_turn:
+            return None
+        return first, moved, np.array(quats)
 
 
 def hinge_models(character) -> list:
@@ -138,7 +204,8 @@ def hinge_models(character) -> list:
     for h in character.setup.hinges:
         j = character.rig.index(h.joint)
         out.append(HingeModel(j, rest[j], h.pivot, h.axis, (-math.pi, math.pi),
-                              [character.rig.index(k) for k in h.carries]))
+                              [character.rig.index(k) for k in h.carries],
+                              follows=[character.rig.index(k) for k in h.follows], follow=h.follow))
     return out
 
 
@@ -162,4 +229,6 @@ def hinge_rotations(character, positions):
             theta = h.angle_of(frame[h.joint])
             if abs(theta) > 1e-12:
                 q[f, h.joint] = q[f, h.carried] = h.quaternion(theta)
+                if len(h.follows):
+                    q[f, h.follows] = h.quaternion(h.follow * theta)
     return q.reshape(p.shape[:-1] + (4,))

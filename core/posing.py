@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import fields, kernels, mapping, poses, quaternion, reach
-from .hinge import HingeModel
+from .hinge import HingeModel, HingeSet
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
@@ -140,17 +140,54 @@ def region_limits(character: Character) -> dict:
 _TURNS = weakref.WeakKeyDictionary()
 
 
+def hinge_groups(character: Character) -> list:
+    """Per hinge of the setup, the rig indices of the joints turned together with it: the
+    hinges of its region about the same line (a lid's joints turn over the eyeball as one),
+    then the joints they carry."""
+    setup, rig = character.setup, character.rig
+    region_of = {j: r.name for r in setup.regions for j in r.joints}
+    out = []
+    for h in setup.hinges:
+        mates = [k for k in setup.hinges if region_of.get(k.joint) == region_of.get(h.joint)
+                 and np.array_equal(k.pivot, h.pivot) and np.array_equal(k.axis, h.axis)]
+        group = [rig.index(k.joint) for k in mates]
+        group += [rig.index(j) for k in mates for j in k.carries if rig.index(j) not in group]
+        out.append(group)
+    return out
+
+
 def hinge_turn_limits(character: Character) -> list:
     """[(lo, hi) radians] per hinge of the setup: its limits, narrowed to the turn the skinned
-    mesh holds within the targets (``core.reach.hinge_reach``; the joint and the joints it
-    carries turned together). Computed once per character."""
+    mesh holds within the targets (``core.reach.hinge_reach``; the joints of
+    :func:`hinge_groups` turned together). A hinge that carries or leads joints of other
+    regions (the jaw, the lower lip riding on it, the corners following) may use
+    ``reach.HINGE_SHARE`` of the edges past the 99.9th percentile's stretch. Hinges that turn
+    only their own region's joints about one axis (the two lids) are measured turning together,
+    each about its own pivot by the same angle -- they close together, and the skin between
+    them (the nose's bridge) feels both -- with ``reach.SHARE`` each, like any region's move.
+    Computed once per character."""
     hit = _TURNS.get(character)
     if hit is None:
-        hit = []
-        for h in character.setup.hinges:
-            group = [character.rig.index(h.joint)] + [character.rig.index(k) for k in h.carries]
-            hit.append(reach.hinge_reach(character.vertices, character.faces, character.weights, group,
-                                         h.pivot, h.axis, h.limits))
+        hinges = character.setup.hinges
+        groups = hinge_groups(character)
+        hit, measured = [], {}
+        for h, group in zip(hinges, groups):
+            if h.carries or h.follows:
+                share, parts = reach.HINGE_SHARE, [(tuple(group), h.pivot)]
+            else:
+                parts = {}
+                for k, g in zip(hinges, groups):
+                    if not k.carries and not k.follows and np.array_equal(k.axis, h.axis):
+                        parts.setdefault(tuple(g), k.pivot)
+                parts = [(tuple(group), h.pivot)] + [(g, p) for g, p in parts.items() if g != tuple(group)]
+                share = reach.SHARE * len(parts)
+            key = frozenset(g for g, _ in parts)
+            if key not in measured:
+                measured[key] = reach.hinge_reach(character.vertices, character.faces, character.weights, group,
+                                                  h.pivot, h.axis, h.limits, share=share,
+                                                  follows=[character.rig.index(j) for j in h.follows],
+                                                  follow=h.follow, others=parts[1:])
+            hit.append(measured[key])
         _TURNS[character] = hit
     return hit
 
@@ -196,6 +233,8 @@ class PosingSession:
         self.hinges = []
         self._region_hinges = {}
         turns = hinge_turn_limits(character) if self.options.hinges and self._limits else ()
+        arcs_set = set()
+        m_joints = {r.name: r.joints for r in character.setup.regions}
         for i, h in enumerate(character.setup.hinges if self.options.hinges else ()):
             j = character.rig.index(h.joint)
             region = next(r.name for r in character.setup.regions if h.joint in r.joints)
@@ -207,8 +246,14 @@ class PosingSession:
                 # joint may ride as far as the measured turn takes it, less what its own
                 # region's stroke used of that region's reach (one budget for both moves)
                 limits = turns[i]
-                lim = self._limits[region]
-                self._limits[region] = reach.RegionReach(lim.rest, np.inf, joint_reach=lim.joint_reach)
+                if region not in arcs_set:
+                    # the region's joints go where their arcs go (``reach.arc_reach``)
+                    arcs_set.add(region)
+                    lim = self._limits[region]
+                    arcs = [(rest[character.rig.index(k.joint)], k.pivot, k.axis, k.limits)
+                            for k in character.setup.hinges if k.joint in m_joints[region]]
+                    self._limits[region] = reach.RegionReach(lim.rest, np.inf, joint_reach=lim.joint_reach,
+                                                             directional=reach.arc_reach(arcs))
                 axis = np.asarray(h.axis, dtype=np.float64) / np.linalg.norm(h.axis)
                 arm = rest[carried] - np.asarray(h.pivot, dtype=np.float64)
                 radius = np.linalg.norm(arm - np.outer(arm @ axis, axis), axis=1)
@@ -218,12 +263,32 @@ class PosingSession:
                        if self._region_of_joint[k] >= 0 else np.inf for k, u in zip(carried, tangent)]
                 carried_reach = np.maximum(own, max(abs(limits[0]), abs(limits[1])) * radius)
             model = HingeModel(j, rest[j], h.pivot, h.axis, limits, carried,
-                               np.inf, rest[carried], carried_reach)
+                               np.inf, rest[carried], carried_reach,
+                               [character.rig.index(k) for k in h.follows], h.follow)
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
         #: per hinge: (its joints' positions, their turned positions, rotations): see _turn
-        self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self.hinges)
+        #: what a pose turns: each hinge that carries or leads joints, and per region one
+        #: HingeSet of its hinges that move only their own joints (a lid's three)
+        self._units, sets = [], {}
+        for h in self.hinges:
+            if len(h.moved) > 1:
+                self._units.append(h)
+            else:
+                region = self._region_names[self._region_of_joint[h.joint]]
+                if region not in sets:
+                    sets[region] = []
+                    self._units.append(sets[region])
+                sets[region].append(h)
+        self._units = [u if isinstance(u, HingeModel) else (u[0] if len(u) == 1 else HingeSet(u))
+                       for u in self._units]
+        self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self._units)
+        self._rot = None                  # the rotations the turns in _turns compose (_posed)
+        #: every hinge's joints (once each), and their rows before and after the latest turns
+        self._all_moved = np.array(list(dict.fromkeys(int(j) for h in self._units for j in h.moved)),
+                                   dtype=np.int64)
+        self._all_key = self._all_rows = _NO_TURN
         self._identity = quaternion.identity(len(rest))
         self._mesh_placements: dict = {}   # region -> mapping.MeshPlacement (made when first used)
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
@@ -261,40 +326,62 @@ class PosingSession:
 
     def _posed(self):
         """(positions, rotations or None): the regions' joints, then each hinge's rotation
-        applied to itself and the joints it carries."""
+        applied to itself and the joints it carries (and those following it). The rotations
+        are composed again only when a hinge's turn changed (read-only, shared by the poses
+        until then)."""
         p = self._positions.copy()
-        rot = None
-        for i, h in enumerate(self.hinges):
-            key, rows, alone = self._turns[i]
+        # every hinge's joints at once (one check on most samples, which move other regions):
+        # the turns depend only on these rows, so the same rows give the same turned rows
+        if kernels.cached_turn(p, self._all_moved, self._all_key, self._all_rows):
+            return p, self._rot
+        all_key = p.take(self._all_moved, axis=0)
+        changed = []
+        for i, h in enumerate(self._units):
+            key, rows, q = self._turns[i]
             if not kernels.cached_turn(p, h.moved, key, rows):
-                key, rows, alone = self._turns[i] = self._turn(h, p)
-                if alone is not None:
+                key, rows, q = self._turns[i] = self._turn(h, p)
+                changed.append(i)
+                if q is not None:
                     p[h.moved] = rows
-            if alone is None:
-                continue
-            if rot is None:
-                rot = alone                  # read-only, shared by the poses of this turn
+        if changed:
+            if self._rot is not None:
+                # the hinges whose turn changed (one region's: most samples) get new rows
+                rot = self._rot.copy()
+                turned = False
+                for i in changed:
+                    h, q = self._units[i], self._turns[i][2]
+                    if q is None:
+                        rot[h.moved] = self._identity[h.moved]
+                    else:
+                        rot[h.moved] = q
+                        turned = True
+                if not turned and not any(t[2] is not None for t in self._turns):
+                    rot = None
             else:
-                rot = rot.copy()
-                rot[h.moved] = alone[h.moved]
+                rot = None
+                for h, (_, _, q) in zip(self._units, self._turns):
+                    if q is not None:
+                        if rot is None:
+                            rot = self._identity.copy()
+                        rot[h.moved] = q        # (q: an array, which numpy assigns fastest)
+            if rot is not None:
                 rot.setflags(write=False)
-        return p, rot
+            self._rot = rot
+        self._all_key, self._all_rows = all_key, p.take(self._all_moved, axis=0)
+        return p, self._rot
 
     def _turn(self, h, p):
         """Hinge ``h``'s turn of positions ``p``: (the positions of ``h.moved`` -- the joint,
-        then the joints it carries -- it was made from, their turned positions ((0, 3) when
-        the hinge does not turn), the whole rig's rotations with only this hinge turned
-        (read-only; None when it does not turn)). Most samples move other regions, so
-        :meth:`_posed` keeps the turn until those positions change (``kernels.cached_turn``)."""
+        then the joints it carries, then those following it -- it was made from, their turned
+        positions ((0, 3) when the hinge does not turn), their rotations ((4,) or (k, 4); None
+        when it does not turn)). Most samples move other regions, so :meth:`_posed` keeps the
+        turn until those positions change (``kernels.cached_turn``)."""
         key = p.take(h.moved, axis=0)
         turn = h.turn(key, bool(self._limits))
         if turn is None:
             return key, _NO_TURN, None
         _, rows, q = turn
-        alone = self._identity.copy()
-        alone[h.moved] = q                  # (q: an array, which numpy assigns fastest)
-        alone.setflags(write=False)
-        return key, rows, alone
+        return key, rows, q
 
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()
@@ -459,9 +546,10 @@ class PosingSession:
         if not hinges:
             return p
         p = np.array(p, dtype=np.float64)
+        rows = p.tolist() if self._limits else None
         for i, h in hinges:
-            if self._limits:                 # a turn held back by the measured limits is noted
-                theta = h.angle_of(p[i])
+            if rows is not None:             # a turn held back by the measured limits is noted
+                theta = h.angle_of(rows[i])
                 lo, hi = h.limits
                 held = hi / theta if theta > hi else lo / theta if theta < lo else 1.0
                 if held < 1.0:

@@ -162,33 +162,73 @@ def radius_along(directional, u) -> float:
     d = np.asarray(directional, dtype=np.float64)
     radii = np.where(u > 0, d[:3], d[3:6])
     o = 4 * int(u[0] > 0) + 2 * int(u[1] > 0) + int(u[2] > 0)
-    return float(d[6 + o] / np.sqrt(np.sum((u / radii) ** 2)))
+    with np.errstate(divide="ignore"):                # along an axis of inf radii: inf
+        return float(d[6 + o] / np.sqrt(np.sum((u / radii) ** 2)))
+
+
+def arc_reach(arcs, steps: int = 64) -> np.ndarray:
+    """(14,) a :func:`directional_reach` for joints that can only go along arcs: ``arcs`` a list
+    of (rest (3,), pivot (3,), axis (3,), (lo, hi) radians), each joint's hinge. Per axis and
+    side, the furthest any joint gets from its rest within its limits, times sqrt(3) (the
+    ellipsoid through the six radii then holds the box of the arcs); inf along an axis no arc
+    moves on; octant factors 1. A hinge region's stroke may aim anywhere its joints' arcs go --
+    the hinge puts them on the arcs -- but a depth ray fallen into a hole of the mesh (an eye
+    socket) lands past them and is put back at the rest depth (``CanvasPlacement``)."""
+    from .quaternion import from_axis_angle, to_matrix
+
+    far = np.zeros(6)
+    for rest, pivot, axis, (lo, hi) in arcs:
+        rest, pivot = np.asarray(rest, dtype=np.float64), np.asarray(pivot, dtype=np.float64)
+        for theta in np.linspace(lo, hi, steps):
+            d = to_matrix(from_axis_angle(np.asarray(axis, dtype=np.float64), theta)) @ (rest - pivot) + pivot - rest
+            far = np.maximum(far, np.concatenate([np.maximum(d, 0.0), np.maximum(-d, 0.0)]))
+    scale = max(float(far.max()), 1e-300)
+    radii = np.where(far > 1e-9 * scale, np.sqrt(3.0) * far, np.inf)
+    return np.concatenate([radii, np.ones(8)])
 
 
 def hinge_reach(vertices, faces, weights, group, pivot, axis, limits, *, max_stretch: float = MAX_STRETCH,
-                p_stretch: float = P_STRETCH, share: float = HINGE_SHARE, steps: int = 24) -> tuple:
+                p_stretch: float = P_STRETCH, share: float = HINGE_SHARE, steps: int = 24,
+                follows=(), follow: float = 0.0, others=()) -> tuple:
     """(lo, hi) radians: how far a hinge may turn its joints ``group`` (summed weights, turned
     together about ``pivot`` and ``axis``) each way within ``limits`` before the skinned mesh
     breaks the targets above (bisection on the skinned mesh; the limit itself when it holds).
     A turn is not a translation, so the weight slopes that bound a region's reach say little
-    about it: the chin swings, the lips part, the cheeks stretch -- the mesh is measured."""
+    about it: the chin swings, the lips part, the cheeks stretch -- the mesh is measured.
+    ``follows``: joints turned by ``follow`` of the angle meanwhile (the mouth corners);
+    ``others``: [(joints, pivot)] turned by the same angle about their own pivots meanwhile
+    (the other lid: both close together, and the skin between them feels both)."""
     from .deformation import MeshGauge
     from .quaternion import from_axis_angle, to_matrix
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     budget = int(share * len(MeshGauge(v, f).edges))
-    w = np.asarray(scipy.sparse.csc_matrix(weights)[:, np.asarray(group)].sum(axis=1)).reshape(-1)
-    near = f[(w[f] > 0).any(axis=1)]               # the triangles the turn can change
+    csc = scipy.sparse.csc_matrix(weights)
+
+    def column(joints):
+        return np.asarray(csc[:, np.asarray(joints, dtype=np.int64)].sum(axis=1)).reshape(-1)
+
+    # (summed weights, pivot, share of the angle) of every part the turn moves
+    parts = [(column(group), pivot, 1.0)] + [(column(g), p, 1.0) for g, p in others]
+    if len(follows):
+        parts.append((column(follows), pivot, float(follow)))
+    moving = np.zeros(len(v), dtype=bool)
+    for w, _, _ in parts:
+        moving |= w > 0
+    near = f[moving[f].any(axis=1)]                 # the triangles the turn can change
     used = np.unique(near)
     gauge = MeshGauge(v[used], np.searchsorted(used, near))
-    vu, wu = v[used], w[used]
-    arm = vu - np.asarray(pivot, dtype=np.float64)
+    vu = v[used]
+    parts = [(w[used], vu - np.asarray(p, dtype=np.float64), k) for w, p, k in parts]
     a = np.asarray(axis, dtype=np.float64)
 
     def holds(theta):
-        m = to_matrix(from_axis_angle(a, theta)) - np.eye(3)
-        d = gauge.measure(vu + wu[:, None] * (arm @ m.T))
+        moved = vu.copy()
+        for w, arm, k in parts:
+            m = to_matrix(from_axis_angle(a, k * theta)) - np.eye(3)
+            moved += w[:, None] * (arm @ m.T)
+        d = gauge.measure(moved)
         return d.flips == 0 and d.max_stretch <= max_stretch and int((d.stretch > p_stretch).sum()) <= budget
 
     def furthest(end):
