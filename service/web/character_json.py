@@ -3,7 +3,8 @@
 One JSON document (``docs/studio.md``): the rig (joint names, parents, rest positions), the
 regions with their joints and canvas, the canvas layout (boxes in layout units, y up), and the
 rest mesh as base64 little-endian arrays with the top-4 skin influences per vertex (the same
-reduction the glTF export writes: ``gltf_export.skin_influences``). Built once per character
+reduction the glTF export writes: ``gltf_export.skin_influences``) and its reduced levels of
+detail (``mesh_lod``: index lists into the same vertices). Built once per character
 (load-time work) and cached by the gateway.
 """
 from __future__ import annotations
@@ -13,6 +14,8 @@ import base64
 import numpy as np
 
 from characters.gltf_export import skin_influences, vertex_normals
+
+from .mesh_lod import reduced_levels
 
 
 def _b64(a, dtype) -> str:
@@ -40,6 +43,9 @@ def describe(name: str, character) -> dict:
            "mesh": {"positions": _b64(v, "<f4"),
                     "normals": _b64(vertex_normals(v, character.faces), "<f4"),
                     "indices": _b64(character.faces, "<u4"),
+                    # reduced levels of detail: index lists into the same vertices (mesh_lod)
+                    "lods": [{"indices": _b64(ix, "<u4"), "triangles": int(len(ix))}
+                             for ix in reduced_levels(v, character.faces)],
                     "joints4": _b64(joints4, "<u2"), "weights4": _b64(weights4, "<f4"),
                     "vertices": int(len(v)), "triangles": int(len(character.faces)),
                     "center": centre.tolist(), "radius": float(np.linalg.norm(hi - lo) / 2)}}

@@ -26,6 +26,7 @@ export class Character {
       joints4: b64(m.joints4, Uint16Array),
       weights4: b64(m.weights4, Float32Array),
       jointCount: this.joints.length,
+      lods: (m.lods || []).map((l) => b64(l.indices, Uint32Array)),   // reduced levels (mesh_lod.py)
     };
     this.center = m.center;
     this.radius = m.radius;

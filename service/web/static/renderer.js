@@ -33,18 +33,17 @@ in vec3 vWorld;
 in vec3 vNormal;
 uniform vec3 uEye;
 uniform vec3 uColor;
+uniform float uFacet;
 out vec4 outColor;
 void main() {
-  // The inside of an open mesh (the mouth of a head with a lip seam) is flat and dark, as
-  // characters/render.py's INSIDE draws it; a closed mesh is drawn with back faces culled.
-  if (!gl_FrontFacing) { outColor = vec4(0.22, 0.07, 0.07, 1.0); return; }
   // The face normal of the *deformed* surface (screen derivatives) blended with the skinned
   // vertex normal: joints only translate, so the vertex normal alone would not show a raised
-  // brow; the face normal alone would show facets.
+  // brow; the face normal alone would show facets (uFacet: how much of it; less on a reduced
+  // level, whose triangles are larger).
   vec3 faceN = normalize(cross(dFdx(vWorld), dFdy(vWorld)));
   vec3 n = normalize(vNormal);
   if (dot(n, faceN) < 0.0) faceN = -faceN;
-  n = normalize(mix(n, faceN, 0.55));
+  n = normalize(mix(n, faceN, uFacet));
   vec3 v = normalize(uEye - vWorld);
   if (dot(n, v) < 0.0) n = -n;
   vec3 key = normalize(vec3(0.45, 0.6, 0.75));
@@ -55,6 +54,14 @@ void main() {
   vec3 c = uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim;
   outColor = vec4(pow(c, vec3(1.0 / 1.15)), 1.0);
 }`;
+
+// The inside of an open mesh (the mouth of a head with a lip seam) is flat and dark, as
+// characters/render.py's INSIDE draws it: the back faces, in a second pass after the front
+// faces (so the depth test rejects the hidden ones before shading).
+const INSIDE_FS = `#version 300 es
+precision mediump float;
+out vec4 outColor;
+void main() { outColor = vec4(0.22, 0.07, 0.07, 1.0); }`;
 
 /** True when some edge of the triangles belongs to one triangle only (an open mesh). */
 function hasBoundary(indices) {
@@ -121,54 +128,6 @@ function compile(gl, vs, fs) {
   return { prog, uniforms };
 }
 
-/** A coarser copy of a triangle list by vertex clustering on a grid of `cells` along the
- *  longest side: every vertex maps to its cell's first vertex (which keeps its own normal and
- *  skin weights), degenerate and repeated triangles go. */
-function clustered(positions, indices, cells) {
-  const n = positions.length / 3;
-  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
-  for (let i = 0; i < n; i++) for (let k = 0; k < 3; k++) {
-    const v = positions[3 * i + k];
-    if (v < lo[k]) lo[k] = v;
-    if (v > hi[k]) hi[k] = v;
-  }
-  const size = Math.max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / cells || 1;
-  const dims = [0, 1, 2].map((k) => Math.floor((hi[k] - lo[k]) / size) + 1);
-  const rep = new Map(), map = new Uint32Array(n);
-  for (let i = 0; i < n; i++) {
-    const c = [0, 1, 2].map((k) => Math.min(dims[k] - 1, Math.floor((positions[3 * i + k] - lo[k]) / size)));
-    const key = c[0] + dims[0] * (c[1] + dims[1] * c[2]);
-    if (!rep.has(key)) rep.set(key, i);
-    map[i] = rep.get(key);
-  }
-  const out = [], seen = new Set();
-  for (let t = 0; t < indices.length; t += 3) {
-    const a = map[indices[t]], b = map[indices[t + 1]], c = map[indices[t + 2]];
-    if (a === b || b === c || a === c) continue;
-    const s = [a, b, c].sort((x, y) => x - y).join(",");
-    if (seen.has(s)) continue;
-    seen.add(s);
-    out.push(a, b, c);
-  }
-  return new Uint32Array(out);
-}
-
-/** Levels of detail of a mesh: the full index list, then about 1/2, 1/4, 1/8, 1/16 of its
- *  triangles (the grid size found by bisection). */
-export function levelsOfDetail(positions, indices) {
-  const levels = [indices], full = indices.length;
-  for (const want of [0.5, 0.25, 0.125, 0.0625]) {
-    let lo = 4, hi = 512, best = null;
-    for (let it = 0; it < 9 && hi - lo > 1; it++) {
-      const mid = Math.round((lo + hi) / 2), ix = clustered(positions, indices, mid);
-      if (ix.length > want * full) hi = mid; else { lo = mid; best = ix; }
-    }
-    if (!best || best.length < 300) break;
-    levels.push(best);
-  }
-  return levels;
-}
-
 export class Renderer {
   constructor(canvas) {
     const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: false, alpha: false });
@@ -176,6 +135,7 @@ export class Renderer {
     this.gl = gl;
     this.canvas = canvas;
     this.mesh = compile(gl, MESH_VS, MESH_FS);
+    this.inside = compile(gl, MESH_VS, INSIDE_FS);
     this.quad = compile(gl, QUAD_VS, QUAD_FS);
     this.quadBuffer = gl.createBuffer();
     this.quadVao = gl.createVertexArray();
@@ -250,8 +210,10 @@ export class Renderer {
     return this.scale;
   }
 
-  /** Upload one character's mesh (arrays from /api/character, decoded). */
-  addMesh(name, { positions, normals, indices, joints4, weights4, jointCount }) {
+  /** Upload one character's mesh (arrays from /api/character, decoded): its vertices once, and
+   *  an index buffer per level of detail (`lods`: the server's reduced levels, index lists
+   *  into the same vertices, service/web/mesh_lod.py). */
+  addMesh(name, { positions, normals, indices, joints4, weights4, jointCount, lods = [] }) {
     const gl = this.gl;
     const vao = gl.createVertexArray();
     gl.bindVertexArray(vao);
@@ -267,7 +229,7 @@ export class Renderer {
     attrib(1, normals, 3, gl.FLOAT, false);
     attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
     attrib(3, weights4, 4, gl.FLOAT, false);
-    const lods = levelsOfDetail(positions, indices).map((ix) => {
+    const levels = [indices, ...lods].map((ix) => {
       const ib = gl.createBuffer();
       gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
       gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ix, gl.STATIC_DRAW);
@@ -279,7 +241,7 @@ export class Renderer {
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { vao, lods, tex, jointCount, open: hasBoundary(indices) });
+    this.meshes.set(name, { vao, lods: levels, tex, jointCount, open: hasBoundary(indices) });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -390,23 +352,27 @@ export class Renderer {
     gl.disable(gl.BLEND);
     const m = this.meshes.get(name);
     const level = Math.min(full ? 0 : this.lod, m.lods.length - 1);
-    // An open mesh's inside shows through its opening, at full detail only: a reduced level
-    // has cracks, which would show the dark inside as specks.
-    if (m.open && level === 0) gl.disable(gl.CULL_FACE);
-    else { gl.enable(gl.CULL_FACE); gl.cullFace(gl.BACK); }
-    const { prog, uniforms } = this.mesh;
-    gl.useProgram(prog);
-    gl.uniformMatrix4fv(uniforms.uView, false, view);
-    gl.uniformMatrix4fv(uniforms.uProj, false, proj);
-    gl.uniform3fv(uniforms.uEye, eye);
-    gl.uniform3fv(uniforms.uColor, color);
+    const lod = m.lods[level];
+    gl.enable(gl.CULL_FACE);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
-    gl.uniform1i(uniforms.uJoints, 0);
     gl.bindVertexArray(m.vao);
-    const lod = m.lods[level];
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, lod.ib);
-    gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
+    // Front faces shaded; then, for an open mesh (the reduced levels keep its borders and add
+    // none: no cracks to show it through), its inside.
+    for (const [faces, { prog, uniforms }] of [[gl.BACK, this.mesh], ...(m.open ? [[gl.FRONT, this.inside]] : [])]) {
+      gl.cullFace(faces);
+      gl.useProgram(prog);
+      gl.uniformMatrix4fv(uniforms.uView, false, view);
+      gl.uniformMatrix4fv(uniforms.uProj, false, proj);
+      gl.uniform1i(uniforms.uJoints, 0);
+      if (uniforms.uEye) {
+        gl.uniform3fv(uniforms.uEye, eye);
+        gl.uniform3fv(uniforms.uColor, color);
+        gl.uniform1f(uniforms.uFacet, 0.55 * Math.sqrt(lod.fraction));
+      }
+      gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
+    }
     gl.bindVertexArray(null);
     if (!quads.length) return;
     gl.disable(gl.CULL_FACE);
