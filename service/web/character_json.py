@@ -4,7 +4,8 @@ One JSON document (``docs/studio.md``): the rig (joint names, parents, rest posi
 regions with their joints and canvas, the canvas layout (boxes in layout units, y up), and the
 rest mesh as base64 little-endian arrays with the top-4 skin influences per vertex (the same
 reduction the glTF export writes: ``gltf_export.skin_influences``) and its reduced levels of
-detail (``mesh_lod``: index lists into the same vertices). Built once per character
+detail (``mesh_lod``: quadric simplifications with the skin weights and normals carried over),
+each as the same arrays. Built once per character
 (load-time work) and cached by the gateway.
 """
 from __future__ import annotations
@@ -20,6 +21,14 @@ from .mesh_lod import reduced_levels
 
 def _b64(a, dtype) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
+
+
+def _level(lv) -> dict:
+    """A reduced level of detail (``mesh_lod.Level``) as the mesh's own arrays."""
+    joints4, weights4 = skin_influences(lv.weights, 4)
+    return {"positions": _b64(lv.vertices, "<f4"), "normals": _b64(lv.normals, "<f4"),
+            "indices": _b64(lv.faces, "<u4"), "joints4": _b64(joints4, "<u2"), "weights4": _b64(weights4, "<f4"),
+            "vertices": int(len(lv.vertices)), "triangles": int(len(lv.faces))}
 
 
 def describe(name: str, character) -> dict:
@@ -43,9 +52,7 @@ def describe(name: str, character) -> dict:
            "mesh": {"positions": _b64(v, "<f4"),
                     "normals": _b64(vertex_normals(v, character.faces), "<f4"),
                     "indices": _b64(character.faces, "<u4"),
-                    # reduced levels of detail: index lists into the same vertices (mesh_lod)
-                    "lods": [{"indices": _b64(ix, "<u4"), "triangles": int(len(ix))}
-                             for ix in reduced_levels(v, character.faces)],
+                    "lods": [_level(lv) for lv in reduced_levels(v, character.faces, character.weights)],
                     "joints4": _b64(joints4, "<u2"), "weights4": _b64(weights4, "<f4"),
                     "vertices": int(len(v)), "triangles": int(len(character.faces)),
                     "center": centre.tolist(), "radius": float(np.linalg.norm(hi - lo) / 2)}}

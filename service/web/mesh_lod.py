@@ -2,75 +2,120 @@
 
 A software rasteriser (SwiftShader, as in CI's Chromium) pays per triangle, so while a stroke
 is drawn the page may draw a reduced level (``Renderer.calibrate`` chooses from timings); at
-rest it draws the whole mesh. Each level is an *index list into the full mesh's vertices*: the
-edge collapses of a quadric simplification (``fast_simplification``, Fast Quadric Mesh
-Simplification) replayed as half-edge collapses, every removed vertex merged into the vertex
-that survives it, at that vertex's own position. So a level needs no vertex data of its own:
-the page draws it from the full mesh's buffers (positions, normals, skin joints and weights
-uploaded once), and every kept vertex keeps its own normal and skin weights exactly. The
-simplification keeps the mesh's open borders (a lip seam, the neck) where they are and adds
-none: no cracks (``boundary_edges`` of a level equals the full mesh's, tested).
+rest it draws the whole mesh. Each level is a quadric simplification of the mesh
+(``fast_simplification``: Fast Quadric Mesh Simplification, edge collapses to the point of least
+quadric error, with its fold-over checks), its open borders (a lip seam, the neck) kept where
+they are and none added: no cracks (``boundary_edges`` of a level equals the full mesh's,
+tested); the few rings of triangles along a border (the lips at a lip seam) are kept whole. The skin weights and normals are carried to the reduced vertices: each reduced vertex
+takes the mean of the weight rows (renormalised) and of the normals (made unit) of the full
+mesh's vertices collapsed into it, so a level deforms as the full mesh does around it and is
+lit as the full mesh is (normals of the coarse triangles themselves would show facets at the
+lips and lids).
 
 Built once per character, with its ``/api/character`` document (``character_json.describe``).
 """
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
 
-#: Triangle fractions of the reduced levels, coarsest last.
-FRACTIONS = (0.5, 0.25, 0.125)
+import numpy as np
+import scipy.sparse
+
+from characters.gltf_export import vertex_normals
+
+#: Triangle fractions of the reduced levels, coarsest last (below ~30 % the default head's
+#: brows and lips show facets: out/screenshots/01b-levels-of-detail.png).
+FRACTIONS = (0.5, 0.3)
+
+#: Rings of triangles around the open border kept whole in every level.
+BORDER_RINGS = 6
 
 #: A level with fewer triangles than this is not worth one (tiny meshes are drawn whole).
 MIN_TRIANGLES = 300
 
 
-def _roots(parent: np.ndarray) -> np.ndarray:
-    """The surviving vertex of each vertex, following ``parent`` chains to their ends."""
-    root = parent.copy()
-    while True:
-        nxt = root[root]
-        if np.array_equal(nxt, root):
-            return root
-        root = nxt
+@dataclass(frozen=True)
+class Level:
+    """One reduced level: ``vertices`` (n, 3) float32, ``faces`` (m, 3) uint32 into them,
+    ``weights`` (n, J) sparse CSR skin weights (rows sum to 1), ``normals`` (n, 3) float32 unit."""
+    vertices: np.ndarray
+    faces: np.ndarray
+    weights: scipy.sparse.csr_matrix
+    normals: np.ndarray
 
 
-def reduced_level(vertices, faces, fraction: float) -> np.ndarray:
-    """One reduced level: ``(m, 3) uint32`` indices into ``vertices``, about ``fraction`` of the
-    triangles of ``faces``.
+def reduced_level(vertices, faces, weights, fraction: float) -> Level:
+    """About ``fraction`` of the triangles of ``faces``, with skin weights.
 
-    vertices : (n, 3) float
-    faces : (f, 3) int, indices into vertices
+    vertices : (V, 3) float
+    faces : (F, 3) int, indices into vertices
+    weights : (V, J) sparse or dense float skin weights, rows sum to 1
     fraction : float in (0, 1)
     """
     import fast_simplification
 
     v = np.ascontiguousarray(vertices, dtype=np.float32)
     f = np.ascontiguousarray(faces, dtype=np.int32)
+    w = scipy.sparse.csr_matrix(weights, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"expected (n, 3) vertices and (f, 3) faces, got {v.shape} and {f.shape}")
+        raise ValueError(f"expected (V, 3) vertices and (F, 3) faces, got {v.shape} and {f.shape}")
+    if w.shape[0] != len(v):
+        raise ValueError(f"weights have {w.shape[0]} rows for {len(v)} vertices")
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"fraction must lie in (0, 1), got {fraction}")
-    _, _, collapses = fast_simplification.simplify(v, f, target_reduction=1.0 - fraction,
+    # The triangles within BORDER_RINGS rings of the open border (the lips along a lip seam,
+    # the eyelids along an eye's opening) stay whole: simplified, their slivers between the
+    # kept border and the collapsed rows show as a saw-tooth of facets. The rest is simplified
+    # with its own border (the cut) kept, vertex for vertex: the two parts join without a crack.
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    unique_edges, counts = np.unique(edges, axis=0, return_counts=True)
+    near = np.zeros(len(v), dtype=bool)
+    near[unique_edges[counts == 1].ravel()] = True
+    for _ in range(BORDER_RINGS):
+        near[f[near[f].any(axis=1)].ravel()] = True
+    whole = near[f].all(axis=1)
+    rest = f[~whole]
+    used = np.unique(rest)
+    local = np.full(len(v), -1, dtype=np.int64)
+    local[used] = np.arange(len(used))
+    target = max(1, round(fraction * len(f)) - int(whole.sum()))
+    _, _, collapses = fast_simplification.simplify(v[used], local[rest].astype(np.int32),
+                                                   target_reduction=max(0.0, 1.0 - target / max(1, len(rest))),
                                                    preserve_border=True, return_collapses=True)
-    parent = np.arange(len(v))
-    for kept, removed in np.asarray(collapses, dtype=np.int64).reshape(-1, 2):
-        parent[removed] = kept                      # `removed` was collapsed into `kept`
-    t = _roots(parent)[f.astype(np.int64)]
-    t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2])]
+    points, tris, merged = fast_simplification.replay_simplification(v[used], local[rest].astype(np.int32), collapses)
+    # `into[i]`: the reduced vertex full vertex i became (-1: in no triangle); the whole part's
+    # vertices off the cut are appended as they are.
+    into = np.full(len(v), -1, dtype=np.int64)
+    into[used] = np.asarray(merged)
+    extra = np.setdiff1d(np.unique(f[whole]), used)
+    into[extra] = len(points) + np.arange(len(extra))
+    points = np.concatenate([np.asarray(points, dtype=np.float32), v[extra]])
+    t = np.concatenate([np.asarray(tris, dtype=np.int64), into[f[whole]]])
     # A triangle twice (the same corners, either winding) is a sliver folded flat by the
     # collapses: both copies go, closing the surface over it.
     _, inverse, counts = np.unique(np.sort(t, axis=1), axis=0, return_inverse=True, return_counts=True)
-    return np.ascontiguousarray(t[counts[inverse.ravel()] == 1], dtype=np.uint32)
+    t = t[counts[inverse.ravel()] == 1]
+    # Skin weights and normals: the means over the full vertices merged into each reduced one.
+    keep = np.flatnonzero(into >= 0)
+    merge = scipy.sparse.csr_matrix((np.ones(len(keep)), (into[keep], keep)), shape=(len(points), len(v)))
+    lw = scipy.sparse.csr_matrix(merge @ w)
+    sums = np.asarray(lw.sum(axis=1)).ravel()
+    lw = scipy.sparse.csr_matrix(scipy.sparse.diags(1.0 / np.where(sums > 0, sums, 1.0)) @ lw)
+    n = merge @ vertex_normals(v, f).astype(np.float64)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where(length > 1e-12, n / np.where(length > 1e-12, length, 1.0), [0.0, 0.0, 1.0])
+    return Level(np.ascontiguousarray(points, dtype=np.float32), np.ascontiguousarray(t, dtype=np.uint32), lw,
+                 np.ascontiguousarray(n, dtype=np.float32))
 
 
-def reduced_levels(vertices, faces, fractions=FRACTIONS) -> list[np.ndarray]:
-    """The reduced levels of :func:`reduced_level` for each fraction, finest first; levels
-    below ``MIN_TRIANGLES`` triangles are left out."""
+def reduced_levels(vertices, faces, weights, fractions=FRACTIONS) -> list[Level]:
+    """The :func:`reduced_level` of each fraction, finest first; levels below
+    ``MIN_TRIANGLES`` triangles are left out."""
     out = []
     for fraction in fractions:
         if fraction * len(faces) < MIN_TRIANGLES:
             break
-        out.append(reduced_level(vertices, faces, fraction))
+        out.append(reduced_level(vertices, faces, weights, fraction))
     return out
 
 

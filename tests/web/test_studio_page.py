@@ -191,6 +191,64 @@ def test_page_contract_and_webgl(page, rest):
     shot(page, "01-ready")
 
 
+def test_reduced_levels_look_like_the_face_and_the_layout_stays_sharp(page, rest):
+    """While a stroke is drawn the 3D view may draw a reduced level of detail and fewer pixels
+    (``Renderer.calibrate``). Each level (``service/web/mesh_lod.py``), drawn at full size from
+    the front, covers the whole mesh's pixels (no crack: neither the background nor the dark
+    inside shows through the skin) and shades them alike; the canvas layout is its own canvas
+    at the full device resolution whatever the 3D render scale (its hint text stays sharp).
+    The levels side by side: ``out/screenshots/01b-levels-of-detail.png``."""
+    import base64
+    import io
+
+    from PIL import Image
+    got = page.evaluate("""() => {
+        const V = window.sketchx.studio.view, R = V.renderer, n = R.meshes.get('default').lods.length, out = [];
+        let base = null;
+        for (let lod = 0; lod < n; lod++) {
+            const c = V.snapshot(false, lod), g = c.getContext('2d');
+            const [vx, vy, vw, vh] = V.viewport('default').map((v) => Math.round(v * c.width / R.canvas.clientWidth));
+            const px = g.getImageData(vx, vy, vw, vh).data;
+            let skin = 0, inside = 0, diff = 0, both = 0;
+            const isSkin = (d, i) => d[i] > 90 && d[i] > d[i + 2] + 20;
+            for (let i = 0; i < px.length; i += 4) {
+                if (isSkin(px, i)) skin++;
+                else if (px[i] > 40 && px[i] < 90 && px[i + 1] < 35) inside++;
+                if (base && isSkin(px, i) && isSkin(base, i)) { both++; diff += Math.abs(px[i] - base[i]) + Math.abs(px[i + 1] - base[i + 1]); }
+            }
+            if (!base) base = px;
+            out.push({ lod, triangles: R.meshes.get('default').lods[lod].count / 3, skin, inside, diff: both ? diff / both / 2 : 0, png: c.toDataURL() });
+        }
+        return out;
+    }""")
+    full = got[0]
+    assert full["skin"] > 10000, full
+    for lv in got[1:]:
+        assert abs(lv["skin"] - full["skin"]) < 0.01 * full["skin"], (lv["lod"], lv["skin"], full["skin"])
+        assert lv["inside"] <= full["inside"] + 0.0005 * full["skin"], (lv["lod"], lv["inside"], full["inside"])
+        assert lv["diff"] < 8, (lv["lod"], lv["diff"])          # mean |red| + |green| difference / 2, of 255
+    ims = [Image.open(io.BytesIO(base64.b64decode(g["png"].split(",")[1]))).convert("RGB") for g in got]
+    w, h = ims[0].size
+    sheet = Image.new("RGB", (w * len(ims), h))
+    for i, im in enumerate(ims):
+        sheet.paste(im, (i * w, 0))
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    sheet.save(SHOTS / "01b-levels-of-detail.png")
+    # The layout: its own canvas, at the device resolution, beside (not under) the 3D view's.
+    sharp = page.evaluate("""() => {
+        const R = window.sketchx.studio.view.renderer, L = document.querySelector('.layout-overlay');
+        const scale = R.scale; R.scale = 0.5; window.sketchx.studio.view.draw(true); const drawn = R.canvas.width;
+        R.scale = scale; window.sketchx.studio.view.dirty = true;
+        const dpr = window.devicePixelRatio || 1, gl = R.canvas.getBoundingClientRect(), lr = L.getBoundingClientRect();
+        return { shown: getComputedStyle(L).display !== 'none', w: L.width, cssW: Math.round(L.clientWidth * dpr),
+                 h: L.height, cssH: Math.round(L.clientHeight * dpr), glRight: gl.right, layoutLeft: lr.left,
+                 drawn, glCss: Math.round(R.canvas.clientWidth * dpr) };
+    }""")
+    assert sharp["shown"] and sharp["w"] == sharp["cssW"] and sharp["h"] == sharp["cssH"], sharp
+    assert sharp["glRight"] <= sharp["layoutLeft"] + 1, sharp
+    assert sharp["drawn"] < sharp["glCss"], sharp               # the 3D view was at half size
+
+
 def test_canvas_stroke_poses_only_its_region(page, rest, sub):
     """Draw in [data-canvas=brow_l]: a ZeroMQ subscriber sees only brow_l's joints move; the
     curve reaches the page (state) and the page measured pointer -> drawn latencies; Clear

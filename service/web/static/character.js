@@ -26,7 +26,9 @@ export class Character {
       joints4: b64(m.joints4, Uint16Array),
       weights4: b64(m.weights4, Float32Array),
       jointCount: this.joints.length,
-      lods: (m.lods || []).map((l) => b64(l.indices, Uint32Array)),   // reduced levels (mesh_lod.py)
+      // reduced levels of detail, each with its own vertices and skin weights (mesh_lod.py)
+      lods: (m.lods || []).map((l) => ({ positions: b64(l.positions, Float32Array), normals: b64(l.normals, Float32Array),
+        indices: b64(l.indices, Uint32Array), joints4: b64(l.joints4, Uint16Array), weights4: b64(l.weights4, Float32Array) })),
     };
     this.center = m.center;
     this.radius = m.radius;

@@ -1,10 +1,10 @@
 // 2D canvas mode (paper §4.2.1): the selected character's canvas layout, one labelled box per
 // canvas ([data-canvas=NAME]); drawing in a box sends canvas samples in that canvas's own
 // [0, 1]^2 (y up). The boxes (labels, per-region gesture hints), the canvas curves (the EP
-// curve through the state's edit points) and the edit points are drawn on a 2D canvas that is
-// uploaded into the 3D view's WebGL frame, with the page's own live strokes (`drawGL`); other
-// sources' strokes (`sample` echoes of tablets, replays, other pages) and their pen cursors on
-// a small transparent canvas over the layout.
+// curve through the state's edit points) and the edit points are drawn on an opaque 2D canvas
+// at the full device resolution, redrawn only when they change (a state, the selection); the
+// live strokes (the page's own, and other sources': `sample` echoes of tablets, replays, other
+// pages, with their pen cursors) on a small transparent canvas over it, sized to them.
 import { epCurve } from "./math3d.js";
 import { extentRecorder, placeOverlay } from "./overlay.js";
 import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
@@ -61,10 +61,9 @@ export class LayoutView {
     this.overlay.className = "layout-overlay";
     this.trail = document.createElement("canvas");     // transparent, sized to the live strokes
     this.trail.className = "layout-trail";
-    this.trailDirty = false;   // the page's own live strokes changed (drawn in the WebGL frame)
+    this.trailDirty = false;   // the page's own live strokes changed (the trail layer)
     this.echoDirty = false;    // other sources' strokes changed (the trail layer)
-    this.imageDirty = true;    // the boxes and curves changed (upload them)
-    this.dirty = true;
+    this.dirty = true;         // the boxes and curves changed (the layout canvas)
     root.addEventListener("contextmenu", (e) => e.preventDefault());   // no long-press menu on touch
     new ResizeObserver(() => this.fit()).observe(root.parentElement);
   }
@@ -133,9 +132,11 @@ export class LayoutView {
     const w = Math.min(W, H * a), h = w / a;
     this.root.style.width = `${w}px`;
     this.root.style.height = `${h}px`;
-    const dpr = window.devicePixelRatio || 1;
-    this.overlay.width = Math.round(w * dpr);
-    this.overlay.height = Math.round(h * dpr);
+    // The canvas at the device resolution of the size the layout got (the pane's flex box may
+    // shrink it a little): drawn 1:1, its labels and hints are never rescaled.
+    const dpr = window.devicePixelRatio || 1, got = this.root.getBoundingClientRect();
+    this.overlay.width = Math.round(got.width * dpr);
+    this.overlay.height = Math.round(got.height * dpr);
     this.dirty = true;
   }
 
@@ -267,15 +268,15 @@ export class LayoutView {
    *  or the selection changed, the live strokes while drawing or fading. */
   draw(now) {
     if (!this.character) return;
-    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100);
-    if (this.echoDirty || fading || this.dirty) { this.echoDirty = false; this.drawTrails(now); }
-    if (this.trailDirty || [...this.local.values()].some((s) => !s.live)) { this.trailDirty = false; this.app.view.meshDirty = true; }
+    const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100)
+      || [...this.local.values()].some((s) => !s.live);
+    if (this.echoDirty || this.trailDirty || fading || this.dirty) { this.echoDirty = this.trailDirty = false; this.drawTrails(now); }
     if (!this.dirty) return;
     this.dirty = false;
-    this.imageDirty = true;
-    this.app.view.meshDirty = true;
     // The canvas is opaque and draws the boxes too (the DOM boxes under it take the input):
-    // one opaque layer to composite, not a transparent one over the page.
+    // one opaque layer to composite, not a transparent one over the page. It is drawn at the
+    // full device resolution whatever the 3D view's render scale: its labels and hints stay
+    // sharp while a stroke is drawn.
     const cv = this.overlay, g = cv.getContext("2d", { alpha: false });
     const W = cv.width, H = cv.height, dpr = window.devicePixelRatio || 1;
     const L = (p) => [p[0] * W, (1 - p[1]) * H];
@@ -344,25 +345,9 @@ export class LayoutView {
     }
   }
 
-  /** The layout in the 3D view's WebGL frame (FaceView.draw): the boxes and curves (this
-   *  canvas, uploaded when it changed) and the page's own live strokes (fading after the pen
-   *  lifts). A stroke then updates one canvas per frame, the one the pose redraws anyway: on
-   *  a software rasteriser each 2D canvas updated per frame costs more than the whole frame. */
-  drawGL(R, now) {
-    if (!this.character) return;
-    const cr = R.canvas.getBoundingClientRect(), lr = this.root.getBoundingClientRect();
-    const [x, y, w, h] = [lr.left - cr.left, lr.top - cr.top, lr.width, lr.height];
-    if (this.imageDirty) { R.setImage("layout", this.overlay); this.imageDirty = false; }
-    R.image("layout", [x, y, w, h]);
-    for (const [id, s] of this.local) {
-      const age = s.live ? 0 : now - s.ended;
-      if (age > 600) { this.local.delete(id); continue; }
-      R.polyline(s.points.map((p) => [x + p[0] * w, y + (1 - p[1]) * h]), [1, 1, 1, s.live ? 0.9 : 0.9 * (1 - age / 600)], 2);
-    }
-  }
-
-  /** Other sources' live strokes (pen tablets, replays, other pages) with a pen cursor, on
-   *  their own transparent layer sized to them (overlay.js). */
+  /** The live strokes, on their own transparent layer sized to them (overlay.js): the page's
+   *  own (fading after the pen lifts) and other sources' (pen tablets, replays, other pages)
+   *  with a pen cursor. */
   drawTrails(now) {
     const root = this.root, W = root.clientWidth, H = root.clientHeight;
     const L = (p) => [p[0] * W, (1 - p[1]) * H];
@@ -374,6 +359,17 @@ export class LayoutView {
 
   trails(g, now, L) {
     g.lineCap = g.lineJoin = "round";
+    for (const [id, s] of this.local) {
+      const age = s.live ? 0 : now - s.ended;
+      if (age > 600) { this.local.delete(id); continue; }
+      g.globalAlpha = s.live ? 0.9 : 0.9 * (1 - age / 600);
+      g.strokeStyle = "#fff";
+      g.lineWidth = 2;
+      g.beginPath();
+      s.points.map(L).forEach(([x, y], i) => (i ? g.lineTo(x, y) : g.moveTo(x, y)));
+      g.stroke();
+    }
+    g.globalAlpha = 1;
     // Other sources (pen tablets, replays, other pages): live stroke + pen cursor.
     for (const [src, e] of this.echoes) {
       const age = e.down ? 0 : now - e.seen;

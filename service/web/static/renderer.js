@@ -35,6 +35,9 @@ uniform vec3 uEye;
 uniform vec3 uColor;
 uniform float uFacet;
 out vec4 outColor;
+// Powers by multiplication (pow is exp and log: on a software rasteriser the lighting costs
+// as much as the rest of a frame's pixels).
+float pow40(float x) { float x2 = x * x, x4 = x2 * x2, x8 = x4 * x4, x16 = x8 * x8; return x16 * x16 * x8; }
 void main() {
   // The face normal of the *deformed* surface (screen derivatives) blended with the skinned
   // vertex normal: joints only translate, so the vertex normal alone would not show a raised
@@ -49,10 +52,10 @@ void main() {
   vec3 key = normalize(vec3(0.45, 0.6, 0.75));
   vec3 fill = normalize(vec3(-0.7, 0.1, 0.4));
   float diff = max(dot(n, key), 0.0) * 0.75 + max(dot(n, fill), 0.0) * 0.25;
-  float spec = pow(max(dot(n, normalize(key + v)), 0.0), 40.0) * 0.18;
-  float rim = pow(1.0 - max(dot(n, v), 0.0), 3.0) * 0.25;
-  vec3 c = uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim;
-  outColor = vec4(pow(c, vec3(1.0 / 1.15)), 1.0);
+  float spec = pow40(max(dot(n, normalize(key + v)), 0.0)) * 0.18;
+  float r = 1.0 - max(dot(n, v), 0.0), rim = r * r * r * 0.25;
+  vec3 c = clamp(uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim, 0.0, 1.0);
+  outColor = vec4(mix(c, sqrt(c), 0.26), 1.0);   // ~ c^(1/1.15) (within 0.02 on [0, 1])
 }`;
 
 // The inside of an open mesh (the mouth of a head with a lip seam) is flat and dark, as
@@ -89,24 +92,18 @@ uniform vec4 uColor;
 out vec4 outColor;
 void main() { outColor = uColor; }`;
 
-// Screen-space pieces drawn in the same WebGL frame (no second canvas to update per frame):
-// a textured quad (the canvas layout's boxes and curves, uploaded when they change) and thick
-// polylines (the live stroke), in CSS pixels of the canvas.
+// Thick polylines (the page's own live stroke on the face) drawn in the same WebGL frame as
+// the pose (no second canvas to update per frame), in CSS pixels of the canvas.
 const FLAT_VS = `#version 300 es
 layout(location = 0) in vec2 aXY;          // CSS px, y down
-layout(location = 1) in vec2 aUV;
 uniform vec2 uSize;                         // the canvas in CSS px
-out vec2 vUV;
-void main() { vUV = aUV; gl_Position = vec4(aXY.x / uSize.x * 2.0 - 1.0, 1.0 - aXY.y / uSize.y * 2.0, 0.0, 1.0); }`;
+void main() { gl_Position = vec4(aXY.x / uSize.x * 2.0 - 1.0, 1.0 - aXY.y / uSize.y * 2.0, 0.0, 1.0); }`;
 
 const FLAT_FS = `#version 300 es
 precision mediump float;
-in vec2 vUV;
 uniform vec4 uColor;
-uniform sampler2D uImage;
-uniform bool uTextured;
 out vec4 outColor;
-void main() { outColor = uTextured ? texture(uImage, vUV) : uColor; }`;
+void main() { outColor = uColor; }`;
 
 function compile(gl, vs, fs) {
   const prog = gl.createProgram();
@@ -150,11 +147,8 @@ export class Renderer {
     gl.bindVertexArray(this.flatVao);
     gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
     gl.enableVertexAttribArray(0);
-    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 16, 0);
-    gl.enableVertexAttribArray(1);
-    gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 16, 8);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
     gl.bindVertexArray(null);
-    this.images = new Map();                 // name -> {tex, width, height}
     this.meshes = new Map();
     this.scale = 1;          // render resolution / CSS pixels x devicePixelRatio (adaptive)
     this.lod = 0;            // mesh level of detail while things move (0: the whole mesh)
@@ -210,38 +204,37 @@ export class Renderer {
     return this.scale;
   }
 
-  /** Upload one character's mesh (arrays from /api/character, decoded): its vertices once, and
-   *  an index buffer per level of detail (`lods`: the server's reduced levels, index lists
-   *  into the same vertices, service/web/mesh_lod.py). */
-  addMesh(name, { positions, normals, indices, joints4, weights4, jointCount, lods = [] }) {
-    const gl = this.gl;
-    const vao = gl.createVertexArray();
-    gl.bindVertexArray(vao);
-    const attrib = (loc, data, size, type, integer) => {
-      const b = gl.createBuffer();
-      gl.bindBuffer(gl.ARRAY_BUFFER, b);
-      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
-      gl.enableVertexAttribArray(loc);
-      if (integer) gl.vertexAttribIPointer(loc, size, type, 0, 0);
-      else gl.vertexAttribPointer(loc, size, type, false, 0, 0);
-    };
-    attrib(0, positions, 3, gl.FLOAT, false);
-    attrib(1, normals, 3, gl.FLOAT, false);
-    attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
-    attrib(3, weights4, 4, gl.FLOAT, false);
-    const levels = [indices, ...lods].map((ix) => {
-      const ib = gl.createBuffer();
-      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
+  /** Upload one character's mesh (arrays from /api/character, decoded) and its levels of
+   *  detail (`lods`: the server's reduced meshes with their own skin weights,
+   *  service/web/mesh_lod.py), each level in a vertex array of its own. */
+  addMesh(name, mesh) {
+    const gl = this.gl, { indices, jointCount, lods = [] } = mesh;
+    const level = ({ positions, normals, indices: ix, joints4, weights4 }) => {
+      const vao = gl.createVertexArray();
+      gl.bindVertexArray(vao);
+      const attrib = (loc, data, size, type, integer) => {
+        gl.bindBuffer(gl.ARRAY_BUFFER, gl.createBuffer());
+        gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
+        gl.enableVertexAttribArray(loc);
+        if (integer) gl.vertexAttribIPointer(loc, size, type, 0, 0);
+        else gl.vertexAttribPointer(loc, size, type, false, 0, 0);
+      };
+      attrib(0, positions, 3, gl.FLOAT, false);
+      attrib(1, normals, 3, gl.FLOAT, false);
+      attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
+      attrib(3, weights4, 4, gl.FLOAT, false);
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, gl.createBuffer());   // kept by the vertex array
       gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ix, gl.STATIC_DRAW);
-      return { ib, count: ix.length, fraction: ix.length / indices.length };
-    });
-    gl.bindVertexArray(null);
+      gl.bindVertexArray(null);
+      return { vao, count: ix.length, fraction: ix.length / indices.length };
+    };
+    const levels = [mesh, ...lods].map(level);
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, tex);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { vao, lods: levels, tex, jointCount, open: hasBoundary(indices) });
+    this.meshes.set(name, { lods: levels, tex, jointCount, open: hasBoundary(indices) });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -264,24 +257,7 @@ export class Renderer {
     return dpr;
   }
 
-  /** Upload a 2D canvas as the texture `name` (when what it shows changed). */
-  setImage(name, source) {
-    const gl = this.gl;
-    let im = this.images.get(name);
-    if (!im) {
-      im = { tex: gl.createTexture() };
-      this.images.set(name, im);
-      gl.bindTexture(gl.TEXTURE_2D, im.tex);
-      for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR],
-        [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
-    }
-    gl.bindTexture(gl.TEXTURE_2D, im.tex);
-    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA, gl.RGBA, gl.UNSIGNED_BYTE, source);
-  }
-
-  /** Screen-space drawing in CSS px of the canvas: `image(name, [x, y, w, h])` and
-   *  `polyline(points, color, width)`. */
+  /** Screen-space drawing in CSS px of the canvas: `polyline(points, color, width)`. */
   flatBegin() {
     const gl = this.gl;
     gl.viewport(0, 0, this.canvas.width, this.canvas.height);
@@ -295,35 +271,21 @@ export class Renderer {
     gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
   }
 
-  image(name, [x, y, w, h]) {
-    const gl = this.gl, im = this.images.get(name);
-    if (!im) return;
-    gl.disable(gl.BLEND);
-    gl.activeTexture(gl.TEXTURE0);
-    gl.bindTexture(gl.TEXTURE_2D, im.tex);
-    gl.uniform1i(this.flat.uniforms.uImage, 0);
-    gl.uniform1i(this.flat.uniforms.uTextured, 1);
-    gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([x, y, 0, 0, x + w, y, 1, 0, x, y + h, 0, 1, x + w, y + h, 1, 1]), gl.STREAM_DRAW);
-    gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
-    gl.enable(gl.BLEND);
-  }
-
   polyline(points, color, width) {
     if (points.length < 2) return;
-    const gl = this.gl, h = width / 2, out = new Float32Array((points.length - 1) * 24);
+    const gl = this.gl, h = width / 2, out = new Float32Array((points.length - 1) * 12);
     let n = 0;
     for (let i = 1; i < points.length; i++) {              // one quad per segment
       const [x0, y0] = points[i - 1], [x1, y1] = points[i];
       const len = Math.hypot(x1 - x0, y1 - y0) || 1, nx = (-(y1 - y0) / len) * h, ny = ((x1 - x0) / len) * h;
       const ex = ((x1 - x0) / len) * h * 0.5, ey = ((y1 - y0) / len) * h * 0.5;   // a little overlap at the joins
-      out.set([x0 - ex + nx, y0 - ey + ny, 0, 0, x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0,
-        x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex - nx, y1 + ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0], n);
-      n += 24;
+      out.set([x0 - ex + nx, y0 - ey + ny, x0 - ex - nx, y0 - ey - ny, x1 + ex + nx, y1 + ey + ny,
+        x0 - ex - nx, y0 - ey - ny, x1 + ex - nx, y1 + ey - ny, x1 + ex + nx, y1 + ey + ny], n);
+      n += 12;
     }
-    gl.uniform1i(this.flat.uniforms.uTextured, 0);
     gl.uniform4fv(this.flat.uniforms.uColor, color);
     gl.bufferData(gl.ARRAY_BUFFER, out.subarray(0, n), gl.STREAM_DRAW);
-    gl.drawArrays(gl.TRIANGLES, 0, n / 4);
+    gl.drawArrays(gl.TRIANGLES, 0, n / 2);
   }
 
   flatEnd() {
@@ -356,11 +318,14 @@ export class Renderer {
     gl.enable(gl.CULL_FACE);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
-    gl.bindVertexArray(m.vao);
-    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, lod.ib);
-    // Front faces shaded; then, for an open mesh (the reduced levels keep its borders and add
-    // none: no cracks to show it through), its inside.
-    for (const [faces, { prog, uniforms }] of [[gl.BACK, this.mesh], ...(m.open ? [[gl.FRONT, this.inside]] : [])]) {
+    // Front faces shaded; then, for an open mesh, its inside (back faces, flat): at rest from
+    // the whole mesh, while things move from the coarsest level (flat and dark, its shape
+    // hardly shows; a pass costs per triangle), pushed back in depth so that it shows only
+    // through the openings, never through the finer front surface. Every level keeps the
+    // mesh's borders and adds none (mesh_lod.py): no cracks to show it through.
+    const inside = full ? lod : m.lods.at(-1);
+    const passes = [[gl.BACK, this.mesh, lod], ...(m.open ? [[gl.FRONT, this.inside, inside]] : [])];
+    for (const [faces, { prog, uniforms }, at] of passes) {
       gl.cullFace(faces);
       gl.useProgram(prog);
       gl.uniformMatrix4fv(uniforms.uView, false, view);
@@ -369,9 +334,13 @@ export class Renderer {
       if (uniforms.uEye) {
         gl.uniform3fv(uniforms.uEye, eye);
         gl.uniform3fv(uniforms.uColor, color);
-        gl.uniform1f(uniforms.uFacet, 0.55 * Math.sqrt(lod.fraction));
+        gl.uniform1f(uniforms.uFacet, 0.55 * at.fraction);
       }
-      gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
+      const offset = at !== lod;
+      if (offset) { gl.enable(gl.POLYGON_OFFSET_FILL); gl.polygonOffset(4, 64); }
+      gl.bindVertexArray(at.vao);
+      gl.drawElements(gl.TRIANGLES, at.count, gl.UNSIGNED_INT, 0);
+      if (offset) gl.disable(gl.POLYGON_OFFSET_FILL);
     }
     gl.bindVertexArray(null);
     if (!quads.length) return;

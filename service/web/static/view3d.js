@@ -31,18 +31,8 @@ export class FaceView {
     this.posed = new Set();          // characters whose joints changed since the last frame
     this.refineAt = null;
     this.bind();
-    // The WebGL canvas spans the 3D view's pane and the canvas layout's (drawn in the same
-    // frame, FaceView.draw); the layout pane lies over it and takes the input there.
     this.pane = canvas.parentElement;
-    const fit = () => {
-      const next = this.pane.nextElementSibling;
-      const right = next ? next.getBoundingClientRect().right : this.pane.getBoundingClientRect().right;
-      canvas.style.width = `${Math.max(1, right - this.pane.getBoundingClientRect().left)}px`;
-      this.dirty = true;
-    };
-    const ro = new ResizeObserver(fit);
-    ro.observe(this.pane);
-    if (this.pane.nextElementSibling) ro.observe(this.pane.nextElementSibling);
+    new ResizeObserver(() => { this.dirty = true; }).observe(this.pane);
   }
 
   add(character) {
@@ -298,16 +288,19 @@ export class FaceView {
   }
 
   /** A copy of the 3D view as drawn now (the WebGL canvas keeps no drawing buffer between
-   *  frames: preserveDrawingBuffer is off), in a 2D canvas at the 3D view's resolution. */
-  snapshot(full = true) {
+   *  frames: preserveDrawingBuffer is off), in a 2D canvas at the 3D view's resolution; with
+   *  `lod` (a level of detail), that level at full size (the tests compare the levels). */
+  snapshot(full = true, lod = null) {
+    const R = this.renderer, was = [R.scale, R.lod];
+    if (lod !== null) [R.scale, R.lod, full] = [1, lod, false];
     this.draw(true, full);
     const c = document.createElement("canvas");
     [c.width, c.height] = [this.canvas.width, this.canvas.height];
     c.getContext("2d").drawImage(this.canvas, 0, 0);
+    [R.scale, R.lod] = was;
+    this.dirty = true;
     return c;
   }
-
-
 
   /** Draw every character and its overlay; returns true when something was drawn. Frames
    *  use the fallback quality (Renderer.calibrate); once nothing has changed for REFINE_MS one
@@ -347,10 +340,11 @@ export class FaceView {
       R.draw(name, vp, view, proj, cam.eye(), quads, undefined, full);
       drawn.push([ch, vp, view, proj, quads]);
     }
-    R.flatBegin();
-    this.app.layout.drawGL(R, now);
-    for (const s of this.strokes.values()) R.polyline(s.points, this.billboardMode ? [0.5, 0.87, 0.92, 1] : [1, 1, 1, 1], 2);
-    R.flatEnd();
+    if (this.strokes.size) {               // the page's own live strokes on the face, in this frame
+      R.flatBegin();
+      for (const s of this.strokes.values()) R.polyline(s.points, this.billboardMode ? [0.5, 0.87, 0.92, 1] : [1, 1, 1, 1], 2);
+      R.flatEnd();
+    }
     // The overlay (curves, dots, strokes) is a transparent canvas over the WebGL one, sized to
     // what it draws and hidden when it draws nothing: every composited frame blends it, and on
     // a software rasteriser that costs per pixel. Its lines are drawn at the full device
