@@ -20,7 +20,9 @@ across the face in the 3D view, each stroke from rest.
 The floor, in the same browser, same run, same size (1280x800), same driving: an empty page
 whose one WebGL2 canvas fills the window and is cleared in the first animation frame after each
 pointer event (read the same way, ``pointerrawupdate`` + coalesced events): its pointer -> frame
-and its frame rate while drawing. The targets (issue 21): pointer -> pose received p50 <= 20 ms;
+and its frame rate while drawing, one floor stroke right before each studio stroke (the floor
+of each surface is the floor of its own strokes; "per stroke" gives each pair's ratio, which
+shows how noisy the machine was). The targets (issue 21): pointer -> pose received p50 <= 20 ms;
 pointer -> frame drawn p50 <= 2x the floor's; frames while drawing >= 0.5x the floor's.
 
 Run: ``python benchmarks/bench_studio_latency.py [--seconds 3] [--rate 120] [--heads default,lps]``
@@ -131,29 +133,31 @@ async def drive(cdp, points, rate):
     await ev("mouseReleased", *points[-1], 0)
 
 
-async def strokes(page, cdp, points, rate, count=3, before=None):
-    for _ in range(count):
-        if before:
-            await before()
-        await drive(cdp, points, rate)
-        await page.wait_for_timeout(300)
-
-
-async def floor_run(browser, url, seconds, rate):
+async def open_floor(browser, url):
+    """The empty page (FLOOR_HTML) in a page of its own: (page, its CDP session)."""
     page = await browser.new_page(viewport=VIEWPORT)
     cdp = await page.context.new_cdp_session(page)
     await page.route(url + "bench-floor", lambda route: route.fulfill(status=200, content_type="text/html", body=FLOOR_HTML))
     await page.goto(url + "bench-floor")
     await page.wait_for_function("() => window.floor")
     await page.wait_for_timeout(300)
-    await strokes(page, cdp, back_and_forth(300, 980, 400, 20, int(seconds * rate)), rate)
-    out = await page.evaluate("() => ({frame: window.floor.frame, gaps: window.floor.gaps, renderer: window.floor.renderer})")
-    await page.close()
-    return out
+    return page, cdp
 
 
-async def studio_run(browser, url, character, seconds, rate):
-    """The stages and frame gaps on a canvas box and on the face (each stroke from rest)."""
+async def floor_stroke(page, cdp, points, rate):
+    """One stroke on the empty page: its pointer -> frame times and frame gaps."""
+    await page.evaluate("() => { window.floor.frame = []; window.floor.gaps = []; }")
+    await drive(cdp, points, rate)
+    await page.wait_for_timeout(300)
+    return await page.evaluate("() => ({frame: window.floor.frame, gaps: window.floor.gaps})")
+
+
+async def studio_run(browser, url, character, seconds, rate, strokes=3):
+    """The stages and frame gaps on a canvas box and on the face (each stroke from rest), each
+    studio stroke right after one on the empty page (open in another page of the same browser,
+    idle meanwhile): the floor of each stroke is measured next to it in time, so the ratios
+    compare like with like on a machine whose load changes from second to second."""
+    fpage, fcdp = await open_floor(browser, url)
     page = await browser.new_page(viewport=VIEWPORT)
     cdp = await page.context.new_cdp_session(page)
     errors = []
@@ -162,34 +166,53 @@ async def studio_run(browser, url, character, seconds, rate):
     await page.wait_for_selector("html[data-ready=true]", timeout=120000)
     await page.wait_for_timeout(500)
     quality = await page.evaluate("() => window.sketchx.quality")
+    renderer = await fpage.evaluate("() => window.floor.renderer")
     n = int(seconds * rate)
-    results = {}
+    floor_points = back_and_forth(300, 980, 400, 20, n)
     read = "() => ({stages: window.sketchx.studio.latency.stages, gaps: window.sketchx.studio.latency.frameGaps})"
 
     async def from_rest():
         await page.evaluate("() => window.sketchx.studio.command('reset')")
         await page.wait_for_timeout(200)
+
+    async def surface(points):
+        """`strokes` pairs (a floor stroke, then a studio stroke): the studio's stages and
+        gaps, the floor's, and each pair's p50 pointer -> frame and fps ratios."""
+        got = {"stages": {}, "gaps": [], "floor": {"frame": [], "gaps": []}, "pairs": []}
+        for _ in range(strokes):
+            fl = await floor_stroke(fpage, fcdp, floor_points, rate)
+            await from_rest()
+            await page.evaluate("() => window.sketchx.studio.latency.reset()")
+            await drive(cdp, points, rate)
+            await page.wait_for_timeout(300)
+            r = await page.evaluate(read)
+            for k, v in r["stages"].items():
+                got["stages"].setdefault(k, []).extend(v)
+            got["gaps"] += r["gaps"]
+            got["floor"]["frame"] += fl["frame"]
+            got["floor"]["gaps"] += fl["gaps"]
+            got["pairs"].append((stats(r["stages"]["frame"])["p50"] / stats(fl["frame"])["p50"],
+                                 fps_of(r["gaps"]) / fps_of(fl["gaps"])))
+        return got
+
+    results = {}
     canvas = await page.evaluate("(c) => { const cs = window.sketchx.studio.characters.get(c).canvases.map((k) => k.name);"
                                  " return cs.includes('jaw') ? 'jaw' : cs[0]; }", character)
     box = await page.locator(f'[data-canvas="{canvas}"]').bounding_box()
-    await from_rest()
-    await page.evaluate("() => window.sketchx.studio.latency.reset()")
-    await strokes(page, cdp, back_and_forth(box["x"] + box["width"] * 0.1, box["x"] + box["width"] * 0.9,
-                                            box["y"] + box["height"] * 0.5, box["height"] * 0.2, n), rate, before=from_rest)
-    results[f"canvas '{canvas}'"] = await page.evaluate(read)
+    results[f"canvas '{canvas}'"] = await surface(back_and_forth(box["x"] + box["width"] * 0.1, box["x"] + box["width"] * 0.9,
+                                                                box["y"] + box["height"] * 0.5, box["height"] * 0.2, n))
     # The face: across the nose, front view, where the mesh is under the pointer.
     view = await page.locator('[data-view="face"]').bounding_box()
     nose = await page.evaluate("(c) => { const ch = window.sketchx.studio.characters.get(c);"
                                " const r = Object.keys(ch.regions).find((k) => k.includes('nose')) || Object.keys(ch.regions)[0];"
                                " return window.sketchx.screenOf(c, ch.regionCentre(r)); }", character)
     half = view["width"] * 0.08
-    await page.evaluate("() => window.sketchx.studio.latency.reset()")
-    await strokes(page, cdp, back_and_forth(nose[0] - half, nose[0] + half, nose[1], 4, n), rate, before=from_rest)
-    results["face (mesh)"] = await page.evaluate(read)
+    results["face (mesh)"] = await surface(back_and_forth(nose[0] - half, nose[0] + half, nose[1], 4, n))
     await page.close()
+    await fpage.close()
     if errors:
         raise RuntimeError(f"page errors: {errors}")
-    return results, quality
+    return results, quality, renderer
 
 
 def heads(shared, work, wanted):
@@ -224,12 +247,10 @@ async def measure(chromium, head_list, args):
                 gw = Gateway(srv.endpoints, port=0, characters={name: character})
                 url = gw.start()
                 try:
-                    floor = await floor_run(browser, url, args.seconds, args.rate)
-                    results, quality = await studio_run(browser, url, name, args.seconds, args.rate)
-                    floor_after = await floor_run(browser, url, args.seconds, args.rate)
+                    results, quality, renderer = await studio_run(browser, url, name, args.seconds, args.rate)
                 finally:
                     gw.stop()
-            measured.append((described, floor, floor_after, results, quality))
+            measured.append((described, renderer, results, quality))
         await browser.close()
     return measured
 
@@ -252,41 +273,41 @@ def main(argv=None) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
-    print(f"browser: {os.path.basename(chromium)} ({measured[0][1]['renderer'] if measured else '?'}); "
+    print(f"browser: {os.path.basename(chromium)} ({measured[0][1] if measured else '?'}); "
           f"viewport {VIEWPORT['width']}x{VIEWPORT['height']}; 3 strokes of {args.seconds:g} s per surface at "
-          f"{args.rate:g} moves/s; load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after, "
-          f"on {os.cpu_count()} CPUs\n")
-    for described, floor, floor_after, results, quality in measured:
-        fl_frame = stats(floor["frame"] + floor_after["frame"])
-        fl_fps = fps_of(floor["gaps"] + floor_after["gaps"])
+          f"{args.rate:g} moves/s, each after one on the empty page; load average {load0:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after, on {os.cpu_count()} CPUs\n")
+    for described, _, results, quality in measured:
         q = quality or {}
         print(f"**{described}**: 3D quality while drawing: render scale {q.get('scale', 1):.2f}, level of detail "
               f"{q.get('lod', 0)} ({100 * q.get('triangles', 1):.0f} % of the triangles; a full frame took "
               f"{q.get('frameMs', 0):.0f} ms at start, this one {q.get('ms', 0):.0f} ms); frames at rest: full quality\n")
-        print("| surface | stage | n | p50 (ms) | p90 (ms) | p50 / floor | target |")
-        print("|:---|:---|---:|---:|---:|---:|:---|")
-        print(f"| floor: empty WebGL2 page | pointer -> frame drawn | {fl_frame['n']} | {fl_frame['p50']:.1f} | "
-              f"{fl_frame['p90']:.1f} | 1.00 | - |")
+        print("| surface | stage | n | p50 (ms) | p90 (ms) | p50 / floor | per stroke | target |")
+        print("|:---|:---|---:|---:|---:|---:|:---|:---|")
         for surface, r in results.items():
+            fl_frame = stats(r["floor"]["frame"])
+            print(f"| {surface}: its floor | empty page: pointer -> frame drawn | {fl_frame['n']} | {fl_frame['p50']:.1f} | "
+                  f"{fl_frame['p90']:.1f} | 1.00 |  | - |")
             st = r["stages"]
             for key, label in (("send", "pointer -> send"), ("receive", "send -> pose received"),
                                ("arrive", "pointer -> pose received"), ("draw", "pose received -> frame drawn"),
                                ("frame", "pointer -> frame drawn")):
                 s = stats(st[key])
-                ratio, target = "", "-"
+                ratio, per, target = "", "", "-"
                 if key == "arrive":
                     target = f"p50 <= 20 ms: {'met' if s['p50'] <= 20 else 'NOT met'}"
                 if key == "frame":
                     ratio = f"{s['p50'] / fl_frame['p50']:.2f}"
+                    per = " ".join(f"{a:.2f}" for a, _ in r["pairs"])
                     target = f"<= 2x floor: {'met' if s['p50'] <= 2 * fl_frame['p50'] else 'NOT met'}"
-                print(f"| {surface} | {label} | {s['n']} | {s['p50']:.1f} | {s['p90']:.1f} | {ratio} | {target} |")
+                print(f"| {surface} | {label} | {s['n']} | {s['p50']:.1f} | {s['p90']:.1f} | {ratio} | {per} | {target} |")
         print()
-        print("| frames drawn while drawing | fps | / floor | target |")
-        print("|:---|---:|---:|:---|")
-        print(f"| floor: empty WebGL2 page | {fl_fps:.1f} | 1.00 | - |")
+        print("| frames drawn while drawing | fps | its floor (fps) | / floor | per stroke | target |")
+        print("|:---|---:|---:|---:|:---|:---|")
         for surface, r in results.items():
-            f = fps_of(r["gaps"])
-            print(f"| {surface} | {f:.1f} | {f / fl_fps:.2f} | >= 0.5x floor: {'met' if f >= 0.5 * fl_fps else 'NOT met'} |")
+            f, ff = fps_of(r["gaps"]), fps_of(r["floor"]["gaps"])
+            per = " ".join(f"{b:.2f}" for _, b in r["pairs"])
+            print(f"| {surface} | {f:.1f} | {ff:.1f} | {f / ff:.2f} | {per} | >= 0.5x floor: {'met' if f >= 0.5 * ff else 'NOT met'} |")
         print()
     return 0
 
