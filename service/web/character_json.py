@@ -16,7 +16,7 @@ import numpy as np
 
 from characters.gltf_export import skin_influences, vertex_normals
 
-from .mesh_lod import reduced_levels
+from .mesh_lod import INSIDE_FRACTION, MIN_TRIANGLES, reduced_level, reduced_levels
 
 
 def _b64(a, dtype) -> str:
@@ -53,6 +53,9 @@ def describe(name: str, character) -> dict:
                     "normals": _b64(vertex_normals(v, character.faces), "<f4"),
                     "indices": _b64(character.faces, "<u4"),
                     "lods": [_level(lv) for lv in reduced_levels(v, character.faces, character.weights)],
+                    # the level an open mesh's inside is drawn from while things move (or null)
+                    "inside": (_level(reduced_level(v, character.faces, character.weights, INSIDE_FRACTION))
+                               if INSIDE_FRACTION * len(character.faces) >= MIN_TRIANGLES else None),
                     "joints4": _b64(joints4, "<u2"), "weights4": _b64(weights4, "<f4"),
                     "vertices": int(len(v)), "triangles": int(len(character.faces)),
                     "center": centre.tolist(), "radius": float(np.linalg.norm(hi - lo) / 2)}}

@@ -27,6 +27,10 @@ from characters.gltf_export import vertex_normals
 #: brows and lips show facets: out/screenshots/01b-levels-of-detail.png).
 FRACTIONS = (0.5, 0.3)
 
+#: Triangle fraction of the level the inside of an open mesh is drawn from while things move
+#: (flat and dark, seen only through the openings: its shape hardly shows).
+INSIDE_FRACTION = 0.06
+
 #: Rings of triangles around the open border kept whole in every level.
 BORDER_RINGS = 6
 

@@ -88,6 +88,17 @@ def test_character_document_serves_the_levels(head, levels):
         assert len(np.frombuffer(base64.b64decode(served["positions"]), "<f4")) == 3 * len(lv.vertices)
 
 
+def test_the_inside_level(head):
+    """``mesh.inside``: the coarse level an open mesh's inside is drawn from while things move,
+    with the same border (no crack)."""
+    from service.web.character_json import describe
+    from service.web.mesh_lod import INSIDE_FRACTION
+    inside = describe("default", head)["mesh"]["inside"]
+    assert abs(inside["triangles"] / len(head.faces) - INSIDE_FRACTION) < 0.01
+    ix = np.frombuffer(base64.b64decode(inside["indices"]), "<u4").reshape(-1, 3)
+    assert boundary_edges(ix) == boundary_edges(head.faces)
+
+
 def test_bad_input_is_named():
     one = np.array([[0, 1, 2]])
     with pytest.raises(ValueError, match="fraction"):

@@ -9,6 +9,10 @@ function b64(text, Type) {
   return new Type(bytes.buffer);
 }
 
+/** A mesh level of /api/character (base64 arrays) decoded. */
+const level = (l) => ({ positions: b64(l.positions, Float32Array), normals: b64(l.normals, Float32Array),
+  indices: b64(l.indices, Uint32Array), joints4: b64(l.joints4, Uint16Array), weights4: b64(l.weights4, Float32Array) });
+
 export class Character {
   constructor(info) {
     this.info = info;
@@ -26,9 +30,10 @@ export class Character {
       joints4: b64(m.joints4, Uint16Array),
       weights4: b64(m.weights4, Float32Array),
       jointCount: this.joints.length,
+      radius: m.radius,
       // reduced levels of detail, each with its own vertices and skin weights (mesh_lod.py)
-      lods: (m.lods || []).map((l) => ({ positions: b64(l.positions, Float32Array), normals: b64(l.normals, Float32Array),
-        indices: b64(l.indices, Uint32Array), joints4: b64(l.joints4, Uint16Array), weights4: b64(l.weights4, Float32Array) })),
+      lods: (m.lods || []).map(level),
+      inside: m.inside ? level(m.inside) : null,     // an open mesh's inside while things move
     };
     this.center = m.center;
     this.radius = m.radius;

@@ -11,6 +11,7 @@ layout(location = 3) in vec4 aWeights;
 uniform mat4 uView;
 uniform mat4 uProj;
 uniform highp sampler2D uJoints;   // 4 texels (the columns of world-from-rest) per joint
+uniform float uInset;              // moved in along the normal by this (a coarse inside)
 out vec3 vWorld;
 out vec3 vNormal;
 mat4 jointMatrix(uint j) {
@@ -21,7 +22,7 @@ mat4 jointMatrix(uint j) {
 void main() {
   mat4 skin = aWeights.x * jointMatrix(aJoints.x) + aWeights.y * jointMatrix(aJoints.y)
             + aWeights.z * jointMatrix(aJoints.z) + aWeights.w * jointMatrix(aJoints.w);
-  vec4 world = skin * vec4(aPosition, 1.0);
+  vec4 world = skin * vec4(aPosition - uInset * aNormal, 1.0);
   vWorld = world.xyz;
   vNormal = mat3(skin) * aNormal;
   gl_Position = uProj * uView * world;
@@ -206,7 +207,8 @@ export class Renderer {
 
   /** Upload one character's mesh (arrays from /api/character, decoded) and its levels of
    *  detail (`lods`: the server's reduced meshes with their own skin weights,
-   *  service/web/mesh_lod.py), each level in a vertex array of its own. */
+   *  service/web/mesh_lod.py; `inside`: the coarse one an open mesh's inside is drawn from
+   *  while things move), each level in a vertex array of its own. */
   addMesh(name, mesh) {
     const gl = this.gl, { indices, jointCount, lods = [] } = mesh;
     const level = ({ positions, normals, indices: ix, joints4, weights4 }) => {
@@ -229,12 +231,13 @@ export class Renderer {
       return { vao, count: ix.length, fraction: ix.length / indices.length };
     };
     const levels = [mesh, ...lods].map(level);
+    const inside = mesh.inside ? level(mesh.inside) : levels.at(-1);
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, tex);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { lods: levels, tex, jointCount, open: hasBoundary(indices) });
+    this.meshes.set(name, { lods: levels, inside, tex, jointCount, open: hasBoundary(indices), radius: mesh.radius || 1 });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -319,11 +322,12 @@ export class Renderer {
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
     // Front faces shaded; then, for an open mesh, its inside (back faces, flat): at rest from
-    // the whole mesh, while things move from the coarsest level (flat and dark, its shape
-    // hardly shows; a pass costs per triangle), pushed back in depth so that it shows only
-    // through the openings, never through the finer front surface. Every level keeps the
-    // mesh's borders and adds none (mesh_lod.py): no cracks to show it through.
-    const inside = full ? lod : m.lods.at(-1);
+    // the whole mesh, while things move from a coarse level of its own (flat and dark, its
+    // shape hardly shows; a pass costs per triangle), moved in along its normals by 2 % of the
+    // head's size and pushed back in depth, so that it shows only through the openings, never
+    // through nor beside the finer front surface. Every level keeps the mesh's borders and
+    // adds none (mesh_lod.py): no cracks to show it through.
+    const inside = level === 0 ? lod : m.inside;
     const passes = [[gl.BACK, this.mesh, lod], ...(m.open ? [[gl.FRONT, this.inside, inside]] : [])];
     for (const [faces, { prog, uniforms }, at] of passes) {
       gl.cullFace(faces);
@@ -331,6 +335,7 @@ export class Renderer {
       gl.uniformMatrix4fv(uniforms.uView, false, view);
       gl.uniformMatrix4fv(uniforms.uProj, false, proj);
       gl.uniform1i(uniforms.uJoints, 0);
+      gl.uniform1f(uniforms.uInset, at === lod ? 0 : 0.02 * m.radius);
       if (uniforms.uEye) {
         gl.uniform3fv(uniforms.uEye, eye);
         gl.uniform3fv(uniforms.uColor, color);
