@@ -9,6 +9,9 @@ import { epCurve } from "./math3d.js";
 import { extentRecorder, placeOverlay } from "./overlay.js";
 import { capture, isPrimaryDraw, onPointerMoves, pickRadius, pointerMessage, Press } from "./pointer.js";
 
+/** A changed "held at N %" mark is drawn at most this often (ms). */
+const HELD_REDRAW_MS = 250;
+
 const REGION_COLORS = ["#ffb74d", "#4fc3f7", "#aed581", "#f06292", "#ba68c8", "#4db6ac",
   "#fff176", "#ff8a65", "#90caf9", "#e57373", "#81c784", "#ce93d8"];
 
@@ -64,6 +67,8 @@ export class LayoutView {
     this.trailDirty = false;   // the page's own live strokes changed (the trail layer)
     this.echoDirty = false;    // other sources' strokes changed (the trail layer)
     this.dirty = true;         // the boxes and curves changed (the layout canvas)
+    this.heldPending = false;  // a held mark changed (drawn within HELD_REDRAW_MS)
+    this.heldDrawn = 0;
     root.addEventListener("contextmenu", (e) => e.preventDefault());   // no long-press menu on touch
     new ResizeObserver(() => this.fit()).observe(root.parentElement);
   }
@@ -105,10 +110,12 @@ export class LayoutView {
    *  say so ("held at 60 %", `data-limited` = the factor), until a pose no longer holds them. */
   limitedChanged() {
     const limited = this.character?.limited || {};
-    // Redraw the layout (a texture upload) only when a mark's text changes, not for every
-    // pose of a stroke held a little more or less.
+    // Redraw the layout canvas only when a mark's text changes, and then at most every
+    // HELD_REDRAW_MS, not for every pose of a stroke held a little more or less (a stroke on
+    // the face held by the limits changed it ~9 times a second, and each redraw of the
+    // full-resolution layout costs about a frame in software).
     const key = Object.entries(limited).map(([r, f]) => `${r}:${heldText(f)}`).sort().join();
-    if (key !== this.heldKey) { this.heldKey = key; this.dirty = true; }
+    if (key !== this.heldKey) { this.heldKey = key; this.heldPending = true; }
     for (const [name, box] of this.boxes) {
       const f = limited[this.character.canvasOf(name)?.region];
       if (typeof f === "number") {
@@ -268,11 +275,13 @@ export class LayoutView {
    *  or the selection changed, the live strokes while drawing or fading. */
   draw(now) {
     if (!this.character) return;
+    if (this.heldPending && performance.now() - this.heldDrawn >= HELD_REDRAW_MS) { this.heldPending = false; this.dirty = true; }
     const fading = [...this.echoes.values()].some((e) => !e.down && now - e.seen < 2000 + 100)
       || [...this.local.values()].some((s) => !s.live);
     if (this.echoDirty || this.trailDirty || fading || this.dirty) { this.echoDirty = this.trailDirty = false; this.drawTrails(now); }
     if (!this.dirty) return;
     this.dirty = false;
+    this.heldDrawn = performance.now();
     // The canvas is opaque and draws the boxes too (the DOM boxes under it take the input):
     // one opaque layer to composite, not a transparent one over the page. It is drawn at the
     // full device resolution whatever the 3D view's render scale: its labels and hints stay
