@@ -6,7 +6,8 @@ rest it draws the whole mesh. Each level is a quadric simplification of the mesh
 (``fast_simplification``: Fast Quadric Mesh Simplification, edge collapses to the point of least
 quadric error, with its fold-over checks), its open borders (a lip seam, the neck) kept where
 they are and none added: no cracks (``boundary_edges`` of a level equals the full mesh's,
-tested); the few rings of triangles along a border (the lips at a lip seam) are kept whole. The skin weights and normals are carried to the reduced vertices: each reduced vertex
+tested); the BORDER_RINGS rings of triangles along a border (the lips at a lip seam) are kept
+whole, and the rest is reduced to the fraction (so a level has a little more than it). The skin weights and normals are carried to the reduced vertices: each reduced vertex
 takes the mean of the weight rows (renormalised) and of the normals (made unit) of the full
 mesh's vertices collapsed into it, so a level deforms as the full mesh does around it and is
 lit as the full mesh is (normals of the coarse triangles themselves would show facets at the
@@ -82,9 +83,10 @@ def reduced_level(vertices, faces, weights, fraction: float) -> Level:
     used = np.unique(rest)
     local = np.full(len(v), -1, dtype=np.int64)
     local[used] = np.arange(len(used))
-    target = max(1, round(fraction * len(f)) - int(whole.sum()))
+    # The rest is reduced to the fraction itself (a mesh with long borders, the Lee Perry-Smith
+    # head's eyes and mouth, keeps more than the fraction in all: its face is never starved).
     _, _, collapses = fast_simplification.simplify(v[used], local[rest].astype(np.int32),
-                                                   target_reduction=max(0.0, 1.0 - target / max(1, len(rest))),
+                                                   target_reduction=1.0 - fraction,
                                                    preserve_border=True, return_collapses=True)
     points, tris, merged = fast_simplification.replay_simplification(v[used], local[rest].astype(np.int32), collapses)
     # `into[i]`: the reduced vertex full vertex i became (-1: in no triangle); the whole part's

@@ -1,6 +1,6 @@
 """The reduced levels of detail the studio page draws while a stroke is live
 (``service/web/mesh_lod.py``): quadric simplifications with about the asked share of the
-triangles, the full mesh's open border kept and none added (no cracks), no folded slivers,
+triangles (plus the rings along the border, kept whole), the full mesh's open border kept and none added (no cracks), no folded slivers,
 and skin weights carried to the reduced vertices."""
 from __future__ import annotations
 
@@ -36,7 +36,8 @@ def test_levels_keep_the_border_and_add_no_crack(head, levels):
         ix = lv.faces
         assert ix.dtype == np.uint32 and ix.ndim == 2 and ix.shape[1] == 3
         assert ix.max() < len(lv.vertices)
-        assert abs(len(ix) / full - fraction) < 0.02 * fraction + 2 / full, (fraction, len(ix))
+        # the fraction of the simplified part, plus the rings along the border kept whole
+        assert fraction - 0.01 < len(ix) / full < fraction + 0.05, (fraction, len(ix))
         assert np.all((ix[:, 0] != ix[:, 1]) & (ix[:, 1] != ix[:, 2]) & (ix[:, 0] != ix[:, 2]))
         assert len(np.unique(np.sort(ix, axis=1), axis=0)) == len(ix)
         e = np.sort(np.concatenate([ix[:, [0, 1]], ix[:, [1, 2]], ix[:, [2, 0]]]), axis=1)
@@ -94,7 +95,7 @@ def test_the_inside_level(head):
     from service.web.character_json import describe
     from service.web.mesh_lod import INSIDE_FRACTION
     inside = describe("default", head)["mesh"]["inside"]
-    assert abs(inside["triangles"] / len(head.faces) - INSIDE_FRACTION) < 0.01
+    assert INSIDE_FRACTION - 0.01 < inside["triangles"] / len(head.faces) < INSIDE_FRACTION + 0.05
     ix = np.frombuffer(base64.b64decode(inside["indices"]), "<u4").reshape(-1, 3)
     assert boundary_edges(ix) == boundary_edges(head.faces)
 

@@ -30,7 +30,7 @@ export class Character {
       joints4: b64(m.joints4, Uint16Array),
       weights4: b64(m.weights4, Float32Array),
       jointCount: this.joints.length,
-      radius: m.radius,
+      center: m.center,
       // reduced levels of detail, each with its own vertices and skin weights (mesh_lod.py)
       lods: (m.lods || []).map(level),
       inside: m.inside ? level(m.inside) : null,     // an open mesh's inside while things move

@@ -11,7 +11,7 @@ layout(location = 3) in vec4 aWeights;
 uniform mat4 uView;
 uniform mat4 uProj;
 uniform highp sampler2D uJoints;   // 4 texels (the columns of world-from-rest) per joint
-uniform float uInset;              // moved in along the normal by this (a coarse inside)
+uniform vec4 uShrink;              // xyz, w: drawn shrunk about xyz by w (a coarse inside)
 out vec3 vWorld;
 out vec3 vNormal;
 mat4 jointMatrix(uint j) {
@@ -22,7 +22,7 @@ mat4 jointMatrix(uint j) {
 void main() {
   mat4 skin = aWeights.x * jointMatrix(aJoints.x) + aWeights.y * jointMatrix(aJoints.y)
             + aWeights.z * jointMatrix(aJoints.z) + aWeights.w * jointMatrix(aJoints.w);
-  vec4 world = skin * vec4(aPosition - uInset * aNormal, 1.0);
+  vec4 world = skin * vec4(uShrink.xyz + (aPosition - uShrink.xyz) * uShrink.w, 1.0);
   vWorld = world.xyz;
   vNormal = mat3(skin) * aNormal;
   gl_Position = uProj * uView * world;
@@ -237,7 +237,7 @@ export class Renderer {
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { lods: levels, inside, tex, jointCount, open: hasBoundary(indices), radius: mesh.radius || 1 });
+    this.meshes.set(name, { lods: levels, inside, tex, jointCount, open: hasBoundary(indices), center: mesh.center || [0, 0, 0] });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -323,9 +323,9 @@ export class Renderer {
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
     // Front faces shaded; then, for an open mesh, its inside (back faces, flat): at rest from
     // the whole mesh, while things move from a coarse level of its own (flat and dark, its
-    // shape hardly shows; a pass costs per triangle), moved in along its normals by 2 % of the
-    // head's size and pushed back in depth, so that it shows only through the openings, never
-    // through nor beside the finer front surface. Every level keeps the mesh's borders and
+    // shape hardly shows; a pass costs per triangle), shrunk by 3 % about the mesh's centre
+    // and pushed back in depth, so that it shows only through the openings, never through nor
+    // beside the finer front surface. Every level keeps the mesh's borders and
     // adds none (mesh_lod.py): no cracks to show it through.
     const inside = level === 0 ? lod : m.inside;
     const passes = [[gl.BACK, this.mesh, lod], ...(m.open ? [[gl.FRONT, this.inside, inside]] : [])];
@@ -335,7 +335,7 @@ export class Renderer {
       gl.uniformMatrix4fv(uniforms.uView, false, view);
       gl.uniformMatrix4fv(uniforms.uProj, false, proj);
       gl.uniform1i(uniforms.uJoints, 0);
-      gl.uniform1f(uniforms.uInset, at === lod ? 0 : 0.02 * m.radius);
+      gl.uniform4f(uniforms.uShrink, ...m.center, at === lod ? 1 : 0.97);
       if (uniforms.uEye) {
         gl.uniform3fv(uniforms.uEye, eye);
         gl.uniform3fv(uniforms.uColor, color);
