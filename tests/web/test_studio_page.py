@@ -191,23 +191,21 @@ def test_page_contract_and_webgl(page, rest):
     shot(page, "01-ready")
 
 
-def test_reduced_levels_look_like_the_face_and_the_layout_stays_sharp(page, rest):
-    """While a stroke is drawn the 3D view may draw a reduced level of detail and fewer pixels
-    (``Renderer.calibrate``). Each level (``service/web/mesh_lod.py``), drawn at full size from
-    the front, covers the whole mesh's pixels (no crack: neither the background nor the dark
-    inside shows through the skin) and shades them alike; the canvas layout is its own canvas
-    at the full device resolution whatever the 3D render scale (its hint text stays sharp).
-    The levels side by side: ``out/screenshots/01b-levels-of-detail.png``."""
+def level_sheet(page, character, name, inside_share):
+    """Each level of detail of ``character``, drawn at full size from the front: it covers the
+    whole mesh's skin pixels within 1 %, shows the dark inside on at most ``inside_share`` of
+    them more than the whole mesh does, and shades the pixels both cover alike; the levels side
+    by side in ``out/screenshots/NAME.png``."""
     import base64
     import io
 
     from PIL import Image
-    got = page.evaluate("""() => {
-        const V = window.sketchx.studio.view, R = V.renderer, n = R.meshes.get('default').lods.length, out = [];
+    got = page.evaluate("""(name) => {
+        const V = window.sketchx.studio.view, R = V.renderer, n = R.meshes.get(name).lods.length, out = [];
         let base = null;
         for (let lod = 0; lod < n; lod++) {
             const c = V.snapshot(false, lod), g = c.getContext('2d');
-            const [vx, vy, vw, vh] = V.viewport('default').map((v) => Math.round(v * c.width / R.canvas.clientWidth));
+            const [vx, vy, vw, vh] = V.viewport(name).map((v) => Math.round(v * c.width / R.canvas.clientWidth));
             const px = g.getImageData(vx, vy, vw, vh).data;
             let skin = 0, inside = 0, diff = 0, both = 0;
             const isSkin = (d, i) => d[i] > 90 && d[i] > d[i + 2] + 20;
@@ -217,15 +215,16 @@ def test_reduced_levels_look_like_the_face_and_the_layout_stays_sharp(page, rest
                 if (base && isSkin(px, i) && isSkin(base, i)) { both++; diff += Math.abs(px[i] - base[i]) + Math.abs(px[i + 1] - base[i + 1]); }
             }
             if (!base) base = px;
-            out.push({ lod, triangles: R.meshes.get('default').lods[lod].count / 3, skin, inside, diff: both ? diff / both / 2 : 0, png: c.toDataURL() });
+            out.push({ lod, triangles: R.meshes.get(name).lods[lod].count / 3, skin, inside, diff: both ? diff / both / 2 : 0,
+                       png: c.toDataURL() });
         }
         return out;
-    }""")
+    }""", character)
     full = got[0]
-    assert full["skin"] > 10000, full
+    assert len(got) > 1 and full["skin"] > 10000, full
     for lv in got[1:]:
         assert abs(lv["skin"] - full["skin"]) < 0.01 * full["skin"], (lv["lod"], lv["skin"], full["skin"])
-        assert lv["inside"] <= full["inside"] + 0.0005 * full["skin"], (lv["lod"], lv["inside"], full["inside"])
+        assert lv["inside"] <= full["inside"] + inside_share * full["skin"], (lv["lod"], lv["inside"], full["inside"])
         assert lv["diff"] < 8, (lv["lod"], lv["diff"])          # mean |red| + |green| difference / 2, of 255
     ims = [Image.open(io.BytesIO(base64.b64decode(g["png"].split(",")[1]))).convert("RGB") for g in got]
     w, h = ims[0].size
@@ -233,7 +232,17 @@ def test_reduced_levels_look_like_the_face_and_the_layout_stays_sharp(page, rest
     for i, im in enumerate(ims):
         sheet.paste(im, (i * w, 0))
     SHOTS.mkdir(parents=True, exist_ok=True)
-    sheet.save(SHOTS / "01b-levels-of-detail.png")
+    sheet.save(SHOTS / f"{name}.png")
+
+
+def test_reduced_levels_look_like_the_face_and_the_layout_stays_sharp(page, rest):
+    """While a stroke is drawn the 3D view may draw a reduced level of detail and fewer pixels
+    (``Renderer.calibrate``). Each level (``service/web/mesh_lod.py``), drawn at full size from
+    the front, covers the whole mesh's pixels (no crack: neither the background nor the dark
+    inside shows through the skin) and shades them alike; the canvas layout is its own canvas
+    at the full device resolution whatever the 3D render scale (its hint text stays sharp).
+    The levels side by side: ``out/screenshots/01b-levels-of-detail.png``."""
+    level_sheet(page, "default", "01b-levels-of-detail", inside_share=0.0005)
     # The layout: its own canvas, at the device resolution, beside (not under) the 3D view's.
     sharp = page.evaluate("""() => {
         const R = window.sketchx.studio.view.renderer, L = document.querySelector('.layout-overlay');
@@ -740,6 +749,16 @@ def other_studio(browser, tmp_path_factory):
         server.stop()
         thread.join(timeout=5)
         server.close()
+
+
+def test_reduced_levels_of_the_lee_perry_smith_head(other_studio):
+    """The Lee Perry-Smith head's levels (open eyes, nostrils and mouth: long borders, kept whole)
+    cover its skin and shade it as the whole mesh; its inside shows only through the openings
+    (the nostrils: a little more than the whole mesh shows there)."""
+    page = other_studio
+    if "lps" not in page.evaluate("() => [...window.sketchx.studio.characters.keys()]"):
+        pytest.skip("../shared/assets/lee-perry-smith is absent")
+    level_sheet(page, "lps", "01c-levels-of-detail-lps", inside_share=0.003)
 
 
 def test_lengths_read_in_true_millimetres(other_studio):
