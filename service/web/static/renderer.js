@@ -11,6 +11,7 @@ layout(location = 3) in vec4 aWeights;
 uniform mat4 uView;
 uniform mat4 uProj;
 uniform highp sampler2D uJoints;   // 4 texels (the columns of world-from-rest) per joint
+uniform vec4 uShrink;              // xyz, w: drawn shrunk about xyz by w (a coarse inside)
 out vec3 vWorld;
 out vec3 vNormal;
 mat4 jointMatrix(uint j) {
@@ -21,7 +22,7 @@ mat4 jointMatrix(uint j) {
 void main() {
   mat4 skin = aWeights.x * jointMatrix(aJoints.x) + aWeights.y * jointMatrix(aJoints.y)
             + aWeights.z * jointMatrix(aJoints.z) + aWeights.w * jointMatrix(aJoints.w);
-  vec4 world = skin * vec4(aPosition, 1.0);
+  vec4 world = skin * vec4(uShrink.xyz + (aPosition - uShrink.xyz) * uShrink.w, 1.0);
   vWorld = world.xyz;
   vNormal = mat3(skin) * aNormal;
   gl_Position = uProj * uView * world;
@@ -33,28 +34,38 @@ in vec3 vWorld;
 in vec3 vNormal;
 uniform vec3 uEye;
 uniform vec3 uColor;
+uniform float uFacet;
 out vec4 outColor;
+// Powers by multiplication (pow is exp and log: on a software rasteriser the lighting costs
+// as much as the rest of a frame's pixels).
+float pow40(float x) { float x2 = x * x, x4 = x2 * x2, x8 = x4 * x4, x16 = x8 * x8; return x16 * x16 * x8; }
 void main() {
-  // The inside of an open mesh (the mouth of a head with a lip seam) is flat and dark, as
-  // characters/render.py's INSIDE draws it; a closed mesh is drawn with back faces culled.
-  if (!gl_FrontFacing) { outColor = vec4(0.22, 0.07, 0.07, 1.0); return; }
   // The face normal of the *deformed* surface (screen derivatives) blended with the skinned
   // vertex normal: joints only translate, so the vertex normal alone would not show a raised
-  // brow; the face normal alone would show facets.
+  // brow; the face normal alone would show facets (uFacet: how much of it; less on a reduced
+  // level, whose triangles are larger).
   vec3 faceN = normalize(cross(dFdx(vWorld), dFdy(vWorld)));
   vec3 n = normalize(vNormal);
   if (dot(n, faceN) < 0.0) faceN = -faceN;
-  n = normalize(mix(n, faceN, 0.55));
+  n = normalize(mix(n, faceN, uFacet));
   vec3 v = normalize(uEye - vWorld);
   if (dot(n, v) < 0.0) n = -n;
   vec3 key = normalize(vec3(0.45, 0.6, 0.75));
   vec3 fill = normalize(vec3(-0.7, 0.1, 0.4));
   float diff = max(dot(n, key), 0.0) * 0.75 + max(dot(n, fill), 0.0) * 0.25;
-  float spec = pow(max(dot(n, normalize(key + v)), 0.0), 40.0) * 0.18;
-  float rim = pow(1.0 - max(dot(n, v), 0.0), 3.0) * 0.25;
-  vec3 c = uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim;
-  outColor = vec4(pow(c, vec3(1.0 / 1.15)), 1.0);
+  float spec = pow40(max(dot(n, normalize(key + v)), 0.0)) * 0.18;
+  float r = 1.0 - max(dot(n, v), 0.0), rim = r * r * r * 0.25;
+  vec3 c = clamp(uColor * (0.22 + diff) + vec3(spec) + vec3(0.55, 0.65, 0.8) * rim, 0.0, 1.0);
+  outColor = vec4(mix(c, sqrt(c), 0.26), 1.0);   // ~ c^(1/1.15) (within 0.02 on [0, 1])
 }`;
+
+// The inside of an open mesh (the mouth of a head with a lip seam) is flat and dark, as
+// characters/render.py's INSIDE draws it: the back faces, in a second pass after the front
+// faces (so the depth test rejects the hidden ones before shading).
+const INSIDE_FS = `#version 300 es
+precision mediump float;
+out vec4 outColor;
+void main() { outColor = vec4(0.22, 0.07, 0.07, 1.0); }`;
 
 /** True when some edge of the triangles belongs to one triangle only (an open mesh). */
 function hasBoundary(indices) {
@@ -82,24 +93,18 @@ uniform vec4 uColor;
 out vec4 outColor;
 void main() { outColor = uColor; }`;
 
-// Screen-space pieces drawn in the same WebGL frame (no second canvas to update per frame):
-// a textured quad (the canvas layout's boxes and curves, uploaded when they change) and thick
-// polylines (the live stroke), in CSS pixels of the canvas.
+// Thick polylines (the page's own live stroke on the face) drawn in the same WebGL frame as
+// the pose (no second canvas to update per frame), in CSS pixels of the canvas.
 const FLAT_VS = `#version 300 es
 layout(location = 0) in vec2 aXY;          // CSS px, y down
-layout(location = 1) in vec2 aUV;
 uniform vec2 uSize;                         // the canvas in CSS px
-out vec2 vUV;
-void main() { vUV = aUV; gl_Position = vec4(aXY.x / uSize.x * 2.0 - 1.0, 1.0 - aXY.y / uSize.y * 2.0, 0.0, 1.0); }`;
+void main() { gl_Position = vec4(aXY.x / uSize.x * 2.0 - 1.0, 1.0 - aXY.y / uSize.y * 2.0, 0.0, 1.0); }`;
 
 const FLAT_FS = `#version 300 es
 precision mediump float;
-in vec2 vUV;
 uniform vec4 uColor;
-uniform sampler2D uImage;
-uniform bool uTextured;
 out vec4 outColor;
-void main() { outColor = uTextured ? texture(uImage, vUV) : uColor; }`;
+void main() { outColor = uColor; }`;
 
 function compile(gl, vs, fs) {
   const prog = gl.createProgram();
@@ -121,54 +126,6 @@ function compile(gl, vs, fs) {
   return { prog, uniforms };
 }
 
-/** A coarser copy of a triangle list by vertex clustering on a grid of `cells` along the
- *  longest side: every vertex maps to its cell's first vertex (which keeps its own normal and
- *  skin weights), degenerate and repeated triangles go. */
-function clustered(positions, indices, cells) {
-  const n = positions.length / 3;
-  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
-  for (let i = 0; i < n; i++) for (let k = 0; k < 3; k++) {
-    const v = positions[3 * i + k];
-    if (v < lo[k]) lo[k] = v;
-    if (v > hi[k]) hi[k] = v;
-  }
-  const size = Math.max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / cells || 1;
-  const dims = [0, 1, 2].map((k) => Math.floor((hi[k] - lo[k]) / size) + 1);
-  const rep = new Map(), map = new Uint32Array(n);
-  for (let i = 0; i < n; i++) {
-    const c = [0, 1, 2].map((k) => Math.min(dims[k] - 1, Math.floor((positions[3 * i + k] - lo[k]) / size)));
-    const key = c[0] + dims[0] * (c[1] + dims[1] * c[2]);
-    if (!rep.has(key)) rep.set(key, i);
-    map[i] = rep.get(key);
-  }
-  const out = [], seen = new Set();
-  for (let t = 0; t < indices.length; t += 3) {
-    const a = map[indices[t]], b = map[indices[t + 1]], c = map[indices[t + 2]];
-    if (a === b || b === c || a === c) continue;
-    const s = [a, b, c].sort((x, y) => x - y).join(",");
-    if (seen.has(s)) continue;
-    seen.add(s);
-    out.push(a, b, c);
-  }
-  return new Uint32Array(out);
-}
-
-/** Levels of detail of a mesh: the full index list, then about 1/2, 1/4, 1/8, 1/16 of its
- *  triangles (the grid size found by bisection). */
-export function levelsOfDetail(positions, indices) {
-  const levels = [indices], full = indices.length;
-  for (const want of [0.5, 0.25, 0.125, 0.0625]) {
-    let lo = 4, hi = 512, best = null;
-    for (let it = 0; it < 9 && hi - lo > 1; it++) {
-      const mid = Math.round((lo + hi) / 2), ix = clustered(positions, indices, mid);
-      if (ix.length > want * full) hi = mid; else { lo = mid; best = ix; }
-    }
-    if (!best || best.length < 300) break;
-    levels.push(best);
-  }
-  return levels;
-}
-
 export class Renderer {
   constructor(canvas) {
     const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: false, alpha: false });
@@ -176,6 +133,7 @@ export class Renderer {
     this.gl = gl;
     this.canvas = canvas;
     this.mesh = compile(gl, MESH_VS, MESH_FS);
+    this.inside = compile(gl, MESH_VS, INSIDE_FS);
     this.quad = compile(gl, QUAD_VS, QUAD_FS);
     this.quadBuffer = gl.createBuffer();
     this.quadVao = gl.createVertexArray();
@@ -190,11 +148,8 @@ export class Renderer {
     gl.bindVertexArray(this.flatVao);
     gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
     gl.enableVertexAttribArray(0);
-    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 16, 0);
-    gl.enableVertexAttribArray(1);
-    gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 16, 8);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
     gl.bindVertexArray(null);
-    this.images = new Map();                 // name -> {tex, width, height}
     this.meshes = new Map();
     this.scale = 1;          // render resolution / CSS pixels x devicePixelRatio (adaptive)
     this.lod = 0;            // mesh level of detail while things move (0: the whole mesh)
@@ -250,36 +205,39 @@ export class Renderer {
     return this.scale;
   }
 
-  /** Upload one character's mesh (arrays from /api/character, decoded). */
-  addMesh(name, { positions, normals, indices, joints4, weights4, jointCount }) {
-    const gl = this.gl;
-    const vao = gl.createVertexArray();
-    gl.bindVertexArray(vao);
-    const attrib = (loc, data, size, type, integer) => {
-      const b = gl.createBuffer();
-      gl.bindBuffer(gl.ARRAY_BUFFER, b);
-      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
-      gl.enableVertexAttribArray(loc);
-      if (integer) gl.vertexAttribIPointer(loc, size, type, 0, 0);
-      else gl.vertexAttribPointer(loc, size, type, false, 0, 0);
-    };
-    attrib(0, positions, 3, gl.FLOAT, false);
-    attrib(1, normals, 3, gl.FLOAT, false);
-    attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
-    attrib(3, weights4, 4, gl.FLOAT, false);
-    const lods = levelsOfDetail(positions, indices).map((ix) => {
-      const ib = gl.createBuffer();
-      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
+  /** Upload one character's mesh (arrays from /api/character, decoded) and its levels of
+   *  detail (`lods`: the server's reduced meshes with their own skin weights,
+   *  service/web/mesh_lod.py; `inside`: the coarse one an open mesh's inside is drawn from
+   *  while things move), each level in a vertex array of its own. */
+  addMesh(name, mesh) {
+    const gl = this.gl, { indices, jointCount, lods = [] } = mesh;
+    const level = ({ positions, normals, indices: ix, joints4, weights4 }) => {
+      const vao = gl.createVertexArray();
+      gl.bindVertexArray(vao);
+      const attrib = (loc, data, size, type, integer) => {
+        gl.bindBuffer(gl.ARRAY_BUFFER, gl.createBuffer());
+        gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
+        gl.enableVertexAttribArray(loc);
+        if (integer) gl.vertexAttribIPointer(loc, size, type, 0, 0);
+        else gl.vertexAttribPointer(loc, size, type, false, 0, 0);
+      };
+      attrib(0, positions, 3, gl.FLOAT, false);
+      attrib(1, normals, 3, gl.FLOAT, false);
+      attrib(2, joints4, 4, gl.UNSIGNED_SHORT, true);
+      attrib(3, weights4, 4, gl.FLOAT, false);
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, gl.createBuffer());   // kept by the vertex array
       gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ix, gl.STATIC_DRAW);
-      return { ib, count: ix.length, fraction: ix.length / indices.length };
-    });
-    gl.bindVertexArray(null);
+      gl.bindVertexArray(null);
+      return { vao, count: ix.length, fraction: ix.length / indices.length };
+    };
+    const levels = [mesh, ...lods].map(level);
+    const inside = mesh.inside ? level(mesh.inside) : levels.at(-1);
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, tex);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, jointCount * 4, 1);
-    this.meshes.set(name, { vao, lods, tex, jointCount, open: hasBoundary(indices) });
+    this.meshes.set(name, { lods: levels, inside, tex, jointCount, open: hasBoundary(indices), center: mesh.center || [0, 0, 0] });
   }
 
   /** Joint skinning matrices: Float32Array(J * 16), column-major world-from-rest. */
@@ -302,24 +260,7 @@ export class Renderer {
     return dpr;
   }
 
-  /** Upload a 2D canvas as the texture `name` (when what it shows changed). */
-  setImage(name, source) {
-    const gl = this.gl;
-    let im = this.images.get(name);
-    if (!im) {
-      im = { tex: gl.createTexture() };
-      this.images.set(name, im);
-      gl.bindTexture(gl.TEXTURE_2D, im.tex);
-      for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR],
-        [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
-    }
-    gl.bindTexture(gl.TEXTURE_2D, im.tex);
-    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA, gl.RGBA, gl.UNSIGNED_BYTE, source);
-  }
-
-  /** Screen-space drawing in CSS px of the canvas: `image(name, [x, y, w, h])` and
-   *  `polyline(points, color, width)`. */
+  /** Screen-space drawing in CSS px of the canvas: `polyline(points, color, width)`. */
   flatBegin() {
     const gl = this.gl;
     gl.viewport(0, 0, this.canvas.width, this.canvas.height);
@@ -333,35 +274,21 @@ export class Renderer {
     gl.bindBuffer(gl.ARRAY_BUFFER, this.flatBuffer);
   }
 
-  image(name, [x, y, w, h]) {
-    const gl = this.gl, im = this.images.get(name);
-    if (!im) return;
-    gl.disable(gl.BLEND);
-    gl.activeTexture(gl.TEXTURE0);
-    gl.bindTexture(gl.TEXTURE_2D, im.tex);
-    gl.uniform1i(this.flat.uniforms.uImage, 0);
-    gl.uniform1i(this.flat.uniforms.uTextured, 1);
-    gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([x, y, 0, 0, x + w, y, 1, 0, x, y + h, 0, 1, x + w, y + h, 1, 1]), gl.STREAM_DRAW);
-    gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
-    gl.enable(gl.BLEND);
-  }
-
   polyline(points, color, width) {
     if (points.length < 2) return;
-    const gl = this.gl, h = width / 2, out = new Float32Array((points.length - 1) * 24);
+    const gl = this.gl, h = width / 2, out = new Float32Array((points.length - 1) * 12);
     let n = 0;
     for (let i = 1; i < points.length; i++) {              // one quad per segment
       const [x0, y0] = points[i - 1], [x1, y1] = points[i];
       const len = Math.hypot(x1 - x0, y1 - y0) || 1, nx = (-(y1 - y0) / len) * h, ny = ((x1 - x0) / len) * h;
       const ex = ((x1 - x0) / len) * h * 0.5, ey = ((y1 - y0) / len) * h * 0.5;   // a little overlap at the joins
-      out.set([x0 - ex + nx, y0 - ey + ny, 0, 0, x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0,
-        x0 - ex - nx, y0 - ey - ny, 0, 0, x1 + ex - nx, y1 + ey - ny, 0, 0, x1 + ex + nx, y1 + ey + ny, 0, 0], n);
-      n += 24;
+      out.set([x0 - ex + nx, y0 - ey + ny, x0 - ex - nx, y0 - ey - ny, x1 + ex + nx, y1 + ey + ny,
+        x0 - ex - nx, y0 - ey - ny, x1 + ex - nx, y1 + ey - ny, x1 + ex + nx, y1 + ey + ny], n);
+      n += 12;
     }
-    gl.uniform1i(this.flat.uniforms.uTextured, 0);
     gl.uniform4fv(this.flat.uniforms.uColor, color);
     gl.bufferData(gl.ARRAY_BUFFER, out.subarray(0, n), gl.STREAM_DRAW);
-    gl.drawArrays(gl.TRIANGLES, 0, n / 4);
+    gl.drawArrays(gl.TRIANGLES, 0, n / 2);
   }
 
   flatEnd() {
@@ -390,23 +317,36 @@ export class Renderer {
     gl.disable(gl.BLEND);
     const m = this.meshes.get(name);
     const level = Math.min(full ? 0 : this.lod, m.lods.length - 1);
-    // An open mesh's inside shows through its opening, at full detail only: a reduced level
-    // has cracks, which would show the dark inside as specks.
-    if (m.open && level === 0) gl.disable(gl.CULL_FACE);
-    else { gl.enable(gl.CULL_FACE); gl.cullFace(gl.BACK); }
-    const { prog, uniforms } = this.mesh;
-    gl.useProgram(prog);
-    gl.uniformMatrix4fv(uniforms.uView, false, view);
-    gl.uniformMatrix4fv(uniforms.uProj, false, proj);
-    gl.uniform3fv(uniforms.uEye, eye);
-    gl.uniform3fv(uniforms.uColor, color);
+    const lod = m.lods[level];
+    gl.enable(gl.CULL_FACE);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, m.tex);
-    gl.uniform1i(uniforms.uJoints, 0);
-    gl.bindVertexArray(m.vao);
-    const lod = m.lods[level];
-    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, lod.ib);
-    gl.drawElements(gl.TRIANGLES, lod.count, gl.UNSIGNED_INT, 0);
+    // Front faces shaded; then, for an open mesh, its inside (back faces, flat): at rest from
+    // the whole mesh, while things move from a coarse level of its own (flat and dark, its
+    // shape hardly shows; a pass costs per triangle), shrunk by 3 % about the mesh's centre
+    // and pushed back in depth, so that it shows only through the openings, never through nor
+    // beside the finer front surface. Every level keeps the mesh's borders and
+    // adds none (mesh_lod.py): no cracks to show it through.
+    const inside = level === 0 ? lod : m.inside;
+    const passes = [[gl.BACK, this.mesh, lod], ...(m.open ? [[gl.FRONT, this.inside, inside]] : [])];
+    for (const [faces, { prog, uniforms }, at] of passes) {
+      gl.cullFace(faces);
+      gl.useProgram(prog);
+      gl.uniformMatrix4fv(uniforms.uView, false, view);
+      gl.uniformMatrix4fv(uniforms.uProj, false, proj);
+      gl.uniform1i(uniforms.uJoints, 0);
+      gl.uniform4f(uniforms.uShrink, ...m.center, at === lod ? 1 : 0.97);
+      if (uniforms.uEye) {
+        gl.uniform3fv(uniforms.uEye, eye);
+        gl.uniform3fv(uniforms.uColor, color);
+        gl.uniform1f(uniforms.uFacet, 0.55 * at.fraction);
+      }
+      const offset = at !== lod;
+      if (offset) { gl.enable(gl.POLYGON_OFFSET_FILL); gl.polygonOffset(4, 64); }
+      gl.bindVertexArray(at.vao);
+      gl.drawElements(gl.TRIANGLES, at.count, gl.UNSIGNED_INT, 0);
+      if (offset) gl.disable(gl.POLYGON_OFFSET_FILL);
+    }
     gl.bindVertexArray(null);
     if (!quads.length) return;
     gl.disable(gl.CULL_FACE);
