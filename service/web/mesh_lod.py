@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 
-from characters.gltf_export import vertex_normals
+from characters.gltf_build import vertex_normals
 
 #: Triangle fractions of the reduced levels, coarsest last (below ~30 % the default head's
 #: brows and lips show facets: out/screenshots/01b-levels-of-detail.png).
