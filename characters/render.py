@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.deformation import border_edges
+
 from .errors import RigError
 
 BACKGROUND = (0.93, 0.94, 0.96)
@@ -196,9 +198,7 @@ def _rasterise(image, xy, depth, f, vertex_rgb) -> None:
 
 def _has_boundary(f) -> bool:
     """Whether some edge of ``f`` belongs to one triangle only."""
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return bool(np.any(counts == 1))
+    return len(border_edges(f)) > 0
 
 
 #: Fragments (pixel, triangle) rasterised at once: bounds the memory of :func:`_fill`.

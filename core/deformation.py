@@ -26,6 +26,15 @@ def mesh_edges(faces) -> np.ndarray:
     return e[e[:, 0] != e[:, 1]]
 
 
+def border_edges(faces) -> np.ndarray:
+    """(B, 2) int64: the edges of a triangle list that belong to one triangle only (its open
+    border: a lip seam, an eye's opening, a cut neck), each (low, high)."""
+    f = np.asarray(faces, dtype=np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    return edges[counts == 1]
+
+
 @dataclass(frozen=True)
 class Deformation:
     """What :meth:`MeshGauge.measure` found.

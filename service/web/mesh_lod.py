@@ -5,7 +5,7 @@ is drawn the page may draw a reduced level (``Renderer.calibrate`` chooses from 
 rest it draws the whole mesh. Each level is a quadric simplification of the mesh
 (``fast_simplification``: Fast Quadric Mesh Simplification, edge collapses to the point of least
 quadric error, with its fold-over checks), its open borders (a lip seam, the neck) kept where
-they are and none added: no cracks (``boundary_edges`` of a level equals the full mesh's,
+they are and none added: no cracks (``core.deformation.border_edges`` of a level equals the full mesh's,
 tested); the BORDER_RINGS rings of triangles along a border (the lips at a lip seam) are kept
 whole, and the rest is reduced to the fraction (so a level has a little more than it). The skin weights and normals are carried to the reduced vertices: each reduced vertex
 takes the mean of the weight rows (renormalised) and of the normals (made unit) of the full
@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse
 
 from characters.gltf_build import vertex_normals
+from core.deformation import border_edges
 
 #: Triangle fractions of the reduced levels, coarsest last (below ~30 % the default head's
 #: brows and lips show facets: out/screenshots/01b-levels-of-detail.png).
@@ -72,10 +73,8 @@ def reduced_level(vertices, faces, weights, fraction: float) -> Level:
     # the eyelids along an eye's opening) stay whole: simplified, their slivers between the
     # kept border and the collapsed rows show as a saw-tooth of facets. The rest is simplified
     # with its own border (the cut) kept, vertex for vertex: the two parts join without a crack.
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    unique_edges, counts = np.unique(edges, axis=0, return_counts=True)
     near = np.zeros(len(v), dtype=bool)
-    near[unique_edges[counts == 1].ravel()] = True
+    near[border_edges(f).ravel()] = True
     for _ in range(BORDER_RINGS):
         near[f[near[f].any(axis=1)].ravel()] = True
     whole = near[f].all(axis=1)
@@ -123,11 +122,3 @@ def reduced_levels(vertices, faces, weights, fractions=FRACTIONS) -> list[Level]
             break
         out.append(reduced_level(vertices, faces, weights, fraction))
     return out
-
-
-def boundary_edges(faces) -> int:
-    """How many edges of ``faces`` (f, 3) belong to one triangle only (the mesh's open border)."""
-    f = np.asarray(faces, dtype=np.int64)
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return int((counts == 1).sum())

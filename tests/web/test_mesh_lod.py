@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import scipy.sparse
 
-from service.web.mesh_lod import FRACTIONS, boundary_edges, reduced_level, reduced_levels
+from core.deformation import border_edges
+from service.web.mesh_lod import FRACTIONS, reduced_level, reduced_levels
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +31,7 @@ def test_levels_keep_the_border_and_add_no_crack(head, levels):
     open border (the lip seam): no crack, no hole."""
     full = len(head.faces)
     assert len(levels) == len(FRACTIONS)
-    border = boundary_edges(head.faces)
+    border = len(border_edges(head.faces))
     assert border > 0                      # the default head is open (a lip seam)
     for fraction, lv in zip(FRACTIONS, levels):
         ix = lv.faces
@@ -42,7 +43,7 @@ def test_levels_keep_the_border_and_add_no_crack(head, levels):
         assert len(np.unique(np.sort(ix, axis=1), axis=0)) == len(ix)
         e = np.sort(np.concatenate([ix[:, [0, 1]], ix[:, [1, 2]], ix[:, [2, 0]]]), axis=1)
         assert np.unique(e, axis=0, return_counts=True)[1].max() == 2, fraction
-        assert boundary_edges(ix) == border, fraction
+        assert len(border_edges(ix)) == border, fraction
 
 
 def test_levels_stay_on_the_surface(head, levels):
@@ -97,7 +98,7 @@ def test_the_inside_level(head):
     inside = describe("default", head)["mesh"]["inside"]
     assert INSIDE_FRACTION - 0.01 < inside["triangles"] / len(head.faces) < INSIDE_FRACTION + 0.05
     ix = np.frombuffer(base64.b64decode(inside["indices"]), "<u4").reshape(-1, 3)
-    assert boundary_edges(ix) == boundary_edges(head.faces)
+    assert len(border_edges(ix)) == len(border_edges(head.faces))
 
 
 def test_bad_input_is_named():
