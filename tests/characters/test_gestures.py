@@ -12,14 +12,6 @@ from core.events import StrokeSample
 from core.posing import PAPER, PosingSession
 
 
-@pytest.fixture(scope="module")
-def heads(default_character, lee_perry_smith_path, shared_assets):
-    from characters.autorig import lee_perry_smith_character
-    from characters.makehuman import makehuman_face
-    return [default_character, lee_perry_smith_character(lee_perry_smith_path),
-            makehuman_face(shared_assets / "makehuman")]
-
-
 def gesture(name, shape, n=40):
     x = np.linspace(0.1, 0.9, n)
     s = np.sin(np.pi * (x - 0.1) / 0.8)

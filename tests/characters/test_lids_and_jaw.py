@@ -19,14 +19,6 @@ LIDS_DOWN = {"default": 3.0, "lee-perry-smith": 7.0, "makehuman-face": 7.0}
 LIPS_APART = {"default": 20.0, "lee-perry-smith": 15.0, "makehuman-face": 12.0}
 
 
-@pytest.fixture(scope="module")
-def heads(default_character, lee_perry_smith_path, shared_assets):
-    from characters.autorig import lee_perry_smith_character
-    from characters.makehuman import makehuman_face
-    return [default_character, lee_perry_smith_character(lee_perry_smith_path),
-            makehuman_face(shared_assets / "makehuman")]
-
-
 def low_stroke(name, canvas, n=30):
     """A line drawn left to right along the bottom of a canvas (the studio's 'stroke low')."""
     x = np.linspace(0.15, 0.85, n)
