@@ -4,7 +4,6 @@ close", "jaw: low stroke = open the mouth"; README): on the default head, Lee Pe
 about the eye's centre (a hinge, as the jaw turns about its pivot), as far as the skinned mesh
 holds the deformation targets, and a low stroke on the jaw parts the lips."""
 import numpy as np
-import pytest
 
 from characters.expressions import EXPRESSIONS, _landmarks, expression_range, pose_expression
 from core.deformation import MeshGauge
