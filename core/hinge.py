@@ -232,3 +232,64 @@ def hinge_rotations(character, positions):
                 if len(h.follows):
                     q[f, h.follows] = h.quaternion(h.follow * theta)
     return q.reshape(p.shape[:-1] + (4,))
+
+
+def region_table(models) -> tuple:
+    """(rows (h,) int64, table (h, ``kernels.hinge.RH_COLUMNS``)) of a region's hinges
+    [(row in the region, :class:`HingeModel`)]: what ``kernels.hinged_rows`` places."""
+    from .kernels import hinge as kh
+    table = np.empty((len(models), kh.RH_COLUMNS))
+    for t, (_, h) in zip(table, models):
+        t[kh.RH_PIVOT:kh.RH_PIVOT + 3], t[kh.RH_AXIS:kh.RH_AXIS + 3] = h.pivot, h.axis
+        t[kh.RH_E1:kh.RH_E1 + 3], t[kh.RH_E2:kh.RH_E2 + 3] = h.e1, h.e2
+        t[kh.RH_REST:kh.RH_REST + 3], t[kh.RH_LO], t[kh.RH_HI] = h.rest, h.limits[0], h.limits[1]
+    return np.array([i for i, _ in models], dtype=np.int64), table
+
+
+class PoseTurns:
+    """A pose's hinge units (:class:`HingeModel` that carry or lead joints, :class:`HingeSet`)
+    packed for ``kernels.pose_turns``, with their kept turns and the rotations they give
+    (``rot``, (J, 4): the identity but for the turned units' joints).
+
+    Parameters
+    ----------
+    units : list of HingeModel / HingeSet, in the order they turn
+    joints : int, the rig's joint count
+    limited : bool, the carried joints' reach holds a carrier's turn back (the session's limits)
+    """
+
+    def __init__(self, units, joints: int, limited: bool):
+        from .kernels import hinge as kh
+        moved = [int(j) for u in units for j in u.moved]
+        if len(set(moved)) != len(moved):
+            raise ValueError("hinge units: a joint is moved by two units")
+        self.units = np.zeros((len(units), kh.PU_COLUMNS), dtype=np.int64)
+        self.moved = np.array(moved, dtype=np.int64)
+        self.rows = np.zeros((len(moved), kh.PR_COLUMNS))
+        self.state = np.zeros((len(moved), kh.PS_COLUMNS))
+        self.flags = np.zeros((len(units), 2), dtype=np.int64)
+        self.rot = np.zeros((int(joints), 4))
+        self.rot[:, 3] = 1.0
+        s = 0
+        for u, unit in zip(self.units, units):
+            e = s + len(unit.moved)
+            u[kh.PU_START], u[kh.PU_END] = s, e
+            models = unit.models if isinstance(unit, HingeSet) else [unit] * (e - s)
+            for r, h in zip(self.rows[s:e], models):
+                r[kh.PR_PIVOT:kh.PR_PIVOT + 3], r[kh.PR_AXIS:kh.PR_AXIS + 3] = h.pivot, h.axis
+                r[kh.PR_E1:kh.PR_E1 + 3], r[kh.PR_E2:kh.PR_E2 + 3] = h.e1, h.e2
+            if isinstance(unit, HingeSet) or unit._alone:
+                u[kh.PU_KIND] = kh.UNIT_SET
+            else:
+                u[kh.PU_KIND], u[kh.PU_TURNED] = kh.UNIT_CARRIER, unit._k_turned
+                u[kh.PU_LIMITED] = int(limited and unit._limited)
+                n = unit._k_turned
+                self.rows[s + 1:s + n, kh.PR_CREST:kh.PR_CREST + 3] = unit._carried_rest
+                self.rows[s + 1:s + n, kh.PR_CREACH] = unit._carried_reach
+                self.rows[s, kh.PR_REST:kh.PR_REST + 3] = unit.rest
+                self.rows[s, kh.PR_FOLLOW] = unit.follow
+            s = e
+
+    def args(self) -> tuple:
+        """The arguments of ``kernels.pose_turns`` after the positions."""
+        return self.units, self.moved, self.rows, self.state, self.flags, self.rot

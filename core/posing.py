@@ -19,8 +19,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import fields, kernels, mapping, poses, quaternion, reach
-from .hinge import HingeModel, HingeSet
+from . import fields, kernels, mapping, poses, reach
+from .hinge import HingeModel, HingeSet, PoseTurns, region_table
 from .character import Character
 from .errors import CoreError, RegionError, StrokeError
 from .events import Command, StrokeSample
@@ -33,7 +33,6 @@ from .surfaces import ActiveStroke, RegionModel, RegionState
 #: sources that never send ``up`` cannot grow the session without bound.
 MAX_LIVE_STROKES = 64        # per source
 MAX_LIVE_TOTAL = 4096        # per session, all sources
-_NO_TURN = np.empty((0, 3))  # a hinge's turned rows when it does not turn (never written)
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,7 +267,6 @@ class PosingSession:
             self.hinges.append(model)
             idx = int(np.flatnonzero(self.regions[region].joints == j)[0])
             self._region_hinges.setdefault(region, []).append((idx, model))
-        #: per hinge: (its joints' positions, their turned positions, rotations): see _turn
         #: what a pose turns: each hinge that carries or leads joints, and per region one
         #: HingeSet of its hinges that move only their own joints (a lid's three)
         self._units, sets = [], {}
@@ -283,13 +281,12 @@ class PosingSession:
                 sets[region].append(h)
         self._units = [u if isinstance(u, HingeModel) else (u[0] if len(u) == 1 else HingeSet(u))
                        for u in self._units]
-        self._turns = [(_NO_TURN, _NO_TURN, None)] * len(self._units)
-        self._rot = None                  # the rotations the turns in _turns compose (_posed)
-        #: every hinge's joints (once each), and their rows before and after the latest turns
-        self._all_moved = np.array(list(dict.fromkeys(int(j) for h in self._units for j in h.moved)),
-                                   dtype=np.int64)
-        self._all_key = self._all_rows = _NO_TURN
-        self._identity = quaternion.identity(len(rest))
+        #: the units packed for the compiled turns (``kernels.pose_turns``), their kept turns
+        self._pose_turns = PoseTurns(self._units, len(rest), bool(self._limits))
+        self._turn_args = self._pose_turns.args()
+        self._rot = None                  # the rotations of the kept turns (read-only), or None
+        #: per region with hinges: (its hinges' rows in the region, their packed table)
+        self._region_tables = {name: region_table(hs) for name, hs in self._region_hinges.items()}
         self._mesh_placements: dict = {}   # region -> mapping.MeshPlacement (made when first used)
         #: {region: factor} of the regions whose latest pose the reach limits scaled down.
         self.limited: dict = {}
@@ -325,63 +322,20 @@ class PosingSession:
         return self._pose(t, ())
 
     def _posed(self):
-        """(positions, rotations or None): the regions' joints, then each hinge's rotation
-        applied to itself and the joints it carries (and those following it). The rotations
-        are composed again only when a hinge's turn changed (read-only, shared by the poses
-        until then)."""
+        """(positions, rotations or None): the regions' joints, then each hinge unit's turn
+        applied to its joint and the joints it carries (and those following it), in one
+        compiled call (``kernels.pose_turns``). A unit keeps its turn until the positions it
+        was made from change (most samples move other regions); the rotations are composed
+        again only when a turn changed (read-only, shared by the poses until then)."""
         p = self._positions.copy()
-        # every hinge's joints at once (one check on most samples, which move other regions):
-        # the turns depend only on these rows, so the same rows give the same turned rows
-        if kernels.cached_turn(p, self._all_moved, self._all_key, self._all_rows):
-            return p, self._rot
-        all_key = p.take(self._all_moved, axis=0)
-        changed = []
-        for i, h in enumerate(self._units):
-            key, rows, q = self._turns[i]
-            if not kernels.cached_turn(p, h.moved, key, rows):
-                key, rows, q = self._turns[i] = self._turn(h, p)
-                changed.append(i)
-                if q is not None:
-                    p[h.moved] = rows
-        if changed:
-            if self._rot is not None:
-                # the hinges whose turn changed (one region's: most samples) get new rows
-                rot = self._rot.copy()
-                turned = False
-                for i in changed:
-                    h, q = self._units[i], self._turns[i][2]
-                    if q is None:
-                        rot[h.moved] = self._identity[h.moved]
-                    else:
-                        rot[h.moved] = q
-                        turned = True
-                if not turned and not any(t[2] is not None for t in self._turns):
-                    rot = None
-            else:
-                rot = None
-                for h, (_, _, q) in zip(self._units, self._turns):
-                    if q is not None:
-                        if rot is None:
-                            rot = self._identity.copy()
-                        rot[h.moved] = q        # (q: an array, which numpy assigns fastest)
-            if rot is not None:
+        turning = kernels.pose_turns(p, *self._turn_args)
+        if turning >= 0:
+            rot = None
+            if turning:
+                rot = self._pose_turns.rot.copy()
                 rot.setflags(write=False)
             self._rot = rot
-        self._all_key, self._all_rows = all_key, p.take(self._all_moved, axis=0)
         return p, self._rot
-
-    def _turn(self, h, p):
-        """Hinge ``h``'s turn of positions ``p``: (the positions of ``h.moved`` -- the joint,
-        then the joints it carries, then those following it -- it was made from, their turned
-        positions ((0, 3) when the hinge does not turn), their rotations ((4,) or (k, 4); None
-        when it does not turn)). Most samples move other regions, so :meth:`_posed` keeps the
-        turn until those positions change (``kernels.cached_turn``)."""
-        key = p.take(h.moved, axis=0)
-        turn = h.turn(key, bool(self._limits))
-        if turn is None:
-            return key, _NO_TURN, None
-        _, rows, q = turn
-        return key, rows, q
 
     def _pose(self, t, changed) -> Pose:
         p, rot = self._posed()
@@ -541,20 +495,16 @@ class PosingSession:
 
     def hinged(self, m: RegionModel, p):
         """A region's joint positions with its hinge joints put on their arcs (the same
-        array when the region has no hinge)."""
-        hinges = self._region_hinges.get(m.name)
-        if not hinges:
+        array when the region has no hinge; ``kernels.hinged_rows``). A turn held back by the
+        measured limits is noted in :attr:`limited`."""
+        table = self._region_tables.get(m.name)
+        if table is None:
             return p
         p = np.array(p, dtype=np.float64)
-        rows = p.tolist() if self._limits else None
-        for i, h in hinges:
-            if rows is not None:             # a turn held back by the measured limits is noted
-                theta = h.angle_of(rows[i])
-                lo, hi = h.limits
-                held = hi / theta if theta > hi else lo / theta if theta < lo else 1.0
-                if held < 1.0:
-                    self.limited[m.name] = min(held, self.limited.get(m.name, 1.0))
-            h.place_row(p, i)
+        held = kernels.hinged_rows(p, *table)
+        if self._limits and held == held:    # (NaN: no turn held back)
+            cur = self.limited.get(m.name, 1.0)
+            self.limited[m.name] = cur if cur < held else held
         return p
 
     def place_canvas_sample(self, m: RegionModel, canvas: str, curve: tuple, near_start: bool, p_start: float,

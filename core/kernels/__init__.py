@@ -13,7 +13,8 @@ writable (a read-only install), in numba's user cache, ``$XDG_CACHE_HOME/numba``
 - :mod:`~core.kernels.canvas` -- a canvas sample: its edit points, map M, the limits, the depth
   rays, the joints at their hits held within reach;
 - :mod:`~core.kernels.mesh` -- a mesh sample's rays, their hits, the rays back onto R_m;
-- :mod:`~core.kernels.hinge` -- a hinge's turns (``core.hinge``);
+- :mod:`~core.kernels.hinge` -- a hinge's turns (``core.hinge``), a region's hinges placed, a
+  pose's hinge units turned;
 - :mod:`~core.kernels.pose` -- the pose writer's changed rows, a hinge's kept turn;
 - :mod:`~core.kernels.warmup` -- every kernel compiled ahead of the first sample.
 
@@ -32,7 +33,7 @@ from .canvas import (CANVAS_A, CANVAS_AF, CANVAS_COL_B, CANVAS_COL_R, CANVAS_DEP
 from .edit_points import (CURVE_D, CURVE_K, CURVE_M, CURVE_SCRATCH, NO_CURVE, OldCurve, arc_length_index,  # noqa: F401
                           cumulative_length, eq1_index, eq1_points_2d, nearest_point, pack_curve, partial_indices,
                           partial_points, unpack_curve)
-from .hinge import hinge_place, hinge_rotate, hinge_turn  # noqa: F401
+from .hinge import hinge_place, hinge_rotate, hinge_turn, hinged_rows, pose_turns  # noqa: F401
 from .mesh import eq1_rays, lerp_rays, mesh_edit_joints, offset_rays, refine_hits  # noqa: F401
 from .pose import cached_turn, changed_rows  # noqa: F401
 from .reach import reach_limit  # noqa: F401

@@ -122,3 +122,170 @@ def hinge_rotate(points, pivot, axis, theta, out):
     m = _hinge_matrix(axis, theta)
     for i in range(points.shape[0]):
         _turn_row(m, pivot, points, i, out, i)
+
+
+# --------------------------------------------------------------------------- a region, a pose
+# One call per region sample (:func:`hinged_rows`) and one per pose (:func:`pose_turns`), on
+# packed tables (:func:`core.hinge.pack_region_hinges`, :class:`core.hinge.PoseTurns`): a
+# numpy call or a kernel call costs about a microsecond, the arithmetic of a few joints much
+# less.
+
+#: Columns of a region's hinge table (one row a hinge): pivot, axis, e1, e2, rest, lo, hi.
+RH_PIVOT, RH_AXIS, RH_E1, RH_E2, RH_REST, RH_LO, RH_HI, RH_COLUMNS = 0, 3, 6, 9, 12, 15, 16, 17
+
+
+@kernel
+def hinged_rows(p, rows, table):
+    """Each hinge of a region (``table`` (h, RH_COLUMNS), its joint at row ``rows[i]`` of
+    ``p`` (t, 3), writable) put on its arc in place (:func:`hinge_place`, in table order).
+    Returns the smallest factor ``limit / θ`` of the joints' angles past their limits (the
+    turn held back), or NaN when none is past them."""
+    least = math.nan
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        pivot = table[i, RH_PIVOT:RH_PIVOT + 3]
+        e1 = table[i, RH_E1:RH_E1 + 3]
+        e2 = table[i, RH_E2:RH_E2 + 3]
+        lo = table[i, RH_LO]
+        hi = table[i, RH_HI]
+        theta = _hinge_angle(p, r, pivot, e1, e2)
+        held = 1.0
+        if theta > hi:
+            held = hi / theta
+        elif theta < lo:
+            held = lo / theta
+        if held < 1.0 and not least < held:      # min(held, least) as Python's min; NaN: none yet
+            least = held
+        if lo > theta:
+            theta = lo
+        if hi < theta:
+            theta = hi
+        _turn_row(_hinge_matrix(table[i, RH_AXIS:RH_AXIS + 3], theta), pivot,
+                  table[i:i + 1, RH_REST:RH_REST + 3], 0, p, r)
+    return least
+
+
+#: Columns of a pose's unit table (one row a unit): its rows ``moved[start:end]``, its kind
+#: (UNIT_SET: hinges that each move only their own joint, a lid's; UNIT_CARRIER: one hinge
+#: with the joints it carries and those following it), the rows the carrier's turn moves
+#: (its joint and the carried ones; the rest follow), whether the carried joints' reach holds
+#: its turn back.
+PU_START, PU_END, PU_KIND, PU_TURNED, PU_LIMITED, PU_COLUMNS = 0, 1, 2, 3, 4, 5
+UNIT_SET, UNIT_CARRIER = 0, 1
+#: Columns of a pose's row table (one row a moved joint): its hinge's pivot, axis, e1, e2 (a
+#: set: the joint's own hinge; a carrier: its hinge on every row), the carried joint's rest
+#: and reach (a carrier's carried rows), the hinge joint's rest and the followers' share (a
+#: carrier's first row).
+PR_PIVOT, PR_AXIS, PR_E1, PR_E2, PR_CREST, PR_CREACH, PR_REST, PR_FOLLOW, PR_COLUMNS = 0, 3, 6, 9, 12, 15, 16, 19, 20
+#: Columns of a pose's state (one row a moved joint): the position its unit's turn was made
+#: from, its turned position, its quaternion; and per unit (flags): made, turned.
+PS_KEY, PS_ROW, PS_QUAT, PS_COLUMNS = 0, 3, 6, 10
+PF_MADE, PF_TURNED = 0, 1
+
+
+@kernel
+def _same_rows(p, moved, s, e, state):
+    """Rows ``moved[s:e]`` of ``p`` are bit for bit the keys of ``state`` (``cached_turn``)."""
+    for i in range(s, e):
+        j = moved[i]
+        for c in range(3):
+            a = p[j, c]
+            b = state[i, PS_KEY + c]
+            if a != b or math.copysign(1.0, a) != math.copysign(1.0, b):
+                return False
+    return True
+
+
+@kernel
+def _turn_set(state, rows, s, e):
+    """A set's turn of its keys (``core.hinge.HingeSet.turn``): each joint's angle, its
+    quaternion (the identity under 1e-12); True when one is turned."""
+    any_turn = False
+    q = np.empty(4)
+    for i in range(s, e):
+        theta = _hinge_angle(state[:, PS_KEY:PS_KEY + 3], i, rows[i, PR_PIVOT:PR_PIVOT + 3],
+                             rows[i, PR_E1:PR_E1 + 3], rows[i, PR_E2:PR_E2 + 3])
+        if abs(theta) <= 1e-12:
+            state[i, PS_QUAT], state[i, PS_QUAT + 1], state[i, PS_QUAT + 2], state[i, PS_QUAT + 3] = 0.0, 0.0, 0.0, 1.0
+        else:
+            any_turn = True
+            _hinge_quaternion(rows[i, PR_AXIS:PR_AXIS + 3], theta, q)
+            for c in range(4):
+                state[i, PS_QUAT + c] = q[c]
+        for c in range(3):
+            state[i, PS_ROW + c] = state[i, PS_KEY + c]
+    return any_turn
+
+
+@kernel
+def _turn_carrier(state, rows, s, e, n, limited):
+    """A carrier's turn of its keys (``core.hinge.HingeModel.turn``): :func:`hinge_turn` of
+    its first ``n`` rows, the followers turned by their share of θ; True when it turns."""
+    pivot = rows[s, PR_PIVOT:PR_PIVOT + 3]
+    axis = rows[s, PR_AXIS:PR_AXIS + 3]
+    k = e - s
+    moved = np.empty((n, 3))
+    for i in range(n):
+        for c in range(3):
+            moved[i, c] = state[s + i, PS_KEY + c]
+    out, q = np.empty((n, 3)), np.empty(4)
+    theta = hinge_turn(moved, pivot, axis, rows[s, PR_E1:PR_E1 + 3], rows[s, PR_E2:PR_E2 + 3],
+                       rows[s:s + 1, PR_REST:PR_REST + 3], rows[s + 1:s + n, PR_CREST:PR_CREST + 3],
+                       rows[s + 1:s + n, PR_CREACH], limited, out, q)
+    if theta == 0.0:
+        return False
+    for i in range(n):
+        for c in range(3):
+            state[s + i, PS_ROW + c] = out[i, c]
+        for c in range(4):
+            state[s + i, PS_QUAT + c] = q[c]
+    if k > n:
+        share = rows[s, PR_FOLLOW] * theta
+        m = _hinge_matrix(axis, share)
+        _hinge_quaternion(axis, share, q)
+        turned = np.empty((1, 3))
+        for i in range(n, k):
+            _turn_row(m, pivot, state[:, PS_KEY:PS_KEY + 3], s + i, turned, 0)
+            for c in range(3):
+                state[s + i, PS_ROW + c] = turned[0, c]
+            for c in range(4):
+                state[s + i, PS_QUAT + c] = q[c]
+    return True
+
+
+@kernel
+def pose_turns(p, units, moved, rows, state, flags, rot):
+    """Every hinge unit's turn applied to a pose's positions ``p`` (J, 3), in unit order (a
+    unit sees the rows the units before it turned): a unit whose rows ``moved[start:end]`` are
+    bit for bit the ones its kept turn was made from (``state``'s keys) keeps it; the others
+    are turned again (their keys, turned rows and quaternions into ``state``, whether made and
+    turned into ``flags``) and their joints' rotations written into ``rot`` (J, 4): the
+    quaternions, or the identity when the unit does not turn. A turned unit's rows are written
+    over ``p``. Returns -1 when no unit was turned again, else how many units turn now."""
+    changed = False
+    for u in range(units.shape[0]):
+        s, e = units[u, PU_START], units[u, PU_END]
+        if not (flags[u, PF_MADE] and _same_rows(p, moved, s, e, state)):
+            changed = True
+            for i in range(s, e):
+                for c in range(3):
+                    state[i, PS_KEY + c] = p[moved[i], c]
+            if units[u, PU_KIND] == UNIT_SET:
+                turned = _turn_set(state, rows, s, e)
+            else:
+                turned = _turn_carrier(state, rows, s, e, units[u, PU_TURNED], units[u, PU_LIMITED] != 0)
+            flags[u, PF_MADE] = 1
+            flags[u, PF_TURNED] = 1 if turned else 0
+            for i in range(s, e):
+                for c in range(4):
+                    rot[moved[i], c] = state[i, PS_QUAT + c] if turned else (1.0 if c == 3 else 0.0)
+        if flags[u, PF_TURNED]:
+            for i in range(s, e):
+                for c in range(3):
+                    p[moved[i], c] = state[i, PS_ROW + c]
+    if not changed:
+        return -1
+    count = 0
+    for u in range(units.shape[0]):
+        count += flags[u, PF_TURNED]
+    return count
