@@ -86,3 +86,70 @@ def hinge_turn(moved, pivot, axis, e1, e2, rest, carried_rest, carried_reach, li
     out[0] = turned(m, pivot, rest)[0] if held != theta else moved[0]
     out[1:] = turned(m, pivot, moved[1:])
     return held, out, hinge_quaternion(axis, held)
+
+
+def hinged_rows(p, rows, pivots, axes, e1s, e2s, rests, limits):
+    """(``p`` (t, 3) with each hinge of a region put on its arc, the smallest factor
+    ``limit / θ`` of the angles past their limits or None): hinge i (``pivots[i]``, ...,
+    ``limits[i]`` (lo, hi)) places row ``rows[i]`` (:func:`hinge_place`), in order; its
+    factor is ``hi / θ`` above the limits, ``lo / θ`` below them (Python's ``min`` of the
+    factors, each new one first)."""
+    out = np.array(p, dtype=np.float64)
+    least = None
+    for r, pivot, axis, e1, e2, rest, (lo, hi) in zip(rows, pivots, axes, e1s, e2s, rests, limits):
+        theta = hinge_angle(out[r], pivot, e1, e2)
+        held = hi / theta if theta > hi else lo / theta if theta < lo else 1.0
+        if held < 1.0:
+            least = held if least is None else min(held, least)
+        out[r] = hinge_place(out[r], pivot, axis, e1, e2, rest.reshape(1, 3), lo, hi)
+    return out, least
+
+
+def set_turn(moved, pivots, axes, e1s, e2s):
+    """The turn of hinges that each move only their own joint (a lid's), from their joints'
+    positions ``moved`` (k, 3) -- on their arcs already: None when no joint's angle is over
+    1e-12, else (their rows, unchanged, their quaternions (k, 4): the identity for a joint
+    not turned)."""
+    thetas = [hinge_angle(p, pivot, e1, e2) for p, pivot, e1, e2 in zip(moved, pivots, e1s, e2s)]
+    if all(abs(theta) <= 1e-12 for theta in thetas):
+        return None
+    quats = [np.array([0.0, 0.0, 0.0, 1.0]) if abs(theta) <= 1e-12 else hinge_quaternion(axis, theta)
+             for theta, axis in zip(thetas, axes)]
+    return np.array(moved, dtype=np.float64), np.array(quats)
+
+
+def carrier_turn(moved, n, pivot, axis, e1, e2, rest, carried_rest, carried_reach, limited, follow):
+    """The turn of a hinge that carries joints and leads others, from ``moved`` (k, 3): its
+    joint's position, the ``n - 1`` carried joints', then the following joints'. None when it
+    does not turn (:func:`hinge_turn`), else (their turned rows (k, 3), their quaternions
+    (k, 4)): the first ``n`` turned by :func:`hinge_turn`'s θ, the followers by ``follow`` θ."""
+    turn = hinge_turn(moved[:n], pivot, axis, e1, e2, rest, carried_rest, carried_reach, limited)
+    if turn is None:
+        return None
+    theta, rows, q = turn
+    share = follow * theta
+    rows = np.vstack([rows, hinge_rotate(moved[n:], pivot, axis, share)])
+    quats = np.vstack([np.tile(q, (n, 1)), np.tile(hinge_quaternion(axis, share), (len(moved) - n, 1))])
+    return rows, quats
+
+
+def pose_turns(p, units, kept, rot):
+    """A pose's hinge units turned, in order: (``p`` (J, 3) afterwards, the kept turns
+    afterwards, the rotations (J, 4) afterwards, whether a unit was turned again).
+
+    ``units``: per unit (its joints' rig indices, its turn: a function of their positions
+    (k, 3) giving None or (turned rows, quaternions): :func:`set_turn`, :func:`carrier_turn`).
+    ``kept``: per unit None or (the positions its kept turn was made from, the turn). A unit
+    whose joints' rows of ``p`` (as earlier units left it) are its kept positions bit for bit
+    (equal, with the same signs of zero; a NaN never matches) keeps its turn; the others are turned again and their joints' rotations set (the identity
+    when they do not turn). A turned unit's rows are written over ``p``."""
+    p, rot, kept, changed = np.array(p, dtype=np.float64), np.array(rot), list(kept), False
+    for u, (idx, turn) in enumerate(units):
+        here = p[idx]
+        if kept[u] is None or not ((here == kept[u][0]).all() and (np.signbit(here) == np.signbit(kept[u][0])).all()):
+            kept[u] = (here, turn(here))
+            changed = True
+            rot[idx] = [0.0, 0.0, 0.0, 1.0] if kept[u][1] is None else kept[u][1][1]
+        if kept[u][1] is not None:
+            p[idx] = kept[u][1][0]
+    return p, kept, rot, changed
