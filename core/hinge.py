@@ -248,7 +248,8 @@ def region_table(models) -> tuple:
 
 class PoseTurns:
     """A pose's hinge units (:class:`HingeModel` that carry or lead joints, :class:`HingeSet`)
-    packed for ``kernels.pose_turns``, with their kept turns and the rotations they give
+    packed for ``kernels.pose_turns`` (the tables of ``core.kernels.hinge``), with their kept
+    turns and the rotations they give
     (``rot``, (J, 4): the identity but for the turned units' joints).
 
     Parameters
@@ -265,9 +266,7 @@ class PoseTurns:
             raise ValueError("hinge units: a joint is moved by two units")
         self.units = np.zeros((len(units), kh.PU_COLUMNS), dtype=np.int64)
         self.moved = np.array(moved, dtype=np.int64)
-        self.rows = np.zeros((len(moved), kh.PR_COLUMNS))
-        self.state = np.zeros((len(moved), kh.PS_COLUMNS))
-        self.flags = np.zeros((len(units), 2), dtype=np.int64)
+        self.rows = np.zeros((len(moved), kh.PR_ALL))      # the rows' data, then their state
         self.rot = np.zeros((int(joints), 4))
         self.rot[:, 3] = 1.0
         s = 0
@@ -292,4 +291,4 @@ class PoseTurns:
 
     def args(self) -> tuple:
         """The arguments of ``kernels.pose_turns`` after the positions."""
-        return self.units, self.moved, self.rows, self.state, self.flags, self.rot
+        return self.units, self.moved, self.rows, self.rot

@@ -493,14 +493,16 @@ class PosingSession:
         p = self._region_joints(m, state)
         return p if p is m.rest else self.hinged(m, p)
 
-    def hinged(self, m: RegionModel, p):
+    def hinged(self, m: RegionModel, p, fresh: bool = False):
         """A region's joint positions with its hinge joints put on their arcs (the same
         array when the region has no hinge; ``kernels.hinged_rows``). A turn held back by the
-        measured limits is noted in :attr:`limited`."""
+        measured limits is noted in :attr:`limited`. ``fresh``: ``p`` is a new (t, 3) float64
+        array of the caller's own, placed in place (else a copy is)."""
         table = self._region_tables.get(m.name)
         if table is None:
             return p
-        p = np.array(p, dtype=np.float64)
+        if not fresh:
+            p = np.array(p, dtype=np.float64)
         held = kernels.hinged_rows(p, *table)
         if self._limits and held == held:    # (NaN: no turn held back)
             cur = self.limited.get(m.name, 1.0)
@@ -524,7 +526,7 @@ class PosingSession:
         return ep, self._placed(m, joints, factor)
 
     def _placed(self, m: RegionModel, joints, factor):
-        return self.hinged(m, self._note_limit(m, joints, factor))
+        return self.hinged(m, self._note_limit(m, joints, factor), fresh=True)
 
     def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
         """(t, 3) joints of a mesh curve's driving edit points (on R_m; an array or rows):
@@ -537,7 +539,7 @@ class PosingSession:
         samples (``rays`` (N, 6) and hits ``samples`` (N, 3); read from its end when
         ``reverse``), the hinges applied -- the per-sample path of mesh strokes."""
         ep, joints, factor = self._mesh_placement(m).joints_of_stroke(rays, samples, n, m.count, reverse)
-        return ep, self.hinged(m, self._note_limit(m, joints, factor))
+        return ep, self.hinged(m, self._note_limit(m, joints, factor), fresh=True)
 
     def _note_limit(self, m: RegionModel, joints, factor):
         """``joints``, the region's reach factor noted in :attr:`limited` (< 1: held back by

@@ -32,29 +32,29 @@ def _hinge_quaternion(axis, theta, q):
 
 @kernel
 def _hinge_matrix(axis, theta):
-    """(3, 3) the turn by θ about the unit ``axis``: the matrix of ``core.quaternion.to_matrix``
-    of :func:`_hinge_quaternion`."""
-    q = np.empty(4)
-    _hinge_quaternion(axis, theta, q)
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    x, y, z, w = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-    m = np.empty((3, 3))
-    m[0, 0], m[0, 1], m[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
-    m[1, 0], m[1, 1], m[1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
-    m[2, 0], m[2, 1], m[2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
-    return m
+    """The turn by θ about the unit ``axis``, its (3, 3) matrix row by row as a 9-tuple: the
+    matrix of ``core.quaternion.to_matrix`` of :func:`_hinge_quaternion` (in scalars: no
+    array made per turn)."""
+    h = 0.5 * theta
+    s = math.sin(h)
+    qx, qy, qz, qw = axis[0] * s, axis[1] * s, axis[2] * s, math.cos(h)
+    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    x, y, z, w = qx / n, qy / n, qz / n, qw / n
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
 
 
 @kernel
 def _turn_row(m, pivot, src, k, out, j):
-    """Row k of ``src`` turned by the matrix ``m`` about the hinge's ``pivot`` into row j of
-    ``out``."""
+    """Row k of ``src`` turned by the matrix ``m`` (:func:`_hinge_matrix`'s 9-tuple) about
+    the hinge's ``pivot`` into row j of ``out``."""
     dx = src[k, 0] - pivot[0]
     dy = src[k, 1] - pivot[1]
     dz = src[k, 2] - pivot[2]
-    out[j, 0] = m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz + pivot[0]
-    out[j, 1] = m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz + pivot[1]
-    out[j, 2] = m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz + pivot[2]
+    out[j, 0] = m[0] * dx + m[1] * dy + m[2] * dz + pivot[0]
+    out[j, 1] = m[3] * dx + m[4] * dy + m[5] * dz + pivot[1]
+    out[j, 2] = m[6] * dx + m[7] * dy + m[8] * dz + pivot[2]
 
 
 @kernel
@@ -169,123 +169,112 @@ def hinged_rows(p, rows, table):
 #: (UNIT_SET: hinges that each move only their own joint, a lid's; UNIT_CARRIER: one hinge
 #: with the joints it carries and those following it), the rows the carrier's turn moves
 #: (its joint and the carried ones; the rest follow), whether the carried joints' reach holds
-#: its turn back.
-PU_START, PU_END, PU_KIND, PU_TURNED, PU_LIMITED, PU_COLUMNS = 0, 1, 2, 3, 4, 5
+#: its turn back; and its state: whether its kept turn is made, whether it turns.
+PU_START, PU_END, PU_KIND, PU_TURNED, PU_LIMITED, PU_MADE, PU_TURNS, PU_COLUMNS = 0, 1, 2, 3, 4, 5, 6, 7
 UNIT_SET, UNIT_CARRIER = 0, 1
 #: Columns of a pose's row table (one row a moved joint): its hinge's pivot, axis, e1, e2 (a
 #: set: the joint's own hinge; a carrier: its hinge on every row), the carried joint's rest
 #: and reach (a carrier's carried rows), the hinge joint's rest and the followers' share (a
 #: carrier's first row).
 PR_PIVOT, PR_AXIS, PR_E1, PR_E2, PR_CREST, PR_CREACH, PR_REST, PR_FOLLOW, PR_COLUMNS = 0, 3, 6, 9, 12, 15, 16, 19, 20
-#: Columns of a pose's state (one row a moved joint): the position its unit's turn was made
-#: from, its turned position, its quaternion; and per unit (flags): made, turned.
-PS_KEY, PS_ROW, PS_QUAT, PS_COLUMNS = 0, 3, 6, 10
-PF_MADE, PF_TURNED = 0, 1
+#: Then the row's state: the position its unit's turn was made from, its turned position,
+#: its quaternion.
+PS_KEY, PS_ROW, PS_QUAT, PR_ALL = 20, 23, 26, 30
 
 
 @kernel
-def _same_rows(p, moved, s, e, state):
-    """Rows ``moved[s:e]`` of ``p`` are bit for bit the keys of ``state`` (``cached_turn``)."""
+def _same_rows(p, moved, s, e, table):
+    """Rows ``moved[s:e]`` of ``p`` are bit for bit the keys of ``table`` (``cached_turn``)."""
     for i in range(s, e):
         j = moved[i]
         for c in range(3):
             a = p[j, c]
-            b = state[i, PS_KEY + c]
+            b = table[i, PS_KEY + c]
             if a != b or math.copysign(1.0, a) != math.copysign(1.0, b):
                 return False
     return True
 
 
 @kernel
-def _turn_set(state, rows, s, e):
+def _turn_set(table, s, e):
     """A set's turn of its keys (``core.hinge.HingeSet.turn``): each joint's angle, its
     quaternion (the identity under 1e-12); True when one is turned."""
     any_turn = False
-    q = np.empty(4)
+    keys = table[:, PS_KEY:PS_KEY + 3]
     for i in range(s, e):
-        theta = _hinge_angle(state[:, PS_KEY:PS_KEY + 3], i, rows[i, PR_PIVOT:PR_PIVOT + 3],
-                             rows[i, PR_E1:PR_E1 + 3], rows[i, PR_E2:PR_E2 + 3])
+        theta = _hinge_angle(keys, i, table[i, PR_PIVOT:PR_PIVOT + 3], table[i, PR_E1:PR_E1 + 3],
+                             table[i, PR_E2:PR_E2 + 3])
         if abs(theta) <= 1e-12:
-            state[i, PS_QUAT], state[i, PS_QUAT + 1], state[i, PS_QUAT + 2], state[i, PS_QUAT + 3] = 0.0, 0.0, 0.0, 1.0
+            table[i, PS_QUAT], table[i, PS_QUAT + 1], table[i, PS_QUAT + 2], table[i, PS_QUAT + 3] = 0.0, 0.0, 0.0, 1.0
         else:
             any_turn = True
-            _hinge_quaternion(rows[i, PR_AXIS:PR_AXIS + 3], theta, q)
-            for c in range(4):
-                state[i, PS_QUAT + c] = q[c]
+            _hinge_quaternion(table[i, PR_AXIS:PR_AXIS + 3], theta, table[i, PS_QUAT:PS_QUAT + 4])
         for c in range(3):
-            state[i, PS_ROW + c] = state[i, PS_KEY + c]
+            table[i, PS_ROW + c] = table[i, PS_KEY + c]
     return any_turn
 
 
 @kernel
-def _turn_carrier(state, rows, s, e, n, limited):
+def _turn_carrier(table, s, e, n, limited):
     """A carrier's turn of its keys (``core.hinge.HingeModel.turn``): :func:`hinge_turn` of
     its first ``n`` rows, the followers turned by their share of θ; True when it turns."""
-    pivot = rows[s, PR_PIVOT:PR_PIVOT + 3]
-    axis = rows[s, PR_AXIS:PR_AXIS + 3]
-    k = e - s
-    moved = np.empty((n, 3))
-    for i in range(n):
-        for c in range(3):
-            moved[i, c] = state[s + i, PS_KEY + c]
-    out, q = np.empty((n, 3)), np.empty(4)
-    theta = hinge_turn(moved, pivot, axis, rows[s, PR_E1:PR_E1 + 3], rows[s, PR_E2:PR_E2 + 3],
-                       rows[s:s + 1, PR_REST:PR_REST + 3], rows[s + 1:s + n, PR_CREST:PR_CREST + 3],
-                       rows[s + 1:s + n, PR_CREACH], limited, out, q)
+    pivot = table[s, PR_PIVOT:PR_PIVOT + 3]
+    axis = table[s, PR_AXIS:PR_AXIS + 3]
+    q = table[s, PS_QUAT:PS_QUAT + 4]
+    theta = hinge_turn(table[s:s + n, PS_KEY:PS_KEY + 3], pivot, axis, table[s, PR_E1:PR_E1 + 3],
+                       table[s, PR_E2:PR_E2 + 3], table[s:s + 1, PR_REST:PR_REST + 3],
+                       table[s + 1:s + n, PR_CREST:PR_CREST + 3], table[s + 1:s + n, PR_CREACH], limited,
+                       table[s:s + n, PS_ROW:PS_ROW + 3], q)
     if theta == 0.0:
         return False
-    for i in range(n):
-        for c in range(3):
-            state[s + i, PS_ROW + c] = out[i, c]
+    for i in range(s + 1, s + n):
         for c in range(4):
-            state[s + i, PS_QUAT + c] = q[c]
-    if k > n:
-        share = rows[s, PR_FOLLOW] * theta
+            table[i, PS_QUAT + c] = q[c]
+    if e > s + n:
+        share = table[s, PR_FOLLOW] * theta
         m = _hinge_matrix(axis, share)
-        _hinge_quaternion(axis, share, q)
-        turned = np.empty((1, 3))
-        for i in range(n, k):
-            _turn_row(m, pivot, state[:, PS_KEY:PS_KEY + 3], s + i, turned, 0)
-            for c in range(3):
-                state[s + i, PS_ROW + c] = turned[0, c]
+        _hinge_quaternion(axis, share, table[s + n, PS_QUAT:PS_QUAT + 4])
+        for i in range(s + n, e):
+            _turn_row(m, pivot, table[:, PS_KEY:PS_KEY + 3], i, table[:, PS_ROW:PS_ROW + 3], i)
             for c in range(4):
-                state[s + i, PS_QUAT + c] = q[c]
+                table[i, PS_QUAT + c] = table[s + n, PS_QUAT + c]
     return True
 
 
 @kernel
-def pose_turns(p, units, moved, rows, state, flags, rot):
+def pose_turns(p, units, moved, table, rot):
     """Every hinge unit's turn applied to a pose's positions ``p`` (J, 3), in unit order (a
     unit sees the rows the units before it turned): a unit whose rows ``moved[start:end]`` are
-    bit for bit the ones its kept turn was made from (``state``'s keys) keeps it; the others
-    are turned again (their keys, turned rows and quaternions into ``state``, whether made and
-    turned into ``flags``) and their joints' rotations written into ``rot`` (J, 4): the
-    quaternions, or the identity when the unit does not turn. A turned unit's rows are written
-    over ``p``. Returns -1 when no unit was turned again, else how many units turn now."""
+    bit for bit the ones its kept turn was made from (``table``'s keys) keeps it; the others
+    are turned again (their keys, turned rows and quaternions into ``table``, whether made and
+    whether it turns into ``units``) and their joints' rotations written into ``rot`` (J, 4):
+    the quaternions, or the identity when the unit does not turn. A turned unit's rows are
+    written over ``p``. Returns -1 when no unit was turned again, else how many units turn
+    now."""
     changed = False
     for u in range(units.shape[0]):
         s, e = units[u, PU_START], units[u, PU_END]
-        if not (flags[u, PF_MADE] and _same_rows(p, moved, s, e, state)):
+        if not (units[u, PU_MADE] and _same_rows(p, moved, s, e, table)):
             changed = True
             for i in range(s, e):
                 for c in range(3):
-                    state[i, PS_KEY + c] = p[moved[i], c]
+                    table[i, PS_KEY + c] = p[moved[i], c]
             if units[u, PU_KIND] == UNIT_SET:
-                turned = _turn_set(state, rows, s, e)
+                turned = _turn_set(table, s, e)
             else:
-                turned = _turn_carrier(state, rows, s, e, units[u, PU_TURNED], units[u, PU_LIMITED] != 0)
-            flags[u, PF_MADE] = 1
-            flags[u, PF_TURNED] = 1 if turned else 0
+                turned = _turn_carrier(table, s, e, units[u, PU_TURNED], units[u, PU_LIMITED] != 0)
+            units[u, PU_MADE] = 1
+            units[u, PU_TURNS] = 1 if turned else 0
             for i in range(s, e):
                 for c in range(4):
-                    rot[moved[i], c] = state[i, PS_QUAT + c] if turned else (1.0 if c == 3 else 0.0)
-        if flags[u, PF_TURNED]:
+                    rot[moved[i], c] = table[i, PS_QUAT + c] if turned else (1.0 if c == 3 else 0.0)
+        if units[u, PU_TURNS]:
             for i in range(s, e):
                 for c in range(3):
-                    p[moved[i], c] = state[i, PS_ROW + c]
+                    p[moved[i], c] = table[i, PS_ROW + c]
     if not changed:
         return -1
     count = 0
     for u in range(units.shape[0]):
-        count += flags[u, PF_TURNED]
+        count += units[u, PU_TURNS]
     return count

@@ -8,7 +8,7 @@ import numpy as np
 from .canvas import canvas_joints, canvas_origins, canvas_stroke_origins, pack_canvas, stroke_points_2d
 from .edit_points import (arc_length_index, cumulative_length, eq1_points_2d, nearest_point, pack_curve,
                           partial_indices, partial_points)
-from .hinge import (PR_COLUMNS, PS_COLUMNS, PU_COLUMNS, RH_COLUMNS, UNIT_CARRIER, hinge_place, hinge_rotate, hinge_turn,
+from .hinge import (PR_ALL, PU_COLUMNS, RH_COLUMNS, UNIT_CARRIER, hinge_place, hinge_rotate, hinge_turn,
                     hinged_rows, pose_turns)
 from .mesh import eq1_rays, lerp_rays, mesh_edit_joints, offset_rays, refine_hits
 from .pose import cached_turn, changed_rows
@@ -59,9 +59,9 @@ def warm() -> None:
                np.empty((2, 3)), np.empty(4))
     hinge_rotate(np.ones((1, 3)), np.zeros(3), x3, 0.1, np.empty((1, 3)))
     hinged_rows(np.ones((1, 3)), drive, np.zeros((1, RH_COLUMNS)))
-    units = np.array([[0, 1, 0, 0, 0], [1, 3, UNIT_CARRIER, 1, 1]], dtype=np.int64)[:, :PU_COLUMNS]
-    pose_turns(np.ones((3, 3)), units, np.arange(3, dtype=np.int64), np.ones((3, PR_COLUMNS)),
-               np.zeros((3, PS_COLUMNS)), np.zeros((2, 2), dtype=np.int64), np.empty((3, 4)))
+    units = np.zeros((2, PU_COLUMNS), dtype=np.int64)
+    units[0, :2], units[1, :4] = (0, 1), (1, 3, UNIT_CARRIER, 1)
+    pose_turns(np.ones((3, 3)), units, np.arange(3, dtype=np.int64), np.ones((3, PR_ALL)), np.empty((3, 4)))
     frozen = np.zeros((1, 3))
     frozen.setflags(write=False)                 # (a pose's positions: read-only)
     for a in (one, frozen):
