@@ -190,13 +190,18 @@ class CanvasPlacement:
         return self._general(ep[drive])
 
     def joints_of_sample(self, curve: tuple, near_start: bool, p_start: float, tol: float, samples, n: int,
-                         cum, expected, eq1: bool, drive, count: int):
+                         cum, expected, eq1: bool, drive, count: int, hinges=None):
         """(edit points (count, 2), joints, factor) of a canvas stroke's first ``n`` samples
         (``samples`` (N, 2), their cumulative lengths ``cum``), or None when neither rule
         applies (the caller takes the arc-length rule): a partial redraw of the old curve
         (``curve``: ``core.kernels.pack_curve``'s arrays) when the stroke starts near it, else
         with ``eq1`` eq. 1 (``core.kernels.stroke_points_2d``), and :meth:`joints` of them --
-        a canvas sample in one compiled call and one ray cast."""
+        a canvas sample in one compiled call and one ray cast.
+
+        ``hinges``: (rows, table) of the region's hinges (``core.hinge.region_table``); the
+        compiled path then puts them on their arcs too (``kernels.canvas_joints_hinged``) and a
+        fourth item is the turns' held factor (``kernels.hinged_rows``: NaN, none held back),
+        or None where the joints came another way (the caller places the hinges)."""
         ep = np.empty((count, 2))
         if self._cols is not None:
             inplane, origins = self._scratch_for(len(drive))
@@ -205,12 +210,20 @@ class CanvasPlacement:
                 inplane, origins)
             if not how:
                 return None
-            out = self._depths(inplane, origins, exact, factor)
-            if out is not None:
-                return (ep, *out)
+            if hinges is not None:
+                out = np.empty((len(inplane), 3))
+                ok, more, held = kernels.canvas_joints_hinged(self._along.faces(origins), self._coeff_a,
+                                                              self._coeff_b, inplane, self._pf, self._pi, exact,
+                                                              out, *hinges)
+                if ok:
+                    return ep, out, factor * more, held
+            else:
+                out = self._depths(inplane, origins, exact, factor)
+                if out is not None:
+                    return (ep, *out)
         elif not kernels.stroke_points_2d(*curve, near_start, p_start, tol, samples, n, cum, expected, eq1, ep):
             return None
-        return (ep, *self._general(ep[drive]))
+        return (ep, *self._general(ep[drive])) + (() if hinges is None else (None,))
 
     def _scratch_for(self, t: int):
         scratch = self._scratch.get(t)

@@ -503,11 +503,15 @@ class PosingSession:
             return p
         if not fresh:
             p = np.array(p, dtype=np.float64)
-        held = kernels.hinged_rows(p, *table)
-        if self._limits and held == held:    # (NaN: no turn held back)
+        self._note_held(m, kernels.hinged_rows(p, *table))
+        return p
+
+    def _note_held(self, m: RegionModel, held: float) -> None:
+        """A region's hinge turns held back by the measured limits (``held``: the smallest
+        factor, ``kernels.hinged_rows``; NaN: none) noted in :attr:`limited`."""
+        if self._limits and held == held:
             cur = self.limited.get(m.name, 1.0)
             self.limited[m.name] = cur if cur < held else held
-        return p
 
     def place_canvas_sample(self, m: RegionModel, canvas: str, curve: tuple, near_start: bool, p_start: float,
                             tol: float, samples, n: int, cum, expected, eq1: bool):
@@ -518,15 +522,20 @@ class PosingSession:
         ``tol``), else with ``eq1`` eq. 1 read against ``expected`` (``core.kernels.stroke_points_2d``);
         then M, the reach limits (their factor recorded in :attr:`limited`), the depth ray and
         the hinges -- the per-sample path of canvas strokes. None: neither rule applied."""
+        hinges = self._region_tables.get(m.name)
         got = self._canvas_map(m, canvas)[3].joints_of_sample(curve, near_start, p_start, tol, samples, n, cum,
-                                                             expected, eq1, m.drive, m.count)
+                                                             expected, eq1, m.drive, m.count, hinges)
         if got is None:
             return None
-        ep, joints, factor = got
-        return ep, self._placed(m, joints, factor)
-
-    def _placed(self, m: RegionModel, joints, factor):
-        return self.hinged(m, self._note_limit(m, joints, factor), fresh=True)
+        if hinges is None:
+            ep, joints, factor = got
+            return ep, self._note_limit(m, joints, factor)
+        ep, joints, factor, held = got
+        self._note_limit(m, joints, factor)
+        if held is None:                     # (not the compiled path: the hinges not placed yet)
+            return ep, self.hinged(m, joints, fresh=True)
+        self._note_held(m, held)
+        return ep, joints
 
     def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
         """(t, 3) joints of a mesh curve's driving edit points (on R_m; an array or rows):

@@ -28,7 +28,7 @@ names of the modules are this package's too (``core.kernels.reach_limit``).
 """
 from .canvas import (CANVAS_A, CANVAS_AF, CANVAS_COL_B, CANVAS_COL_R, CANVAS_DEPTH_REACH, CANVAS_FRONT,  # noqa: F401
                      CANVAS_INTS, CANVAS_J, CANVAS_LIMITED, CANVAS_NEAR, CANVAS_R, CANVAS_REACH, CANVAS_T,
-                     CANVAS_VARIABLE, CANVAS_VIEW, Canvas, canvas_depths, canvas_joints, canvas_origins,
+                     CANVAS_VARIABLE, CANVAS_VIEW, Canvas, canvas_depths, canvas_joints, canvas_joints_hinged, canvas_origins,
                      canvas_stroke_origins, depth_within_reach, pack_canvas, stroke_points_2d, unpack_canvas)
 from .edit_points import (CURVE_D, CURVE_K, CURVE_M, CURVE_SCRATCH, NO_CURVE, OldCurve, arc_length_index,  # noqa: F401
                           cumulative_length, eq1_index, eq1_points_2d, nearest_point, pack_curve, partial_indices,

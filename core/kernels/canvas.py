@@ -10,6 +10,7 @@ from collections import namedtuple
 import numpy as np
 
 from .edit_points import eq1_points_2d, partial_points, unpack_curve
+from .hinge import hinged_rows
 from .jit import kernel
 from .reach import reach_limit
 
@@ -273,3 +274,15 @@ def canvas_joints(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out):
             out[k, 1] = held[k, 1]
             out[k, 2] = held[k, 2]
     return True, more
+
+
+@kernel
+def canvas_joints_hinged(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out, rows, table):
+    """:func:`canvas_joints` then, when it placed the joints, the region's hinges put on their
+    arcs in ``out`` (``core.kernels.hinge.hinged_rows`` of ``rows``, ``table``): a hinge
+    region's canvas sample in one call. Returns (ok, factor, held): ``hinged_rows``' held
+    factor (NaN: none held back, or not ok)."""
+    ok, more = canvas_joints(prim, coeff_a, coeff_b, inplane, pf, pi, exact, out)
+    if not ok:
+        return False, 1.0, math.nan
+    return True, more, hinged_rows(out, rows, table)

@@ -5,7 +5,8 @@ import math
 
 import numpy as np
 
-from .canvas import canvas_joints, canvas_origins, canvas_stroke_origins, pack_canvas, stroke_points_2d
+from .canvas import (canvas_joints, canvas_joints_hinged, canvas_origins, canvas_stroke_origins, pack_canvas,
+                     stroke_points_2d)
 from .edit_points import (arc_length_index, cumulative_length, eq1_points_2d, nearest_point, pack_curve,
                           partial_indices, partial_points)
 from .hinge import (PR_ALL, PU_COLUMNS, RH_COLUMNS, UNIT_CARRIER, hinge_place, hinge_rotate, hinge_turn,
@@ -38,6 +39,8 @@ def warm() -> None:
         canvas_origins(ep, drive, pf, pi, inplane, o32)
         canvas_joints(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
                       np.empty((1, 3)))
+        canvas_joints_hinged(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
+                             np.empty((1, 3)), drive, np.zeros((1, RH_COLUMNS)))
     cf, ci = pack_curve(np.zeros((3, 2)), np.linspace(0.0, 1.0, 3), np.linspace(0.0, 1.0, 3), np.zeros((3, 2)))
     canvas_stroke_origins(cf, ci, True, 0.0, 1.0, samples, 2, np.zeros(2), np.zeros(2), True, ep, drive, pf, pi,
                           inplane, o32)
