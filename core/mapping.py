@@ -318,11 +318,16 @@ class MeshPlacement:
             return pos, 1.0
         return self.caster.cast_back(held, self.normals, self.offset), factor
 
-    def joints_of_stroke(self, rays, samples, n: int, count: int, reverse: bool) -> tuple:
+    def joints_of_stroke(self, rays, samples, n: int, count: int, reverse: bool, hinges=None) -> tuple:
         """(edit points (count, 3), joints (t, 3), factor): eq. 1's edit points of a mesh
         stroke's first ``n`` samples (their rays interpolated and cast: ``kernels.eq1_rays``)
         and their joints -- a mesh sample in two or three compiled calls and two or three
-        embree calls."""
+        embree calls.
+
+        ``hinges``: (rows, table) of the region's hinges (``core.hinge.region_table``); where
+        the limits left the joints as hit, they are put on their arcs in the same call
+        (``kernels.mesh_edit_joints_hinged``) and a fourth item is the turns' held factor
+        (``kernels.hinged_rows``: NaN, none held back), else None (the caller places them)."""
         caster = self.caster
         o64, d64, o32, d32, fallback = caster.ray_buffers(count)
         kernels.eq1_rays(rays, samples, n, count, reverse, o64, d64, o32, d32, fallback)
@@ -330,6 +335,13 @@ class MeshPlacement:
         t = len(self.drive)
         bo64, bd64, bo32, bd32, _ = caster.ray_buffers(t, 1)
         ep, pos, held = np.empty((count, 3)), np.empty((t, 3)), np.empty((t, 3))
+        if hinges is not None:
+            factor, turned = kernels.mesh_edit_joints_hinged(
+                prim, o64, d64, caster.face_normals, caster.planes, fallback, ep, self.drive, *self._lim,
+                self.normals, self.offset, pos, held, bo64, bd64, bo32, bd32, *hinges)
+            if factor == 1.0:
+                return ep, pos, 1.0, turned
+            return ep, caster.cast_buffers(bo64, bd64, bo32, bd32, held), factor, None
         factor = kernels.mesh_edit_joints(prim, o64, d64, caster.face_normals, caster.planes, fallback, ep,
                                           self.drive, *self._lim, self.normals, self.offset, pos, held,
                                           bo64, bd64, bo32, bd32)

@@ -547,8 +547,17 @@ class PosingSession:
         """(edit points (count, 3), joints (t, 3)) of eq. 1 on a mesh stroke's first ``n``
         samples (``rays`` (N, 6) and hits ``samples`` (N, 3); read from its end when
         ``reverse``), the hinges applied -- the per-sample path of mesh strokes."""
-        ep, joints, factor = self._mesh_placement(m).joints_of_stroke(rays, samples, n, m.count, reverse)
-        return ep, self.hinged(m, self._note_limit(m, joints, factor), fresh=True)
+        hinges = self._region_tables.get(m.name)
+        got = self._mesh_placement(m).joints_of_stroke(rays, samples, n, m.count, reverse, hinges)
+        if hinges is None:
+            ep, joints, factor = got
+            return ep, self._note_limit(m, joints, factor)
+        ep, joints, factor, held = got
+        self._note_limit(m, joints, factor)
+        if held is None:                     # (cast back onto R_m: the hinges not placed yet)
+            return ep, self.hinged(m, joints, fresh=True)
+        self._note_held(m, held)
+        return ep, joints
 
     def _note_limit(self, m: RegionModel, joints, factor):
         """``joints``, the region's reach factor noted in :attr:`limited` (< 1: held back by

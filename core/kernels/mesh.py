@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from .edit_points import eq1_index
+from .hinge import hinged_rows
 from .jit import kernel
 from .reach import reach_limit
 
@@ -114,3 +115,19 @@ def mesh_edit_joints(prim, o64, d64, face_normals, plane, fallback, ep, drive, l
     if factor != 1.0:
         offset_rays(held, normals, offset, bo64, bd64, bo32, bd32)
     return factor
+
+
+@kernel
+def mesh_edit_joints_hinged(prim, o64, d64, face_normals, plane, fallback, ep, drive, limited, rest,
+                            joint_reach, allowed, reach, normals, offset, pos, held, bo64, bd64, bo32, bd32,
+                            rows, table):
+    """:func:`mesh_edit_joints` then, when the joints are ``pos`` (the factor 1.0), the
+    region's hinges put on their arcs in ``pos`` (``core.kernels.hinge.hinged_rows`` of
+    ``rows``, ``table``): a hinge region's mesh sample in one call. Returns (factor, held):
+    ``hinged_rows``' held factor (NaN: none held back, or the factor not 1.0 -- the caller
+    places the hinges on the joints cast back)."""
+    factor = mesh_edit_joints(prim, o64, d64, face_normals, plane, fallback, ep, drive, limited, rest,
+                              joint_reach, allowed, reach, normals, offset, pos, held, bo64, bd64, bo32, bd32)
+    if factor != 1.0:
+        return factor, math.nan
+    return factor, hinged_rows(pos, rows, table)

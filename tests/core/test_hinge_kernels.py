@@ -223,3 +223,58 @@ def test_pose_turns_is_the_reference_bit_for_bit():
                 seen[kind] += 1
                 seen["follows"] += int(kind == "carrier" and len(u.follows) > 0)
     assert min(seen.values()) > 10, seen
+
+
+def test_a_hinge_regions_sample_in_one_call_is_the_two_calls(default_character):
+    """The per-sample paths of a hinge region's canvas and mesh strokes place the hinges in
+    the placement's kernel call (``kernels.canvas_joints_hinged``,
+    ``kernels.mesh_edit_joints_hinged``): the same joints and held factor, bit for bit, as the
+    placement without them followed by ``kernels.hinged_rows`` -- strokes across each hinge
+    region's canvases to their edges, and across each hinge region on the mesh."""
+    from core.posing import PosingSession
+    session = PosingSession(default_character)
+    rng = np.random.default_rng(57)
+    seen = {"canvas": 0, "mesh": 0, "held": 0}
+    for name, hinges in session._region_tables.items():
+        m = session.regions[name]
+        for canvas in default_character.setup.canvases:
+            placement = session._canvas_map(m, canvas.name)[3]
+            if placement._cols is None:
+                continue
+            for sweep in range(4):
+                n = 20
+                s = np.linspace(0.0, 1.0, n)[:, None]
+                a, b = rng.uniform(0.0, 1.0, 2), rng.uniform(0.0, 1.0, 2)
+                samples = np.clip(a + (b - a) * s + np.array([0.0, 0.4]) * np.sin(np.pi * s) * (-1) ** sweep, 0, 1)
+                cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
+                for k in range(2, n + 1):
+                    args = (kernels.NO_CURVE, False, 0.0, 0.0, samples, k, cum, np.zeros(0), True, m.drive, m.count)
+                    ep, joints, factor, held = placement.joints_of_sample(*args, hinges)
+                    want_ep, want, want_factor = placement.joints_of_sample(*args)
+                    if held is None:
+                        continue                                   # (the numpy path: placed after)
+                    want_held = kernels.hinged_rows(want, *hinges)
+                    assert (ep.tobytes(), joints.tobytes(), factor) == (want_ep.tobytes(), want.tobytes(), want_factor)
+                    assert held == want_held or (math.isnan(held) and math.isnan(want_held))
+                    seen["canvas"] += 1
+                    seen["held"] += not math.isnan(held)
+        placement = session._mesh_placement(m)
+        rest = m.rest
+        for sweep in range(4):
+            n = 16
+            a = rest[0] + rng.normal(0, 0.01, 3)
+            b = rest[-1] + rng.normal(0, 0.01, 3) + [0.0, 0.02 * (sweep - 1.5), 0.0]
+            pts = a + (b - a) * np.linspace(0, 1, n)[:, None]
+            origins, dirs = pts + [0.0, 0.0, 1.0], np.tile([0.0, 0.0, -1.0], (n, 1))
+            hits, _ = session.caster.cast(origins, dirs)
+            rays = np.hstack([origins, dirs])                       # (origin, direction) a row
+            for k in range(2, n + 1):
+                got = placement.joints_of_stroke(rays, hits, k, m.count, False, hinges)
+                ep, joints, factor = placement.joints_of_stroke(rays, hits, k, m.count, False)
+                if got[3] is None:
+                    continue
+                want_held = kernels.hinged_rows(joints, *hinges)
+                assert (got[0].tobytes(), got[1].tobytes(), got[2]) == (ep.tobytes(), joints.tobytes(), factor)
+                assert got[3] == want_held or (math.isnan(got[3]) and math.isnan(want_held))
+                seen["mesh"] += 1
+    assert seen["canvas"] > 100 and seen["mesh"] > 20 and seen["held"] > 0, seen
