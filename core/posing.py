@@ -284,6 +284,7 @@ class PosingSession:
         #: the units packed for the compiled turns (``kernels.pose_turns``), their kept turns
         self._pose_turns = PoseTurns(self._units, len(rest), bool(self._limits))
         self._turn_args = self._pose_turns.args()
+        self._rot_work = self._pose_turns.rot
         self._rot = None                  # the rotations of the kept turns (read-only), or None
         #: per region with hinges: (its hinges' rows in the region, their packed table)
         self._region_tables = {name: region_table(hs) for name, hs in self._region_hinges.items()}
@@ -329,12 +330,12 @@ class PosingSession:
         again only when a turn changed (read-only, shared by the poses until then)."""
         p = self._positions.copy()
         turning = kernels.pose_turns(p, *self._turn_args)
-        if turning >= 0:
-            rot = None
-            if turning:
-                rot = self._pose_turns.rot.copy()
-                rot.setflags(write=False)
+        if turning > 0:
+            rot = self._rot_work.copy()
+            rot.setflags(write=False)
             self._rot = rot
+        elif turning == 0:
+            self._rot = None
         return p, self._rot
 
     def _pose(self, t, changed) -> Pose:
@@ -534,7 +535,8 @@ class PosingSession:
         self._note_limit(m, joints, factor)
         if held is None:                     # (not the compiled path: the hinges not placed yet)
             return ep, self.hinged(m, joints, fresh=True)
-        self._note_held(m, held)
+        if held == held:                     # (NaN: no turn held back)
+            self._note_held(m, held)
         return ep, joints
 
     def mesh_joints(self, m: RegionModel, points) -> np.ndarray:
@@ -556,7 +558,8 @@ class PosingSession:
         self._note_limit(m, joints, factor)
         if held is None:                     # (cast back onto R_m: the hinges not placed yet)
             return ep, self.hinged(m, joints, fresh=True)
-        self._note_held(m, held)
+        if held == held:                     # (NaN: no turn held back)
+            self._note_held(m, held)
         return ep, joints
 
     def _note_limit(self, m: RegionModel, joints, factor):
