@@ -339,8 +339,16 @@ class PosingSession:
         return p, self._rot
 
     def _pose(self, t, changed) -> Pose:
-        p, rot = self._posed()
-        p.setflags(write=False)          # (rot: read-only already, see _turn)
+        p = self._positions.copy()       # (:meth:`_posed`, inline: one call fewer a sample)
+        turning = kernels.pose_turns(p, *self._turn_args)
+        if turning > 0:
+            rot = self._rot_work.copy()
+            rot.setflags(write=False)
+            self._rot = rot
+        elif turning == 0:
+            self._rot = None
+        rot = self._rot
+        p.setflags(write=False)          # (rot: read-only already)
         pose = object.__new__(Pose)      # Pose(...) without the frozen dataclass's per-field
         pose.__dict__.update(character=self.character.name, t=float(t), positions=p,  # __init__:
                              changed=tuple(changed), rotations=rot)                   # one per sample
