@@ -72,7 +72,6 @@ class HingeModel:
                              else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))
         self.carried_reach = (np.full(k, np.inf) if carried_reach is None
                               else np.asarray(carried_reach, dtype=np.float64).reshape(k))
-        self._axis_t = tuple(float(x) for x in self.axis)
         self._e1 = tuple(float(x) for x in self.e1)
         self._e2 = tuple(float(x) for x in self.e2)
         self._c = tuple(float(x) for x in self.pivot)
@@ -121,51 +120,21 @@ class HingeModel:
         s = math.sin(h)
         return np.array([self.axis[0] * s, self.axis[1] * s, self.axis[2] * s, math.cos(h)])
 
-    def turn(self, moved, limited: bool = True):
-        """The turn of the joints a hinge moves, from their positions ``moved`` (k, 3): the
-        joint's, then the carried joints', then the following joints'. Returns (θ, their turned
-        positions (k, 3), the quaternion (4,) -- (k, 4), one a row, when joints follow by a share
-        of θ), or None when θ is 0. ``limited``: the carried joints' reach holds θ
-        back -- it moves no carried joint further than the reach its own region has left (its
-        reach minus how far its own stroke took it from rest), but always at least a fifth of
-        its reach (a lip drawn down does not lock the jaw); to first order in θ a joint at p
-        moves by θ·|axis × (p − pivot)| (``core.kernels.hinge_turn``)."""
-        if self._alone:
-            # a hinge that moves only its joint (a lid's): the joint is on its arc already
-            # (``place_row``), so the turn is its angle -- what ``kernels.hinge_turn`` computes
-            # for it, in the same operations
-            theta = self.angle_of(moved[0])
-            if abs(theta) <= 1e-12:
-                return None
-            return theta, moved, self.quaternion(theta)
-        k = self._k
-        moved = np.ascontiguousarray(moved, dtype=np.float64)
-        out, q = np.empty_like(moved), np.empty(4)
-        if not len(self.follows):
-            theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                                       self._carried_rest, self._carried_reach, limited and self._limited, out, q)
-            return None if theta == 0.0 else (theta, out, q)
-        # the following joints turn by ``follow`` of the angle, each with its own quaternion
-        n = self._k_turned
-        theta = kernels.hinge_turn(moved[:n], k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                                   self._carried_rest, self._carried_reach, limited and self._limited, out[:n], q)
-        if theta == 0.0:
-            return None
-        share = self.follow * theta
-        kernels.hinge_rotate(moved[n:], k["pivot"], k["axis"], share, out[n:])
-        quats = np.empty((len(moved), 4))
-        quats[:n] = q
-        h = 0.5 * share
-        s = math.sin(h)
-        quats[n:] = (self._axis_t[0] * s, self._axis_t[1] * s, self._axis_t[2] * s, math.cos(h))
-        return theta, out, quats
+    # A pose's turn of the joints a hinge moves -- the joint's, then the carried joints',
+    # then the following joints' -- is ``core.kernels.pose_turns`` (its rule in numpy:
+    # ``core.reference.hinge.carrier_turn`` / ``set_turn``): θ the joint's angle (none under
+    # 1e-12); the carried joints' reach holds θ back -- no carried joint moves further than the
+    # reach its own region has left (its reach minus how far its own stroke took it from rest),
+    # but always at least a fifth of its reach (a lip drawn down does not lock the jaw); to
+    # first order in θ a joint at p moves by θ·|axis × (p − pivot)| -- and the following joints
+    # turn by ``follow`` of θ, each with that share's quaternion.
 
 
 class HingeSet:
-    """Hinges that each move only their own joint (a lid's three), turned as one unit: the
-    same turns as :meth:`HingeModel.turn` of each (its angle, its quaternion; the identity for
-    a joint not turned), in one call -- a pose checks and makes one turn per unit, not per
-    joint.
+    """Hinges that each move only their own joint (a lid's three), turned as one unit: each
+    joint's angle and quaternion (the identity for a joint not turned;
+    ``core.reference.hinge.set_turn``), in one check and one turn per unit, not per joint
+    (:class:`PoseTurns`).
 
     Parameters
     ----------
@@ -175,26 +144,6 @@ class HingeSet:
     def __init__(self, models):
         self.models = list(models)
         self.moved = np.array([m.joint for m in self.models], dtype=np.int64)
-
-    def turn(self, moved, limited: bool = True):
-        """(θ of the first joint, the rows ``moved`` (k, 3) -- on their arcs already --, their
-        quaternions (k, 4)), or None when no joint is turned."""
-        rows = moved.tolist() if isinstance(moved, np.ndarray) else moved
-        quats, first, any_turn = [], 0.0, False
-        for m, row in zip(self.models, rows):
-            theta = m.angle_of(row)
-            if abs(theta) <= 1e-12:
-                quats.append((0.0, 0.0, 0.0, 1.0))
-                continue
-            if not any_turn:
-                first, any_turn = theta, True
-            h = 0.5 * theta
-            s = math.sin(h)
-            a = m._axis_t
-            quats.append((a[0] * s, a[1] * s, a[2] * s, math.cos(h)))
-        if not any_turn:
-            return None
-        return first, moved, np.array(quats)
 
 
 def hinge_models(character) -> list:

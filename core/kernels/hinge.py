@@ -71,11 +71,11 @@ def hinge_place(p, k, pivot, axis, e1, e2, rest, lo, hi, out):
 
 @kernel
 def hinge_turn(moved, pivot, axis, e1, e2, rest, carried_rest, carried_reach, limited, out, q):
-    """The turn of the joints a hinge moves (``HingeModel.turn``): ``moved`` (k, 3) the
+    """The turn of the joints a hinge moves (``core.reference.hinge.hinge_turn``): ``moved`` (k, 3) the
     joint's position, then the carried joints'. Writes their turned positions to ``out``
     (k, 3) and the quaternion to ``q`` (4,); returns θ, or 0.0 (nothing written) when
     |θ| <= 1e-12. ``limited``: the carried joints' reach holds θ back (the rule is in
-    ``HingeModel.turn``'s docstring)."""
+    ``core.reference.hinge.hinge_turn``'s docstring)."""
     theta = _hinge_angle(moved, 0, pivot, e1, e2)
     if abs(theta) <= 1e-12:
         return 0.0
@@ -197,7 +197,7 @@ def _same_rows(p, moved, s, e, table):
 
 @kernel
 def _turn_set(table, s, e):
-    """A set's turn of its keys (``core.hinge.HingeSet.turn``): each joint's angle, its
+    """A set's turn of its keys (``core.reference.hinge.set_turn``): each joint's angle, its
     quaternion (the identity under 1e-12); True when one is turned."""
     any_turn = False
     keys = table[:, PS_KEY:PS_KEY + 3]
@@ -216,7 +216,7 @@ def _turn_set(table, s, e):
 
 @kernel
 def _turn_carrier(table, s, e, n, limited):
-    """A carrier's turn of its keys (``core.hinge.HingeModel.turn``): :func:`hinge_turn` of
+    """A carrier's turn of its keys (``core.reference.hinge.carrier_turn``): :func:`hinge_turn` of
     its first ``n`` rows, the followers turned by their share of θ; True when it turns."""
     pivot = table[s, PR_PIVOT:PR_PIVOT + 3]
     axis = table[s, PR_AXIS:PR_AXIS + 3]

@@ -141,8 +141,9 @@ def pose_turns(p, units, kept, rot):
     (k, 3) giving None or (turned rows, quaternions): :func:`set_turn`, :func:`carrier_turn`).
     ``kept``: per unit None or (the positions its kept turn was made from, the turn). A unit
     whose joints' rows of ``p`` (as earlier units left it) are its kept positions bit for bit
-    (equal, with the same signs of zero; a NaN never matches) keeps its turn; the others are turned again and their joints' rotations set (the identity
-    when they do not turn). A turned unit's rows are written over ``p``."""
+    (equal, with the same signs of zero; a NaN never matches) keeps its turn; the others are
+    turned again and their joints' rotations set (the identity when they do not turn). A
+    turned unit's rows are written over ``p``."""
     p, rot, kept, changed = np.array(p, dtype=np.float64), np.array(rot), list(kept), False
     for u, (idx, turn) in enumerate(units):
         here = p[idx]
