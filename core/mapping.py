@@ -324,10 +324,11 @@ class MeshPlacement:
         and their joints -- a mesh sample in two or three compiled calls and two or three
         embree calls.
 
-        ``hinges``: (rows, table) of the region's hinges (``core.hinge.region_table``); where
-        the limits left the joints as hit, they are put on their arcs in the same call
-        (``kernels.mesh_edit_joints_hinged``) and a fourth item is the turns' held factor
-        (``kernels.hinged_rows``: NaN, none held back), else None (the caller places them)."""
+        ``hinges``: (rows, table) of the region's hinges (``core.hinge.region_table``): the
+        joints are put on their arcs in the same call as they are made
+        (``kernels.mesh_edit_joints_hinged``, or ``kernels.refine_hits_hinged`` for the joints
+        cast back) and a fourth item is the turns' held factor (``kernels.hinged_rows``: NaN,
+        none held back)."""
         caster = self.caster
         o64, d64, o32, d32, fallback = caster.ray_buffers(count)
         kernels.eq1_rays(rays, samples, n, count, reverse, o64, d64, o32, d32, fallback)
@@ -341,7 +342,8 @@ class MeshPlacement:
                 self.normals, self.offset, pos, held, bo64, bd64, bo32, bd32, *hinges)
             if factor == 1.0:
                 return ep, pos, 1.0, turned
-            return ep, caster.cast_buffers(bo64, bd64, bo32, bd32, held), factor, None
+            joints, turned = caster.cast_buffers_hinged(bo64, bd64, bo32, bd32, held, *hinges)
+            return ep, joints, factor, turned
         factor = kernels.mesh_edit_joints(prim, o64, d64, caster.face_normals, caster.planes, fallback, ep,
                                           self.drive, *self._lim, self.normals, self.offset, pos, held,
                                           bo64, bd64, bo32, bd32)

@@ -564,8 +564,6 @@ class PosingSession:
             return ep, self._note_limit(m, joints, factor)
         ep, joints, factor, held = got
         self._note_limit(m, joints, factor)
-        if held is None:                     # (cast back onto R_m: the hinges not placed yet)
-            return ep, self.hinged(m, joints, fresh=True)
         if held == held:                     # (NaN: no turn held back)
             self._note_held(m, held)
         return ep, joints

@@ -118,6 +118,15 @@ class RayCaster:
         kernels.refine_hits(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane, fallback, out)
         return out
 
+    def cast_buffers_hinged(self, o64, d64, o32, d32, fallback, rows, table) -> tuple:
+        """(:meth:`cast_buffers`, with a region's hinge joints -- ``rows``, ``table``:
+        ``core.hinge.region_table`` -- put on their arcs; their held factor, NaN: none held
+        back) in one compiled call (``core.kernels.refine_hits_hinged``)."""
+        out = np.empty((len(o64), 3))
+        held = kernels.refine_hits_hinged(self._scene.run(o32, d32), o64, d64, self.face_normals, self._plane,
+                                          fallback, out, rows, table)
+        return out, held
+
     def cast_back(self, points, normals, offset: float) -> np.ndarray:
         """(t, 3) points put back on the mesh: a ray from ``offset`` outside each point along
         minus its ``normals`` row (one embree call); where it misses the point stays."""

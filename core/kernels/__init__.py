@@ -34,7 +34,8 @@ from .edit_points import (CURVE_D, CURVE_K, CURVE_M, CURVE_SCRATCH, NO_CURVE, Ol
                           cumulative_length, eq1_index, eq1_points_2d, nearest_point, pack_curve, partial_indices,
                           partial_points, unpack_curve)
 from .hinge import hinge_place, hinge_rotate, hinge_turn, hinged_rows, pose_turns  # noqa: F401
-from .mesh import eq1_rays, lerp_rays, mesh_edit_joints, mesh_edit_joints_hinged, offset_rays, refine_hits  # noqa: F401
+from .mesh import (eq1_rays, lerp_rays, mesh_edit_joints, mesh_edit_joints_hinged, offset_rays, refine_hits,  # noqa: F401
+                   refine_hits_hinged)
 from .pose import cached_turn, changed_rows  # noqa: F401
 from .reach import reach_limit  # noqa: F401
 from .warmup import warm  # noqa: F401

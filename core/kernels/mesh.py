@@ -131,3 +131,12 @@ def mesh_edit_joints_hinged(prim, o64, d64, face_normals, plane, fallback, ep, d
     if factor != 1.0:
         return factor, math.nan
     return factor, hinged_rows(pos, rows, table)
+
+
+@kernel
+def refine_hits_hinged(prim, o64, d64, face_normals, plane, fallback, out, rows, table):
+    """:func:`refine_hits` then the region's hinges put on their arcs in ``out``
+    (``core.kernels.hinge.hinged_rows``): a hinge region's joints cast back onto R_m in one
+    call. Returns ``hinged_rows``' held factor (NaN: none held back)."""
+    refine_hits(prim, o64, d64, face_normals, plane, fallback, out)
+    return hinged_rows(out, rows, table)

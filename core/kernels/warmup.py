@@ -11,7 +11,8 @@ from .edit_points import (arc_length_index, cumulative_length, eq1_points_2d, ne
                           partial_indices, partial_points)
 from .hinge import (PR_ALL, PU_COLUMNS, RH_COLUMNS, UNIT_CARRIER, hinge_place, hinge_rotate, hinge_turn,
                     hinged_rows, pose_turns)
-from .mesh import eq1_rays, lerp_rays, mesh_edit_joints, mesh_edit_joints_hinged, offset_rays, refine_hits
+from .mesh import (eq1_rays, lerp_rays, mesh_edit_joints, mesh_edit_joints_hinged, offset_rays, refine_hits,
+                   refine_hits_hinged)
 from .pose import cached_turn, changed_rows
 from .reach import reach_limit
 
@@ -82,3 +83,5 @@ def warm() -> None:
                             drive, True, one, np.ones(1), np.zeros(0), 1.0, one, 0.1, np.empty((1, 3)),
                             np.empty((1, 3)), o64, d64, o32, d32, drive, np.zeros((1, RH_COLUMNS)))
     refine_hits(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)))
+    refine_hits_hinged(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)),
+                       drive, np.zeros((1, RH_COLUMNS)))

@@ -228,13 +228,14 @@ def test_pose_turns_is_the_reference_bit_for_bit():
 def test_a_hinge_regions_sample_in_one_call_is_the_two_calls(default_character):
     """The per-sample paths of a hinge region's canvas and mesh strokes place the hinges in
     the placement's kernel call (``kernels.canvas_joints_hinged``,
-    ``kernels.mesh_edit_joints_hinged``): the same joints and held factor, bit for bit, as the
+    ``kernels.mesh_edit_joints_hinged``, ``kernels.refine_hits_hinged`` for joints cast back
+    onto R_m): the same joints and held factor, bit for bit, as the
     placement without them followed by ``kernels.hinged_rows`` -- strokes across each hinge
     region's canvases to their edges, and across each hinge region on the mesh."""
     from core.posing import PosingSession
     session = PosingSession(default_character)
     rng = np.random.default_rng(57)
-    seen = {"canvas": 0, "mesh": 0, "held": 0}
+    seen = {"canvas": 0, "mesh": 0, "mesh, cast back": 0, "held": 0}
     for name, hinges in session._region_tables.items():
         m = session.regions[name]
         for canvas in default_character.setup.canvases:
@@ -271,10 +272,10 @@ def test_a_hinge_regions_sample_in_one_call_is_the_two_calls(default_character):
             for k in range(2, n + 1):
                 got = placement.joints_of_stroke(rays, hits, k, m.count, False, hinges)
                 ep, joints, factor = placement.joints_of_stroke(rays, hits, k, m.count, False)
-                if got[3] is None:
-                    continue
+                seen["mesh, cast back"] += factor != 1.0
                 want_held = kernels.hinged_rows(joints, *hinges)
                 assert (got[0].tobytes(), got[1].tobytes(), got[2]) == (ep.tobytes(), joints.tobytes(), factor)
                 assert got[3] == want_held or (math.isnan(got[3]) and math.isnan(want_held))
                 seen["mesh"] += 1
-    assert seen["canvas"] > 100 and seen["mesh"] > 20 and seen["held"] > 0, seen
+    assert seen["canvas"] > 100 and seen["mesh"] - seen["mesh, cast back"] > 20 and seen["mesh, cast back"] > 20 \
+        and seen["held"] > 0, seen
