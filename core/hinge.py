@@ -72,7 +72,6 @@ class HingeModel:
                              else np.asarray(carried_rest, dtype=np.float64).reshape(k, 3))
         self.carried_reach = (np.full(k, np.inf) if carried_reach is None
                               else np.asarray(carried_reach, dtype=np.float64).reshape(k))
-        self._axis_t = tuple(float(x) for x in self.axis)
         self._e1 = tuple(float(x) for x in self.e1)
         self._e2 = tuple(float(x) for x in self.e2)
         self._c = tuple(float(x) for x in self.pivot)
@@ -121,51 +120,21 @@ class HingeModel:
         s = math.sin(h)
         return np.array([self.axis[0] * s, self.axis[1] * s, self.axis[2] * s, math.cos(h)])
 
-    def turn(self, moved, limited: bool = True):
-        """The turn of the joints a hinge moves, from their positions ``moved`` (k, 3): the
-        joint's, then the carried joints', then the following joints'. Returns (θ, their turned
-        positions (k, 3), the quaternion (4,) -- (k, 4), one a row, when joints follow by a share
-        of θ), or None when θ is 0. ``limited``: the carried joints' reach holds θ
-        back -- it moves no carried joint further than the reach its own region has left (its
-        reach minus how far its own stroke took it from rest), but always at least a fifth of
-        its reach (a lip drawn down does not lock the jaw); to first order in θ a joint at p
-        moves by θ·|axis × (p − pivot)| (``core.kernels.hinge_turn``)."""
-        if self._alone:
-            # a hinge that moves only its joint (a lid's): the joint is on its arc already
-            # (``place_row``), so the turn is its angle -- what ``kernels.hinge_turn`` computes
-            # for it, in the same operations
-            theta = self.angle_of(moved[0])
-            if abs(theta) <= 1e-12:
-                return None
-            return theta, moved, self.quaternion(theta)
-        k = self._k
-        moved = np.ascontiguousarray(moved, dtype=np.float64)
-        out, q = np.empty_like(moved), np.empty(4)
-        if not len(self.follows):
-            theta = kernels.hinge_turn(moved, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                                       self._carried_rest, self._carried_reach, limited and self._limited, out, q)
-            return None if theta == 0.0 else (theta, out, q)
-        # the following joints turn by ``follow`` of the angle, each with its own quaternion
-        n = self._k_turned
-        theta = kernels.hinge_turn(moved[:n], k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                                   self._carried_rest, self._carried_reach, limited and self._limited, out[:n], q)
-        if theta == 0.0:
-            return None
-        share = self.follow * theta
-        kernels.hinge_rotate(moved[n:], k["pivot"], k["axis"], share, out[n:])
-        quats = np.empty((len(moved), 4))
-        quats[:n] = q
-        h = 0.5 * share
-        s = math.sin(h)
-        quats[n:] = (self._axis_t[0] * s, self._axis_t[1] * s, self._axis_t[2] * s, math.cos(h))
-        return theta, out, quats
+    # A pose's turn of the joints a hinge moves -- the joint's, then the carried joints',
+    # then the following joints' -- is ``core.kernels.pose_turns`` (its rule in numpy:
+    # ``core.reference.hinge.carrier_turn`` / ``set_turn``): θ the joint's angle (none under
+    # 1e-12); the carried joints' reach holds θ back -- no carried joint moves further than the
+    # reach its own region has left (its reach minus how far its own stroke took it from rest),
+    # but always at least a fifth of its reach (a lip drawn down does not lock the jaw); to
+    # first order in θ a joint at p moves by θ·|axis × (p − pivot)| -- and the following joints
+    # turn by ``follow`` of θ, each with that share's quaternion.
 
 
 class HingeSet:
-    """Hinges that each move only their own joint (a lid's three), turned as one unit: the
-    same turns as :meth:`HingeModel.turn` of each (its angle, its quaternion; the identity for
-    a joint not turned), in one call -- a pose checks and makes one turn per unit, not per
-    joint.
+    """Hinges that each move only their own joint (a lid's three), turned as one unit: each
+    joint's angle and quaternion (the identity for a joint not turned;
+    ``core.reference.hinge.set_turn``), in one check and one turn per unit, not per joint
+    (:class:`PoseTurns`).
 
     Parameters
     ----------
@@ -175,26 +144,6 @@ class HingeSet:
     def __init__(self, models):
         self.models = list(models)
         self.moved = np.array([m.joint for m in self.models], dtype=np.int64)
-
-    def turn(self, moved, limited: bool = True):
-        """(θ of the first joint, the rows ``moved`` (k, 3) -- on their arcs already --, their
-        quaternions (k, 4)), or None when no joint is turned."""
-        rows = moved.tolist() if isinstance(moved, np.ndarray) else moved
-        quats, first, any_turn = [], 0.0, False
-        for m, row in zip(self.models, rows):
-            theta = m.angle_of(row)
-            if abs(theta) <= 1e-12:
-                quats.append((0.0, 0.0, 0.0, 1.0))
-                continue
-            if not any_turn:
-                first, any_turn = theta, True
-            h = 0.5 * theta
-            s = math.sin(h)
-            a = m._axis_t
-            quats.append((a[0] * s, a[1] * s, a[2] * s, math.cos(h)))
-        if not any_turn:
-            return None
-        return first, moved, np.array(quats)
 
 
 def hinge_models(character) -> list:
@@ -232,3 +181,63 @@ def hinge_rotations(character, positions):
                 if len(h.follows):
                     q[f, h.follows] = h.quaternion(h.follow * theta)
     return q.reshape(p.shape[:-1] + (4,))
+
+
+def region_table(models) -> tuple:
+    """(rows (h,) int64, table (h, ``kernels.hinge.RH_COLUMNS``)) of a region's hinges
+    [(row in the region, :class:`HingeModel`)]: what ``kernels.hinged_rows`` places."""
+    from .kernels import hinge as kh
+    table = np.empty((len(models), kh.RH_COLUMNS))
+    for t, (_, h) in zip(table, models):
+        t[kh.RH_PIVOT:kh.RH_PIVOT + 3], t[kh.RH_AXIS:kh.RH_AXIS + 3] = h.pivot, h.axis
+        t[kh.RH_E1:kh.RH_E1 + 3], t[kh.RH_E2:kh.RH_E2 + 3] = h.e1, h.e2
+        t[kh.RH_REST:kh.RH_REST + 3], t[kh.RH_LO], t[kh.RH_HI] = h.rest, h.limits[0], h.limits[1]
+    return np.array([i for i, _ in models], dtype=np.int64), table
+
+
+class PoseTurns:
+    """A pose's hinge units (:class:`HingeModel` that carry or lead joints, :class:`HingeSet`)
+    packed for ``kernels.pose_turns`` (the tables of ``core.kernels.hinge``), with their kept
+    turns and the rotations they give
+    (``rot``, (J, 4): the identity but for the turned units' joints).
+
+    Parameters
+    ----------
+    units : list of HingeModel / HingeSet, in the order they turn
+    joints : int, the rig's joint count
+    limited : bool, the carried joints' reach holds a carrier's turn back (the session's limits)
+    """
+
+    def __init__(self, units, joints: int, limited: bool):
+        from .kernels import hinge as kh
+        moved = [int(j) for u in units for j in u.moved]
+        if len(set(moved)) != len(moved):
+            raise ValueError("hinge units: a joint is moved by two units")
+        self.units = np.zeros((len(units), kh.PU_COLUMNS), dtype=np.int64)
+        self.moved = np.array(moved, dtype=np.int64)
+        self.rows = np.zeros((len(moved), kh.PR_ALL))      # the rows' data, then their state
+        self.rot = np.zeros((int(joints), 4))
+        self.rot[:, 3] = 1.0
+        s = 0
+        for u, unit in zip(self.units, units):
+            e = s + len(unit.moved)
+            u[kh.PU_START], u[kh.PU_END] = s, e
+            models = unit.models if isinstance(unit, HingeSet) else [unit] * (e - s)
+            for r, h in zip(self.rows[s:e], models):
+                r[kh.PR_PIVOT:kh.PR_PIVOT + 3], r[kh.PR_AXIS:kh.PR_AXIS + 3] = h.pivot, h.axis
+                r[kh.PR_E1:kh.PR_E1 + 3], r[kh.PR_E2:kh.PR_E2 + 3] = h.e1, h.e2
+            if isinstance(unit, HingeSet) or unit._alone:
+                u[kh.PU_KIND] = kh.UNIT_SET
+            else:
+                u[kh.PU_KIND], u[kh.PU_TURNED] = kh.UNIT_CARRIER, unit._k_turned
+                u[kh.PU_LIMITED] = int(limited and unit._limited)
+                n = unit._k_turned
+                self.rows[s + 1:s + n, kh.PR_CREST:kh.PR_CREST + 3] = unit._carried_rest
+                self.rows[s + 1:s + n, kh.PR_CREACH] = unit._carried_reach
+                self.rows[s, kh.PR_REST:kh.PR_REST + 3] = unit.rest
+                self.rows[s, kh.PR_FOLLOW] = unit.follow
+            s = e
+
+    def args(self) -> tuple:
+        """The arguments of ``kernels.pose_turns`` after the positions."""
+        return self.units, self.moved, self.rows, self.rot

@@ -5,11 +5,14 @@ import math
 
 import numpy as np
 
-from .canvas import canvas_joints, canvas_origins, canvas_stroke_origins, pack_canvas, stroke_points_2d
+from .canvas import (canvas_joints, canvas_joints_hinged, canvas_origins, canvas_stroke_origins, pack_canvas,
+                     stroke_points_2d)
 from .edit_points import (arc_length_index, cumulative_length, eq1_points_2d, nearest_point, pack_curve,
                           partial_indices, partial_points)
-from .hinge import hinge_place, hinge_rotate, hinge_turn
-from .mesh import eq1_rays, lerp_rays, mesh_edit_joints, offset_rays, refine_hits
+from .hinge import (PR_ALL, PU_COLUMNS, RH_COLUMNS, UNIT_CARRIER, hinge_place, hinge_rotate, hinge_turn,
+                    hinged_rows, pose_turns)
+from .mesh import (eq1_rays, lerp_rays, mesh_edit_joints, mesh_edit_joints_hinged, offset_rays, refine_hits,
+                   refine_hits_hinged)
 from .pose import cached_turn, changed_rows
 from .reach import reach_limit
 
@@ -37,6 +40,8 @@ def warm() -> None:
         canvas_origins(ep, drive, pf, pi, inplane, o32)
         canvas_joints(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
                       np.empty((1, 3)))
+        canvas_joints_hinged(np.full(1, -1, dtype=np.int32), np.zeros((1, 3)), np.zeros(1), inplane, pf, pi, True,
+                             np.empty((1, 3)), drive, np.zeros((1, RH_COLUMNS)))
     cf, ci = pack_curve(np.zeros((3, 2)), np.linspace(0.0, 1.0, 3), np.linspace(0.0, 1.0, 3), np.zeros((3, 2)))
     canvas_stroke_origins(cf, ci, True, 0.0, 1.0, samples, 2, np.zeros(2), np.zeros(2), True, ep, drive, pf, pi,
                           inplane, o32)
@@ -57,6 +62,10 @@ def warm() -> None:
     hinge_turn(np.ones((2, 3)), np.zeros(3), x3, e1, x3, np.ones((1, 3)), np.ones((1, 3)), np.ones(1), True,
                np.empty((2, 3)), np.empty(4))
     hinge_rotate(np.ones((1, 3)), np.zeros(3), x3, 0.1, np.empty((1, 3)))
+    hinged_rows(np.ones((1, 3)), drive, np.zeros((1, RH_COLUMNS)))
+    units = np.zeros((2, PU_COLUMNS), dtype=np.int64)
+    units[0, :2], units[1, :4] = (0, 1), (1, 3, UNIT_CARRIER, 1)
+    pose_turns(np.ones((3, 3)), units, np.arange(3, dtype=np.int64), np.ones((3, PR_ALL)), np.empty((3, 4)))
     frozen = np.zeros((1, 3))
     frozen.setflags(write=False)                 # (a pose's positions: read-only)
     for a in (one, frozen):
@@ -70,4 +79,9 @@ def warm() -> None:
     mesh_edit_joints(np.full(1, -1, dtype=np.int32), one, one, one, np.zeros(1), one, np.empty((1, 3)),
                      drive, True, one, np.ones(1), np.zeros(0), 1.0, one, 0.1, np.empty((1, 3)),
                      np.empty((1, 3)), o64, d64, o32, d32)
+    mesh_edit_joints_hinged(np.full(1, -1, dtype=np.int32), one, one, one, np.zeros(1), one, np.empty((1, 3)),
+                            drive, True, one, np.ones(1), np.zeros(0), 1.0, one, 0.1, np.empty((1, 3)),
+                            np.empty((1, 3)), o64, d64, o32, d32, drive, np.zeros((1, RH_COLUMNS)))
     refine_hits(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)))
+    refine_hits_hinged(np.full(1, -1, dtype=np.int32), o64, d64, np.zeros((1, 3)), np.zeros(1), one, np.empty((1, 3)),
+                       drive, np.zeros((1, RH_COLUMNS)))
