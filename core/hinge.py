@@ -95,13 +95,6 @@ class HingeModel:
         radial = float(np.linalg.norm(d - self.axis * float(d @ self.axis))) - self.radius
         return abs(axial) <= ON_ARC * self.radius and abs(radial) <= ON_ARC * self.radius
 
-    def place_row(self, p, row: int) -> None:
-        """Row ``row`` of ``p`` ((n, 3) float64, writable) put on the joint's arc, in place: its
-        angle clamped to the limits, the rest position turned by it (``core.kernels.hinge_place``)."""
-        k = self._k
-        kernels.hinge_place(p, row, k["pivot"], k["axis"], k["e1"], k["e2"], k["rest"],
-                            self.limits[0], self.limits[1], p)
-
     def at(self, theta: float) -> np.ndarray:
         """(3,) the joint's position at angle θ."""
         return self.rotate(theta, self._k["rest"])[0]

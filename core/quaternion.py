@@ -2,20 +2,12 @@
 
 - :func:`from_axis_angle`: (3,) axis, angle -> (4,) quaternion.
 - :func:`to_matrix`: (..., 4) -> (..., 3, 3) rotation matrices.
-- :func:`identity`: (J, 4) identity rotations.
 - :func:`from_matrix`, :func:`multiply`, :func:`conjugate`, :func:`rotate`, :func:`canonical`
   (``w >= 0``): what ``core.transforms`` needs for parent-relative joint transforms.
 """
 from __future__ import annotations
 
 import numpy as np
-
-
-def identity(count: int) -> np.ndarray:
-    """(count, 4) identity rotations (0, 0, 0, 1)."""
-    q = np.zeros((int(count), 4))
-    q[:, 3] = 1.0
-    return q
 
 
 def from_axis_angle(axis, angle: float) -> np.ndarray:

@@ -59,7 +59,7 @@ def _turn_row(m, pivot, src, k, out, j):
 
 @kernel
 def hinge_place(p, k, pivot, axis, e1, e2, rest, lo, hi, out):
-    """Row k of ``p`` put on the hinge joint's arc (``HingeModel.place_row``): its angle clamped
+    """Row k of ``p`` put on the hinge joint's arc: its angle clamped
     to [lo, hi], the rest position ``rest`` (1, 3) turned by it, into row k of ``out``."""
     theta = _hinge_angle(p, k, pivot, e1, e2)
     if lo > theta:

@@ -6,6 +6,13 @@ from core import quaternion, skinning
 from core.character import Character, Rig, Setup
 
 
+def _identity(count):
+    """(count, 4) identity rotations (0, 0, 0, 1)."""
+    q = np.zeros((count, 4))
+    q[:, 3] = 1.0
+    return q
+
+
 def _bar():
     """A strip of 6 vertices along X weighted between two joints."""
     x = np.linspace(0.0, 1.0, 6)
@@ -20,13 +27,13 @@ def test_rotations_none_or_identity_is_the_translation_path():
     c = _bar()
     p = c.rig.rest_positions + [[0.0, 0.1, 0.0], [0.0, 0.2, 0.0]]
     a = skinning.skin(c, p)
-    np.testing.assert_array_equal(a, skinning.skin(c, p, quaternion.identity(2)))
+    np.testing.assert_array_equal(a, skinning.skin(c, p, _identity(2)))
     np.testing.assert_allclose(a, c.vertices + c.weights @ (p - c.rig.rest_positions))
 
 
 def test_rotations_match_general_lbs_and_turn_about_the_joint():
     c = _bar()
-    q = quaternion.identity(2)
+    q = _identity(2)
     q[1] = quaternion.from_axis_angle([0, 0, 1], np.pi / 2)
     p = c.rig.rest_positions.copy()
     a = skinning.skin(c, p, q)
