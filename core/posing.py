@@ -312,34 +312,23 @@ class PosingSession:
     def positions(self) -> np.ndarray:
         """(J, 3) float64 copy of the current joint world positions (carried joints turned
         by their hinges)."""
-        return self._posed()[0]
+        return self.pose().positions.copy()
 
     @property
     def rotations(self):
-        """(J, 4) world-from-rest quaternions x y z w, or None when no joint rotates."""
-        return self._posed()[1]
+        """(J, 4) world-from-rest quaternions x y z w, or None when no joint rotates (read-only)."""
+        return self.pose().rotations
 
     def pose(self, t: float = 0.0) -> Pose:
         return self._pose(t, ())
 
-    def _posed(self):
-        """(positions, rotations or None): the regions' joints, then each hinge unit's turn
-        applied to its joint and the joints it carries (and those following it), in one
-        compiled call (``kernels.pose_turns``). A unit keeps its turn until the positions it
-        was made from change (most samples move other regions); the rotations are composed
-        again only when a turn changed (read-only, shared by the poses until then)."""
-        p = self._positions.copy()
-        turning = kernels.pose_turns(p, *self._turn_args)
-        if turning > 0:
-            rot = self._rot_work.copy()
-            rot.setflags(write=False)
-            self._rot = rot
-        elif turning == 0:
-            self._rot = None
-        return p, self._rot
-
     def _pose(self, t, changed) -> Pose:
-        p = self._positions.copy()       # (:meth:`_posed`, inline: one call fewer a sample)
+        """The Pose now: the regions' joints, then each hinge unit's turn applied to its joint
+        and the joints it carries (and those following it), in one compiled call
+        (``kernels.pose_turns``). A unit keeps its turn until the positions it was made from
+        change (most samples move other regions); the rotations are composed again only when
+        a turn changed (read-only, shared by the poses until then)."""
+        p = self._positions.copy()
         turning = kernels.pose_turns(p, *self._turn_args)
         if turning > 0:
             rot = self._rot_work.copy()
