@@ -92,8 +92,13 @@ def sub(studio):
 
 
 # ---------------------------------------------------------------------------- helpers
-def shot(page, name):
+def shot(page, name, settled=True):
+    """A screenshot of what a user sees: once nothing has moved for a moment the page draws one
+    frame at full quality (view3d.js REFINE_MS), and a settled shot waits for it (the shot of
+    a playing animation does not: it never settles)."""
     SHOTS.mkdir(parents=True, exist_ok=True)
+    if settled:
+        wait_for(page, "() => window.sketchx.studio.view.refineAt === null", timeout=5000)
     page.wait_for_timeout(150)
     page.screenshot(path=str(SHOTS / f"{name}.png"))
 
@@ -600,7 +605,7 @@ def test_keys_play_and_export(page, rest, sub):
         ys.add(round(page.evaluate(f"() => window.sketchx.studio.characters.get('default').playback?.[{3 * jaw + 1}]"), 5))
     assert len(ys) >= 3, ys
     assert min(ys) >= min(r0[jaw, 1], posed[jaw, 1]) - 1e-4 and max(ys) <= max(r0[jaw, 1], posed[jaw, 1]) + 1e-4
-    shot(page, "10-playing")
+    shot(page, "10-playing", settled=False)
     page.click('[data-action="play"]')                        # pause
     with page.expect_download() as dl:
         page.click('[data-action="export"]')
